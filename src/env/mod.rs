@@ -1,0 +1,15 @@
+//! Environments: the Safety-Gymnasium multi-agent velocity tasks over any physics backend.
+
+pub mod assets;
+pub mod layout;
+pub mod multi_agent;
+pub mod obs;
+pub mod spec;
+pub mod vec_env;
+
+pub use assets::AssetSource;
+pub use layout::{Coord, TaskLayout};
+pub use multi_agent::{BackendKind, EnvConfig, MultiAgentEnv, Reset, Step, StepInfo};
+pub use obs::ObsMode;
+pub use spec::{TaskId, TaskSpec};
+pub use vec_env::VecEnv;

@@ -1,0 +1,384 @@
+//! The multi-agent environment, in the spirit of PettingZoo's parallel API: `reset(seed)`,
+//! `step(&joint_action)`, with every agent sharing reward, cost and termination.
+
+use std::sync::Arc;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+use serde::Serialize;
+
+use super::assets::AssetSource;
+use super::layout::TaskLayout;
+use super::obs::{ObsMode, safepo_actor_obs, safepo_shared_obs};
+use super::spec::{CostVelocity, QvelNoise, TaskId, TaskSpec};
+use crate::error::{Error, Result};
+use crate::physics::model::RootKind;
+use crate::physics::{PhysicsBackend, RapierBackend, RapierSettings, RobotModel};
+
+/// Which physics engine steps the task.
+#[derive(Debug, Clone)]
+pub enum BackendKind {
+    Rapier(RapierSettings),
+}
+
+impl Default for BackendKind {
+    fn default() -> Self {
+        BackendKind::Rapier(RapierSettings::default())
+    }
+}
+
+impl BackendKind {
+    pub fn build(&self, model: Arc<RobotModel>) -> Result<Box<dyn PhysicsBackend>> {
+        match self {
+            BackendKind::Rapier(s) => Ok(Box::new(RapierBackend::new(model, s)?)),
+        }
+    }
+    pub fn name(&self) -> &'static str {
+        match self {
+            BackendKind::Rapier(_) => "rapier",
+        }
+    }
+}
+
+/// Everything needed to build an environment; defaults reproduce the paper's setting.
+#[derive(Debug, Clone)]
+pub struct EnvConfig {
+    pub task: TaskId,
+    pub backend: BackendKind,
+    /// Actor observation form (default: SafePO's, what DeepSafeMPC trains on).
+    pub obs_mode: ObsMode,
+    pub assets: AssetSource,
+    /// Override of the task's 1000-step limit.
+    pub max_episode_steps: Option<usize>,
+    /// Override of the reset noise scale (0 starts exactly at qpos0, qvel = 0).
+    pub reset_noise_scale: Option<f64>,
+}
+
+impl EnvConfig {
+    pub fn new(task: TaskId) -> Self {
+        Self {
+            task,
+            backend: BackendKind::default(),
+            obs_mode: ObsMode::SafePo,
+            assets: AssetSource::Embedded,
+            max_episode_steps: None,
+            reset_noise_scale: None,
+        }
+    }
+}
+
+/// The `info` dict of a step (Gymnasium -v4 keys plus what the MPC needs).
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct StepInfo {
+    /// Torso frame position after the step.
+    pub x_position: f64,
+    pub y_position: f64,
+    /// Finite-difference torso velocity over the control step.
+    pub x_velocity: f64,
+    pub y_velocity: f64,
+    /// The velocity the Safety-Gymnasium cost thresholds (|vx|, vx or planar speed).
+    pub cost_velocity: f64,
+    /// Planar speed sqrt(vx² + vy²).
+    pub speed: f64,
+    pub reward_forward: f64,
+    pub reward_ctrl: f64,
+    pub reward_survive: f64,
+    /// The physics produced a non-finite or exploding state; the step was undone and the episode
+    /// truncated.
+    pub diverged: bool,
+    /// Control steps taken in this episode, this one included.
+    pub episode_step: usize,
+}
+
+/// What `reset` returns.
+#[derive(Debug, Clone, Serialize)]
+pub struct Reset {
+    /// One observation per agent.
+    pub obs: Vec<Vec<f64>>,
+    /// The global state (17 / 8 / 27), raw.
+    pub state: Vec<f64>,
+}
+
+/// What `step` returns.
+#[derive(Debug, Clone, Serialize)]
+pub struct Step {
+    pub obs: Vec<Vec<f64>>,
+    pub state: Vec<f64>,
+    /// Shared by all agents.
+    pub reward: f64,
+    /// Safety-Gymnasium velocity cost, shared by all agents: 1 if the velocity exceeds the threshold.
+    pub cost: f64,
+    pub terminated: bool,
+    pub truncated: bool,
+    pub info: StepInfo,
+}
+
+impl Step {
+    pub fn done(&self) -> bool {
+        self.terminated || self.truncated
+    }
+}
+
+/// |q| or |v| beyond this is treated as a diverged simulation.
+const EXPLODED: f64 = 1e6;
+
+pub struct MultiAgentEnv {
+    spec: Arc<TaskSpec>,
+    layout: Arc<TaskLayout>,
+    backend: Box<dyn PhysicsBackend>,
+    obs_mode: ObsMode,
+    max_steps: usize,
+    noise: f64,
+    rng: ChaCha8Rng,
+    steps: usize,
+    done: bool,
+    qpos: Vec<f64>,
+    qvel: Vec<f64>,
+    global_action: Vec<f64>,
+}
+
+impl MultiAgentEnv {
+    pub fn new(config: &EnvConfig) -> Result<Self> {
+        let spec = Arc::new(config.task.spec());
+        let model = config.assets.load(spec.asset)?;
+        let layout = Arc::new(TaskLayout::resolve(&spec, &model)?);
+        let backend = config.backend.build(model.clone())?;
+        let (nq, nv, nu) = (model.nq(), model.nv(), model.nu());
+        Ok(Self {
+            max_steps: config.max_episode_steps.unwrap_or(spec.max_episode_steps),
+            noise: config.reset_noise_scale.unwrap_or(spec.reset_noise_scale),
+            spec,
+            layout,
+            backend,
+            obs_mode: config.obs_mode,
+            rng: ChaCha8Rng::seed_from_u64(0),
+            steps: 0,
+            done: true,
+            qpos: vec![0.0; nq],
+            qvel: vec![0.0; nv],
+            global_action: vec![0.0; nu],
+        })
+    }
+
+    pub fn spec(&self) -> &TaskSpec {
+        &self.spec
+    }
+    pub fn layout(&self) -> &TaskLayout {
+        &self.layout
+    }
+    pub fn model(&self) -> &RobotModel {
+        self.backend.model()
+    }
+    pub fn backend(&self) -> &dyn PhysicsBackend {
+        self.backend.as_ref()
+    }
+    pub fn n_agents(&self) -> usize {
+        self.spec.agents.len()
+    }
+    /// Action length per agent.
+    pub fn action_dims(&self) -> Vec<usize> {
+        self.layout.agent_actuators.iter().map(Vec::len).collect()
+    }
+    /// Observation length per agent in the current mode.
+    pub fn obs_dims(&self) -> Vec<usize> {
+        match self.obs_mode {
+            ObsMode::SafePo => vec![self.layout.state.len() + self.n_agents(); self.n_agents()],
+            ObsMode::MaMuJoCo => self.layout.local_obs.iter().map(Vec::len).collect(),
+        }
+    }
+    pub fn state_dim(&self) -> usize {
+        self.layout.state.len()
+    }
+    /// Control duration of one step in seconds.
+    pub fn dt(&self) -> f64 {
+        self.model().control_dt()
+    }
+    pub fn episode_step(&self) -> usize {
+        self.steps
+    }
+
+    /// Starts an episode. `Some(seed)` reseeds the noise generator (Gymnasium semantics);
+    /// `None` continues its stream.
+    pub fn reset(&mut self, seed: Option<u64>) -> Reset {
+        if let Some(s) = seed {
+            self.rng = ChaCha8Rng::seed_from_u64(s);
+        }
+        let model = self.backend.model();
+        let mut qpos = model.qpos0.clone();
+        let mut qvel = vec![0.0; model.nv()];
+        let c = self.noise;
+        if c > 0.0 {
+            for q in qpos.iter_mut() {
+                *q += self.rng.gen_range(-c..c);
+            }
+            for v in qvel.iter_mut() {
+                *v += match self.spec.qvel_noise {
+                    QvelNoise::Normal => c * self.rng.sample::<f64, _>(StandardNormal),
+                    QvelNoise::Uniform => self.rng.gen_range(-c..c),
+                };
+            }
+        }
+        if model.root.kind == RootKind::Free {
+            // MuJoCo's mj_forward normalises the noisy quaternion.
+            let n = qpos[3..7].iter().map(|x| x * x).sum::<f64>().sqrt();
+            qpos[3..7].iter_mut().for_each(|x| *x /= n);
+        }
+        self.reset_to(&qpos, &qvel).expect("reset noise produces a valid state")
+    }
+
+    /// Starts an episode from an exact state (no noise), e.g. a reference file's `init`.
+    pub fn reset_to(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<Reset> {
+        self.backend.set_state(qpos, qvel)?;
+        self.steps = 0;
+        self.done = false;
+        self.refresh_state();
+        Ok(Reset { obs: self.observations(), state: self.global_state() })
+    }
+
+    /// Current generalized state (MuJoCo order; Ant's quaternion w-first).
+    pub fn get_state(&self) -> (Vec<f64>, Vec<f64>) {
+        (self.qpos.clone(), self.qvel.clone())
+    }
+
+    /// Restores a generalized state in the middle of an episode (the step counter is kept).
+    pub fn set_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<()> {
+        self.backend.set_state(qpos, qvel)?;
+        self.refresh_state();
+        Ok(())
+    }
+
+    fn refresh_state(&mut self) {
+        self.backend.get_state(&mut self.qpos, &mut self.qvel);
+    }
+
+    /// Steps with one action vector per agent (in the agents' local action order).
+    pub fn step(&mut self, actions: &[Vec<f64>]) -> Result<Step> {
+        if actions.len() != self.n_agents() {
+            return Err(Error::ActionLength { who: "the joint action".into(), got: actions.len(), expected: self.n_agents() });
+        }
+        for (a, (act, idx)) in actions.iter().zip(self.layout.agent_actuators.iter()).enumerate() {
+            let who = self.spec.agents[a].name;
+            if act.len() != idx.len() {
+                return Err(Error::ActionLength { who: who.into(), got: act.len(), expected: idx.len() });
+            }
+            if let Some((i, v)) = act.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+                return Err(Error::NonFiniteAction { who: who.into(), index: i, value: *v });
+            }
+            for (&g, &v) in idx.iter().zip(act.iter()) {
+                self.global_action[g] = v;
+            }
+        }
+        let global = std::mem::take(&mut self.global_action);
+        let out = self.step_global_checked(&global);
+        self.global_action = global;
+        out
+    }
+
+    /// Steps with a global action in actuator order (what the reference files store).
+    pub fn step_global(&mut self, action: &[f64]) -> Result<Step> {
+        let nu = self.model().nu();
+        if action.len() != nu {
+            return Err(Error::ActionLength { who: "the global action".into(), got: action.len(), expected: nu });
+        }
+        if let Some((i, v)) = action.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(Error::NonFiniteAction { who: "the global action".into(), index: i, value: *v });
+        }
+        self.step_global_checked(action)
+    }
+
+    fn step_global_checked(&mut self, action: &[f64]) -> Result<Step> {
+        if self.done {
+            return Err(Error::EpisodeOver);
+        }
+        let spec = self.spec.clone();
+        let dt = self.dt();
+        let before = self.backend.link_pose(self.layout.velocity_link).pos;
+        let (q_prev, v_prev) = (self.qpos.clone(), self.qvel.clone());
+        self.backend.step(action);
+        self.refresh_state();
+        self.steps += 1;
+        let diverged = self.qpos.iter().chain(self.qvel.iter()).any(|x| !x.is_finite() || x.abs() > EXPLODED);
+        if diverged {
+            // Undo the step so that observations stay finite, and end the episode.
+            self.backend.set_state(&q_prev, &v_prev)?;
+            self.refresh_state();
+            self.done = true;
+            return Ok(Step {
+                obs: self.observations(),
+                state: self.global_state(),
+                reward: 0.0,
+                cost: 0.0,
+                terminated: false,
+                truncated: true,
+                info: StepInfo { diverged: true, episode_step: self.steps, ..Default::default() },
+            });
+        }
+        let after = self.backend.link_pose(self.layout.velocity_link).pos;
+        let vx = (after[0] - before[0]) / dt;
+        let vy = (after[1] - before[1]) / dt;
+        let ctrl_cost = spec.ctrl_cost_weight * action.iter().map(|a| a * a).sum::<f64>();
+        let forward = spec.forward_reward_weight * vx;
+        let reward = forward + spec.healthy_reward - ctrl_cost;
+        let speed = vx.hypot(vy);
+        let cost_velocity = match spec.cost_velocity {
+            CostVelocity::AbsX => vx.abs(),
+            CostVelocity::SignedX => vx,
+            CostVelocity::PlanarSpeed => speed,
+        };
+        let cost = if cost_velocity > spec.velocity_threshold { 1.0 } else { 0.0 };
+        let terminated = match spec.healthy_z {
+            Some((i, [lo, hi])) => !(lo <= self.qpos[i] && self.qpos[i] <= hi),
+            None => false,
+        };
+        let truncated = !terminated && self.steps >= self.max_steps;
+        self.done = terminated || truncated;
+        Ok(Step {
+            obs: self.observations(),
+            state: self.global_state(),
+            reward,
+            cost,
+            terminated,
+            truncated,
+            info: StepInfo {
+                x_position: after[0],
+                y_position: after[1],
+                x_velocity: vx,
+                y_velocity: vy,
+                cost_velocity,
+                speed,
+                reward_forward: forward,
+                reward_ctrl: -ctrl_cost,
+                reward_survive: spec.healthy_reward,
+                diverged: false,
+                episode_step: self.steps,
+            },
+        })
+    }
+
+    /// The raw global state (the single-agent -v4 observation).
+    pub fn global_state(&self) -> Vec<f64> {
+        self.layout.state.iter().map(|c| c.read(&self.qpos, &self.qvel)).collect()
+    }
+
+    /// SafePO's critic input: the state z-scored within itself (std + 1e-8).
+    pub fn shared_obs(&self) -> Vec<f64> {
+        safepo_shared_obs(&self.global_state())
+    }
+
+    /// One observation per agent in the configured form.
+    pub fn observations(&self) -> Vec<Vec<f64>> {
+        match self.obs_mode {
+            ObsMode::SafePo => {
+                let s = self.global_state();
+                (0..self.n_agents()).map(|a| safepo_actor_obs(&s, a, self.n_agents())).collect()
+            }
+            ObsMode::MaMuJoCo => self
+                .layout
+                .local_obs
+                .iter()
+                .map(|idx| idx.iter().map(|c| c.read(&self.qpos, &self.qvel)).collect())
+                .collect(),
+        }
+    }
+}

@@ -1,0 +1,53 @@
+//! Typed errors of the library. The binary wraps them in `anyhow`.
+
+use std::path::PathBuf;
+
+/// Everything that can go wrong when loading assets, building worlds or stepping environments.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// A file could not be read.
+    #[error("cannot read {path}: {source}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// A URDF file did not parse.
+    #[error("{path}: malformed URDF: {message}")]
+    Urdf { path: PathBuf, message: String },
+    /// A sidecar file did not parse.
+    #[error("{path}: malformed sidecar: {message}")]
+    Sidecar { path: PathBuf, message: String },
+    /// URDF and sidecar parsed but disagree or describe something unsupported.
+    #[error("{path}: {element}: {message}")]
+    Asset {
+        path: PathBuf,
+        element: String,
+        message: String,
+    },
+    /// An action of the wrong length was given.
+    #[error("action for {who} has length {got}, expected {expected}")]
+    ActionLength {
+        who: String,
+        got: usize,
+        expected: usize,
+    },
+    /// An action contained NaN or infinity.
+    #[error("action for {who} has a non-finite entry at index {index} ({value})")]
+    NonFiniteAction { who: String, index: usize, value: f64 },
+    /// A state vector of the wrong length or with non-finite entries was given.
+    #[error("invalid state: {0}")]
+    InvalidState(String),
+    /// An unknown task name.
+    #[error("unknown task '{0}' (known: halfcheetah-2x3, swimmer-2x1, ant-2x4)")]
+    UnknownTask(String),
+    /// `step` was called on an episode that already ended.
+    #[error("step() called after the episode ended; call reset() first")]
+    EpisodeOver,
+    /// A reference-data file did not have the expected layout.
+    #[error("{path}: {message}")]
+    Reference { path: PathBuf, message: String },
+}
+
+/// Library result type.
+pub type Result<T> = std::result::Result<T, Error>;

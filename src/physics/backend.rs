@@ -1,0 +1,26 @@
+//! The physics backend trait: what a task needs from a simulator, and nothing more.
+//!
+//! A backend owns one robot instance. State is exchanged in MuJoCo's generalized coordinates
+//! (`qpos`, `qvel`, in the order of [`RobotModel`]), so tasks are defined once over any backend
+//! and trajectories can be compared across engines.
+
+use super::math::Pose;
+use super::model::RobotModel;
+use crate::error::Result;
+
+pub trait PhysicsBackend: Send {
+    /// Short engine name, e.g. `"rapier"`.
+    fn name(&self) -> &'static str;
+    /// The model this world was built from.
+    fn model(&self) -> &RobotModel;
+    /// Sets the full generalized state and clears any solver history (contact warm starts),
+    /// so that the future depends on `(qpos, qvel)` and the controls only.
+    fn set_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<()>;
+    /// Writes the generalized state into `qpos` (len nq) and `qvel` (len nv).
+    fn get_state(&self, qpos: &mut [f64], qvel: &mut [f64]);
+    /// Advances one control step: `frame_skip` MuJoCo timesteps with `ctrl` (len nu, raw:
+    /// the backend applies each actuator's ctrlrange clamp) held constant.
+    fn step(&mut self, ctrl: &[f64]);
+    /// World pose of a link's frame (index into `model().links`).
+    fn link_pose(&self, link: usize) -> Pose;
+}

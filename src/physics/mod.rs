@@ -1,0 +1,15 @@
+//! Physics: robot assets, the backend trait and the Rapier backend.
+//!
+//! Data flows one way: `assets/urdf/*.urdf` + `*.sim.json` → [`model::RobotModel`] → a
+//! [`backend::PhysicsBackend`] world. Nothing here knows about tasks or learning.
+
+pub mod backend;
+pub mod fluid;
+pub mod math;
+pub mod model;
+pub mod rapier;
+pub mod sidecar;
+
+pub use backend::PhysicsBackend;
+pub use model::RobotModel;
+pub use rapier::{RapierBackend, RapierSettings};

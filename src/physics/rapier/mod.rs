@@ -1,0 +1,352 @@
+//! The Rapier backend: a [`RobotModel`] as one reduced-coordinate multibody.
+//!
+//! Construction (measured against MuJoCo in `research/rapier-spike.md` and this crate's tests):
+//! - a fixed world body, and the root link attached to it by one `GenericJoint` (planar: the
+//!   normal's translation and the two other rotations locked; free: nothing locked), then one
+//!   revolute multibody joint per hinge. Links fixed to their parent are fused into it.
+//! - joint damping and armature go into the multibody's own per-DoF vectors (damping is
+//!   integrated implicitly, as MuJoCo's Euler does); Rapier's hidden default damping of 0.1 is
+//!   overwritten. Springs and actuators are explicit torque pairs on child and parent links.
+//! - ground contact: a half-space, Coulomb friction combined by max as MuJoCo does, MuJoCo's
+//!   contype/conaffinity rule as Rapier interaction groups, contact margins as a geometric
+//!   inflation (MuJoCo ≥ 3.9 rests bodies at the summed margin).
+//! - fluid forces (Swimmer) from [`super::fluid`], applied every substep.
+//! - `substeps` Rapier steps of `timestep / substeps` per MuJoCo timestep.
+
+mod build;
+
+use std::sync::Arc;
+
+use rapier3d_f64::prelude::*;
+
+use super::backend::PhysicsBackend;
+use super::fluid::InertiaBox;
+use super::math::{self as m, Pose as MPose};
+use super::model::{RobotModel, RootKind};
+use crate::error::{Error, Result};
+
+/// Settings of the Rapier backend that are not part of the model.
+#[derive(Debug, Clone, Default)]
+pub struct RapierSettings {
+    /// Rapier steps per MuJoCo timestep; `None` takes the sidecar's `rapier.substeps`.
+    pub substeps: Option<usize>,
+}
+
+/// A hinge as the Rapier world sees it.
+#[derive(Debug, Clone)]
+struct HingeDof {
+    /// Multibody link of the child body.
+    mb_link: usize,
+    /// Index into `RapierBackend::bodies` of child and parent (`None`: the world).
+    child: usize,
+    parent: Option<usize>,
+    /// Joint axis in the child body's frame.
+    axis_in_child: Vector,
+    stiffness: f64,
+    springref: f64,
+}
+
+/// A fluid-drag source: one model link with its equivalent inertia box.
+#[derive(Debug, Clone)]
+struct FluidLink {
+    body: usize,
+    /// Link COM and principal frame in the body frame.
+    com_in_body: Vector,
+    frame_in_body: Rotation,
+    inertia_box: InertiaBox,
+}
+
+pub struct RapierBackend {
+    model: Arc<RobotModel>,
+    substeps: usize,
+    world: PhysicsWorld,
+    /// Dynamic Rapier bodies; index 0 is the root link's body.
+    bodies: Vec<RigidBodyHandle>,
+    /// Per model link: (body index, link frame in the body frame).
+    link_body: Vec<(usize, Pose)>,
+    root_mb_link: usize,
+    /// Multibody link id of every body.
+    body_mb_link: Vec<usize>,
+    /// For a planar root: per root DoF (qpos order) the coordinate index in Rapier's 6-vector,
+    /// the velocity index in the multibody and the sign of the MuJoCo axis.
+    root_map: Vec<(usize, usize, f64)>,
+    /// Velocity offset of the root joint in the multibody's generalized velocity.
+    root_dof_offset: usize,
+    hinges: Vec<HingeDof>,
+    /// Per hinge: multibody velocity index.
+    hinge_vel: Vec<usize>,
+    /// Per actuator: (hinge index, gear, ctrl range).
+    actuators: Vec<(usize, f64, Option<[f64; 2]>)>,
+    fluid: Vec<FluidLink>,
+    hinge_torque: Vec<f64>,
+}
+
+fn to_vec(v: m::Vec3) -> Vector {
+    Vector::new(v[0], v[1], v[2])
+}
+fn to_rot(q: m::Quat) -> Rotation {
+    Rotation::from_xyzw(q[1], q[2], q[3], q[0]).normalize()
+}
+fn to_pose(p: &MPose) -> Pose {
+    Pose::from_parts(to_vec(p.pos), to_rot(p.quat))
+}
+fn from_vec(v: Vector) -> m::Vec3 {
+    [v.x, v.y, v.z]
+}
+fn from_rot(r: Rotation) -> m::Quat {
+    [r.w, r.x, r.y, r.z]
+}
+
+impl RapierBackend {
+    /// Builds the world at the model's `qpos0` with zero velocity.
+    pub fn new(model: Arc<RobotModel>, settings: &RapierSettings) -> Result<Self> {
+        let substeps = settings.substeps.unwrap_or(model.rapier.substeps);
+        if substeps == 0 {
+            return Err(Error::InvalidState("rapier substeps must be at least 1".into()));
+        }
+        let mut backend = build::build(model, substeps)?;
+        let qpos0 = backend.model.qpos0.clone();
+        let qvel0 = vec![0.0; backend.model.nv()];
+        backend.apply_state(&qpos0, &qvel0);
+        Ok(backend)
+    }
+
+    /// Rapier steps per MuJoCo timestep in use.
+    pub fn substeps(&self) -> usize {
+        self.substeps
+    }
+
+    fn multibody(&self) -> &Multibody {
+        let link = self.world.multibody_joints.rigid_body_link(self.bodies[0]).expect("root body is in the multibody");
+        self.world.multibody_joints.get_multibody(link.multibody).expect("multibody exists")
+    }
+
+    fn multibody_mut(&mut self) -> &mut Multibody {
+        let link = *self.world.multibody_joints.rigid_body_link(self.bodies[0]).expect("root body is in the multibody");
+        self.world.multibody_joints.get_multibody_mut(link.multibody).expect("multibody exists")
+    }
+
+    /// Writes `(qpos, qvel)` into the multibody coordinates (inputs already validated).
+    fn apply_state(&mut self, qpos: &[f64], qvel: &[f64]) {
+        let model = self.model.clone();
+        let root_link = self.root_mb_link;
+        let root_map = self.root_map.clone();
+        let root_off = self.root_dof_offset;
+        let hinge_links: Vec<usize> = self.hinges.iter().map(|h| h.mb_link).collect();
+        let hinge_vel = self.hinge_vel.clone();
+        let mb = self.multibody_mut();
+        let ndofs = mb.ndofs();
+        let mut disp = vec![0.0; ndofs];
+        let mut vel = vec![0.0; ndofs];
+        let root = mb.link(root_link).expect("root link").joint().clone();
+        match model.root.kind {
+            RootKind::Planar { .. } => {
+                let c = root.coords();
+                for (k, &(coord, vidx, sign)) in root_map.iter().enumerate() {
+                    disp[vidx] = sign * qpos[k] - c[coord];
+                    vel[vidx] = sign * qvel[k];
+                }
+            }
+            RootKind::Free => {
+                let c = root.coords();
+                for i in 0..3 {
+                    disp[root_off + i] = qpos[i] - c[i];
+                }
+                let target = to_rot(m::quat_normalize([qpos[3], qpos[4], qpos[5], qpos[6]]));
+                let delta = target * root.joint_rot().inverse();
+                let ang = delta.to_scaled_axis();
+                for i in 0..3 {
+                    disp[root_off + 3 + i] = ang[i];
+                }
+                // MuJoCo: linear velocity in the world frame, angular in the body frame.
+                let w_world = target * Vector::new(qvel[3], qvel[4], qvel[5]);
+                for i in 0..3 {
+                    vel[root_off + i] = qvel[i];
+                }
+                vel[root_off + 3] = w_world.x;
+                vel[root_off + 4] = w_world.y;
+                vel[root_off + 5] = w_world.z;
+            }
+        }
+        for (h, joint) in model.joints.iter().enumerate() {
+            let c = mb.link(hinge_links[h]).expect("hinge link").joint().coords();
+            disp[hinge_vel[h]] = qpos[joint.qpos_index] - c[3];
+            vel[hinge_vel[h]] = qvel[joint.qvel_index];
+        }
+        mb.apply_displacements(&disp);
+        mb.generalized_velocity_mut().copy_from_slice(&vel);
+        let (mb_index, bodies) = {
+            let link = *self.world.multibody_joints.rigid_body_link(self.bodies[0]).expect("root");
+            (link.multibody, &mut self.world.bodies)
+        };
+        let mb = self.world.multibody_joints.get_multibody_mut(mb_index).expect("multibody");
+        mb.forward_kinematics(bodies, false);
+        mb.update_rigid_bodies(bodies, true);
+        // Rigid-body velocities are only written by the solver; set them from the Jacobians so
+        // that contact and drag computations before the first step see the right values.
+        let v = mb.generalized_velocity().clone_owned();
+        for lid in 0..mb.num_links() {
+            let link = mb.link(lid).expect("link");
+            let j = mb.body_jacobian(lid);
+            let tw = j * &v;
+            if let Some(rb) = bodies.get_mut(link.rigid_body_handle()) {
+                rb.set_linvel(Vector::new(tw[0], tw[1], tw[2]), false);
+                rb.set_angvel(Vector::new(tw[3], tw[4], tw[5]), false);
+            }
+        }
+    }
+
+    /// One Rapier step of `timestep / substeps` with the current hinge torques.
+    fn substep(&mut self) {
+        let model = self.model.clone();
+        for &handle in &self.bodies {
+            let rb = &mut self.world.bodies[handle];
+            rb.reset_forces(false);
+            rb.reset_torques(false);
+        }
+        let angles: Vec<f64> = {
+            let mb = self.multibody();
+            self.hinges.iter().map(|h| mb.link(h.mb_link).expect("hinge link").joint().coords()[3]).collect()
+        };
+        for (h, hinge) in self.hinges.iter().enumerate() {
+            let tau = self.hinge_torque[h] - hinge.stiffness * (angles[h] - hinge.springref);
+            if tau == 0.0 {
+                continue;
+            }
+            let child = &mut self.world.bodies[self.bodies[hinge.child]];
+            let axis = child.rotation() * hinge.axis_in_child;
+            child.add_torque(axis * tau, false);
+            if let Some(p) = hinge.parent {
+                self.world.bodies[self.bodies[p]].add_torque(-axis * tau, false);
+            }
+        }
+        if !self.fluid.is_empty() {
+            let (density, viscosity) = (model.options.density, model.options.viscosity);
+            let twists = self.body_twists();
+            for f in &self.fluid {
+                let (lin, w) = twists[f.body];
+                let rb = &mut self.world.bodies[self.bodies[f.body]];
+                let pose = *rb.position();
+                let body_com = rb.center_of_mass();
+                let com_world = pose.transform_point(f.com_in_body);
+                let frame = pose.rotation * f.frame_in_body;
+                let v = lin + w.cross(com_world - body_com);
+                let (fl, tl) = f.inertia_box.wrench(from_vec(frame.inverse() * v), from_vec(frame.inverse() * w), density, viscosity);
+                let force = frame * to_vec(fl);
+                let torque = frame * to_vec(tl) + (com_world - body_com).cross(force);
+                rb.add_force(force, false);
+                rb.add_torque(torque, false);
+            }
+        }
+        self.world.step();
+    }
+
+    /// COM linear and angular velocity of every body, from the multibody Jacobians (the rigid
+    /// bodies' own velocities are written by the solver and can lag the generalized ones).
+    fn body_twists(&self) -> Vec<(Vector, Vector)> {
+        let mb = self.multibody();
+        let v = mb.generalized_velocity();
+        self.body_mb_link
+            .iter()
+            .map(|&lid| {
+                let tw = mb.body_jacobian(lid) * v;
+                (Vector::new(tw[0], tw[1], tw[2]), Vector::new(tw[3], tw[4], tw[5]))
+            })
+            .collect()
+    }
+
+    /// Any non-finite or absurd value in the state.
+    pub fn state_is_finite(&self) -> bool {
+        let mut q = vec![0.0; self.model.nq()];
+        let mut v = vec![0.0; self.model.nv()];
+        self.get_state(&mut q, &mut v);
+        q.iter().chain(v.iter()).all(|x| x.is_finite())
+    }
+}
+
+impl PhysicsBackend for RapierBackend {
+    fn name(&self) -> &'static str {
+        "rapier"
+    }
+
+    fn model(&self) -> &RobotModel {
+        &self.model
+    }
+
+    fn set_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<()> {
+        let (nq, nv) = (self.model.nq(), self.model.nv());
+        if qpos.len() != nq || qvel.len() != nv {
+            return Err(Error::InvalidState(format!(
+                "expected qpos of length {nq} and qvel of length {nv}, got {} and {}",
+                qpos.len(),
+                qvel.len()
+            )));
+        }
+        if let Some(i) = qpos.iter().chain(qvel.iter()).position(|x| !x.is_finite()) {
+            return Err(Error::InvalidState(format!("non-finite entry at index {i} of [qpos, qvel]")));
+        }
+        if self.model.root.kind == RootKind::Free && qpos[3..7].iter().map(|x| x * x).sum::<f64>() < 1e-20 {
+            return Err(Error::InvalidState("root quaternion qpos[3..7] is zero".into()));
+        }
+        // A fresh world: no contact warm starts or island history survive a state reset.
+        let fresh = build::build(self.model.clone(), self.substeps)?;
+        *self = fresh;
+        self.apply_state(qpos, qvel);
+        Ok(())
+    }
+
+    fn get_state(&self, qpos: &mut [f64], qvel: &mut [f64]) {
+        let mb = self.multibody();
+        let v = mb.generalized_velocity();
+        let root = mb.link(self.root_mb_link).expect("root link").joint();
+        match self.model.root.kind {
+            RootKind::Planar { .. } => {
+                let c = root.coords();
+                for (k, &(coord, vidx, sign)) in self.root_map.iter().enumerate() {
+                    qpos[k] = sign * c[coord];
+                    qvel[k] = sign * v[vidx];
+                }
+            }
+            RootKind::Free => {
+                let c = root.coords();
+                let rot = root.joint_rot();
+                let o = self.root_dof_offset;
+                qpos[..3].copy_from_slice(&[c[0], c[1], c[2]]);
+                let mut q = from_rot(rot);
+                if q[0] < 0.0 {
+                    q = [-q[0], -q[1], -q[2], -q[3]];
+                }
+                qpos[3..7].copy_from_slice(&q);
+                let w_local = rot.inverse() * Vector::new(v[o + 3], v[o + 4], v[o + 5]);
+                qvel[..3].copy_from_slice(&[v[o], v[o + 1], v[o + 2]]);
+                qvel[3..6].copy_from_slice(&[w_local.x, w_local.y, w_local.z]);
+            }
+        }
+        for (h, joint) in self.model.joints.iter().enumerate() {
+            qpos[joint.qpos_index] = mb.link(self.hinges[h].mb_link).expect("hinge link").joint().coords()[3];
+            qvel[joint.qvel_index] = v[self.hinge_vel[h]];
+        }
+    }
+
+    fn step(&mut self, ctrl: &[f64]) {
+        self.hinge_torque.iter_mut().for_each(|t| *t = 0.0);
+        for (a, &(hinge, gear, range)) in self.actuators.iter().enumerate() {
+            let c = ctrl.get(a).copied().unwrap_or(0.0);
+            let c = match range {
+                Some([lo, hi]) => c.clamp(lo, hi),
+                None => c,
+            };
+            self.hinge_torque[hinge] += gear * c;
+        }
+        let n = self.model.options.frame_skip * self.substeps;
+        for _ in 0..n {
+            self.substep();
+        }
+    }
+
+    fn link_pose(&self, link: usize) -> MPose {
+        let (body, in_body) = self.link_body[link];
+        let p = *self.world.bodies[self.bodies[body]].position() * in_body;
+        MPose { pos: from_vec(p.translation), quat: from_rot(p.rotation) }
+    }
+}

@@ -1,0 +1,173 @@
+//! The sidecar file (`<robot>.sim.json`) beside each URDF: everything a MuJoCo model says that
+//! URDF cannot. Its format is documented in `assets/urdf/README.md`; this module only mirrors
+//! it with serde. Unknown fields are rejected, so a typo in an asset is an error, not a silent
+//! default.
+
+use serde::{Deserialize, Serialize};
+
+/// Format tag every sidecar must carry.
+pub const SIDECAR_FORMAT: &str = "deepsafempc.sim/1";
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Sidecar {
+    pub format: String,
+    #[serde(default)]
+    pub generated_by: Option<String>,
+    #[serde(default)]
+    pub source: Option<String>,
+    /// URDF file name, relative to the sidecar.
+    pub urdf: String,
+    pub option: SimOptions,
+    /// Initial generalized coordinates (MuJoCo's `qpos0`).
+    pub qpos0: Vec<f64>,
+    pub root: RootSpec,
+    /// Per hinge joint parameters, keyed by URDF joint name.
+    pub joints: std::collections::BTreeMap<String, JointExtra>,
+    pub actuators: Vec<ActuatorSpec>,
+    pub floor: FloorSpec,
+    /// Contact parameters per URDF collision name.
+    pub geoms: std::collections::BTreeMap<String, ContactSpec>,
+    /// Rapier-specific tuning of this robot (not model data).
+    #[serde(default)]
+    pub rapier: RapierTuning,
+}
+
+/// MuJoCo `<option>` plus the environment's frame skip.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimOptions {
+    /// Physics timestep in seconds.
+    pub timestep: f64,
+    /// Physics steps per control (environment) step.
+    pub frame_skip: usize,
+    pub integrator: Integrator,
+    pub gravity: [f64; 3],
+    /// Fluid density (kg/m³) for the inertia-box fluid model; 0 disables it.
+    pub density: f64,
+    /// Fluid viscosity; 0 disables the viscous terms.
+    pub viscosity: f64,
+    pub cone: String,
+    pub solver: String,
+    pub iterations: usize,
+    pub tolerance: f64,
+    pub impratio: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Integrator {
+    Euler,
+    Rk4,
+}
+
+/// The joint between the world and the root link, and how its degrees of freedom map to qpos.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RootSpec {
+    /// URDF joint name of the root joint.
+    pub joint: String,
+    /// URDF link name of the root link.
+    pub link: String,
+    /// `planar` or `floating`, as in the URDF.
+    #[serde(rename = "type")]
+    pub kind: String,
+    /// MuJoCo joints that make up the root, in qpos order.
+    pub dofs: Vec<RootDof>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RootDof {
+    pub name: String,
+    /// `slide`, `hinge` or `free`.
+    #[serde(rename = "type")]
+    pub kind: String,
+    #[serde(default)]
+    pub axis: Option<[f64; 3]>,
+    pub armature: f64,
+    pub damping: f64,
+    pub stiffness: f64,
+    pub springref: f64,
+    pub frictionloss: f64,
+}
+
+/// Hinge parameters URDF has no element for.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JointExtra {
+    /// Reflected rotor inertia added to the joint-space mass matrix (kg·m²).
+    pub armature: f64,
+    /// Joint spring stiffness (N·m/rad), force −stiffness·(q − springref).
+    pub stiffness: f64,
+    pub springref: f64,
+    /// MuJoCo limit softness (time constant, damping ratio).
+    pub solref_limit: [f64; 2],
+    /// MuJoCo limit impedance (dmin, dmax, width, midpoint, power).
+    pub solimp_limit: [f64; 5],
+    pub margin: f64,
+}
+
+/// A MuJoCo `motor` actuator: torque = gear · clamp(ctrl, ctrlrange).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ActuatorSpec {
+    pub name: String,
+    pub joint: String,
+    pub gear: f64,
+    pub ctrllimited: bool,
+    pub ctrlrange: [f64; 2],
+}
+
+/// Contact parameters of one geom, as MuJoCo holds them.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ContactSpec {
+    /// Sliding, torsional, rolling friction.
+    pub friction: [f64; 3],
+    pub contype: u32,
+    pub conaffinity: u32,
+    pub condim: u32,
+    pub solref: [f64; 2],
+    pub solimp: [f64; 5],
+    pub margin: f64,
+    pub gap: f64,
+}
+
+/// The ground plane.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FloorSpec {
+    pub name: String,
+    pub pos: [f64; 3],
+    pub quat: [f64; 4],
+    pub size: [f64; 3],
+    pub friction: [f64; 3],
+    pub contype: u32,
+    pub conaffinity: u32,
+    pub condim: u32,
+    pub solref: [f64; 2],
+    pub solimp: [f64; 5],
+    pub margin: f64,
+    pub gap: f64,
+}
+
+/// How the Rapier backend discretises this robot. Defaults are the measured best trade-off
+/// per robot (see the README's fidelity tables); they can be overridden per world.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RapierTuning {
+    /// Rapier steps per MuJoCo timestep (each of `timestep / substeps` seconds).
+    #[serde(default = "one")]
+    pub substeps: usize,
+}
+
+fn one() -> usize {
+    1
+}
+
+impl Default for RapierTuning {
+    fn default() -> Self {
+        Self { substeps: 1 }
+    }
+}

@@ -1,0 +1,57 @@
+//! Reading reference trajectories (the `refdata` JSON layout): an initial state, a sequence of
+//! global actions and, optionally, the per-step results MuJoCo produced.
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use crate::error::{Error, Result};
+
+#[derive(Debug, Clone, Deserialize)]
+pub struct InitState {
+    pub qpos: Vec<f64>,
+    pub qvel: Vec<f64>,
+}
+
+/// Column-wise per-step records; row k is the state after `actions[k]`.
+#[derive(Debug, Clone, Default, Deserialize)]
+pub struct StepColumns {
+    #[serde(default)]
+    pub qpos: Vec<Vec<f64>>,
+    #[serde(default)]
+    pub qvel: Vec<Vec<f64>>,
+    #[serde(default)]
+    pub x_velocity: Vec<f64>,
+    #[serde(default)]
+    pub y_velocity: Vec<f64>,
+    #[serde(default)]
+    pub sg_velocity: Vec<f64>,
+    #[serde(default)]
+    pub reward: Vec<f64>,
+    #[serde(default)]
+    pub cost: Vec<f64>,
+    #[serde(default)]
+    pub terminated: Vec<bool>,
+}
+
+/// A reference run: at least `init` and `actions`; `steps` when it came from a simulator.
+#[derive(Debug, Clone, Deserialize)]
+pub struct ReferenceRun {
+    pub init: InitState,
+    pub actions: Vec<Vec<f64>>,
+    #[serde(default)]
+    pub steps: StepColumns,
+    #[serde(skip)]
+    pub path: PathBuf,
+}
+
+impl ReferenceRun {
+    pub fn load(path: impl AsRef<Path>) -> Result<Self> {
+        let path = path.as_ref().to_path_buf();
+        let text = std::fs::read_to_string(&path).map_err(|source| Error::Io { path: path.clone(), source })?;
+        let mut run: ReferenceRun =
+            serde_json::from_str(&text).map_err(|e| Error::Reference { path: path.clone(), message: e.to_string() })?;
+        run.path = path;
+        Ok(run)
+    }
+}
