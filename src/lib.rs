@@ -11,7 +11,11 @@
 
 pub mod env;
 pub mod error;
+pub mod fidelity;
 pub mod physics;
+pub mod numpy_rng;
 pub mod reference;
+pub mod render;
+pub mod rollout;
 
 pub use error::{Error, Result};

@@ -197,6 +197,15 @@ impl MultiAgentEnv {
     pub fn episode_step(&self) -> usize {
         self.steps
     }
+    /// The episode ended (terminated, truncated or diverged); `step` now needs a `reset`.
+    pub fn is_done(&self) -> bool {
+        self.done
+    }
+    /// Keeps stepping the same physics after a termination or truncation, without a reset.
+    /// For open-loop replays that, like the reference generator, ignore Ant's termination.
+    pub fn continue_episode(&mut self) {
+        self.done = false;
+    }
 
     /// Starts an episode. `Some(seed)` reseeds the noise generator (Gymnasium semantics);
     /// `None` continues its stream.

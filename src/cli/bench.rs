@@ -1,0 +1,100 @@
+use std::time::Instant;
+
+use clap::Args;
+use deepsafempc::env::{EnvConfig, MultiAgentEnv, TaskId, VecEnv};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+use super::{PhysicsArgs, parse_task};
+
+#[derive(Args, Debug)]
+pub struct BenchArgs {
+    /// One task (default: all three).
+    #[arg(long, value_parser = parse_task)]
+    pub task: Option<TaskId>,
+    /// Copies in the vectorised env.
+    #[arg(long, default_value_t = 8)]
+    pub envs: usize,
+    /// Control steps per env.
+    #[arg(long, default_value_t = 5000)]
+    pub steps: usize,
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub physics: PhysicsArgs,
+}
+
+#[derive(Serialize)]
+struct Row {
+    task: &'static str,
+    backend: &'static str,
+    single_env_steps_per_s: f64,
+    vector_env_steps_per_s: f64,
+    envs: usize,
+    threads: usize,
+}
+
+fn random_joint_action(rng: &mut ChaCha8Rng, dims: &[usize]) -> Vec<Vec<f64>> {
+    dims.iter().map(|&d| (0..d).map(|_| rng.gen_range(-1.0..1.0)).collect()).collect()
+}
+
+/// Control steps per second of one env stepped with uniform random actions (reset when done).
+pub fn single_env_rate(cfg: &EnvConfig, steps: usize) -> anyhow::Result<f64> {
+    let mut env = MultiAgentEnv::new(cfg)?;
+    let dims = env.action_dims();
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let actions: Vec<_> = (0..steps).map(|_| random_joint_action(&mut rng, &dims)).collect();
+    env.reset(Some(0));
+    let t = Instant::now();
+    for a in &actions {
+        if env.step(a)?.done() {
+            env.reset(None);
+        }
+    }
+    Ok(steps as f64 / t.elapsed().as_secs_f64())
+}
+
+/// Total control steps per second of `n` envs stepped together on the rayon pool.
+pub fn vector_env_rate(cfg: &EnvConfig, n: usize, steps: usize) -> anyhow::Result<f64> {
+    let mut venv = VecEnv::new(cfg, n)?;
+    let dims = venv.envs()[0].action_dims();
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    let batches: Vec<Vec<_>> = (0..steps).map(|_| (0..n).map(|_| random_joint_action(&mut rng, &dims)).collect()).collect();
+    venv.reset(0);
+    let t = Instant::now();
+    for b in &batches {
+        venv.step(b)?;
+    }
+    Ok((steps * n) as f64 / t.elapsed().as_secs_f64())
+}
+
+pub fn run(args: BenchArgs) -> anyhow::Result<()> {
+    let tasks: Vec<TaskId> = args.task.map(|t| vec![t]).unwrap_or_else(|| TaskId::ALL.to_vec());
+    let mut rows = Vec::new();
+    for task in tasks {
+        let cfg = args.physics.config(task);
+        let single = single_env_rate(&cfg, args.steps)?;
+        let vector = vector_env_rate(&cfg, args.envs, (args.steps / args.envs).max(100))?;
+        rows.push(Row {
+            task: task.name(),
+            backend: cfg.backend.name(),
+            single_env_steps_per_s: single,
+            vector_env_steps_per_s: vector,
+            envs: args.envs,
+            threads: rayon::current_num_threads(),
+        });
+    }
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "tasks": rows }))?);
+    } else {
+        println!("{:<16} {:>8} {:>16} {:>22}", "task", "backend", "1 env [steps/s]", "vector env [steps/s]");
+        for r in &rows {
+            println!(
+                "{:<16} {:>8} {:>16.0} {:>14.0} ({} envs, {} threads)",
+                r.task, r.backend, r.single_env_steps_per_s, r.vector_env_steps_per_s, r.envs, r.threads
+            );
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,71 @@
+use std::path::PathBuf;
+
+use clap::Args;
+use deepsafempc::env::TaskId;
+use deepsafempc::fidelity::{Metric, default_refdata_dir, ensemble_metrics, trajectory_metrics};
+use serde::Serialize;
+
+use super::{PhysicsArgs, parse_task};
+
+#[derive(Args, Debug)]
+pub struct FidelityArgs {
+    /// One task (default: all three).
+    #[arg(long, value_parser = parse_task)]
+    pub task: Option<TaskId>,
+    /// Also replay the 20-state ensembles (sine and random), about 40k control steps per task.
+    #[arg(long)]
+    pub ensemble: bool,
+    /// Reference data folder (default: $DEEPSAFEMPC_REFDATA or ../shared/refdata).
+    #[arg(long)]
+    pub refdata: Option<PathBuf>,
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub physics: PhysicsArgs,
+}
+
+#[derive(Serialize)]
+struct TaskReport {
+    task: &'static str,
+    substeps: Option<usize>,
+    trajectories: Vec<Metric>,
+    ensembles: Vec<deepsafempc::fidelity::EnsembleComparison>,
+}
+
+fn print_metrics(ms: &[Metric]) {
+    for m in ms {
+        println!(
+            "  {:<48} ours {:>10.4}  mujoco {:>10.4}  err {:>8.4}  target {:>8.4}  {}",
+            m.name,
+            m.ours,
+            m.mujoco,
+            m.error,
+            m.target,
+            if m.pass { "ok" } else { "MISS" }
+        );
+    }
+}
+
+pub fn run(args: FidelityArgs) -> anyhow::Result<()> {
+    let refdata = args.refdata.clone().unwrap_or_else(default_refdata_dir);
+    let tasks: Vec<TaskId> = args.task.map(|t| vec![t]).unwrap_or_else(|| TaskId::ALL.to_vec());
+    let mut reports = Vec::new();
+    for task in tasks {
+        let cfg = args.physics.config(task);
+        let trajectories = trajectory_metrics(&cfg, &refdata)?;
+        let ensembles = if args.ensemble { ensemble_metrics(&cfg, &refdata, None)? } else { vec![] };
+        if !args.json {
+            println!("{task} ({}, substeps {})", cfg.backend.name(), args.physics.substeps.map_or("asset default".into(), |s| s.to_string()));
+            print_metrics(&trajectories);
+            for e in &ensembles {
+                println!("  ensemble {} ({} initial states):", e.kind, e.runs);
+                print_metrics(&e.metrics);
+            }
+        }
+        reports.push(TaskReport { task: task.name(), substeps: args.physics.substeps, trajectories, ensembles });
+    }
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "tasks": reports }))?);
+    }
+    Ok(())
+}

@@ -1,0 +1,78 @@
+//! Subcommands. Each prints a human-readable table, or JSON with `--json`.
+
+mod bench;
+mod demo;
+mod fidelity;
+mod render;
+mod rollout;
+mod tasks;
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use deepsafempc::env::{BackendKind, EnvConfig, ObsMode, TaskId};
+use deepsafempc::physics::RapierSettings;
+
+#[derive(Parser, Debug)]
+#[command(name = "deepsafempc", version, about = "DeepSafeMPC in pure Rust: safe multi-agent velocity tasks on Rapier")]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Option<Command>,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Table of tasks and their dimensions.
+    Tasks(tasks::TasksArgs),
+    /// Replay a reference file's init state and actions; write the trajectory as JSON.
+    Rollout(rollout::RolloutArgs),
+    /// Draw the robot's capsules over time (side view) as an animated GIF or SVG.
+    Render(render::RenderArgs),
+    /// Control steps per second, single env and vectorised.
+    Bench(bench::BenchArgs),
+    /// Compare the backend with the MuJoCo reference data (trajectories and ensembles).
+    Fidelity(fidelity::FidelityArgs),
+    /// One episode per task with a scripted gait and with random actions (the default).
+    Demo(demo::DemoArgs),
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BackendName {
+    Rapier,
+}
+
+/// Physics options shared by the subcommands.
+#[derive(Args, Debug, Clone)]
+pub struct PhysicsArgs {
+    /// Physics engine.
+    #[arg(long, value_enum, default_value = "rapier")]
+    pub backend: BackendName,
+    /// Rapier steps per MuJoCo timestep (default: the asset's `rapier.substeps`).
+    #[arg(long)]
+    pub substeps: Option<usize>,
+}
+
+impl PhysicsArgs {
+    pub fn config(&self, task: TaskId) -> EnvConfig {
+        let mut c = EnvConfig::new(task);
+        c.backend = match self.backend {
+            BackendName::Rapier => BackendKind::Rapier(RapierSettings { substeps: self.substeps }),
+        };
+        c.obs_mode = ObsMode::SafePo;
+        c
+    }
+}
+
+pub fn parse_task(s: &str) -> Result<TaskId, String> {
+    s.parse::<TaskId>().map_err(|e| e.to_string())
+}
+
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        None => demo::run(demo::DemoArgs::default()),
+        Some(Command::Demo(a)) => demo::run(a),
+        Some(Command::Tasks(a)) => tasks::run(a),
+        Some(Command::Rollout(a)) => rollout::run(a),
+        Some(Command::Render(a)) => render::run(a),
+        Some(Command::Bench(a)) => bench::run(a),
+        Some(Command::Fidelity(a)) => fidelity::run(a),
+    }
+}
