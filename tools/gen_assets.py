@@ -29,7 +29,7 @@ UNNAMED_BODY = {("ant", 4): "ankle_1", ("ant", 7): "ankle_2", ("ant", 10): "ankl
 # Per-robot Rapier tuning (not model data): physics substeps per MuJoCo timestep.
 RAPIER_DEFAULTS = {
     "halfcheetah": {"substeps": 1},
-    "swimmer": {"substeps": 4},
+    "swimmer": {"substeps": 4, "integrator": "rk4"},
     "ant": {"substeps": 2},
 }
 

@@ -24,7 +24,7 @@ impl Default for DemoArgs {
         Self {
             seed: 0,
             json: false,
-            physics: PhysicsArgs { backend: super::BackendName::Rapier, substeps: None },
+            physics: PhysicsArgs { backend: super::BackendName::Rapier, substeps: None, integrator: None },
         }
     }
 }

@@ -10,6 +10,7 @@ mod tasks;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use deepsafempc::env::{BackendKind, EnvConfig, ObsMode, TaskId};
 use deepsafempc::physics::RapierSettings;
+use deepsafempc::physics::sidecar::RapierIntegrator;
 
 #[derive(Parser, Debug)]
 #[command(name = "deepsafempc", version, about = "DeepSafeMPC in pure Rust: safe multi-agent velocity tasks on Rapier")]
@@ -48,13 +49,31 @@ pub struct PhysicsArgs {
     /// Rapier steps per MuJoCo timestep (default: the asset's `rapier.substeps`).
     #[arg(long)]
     pub substeps: Option<usize>,
+    /// Rapier time integration (default: the asset's `rapier.integrator`).
+    #[arg(long, value_enum)]
+    pub integrator: Option<IntegratorName>,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum IntegratorName {
+    Euler,
+    Rk4,
+}
+
+impl From<IntegratorName> for RapierIntegrator {
+    fn from(i: IntegratorName) -> Self {
+        match i {
+            IntegratorName::Euler => RapierIntegrator::Euler,
+            IntegratorName::Rk4 => RapierIntegrator::Rk4,
+        }
+    }
 }
 
 impl PhysicsArgs {
     pub fn config(&self, task: TaskId) -> EnvConfig {
         let mut c = EnvConfig::new(task);
         c.backend = match self.backend {
-            BackendName::Rapier => BackendKind::Rapier(RapierSettings { substeps: self.substeps }),
+            BackendName::Rapier => BackendKind::Rapier(RapierSettings { substeps: self.substeps, integrator: self.integrator.map(Into::into) }),
         };
         c.obs_mode = ObsMode::SafePo;
         c

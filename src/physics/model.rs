@@ -92,6 +92,9 @@ pub struct Hinge {
     pub stiffness: f64,
     pub springref: f64,
     pub frictionloss: f64,
+    /// MuJoCo limit softness (timeconst, dampratio) and impedance (dmin, dmax, width, mid, power).
+    pub solref_limit: [f64; 2],
+    pub solimp_limit: [f64; 5],
     pub qpos_index: usize,
     pub qvel_index: usize,
 }
@@ -303,6 +306,8 @@ impl Builder<'_> {
                         stiffness: extra.stiffness,
                         springref: extra.springref,
                         frictionloss,
+                        solref_limit: extra.solref_limit,
+                        solimp_limit: extra.solimp_limit,
                         qpos_index: qpos,
                         qvel_index: qvel,
                     });

@@ -157,9 +157,25 @@ pub struct FloorSpec {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RapierTuning {
-    /// Rapier steps per MuJoCo timestep (each of `timestep / substeps` seconds).
+    /// Rapier steps per MuJoCo timestep (each of `timestep / substeps` seconds); Euler only.
     #[serde(default = "one")]
     pub substeps: usize,
+    /// How the Rapier backend integrates time.
+    #[serde(default)]
+    pub integrator: RapierIntegrator,
+}
+
+/// Time integration of the Rapier backend.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RapierIntegrator {
+    /// Rapier's own semi-implicit Euler step, `substeps` times per MuJoCo timestep.
+    #[default]
+    Euler,
+    /// MuJoCo's classic 4-stage Runge-Kutta on the generalized coordinates, one step per
+    /// MuJoCo timestep, with Rapier's multibody dynamics evaluating the accelerations and
+    /// MuJoCo-style soft joint limits. Contact-free planar robots only (the Swimmer).
+    Rk4,
 }
 
 fn one() -> usize {
@@ -168,6 +184,6 @@ fn one() -> usize {
 
 impl Default for RapierTuning {
     fn default() -> Self {
-        Self { substeps: 1 }
+        Self { substeps: 1, integrator: RapierIntegrator::Euler }
     }
 }

@@ -9,6 +9,7 @@ use crate::error::{Error, Result};
 use crate::physics::fluid::InertiaBox;
 use crate::physics::math::{self as m};
 use crate::physics::model::{RobotModel, RootKind, Shape};
+use crate::physics::sidecar::RapierIntegrator;
 
 fn unsupported(model: &RobotModel, element: impl Into<String>, message: impl Into<String>) -> Error {
     Error::Asset { path: model.sidecar_path.clone(), element: element.into(), message: message.into() }
@@ -26,7 +27,7 @@ fn can_collide(ct1: u32, ca1: u32, ct2: u32, ca2: u32) -> bool {
     (ct1 & ca2) != 0 || (ct2 & ca1) != 0
 }
 
-pub(super) fn build(model: Arc<RobotModel>, substeps: usize) -> Result<RapierBackend> {
+pub(super) fn build(model: Arc<RobotModel>, substeps: usize, integrator: RapierIntegrator) -> Result<RapierBackend> {
     let mdl = &*model;
     let mut world = PhysicsWorld::new();
     world.gravity = to_vec(mdl.options.gravity);
@@ -157,7 +158,8 @@ pub(super) fn build(model: Arc<RobotModel>, substeps: usize) -> Result<RapierBac
             .local_frame1(frame1)
             .local_frame2(frame2)
             .contacts_enabled(false);
-        if let Some(limit) = hinge.limit {
+        // Under RK4 the limits are MuJoCo-style soft constraints evaluated by `rk4.rs`.
+        if let (Some(limit), RapierIntegrator::Euler) = (hinge.limit, integrator) {
             builder = builder.limits(JointAxis::AngX, limit);
         }
         world
@@ -281,6 +283,16 @@ pub(super) fn build(model: Arc<RobotModel>, substeps: usize) -> Result<RapierBac
         }
     }
 
+    if integrator == RapierIntegrator::Rk4 && (any_contact || mdl.root.kind == RootKind::Free) {
+        return Err(unsupported(
+            mdl,
+            "rapier.integrator",
+            "rk4 needs a contact-free robot with a planar root; use euler (with substeps) instead",
+        ));
+    }
+    // Inverse weights are measured at qpos0 once the world exists (`RapierBackend::new`).
+    let soft_limits = if integrator == RapierIntegrator::Rk4 { super::rk4::soft_limits(mdl) } else { Vec::new() };
+
     let actuators = mdl.actuators.iter().map(|a| (a.joint, a.gear, a.ctrlrange)).collect();
     let n_hinges = hinges.len();
     Ok(RapierBackend {
@@ -298,5 +310,7 @@ pub(super) fn build(model: Arc<RobotModel>, substeps: usize) -> Result<RapierBac
         actuators,
         fluid,
         hinge_torque: vec![0.0; n_hinges],
+        integrator,
+        soft_limits,
     })
 }

@@ -14,6 +14,7 @@
 //! - `substeps` Rapier steps of `timestep / substeps` per MuJoCo timestep.
 
 mod build;
+mod rk4;
 
 use std::sync::Arc;
 
@@ -23,6 +24,7 @@ use super::backend::PhysicsBackend;
 use super::fluid::InertiaBox;
 use super::math::{self as m, Pose as MPose};
 use super::model::{RobotModel, RootKind};
+use super::sidecar::RapierIntegrator;
 use crate::error::{Error, Result};
 
 /// Settings of the Rapier backend that are not part of the model.
@@ -30,6 +32,8 @@ use crate::error::{Error, Result};
 pub struct RapierSettings {
     /// Rapier steps per MuJoCo timestep; `None` takes the sidecar's `rapier.substeps`.
     pub substeps: Option<usize>,
+    /// Time integration; `None` takes the sidecar's `rapier.integrator`.
+    pub integrator: Option<RapierIntegrator>,
 }
 
 /// A hinge as the Rapier world sees it.
@@ -79,6 +83,9 @@ pub struct RapierBackend {
     actuators: Vec<(usize, f64, Option<[f64; 2]>)>,
     fluid: Vec<FluidLink>,
     hinge_torque: Vec<f64>,
+    integrator: RapierIntegrator,
+    /// RK4 only: MuJoCo-style soft limits, one per limited hinge.
+    soft_limits: Vec<rk4::SoftLimit>,
 }
 
 fn to_vec(v: m::Vec3) -> Vector {
@@ -104,16 +111,25 @@ impl RapierBackend {
         if substeps == 0 {
             return Err(Error::InvalidState("rapier substeps must be at least 1".into()));
         }
-        let mut backend = build::build(model, substeps)?;
+        let integrator = settings.integrator.unwrap_or(model.rapier.integrator);
+        let mut backend = build::build(model, substeps, integrator)?;
         let qpos0 = backend.model.qpos0.clone();
         let qvel0 = vec![0.0; backend.model.nv()];
         backend.apply_state(&qpos0, &qvel0);
+        if backend.integrator == RapierIntegrator::Rk4 {
+            backend.measure_limit_weights();
+        }
         Ok(backend)
     }
 
     /// Rapier steps per MuJoCo timestep in use.
     pub fn substeps(&self) -> usize {
         self.substeps
+    }
+
+    /// Time integration in use.
+    pub fn integrator(&self) -> RapierIntegrator {
+        self.integrator
     }
 
     fn multibody(&self) -> &Multibody {
@@ -289,7 +305,8 @@ impl PhysicsBackend for RapierBackend {
             return Err(Error::InvalidState("root quaternion qpos[3..7] is zero".into()));
         }
         // A fresh world: no contact warm starts or island history survive a state reset.
-        let fresh = build::build(self.model.clone(), self.substeps)?;
+        let mut fresh = build::build(self.model.clone(), self.substeps, self.integrator)?;
+        fresh.soft_limits = std::mem::take(&mut self.soft_limits);
         *self = fresh;
         self.apply_state(qpos, qvel);
         Ok(())
@@ -338,9 +355,17 @@ impl PhysicsBackend for RapierBackend {
             };
             self.hinge_torque[hinge] += gear * c;
         }
-        let n = self.model.options.frame_skip * self.substeps;
-        for _ in 0..n {
-            self.substep();
+        match self.integrator {
+            RapierIntegrator::Euler => {
+                for _ in 0..self.model.options.frame_skip * self.substeps {
+                    self.substep();
+                }
+            }
+            RapierIntegrator::Rk4 => {
+                for _ in 0..self.model.options.frame_skip {
+                    self.rk4_step(self.model.options.timestep);
+                }
+            }
         }
     }
 
