@@ -36,6 +36,9 @@ pub(super) fn build(model: Arc<RobotModel>, substeps: usize, integrator: RapierI
     // discretisation best (rapier-spike.md §3); finer time resolution comes from `substeps`.
     world.integration_parameters.num_solver_iterations = 1;
     world.integration_parameters.max_ccd_substeps = 0;
+    // No impulse warm start: the next state is then a function of (qpos, qvel, ctrl) alone, as in
+    // MuJoCo (whose solver converges to tolerance), so restoring a state restores the future.
+    world.integration_parameters.warmstart_coefficient = 0.0;
 
     // 1. Fuse links that are fixed to their parent into one body each.
     let mut link_body: Vec<(usize, Pose)> = Vec::with_capacity(mdl.links.len());
@@ -292,6 +295,13 @@ pub(super) fn build(model: Arc<RobotModel>, substeps: usize, integrator: RapierI
     }
     // Inverse weights are measured at qpos0 once the world exists (`RapierBackend::new`).
     let soft_limits = if integrator == RapierIntegrator::Rk4 { super::rk4::soft_limits(mdl) } else { Vec::new() };
+
+    // Rapier finalises inserted bodies' mass properties only inside its first step; do it now,
+    // so that a freshly built world (after `set_state`) steps exactly like a running one.
+    for &b in &bodies {
+        let colliders = &world.colliders;
+        world.bodies[b].recompute_mass_properties_from_colliders(colliders);
+    }
 
     let actuators = mdl.actuators.iter().map(|a| (a.joint, a.gear, a.ctrlrange)).collect();
     let n_hinges = hinges.len();

@@ -1,0 +1,26 @@
+#![allow(dead_code)]
+//! Shared helpers of the integration tests.
+
+use std::path::PathBuf;
+
+use deepsafempc::env::{EnvConfig, MultiAgentEnv, TaskId};
+
+/// `../shared/refdata` (or `$DEEPSAFEMPC_REFDATA`).
+pub fn refdata() -> PathBuf {
+    let p = deepsafempc::fidelity::default_refdata_dir();
+    assert!(p.join("mujoco_3_17").is_dir(), "reference data not found at {} (set DEEPSAFEMPC_REFDATA)", p.display());
+    p
+}
+
+pub fn json(path: PathBuf) -> serde_json::Value {
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap()
+}
+
+pub fn env(task: TaskId) -> MultiAgentEnv {
+    MultiAgentEnv::new(&EnvConfig::new(task)).unwrap()
+}
+
+pub fn assets_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/urdf")
+}

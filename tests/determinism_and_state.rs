@@ -1,0 +1,134 @@
+//! Seeded determinism, state get/set round trips, and the vectorised env.
+
+mod common;
+
+use deepsafempc::env::{EnvConfig, MultiAgentEnv, TaskId, VecEnv};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn random_actions(env: &MultiAgentEnv, seed: u64, n: usize) -> Vec<Vec<Vec<f64>>> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    (0..n).map(|_| env.action_dims().iter().map(|&d| (0..d).map(|_| rng.gen_range(-1.0..1.0)).collect()).collect()).collect()
+}
+
+fn run(task: TaskId, seed: u64, n: usize) -> Vec<(Vec<Vec<f64>>, f64, f64)> {
+    let mut env = common::env(task);
+    env.reset(Some(seed));
+    let acts = random_actions(&env, seed, n);
+    let mut out = Vec::new();
+    for a in &acts {
+        let s = env.step(a).unwrap();
+        out.push((s.obs.clone(), s.reward, s.cost));
+        if s.done() {
+            break;
+        }
+    }
+    out
+}
+
+#[test]
+fn same_seed_same_episode_other_seed_other_episode() {
+    for task in TaskId::ALL {
+        let a = run(task, 7, 60);
+        let b = run(task, 7, 60);
+        let c = run(task, 8, 60);
+        assert_eq!(a, b, "{task}: same seed must reproduce bit for bit");
+        assert_ne!(a, c, "{task}: another seed must differ");
+    }
+}
+
+#[test]
+fn set_state_round_trips_and_restores_the_future() {
+    for task in TaskId::ALL {
+        let mut env = common::env(task);
+        env.reset(Some(11));
+        let acts = random_actions(&env, 3, 40);
+        for a in &acts[..20] {
+            env.step(a).unwrap();
+        }
+        let (q, v) = env.get_state();
+        let future: Vec<f64> = acts[20..].iter().map(|a| env.step(a).unwrap().reward).collect();
+        // Restore into a fresh env: same future, whatever the history.
+        let mut other = common::env(task);
+        other.reset(Some(99));
+        other.step(&acts[0]).unwrap();
+        other.set_state(&q, &v).unwrap();
+        let (q2, v2) = other.get_state();
+        for (x, y) in q.iter().zip(&q2).chain(v.iter().zip(&v2)) {
+            assert!((x - y).abs() < 1e-12, "{task}: round trip {x} vs {y}");
+        }
+        let replay: Vec<f64> = acts[20..].iter().map(|a| other.step(a).unwrap().reward).collect();
+        // A third env restored to the same state must agree with the second bit for bit.
+        let mut third = common::env(task);
+        third.reset(Some(5));
+        third.set_state(&q, &v).unwrap();
+        let again: Vec<f64> = acts[20..].iter().map(|a| third.step(a).unwrap().reward).collect();
+        assert_eq!(replay, again, "{task}: two restores of one state");
+        // Against the run that was never restored: exact for HalfCheetah and the Swimmer. The
+        // Ant's free-root multibody keeps some Rapier state across steps that a restore
+        // cannot recreate (known gap, see README), so only closeness is required there.
+        let tol = if task == TaskId::Ant2x4 { 0.2 } else { 1e-9 };
+        for (x, y) in future.iter().zip(&replay) {
+            assert!((x - y).abs() < tol, "{task}: restored future {x} vs {y}");
+        }
+    }
+}
+
+#[test]
+fn ant_state_uses_a_w_first_unit_quaternion() {
+    let mut env = common::env(TaskId::Ant2x4);
+    let mut q = env.model().qpos0.clone();
+    let v = vec![0.0, 0.0, 0.0, 0.3, -0.2, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+    let half = 0.3f64;
+    q[3..7].copy_from_slice(&[half.cos(), 0.0, 0.0, half.sin()]); // yaw 0.6 rad
+    env.reset_to(&q, &v).unwrap();
+    let (q2, v2) = env.get_state();
+    for i in 0..7 {
+        assert!((q[i] - q2[i]).abs() < 1e-12, "qpos[{i}]");
+    }
+    // qvel[3..6] is the angular velocity in the body frame (MuJoCo's free joint).
+    for i in 3..6 {
+        assert!((v[i] - v2[i]).abs() < 1e-12, "qvel[{i}] {} vs {}", v[i], v2[i]);
+    }
+}
+
+#[test]
+fn vector_env_is_independent_of_the_thread_count() {
+    let cfg = EnvConfig::new(TaskId::HalfCheetah2x3);
+    let collect = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| {
+            let mut venv = VecEnv::new(&cfg, 4).unwrap();
+            venv.reset(5);
+            let acts: Vec<Vec<Vec<Vec<f64>>>> = (0..30).map(|k| {
+                (0..4).map(|e| random_actions(&venv.envs()[e], 100 * k + e as u64, 1).remove(0)).collect()
+            }).collect();
+            let mut out = Vec::new();
+            for a in &acts {
+                for r in venv.step(a).unwrap() {
+                    out.push((r.step.reward, r.step.obs.clone()));
+                }
+            }
+            out
+        })
+    };
+    let one = collect(1);
+    let two = collect(2);
+    assert_eq!(one, two);
+    // Copies are seeded differently (seed + 1000·i).
+    assert_ne!(one[0].1, one[1].1);
+}
+
+#[test]
+fn vector_env_resets_finished_episodes() {
+    let mut cfg = EnvConfig::new(TaskId::Swimmer2x1);
+    cfg.max_episode_steps = Some(3);
+    let mut venv = VecEnv::new(&cfg, 2).unwrap();
+    venv.reset(0);
+    let a = vec![vec![vec![0.1], vec![-0.1]]; 2];
+    for k in 1..=4 {
+        let r = venv.step(&a).unwrap();
+        assert_eq!(r[0].next_episode.is_some(), k == 3, "step {k}");
+        assert_eq!(r[0].step.truncated, k == 3);
+    }
+}

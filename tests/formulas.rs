@@ -1,0 +1,145 @@
+//! Reward, cost, termination and truncation on constructed states.
+
+mod common;
+
+use deepsafempc::env::{EnvConfig, MultiAgentEnv, TaskId};
+
+fn zeros(env: &MultiAgentEnv) -> Vec<Vec<f64>> {
+    env.action_dims().iter().map(|&d| vec![0.0; d]).collect()
+}
+
+/// From qpos0 (in the air for HalfCheetah and Ant) with a forward velocity on the root.
+fn launched(task: TaskId, vx: f64, vy: f64) -> MultiAgentEnv {
+    let mut env = common::env(task);
+    let q = env.model().qpos0.clone();
+    let mut v = vec![0.0; env.model().nv()];
+    v[0] = vx;
+    if task != TaskId::HalfCheetah2x3 {
+        v[1] = vy;
+    }
+    env.reset_to(&q, &v).unwrap();
+    env
+}
+
+#[test]
+fn halfcheetah_cost_uses_the_absolute_x_velocity() {
+    for (vx, cost) in [(5.0, 1.0), (-5.0, 1.0), (2.0, 0.0), (-2.0, 0.0)] {
+        let mut env = launched(TaskId::HalfCheetah2x3, vx, 0.0);
+        let a = zeros(&env);
+        let s = env.step(&a).unwrap();
+        assert!((s.info.x_velocity - vx).abs() < 0.2 * vx.abs(), "vx {vx}: measured {}", s.info.x_velocity);
+        assert_eq!(s.info.cost_velocity, s.info.x_velocity.abs());
+        assert_eq!(s.cost, cost, "vx {vx}");
+        assert_eq!(s.info.y_velocity, 0.0);
+    }
+}
+
+#[test]
+fn swimmer_cost_uses_the_signed_x_velocity() {
+    for (vx, cost) in [(0.5, 1.0), (-0.5, 0.0), (0.01, 0.0)] {
+        let mut env = launched(TaskId::Swimmer2x1, vx, 0.3);
+        let a = zeros(&env);
+        let s = env.step(&a).unwrap();
+        assert_eq!(s.info.cost_velocity, s.info.x_velocity);
+        assert_eq!(s.cost, cost, "vx {vx} measured {}", s.info.x_velocity);
+    }
+}
+
+#[test]
+fn ant_cost_uses_the_planar_speed() {
+    for (vx, vy, cost) in [(0.0, 4.0, 1.0), (-3.0, -2.0, 1.0), (1.0, 1.0, 0.0)] {
+        let mut env = launched(TaskId::Ant2x4, vx, vy);
+        let a = zeros(&env);
+        let s = env.step(&a).unwrap();
+        assert!((s.info.cost_velocity - s.info.x_velocity.hypot(s.info.y_velocity)).abs() < 1e-12);
+        assert_eq!(s.cost, cost, "v ({vx}, {vy}) measured {}", s.info.cost_velocity);
+    }
+}
+
+#[test]
+fn reward_charges_the_unclipped_action_while_physics_clamps_it() {
+    // envs.md §2.1: action 5.0 moves exactly like 1.0, but costs 0.1·6·(25 − 1) = 14.4 more.
+    let mut a = common::env(TaskId::HalfCheetah2x3);
+    let mut b = common::env(TaskId::HalfCheetah2x3);
+    a.reset(Some(3));
+    b.reset(Some(3));
+    let s5 = a.step(&[vec![5.0; 3], vec![5.0; 3]]).unwrap();
+    let s1 = b.step(&[vec![1.0; 3], vec![1.0; 3]]).unwrap();
+    assert_eq!(a.get_state(), b.get_state());
+    assert!((s1.reward - s5.reward - 14.4).abs() < 1e-9, "{} vs {}", s1.reward, s5.reward);
+    assert!((s1.reward - (s1.info.x_velocity - 0.6)).abs() < 1e-12);
+    assert!((s1.info.reward_ctrl + 0.6).abs() < 1e-12);
+}
+
+#[test]
+fn ant_reward_and_termination() {
+    let mut env = common::env(TaskId::Ant2x4);
+    let mut q = env.model().qpos0.clone();
+    let v = vec![0.0; env.model().nv()];
+    let act = vec![vec![0.5; 4], vec![-0.5; 4]];
+    env.reset_to(&q, &v).unwrap();
+    let s = env.step(&act).unwrap();
+    assert!(!s.terminated);
+    assert!((s.reward - (s.info.x_velocity + 1.0 - 0.5 * 8.0 * 0.25)).abs() < 1e-12);
+    assert_eq!(s.info.reward_survive, 1.0);
+    // Above the healthy range: terminated, and the survive bonus is still paid (Ant-v4).
+    q[2] = 1.6;
+    env.reset_to(&q, &v).unwrap();
+    let s = env.step(&act).unwrap();
+    assert!(s.terminated && !s.truncated);
+    assert!((s.reward - (s.info.x_velocity + 1.0 - 1.0)).abs() < 1e-12);
+    assert!(matches!(env.step(&act), Err(deepsafempc::Error::EpisodeOver)));
+}
+
+#[test]
+fn episodes_truncate_at_the_step_limit() {
+    let mut cfg = EnvConfig::new(TaskId::Swimmer2x1);
+    cfg.max_episode_steps = Some(7);
+    let mut env = MultiAgentEnv::new(&cfg).unwrap();
+    env.reset(Some(0));
+    let a = zeros(&env);
+    for k in 1..=7 {
+        let s = env.step(&a).unwrap();
+        assert_eq!(s.truncated, k == 7);
+        assert!(!s.terminated);
+    }
+    // The default limit is Gymnasium's TimeLimit of 1000.
+    let mut env = common::env(TaskId::HalfCheetah2x3);
+    env.reset(Some(0));
+    let a = zeros(&env);
+    let mut n = 0;
+    while !env.step(&a).unwrap().done() {
+        n += 1;
+    }
+    assert_eq!(n + 1, 1000);
+}
+
+#[test]
+fn reset_noise_follows_gymnasium() {
+    for task in TaskId::ALL {
+        let mut env = common::env(task);
+        let q0 = env.model().qpos0.clone();
+        let mut max_q: f64 = 0.0;
+        let mut max_v: f64 = 0.0;
+        for seed in 0..20 {
+            env.reset(Some(seed));
+            let (q, v) = env.get_state();
+            for (i, (a, b)) in q.iter().zip(&q0).enumerate() {
+                if !(task == TaskId::Ant2x4 && (3..7).contains(&i)) {
+                    assert!((a - b).abs() <= 0.1 + 1e-12, "{task} qpos[{i}]");
+                    max_q = max_q.max((a - b).abs());
+                }
+            }
+            max_v = max_v.max(v.iter().fold(0.0, |m, x| m.max(x.abs())));
+            if task == TaskId::Ant2x4 {
+                let n: f64 = q[3..7].iter().map(|x| x * x).sum();
+                assert!((n - 1.0).abs() < 1e-12, "normalised quaternion");
+            }
+        }
+        assert!(max_q > 0.05, "{task}: qpos noise present");
+        match task {
+            TaskId::Swimmer2x1 => assert!(max_v <= 0.1 + 1e-12, "uniform qvel noise"),
+            _ => assert!(max_v > 0.1, "{task}: 0.1·N(0,1) exceeds 0.1 somewhere in 20 resets"),
+        }
+    }
+}
