@@ -1,0 +1,80 @@
+//! Rapier against the MuJoCo 3.17 reference data: the tolerances this backend reaches, so that a
+//! regression fails. The targets, and where they are missed, are in the README.
+
+mod common;
+
+use deepsafempc::env::{EnvConfig, TaskId};
+use deepsafempc::fidelity::{Metric, ensemble_metrics, trajectory_metrics};
+
+/// Asserts `error <= bound` for the metric whose name contains `key`.
+fn check(ms: &[Metric], key: &str, bound: f64) {
+    let m = ms.iter().find(|m| m.name.contains(key)).unwrap_or_else(|| panic!("no metric '{key}'"));
+    assert!(m.error <= bound, "{}: error {} > {} (ours {}, mujoco {})", m.name, m.error, bound, m.ours, m.mujoco);
+}
+
+#[test]
+fn halfcheetah_trajectories() {
+    let ms = trajectory_metrics(&EnvConfig::new(TaskId::HalfCheetah2x3), &common::refdata()).unwrap();
+    check(&ms, "rest torso z", 0.01);
+    check(&ms, "rest pitch", 0.01);
+    check(&ms, "sine: max |qpos err|, steps 1-20", 0.10);
+    check(&ms, "sine: x after 1000", 0.40);
+    check(&ms, "random: max |qpos err|, steps 1-20", 0.10);
+}
+
+#[test]
+fn swimmer_trajectories() {
+    let ms = trajectory_metrics(&EnvConfig::new(TaskId::Swimmer2x1), &common::refdata()).unwrap();
+    check(&ms, "sine: max |qpos err|", 1e-3);
+    check(&ms, "random: max |qpos err|", 1e-3);
+    check(&ms, "zero: max |qpos err|", 1e-9);
+    check(&ms, "sine: x after 1000", 0.15);
+}
+
+#[test]
+fn ant_trajectories() {
+    let ms = trajectory_metrics(&EnvConfig::new(TaskId::Ant2x4), &common::refdata()).unwrap();
+    check(&ms, "rest torso z", 0.01);
+    check(&ms, "sine: mean planar speed", 0.35);
+    check(&ms, "random: mean planar speed", 0.15);
+}
+
+/// Every ensemble figure within the tolerance, except the listed known misses, which
+/// must stay within their bound.
+fn check_ensembles(task: TaskId, known_misses: &[(&str, f64)]) {
+    let cmp = ensemble_metrics(&EnvConfig::new(task), &common::refdata(), None).unwrap();
+    for kind in &cmp {
+        assert_eq!(kind.runs, 20);
+        for m in &kind.metrics {
+            match known_misses.iter().find(|(k, _)| m.name == *k) {
+                Some((_, bound)) => assert!(m.error <= *bound, "{task} {}: {} > known bound {bound}", m.name, m.error),
+                None => assert!(m.pass, "{task} {}: ours {} mujoco {} error {} > target {}", m.name, m.ours, m.mujoco, m.error, m.target),
+            }
+        }
+    }
+}
+
+#[test]
+fn swimmer_ensembles() {
+    check_ensembles(TaskId::Swimmer2x1, &[]);
+}
+
+#[test]
+fn halfcheetah_ensembles() {
+    check_ensembles(TaskId::HalfCheetah2x3, &[("sine: mean mean_x_velocity", 0.08), ("sine: mean return_", 80.0)]);
+}
+
+#[test]
+fn ant_ensembles() {
+    check_ensembles(
+        TaskId::Ant2x4,
+        &[
+            ("random: mean mean_x_velocity", 0.05),
+            ("random: mean mean_sg_velocity", 0.2),
+            ("random: flipped fraction", 0.6),
+            // Not bounded: under the sine gait MuJoCo's Ant flips in 19 of 20 runs and ours in
+            // none (error 0.95, the largest possible). Listed so that the test documents it.
+            ("sine: flipped fraction", 1.0),
+        ],
+    );
+}
