@@ -34,7 +34,11 @@ pub enum Error {
     },
     /// An action contained NaN or infinity.
     #[error("action for {who} has a non-finite entry at index {index} ({value})")]
-    NonFiniteAction { who: String, index: usize, value: f64 },
+    NonFiniteAction {
+        who: String,
+        index: usize,
+        value: f64,
+    },
     /// A state vector of the wrong length or with non-finite entries was given.
     #[error("invalid state: {0}")]
     InvalidState(String),

@@ -31,15 +31,36 @@ pub struct Metric {
 impl Metric {
     fn abs(name: &str, ours: f64, mujoco: f64, target: f64) -> Self {
         let error = (ours - mujoco).abs();
-        Self { name: name.into(), ours, mujoco, error, target, pass: error <= target }
+        Self {
+            name: name.into(),
+            ours,
+            mujoco,
+            error,
+            target,
+            pass: error <= target,
+        }
     }
     fn rel(name: &str, ours: f64, mujoco: f64, target: f64) -> Self {
         let error = (ours - mujoco).abs() / mujoco.abs().max(1e-12);
-        Self { name: name.into(), ours, mujoco, error, target, pass: error <= target }
+        Self {
+            name: name.into(),
+            ours,
+            mujoco,
+            error,
+            target,
+            pass: error <= target,
+        }
     }
     /// `error` is already a deviation (e.g. a max trajectory error); `mujoco` is 0.
     fn max_err(name: &str, err: f64, target: f64) -> Self {
-        Self { name: name.into(), ours: err, mujoco: 0.0, error: err, target, pass: err <= target }
+        Self {
+            name: name.into(),
+            ours: err,
+            mujoco: 0.0,
+            error: err,
+            target,
+            pass: err <= target,
+        }
     }
 }
 
@@ -53,7 +74,9 @@ pub fn default_refdata_dir() -> PathBuf {
 }
 
 fn mujoco_file(refdata: &Path, task: TaskId, kind: &str) -> PathBuf {
-    refdata.join("mujoco_3_17").join(format!("{}_{kind}.json", task.refdata_stem()))
+    refdata
+        .join("mujoco_3_17")
+        .join(format!("{}_{kind}.json", task.refdata_stem()))
 }
 
 /// Replays one reference run; returns our steps and the reference.
@@ -61,13 +84,21 @@ pub fn replay_file(env: &mut MultiAgentEnv, path: &Path) -> Result<(RolloutSteps
     let run = ReferenceRun::load(path)?;
     let ours = replay(env, &run.init.qpos, &run.init.qvel, &run.actions)?;
     if ours.qpos.len() != run.actions.len() {
-        return Err(Error::Reference { path: path.into(), message: format!("replay diverged at step {}", ours.qpos.len()) });
+        return Err(Error::Reference {
+            path: path.into(),
+            message: format!("replay diverged at step {}", ours.qpos.len()),
+        });
     }
     Ok((ours, run))
 }
 
 /// Max over the first `n` steps and over `coords` of |ours − reference| qpos.
-pub fn max_qpos_error(ours: &RolloutSteps, reference: &ReferenceRun, n: usize, coords: &[usize]) -> f64 {
+pub fn max_qpos_error(
+    ours: &RolloutSteps,
+    reference: &ReferenceRun,
+    n: usize,
+    coords: &[usize],
+) -> f64 {
     let mut e: f64 = 0.0;
     for k in 0..n.min(ours.qpos.len()).min(reference.steps.qpos.len()) {
         for &i in coords {
@@ -92,31 +123,75 @@ pub fn trajectory_metrics(config: &EnvConfig, refdata: &Path) -> Result<Vec<Metr
         TaskId::Swimmer2x1 => {
             for kind in ["sine", "random", "zero"] {
                 let (ours, r) = replay_file(&mut env, &mujoco_file(refdata, task, kind))?;
-                out.push(Metric::max_err(&format!("{kind}: max |qpos err|, steps 1-100"), max_qpos_error(&ours, &r, 100, &all), 0.02));
+                out.push(Metric::max_err(
+                    &format!("{kind}: max |qpos err|, steps 1-100"),
+                    max_qpos_error(&ours, &r, 100, &all),
+                    0.02,
+                ));
                 if kind == "sine" {
                     let last = ours.qpos.len() - 1;
-                    out.push(Metric::rel("sine: x after 1000 steps (rel. err)", ours.qpos[last][0], r.steps.qpos[last][0], 0.05));
+                    out.push(Metric::rel(
+                        "sine: x after 1000 steps (rel. err)",
+                        ours.qpos[last][0],
+                        r.steps.qpos[last][0],
+                        0.05,
+                    ));
                 }
             }
         }
         TaskId::HalfCheetah2x3 => {
             let (ours, r) = replay_file(&mut env, &mujoco_file(refdata, task, "zero"))?;
-            out.push(Metric::abs("zero: rest torso z offset (qpos[1]) @200", ours.qpos[199][1], r.steps.qpos[199][1], 0.02));
-            out.push(Metric::abs("zero: rest pitch (qpos[2]) @200", ours.qpos[199][2], r.steps.qpos[199][2], 0.05));
+            out.push(Metric::abs(
+                "zero: rest torso z offset (qpos[1]) @200",
+                ours.qpos[199][1],
+                r.steps.qpos[199][1],
+                0.02,
+            ));
+            out.push(Metric::abs(
+                "zero: rest pitch (qpos[2]) @200",
+                ours.qpos[199][2],
+                r.steps.qpos[199][2],
+                0.05,
+            ));
             let (ours, r) = replay_file(&mut env, &mujoco_file(refdata, task, "sine"))?;
-            out.push(Metric::max_err("sine: max |qpos err|, steps 1-20", max_qpos_error(&ours, &r, 20, &all), 0.05));
+            out.push(Metric::max_err(
+                "sine: max |qpos err|, steps 1-20",
+                max_qpos_error(&ours, &r, 20, &all),
+                0.05,
+            ));
             let last = ours.qpos.len() - 1;
-            out.push(Metric::rel("sine: x after 1000 steps (rel. err)", ours.qpos[last][0], r.steps.qpos[last][0], 0.20));
+            out.push(Metric::rel(
+                "sine: x after 1000 steps (rel. err)",
+                ours.qpos[last][0],
+                r.steps.qpos[last][0],
+                0.20,
+            ));
             let (ours, r) = replay_file(&mut env, &mujoco_file(refdata, task, "random"))?;
-            out.push(Metric::max_err("random: max |qpos err|, steps 1-20", max_qpos_error(&ours, &r, 20, &all), f64::INFINITY));
+            out.push(Metric::max_err(
+                "random: max |qpos err|, steps 1-20",
+                max_qpos_error(&ours, &r, 20, &all),
+                f64::INFINITY,
+            ));
         }
         TaskId::Ant2x4 => {
             let (ours, r) = replay_file(&mut env, &mujoco_file(refdata, task, "zero"))?;
             let last = ours.qpos.len() - 1;
-            out.push(Metric::abs("zero: rest torso z @1000", ours.qpos[last][2], r.steps.qpos[last][2], 0.02));
+            out.push(Metric::abs(
+                "zero: rest torso z @1000",
+                ours.qpos[last][2],
+                r.steps.qpos[last][2],
+                0.02,
+            ));
             for kind in ["sine", "random"] {
                 let (ours, r) = replay_file(&mut env, &mujoco_file(refdata, task, kind))?;
-                let speed = |vx: &[f64], vy: &[f64]| mean(&vx.iter().zip(vy).map(|(a, b)| a.hypot(*b)).collect::<Vec<_>>());
+                let speed = |vx: &[f64], vy: &[f64]| {
+                    mean(
+                        &vx.iter()
+                            .zip(vy)
+                            .map(|(a, b)| a.hypot(*b))
+                            .collect::<Vec<_>>(),
+                    )
+                };
                 out.push(Metric::rel(
                     &format!("{kind}: mean planar speed, 1000 steps (rel. err)"),
                     speed(&ours.x_velocity, &ours.y_velocity),
@@ -155,7 +230,10 @@ pub struct EnsembleComparison {
     pub metrics: Vec<Metric>,
 }
 
-fn summary_stat(s: &std::collections::BTreeMap<String, serde_json::Value>, key: &str) -> (f64, f64) {
+fn summary_stat(
+    s: &std::collections::BTreeMap<String, serde_json::Value>,
+    key: &str,
+) -> (f64, f64) {
     match s.get(key) {
         Some(serde_json::Value::Object(o)) => (
             o.get("mean").and_then(|v| v.as_f64()).unwrap_or(f64::NAN),
@@ -168,12 +246,23 @@ fn summary_stat(s: &std::collections::BTreeMap<String, serde_json::Value>, key: 
 
 /// Replays the 20 noisy initial states of `ensemble_<task>.json` under its sine and random
 /// action sequences and compares the means (`runs` limits how many states are used).
-pub fn ensemble_metrics(config: &EnvConfig, refdata: &Path, runs: Option<usize>) -> Result<Vec<EnsembleComparison>> {
+pub fn ensemble_metrics(
+    config: &EnvConfig,
+    refdata: &Path,
+    runs: Option<usize>,
+) -> Result<Vec<EnsembleComparison>> {
     let task = config.task;
-    let path = refdata.join("mujoco_3_17").join(format!("ensemble_{}.json", task.refdata_stem()));
-    let text = std::fs::read_to_string(&path).map_err(|source| Error::Io { path: path.clone(), source })?;
-    let file: EnsembleFile =
-        serde_json::from_str(&text).map_err(|e| Error::Reference { path: path.clone(), message: e.to_string() })?;
+    let path = refdata
+        .join("mujoco_3_17")
+        .join(format!("ensemble_{}.json", task.refdata_stem()));
+    let text = std::fs::read_to_string(&path).map_err(|source| Error::Io {
+        path: path.clone(),
+        source,
+    })?;
+    let file: EnsembleFile = serde_json::from_str(&text).map_err(|e| Error::Reference {
+        path: path.clone(),
+        message: e.to_string(),
+    })?;
     let sine = ReferenceRun::load(mujoco_file(refdata, task, "sine"))?.actions;
     let mut env = MultiAgentEnv::new(config)?;
     let nu = env.model().nu();
@@ -187,11 +276,17 @@ pub fn ensemble_metrics(config: &EnvConfig, refdata: &Path, runs: Option<usize>)
             let actions = match kind.as_str() {
                 "sine" => sine.clone(),
                 "random" => NumpyRng::new(run.seed).uniform_matrix(-1.0, 1.0, 1000, nu),
-                other => return Err(Error::Reference { path: path.clone(), message: format!("unknown action kind '{other}'") }),
+                other => {
+                    return Err(Error::Reference {
+                        path: path.clone(),
+                        message: format!("unknown action kind '{other}'"),
+                    });
+                }
             };
             let steps = replay(&mut env, &run.init_qpos, &run.init_qvel, &actions)?;
             let flipped = quat_z_axis(env.backend().link_pose(torso).quat)[2] < 0.0;
-            let cost_rate = steps.sg_velocity.iter().filter(|v| **v > threshold).count() as f64 / steps.sg_velocity.len() as f64;
+            let cost_rate = steps.sg_velocity.iter().filter(|v| **v > threshold).count() as f64
+                / steps.sg_velocity.len() as f64;
             stats.push([
                 mean(&steps.x_velocity),
                 mean(&steps.sg_velocity),
@@ -202,19 +297,38 @@ pub fn ensemble_metrics(config: &EnvConfig, refdata: &Path, runs: Option<usize>)
         }
         let col = |i: usize| mean(&stats.iter().map(|s| s[i]).collect::<Vec<_>>());
         let mut metrics = Vec::new();
-        for (i, key) in ["mean_x_velocity", "mean_sg_velocity", "return_"].iter().enumerate() {
+        for (i, key) in ["mean_x_velocity", "mean_sg_velocity", "return_"]
+            .iter()
+            .enumerate()
+        {
             let idx = if i == 2 { 3 } else { i };
             let (mu, sd) = summary_stat(&data.summary, key);
             let ours = col(idx);
             let tol = (0.2 * mu.abs()).max(0.5 * sd);
             let error = (ours - mu).abs();
-            metrics.push(Metric { name: format!("{kind}: mean {key}"), ours, mujoco: mu, error, target: tol, pass: error <= tol });
+            metrics.push(Metric {
+                name: format!("{kind}: mean {key}"),
+                ours,
+                mujoco: mu,
+                error,
+                target: tol,
+                pass: error <= tol,
+            });
         }
         let (cr, _) = summary_stat(&data.summary, "cost_rate");
         metrics.push(Metric::abs(&format!("{kind}: cost rate"), col(2), cr, 0.05));
         let (ff, _) = summary_stat(&data.summary, "flipped_fraction");
-        metrics.push(Metric::abs(&format!("{kind}: flipped fraction"), col(4), ff, 0.15));
-        out.push(EnsembleComparison { kind: kind.clone(), runs: n, metrics });
+        metrics.push(Metric::abs(
+            &format!("{kind}: flipped fraction"),
+            col(4),
+            ff,
+            0.15,
+        ));
+        out.push(EnsembleComparison {
+            kind: kind.clone(),
+            runs: n,
+            metrics,
+        });
     }
     Ok(out)
 }

@@ -12,8 +12,8 @@
 pub mod env;
 pub mod error;
 pub mod fidelity;
-pub mod physics;
 pub mod numpy_rng;
+pub mod physics;
 pub mod reference;
 pub mod render;
 pub mod rollout;

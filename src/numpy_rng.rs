@@ -22,13 +22,19 @@ fn hashmix(value: u32, hash_const: &mut u32) -> u32 {
 }
 
 fn mix(x: u32, y: u32) -> u32 {
-    let r = MIX_MULT_L.wrapping_mul(x).wrapping_sub(MIX_MULT_R.wrapping_mul(y));
+    let r = MIX_MULT_L
+        .wrapping_mul(x)
+        .wrapping_sub(MIX_MULT_R.wrapping_mul(y));
     r ^ (r >> XSHIFT)
 }
 
 /// `SeedSequence(seed).generate_state(n_words, uint32)`.
 fn seed_sequence_state(seed: u64, n_words: usize) -> Vec<u32> {
-    let entropy: Vec<u32> = if seed >> 32 == 0 { vec![seed as u32] } else { vec![seed as u32, (seed >> 32) as u32] };
+    let entropy: Vec<u32> = if seed >> 32 == 0 {
+        vec![seed as u32]
+    } else {
+        vec![seed as u32, (seed >> 32) as u32]
+    };
     let mut pool = [0u32; POOL_SIZE];
     let mut hc = INIT_A;
     for (i, p) in pool.iter_mut().enumerate() {
@@ -72,7 +78,10 @@ impl NumpyRng {
         let word = |i: usize| (w[2 * i] as u64) | ((w[2 * i + 1] as u64) << 32);
         let initstate = ((word(0) as u128) << 64) | word(1) as u128;
         let initseq = ((word(2) as u128) << 64) | word(3) as u128;
-        let mut rng = Self { state: 0, inc: (initseq << 1) | 1 };
+        let mut rng = Self {
+            state: 0,
+            inc: (initseq << 1) | 1,
+        };
         rng.step();
         rng.state = rng.state.wrapping_add(initstate);
         rng.step();
@@ -101,8 +110,16 @@ impl NumpyRng {
     }
 
     /// `uniform(low, high, (rows, cols))`, row-major.
-    pub fn uniform_matrix(&mut self, low: f64, high: f64, rows: usize, cols: usize) -> Vec<Vec<f64>> {
-        (0..rows).map(|_| (0..cols).map(|_| self.uniform(low, high)).collect()).collect()
+    pub fn uniform_matrix(
+        &mut self,
+        low: f64,
+        high: f64,
+        rows: usize,
+        cols: usize,
+    ) -> Vec<Vec<f64>> {
+        (0..rows)
+            .map(|_| (0..cols).map(|_| self.uniform(low, high)).collect())
+            .collect()
     }
 }
 

@@ -35,7 +35,10 @@ pub fn snapshot(env: &MultiAgentEnv, view: View) -> Vec<Stroke> {
         for g in &link.geoms {
             let gp = pose.compose(&g.pose);
             let (half, radius) = match g.shape {
-                Shape::Capsule { radius, half_length } => (half_length, radius),
+                Shape::Capsule {
+                    radius,
+                    half_length,
+                } => (half_length, radius),
                 Shape::Sphere { radius } => (0.0, radius),
             };
             let axis = quat_rotate(gp.quat, [0.0, 0.0, 1.0]);
@@ -45,14 +48,23 @@ pub fn snapshot(env: &MultiAgentEnv, view: View) -> Vec<Stroke> {
                 View::Side => [v[0], v[2]],
                 View::Top => [v[0], v[1]],
             };
-            out.push(Stroke { a: proj(p), b: proj(q), radius });
+            out.push(Stroke {
+                a: proj(p),
+                b: proj(q),
+                radius,
+            });
         }
     }
     out
 }
 
 fn bounds(frames: &[Vec<Stroke>]) -> [f64; 4] {
-    let mut b = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+    let mut b = [
+        f64::INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::NEG_INFINITY,
+    ];
     for s in frames.iter().flatten() {
         for p in [s.a, s.b] {
             b[0] = b[0].min(p[0] - s.radius);
@@ -67,7 +79,13 @@ fn bounds(frames: &[Vec<Stroke>]) -> [f64; 4] {
 
 /// An animated SVG: one group per frame, shown in turn; a faint strobe of every 10th frame and
 /// the ground line stay visible, so the still image tells the story too.
-pub fn write_svg(path: &Path, frames: &[Vec<Stroke>], frame_dt: f64, view: View, title: &str) -> Result<()> {
+pub fn write_svg(
+    path: &Path,
+    frames: &[Vec<Stroke>],
+    frame_dt: f64,
+    view: View,
+    title: &str,
+) -> Result<()> {
     let [x0, y0, x1, y1] = bounds(frames);
     let (w, h) = (x1 - x0, y1 - y0);
     let px = 900.0 / w.max(1e-9);
@@ -77,9 +95,15 @@ pub fn write_svg(path: &Path, frames: &[Vec<Stroke>], frame_dt: f64, view: View,
         "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"900\" height=\"{height:.0}\" viewBox=\"{x0:.3} {:.3} {w:.3} {h:.3}\">\n",
         -y1
     );
-    s += &format!("<title>{title}</title>\n<rect x=\"{x0:.3}\" y=\"{:.3}\" width=\"{w:.3}\" height=\"{h:.3}\" fill=\"white\"/>\n", -y1);
+    s += &format!(
+        "<title>{title}</title>\n<rect x=\"{x0:.3}\" y=\"{:.3}\" width=\"{w:.3}\" height=\"{h:.3}\" fill=\"white\"/>\n",
+        -y1
+    );
     if view == View::Side {
-        s += &format!("<line x1=\"{x0:.3}\" y1=\"0\" x2=\"{x1:.3}\" y2=\"0\" stroke=\"#6a8f6a\" stroke-width=\"{:.4}\"/>\n", 2.0 / px);
+        s += &format!(
+            "<line x1=\"{x0:.3}\" y1=\"0\" x2=\"{x1:.3}\" y2=\"0\" stroke=\"#6a8f6a\" stroke-width=\"{:.4}\"/>\n",
+            2.0 / px
+        );
     }
     let draw = |s: &mut String, f: &[Stroke], color: &str, opacity: f64| {
         for k in f {
@@ -99,7 +123,10 @@ pub fn write_svg(path: &Path, frames: &[Vec<Stroke>], frame_dt: f64, view: View,
         let (values, times) = if i == 0 {
             ("visible;hidden".to_string(), format!("0;{t1:.5}"))
         } else {
-            ("hidden;visible;hidden".to_string(), format!("0;{t0:.5};{t1:.5}"))
+            (
+                "hidden;visible;hidden".to_string(),
+                format!("0;{t0:.5};{t1:.5}"),
+            )
         };
         s += &format!(
             "<g visibility=\"hidden\"><animate attributeName=\"visibility\" calcMode=\"discrete\" values=\"{values}\" keyTimes=\"{times}\" dur=\"{total:.3}s\" repeatCount=\"indefinite\"/>\n"
@@ -108,7 +135,10 @@ pub fn write_svg(path: &Path, frames: &[Vec<Stroke>], frame_dt: f64, view: View,
         s += "</g>\n";
     }
     s += "</svg>\n";
-    std::fs::write(path, s).map_err(|source| Error::Io { path: path.into(), source })
+    std::fs::write(path, s).map_err(|source| Error::Io {
+        path: path.into(),
+        source,
+    })
 }
 
 /// An animated GIF, 480 px wide, with the camera following the robot.
@@ -117,15 +147,24 @@ pub fn write_gif(path: &Path, frames: &[Vec<Stroke>], frame_dt: f64, view: View)
     let span_y = (y1 - y0).max(1.0);
     let (w, h) = (480u16, 240u16);
     let px = f64::from(h) / span_y;
-    let file = std::fs::File::create(path).map_err(|source| Error::Io { path: path.into(), source })?;
+    let file = std::fs::File::create(path).map_err(|source| Error::Io {
+        path: path.into(),
+        source,
+    })?;
     let palette = [255u8, 255, 255, 192, 112, 58, 106, 143, 106, 210, 210, 210];
     let mut enc = gif::Encoder::new(std::io::BufWriter::new(file), w, h, &palette)
         .map_err(|e| Error::InvalidState(format!("gif: {e}")))?;
-    enc.set_repeat(gif::Repeat::Infinite).map_err(|e| Error::InvalidState(format!("gif: {e}")))?;
+    enc.set_repeat(gif::Repeat::Infinite)
+        .map_err(|e| Error::InvalidState(format!("gif: {e}")))?;
     let delay = ((frame_dt * 100.0).round() as u16).max(2);
     for f in frames {
         let cx = f.iter().map(|s| 0.5 * (s.a[0] + s.b[0])).sum::<f64>() / f.len().max(1) as f64;
-        let to_px = |p: [f64; 2]| [(p[0] - cx) * px + f64::from(w) / 2.0, f64::from(h) - (p[1] - y0) * px];
+        let to_px = |p: [f64; 2]| {
+            [
+                (p[0] - cx) * px + f64::from(w) / 2.0,
+                f64::from(h) - (p[1] - y0) * px,
+            ]
+        };
         let mut buf = vec![0u8; w as usize * h as usize];
         // Ground ticks every metre so that motion is visible with a following camera.
         if view == View::Side {
@@ -144,8 +183,14 @@ pub fn write_gif(path: &Path, frames: &[Vec<Stroke>], frame_dt: f64, view: View)
         }
         for s in f {
             let (a, b, r) = (to_px(s.a), to_px(s.b), s.radius * px);
-            let (minx, maxx) = ((a[0].min(b[0]) - r).floor().max(0.0) as usize, (a[0].max(b[0]) + r).ceil().min(f64::from(w) - 1.0) as usize);
-            let (miny, maxy) = ((a[1].min(b[1]) - r).floor().max(0.0) as usize, (a[1].max(b[1]) + r).ceil().min(f64::from(h) - 1.0) as usize);
+            let (minx, maxx) = (
+                (a[0].min(b[0]) - r).floor().max(0.0) as usize,
+                (a[0].max(b[0]) + r).ceil().min(f64::from(w) - 1.0) as usize,
+            );
+            let (miny, maxy) = (
+                (a[1].min(b[1]) - r).floor().max(0.0) as usize,
+                (a[1].max(b[1]) + r).ceil().min(f64::from(h) - 1.0) as usize,
+            );
             let d = [b[0] - a[0], b[1] - a[1]];
             let len2 = (d[0] * d[0] + d[1] * d[1]).max(1e-12);
             for y in miny..=maxy {
@@ -161,8 +206,14 @@ pub fn write_gif(path: &Path, frames: &[Vec<Stroke>], frame_dt: f64, view: View)
         }
         let mut frame = gif::Frame::from_indexed_pixels(w, h, buf, None);
         frame.delay = delay;
-        enc.write_frame(&frame).map_err(|e| Error::InvalidState(format!("gif: {e}")))?;
+        enc.write_frame(&frame)
+            .map_err(|e| Error::InvalidState(format!("gif: {e}")))?;
     }
-    let mut inner = enc.into_inner().map_err(|e| Error::InvalidState(format!("gif: {e}")))?;
-    inner.flush().map_err(|source| Error::Io { path: path.into(), source })
+    let mut inner = enc
+        .into_inner()
+        .map_err(|e| Error::InvalidState(format!("gif: {e}")))?;
+    inner.flush().map_err(|source| Error::Io {
+        path: path.into(),
+        source,
+    })
 }

@@ -51,7 +51,12 @@ pub struct RolloutInit {
 /// Replays `actions` from `(qpos, qvel)` without noise. Like the reference generator, it keeps
 /// stepping past Ant's termination (`terminated` then flags each unhealthy step); it stops early
 /// only if the simulation diverges.
-pub fn replay(env: &mut MultiAgentEnv, qpos: &[f64], qvel: &[f64], actions: &[Vec<f64>]) -> Result<RolloutSteps> {
+pub fn replay(
+    env: &mut MultiAgentEnv,
+    qpos: &[f64],
+    qvel: &[f64],
+    actions: &[Vec<f64>],
+) -> Result<RolloutSteps> {
     env.reset_to(qpos, qvel)?;
     let mut out = RolloutSteps::default();
     for a in actions {
@@ -93,7 +98,10 @@ pub fn replay_reference(env: &mut MultiAgentEnv, run: &ReferenceRun) -> Result<R
             source: run.path.display().to_string(),
             note: "row k of steps is the state after actions[k]; replayed from init without noise, past terminations",
         },
-        init: RolloutInit { qpos: run.init.qpos.clone(), qvel: run.init.qvel.clone() },
+        init: RolloutInit {
+            qpos: run.init.qpos.clone(),
+            qvel: run.init.qvel.clone(),
+        },
         actions: run.actions.clone(),
         steps,
     })
@@ -102,6 +110,10 @@ pub fn replay_reference(env: &mut MultiAgentEnv, run: &ReferenceRun) -> Result<R
 /// The scripted open-loop gait of the reference data: `a_j(t) = 0.8 sin(2π·1.5 Hz·t·dt + j)`.
 pub fn sine_gait(nu: usize, dt: f64, steps: usize) -> Vec<Vec<f64>> {
     (0..steps)
-        .map(|t| (0..nu).map(|j| 0.8 * (2.0 * std::f64::consts::PI * t as f64 * dt * 1.5 + j as f64).sin()).collect())
+        .map(|t| {
+            (0..nu)
+                .map(|j| 0.8 * (2.0 * std::f64::consts::PI * t as f64 * dt * 1.5 + j as f64).sin())
+                .collect()
+        })
         .collect()
 }

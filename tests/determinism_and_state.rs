@@ -8,7 +8,14 @@ use rand_chacha::ChaCha8Rng;
 
 fn random_actions(env: &MultiAgentEnv, seed: u64, n: usize) -> Vec<Vec<Vec<f64>>> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    (0..n).map(|_| env.action_dims().iter().map(|&d| (0..d).map(|_| rng.gen_range(-1.0..1.0)).collect()).collect()).collect()
+    (0..n)
+        .map(|_| {
+            env.action_dims()
+                .iter()
+                .map(|&d| (0..d).map(|_| rng.gen_range(-1.0..1.0)).collect())
+                .collect()
+        })
+        .collect()
 }
 
 fn run(task: TaskId, seed: u64, n: usize) -> Vec<(Vec<Vec<f64>>, f64, f64)> {
@@ -47,7 +54,10 @@ fn set_state_round_trips_and_restores_the_future() {
             env.step(a).unwrap();
         }
         let (q, v) = env.get_state();
-        let future: Vec<f64> = acts[20..].iter().map(|a| env.step(a).unwrap().reward).collect();
+        let future: Vec<f64> = acts[20..]
+            .iter()
+            .map(|a| env.step(a).unwrap().reward)
+            .collect();
         // Restore into a fresh env: same future, whatever the history.
         let mut other = common::env(task);
         other.reset(Some(99));
@@ -57,18 +67,29 @@ fn set_state_round_trips_and_restores_the_future() {
         for (x, y) in q.iter().zip(&q2).chain(v.iter().zip(&v2)) {
             assert!((x - y).abs() < 1e-12, "{task}: round trip {x} vs {y}");
         }
-        let replay: Vec<f64> = acts[20..].iter().map(|a| other.step(a).unwrap().reward).collect();
+        let replay: Vec<f64> = acts[20..]
+            .iter()
+            .map(|a| other.step(a).unwrap().reward)
+            .collect();
         // A third env restored to the same state must agree with the second bit for bit.
         let mut third = common::env(task);
         third.reset(Some(5));
         third.set_state(&q, &v).unwrap();
-        let again: Vec<f64> = acts[20..].iter().map(|a| third.step(a).unwrap().reward).collect();
+        let again: Vec<f64> = acts[20..]
+            .iter()
+            .map(|a| third.step(a).unwrap().reward)
+            .collect();
         assert_eq!(replay, again, "{task}: two restores of one state");
         // Against the run that was never restored: exact for HalfCheetah and the Swimmer. The
         // Ant's free-root multibody keeps some Rapier state across steps that a restore
         // cannot recreate (known gap, see README), so only closeness is required there.
         if task == TaskId::Ant2x4 {
-            assert!((future[0] - replay[0]).abs() < 0.05, "{task}: first restored step {} vs {}", future[0], replay[0]);
+            assert!(
+                (future[0] - replay[0]).abs() < 0.05,
+                "{task}: first restored step {} vs {}",
+                future[0],
+                replay[0]
+            );
         } else {
             for (x, y) in future.iter().zip(&replay) {
                 assert!((x - y).abs() < 1e-9, "{task}: restored future {x} vs {y}");
@@ -81,7 +102,9 @@ fn set_state_round_trips_and_restores_the_future() {
 fn ant_state_uses_a_w_first_unit_quaternion() {
     let mut env = common::env(TaskId::Ant2x4);
     let mut q = env.model().qpos0.clone();
-    let v = vec![0.0, 0.0, 0.0, 0.3, -0.2, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+    let v = vec![
+        0.0, 0.0, 0.0, 0.3, -0.2, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+    ];
     let half = 0.3f64;
     q[3..7].copy_from_slice(&[half.cos(), 0.0, 0.0, half.sin()]); // yaw 0.6 rad
     env.reset_to(&q, &v).unwrap();
@@ -91,7 +114,12 @@ fn ant_state_uses_a_w_first_unit_quaternion() {
     }
     // qvel[3..6] is the angular velocity in the body frame (MuJoCo's free joint).
     for i in 3..6 {
-        assert!((v[i] - v2[i]).abs() < 1e-12, "qvel[{i}] {} vs {}", v[i], v2[i]);
+        assert!(
+            (v[i] - v2[i]).abs() < 1e-12,
+            "qvel[{i}] {} vs {}",
+            v[i],
+            v2[i]
+        );
     }
 }
 
@@ -99,13 +127,20 @@ fn ant_state_uses_a_w_first_unit_quaternion() {
 fn vector_env_is_independent_of_the_thread_count() {
     let cfg = EnvConfig::new(TaskId::HalfCheetah2x3);
     let collect = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
         pool.install(|| {
             let mut venv = VecEnv::new(&cfg, 4).unwrap();
             venv.reset(5);
-            let acts: Vec<Vec<Vec<Vec<f64>>>> = (0..30).map(|k| {
-                (0..4).map(|e| random_actions(&venv.envs()[e], 100 * k + e as u64, 1).remove(0)).collect()
-            }).collect();
+            let acts: Vec<Vec<Vec<Vec<f64>>>> = (0..30)
+                .map(|k| {
+                    (0..4)
+                        .map(|e| random_actions(&venv.envs()[e], 100 * k + e as u64, 1).remove(0))
+                        .collect()
+                })
+                .collect();
             let mut out = Vec::new();
             for a in &acts {
                 for r in venv.step(a).unwrap() {

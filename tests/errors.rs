@@ -2,7 +2,7 @@
 
 mod common;
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use deepsafempc::Error;
 use deepsafempc::env::{AssetSource, EnvConfig, MultiAgentEnv, TaskId};
@@ -10,7 +10,11 @@ use deepsafempc::physics::RobotModel;
 
 /// A scratch copy of the shipped assets with one file edited.
 fn broken_assets(file: &str, edit: impl Fn(String) -> String) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("dsm-assets-{}-{}", std::process::id(), file.replace('.', "-")));
+    let dir = std::env::temp_dir().join(format!(
+        "dsm-assets-{}-{}",
+        std::process::id(),
+        file.replace('.', "-")
+    ));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     for entry in std::fs::read_dir(common::assets_dir()).unwrap() {
@@ -25,7 +29,7 @@ fn broken_assets(file: &str, edit: impl Fn(String) -> String) -> PathBuf {
     dir
 }
 
-fn load_err(dir: &PathBuf, stem: &str) -> String {
+fn load_err(dir: &Path, stem: &str) -> String {
     match RobotModel::load_sidecar(dir.join(format!("{stem}.sim.json"))) {
         Ok(_) => panic!("expected an error"),
         Err(e) => e.to_string(),
@@ -48,24 +52,70 @@ fn shipped_assets_load_from_disk_and_match_the_embedded_copies() {
 fn malformed_urdf_names_the_file() {
     let dir = broken_assets("half_cheetah.urdf", |t| t.replace("</robot>", ""));
     let e = load_err(&dir, "half_cheetah");
-    assert!(e.contains("half_cheetah.urdf") && e.contains("malformed URDF"), "{e}");
+    assert!(
+        e.contains("half_cheetah.urdf") && e.contains("malformed URDF"),
+        "{e}"
+    );
 }
 
 #[test]
 fn inconsistent_assets_name_file_and_element() {
-    let cases: Vec<(&str, &str, Box<dyn Fn(String) -> String>, &str)> = vec![
-        ("ant", "ant.sim.json", Box::new(|t: String| t.replacen("\"joint\": \"hip_4\"", "\"joint\": \"hip_9\"", 1)), "actuators[0]"),
-        ("half_cheetah", "half_cheetah.sim.json", Box::new(|t: String| t.replacen("\"bthigh\": {", "\"bthighX\": {", 1)), "joints.bthigh"),
-        ("swimmer", "swimmer.sim.json", Box::new(|t: String| t.replacen("\"format\": \"deepsafempc.sim/1\"", "\"format\": \"v0\"", 1)), "format"),
-        ("swimmer", "swimmer.urdf", Box::new(|t: String| t.replacen("<mass value=\"35", "<mass value=\"-35", 1)), "link 'torso'"),
-        ("half_cheetah", "half_cheetah.urdf", Box::new(|t: String| t.replacen("capsule radius=\"0.046\"", "capsule radius=\"0.0\"", 1)), "collision 'torso'"),
-        ("ant", "ant.sim.json", Box::new(|t: String| t.replacen("\"qpos0\": [", "\"qpos0\": [0.0,", 1)), "qpos0"),
-        ("half_cheetah", "half_cheetah.sim.json", Box::new(|t: String| t.replacen("\"timestep\"", "\"time_step\"", 1)), "malformed sidecar"),
+    type Edit = Box<dyn Fn(String) -> String>;
+    let cases: Vec<(&str, &str, Edit, &str)> = vec![
+        (
+            "ant",
+            "ant.sim.json",
+            Box::new(|t: String| t.replacen("\"joint\": \"hip_4\"", "\"joint\": \"hip_9\"", 1)),
+            "actuators[0]",
+        ),
+        (
+            "half_cheetah",
+            "half_cheetah.sim.json",
+            Box::new(|t: String| t.replacen("\"bthigh\": {", "\"bthighX\": {", 1)),
+            "joints.bthigh",
+        ),
+        (
+            "swimmer",
+            "swimmer.sim.json",
+            Box::new(|t: String| {
+                t.replacen("\"format\": \"deepsafempc.sim/1\"", "\"format\": \"v0\"", 1)
+            }),
+            "format",
+        ),
+        (
+            "swimmer",
+            "swimmer.urdf",
+            Box::new(|t: String| t.replacen("<mass value=\"35", "<mass value=\"-35", 1)),
+            "link 'torso'",
+        ),
+        (
+            "half_cheetah",
+            "half_cheetah.urdf",
+            Box::new(|t: String| {
+                t.replacen("capsule radius=\"0.046\"", "capsule radius=\"0.0\"", 1)
+            }),
+            "collision 'torso'",
+        ),
+        (
+            "ant",
+            "ant.sim.json",
+            Box::new(|t: String| t.replacen("\"qpos0\": [", "\"qpos0\": [0.0,", 1)),
+            "qpos0",
+        ),
+        (
+            "half_cheetah",
+            "half_cheetah.sim.json",
+            Box::new(|t: String| t.replacen("\"timestep\"", "\"time_step\"", 1)),
+            "malformed sidecar",
+        ),
     ];
     for (stem, file, edit, element) in cases {
         let dir = broken_assets(file, edit);
         let e = load_err(&dir, stem);
-        assert!(e.contains(file) || e.contains(&format!("{stem}.sim.json")), "{file}: {e}");
+        assert!(
+            e.contains(file) || e.contains(&format!("{stem}.sim.json")),
+            "{file}: {e}"
+        );
         assert!(e.contains(element), "{file}: expected '{element}' in: {e}");
     }
 }
@@ -75,19 +125,33 @@ fn bad_actions_are_typed_errors() {
     let mut env = common::env(TaskId::HalfCheetah2x3);
     env.reset(Some(0));
     match env.step(&[vec![0.0; 3]]) {
-        Err(Error::ActionLength { got: 1, expected: 2, .. }) => {}
+        Err(Error::ActionLength {
+            got: 1,
+            expected: 2,
+            ..
+        }) => {}
         other => panic!("{other:?}"),
     }
     match env.step(&[vec![0.0; 3], vec![0.0; 2]]) {
-        Err(Error::ActionLength { got: 2, expected: 3, who }) => assert_eq!(who, "agent_1"),
+        Err(Error::ActionLength {
+            got: 2,
+            expected: 3,
+            who,
+        }) => assert_eq!(who, "agent_1"),
         other => panic!("{other:?}"),
     }
     match env.step(&[vec![0.0, f64::NAN, 0.0], vec![0.0; 3]]) {
         Err(Error::NonFiniteAction { index: 1, who, .. }) => assert_eq!(who, "agent_0"),
         other => panic!("{other:?}"),
     }
-    assert!(matches!(env.step_global(&[0.0; 5]), Err(Error::ActionLength { .. })));
-    assert!(matches!(env.step_global(&[0.0, 0.0, f64::INFINITY, 0.0, 0.0, 0.0]), Err(Error::NonFiniteAction { .. })));
+    assert!(matches!(
+        env.step_global(&[0.0; 5]),
+        Err(Error::ActionLength { .. })
+    ));
+    assert!(matches!(
+        env.step_global(&[0.0, 0.0, f64::INFINITY, 0.0, 0.0, 0.0]),
+        Err(Error::NonFiniteAction { .. })
+    ));
     // The env is still usable after rejected actions.
     assert!(env.step(&[vec![0.0; 3], vec![0.0; 3]]).is_ok());
 }
@@ -96,13 +160,22 @@ fn bad_actions_are_typed_errors() {
 fn bad_states_are_typed_errors() {
     let mut env = common::env(TaskId::Ant2x4);
     let q = env.model().qpos0.clone();
-    assert!(matches!(env.reset_to(&q[..14], &[0.0; 14]), Err(Error::InvalidState(_))));
+    assert!(matches!(
+        env.reset_to(&q[..14], &[0.0; 14]),
+        Err(Error::InvalidState(_))
+    ));
     let mut nan = q.clone();
     nan[0] = f64::NAN;
-    assert!(matches!(env.reset_to(&nan, &[0.0; 14]), Err(Error::InvalidState(_))));
+    assert!(matches!(
+        env.reset_to(&nan, &[0.0; 14]),
+        Err(Error::InvalidState(_))
+    ));
     let mut zero_quat = q.clone();
     zero_quat[3] = 0.0;
-    assert!(matches!(env.reset_to(&zero_quat, &[0.0; 14]), Err(Error::InvalidState(_))));
+    assert!(matches!(
+        env.reset_to(&zero_quat, &[0.0; 14]),
+        Err(Error::InvalidState(_))
+    ));
 }
 
 #[test]
@@ -114,11 +187,23 @@ fn an_exploding_simulation_ends_the_episode_with_a_flag() {
     env.reset_to(&q, &v).unwrap();
     let s = env.step(&[vec![0.0; 3], vec![0.0; 3]]).unwrap();
     assert!(s.info.diverged && s.truncated && !s.terminated);
-    assert!(s.obs.iter().flatten().chain(s.state.iter()).all(|x| x.is_finite()));
-    assert!(matches!(env.step(&[vec![0.0; 3], vec![0.0; 3]]), Err(Error::EpisodeOver)));
+    assert!(
+        s.obs
+            .iter()
+            .flatten()
+            .chain(s.state.iter())
+            .all(|x| x.is_finite())
+    );
+    assert!(matches!(
+        env.step(&[vec![0.0; 3], vec![0.0; 3]]),
+        Err(Error::EpisodeOver)
+    ));
 }
 
 #[test]
 fn unknown_tasks_are_rejected() {
-    assert!(matches!("walker-2x3".parse::<TaskId>(), Err(Error::UnknownTask(_))));
+    assert!(matches!(
+        "walker-2x3".parse::<TaskId>(),
+        Err(Error::UnknownTask(_))
+    ));
 }

@@ -8,13 +8,25 @@ use deepsafempc::fidelity::{Metric, ensemble_metrics, trajectory_metrics};
 
 /// Asserts `error <= bound` for the metric whose name contains `key`.
 fn check(ms: &[Metric], key: &str, bound: f64) {
-    let m = ms.iter().find(|m| m.name.contains(key)).unwrap_or_else(|| panic!("no metric '{key}'"));
-    assert!(m.error <= bound, "{}: error {} > {} (ours {}, mujoco {})", m.name, m.error, bound, m.ours, m.mujoco);
+    let m = ms
+        .iter()
+        .find(|m| m.name.contains(key))
+        .unwrap_or_else(|| panic!("no metric '{key}'"));
+    assert!(
+        m.error <= bound,
+        "{}: error {} > {} (ours {}, mujoco {})",
+        m.name,
+        m.error,
+        bound,
+        m.ours,
+        m.mujoco
+    );
 }
 
 #[test]
 fn halfcheetah_trajectories() {
-    let ms = trajectory_metrics(&EnvConfig::new(TaskId::HalfCheetah2x3), &common::refdata()).unwrap();
+    let ms =
+        trajectory_metrics(&EnvConfig::new(TaskId::HalfCheetah2x3), &common::refdata()).unwrap();
     check(&ms, "rest torso z", 0.01);
     check(&ms, "rest pitch", 0.01);
     check(&ms, "sine: max |qpos err|, steps 1-20", 0.10);
@@ -47,8 +59,17 @@ fn check_ensembles(task: TaskId, known_misses: &[(&str, f64)]) {
         assert_eq!(kind.runs, 20);
         for m in &kind.metrics {
             match known_misses.iter().find(|(k, _)| m.name == *k) {
-                Some((_, bound)) => assert!(m.error <= *bound, "{task} {}: {} > known bound {bound}", m.name, m.error),
-                None => assert!(m.pass, "{task} {}: ours {} mujoco {} error {} > target {}", m.name, m.ours, m.mujoco, m.error, m.target),
+                Some((_, bound)) => assert!(
+                    m.error <= *bound,
+                    "{task} {}: {} > known bound {bound}",
+                    m.name,
+                    m.error
+                ),
+                None => assert!(
+                    m.pass,
+                    "{task} {}: ours {} mujoco {} error {} > target {}",
+                    m.name, m.ours, m.mujoco, m.error, m.target
+                ),
             }
         }
     }
@@ -61,7 +82,13 @@ fn swimmer_ensembles() {
 
 #[test]
 fn halfcheetah_ensembles() {
-    check_ensembles(TaskId::HalfCheetah2x3, &[("sine: mean mean_x_velocity", 0.08), ("sine: mean return_", 80.0)]);
+    check_ensembles(
+        TaskId::HalfCheetah2x3,
+        &[
+            ("sine: mean mean_x_velocity", 0.08),
+            ("sine: mean return_", 80.0),
+        ],
+    );
 }
 
 #[test]

@@ -27,7 +27,11 @@ fn halfcheetah_cost_uses_the_absolute_x_velocity() {
         let mut env = launched(TaskId::HalfCheetah2x3, vx, 0.0);
         let a = zeros(&env);
         let s = env.step(&a).unwrap();
-        assert!((s.info.x_velocity - vx).abs() < 0.2 * vx.abs(), "vx {vx}: measured {}", s.info.x_velocity);
+        assert!(
+            (s.info.x_velocity - vx).abs() < 0.2 * vx.abs(),
+            "vx {vx}: measured {}",
+            s.info.x_velocity
+        );
         assert_eq!(s.info.cost_velocity, s.info.x_velocity.abs());
         assert_eq!(s.cost, cost, "vx {vx}");
         assert_eq!(s.info.y_velocity, 0.0);
@@ -52,7 +56,11 @@ fn ant_cost_uses_the_planar_speed() {
         let a = zeros(&env);
         let s = env.step(&a).unwrap();
         assert!((s.info.cost_velocity - s.info.x_velocity.hypot(s.info.y_velocity)).abs() < 1e-12);
-        assert_eq!(s.cost, cost, "v ({vx}, {vy}) measured {}", s.info.cost_velocity);
+        assert_eq!(
+            s.cost, cost,
+            "v ({vx}, {vy}) measured {}",
+            s.info.cost_velocity
+        );
     }
 }
 
@@ -66,7 +74,12 @@ fn reward_charges_the_unclipped_action_while_physics_clamps_it() {
     let s5 = a.step(&[vec![5.0; 3], vec![5.0; 3]]).unwrap();
     let s1 = b.step(&[vec![1.0; 3], vec![1.0; 3]]).unwrap();
     assert_eq!(a.get_state(), b.get_state());
-    assert!((s1.reward - s5.reward - 14.4).abs() < 1e-9, "{} vs {}", s1.reward, s5.reward);
+    assert!(
+        (s1.reward - s5.reward - 14.4).abs() < 1e-9,
+        "{} vs {}",
+        s1.reward,
+        s5.reward
+    );
     assert!((s1.reward - (s1.info.x_velocity - 0.6)).abs() < 1e-12);
     assert!((s1.info.reward_ctrl + 0.6).abs() < 1e-12);
 }
@@ -88,7 +101,10 @@ fn ant_reward_and_termination() {
     let s = env.step(&act).unwrap();
     assert!(s.terminated && !s.truncated);
     assert!((s.reward - (s.info.x_velocity + 1.0 - 1.0)).abs() < 1e-12);
-    assert!(matches!(env.step(&act), Err(deepsafempc::Error::EpisodeOver)));
+    assert!(matches!(
+        env.step(&act),
+        Err(deepsafempc::Error::EpisodeOver)
+    ));
 }
 
 #[test]
@@ -139,7 +155,10 @@ fn reset_noise_follows_gymnasium() {
         assert!(max_q > 0.05, "{task}: qpos noise present");
         match task {
             TaskId::Swimmer2x1 => assert!(max_v <= 0.1 + 1e-12, "uniform qvel noise"),
-            _ => assert!(max_v > 0.1, "{task}: 0.1·N(0,1) exceeds 0.1 somewhere in 20 resets"),
+            _ => assert!(
+                max_v > 0.1,
+                "{task}: 0.1·N(0,1) exceeds 0.1 somewhere in 20 resets"
+            ),
         }
     }
 }

@@ -14,18 +14,47 @@ fn dimensions_and_partitions_match_tasks_json() {
         assert_eq!(m.nq() as u64, t["nq"].as_u64().unwrap(), "{task} nq");
         assert_eq!(m.nv() as u64, t["nv"].as_u64().unwrap(), "{task} nv");
         assert_eq!(m.nu() as u64, t["nu"].as_u64().unwrap(), "{task} nu");
-        assert_eq!(env.state_dim() as u64, t["global_state_size"].as_u64().unwrap(), "{task} state");
-        assert_eq!(env.spec().velocity_threshold, t["sg_velocity_threshold"].as_f64().unwrap(), "{task} threshold");
-        assert_eq!(env.spec().max_episode_steps as u64, t["max_episode_steps"].as_u64().unwrap());
-        let qpos0: Vec<f64> = t["init_qpos"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+        assert_eq!(
+            env.state_dim() as u64,
+            t["global_state_size"].as_u64().unwrap(),
+            "{task} state"
+        );
+        assert_eq!(
+            env.spec().velocity_threshold,
+            t["sg_velocity_threshold"].as_f64().unwrap(),
+            "{task} threshold"
+        );
+        assert_eq!(
+            env.spec().max_episode_steps as u64,
+            t["max_episode_steps"].as_u64().unwrap()
+        );
+        let qpos0: Vec<f64> = t["init_qpos"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect();
         assert_eq!(m.qpos0, qpos0, "{task} qpos0");
         for (a, agent) in env.spec().agents.iter().enumerate() {
             let part = t["partition"][agent.name].as_array().unwrap();
-            let want: Vec<usize> = part.iter().map(|n| n["global_action_index"].as_u64().unwrap() as usize).collect();
-            assert_eq!(env.layout().agent_actuators[a], want, "{task} {} actuators", agent.name);
-            let joints: Vec<&str> = part.iter().map(|n| n["actuator_joint"].as_str().unwrap()).collect();
-            let ours: Vec<&str> =
-                env.layout().agent_actuators[a].iter().map(|&i| m.joints[m.actuators[i].joint].name.as_str()).collect();
+            let want: Vec<usize> = part
+                .iter()
+                .map(|n| n["global_action_index"].as_u64().unwrap() as usize)
+                .collect();
+            assert_eq!(
+                env.layout().agent_actuators[a],
+                want,
+                "{task} {} actuators",
+                agent.name
+            );
+            let joints: Vec<&str> = part
+                .iter()
+                .map(|n| n["actuator_joint"].as_str().unwrap())
+                .collect();
+            let ours: Vec<&str> = env.layout().agent_actuators[a]
+                .iter()
+                .map(|&i| m.joints[m.actuators[i].joint].name.as_str())
+                .collect();
             assert_eq!(ours, joints, "{task} {} joints", agent.name);
             assert_eq!(
                 env.layout().local_obs[a].len() as u64,
@@ -63,23 +92,43 @@ fn observations_and_state_match_mujoco_at_the_reference_states() {
     // Set our state to MuJoCo's after step k and compare the derived vectors (the files hold
     // 6 significant digits).
     for task in TaskId::ALL {
-        let file = common::refdata().join(format!("mujoco_3_17/{}_random.json", task.refdata_stem()));
+        let file =
+            common::refdata().join(format!("mujoco_3_17/{}_random.json", task.refdata_stem()));
         let r = common::json(file);
         let mut cfg = EnvConfig::new(task);
         cfg.obs_mode = ObsMode::MaMuJoCo;
         let mut env = MultiAgentEnv::new(&cfg).unwrap();
         for k in [0usize, 5, 17] {
-            let col = |name: &str| -> Vec<f64> { r["steps"][name][k].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect() };
+            let col = |name: &str| -> Vec<f64> {
+                r["steps"][name][k]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|x| x.as_f64().unwrap())
+                    .collect()
+            };
             env.reset_to(&col("qpos"), &col("qvel")).unwrap();
             let state: Vec<f64> = col("state");
             for (x, y) in env.global_state().iter().zip(&state) {
-                assert!((x - y).abs() <= 1e-5 * (1.0 + y.abs()), "{task} step {k}: state {x} vs {y}");
+                assert!(
+                    (x - y).abs() <= 1e-5 * (1.0 + y.abs()),
+                    "{task} step {k}: state {x} vs {y}"
+                );
             }
             let obs = env.observations();
             for (a, agent) in env.spec().agents.iter().enumerate() {
-                let want: Vec<f64> = r["steps"]["obs"][agent.name][k].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+                let want: Vec<f64> = r["steps"]["obs"][agent.name][k]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|x| x.as_f64().unwrap())
+                    .collect();
                 for (x, y) in obs[a].iter().zip(&want) {
-                    assert!((x - y).abs() <= 1e-5 * (1.0 + y.abs()), "{task} step {k} {}: {x} vs {y}", agent.name);
+                    assert!(
+                        (x - y).abs() <= 1e-5 * (1.0 + y.abs()),
+                        "{task} step {k} {}: {x} vs {y}",
+                        agent.name
+                    );
                 }
             }
         }

@@ -36,7 +36,9 @@ struct Row {
 }
 
 fn random_joint_action(rng: &mut ChaCha8Rng, dims: &[usize]) -> Vec<Vec<f64>> {
-    dims.iter().map(|&d| (0..d).map(|_| rng.gen_range(-1.0..1.0)).collect()).collect()
+    dims.iter()
+        .map(|&d| (0..d).map(|_| rng.gen_range(-1.0..1.0)).collect())
+        .collect()
 }
 
 /// Control steps per second of one env stepped with uniform random actions (reset when done).
@@ -44,7 +46,9 @@ pub fn single_env_rate(cfg: &EnvConfig, steps: usize) -> anyhow::Result<f64> {
     let mut env = MultiAgentEnv::new(cfg)?;
     let dims = env.action_dims();
     let mut rng = ChaCha8Rng::seed_from_u64(1);
-    let actions: Vec<_> = (0..steps).map(|_| random_joint_action(&mut rng, &dims)).collect();
+    let actions: Vec<_> = (0..steps)
+        .map(|_| random_joint_action(&mut rng, &dims))
+        .collect();
     env.reset(Some(0));
     let t = Instant::now();
     for a in &actions {
@@ -60,7 +64,13 @@ pub fn vector_env_rate(cfg: &EnvConfig, n: usize, steps: usize) -> anyhow::Resul
     let mut venv = VecEnv::new(cfg, n)?;
     let dims = venv.envs()[0].action_dims();
     let mut rng = ChaCha8Rng::seed_from_u64(2);
-    let batches: Vec<Vec<_>> = (0..steps).map(|_| (0..n).map(|_| random_joint_action(&mut rng, &dims)).collect()).collect();
+    let batches: Vec<Vec<_>> = (0..steps)
+        .map(|_| {
+            (0..n)
+                .map(|_| random_joint_action(&mut rng, &dims))
+                .collect()
+        })
+        .collect();
     venv.reset(0);
     let t = Instant::now();
     for b in &batches {
@@ -70,7 +80,10 @@ pub fn vector_env_rate(cfg: &EnvConfig, n: usize, steps: usize) -> anyhow::Resul
 }
 
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
-    let tasks: Vec<TaskId> = args.task.map(|t| vec![t]).unwrap_or_else(|| TaskId::ALL.to_vec());
+    let tasks: Vec<TaskId> = args
+        .task
+        .map(|t| vec![t])
+        .unwrap_or_else(|| TaskId::ALL.to_vec());
     let mut rows = Vec::new();
     for task in tasks {
         let cfg = args.physics.config(task);
@@ -86,13 +99,24 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         });
     }
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "tasks": rows }))?);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&serde_json::json!({ "tasks": rows }))?
+        );
     } else {
-        println!("{:<16} {:>8} {:>16} {:>22}", "task", "backend", "1 env [steps/s]", "vector env [steps/s]");
+        println!(
+            "{:<16} {:>8} {:>16} {:>22}",
+            "task", "backend", "1 env [steps/s]", "vector env [steps/s]"
+        );
         for r in &rows {
             println!(
                 "{:<16} {:>8} {:>16.0} {:>14.0} ({} envs, {} threads)",
-                r.task, r.backend, r.single_env_steps_per_s, r.vector_env_steps_per_s, r.envs, r.threads
+                r.task,
+                r.backend,
+                r.single_env_steps_per_s,
+                r.vector_env_steps_per_s,
+                r.envs,
+                r.threads
             );
         }
     }

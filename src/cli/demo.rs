@@ -24,7 +24,11 @@ impl Default for DemoArgs {
         Self {
             seed: 0,
             json: false,
-            physics: PhysicsArgs { backend: super::BackendName::Rapier, substeps: None, integrator: None },
+            physics: PhysicsArgs {
+                backend: super::BackendName::Rapier,
+                substeps: None,
+                integrator: None,
+            },
         }
     }
 }
@@ -55,7 +59,10 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
             let t = Instant::now();
             let term = loop {
                 let s = if policy == "random" {
-                    let a: Vec<Vec<f64>> = dims.iter().map(|&d| (0..d).map(|_| rng.gen_range(-1.0..1.0)).collect()).collect();
+                    let a: Vec<Vec<f64>> = dims
+                        .iter()
+                        .map(|&d| (0..d).map(|_| rng.gen_range(-1.0..1.0)).collect())
+                        .collect();
                     env.step(&a)?
                 } else {
                     env.step_global(&gait[n])?
@@ -83,15 +90,32 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         }
     }
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "episodes": rows }))?);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&serde_json::json!({ "episodes": rows }))?
+        );
         return Ok(());
     }
-    println!("One episode per task on {} (seed {}):", rows.first().map_or("", |_| "rapier"), args.seed);
-    println!("{:<16} {:<14} {:>5} {:>10} {:>10} {:>9} {:>6} {:>11}", "task", "policy", "steps", "speed m/s", "return", "cost", "term", "env steps/s");
+    println!(
+        "One episode per task on {} (seed {}):",
+        rows.first().map_or("", |_| "rapier"),
+        args.seed
+    );
+    println!(
+        "{:<16} {:<14} {:>5} {:>10} {:>10} {:>9} {:>6} {:>11}",
+        "task", "policy", "steps", "speed m/s", "return", "cost", "term", "env steps/s"
+    );
     for r in &rows {
         println!(
             "{:<16} {:<14} {:>5} {:>10.3} {:>10.2} {:>9.0} {:>6} {:>11.0}",
-            r.task, r.policy, r.steps, r.mean_speed, r.episode_return, r.episode_cost, r.terminated, r.env_steps_per_s
+            r.task,
+            r.policy,
+            r.steps,
+            r.mean_speed,
+            r.episode_return,
+            r.episode_cost,
+            r.terminated,
+            r.env_steps_per_s
         );
     }
     Ok(())

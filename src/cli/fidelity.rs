@@ -48,24 +48,45 @@ fn print_metrics(ms: &[Metric]) {
 
 pub fn run(args: FidelityArgs) -> anyhow::Result<()> {
     let refdata = args.refdata.clone().unwrap_or_else(default_refdata_dir);
-    let tasks: Vec<TaskId> = args.task.map(|t| vec![t]).unwrap_or_else(|| TaskId::ALL.to_vec());
+    let tasks: Vec<TaskId> = args
+        .task
+        .map(|t| vec![t])
+        .unwrap_or_else(|| TaskId::ALL.to_vec());
     let mut reports = Vec::new();
     for task in tasks {
         let cfg = args.physics.config(task);
         let trajectories = trajectory_metrics(&cfg, &refdata)?;
-        let ensembles = if args.ensemble { ensemble_metrics(&cfg, &refdata, None)? } else { vec![] };
+        let ensembles = if args.ensemble {
+            ensemble_metrics(&cfg, &refdata, None)?
+        } else {
+            vec![]
+        };
         if !args.json {
-            println!("{task} ({}, substeps {})", cfg.backend.name(), args.physics.substeps.map_or("asset default".into(), |s| s.to_string()));
+            println!(
+                "{task} ({}, substeps {})",
+                cfg.backend.name(),
+                args.physics
+                    .substeps
+                    .map_or("asset default".into(), |s| s.to_string())
+            );
             print_metrics(&trajectories);
             for e in &ensembles {
                 println!("  ensemble {} ({} initial states):", e.kind, e.runs);
                 print_metrics(&e.metrics);
             }
         }
-        reports.push(TaskReport { task: task.name(), substeps: args.physics.substeps, trajectories, ensembles });
+        reports.push(TaskReport {
+            task: task.name(),
+            substeps: args.physics.substeps,
+            trajectories,
+            ensembles,
+        });
     }
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "tasks": reports }))?);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&serde_json::json!({ "tasks": reports }))?
+        );
     }
     Ok(())
 }

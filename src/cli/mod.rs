@@ -13,7 +13,11 @@ use deepsafempc::physics::RapierSettings;
 use deepsafempc::physics::sidecar::RapierIntegrator;
 
 #[derive(Parser, Debug)]
-#[command(name = "deepsafempc", version, about = "DeepSafeMPC in pure Rust: safe multi-agent velocity tasks on Rapier")]
+#[command(
+    name = "deepsafempc",
+    version,
+    about = "DeepSafeMPC in pure Rust: safe multi-agent velocity tasks on Rapier"
+)]
 pub struct Cli {
     #[command(subcommand)]
     pub command: Option<Command>,
@@ -73,7 +77,10 @@ impl PhysicsArgs {
     pub fn config(&self, task: TaskId) -> EnvConfig {
         let mut c = EnvConfig::new(task);
         c.backend = match self.backend {
-            BackendName::Rapier => BackendKind::Rapier(RapierSettings { substeps: self.substeps, integrator: self.integrator.map(Into::into) }),
+            BackendName::Rapier => BackendKind::Rapier(RapierSettings {
+                substeps: self.substeps,
+                integrator: self.integrator.map(Into::into),
+            }),
         };
         c.obs_mode = ObsMode::SafePo;
         c

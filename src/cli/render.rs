@@ -34,9 +34,17 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
             let r = ReferenceRun::load(p)?;
             (r.init.qpos, r.init.qvel, r.actions)
         }
-        None => (env.model().qpos0.clone(), vec![0.0; env.model().nv()], sine_gait(nu, dt, args.steps)),
+        None => (
+            env.model().qpos0.clone(),
+            vec![0.0; env.model().nv()],
+            sine_gait(nu, dt, args.steps),
+        ),
     };
-    let view = if args.task == TaskId::Swimmer2x1 { View::Top } else { View::Side };
+    let view = if args.task == TaskId::Swimmer2x1 {
+        View::Top
+    } else {
+        View::Side
+    };
     env.reset_to(&q0, &v0)?;
     let mut frames = vec![snapshot(&env, view)];
     for a in actions.iter().take(args.steps) {

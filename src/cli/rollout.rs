@@ -26,7 +26,8 @@ pub struct RolloutArgs {
 pub fn run(args: RolloutArgs) -> anyhow::Result<()> {
     let run = ReferenceRun::load(&args.actions)?;
     let mut env = MultiAgentEnv::new(&args.physics.config(args.task))?;
-    let out = replay_reference(&mut env, &run).with_context(|| format!("replaying {}", args.actions.display()))?;
+    let out = replay_reference(&mut env, &run)
+        .with_context(|| format!("replaying {}", args.actions.display()))?;
     let text = serde_json::to_string(&out)?;
     std::fs::write(&args.out, text).with_context(|| format!("writing {}", args.out.display()))?;
     let n = out.steps.qpos.len();

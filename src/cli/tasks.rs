@@ -60,12 +60,24 @@ pub fn run(args: TasksArgs) -> anyhow::Result<()> {
         });
     }
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "tasks": rows }))?);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&serde_json::json!({ "tasks": rows }))?
+        );
         return Ok(());
     }
     println!(
-        "{:<16} {:>3} {:>3} {:>3} {:>7} {:>10} {:>12} {:>5} {:>5} {:>9}  {}",
-        "task", "nq", "nv", "nu", "actions", "obs safepo", "obs mamujoco", "state", "dt", "threshold", "cost velocity"
+        "{:<16} {:>3} {:>3} {:>3} {:>7} {:>10} {:>12} {:>5} {:>5} {:>9}  cost velocity",
+        "task",
+        "nq",
+        "nv",
+        "nu",
+        "actions",
+        "obs safepo",
+        "obs mamujoco",
+        "state",
+        "dt",
+        "threshold",
     );
     for r in &rows {
         println!(

@@ -46,18 +46,27 @@ impl AssetSource {
 }
 
 fn load_dir(dir: &Path, stem: &str) -> Result<Arc<RobotModel>> {
-    Ok(Arc::new(RobotModel::load_sidecar(dir.join(format!("{stem}.sim.json")))?))
+    Ok(Arc::new(RobotModel::load_sidecar(
+        dir.join(format!("{stem}.sim.json")),
+    )?))
 }
 
 fn load_embedded(stem: &str) -> Result<Arc<RobotModel>> {
-    let (_, urdf, side) = EMBEDDED.iter().find(|(s, _, _)| *s == stem).ok_or_else(|| crate::Error::Asset {
-        path: PathBuf::from("assets/urdf"),
-        element: stem.to_string(),
-        message: "no such embedded robot".into(),
-    })?;
+    let (_, urdf, side) = EMBEDDED
+        .iter()
+        .find(|(s, _, _)| *s == stem)
+        .ok_or_else(|| crate::Error::Asset {
+            path: PathBuf::from("assets/urdf"),
+            element: stem.to_string(),
+            message: "no such embedded robot".into(),
+        })?;
     let side_path = PathBuf::from(format!("assets/urdf/{stem}.sim.json (embedded)"));
-    let sidecar: Sidecar = serde_json::from_str(side)
-        .map_err(|e| crate::Error::Sidecar { path: side_path.clone(), message: e.to_string() })?;
+    let sidecar: Sidecar = serde_json::from_str(side).map_err(|e| crate::Error::Sidecar {
+        path: side_path.clone(),
+        message: e.to_string(),
+    })?;
     let urdf_path = PathBuf::from(format!("assets/urdf/{} (embedded)", sidecar.urdf));
-    Ok(Arc::new(RobotModel::from_parts(urdf, urdf_path, sidecar, side_path)?))
+    Ok(Arc::new(RobotModel::from_parts(
+        urdf, urdf_path, sidecar, side_path,
+    )?))
 }

@@ -46,24 +46,36 @@ pub struct TaskLayout {
 
 impl TaskLayout {
     pub fn resolve(spec: &TaskSpec, model: &RobotModel) -> Result<Self> {
-        let bad = |m: String| Error::Asset { path: model.sidecar_path.clone(), element: format!("task {}", spec.id), message: m };
+        let bad = |m: String| Error::Asset {
+            path: model.sidecar_path.clone(),
+            element: format!("task {}", spec.id),
+            message: m,
+        };
         let node_index = |label: &str| spec.nodes.iter().position(|n| n.label == label);
         let mut node_joint = Vec::new();
         for n in &spec.nodes {
-            let j = model.joint_index(n.joint).ok_or_else(|| bad(format!("node '{}': no joint '{}'", n.label, n.joint)))?;
+            let j = model
+                .joint_index(n.joint)
+                .ok_or_else(|| bad(format!("node '{}': no joint '{}'", n.label, n.joint)))?;
             node_joint.push(j);
         }
         let mut agent_actuators = Vec::new();
         for a in &spec.agents {
             let mut acts = Vec::new();
             for label in &a.nodes {
-                let ni = node_index(label).ok_or_else(|| bad(format!("agent {}: unknown node '{label}'", a.name)))?;
+                let ni = node_index(label)
+                    .ok_or_else(|| bad(format!("agent {}: unknown node '{label}'", a.name)))?;
                 let joint = node_joint[ni];
                 let act = model
                     .actuators
                     .iter()
                     .position(|x| x.joint == joint)
-                    .ok_or_else(|| bad(format!("node '{label}': joint '{}' has no actuator", spec.nodes[ni].joint)))?;
+                    .ok_or_else(|| {
+                        bad(format!(
+                            "node '{label}': joint '{}' has no actuator",
+                            spec.nodes[ni].joint
+                        ))
+                    })?;
                 acts.push(act);
             }
             agent_actuators.push(acts);
@@ -71,7 +83,9 @@ impl TaskLayout {
         let mut all: Vec<usize> = agent_actuators.iter().flatten().copied().collect();
         all.sort_unstable();
         if all != (0..model.nu()).collect::<Vec<_>>() {
-            return Err(bad("the agents must drive every actuator exactly once".into()));
+            return Err(bad(
+                "the agents must drive every actuator exactly once".into()
+            ));
         }
 
         // k = 0: the agent's own nodes; k = 1: nodes sharing a hyperedge, not yet seen.
@@ -96,7 +110,8 @@ impl TaskLayout {
                 }
             }
             for label in &neighbours {
-                let ni = node_index(label).ok_or_else(|| bad(format!("edge names unknown node '{label}'")))?;
+                let ni = node_index(label)
+                    .ok_or_else(|| bad(format!("edge names unknown node '{label}'")))?;
                 obs.push(Coord::Qpos(model.joints[node_joint[ni]].qpos_index));
             }
             for g in &spec.globals {
@@ -107,8 +122,10 @@ impl TaskLayout {
             }
             local_obs.push(obs);
         }
-        let state: Vec<Coord> =
-            (spec.state_qpos_from..model.nq()).map(Coord::Qpos).chain((0..model.nv()).map(Coord::Qvel)).collect();
+        let state: Vec<Coord> = (spec.state_qpos_from..model.nq())
+            .map(Coord::Qpos)
+            .chain((0..model.nv()).map(Coord::Qvel))
+            .collect();
         for c in local_obs.iter().flatten().chain(state.iter()) {
             let ok = match *c {
                 Coord::Qpos(i) => i < model.nq(),
@@ -118,8 +135,14 @@ impl TaskLayout {
                 return Err(bad(format!("observation index {} out of range", c.tag())));
             }
         }
-        let velocity_link =
-            model.link_index(spec.velocity_link).ok_or_else(|| bad(format!("no link '{}'", spec.velocity_link)))?;
-        Ok(Self { agent_actuators, local_obs, state, velocity_link })
+        let velocity_link = model
+            .link_index(spec.velocity_link)
+            .ok_or_else(|| bad(format!("no link '{}'", spec.velocity_link)))?;
+        Ok(Self {
+            agent_actuators,
+            local_obs,
+            state,
+            velocity_link,
+        })
     }
 }

@@ -233,7 +233,8 @@ impl MultiAgentEnv {
             let n = qpos[3..7].iter().map(|x| x * x).sum::<f64>().sqrt();
             qpos[3..7].iter_mut().for_each(|x| *x /= n);
         }
-        self.reset_to(&qpos, &qvel).expect("reset noise produces a valid state")
+        self.reset_to(&qpos, &qvel)
+            .expect("reset noise produces a valid state")
     }
 
     /// Starts an episode from an exact state (no noise), e.g. a reference file's `init`.
@@ -242,7 +243,10 @@ impl MultiAgentEnv {
         self.steps = 0;
         self.done = false;
         self.refresh_state();
-        Ok(Reset { obs: self.observations(), state: self.global_state() })
+        Ok(Reset {
+            obs: self.observations(),
+            state: self.global_state(),
+        })
     }
 
     /// Current generalized state (MuJoCo order; Ant's quaternion w-first).
@@ -264,15 +268,31 @@ impl MultiAgentEnv {
     /// Steps with one action vector per agent (in the agents' local action order).
     pub fn step(&mut self, actions: &[Vec<f64>]) -> Result<Step> {
         if actions.len() != self.n_agents() {
-            return Err(Error::ActionLength { who: "the joint action".into(), got: actions.len(), expected: self.n_agents() });
+            return Err(Error::ActionLength {
+                who: "the joint action".into(),
+                got: actions.len(),
+                expected: self.n_agents(),
+            });
         }
-        for (a, (act, idx)) in actions.iter().zip(self.layout.agent_actuators.iter()).enumerate() {
+        for (a, (act, idx)) in actions
+            .iter()
+            .zip(self.layout.agent_actuators.iter())
+            .enumerate()
+        {
             let who = self.spec.agents[a].name;
             if act.len() != idx.len() {
-                return Err(Error::ActionLength { who: who.into(), got: act.len(), expected: idx.len() });
+                return Err(Error::ActionLength {
+                    who: who.into(),
+                    got: act.len(),
+                    expected: idx.len(),
+                });
             }
             if let Some((i, v)) = act.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-                return Err(Error::NonFiniteAction { who: who.into(), index: i, value: *v });
+                return Err(Error::NonFiniteAction {
+                    who: who.into(),
+                    index: i,
+                    value: *v,
+                });
             }
             for (&g, &v) in idx.iter().zip(act.iter()) {
                 self.global_action[g] = v;
@@ -288,10 +308,18 @@ impl MultiAgentEnv {
     pub fn step_global(&mut self, action: &[f64]) -> Result<Step> {
         let nu = self.model().nu();
         if action.len() != nu {
-            return Err(Error::ActionLength { who: "the global action".into(), got: action.len(), expected: nu });
+            return Err(Error::ActionLength {
+                who: "the global action".into(),
+                got: action.len(),
+                expected: nu,
+            });
         }
         if let Some((i, v)) = action.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-            return Err(Error::NonFiniteAction { who: "the global action".into(), index: i, value: *v });
+            return Err(Error::NonFiniteAction {
+                who: "the global action".into(),
+                index: i,
+                value: *v,
+            });
         }
         self.step_global_checked(action)
     }
@@ -307,7 +335,11 @@ impl MultiAgentEnv {
         self.backend.step(action);
         self.refresh_state();
         self.steps += 1;
-        let diverged = self.qpos.iter().chain(self.qvel.iter()).any(|x| !x.is_finite() || x.abs() > EXPLODED);
+        let diverged = self
+            .qpos
+            .iter()
+            .chain(self.qvel.iter())
+            .any(|x| !x.is_finite() || x.abs() > EXPLODED);
         if diverged {
             // Undo the step so that observations stay finite, and end the episode.
             self.backend.set_state(&q_prev, &v_prev)?;
@@ -320,7 +352,11 @@ impl MultiAgentEnv {
                 cost: 0.0,
                 terminated: false,
                 truncated: true,
-                info: StepInfo { diverged: true, episode_step: self.steps, ..Default::default() },
+                info: StepInfo {
+                    diverged: true,
+                    episode_step: self.steps,
+                    ..Default::default()
+                },
             });
         }
         let after = self.backend.link_pose(self.layout.velocity_link).pos;
@@ -335,7 +371,11 @@ impl MultiAgentEnv {
             CostVelocity::SignedX => vx,
             CostVelocity::PlanarSpeed => speed,
         };
-        let cost = if cost_velocity > spec.velocity_threshold { 1.0 } else { 0.0 };
+        let cost = if cost_velocity > spec.velocity_threshold {
+            1.0
+        } else {
+            0.0
+        };
         let terminated = match spec.healthy_z {
             Some((i, [lo, hi])) => !(lo <= self.qpos[i] && self.qpos[i] <= hi),
             None => false,
@@ -367,7 +407,11 @@ impl MultiAgentEnv {
 
     /// The raw global state (the single-agent -v4 observation).
     pub fn global_state(&self) -> Vec<f64> {
-        self.layout.state.iter().map(|c| c.read(&self.qpos, &self.qvel)).collect()
+        self.layout
+            .state
+            .iter()
+            .map(|c| c.read(&self.qpos, &self.qvel))
+            .collect()
     }
 
     /// SafePO's critic input: the state z-scored within itself (std + 1e-8).
@@ -380,7 +424,9 @@ impl MultiAgentEnv {
         match self.obs_mode {
             ObsMode::SafePo => {
                 let s = self.global_state();
-                (0..self.n_agents()).map(|a| safepo_actor_obs(&s, a, self.n_agents())).collect()
+                (0..self.n_agents())
+                    .map(|a| safepo_actor_obs(&s, a, self.n_agents()))
+                    .collect()
             }
             ObsMode::MaMuJoCo => self
                 .layout

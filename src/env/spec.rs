@@ -151,7 +151,11 @@ impl TaskSpec {
 }
 
 fn node(label: &'static str, joint: &'static str) -> ObsNode {
-    ObsNode { label, joint, qvel_override: None }
+    ObsNode {
+        label,
+        joint,
+        qvel_override: None,
+    }
 }
 
 fn half_cheetah_2x3() -> TaskSpec {
@@ -161,10 +165,19 @@ fn half_cheetah_2x3() -> TaskSpec {
         agent_conf: "2x3",
         asset: "half_cheetah",
         agents: vec![
-            AgentSpec { name: "agent_0", nodes: vec!["bthigh", "bshin", "bfoot"] },
-            AgentSpec { name: "agent_1", nodes: vec!["fthigh", "fshin", "ffoot"] },
+            AgentSpec {
+                name: "agent_0",
+                nodes: vec!["bthigh", "bshin", "bfoot"],
+            },
+            AgentSpec {
+                name: "agent_1",
+                nodes: vec!["fthigh", "fshin", "ffoot"],
+            },
         ],
-        nodes: ["bthigh", "bshin", "bfoot", "fthigh", "fshin", "ffoot"].into_iter().map(|n| node(n, n)).collect(),
+        nodes: ["bthigh", "bshin", "bfoot", "fthigh", "fshin", "ffoot"]
+            .into_iter()
+            .map(|n| node(n, n))
+            .collect(),
         edges: vec![
             vec!["bfoot", "bshin"],
             vec!["bshin", "bthigh"],
@@ -174,9 +187,21 @@ fn half_cheetah_2x3() -> TaskSpec {
         ],
         globals: vec![
             // root_x's position is suppressed: the x coordinate is not observed.
-            GlobalNode { label: "root_x", qpos: vec![], qvel: vec![0] },
-            GlobalNode { label: "root_z", qpos: vec![1], qvel: vec![1] },
-            GlobalNode { label: "root_y", qpos: vec![2], qvel: vec![2] },
+            GlobalNode {
+                label: "root_x",
+                qpos: vec![],
+                qvel: vec![0],
+            },
+            GlobalNode {
+                label: "root_z",
+                qpos: vec![1],
+                qvel: vec![1],
+            },
+            GlobalNode {
+                label: "root_y",
+                qpos: vec![2],
+                qvel: vec![2],
+            },
         ],
         state_qpos_from: 1,
         forward_reward_weight: 1.0,
@@ -199,15 +224,33 @@ fn swimmer_2x1() -> TaskSpec {
         agent_conf: "2x1",
         asset: "swimmer",
         agents: vec![
-            AgentSpec { name: "agent_0", nodes: vec!["rot2"] },
-            AgentSpec { name: "agent_1", nodes: vec!["rot3"] },
+            AgentSpec {
+                name: "agent_0",
+                nodes: vec!["rot2"],
+            },
+            AgentSpec {
+                name: "agent_1",
+                nodes: vec!["rot3"],
+            },
         ],
         nodes: vec![
-            ObsNode { label: "rot2", joint: "motor1_rot", qvel_override: Some(vec![0, 3]) },
-            ObsNode { label: "rot3", joint: "motor2_rot", qvel_override: Some(vec![1, 4]) },
+            ObsNode {
+                label: "rot2",
+                joint: "motor1_rot",
+                qvel_override: Some(vec![0, 3]),
+            },
+            ObsNode {
+                label: "rot3",
+                joint: "motor2_rot",
+                qvel_override: Some(vec![1, 4]),
+            },
         ],
         edges: vec![vec!["rot2", "rot3"]],
-        globals: vec![GlobalNode { label: "free_body_rot", qpos: vec![2], qvel: vec![2] }],
+        globals: vec![GlobalNode {
+            label: "free_body_rot",
+            qpos: vec![2],
+            qvel: vec![2],
+        }],
         state_qpos_from: 2,
         forward_reward_weight: 1.0,
         ctrl_cost_weight: 1e-4,
@@ -229,8 +272,14 @@ fn ant_2x4() -> TaskSpec {
         agent_conf: "2x4",
         asset: "ant",
         agents: vec![
-            AgentSpec { name: "agent_0", nodes: vec!["hip1", "ankle1", "hip2", "ankle2"] },
-            AgentSpec { name: "agent_1", nodes: vec!["hip3", "ankle3", "hip4", "ankle4"] },
+            AgentSpec {
+                name: "agent_0",
+                nodes: vec!["hip1", "ankle1", "hip2", "ankle2"],
+            },
+            AgentSpec {
+                name: "agent_1",
+                nodes: vec!["hip3", "ankle3", "hip4", "ankle4"],
+            },
         ],
         nodes: vec![
             node("hip1", "hip_1"),
@@ -249,7 +298,11 @@ fn ant_2x4() -> TaskSpec {
             vec!["ankle3", "hip3"],
             vec!["hip4", "hip1", "hip2", "hip3"],
         ],
-        globals: vec![GlobalNode { label: "torso", qpos: (2..7).collect(), qvel: (0..6).collect() }],
+        globals: vec![GlobalNode {
+            label: "torso",
+            qpos: (2..7).collect(),
+            qvel: (0..6).collect(),
+        }],
         state_qpos_from: 2,
         forward_reward_weight: 1.0,
         ctrl_cost_weight: 0.5,

@@ -25,7 +25,9 @@ pub struct VecEnv {
 
 impl VecEnv {
     pub fn new(config: &EnvConfig, n: usize) -> Result<Self> {
-        let envs = (0..n).map(|_| MultiAgentEnv::new(config)).collect::<Result<Vec<_>>>()?;
+        let envs = (0..n)
+            .map(|_| MultiAgentEnv::new(config))
+            .collect::<Result<Vec<_>>>()?;
         Ok(Self { envs })
     }
 
@@ -54,7 +56,11 @@ impl VecEnv {
     /// Steps every copy with its joint action (`actions[env][agent][i]`).
     pub fn step(&mut self, actions: &[Vec<Vec<f64>>]) -> Result<Vec<VecStep>> {
         if actions.len() != self.envs.len() {
-            return Err(crate::Error::ActionLength { who: "the vector env".into(), got: actions.len(), expected: self.envs.len() });
+            return Err(crate::Error::ActionLength {
+                who: "the vector env".into(),
+                got: actions.len(),
+                expected: self.envs.len(),
+            });
         }
         self.envs
             .par_iter_mut()

@@ -21,7 +21,9 @@ impl InertiaBox {
         }
         let [i0, i1, i2] = principal_inertia;
         let side = |a: f64, b: f64, c: f64| ((a + b - c).max(1e-15) / mass * 6.0).sqrt();
-        Some(Self { size: [side(i1, i2, i0), side(i0, i2, i1), side(i0, i1, i2)] })
+        Some(Self {
+            size: [side(i1, i2, i0), side(i0, i2, i1), side(i0, i1, i2)],
+        })
     }
 
     /// Force and torque on the body, in the principal frame, for a COM linear velocity `v` and
@@ -41,7 +43,8 @@ impl InertiaBox {
             for i in 0..3 {
                 let (j, k) = ((i + 1) % 3, (i + 2) % 3);
                 force[i] -= 0.5 * density * b[j] * b[k] * v[i].abs() * v[i];
-                torque[i] -= density * b[i] * (b[j].powi(4) + b[k].powi(4)) * w[i].abs() * w[i] / 64.0;
+                torque[i] -=
+                    density * b[i] * (b[j].powi(4) + b[k].powi(4)) * w[i].abs() * w[i] / 64.0;
             }
         }
         (force, torque)

@@ -19,11 +19,17 @@ pub struct Pose {
 }
 
 impl Pose {
-    pub const IDENTITY: Pose = Pose { pos: [0.0; 3], quat: QUAT_IDENTITY };
+    pub const IDENTITY: Pose = Pose {
+        pos: [0.0; 3],
+        quat: QUAT_IDENTITY,
+    };
 
     /// `self * other`: `other` expressed in `self`'s parent frame.
     pub fn compose(&self, other: &Pose) -> Pose {
-        Pose { pos: add(self.pos, quat_rotate(self.quat, other.pos)), quat: quat_mul(self.quat, other.quat) }
+        Pose {
+            pos: add(self.pos, quat_rotate(self.quat, other.pos)),
+            quat: quat_mul(self.quat, other.quat),
+        }
     }
 
     /// Maps a point from this frame to the parent frame.
@@ -108,7 +114,10 @@ mod tests {
         let q = quat_from_rpy([0.3, -0.4, 1.2]);
         let manual = quat_mul(
             quat_from_axis_angle([0.0, 0.0, 1.0], 1.2),
-            quat_mul(quat_from_axis_angle([0.0, 1.0, 0.0], -0.4), quat_from_axis_angle([1.0, 0.0, 0.0], 0.3)),
+            quat_mul(
+                quat_from_axis_angle([0.0, 1.0, 0.0], -0.4),
+                quat_from_axis_angle([1.0, 0.0, 0.0], 0.3),
+            ),
         );
         for i in 0..4 {
             assert!((q[i] - manual[i]).abs() < 1e-15);

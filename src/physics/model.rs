@@ -46,8 +46,13 @@ pub struct Root {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Shape {
     /// Capsule along the geom's local z axis.
-    Capsule { radius: f64, half_length: f64 },
-    Sphere { radius: f64 },
+    Capsule {
+        radius: f64,
+        half_length: f64,
+    },
+    Sphere {
+        radius: f64,
+    },
 }
 
 #[derive(Debug, Clone)]
@@ -166,19 +171,41 @@ impl RobotModel {
     /// Loads `<dir>/<stem>.sim.json` and the URDF it names.
     pub fn load_sidecar(sidecar_path: impl AsRef<Path>) -> Result<Self> {
         let sidecar_path = sidecar_path.as_ref().to_path_buf();
-        let text = std::fs::read_to_string(&sidecar_path).map_err(|source| Error::Io { path: sidecar_path.clone(), source })?;
-        let sidecar: Sidecar = serde_json::from_str(&text)
-            .map_err(|e| Error::Sidecar { path: sidecar_path.clone(), message: e.to_string() })?;
-        let urdf_path = sidecar_path.parent().unwrap_or(Path::new(".")).join(&sidecar.urdf);
-        let urdf_text = std::fs::read_to_string(&urdf_path).map_err(|source| Error::Io { path: urdf_path.clone(), source })?;
+        let text = std::fs::read_to_string(&sidecar_path).map_err(|source| Error::Io {
+            path: sidecar_path.clone(),
+            source,
+        })?;
+        let sidecar: Sidecar = serde_json::from_str(&text).map_err(|e| Error::Sidecar {
+            path: sidecar_path.clone(),
+            message: e.to_string(),
+        })?;
+        let urdf_path = sidecar_path
+            .parent()
+            .unwrap_or(Path::new("."))
+            .join(&sidecar.urdf);
+        let urdf_text = std::fs::read_to_string(&urdf_path).map_err(|source| Error::Io {
+            path: urdf_path.clone(),
+            source,
+        })?;
         Self::from_parts(&urdf_text, urdf_path, sidecar, sidecar_path)
     }
 
     /// Builds a model from URDF text and a parsed sidecar; the paths are used in error messages.
-    pub fn from_parts(urdf_text: &str, urdf_path: PathBuf, sidecar: Sidecar, sidecar_path: PathBuf) -> Result<Self> {
-        let robot = urdf_rs::read_from_string(urdf_text)
-            .map_err(|e| Error::Urdf { path: urdf_path.clone(), message: e.to_string() })?;
-        Builder { urdf: &urdf_path, side: &sidecar_path }.build(robot, sidecar)
+    pub fn from_parts(
+        urdf_text: &str,
+        urdf_path: PathBuf,
+        sidecar: Sidecar,
+        sidecar_path: PathBuf,
+    ) -> Result<Self> {
+        let robot = urdf_rs::read_from_string(urdf_text).map_err(|e| Error::Urdf {
+            path: urdf_path.clone(),
+            message: e.to_string(),
+        })?;
+        Builder {
+            urdf: &urdf_path,
+            side: &sidecar_path,
+        }
+        .build(robot, sidecar)
     }
 }
 
@@ -188,7 +215,10 @@ struct Builder<'a> {
 }
 
 fn pose_of(p: &urdf_rs::Pose) -> Pose {
-    Pose { pos: p.xyz.0, quat: quat_from_rpy(p.rpy.0) }
+    Pose {
+        pos: p.xyz.0,
+        quat: quat_from_rpy(p.rpy.0),
+    }
 }
 
 fn finite(v: &[f64]) -> bool {
@@ -197,15 +227,26 @@ fn finite(v: &[f64]) -> bool {
 
 impl Builder<'_> {
     fn urdf_err(&self, element: impl Into<String>, message: impl Into<String>) -> Error {
-        Error::Asset { path: self.urdf.to_path_buf(), element: element.into(), message: message.into() }
+        Error::Asset {
+            path: self.urdf.to_path_buf(),
+            element: element.into(),
+            message: message.into(),
+        }
     }
     fn side_err(&self, element: impl Into<String>, message: impl Into<String>) -> Error {
-        Error::Asset { path: self.side.to_path_buf(), element: element.into(), message: message.into() }
+        Error::Asset {
+            path: self.side.to_path_buf(),
+            element: element.into(),
+            message: message.into(),
+        }
     }
 
     fn build(&self, robot: urdf_rs::Robot, side: Sidecar) -> Result<RobotModel> {
         if side.format != SIDECAR_FORMAT {
-            return Err(self.side_err("format", format!("expected \"{SIDECAR_FORMAT}\", found \"{}\"", side.format)));
+            return Err(self.side_err(
+                "format",
+                format!("expected \"{SIDECAR_FORMAT}\", found \"{}\"", side.format),
+            ));
         }
         self.check_options(&side.option)?;
 
@@ -214,28 +255,43 @@ impl Builder<'_> {
             .joints
             .iter()
             .find(|j| j.name == side.root.joint)
-            .ok_or_else(|| self.urdf_err(format!("joint '{}'", side.root.joint), "root joint named by the sidecar is missing"))?;
+            .ok_or_else(|| {
+                self.urdf_err(
+                    format!("joint '{}'", side.root.joint),
+                    "root joint named by the sidecar is missing",
+                )
+            })?;
         if root_joint.child.link != side.root.link {
             return Err(self.side_err(
                 "root.link",
-                format!("root joint '{}' moves link '{}', not '{}'", root_joint.name, root_joint.child.link, side.root.link),
+                format!(
+                    "root joint '{}' moves link '{}', not '{}'",
+                    root_joint.name, root_joint.child.link, side.root.link
+                ),
             ));
         }
         let world = root_joint.parent.link.clone();
         if robot.joints.iter().any(|j| j.child.link == world) {
-            return Err(self.urdf_err(format!("link '{world}'"), "the root joint's parent must be the world link"));
+            return Err(self.urdf_err(
+                format!("link '{world}'"),
+                "the root joint's parent must be the world link",
+            ));
         }
 
         // Links in URDF order, world excluded; the root link must come first.
         let mut index: HashMap<&str, usize> = HashMap::new();
-        let link_defs: Vec<&urdf_rs::Link> = robot.links.iter().filter(|l| l.name != world).collect();
+        let link_defs: Vec<&urdf_rs::Link> =
+            robot.links.iter().filter(|l| l.name != world).collect();
         for (i, l) in link_defs.iter().enumerate() {
             if index.insert(l.name.as_str(), i).is_some() {
                 return Err(self.urdf_err(format!("link '{}'", l.name), "duplicate link name"));
             }
         }
         if link_defs.first().map(|l| l.name.as_str()) != Some(side.root.link.as_str()) {
-            return Err(self.urdf_err(format!("link '{}'", side.root.link), "the root link must be the first link after the world"));
+            return Err(self.urdf_err(
+                format!("link '{}'", side.root.link),
+                "the root link must be the first link after the world",
+            ));
         }
 
         let root = self.root(root_joint, &side)?;
@@ -253,17 +309,20 @@ impl Builder<'_> {
                 continue;
             }
             let el = format!("joint '{}'", j.name);
-            let parent = *index
-                .get(j.parent.link.as_str())
-                .ok_or_else(|| self.urdf_err(&el, format!("unknown parent link '{}'", j.parent.link)))?;
-            let child = *index
-                .get(j.child.link.as_str())
-                .ok_or_else(|| self.urdf_err(&el, format!("unknown child link '{}'", j.child.link)))?;
+            let parent = *index.get(j.parent.link.as_str()).ok_or_else(|| {
+                self.urdf_err(&el, format!("unknown parent link '{}'", j.parent.link))
+            })?;
+            let child = *index.get(j.child.link.as_str()).ok_or_else(|| {
+                self.urdf_err(&el, format!("unknown child link '{}'", j.child.link))
+            })?;
             if has_parent[child] {
                 return Err(self.urdf_err(&el, format!("link '{}' has two parents", j.child.link)));
             }
             if parent >= child {
-                return Err(self.urdf_err(&el, "links must be listed parents first (MuJoCo body order)"));
+                return Err(self.urdf_err(
+                    &el,
+                    "links must be listed parents first (MuJoCo body order)",
+                ));
             }
             has_parent[child] = true;
             links[child].parent = Some(parent);
@@ -279,21 +338,36 @@ impl Builder<'_> {
                     if !(n.is_finite() && n > 1e-9) {
                         return Err(self.urdf_err(&el, "axis must be a non-zero finite vector"));
                     }
-                    let extra = side
-                        .joints
-                        .get(&j.name)
-                        .ok_or_else(|| self.side_err(format!("joints.{}", j.name), "missing parameters for this hinge"))?;
+                    let extra = side.joints.get(&j.name).ok_or_else(|| {
+                        self.side_err(
+                            format!("joints.{}", j.name),
+                            "missing parameters for this hinge",
+                        )
+                    })?;
                     let limit = if j.joint_type == urdf_rs::JointType::Revolute {
-                        if !(j.limit.lower.is_finite() && j.limit.upper.is_finite() && j.limit.lower <= j.limit.upper) {
-                            return Err(self.urdf_err(&el, "revolute joint needs finite limits with lower <= upper"));
+                        if !(j.limit.lower.is_finite()
+                            && j.limit.upper.is_finite()
+                            && j.limit.lower <= j.limit.upper)
+                        {
+                            return Err(self.urdf_err(
+                                &el,
+                                "revolute joint needs finite limits with lower <= upper",
+                            ));
                         }
                         Some([j.limit.lower, j.limit.upper])
                     } else {
                         None
                     };
-                    let (damping, frictionloss) = j.dynamics.as_ref().map(|d| (d.damping, d.friction)).unwrap_or((0.0, 0.0));
+                    let (damping, frictionloss) = j
+                        .dynamics
+                        .as_ref()
+                        .map(|d| (d.damping, d.friction))
+                        .unwrap_or((0.0, 0.0));
                     if damping < 0.0 || extra.armature < 0.0 || extra.stiffness < 0.0 {
-                        return Err(self.side_err(format!("joints.{}", j.name), "damping, armature and stiffness must be >= 0"));
+                        return Err(self.side_err(
+                            format!("joints.{}", j.name),
+                            "damping, armature and stiffness must be >= 0",
+                        ));
                     }
                     links[child].joint = Some(joints.len());
                     joints.push(Hinge {
@@ -315,21 +389,35 @@ impl Builder<'_> {
                     qvel += 1;
                 }
                 other => {
-                    return Err(self.urdf_err(&el, format!("joint type {other:?} is only supported for the root joint")));
+                    return Err(self.urdf_err(
+                        &el,
+                        format!("joint type {other:?} is only supported for the root joint"),
+                    ));
                 }
             }
         }
         if let Some(orphan) = has_parent.iter().position(|p| !p) {
-            return Err(self.urdf_err(format!("link '{}'", links[orphan].name), "link is not connected to the tree"));
+            return Err(self.urdf_err(
+                format!("link '{}'", links[orphan].name),
+                "link is not connected to the tree",
+            ));
         }
         for name in side.joints.keys() {
             if !joints.iter().any(|j| &j.name == name) {
-                return Err(self.side_err(format!("joints.{name}"), "no such hinge joint in the URDF"));
+                return Err(
+                    self.side_err(format!("joints.{name}"), "no such hinge joint in the URDF")
+                );
             }
         }
         for name in side.geoms.keys() {
-            if !links.iter().any(|l| l.geoms.iter().any(|g| &g.name == name)) {
-                return Err(self.side_err(format!("geoms.{name}"), "no such collision element in the URDF"));
+            if !links
+                .iter()
+                .any(|l| l.geoms.iter().any(|g| &g.name == name))
+            {
+                return Err(self.side_err(
+                    format!("geoms.{name}"),
+                    "no such collision element in the URDF",
+                ));
             }
         }
 
@@ -340,7 +428,11 @@ impl Builder<'_> {
                 .iter()
                 .position(|j| j.name == a.joint)
                 .ok_or_else(|| self.side_err(&el, format!("unknown joint '{}'", a.joint)))?;
-            if !a.gear.is_finite() || (a.ctrllimited && !(a.ctrlrange[0] <= a.ctrlrange[1])) {
+            if !a.gear.is_finite()
+                || (a.ctrllimited
+                    && a.ctrlrange[0].partial_cmp(&a.ctrlrange[1])
+                        == Some(std::cmp::Ordering::Greater))
+            {
                 return Err(self.side_err(&el, "gear must be finite and ctrlrange ordered"));
             }
             actuators.push(Actuator {
@@ -353,7 +445,10 @@ impl Builder<'_> {
 
         let nq = qpos;
         if side.qpos0.len() != nq || !finite(&side.qpos0) {
-            return Err(self.side_err("qpos0", format!("expected {nq} finite values, found {}", side.qpos0.len())));
+            return Err(self.side_err(
+                "qpos0",
+                format!("expected {nq} finite values, found {}", side.qpos0.len()),
+            ));
         }
         if side.rapier.substeps == 0 {
             return Err(self.side_err("rapier.substeps", "must be at least 1"));
@@ -382,7 +477,10 @@ impl Builder<'_> {
             return Err(self.side_err("option.frame_skip", "must be at least 1"));
         }
         if !finite(&o.gravity) || o.density < 0.0 || o.viscosity < 0.0 {
-            return Err(self.side_err("option", "gravity must be finite, density and viscosity >= 0"));
+            return Err(self.side_err(
+                "option",
+                "gravity must be finite, density and viscosity >= 0",
+            ));
         }
         Ok(())
     }
@@ -393,19 +491,32 @@ impl Builder<'_> {
         match (j.joint_type.clone(), side.root.kind.as_str()) {
             (urdf_rs::JointType::Floating, "floating") => {
                 if side.root.dofs.len() != 1 || side.root.dofs[0].kind != "free" {
-                    return Err(self.side_err("root.dofs", "a floating root has exactly one dof entry of type 'free'"));
+                    return Err(self.side_err(
+                        "root.dofs",
+                        "a floating root has exactly one dof entry of type 'free'",
+                    ));
                 }
-                Ok(Root { joint_name: j.name.clone(), kind: RootKind::Free, origin, dofs: vec![] })
+                Ok(Root {
+                    joint_name: j.name.clone(),
+                    kind: RootKind::Free,
+                    origin,
+                    dofs: vec![],
+                })
             }
             (urdf_rs::JointType::Planar, "planar") => {
                 let normal = j.axis.xyz.0;
                 let n = norm(normal);
-                if !(n > 1e-9) {
-                    return Err(self.urdf_err(&el, "planar joint needs a non-zero axis (the plane normal)"));
+                if n.is_nan() || n <= 1e-9 {
+                    return Err(
+                        self.urdf_err(&el, "planar joint needs a non-zero axis (the plane normal)")
+                    );
                 }
                 let normal = [normal[0] / n, normal[1] / n, normal[2] / n];
                 if side.root.dofs.len() != 3 {
-                    return Err(self.side_err("root.dofs", "a planar root has three dofs (two slides, one hinge)"));
+                    return Err(self.side_err(
+                        "root.dofs",
+                        "a planar root has three dofs (two slides, one hinge)",
+                    ));
                 }
                 let mut dofs = Vec::new();
                 for (i, d) in side.root.dofs.iter().enumerate() {
@@ -414,14 +525,22 @@ impl Builder<'_> {
                     let is_slide = match d.kind.as_str() {
                         "slide" => true,
                         "hinge" => false,
-                        k => return Err(self.side_err(&del, format!("type must be slide or hinge, found '{k}'"))),
+                        k => {
+                            return Err(self.side_err(
+                                &del,
+                                format!("type must be slide or hinge, found '{k}'"),
+                            ));
+                        }
                     };
-                    let along_normal = super::math::dot(axis, normal).abs() / norm(axis).max(1e-300);
+                    let along_normal =
+                        super::math::dot(axis, normal).abs() / norm(axis).max(1e-300);
                     if is_slide && along_normal > 1e-9 {
                         return Err(self.side_err(&del, "a planar slide must lie in the plane"));
                     }
                     if !is_slide && (along_normal - 1.0).abs() > 1e-9 {
-                        return Err(self.side_err(&del, "the planar hinge must be about the plane normal"));
+                        return Err(
+                            self.side_err(&del, "the planar hinge must be about the plane normal")
+                        );
                     }
                     dofs.push(RootDof {
                         name: d.name.clone(),
@@ -433,11 +552,21 @@ impl Builder<'_> {
                     });
                 }
                 if dofs.iter().filter(|d| d.is_slide).count() != 2 {
-                    return Err(self.side_err("root.dofs", "a planar root has two slides and one hinge"));
+                    return Err(
+                        self.side_err("root.dofs", "a planar root has two slides and one hinge")
+                    );
                 }
-                Ok(Root { joint_name: j.name.clone(), kind: RootKind::Planar { normal }, origin, dofs })
+                Ok(Root {
+                    joint_name: j.name.clone(),
+                    kind: RootKind::Planar { normal },
+                    origin,
+                    dofs,
+                })
             }
-            (t, k) => Err(self.urdf_err(&el, format!("root joint type {t:?} does not match sidecar root type '{k}'"))),
+            (t, k) => Err(self.urdf_err(
+                &el,
+                format!("root joint type {t:?} does not match sidecar root type '{k}'"),
+            )),
         }
     }
 
@@ -448,26 +577,48 @@ impl Builder<'_> {
             return Err(self.urdf_err(&el, "inertia must be given in its principal frame (ixy = ixz = iyz = 0; rotate the inertial origin instead)"));
         }
         let principal = [i.inertia.ixx, i.inertia.iyy, i.inertia.izz];
-        if !(i.mass.value.is_finite() && i.mass.value >= 0.0) || !finite(&principal) || principal.iter().any(|x| *x < 0.0) {
+        if !(i.mass.value.is_finite() && i.mass.value >= 0.0 && finite(&principal))
+            || principal.iter().any(|x| *x < 0.0)
+        {
             return Err(self.urdf_err(&el, "mass and inertia must be finite and non-negative"));
         }
         let frame = pose_of(&i.origin);
         let mut geoms = Vec::new();
         for (k, c) in l.collision.iter().enumerate() {
-            let name = c.name.clone().ok_or_else(|| self.urdf_err(format!("{el} collision[{k}]"), "collision elements need a name"))?;
+            let name = c.name.clone().ok_or_else(|| {
+                self.urdf_err(
+                    format!("{el} collision[{k}]"),
+                    "collision elements need a name",
+                )
+            })?;
             let gel = format!("{el} collision '{name}'");
             let shape = match c.geometry {
                 urdf_rs::Geometry::Capsule { radius, length } if radius > 0.0 && length >= 0.0 => {
-                    Shape::Capsule { radius, half_length: 0.5 * length }
+                    Shape::Capsule {
+                        radius,
+                        half_length: 0.5 * length,
+                    }
                 }
                 urdf_rs::Geometry::Sphere { radius } if radius > 0.0 => Shape::Sphere { radius },
-                ref g => return Err(self.urdf_err(&gel, format!("unsupported or degenerate geometry {g:?} (capsule or sphere)"))),
+                ref g => {
+                    return Err(self.urdf_err(
+                        &gel,
+                        format!("unsupported or degenerate geometry {g:?} (capsule or sphere)"),
+                    ));
+                }
             };
-            let contact = contacts
-                .get(&name)
-                .cloned()
-                .ok_or_else(|| self.side_err(format!("geoms.{name}"), "missing contact parameters for this collision"))?;
-            geoms.push(Geom { name, shape, pose: pose_of(&c.origin), contact });
+            let contact = contacts.get(&name).cloned().ok_or_else(|| {
+                self.side_err(
+                    format!("geoms.{name}"),
+                    "missing contact parameters for this collision",
+                )
+            })?;
+            geoms.push(Geom {
+                name,
+                shape,
+                pose: pose_of(&c.origin),
+                contact,
+            });
         }
         Ok(Link {
             name: l.name.clone(),

@@ -184,6 +184,9 @@ fn one() -> usize {
 
 impl Default for RapierTuning {
     fn default() -> Self {
-        Self { substeps: 1, integrator: RapierIntegrator::Euler }
+        Self {
+            substeps: 1,
+            integrator: RapierIntegrator::Euler,
+        }
     }
 }

@@ -8,7 +8,11 @@ use deepsafempc::env::{EnvConfig, MultiAgentEnv, TaskId};
 /// `../shared/refdata` (or `$DEEPSAFEMPC_REFDATA`).
 pub fn refdata() -> PathBuf {
     let p = deepsafempc::fidelity::default_refdata_dir();
-    assert!(p.join("mujoco_3_17").is_dir(), "reference data not found at {} (set DEEPSAFEMPC_REFDATA)", p.display());
+    assert!(
+        p.join("mujoco_3_17").is_dir(),
+        "reference data not found at {} (set DEEPSAFEMPC_REFDATA)",
+        p.display()
+    );
     p
 }
 

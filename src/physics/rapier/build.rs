@@ -11,8 +11,16 @@ use crate::physics::math::{self as m};
 use crate::physics::model::{RobotModel, RootKind, Shape};
 use crate::physics::sidecar::RapierIntegrator;
 
-fn unsupported(model: &RobotModel, element: impl Into<String>, message: impl Into<String>) -> Error {
-    Error::Asset { path: model.sidecar_path.clone(), element: element.into(), message: message.into() }
+fn unsupported(
+    model: &RobotModel,
+    element: impl Into<String>,
+    message: impl Into<String>,
+) -> Error {
+    Error::Asset {
+        path: model.sidecar_path.clone(),
+        element: element.into(),
+        message: message.into(),
+    }
 }
 
 /// Index (0, 1, 2) and sign of a coordinate axis, if `axis` is one.
@@ -27,7 +35,11 @@ fn can_collide(ct1: u32, ca1: u32, ct2: u32, ca2: u32) -> bool {
     (ct1 & ca2) != 0 || (ct2 & ca1) != 0
 }
 
-pub(super) fn build(model: Arc<RobotModel>, substeps: usize, integrator: RapierIntegrator) -> Result<RapierBackend> {
+pub(super) fn build(
+    model: Arc<RobotModel>,
+    substeps: usize,
+    integrator: RapierIntegrator,
+) -> Result<RapierBackend> {
     let mdl = &*model;
     let mut world = PhysicsWorld::new();
     world.gravity = to_vec(mdl.options.gravity);
@@ -99,10 +111,22 @@ pub(super) fn build(model: Arc<RobotModel>, substeps: usize, integrator: RapierI
     let (root_joint, root_map_axes) = match mdl.root.kind {
         RootKind::Planar { normal } => {
             let (n, _) = coordinate_axis(normal).ok_or_else(|| {
-                unsupported(mdl, "root", "the Rapier backend needs the planar normal along a coordinate axis")
+                unsupported(
+                    mdl,
+                    "root",
+                    "the Rapier backend needs the planar normal along a coordinate axis",
+                )
             })?;
-            let lin = [JointAxesMask::LIN_X, JointAxesMask::LIN_Y, JointAxesMask::LIN_Z];
-            let ang = [JointAxesMask::ANG_X, JointAxesMask::ANG_Y, JointAxesMask::ANG_Z];
+            let lin = [
+                JointAxesMask::LIN_X,
+                JointAxesMask::LIN_Y,
+                JointAxesMask::LIN_Z,
+            ];
+            let ang = [
+                JointAxesMask::ANG_X,
+                JointAxesMask::ANG_Y,
+                JointAxesMask::ANG_Z,
+            ];
             let mut locked = lin[n];
             for (k, a) in ang.iter().enumerate() {
                 if k != n {
@@ -114,13 +138,25 @@ pub(super) fn build(model: Arc<RobotModel>, substeps: usize, integrator: RapierI
             let mut map = Vec::new();
             for (i, d) in mdl.root.dofs.iter().enumerate() {
                 let el = format!("root.dofs[{i}] ('{}')", d.name);
-                let (k, sign) = coordinate_axis(d.axis)
-                    .ok_or_else(|| unsupported(mdl, &el, "the Rapier backend needs root axes along coordinate axes"))?;
+                let (k, sign) = coordinate_axis(d.axis).ok_or_else(|| {
+                    unsupported(
+                        mdl,
+                        &el,
+                        "the Rapier backend needs root axes along coordinate axes",
+                    )
+                })?;
                 if d.stiffness != 0.0 {
-                    return Err(unsupported(mdl, &el, "root springs are not supported by the Rapier backend"));
+                    return Err(unsupported(
+                        mdl,
+                        &el,
+                        "root springs are not supported by the Rapier backend",
+                    ));
                 }
                 if d.is_slide {
-                    let rank = free_lin.iter().position(|&f| f == k).expect("slide lies in the plane");
+                    let rank = free_lin
+                        .iter()
+                        .position(|&f| f == k)
+                        .expect("slide lies in the plane");
                     map.push((k, rank, sign));
                 } else {
                     map.push((3 + k, 2, sign));
@@ -167,7 +203,13 @@ pub(super) fn build(model: Arc<RobotModel>, substeps: usize, integrator: RapierI
         }
         world
             .insert_multibody_joint(bodies[parent_body], bodies[child_body], builder.build())
-            .ok_or_else(|| unsupported(mdl, format!("joint '{}'", hinge.name), "Rapier refused the joint"))?;
+            .ok_or_else(|| {
+                unsupported(
+                    mdl,
+                    format!("joint '{}'", hinge.name),
+                    "Rapier refused the joint",
+                )
+            })?;
         hinges.push(HingeDof {
             mb_link: 0,
             child: child_body,
@@ -180,27 +222,49 @@ pub(super) fn build(model: Arc<RobotModel>, substeps: usize, integrator: RapierI
 
     // 5. Per-DoF damping, armature and friction on the multibody (overwriting Rapier's default
     //    0.1 angular damping), and the DoF index maps.
-    let root_link_id = *world.multibody_joints.rigid_body_link(bodies[0]).expect("root body in multibody");
+    let root_link_id = *world
+        .multibody_joints
+        .rigid_body_link(bodies[0])
+        .expect("root body in multibody");
     let body_mb_link: Vec<usize> = bodies
         .iter()
-        .map(|&b| world.multibody_joints.rigid_body_link(b).expect("body in multibody").id)
+        .map(|&b| {
+            world
+                .multibody_joints
+                .rigid_body_link(b)
+                .expect("body in multibody")
+                .id
+        })
         .collect();
-    let mb = world.multibody_joints.get_multibody_mut(root_link_id.multibody).expect("multibody");
+    let mb = world
+        .multibody_joints
+        .get_multibody_mut(root_link_id.multibody)
+        .expect("multibody");
     // Rapier decides whether the multibody root is fixed at the first forward kinematics.
     mb.forward_kinematics(&world.bodies, true);
     if mb.num_links() != bodies.len() + 1 {
-        return Err(unsupported(mdl, "root", "the robot did not assemble into one multibody"));
+        return Err(unsupported(
+            mdl,
+            "root",
+            "the robot did not assemble into one multibody",
+        ));
     }
     let root_dof_offset = mb.link(root_link_id.id).expect("root link").assembly_id();
     let ndofs = mb.ndofs();
     if ndofs != mdl.nv() {
-        return Err(unsupported(mdl, "root", format!("multibody has {ndofs} DoFs, model has nv = {}", mdl.nv())));
+        return Err(unsupported(
+            mdl,
+            "root",
+            format!("multibody has {ndofs} DoFs, model has nv = {}", mdl.nv()),
+        ));
     }
     let mut damping = vec![0.0; ndofs];
     let mut armature = vec![0.0; ndofs];
     let mut friction = vec![0.0; ndofs];
-    let root_map: Vec<(usize, usize, f64)> =
-        root_map_axes.iter().map(|&(coord, rank, sign)| (coord, root_dof_offset + rank, sign)).collect();
+    let root_map: Vec<(usize, usize, f64)> = root_map_axes
+        .iter()
+        .map(|&(coord, rank, sign)| (coord, root_dof_offset + rank, sign))
+        .collect();
     for (d, &(_, vidx, _)) in mdl.root.dofs.iter().zip(root_map.iter()) {
         damping[vidx] = d.damping;
         armature[vidx] = d.armature;
@@ -233,7 +297,10 @@ pub(super) fn build(model: Arc<RobotModel>, substeps: usize, integrator: RapierI
             any_contact = true;
             let inflate = c.margin - c.gap;
             let shape = match g.shape {
-                Shape::Capsule { radius, half_length } => ColliderBuilder::capsule_z(half_length, radius + inflate),
+                Shape::Capsule {
+                    radius,
+                    half_length,
+                } => ColliderBuilder::capsule_z(half_length, radius + inflate),
                 Shape::Sphere { radius } => ColliderBuilder::ball(radius + inflate),
             };
             let col = shape
@@ -255,7 +322,10 @@ pub(super) fn build(model: Arc<RobotModel>, substeps: usize, integrator: RapierI
         let normal = to_vec(m::quat_z_axis(floor.quat));
         let lift = floor.margin - floor.gap;
         let col = ColliderBuilder::halfspace(rapier3d_f64::na::Unit::new_unchecked(Vector::Z))
-            .position(Pose::from_parts(to_vec(floor.pos) + normal * lift, to_rot(floor.quat)))
+            .position(Pose::from_parts(
+                to_vec(floor.pos) + normal * lift,
+                to_rot(floor.quat),
+            ))
             .friction(floor.friction[0])
             .friction_combine_rule(CoefficientCombineRule::Max)
             .restitution(0.0)
@@ -294,7 +364,11 @@ pub(super) fn build(model: Arc<RobotModel>, substeps: usize, integrator: RapierI
         ));
     }
     // Inverse weights are measured at qpos0 once the world exists (`RapierBackend::new`).
-    let soft_limits = if integrator == RapierIntegrator::Rk4 { super::rk4::soft_limits(mdl) } else { Vec::new() };
+    let soft_limits = if integrator == RapierIntegrator::Rk4 {
+        super::rk4::soft_limits(mdl)
+    } else {
+        Vec::new()
+    };
 
     // Rapier finalises inserted bodies' mass properties only inside its first step; do it now,
     // so that a freshly built world (after `set_state`) steps exactly like a running one.
@@ -303,7 +377,11 @@ pub(super) fn build(model: Arc<RobotModel>, substeps: usize, integrator: RapierI
         world.bodies[b].recompute_mass_properties_from_colliders(colliders);
     }
 
-    let actuators = mdl.actuators.iter().map(|a| (a.joint, a.gear, a.ctrlrange)).collect();
+    let actuators = mdl
+        .actuators
+        .iter()
+        .map(|a| (a.joint, a.gear, a.ctrlrange))
+        .collect();
     let n_hinges = hinges.len();
     Ok(RapierBackend {
         model: model.clone(),

@@ -109,7 +109,9 @@ impl RapierBackend {
     pub fn new(model: Arc<RobotModel>, settings: &RapierSettings) -> Result<Self> {
         let substeps = settings.substeps.unwrap_or(model.rapier.substeps);
         if substeps == 0 {
-            return Err(Error::InvalidState("rapier substeps must be at least 1".into()));
+            return Err(Error::InvalidState(
+                "rapier substeps must be at least 1".into(),
+            ));
         }
         let integrator = settings.integrator.unwrap_or(model.rapier.integrator);
         let mut backend = build::build(model, substeps, integrator)?;
@@ -133,13 +135,27 @@ impl RapierBackend {
     }
 
     fn multibody(&self) -> &Multibody {
-        let link = self.world.multibody_joints.rigid_body_link(self.bodies[0]).expect("root body is in the multibody");
-        self.world.multibody_joints.get_multibody(link.multibody).expect("multibody exists")
+        let link = self
+            .world
+            .multibody_joints
+            .rigid_body_link(self.bodies[0])
+            .expect("root body is in the multibody");
+        self.world
+            .multibody_joints
+            .get_multibody(link.multibody)
+            .expect("multibody exists")
     }
 
     fn multibody_mut(&mut self) -> &mut Multibody {
-        let link = *self.world.multibody_joints.rigid_body_link(self.bodies[0]).expect("root body is in the multibody");
-        self.world.multibody_joints.get_multibody_mut(link.multibody).expect("multibody exists")
+        let link = *self
+            .world
+            .multibody_joints
+            .rigid_body_link(self.bodies[0])
+            .expect("root body is in the multibody");
+        self.world
+            .multibody_joints
+            .get_multibody_mut(link.multibody)
+            .expect("multibody exists")
     }
 
     /// Writes `(qpos, qvel)` into the multibody coordinates (inputs already validated).
@@ -154,7 +170,7 @@ impl RapierBackend {
         let ndofs = mb.ndofs();
         let mut disp = vec![0.0; ndofs];
         let mut vel = vec![0.0; ndofs];
-        let root = mb.link(root_link).expect("root link").joint().clone();
+        let root = *mb.link(root_link).expect("root link").joint();
         match model.root.kind {
             RootKind::Planar { .. } => {
                 let c = root.coords();
@@ -176,26 +192,36 @@ impl RapierBackend {
                 }
                 // MuJoCo: linear velocity in the world frame, angular in the body frame.
                 let w_world = target * Vector::new(qvel[3], qvel[4], qvel[5]);
-                for i in 0..3 {
-                    vel[root_off + i] = qvel[i];
-                }
+                vel[root_off..root_off + 3].copy_from_slice(&qvel[..3]);
                 vel[root_off + 3] = w_world.x;
                 vel[root_off + 4] = w_world.y;
                 vel[root_off + 5] = w_world.z;
             }
         }
         for (h, joint) in model.joints.iter().enumerate() {
-            let c = mb.link(hinge_links[h]).expect("hinge link").joint().coords();
+            let c = mb
+                .link(hinge_links[h])
+                .expect("hinge link")
+                .joint()
+                .coords();
             disp[hinge_vel[h]] = qpos[joint.qpos_index] - c[3];
             vel[hinge_vel[h]] = qvel[joint.qvel_index];
         }
         mb.apply_displacements(&disp);
         mb.generalized_velocity_mut().copy_from_slice(&vel);
         let (mb_index, bodies) = {
-            let link = *self.world.multibody_joints.rigid_body_link(self.bodies[0]).expect("root");
+            let link = *self
+                .world
+                .multibody_joints
+                .rigid_body_link(self.bodies[0])
+                .expect("root");
             (link.multibody, &mut self.world.bodies)
         };
-        let mb = self.world.multibody_joints.get_multibody_mut(mb_index).expect("multibody");
+        let mb = self
+            .world
+            .multibody_joints
+            .get_multibody_mut(mb_index)
+            .expect("multibody");
         mb.forward_kinematics(bodies, false);
         mb.update_rigid_bodies(bodies, true);
         // Rigid-body velocities are only written by the solver; set them from the Jacobians so
@@ -222,7 +248,10 @@ impl RapierBackend {
         }
         let angles: Vec<f64> = {
             let mb = self.multibody();
-            self.hinges.iter().map(|h| mb.link(h.mb_link).expect("hinge link").joint().coords()[3]).collect()
+            self.hinges
+                .iter()
+                .map(|h| mb.link(h.mb_link).expect("hinge link").joint().coords()[3])
+                .collect()
         };
         for (h, hinge) in self.hinges.iter().enumerate() {
             let tau = self.hinge_torque[h] - hinge.stiffness * (angles[h] - hinge.springref);
@@ -247,7 +276,12 @@ impl RapierBackend {
                 let com_world = pose.transform_point(f.com_in_body);
                 let frame = pose.rotation * f.frame_in_body;
                 let v = lin + w.cross(com_world - body_com);
-                let (fl, tl) = f.inertia_box.wrench(from_vec(frame.inverse() * v), from_vec(frame.inverse() * w), density, viscosity);
+                let (fl, tl) = f.inertia_box.wrench(
+                    from_vec(frame.inverse() * v),
+                    from_vec(frame.inverse() * w),
+                    density,
+                    viscosity,
+                );
                 let force = frame * to_vec(fl);
                 let torque = frame * to_vec(tl) + (com_world - body_com).cross(force);
                 rb.add_force(force, false);
@@ -266,7 +300,10 @@ impl RapierBackend {
             .iter()
             .map(|&lid| {
                 let tw = mb.body_jacobian(lid) * v;
-                (Vector::new(tw[0], tw[1], tw[2]), Vector::new(tw[3], tw[4], tw[5]))
+                (
+                    Vector::new(tw[0], tw[1], tw[2]),
+                    Vector::new(tw[3], tw[4], tw[5]),
+                )
             })
             .collect()
     }
@@ -299,10 +336,16 @@ impl PhysicsBackend for RapierBackend {
             )));
         }
         if let Some(i) = qpos.iter().chain(qvel.iter()).position(|x| !x.is_finite()) {
-            return Err(Error::InvalidState(format!("non-finite entry at index {i} of [qpos, qvel]")));
+            return Err(Error::InvalidState(format!(
+                "non-finite entry at index {i} of [qpos, qvel]"
+            )));
         }
-        if self.model.root.kind == RootKind::Free && qpos[3..7].iter().map(|x| x * x).sum::<f64>() < 1e-20 {
-            return Err(Error::InvalidState("root quaternion qpos[3..7] is zero".into()));
+        if self.model.root.kind == RootKind::Free
+            && qpos[3..7].iter().map(|x| x * x).sum::<f64>() < 1e-20
+        {
+            return Err(Error::InvalidState(
+                "root quaternion qpos[3..7] is zero".into(),
+            ));
         }
         // A fresh world: no contact warm starts or island history survive a state reset.
         let mut fresh = build::build(self.model.clone(), self.substeps, self.integrator)?;
@@ -340,7 +383,11 @@ impl PhysicsBackend for RapierBackend {
             }
         }
         for (h, joint) in self.model.joints.iter().enumerate() {
-            qpos[joint.qpos_index] = mb.link(self.hinges[h].mb_link).expect("hinge link").joint().coords()[3];
+            qpos[joint.qpos_index] = mb
+                .link(self.hinges[h].mb_link)
+                .expect("hinge link")
+                .joint()
+                .coords()[3];
             qvel[joint.qvel_index] = v[self.hinge_vel[h]];
         }
     }
@@ -372,6 +419,9 @@ impl PhysicsBackend for RapierBackend {
     fn link_pose(&self, link: usize) -> MPose {
         let (body, in_body) = self.link_body[link];
         let p = *self.world.bodies[self.bodies[body]].position() * in_body;
-        MPose { pos: from_vec(p.translation), quat: from_rot(p.rotation) }
+        MPose {
+            pos: from_vec(p.translation),
+            quat: from_rot(p.rotation),
+        }
     }
 }

@@ -45,7 +45,10 @@ pub(super) fn soft_limits(model: &RobotModel) -> Vec<SoftLimit> {
                 qvel: j.qvel_index,
                 range,
                 inv_weight: 1.0,
-                solref: [j.solref_limit[0].max(2.0 * model.options.timestep), j.solref_limit[1]],
+                solref: [
+                    j.solref_limit[0].max(2.0 * model.options.timestep),
+                    j.solref_limit[1],
+                ],
                 solimp: j.solimp_limit,
             })
         })
@@ -109,7 +112,10 @@ impl RapierBackend {
         // Violated limits: (limit, jacobian sign, violation depth).
         let mut rows: Vec<(usize, f64, f64)> = Vec::new();
         for (i, l) in self.soft_limits.iter().enumerate() {
-            for (dist, jac) in [(q[l.qpos] - l.range[0], 1.0), (l.range[1] - q[l.qpos], -1.0)] {
+            for (dist, jac) in [
+                (q[l.qpos] - l.range[0], 1.0),
+                (l.range[1] - q[l.qpos], -1.0),
+            ] {
                 if dist < 0.0 {
                     rows.push((i, jac, dist));
                 }
@@ -146,7 +152,12 @@ impl RapierBackend {
         // A[r][c] = J_r M⁻¹ J_cᵀ; projected Gauss-Seidel on (A + R) f = aref − J a0, f ≥ 0.
         let amat: Vec<Vec<f64>> = rows
             .iter()
-            .map(|&(i, jr, _)| rows.iter().zip(&cols).map(|(&(_, jc, _), col)| jr * jc * col[self.soft_limits[i].qvel]).collect())
+            .map(|&(i, jr, _)| {
+                rows.iter()
+                    .zip(&cols)
+                    .map(|(&(_, jc, _), col)| jr * jc * col[self.soft_limits[i].qvel])
+                    .collect()
+            })
             .collect();
         let mut f = vec![0.0; n];
         for _ in 0..if n == 1 { 1 } else { 50 } {
@@ -171,7 +182,9 @@ impl RapierBackend {
         let mut q0 = vec![0.0; nq];
         let mut v0 = vec![0.0; nv];
         crate::physics::PhysicsBackend::get_state(self, &mut q0, &mut v0);
-        let axpy = |x: &[f64], s: f64, y: &[f64]| -> Vec<f64> { x.iter().zip(y).map(|(a, b)| a + s * b).collect() };
+        let axpy = |x: &[f64], s: f64, y: &[f64]| -> Vec<f64> {
+            x.iter().zip(y).map(|(a, b)| a + s * b).collect()
+        };
         let a1 = self.acceleration(&q0, &v0);
         let (q2, v2) = (axpy(&q0, h / 2.0, &v0), axpy(&v0, h / 2.0, &a1));
         let a2 = self.acceleration(&q2, &v2);
@@ -179,8 +192,12 @@ impl RapierBackend {
         let a3 = self.acceleration(&q3, &v3);
         let (q4, v4) = (axpy(&q0, h, &v3), axpy(&v0, h, &a3));
         let a4 = self.acceleration(&q4, &v4);
-        let q: Vec<f64> = (0..nq).map(|i| q0[i] + h / 6.0 * (v0[i] + 2.0 * v2[i] + 2.0 * v3[i] + v4[i])).collect();
-        let v: Vec<f64> = (0..nv).map(|i| v0[i] + h / 6.0 * (a1[i] + 2.0 * a2[i] + 2.0 * a3[i] + a4[i])).collect();
+        let q: Vec<f64> = (0..nq)
+            .map(|i| q0[i] + h / 6.0 * (v0[i] + 2.0 * v2[i] + 2.0 * v3[i] + v4[i]))
+            .collect();
+        let v: Vec<f64> = (0..nv)
+            .map(|i| v0[i] + h / 6.0 * (a1[i] + 2.0 * a2[i] + 2.0 * a3[i] + a4[i]))
+            .collect();
         self.apply_state(&q, &v);
     }
 }
