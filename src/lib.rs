@@ -12,6 +12,8 @@
 pub mod env;
 pub mod error;
 pub mod fidelity;
+pub mod learn;
+pub mod mpc;
 pub mod numpy_rng;
 pub mod physics;
 pub mod reference;

@@ -1,0 +1,2 @@
+//! SQP model-predictive control over a `Dynamics` trait (Clarabel). Not implemented yet: it
+//! arrives with its own issue; nothing here pretends to work.
