@@ -9,7 +9,7 @@ use serde::Serialize;
 
 use super::PhysicsArgs;
 
-#[derive(Args, Debug)]
+#[derive(Args, Debug, Default)]
 pub struct DemoArgs {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -17,20 +17,6 @@ pub struct DemoArgs {
     pub json: bool,
     #[command(flatten)]
     pub physics: PhysicsArgs,
-}
-
-impl Default for DemoArgs {
-    fn default() -> Self {
-        Self {
-            seed: 0,
-            json: false,
-            physics: PhysicsArgs {
-                backend: super::BackendName::Rapier,
-                substeps: None,
-                integrator: None,
-            },
-        }
-    }
 }
 
 #[derive(Serialize)]

@@ -39,13 +39,14 @@ pub enum Command {
     Demo(demo::DemoArgs),
 }
 
-#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum BackendName {
+    #[default]
     Rapier,
 }
 
 /// Physics options shared by the subcommands.
-#[derive(Args, Debug, Clone)]
+#[derive(Args, Debug, Clone, Default)]
 pub struct PhysicsArgs {
     /// Physics engine.
     #[arg(long, value_enum, default_value = "rapier")]
@@ -56,6 +57,18 @@ pub struct PhysicsArgs {
     /// Rapier time integration (default: the asset's `rapier.integrator`).
     #[arg(long, value_enum)]
     pub integrator: Option<IntegratorName>,
+    /// Rapier PGS iterations per solver step (Rapier default 1).
+    #[arg(long)]
+    pub pgs_iterations: Option<usize>,
+    /// Rapier stabilization iterations (Rapier default 1).
+    #[arg(long)]
+    pub stabilization_iterations: Option<usize>,
+    /// Rapier allowed penetration in m (Rapier default 0.005).
+    #[arg(long)]
+    pub allowed_linear_error: Option<f64>,
+    /// Rapier max corrective velocity in m/s (Rapier default 3).
+    #[arg(long)]
+    pub max_corrective_velocity: Option<f64>,
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -80,6 +93,10 @@ impl PhysicsArgs {
             BackendName::Rapier => BackendKind::Rapier(RapierSettings {
                 substeps: self.substeps,
                 integrator: self.integrator.map(Into::into),
+                pgs_iterations: self.pgs_iterations,
+                stabilization_iterations: self.stabilization_iterations,
+                allowed_linear_error: self.allowed_linear_error,
+                max_corrective_velocity: self.max_corrective_velocity,
             }),
         };
         c.obs_mode = ObsMode::SafePo;

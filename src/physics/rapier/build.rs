@@ -4,7 +4,7 @@ use std::sync::Arc;
 
 use rapier3d_f64::prelude::*;
 
-use super::{FluidLink, HingeDof, RapierBackend, to_pose, to_rot, to_vec};
+use super::{FluidLink, HingeDof, RapierBackend, RapierSettings, to_pose, to_rot, to_vec};
 use crate::error::{Error, Result};
 use crate::physics::fluid::InertiaBox;
 use crate::physics::math::{self as m};
@@ -39,6 +39,7 @@ pub(super) fn build(
     model: Arc<RobotModel>,
     substeps: usize,
     integrator: RapierIntegrator,
+    settings: &RapierSettings,
 ) -> Result<RapierBackend> {
     let mdl = &*model;
     let mut world = PhysicsWorld::new();
@@ -51,6 +52,19 @@ pub(super) fn build(
     // No impulse warm start: the next state is then a function of (qpos, qvel, ctrl) alone, as in
     // MuJoCo (whose solver converges to tolerance), so restoring a state restores the future.
     world.integration_parameters.warmstart_coefficient = 0.0;
+    let ip = &mut world.integration_parameters;
+    if let Some(n) = settings.pgs_iterations {
+        ip.num_internal_pgs_iterations = n;
+    }
+    if let Some(n) = settings.stabilization_iterations {
+        ip.num_internal_stabilization_iterations = n;
+    }
+    if let Some(e) = settings.allowed_linear_error {
+        ip.normalized_allowed_linear_error = e;
+    }
+    if let Some(v) = settings.max_corrective_velocity {
+        ip.normalized_max_corrective_velocity = v;
+    }
 
     // 1. Fuse links that are fixed to their parent into one body each.
     let mut link_body: Vec<(usize, Pose)> = Vec::with_capacity(mdl.links.len());
@@ -399,6 +413,7 @@ pub(super) fn build(
         fluid,
         hinge_torque: vec![0.0; n_hinges],
         integrator,
+        settings: settings.clone(),
         soft_limits,
     })
 }

@@ -34,6 +34,14 @@ pub struct RapierSettings {
     pub substeps: Option<usize>,
     /// Time integration; `None` takes the sidecar's `rapier.integrator`.
     pub integrator: Option<RapierIntegrator>,
+    /// Rapier's `num_internal_pgs_iterations` (default 1).
+    pub pgs_iterations: Option<usize>,
+    /// Rapier's `num_internal_stabilization_iterations` (default 1).
+    pub stabilization_iterations: Option<usize>,
+    /// Rapier's `normalized_allowed_linear_error` (default 0.005 m): tolerated penetration.
+    pub allowed_linear_error: Option<f64>,
+    /// Rapier's `normalized_max_corrective_velocity` (default 3 m/s).
+    pub max_corrective_velocity: Option<f64>,
 }
 
 /// A hinge as the Rapier world sees it.
@@ -84,6 +92,7 @@ pub struct RapierBackend {
     fluid: Vec<FluidLink>,
     hinge_torque: Vec<f64>,
     integrator: RapierIntegrator,
+    settings: RapierSettings,
     /// RK4 only: MuJoCo-style soft limits, one per limited hinge.
     soft_limits: Vec<rk4::SoftLimit>,
 }
@@ -114,7 +123,7 @@ impl RapierBackend {
             ));
         }
         let integrator = settings.integrator.unwrap_or(model.rapier.integrator);
-        let mut backend = build::build(model, substeps, integrator)?;
+        let mut backend = build::build(model, substeps, integrator, settings)?;
         let qpos0 = backend.model.qpos0.clone();
         let qvel0 = vec![0.0; backend.model.nv()];
         backend.apply_state(&qpos0, &qvel0);
@@ -348,7 +357,12 @@ impl PhysicsBackend for RapierBackend {
             ));
         }
         // A fresh world: no contact warm starts or island history survive a state reset.
-        let mut fresh = build::build(self.model.clone(), self.substeps, self.integrator)?;
+        let mut fresh = build::build(
+            self.model.clone(),
+            self.substeps,
+            self.integrator,
+            &self.settings,
+        )?;
         fresh.soft_limits = std::mem::take(&mut self.soft_limits);
         *self = fresh;
         self.apply_state(qpos, qvel);
