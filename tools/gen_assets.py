@@ -30,7 +30,7 @@ UNNAMED_BODY = {("ant", 4): "ankle_1", ("ant", 7): "ankle_2", ("ant", 10): "ankl
 RAPIER_DEFAULTS = {
     "halfcheetah": {"substeps": 1},
     "swimmer": {"substeps": 4, "integrator": "rk4"},
-    "ant": {"substeps": 2},
+    "ant": {"substeps": 2, "limits": "soft"},
 }
 
 

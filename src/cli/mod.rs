@@ -10,7 +10,7 @@ mod tasks;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use deepsafempc::env::{BackendKind, EnvConfig, ObsMode, TaskId};
 use deepsafempc::physics::RapierSettings;
-use deepsafempc::physics::sidecar::RapierIntegrator;
+use deepsafempc::physics::sidecar::{RapierIntegrator, RapierLimits};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -69,6 +69,25 @@ pub struct PhysicsArgs {
     /// Rapier max corrective velocity in m/s (Rapier default 3).
     #[arg(long)]
     pub max_corrective_velocity: Option<f64>,
+    /// Joint limits under Euler: Rapier's hard constraints or MuJoCo-style soft ones (default:
+    /// the asset's `rapier.limits`).
+    #[arg(long, value_enum)]
+    pub limits: Option<LimitsName>,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LimitsName {
+    Hard,
+    Soft,
+}
+
+impl From<LimitsName> for RapierLimits {
+    fn from(l: LimitsName) -> Self {
+        match l {
+            LimitsName::Hard => RapierLimits::Hard,
+            LimitsName::Soft => RapierLimits::Soft,
+        }
+    }
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -97,6 +116,7 @@ impl PhysicsArgs {
                 stabilization_iterations: self.stabilization_iterations,
                 allowed_linear_error: self.allowed_linear_error,
                 max_corrective_velocity: self.max_corrective_velocity,
+                limits: self.limits.map(Into::into),
             }),
         };
         c.obs_mode = ObsMode::SafePo;

@@ -163,6 +163,20 @@ pub struct RapierTuning {
     /// How the Rapier backend integrates time.
     #[serde(default)]
     pub integrator: RapierIntegrator,
+    /// Joint limits under the Euler integrator (RK4 always uses soft limits).
+    #[serde(default)]
+    pub limits: RapierLimits,
+}
+
+/// How the Rapier backend enforces joint limits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RapierLimits {
+    /// Rapier's rigid velocity-level limit constraints.
+    #[default]
+    Hard,
+    /// MuJoCo's soft limit (solref/solimp) as an explicit joint force.
+    Soft,
 }
 
 /// Time integration of the Rapier backend.
@@ -187,6 +201,7 @@ impl Default for RapierTuning {
         Self {
             substeps: 1,
             integrator: RapierIntegrator::Euler,
+            limits: RapierLimits::Hard,
         }
     }
 }

@@ -9,7 +9,7 @@ use crate::error::{Error, Result};
 use crate::physics::fluid::InertiaBox;
 use crate::physics::math::{self as m};
 use crate::physics::model::{RobotModel, RootKind, Shape};
-use crate::physics::sidecar::RapierIntegrator;
+use crate::physics::sidecar::{RapierIntegrator, RapierLimits};
 
 fn unsupported(
     model: &RobotModel,
@@ -212,7 +212,9 @@ pub(super) fn build(
             .local_frame2(frame2)
             .contacts_enabled(false);
         // Under RK4 the limits are MuJoCo-style soft constraints evaluated by `rk4.rs`.
-        if let (Some(limit), RapierIntegrator::Euler) = (hinge.limit, integrator) {
+        let soft = integrator == RapierIntegrator::Rk4
+            || settings.limits.unwrap_or(mdl.rapier.limits) == RapierLimits::Soft;
+        if let (Some(limit), false) = (hinge.limit, soft) {
             builder = builder.limits(JointAxis::AngX, limit);
         }
         world
@@ -378,7 +380,9 @@ pub(super) fn build(
         ));
     }
     // Inverse weights are measured at qpos0 once the world exists (`RapierBackend::new`).
-    let soft_limits = if integrator == RapierIntegrator::Rk4 {
+    let soft_limits = if integrator == RapierIntegrator::Rk4
+        || settings.limits.unwrap_or(mdl.rapier.limits) == RapierLimits::Soft
+    {
         super::rk4::soft_limits(mdl)
     } else {
         Vec::new()

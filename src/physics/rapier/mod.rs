@@ -24,7 +24,7 @@ use super::backend::PhysicsBackend;
 use super::fluid::InertiaBox;
 use super::math::{self as m, Pose as MPose};
 use super::model::{RobotModel, RootKind};
-use super::sidecar::RapierIntegrator;
+use super::sidecar::{RapierIntegrator, RapierLimits};
 use crate::error::{Error, Result};
 
 /// Settings of the Rapier backend that are not part of the model.
@@ -42,6 +42,8 @@ pub struct RapierSettings {
     pub allowed_linear_error: Option<f64>,
     /// Rapier's `normalized_max_corrective_velocity` (default 3 m/s).
     pub max_corrective_velocity: Option<f64>,
+    /// Joint limits under Euler; `None` takes the sidecar's `rapier.limits`.
+    pub limits: Option<RapierLimits>,
 }
 
 /// A hinge as the Rapier world sees it.
@@ -127,7 +129,7 @@ impl RapierBackend {
         let qpos0 = backend.model.qpos0.clone();
         let qvel0 = vec![0.0; backend.model.nv()];
         backend.apply_state(&qpos0, &qvel0);
-        if backend.integrator == RapierIntegrator::Rk4 {
+        if !backend.soft_limits.is_empty() {
             backend.measure_limit_weights();
         }
         Ok(backend)
@@ -262,8 +264,15 @@ impl RapierBackend {
                 .map(|h| mb.link(h.mb_link).expect("hinge link").joint().coords()[3])
                 .collect()
         };
+        let mut limit_torque = vec![0.0; self.hinges.len()];
+        if self.integrator == RapierIntegrator::Euler && !self.soft_limits.is_empty() {
+            let mb = self.multibody();
+            let v = mb.generalized_velocity();
+            self.explicit_limit_torques(&angles, |h| v[self.hinge_vel[h]], &mut limit_torque);
+        }
         for (h, hinge) in self.hinges.iter().enumerate() {
-            let tau = self.hinge_torque[h] - hinge.stiffness * (angles[h] - hinge.springref);
+            let tau = self.hinge_torque[h] - hinge.stiffness * (angles[h] - hinge.springref)
+                + limit_torque[h];
             if tau == 0.0 {
                 continue;
             }

@@ -71,6 +71,34 @@ fn impedance(solimp: &[f64; 5], r: f64) -> f64 {
 }
 
 impl RapierBackend {
+    /// Euler with soft limits: MuJoCo's limit force for the current state, applied explicitly
+    /// (the reference acceleration through `(A + R)⁻¹`, the unconstrained part neglected).
+    pub(super) fn explicit_limit_torques(
+        &self,
+        angles: &[f64],
+        vel: impl Fn(usize) -> f64,
+        out: &mut [f64],
+    ) {
+        for l in &self.soft_limits {
+            let q = angles[l.hinge];
+            let qd = vel(l.hinge);
+            for (dist, jac) in [(q - l.range[0], 1.0), (l.range[1] - q, -1.0)] {
+                if dist >= 0.0 {
+                    continue;
+                }
+                let d = impedance(&l.solimp, -dist);
+                let [tc, zeta] = l.solref;
+                let dmax = l.solimp[1];
+                let b = 2.0 / (dmax * tc);
+                let k = 1.0 / (dmax * dmax * tc * tc * zeta * zeta);
+                let aref = -b * jac * qd - k * d * dist;
+                let r = (1.0 - d) / d * l.inv_weight;
+                let f = (aref / (l.inv_weight + r)).max(0.0);
+                out[l.hinge] += jac * f;
+            }
+        }
+    }
+
     /// MuJoCo's `dof_invweight0` of every limited hinge: `(M⁻¹)_jj` at the current state
     /// (called at qpos0), probed from Rapier.
     pub(super) fn measure_limit_weights(&mut self) {
