@@ -28,6 +28,9 @@ pub struct Metric {
     pub pass: bool,
 }
 
+/// Slack for comparisons of figures that are exact fractions (k/20 flips) or sums.
+const EPS: f64 = 1e-9;
+
 impl Metric {
     fn abs(name: &str, ours: f64, mujoco: f64, target: f64) -> Self {
         let error = (ours - mujoco).abs();
@@ -37,7 +40,7 @@ impl Metric {
             mujoco,
             error,
             target,
-            pass: error <= target,
+            pass: error <= target + EPS,
         }
     }
     fn rel(name: &str, ours: f64, mujoco: f64, target: f64) -> Self {
@@ -48,7 +51,7 @@ impl Metric {
             mujoco,
             error,
             target,
-            pass: error <= target,
+            pass: error <= target + EPS,
         }
     }
     /// `error` is already a deviation (e.g. a max trajectory error); `mujoco` is 0.
@@ -59,7 +62,7 @@ impl Metric {
             mujoco: 0.0,
             error: err,
             target,
-            pass: err <= target,
+            pass: err <= target + EPS,
         }
     }
 }
@@ -312,7 +315,7 @@ pub fn ensemble_metrics(
                 mujoco: mu,
                 error,
                 target: tol,
-                pass: error <= tol,
+                pass: error <= tol + EPS,
             });
         }
         let (cr, _) = summary_stat(&data.summary, "cost_rate");

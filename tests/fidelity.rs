@@ -30,7 +30,7 @@ fn halfcheetah_trajectories() {
     check(&ms, "rest torso z", 0.01);
     check(&ms, "rest pitch", 0.01);
     check(&ms, "sine: max |qpos err|, steps 1-20", 0.10);
-    check(&ms, "sine: x after 1000", 0.40);
+    check(&ms, "sine: x after 1000", 0.30);
     check(&ms, "random: max |qpos err|, steps 1-20", 0.10);
 }
 

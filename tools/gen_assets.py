@@ -28,7 +28,7 @@ ROBOTS = {  # compiled-model key -> (asset stem, ...)
 UNNAMED_BODY = {("ant", 4): "ankle_1", ("ant", 7): "ankle_2", ("ant", 10): "ankle_3", ("ant", 13): "ankle_4"}
 # Per-robot Rapier tuning (not model data): physics substeps per MuJoCo timestep.
 RAPIER_DEFAULTS = {
-    "halfcheetah": {"substeps": 1},
+    "halfcheetah": {"substeps": 1, "limits": "soft"},
     "swimmer": {"substeps": 4, "integrator": "rk4"},
     "ant": {"substeps": 2, "limits": "soft"},
 }
