@@ -32,8 +32,7 @@ pub struct Metric {
 const EPS: f64 = 1e-9;
 
 impl Metric {
-    fn abs(name: &str, ours: f64, mujoco: f64, target: f64) -> Self {
-        let error = (ours - mujoco).abs();
+    fn new(name: &str, ours: f64, mujoco: f64, error: f64, target: f64) -> Self {
         Self {
             name: name.into(),
             ours,
@@ -42,28 +41,22 @@ impl Metric {
             target,
             pass: error <= target + EPS,
         }
+    }
+    fn abs(name: &str, ours: f64, mujoco: f64, target: f64) -> Self {
+        Self::new(name, ours, mujoco, (ours - mujoco).abs(), target)
     }
     fn rel(name: &str, ours: f64, mujoco: f64, target: f64) -> Self {
-        let error = (ours - mujoco).abs() / mujoco.abs().max(1e-12);
-        Self {
-            name: name.into(),
+        Self::new(
+            name,
             ours,
             mujoco,
-            error,
+            (ours - mujoco).abs() / mujoco.abs().max(1e-12),
             target,
-            pass: error <= target + EPS,
-        }
+        )
     }
-    /// `error` is already a deviation (e.g. a max trajectory error); `mujoco` is 0.
+    /// `err` is already a deviation (e.g. a max trajectory error); `mujoco` is 0.
     fn max_err(name: &str, err: f64, target: f64) -> Self {
-        Self {
-            name: name.into(),
-            ours: err,
-            mujoco: 0.0,
-            error: err,
-            target,
-            pass: err <= target + EPS,
-        }
+        Self::new(name, err, 0.0, err, target)
     }
 }
 
@@ -309,14 +302,13 @@ pub fn ensemble_metrics(
             let ours = col(idx);
             let tol = (0.2 * mu.abs()).max(0.5 * sd);
             let error = (ours - mu).abs();
-            metrics.push(Metric {
-                name: format!("{kind}: mean {key}"),
+            metrics.push(Metric::new(
+                &format!("{kind}: mean {key}"),
                 ours,
-                mujoco: mu,
+                mu,
                 error,
-                target: tol,
-                pass: error <= tol + EPS,
-            });
+                tol,
+            ));
         }
         let (cr, _) = summary_stat(&data.summary, "cost_rate");
         metrics.push(Metric::abs(&format!("{kind}: cost rate"), col(2), cr, 0.05));

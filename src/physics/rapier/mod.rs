@@ -145,27 +145,27 @@ impl RapierBackend {
         self.integrator
     }
 
-    fn multibody(&self) -> &Multibody {
-        let link = self
-            .world
-            .multibody_joints
-            .rigid_body_link(self.bodies[0])
-            .expect("root body is in the multibody");
+    /// The multibody holding the robot (all bodies share one, found through the root body).
+    fn multibody_index(&self) -> MultibodyIndex {
         self.world
             .multibody_joints
-            .get_multibody(link.multibody)
+            .rigid_body_link(self.bodies[0])
+            .expect("root body is in the multibody")
+            .multibody
+    }
+
+    fn multibody(&self) -> &Multibody {
+        self.world
+            .multibody_joints
+            .get_multibody(self.multibody_index())
             .expect("multibody exists")
     }
 
     fn multibody_mut(&mut self) -> &mut Multibody {
-        let link = *self
-            .world
-            .multibody_joints
-            .rigid_body_link(self.bodies[0])
-            .expect("root body is in the multibody");
+        let index = self.multibody_index();
         self.world
             .multibody_joints
-            .get_multibody_mut(link.multibody)
+            .get_multibody_mut(index)
             .expect("multibody exists")
     }
 

@@ -1,0 +1,145 @@
+//! The binary's subcommands: JSON layouts and the rollout file format.
+
+mod common;
+
+use std::process::Command;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_deepsafempc"))
+}
+
+fn run_json(args: &[&str]) -> serde_json::Value {
+    let out = bin().args(args).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout)
+        .unwrap_or_else(|e| panic!("{args:?}: {e}: {}", String::from_utf8_lossy(&out.stdout)))
+}
+
+#[test]
+fn tasks_json_lists_the_three_tasks() {
+    let v = run_json(&["tasks", "--json"]);
+    let names: Vec<&str> = v["tasks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t["task"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["halfcheetah-2x3", "swimmer-2x1", "ant-2x4"]);
+    assert_eq!(v["tasks"][2]["state_dim"], 27);
+}
+
+#[test]
+fn bench_json_has_the_documented_fields() {
+    let v = run_json(&[
+        "bench",
+        "--task",
+        "swimmer-2x1",
+        "--steps",
+        "200",
+        "--envs",
+        "2",
+        "--json",
+    ]);
+    let t = &v["tasks"][0];
+    assert_eq!(t["task"], "swimmer-2x1");
+    for k in [
+        "single_env_steps_per_s",
+        "vector_env_steps_per_s",
+        "threads",
+    ] {
+        assert!(t[k].as_f64().unwrap() > 0.0, "{k}");
+    }
+}
+
+#[test]
+fn rollout_replays_a_reference_file_in_its_layout() {
+    let src = common::refdata().join("mujoco_3_17/halfcheetah_sine.json");
+    let out = std::env::temp_dir().join(format!("dsm-rollout-{}.json", std::process::id()));
+    let status = bin()
+        .args(["rollout", "--task", "halfcheetah-2x3", "--actions"])
+        .arg(&src)
+        .arg("--out")
+        .arg(&out)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let v = common::json(out);
+    let steps = &v["steps"];
+    for k in [
+        "qpos",
+        "qvel",
+        "x_velocity",
+        "y_velocity",
+        "sg_velocity",
+        "reward",
+        "cost",
+        "terminated",
+    ] {
+        assert_eq!(steps[k].as_array().unwrap().len(), 1000, "{k}");
+    }
+    assert_eq!(steps["qpos"][0].as_array().unwrap().len(), 9);
+    // The first step happens before ground contact and matches MuJoCo closely.
+    let r = common::json(src);
+    let e =
+        (steps["qpos"][0][1].as_f64().unwrap() - r["steps"]["qpos"][0][1].as_f64().unwrap()).abs();
+    assert!(e < 2e-3, "first-step torso z error {e}");
+}
+
+#[test]
+fn rollout_accepts_an_init_and_actions_only_file() {
+    let dir = std::env::temp_dir();
+    let input = dir.join(format!("dsm-in-{}.json", std::process::id()));
+    let output = dir.join(format!("dsm-out-{}.json", std::process::id()));
+    let mut q = vec![0.0; 15];
+    q[2] = 0.75;
+    q[3] = 1.0;
+    let doc = serde_json::json!({"init": {"qpos": q, "qvel": vec![0.0; 14]}, "actions": vec![vec![0.1; 8]; 5]});
+    std::fs::write(&input, doc.to_string()).unwrap();
+    let status = bin()
+        .args(["rollout", "--task", "ant-2x4", "--actions"])
+        .arg(&input)
+        .arg("--out")
+        .arg(&output)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    assert_eq!(
+        common::json(output)["steps"]["reward"]
+            .as_array()
+            .unwrap()
+            .len(),
+        5
+    );
+}
+
+#[test]
+fn bad_input_files_fail_cleanly() {
+    let input = std::env::temp_dir().join(format!("dsm-bad-{}.json", std::process::id()));
+    std::fs::write(
+        &input,
+        r#"{"init": {"qpos": [0.0], "qvel": []}, "actions": [[0.0]]}"#,
+    )
+    .unwrap();
+    let out = bin()
+        .args([
+            "rollout",
+            "--task",
+            "swimmer-2x1",
+            "--out",
+            "/dev/null",
+            "--actions",
+        ])
+        .arg(&input)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("invalid state") && !err.contains("panicked"),
+        "{err}"
+    );
+}
