@@ -220,14 +220,8 @@ impl RapierBackend {
         }
         mb.apply_displacements(&disp);
         mb.generalized_velocity_mut().copy_from_slice(&vel);
-        let (mb_index, bodies) = {
-            let link = *self
-                .world
-                .multibody_joints
-                .rigid_body_link(self.bodies[0])
-                .expect("root");
-            (link.multibody, &mut self.world.bodies)
-        };
+        let mb_index = self.multibody_index();
+        let bodies = &mut self.world.bodies;
         let mb = self
             .world
             .multibody_joints
