@@ -73,6 +73,9 @@ pub struct PhysicsArgs {
     /// the asset's `rapier.limits`).
     #[arg(long, value_enum)]
     pub limits: Option<LimitsName>,
+    /// Rapier floor-contact softness: natural frequency (Hz) and damping ratio (Rapier: 60 10).
+    #[arg(long, num_args = 2, value_names = ["HZ", "ZETA"])]
+    pub contact_softness: Option<Vec<f64>>,
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -117,6 +120,7 @@ impl PhysicsArgs {
                 allowed_linear_error: self.allowed_linear_error,
                 max_corrective_velocity: self.max_corrective_velocity,
                 limits: self.limits.map(Into::into),
+                contact_softness: self.contact_softness.as_deref().map(|v| (v[0], v[1])),
             }),
         };
         c.obs_mode = ObsMode::SafePo;

@@ -65,6 +65,9 @@ pub(super) fn build(
     if let Some(v) = settings.max_corrective_velocity {
         ip.normalized_max_corrective_velocity = v;
     }
+    if let Some((frequency, damping)) = settings.contact_softness {
+        ip.static_contact_softness = SpringCoefficients::new(frequency, damping);
+    }
 
     // 1. Fuse links that are fixed to their parent into one body each.
     let mut link_body: Vec<(usize, Pose)> = Vec::with_capacity(mdl.links.len());

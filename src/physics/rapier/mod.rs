@@ -42,6 +42,9 @@ pub struct RapierSettings {
     pub allowed_linear_error: Option<f64>,
     /// Rapier's `normalized_max_corrective_velocity` (default 3 m/s).
     pub max_corrective_velocity: Option<f64>,
+    /// Rapier's contact softness against fixed bodies (the floor) as (natural frequency in Hz,
+    /// damping ratio); Rapier's default is (60, 10).
+    pub contact_softness: Option<(f64, f64)>,
     /// Joint limits under Euler; `None` takes the sidecar's `rapier.limits`.
     pub limits: Option<RapierLimits>,
 }
