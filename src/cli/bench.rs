@@ -19,6 +19,10 @@ pub struct BenchArgs {
     /// Control steps per env.
     #[arg(long, default_value_t = 5000)]
     pub steps: usize,
+    /// Measure this many times and report the best and the median (the machine is shared, so
+    /// single measurements spread by ±30 %).
+    #[arg(long, default_value_t = 1)]
+    pub repeat: usize,
     #[arg(long)]
     pub json: bool,
     #[command(flatten)]
@@ -31,6 +35,9 @@ struct Row {
     backend: &'static str,
     single_env_steps_per_s: f64,
     vector_env_steps_per_s: f64,
+    single_env_median: f64,
+    vector_env_median: f64,
+    repeats: usize,
     envs: usize,
     threads: usize,
 }
@@ -79,6 +86,11 @@ pub fn vector_env_rate(cfg: &EnvConfig, n: usize, steps: usize) -> anyhow::Resul
     Ok((steps * n) as f64 / t.elapsed().as_secs_f64())
 }
 
+fn best_and_median(v: &mut [f64]) -> (f64, f64) {
+    v.sort_by(f64::total_cmp);
+    (v[v.len() - 1], v[v.len() / 2])
+}
+
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     let tasks: Vec<TaskId> = args
         .task
@@ -87,13 +99,27 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     let mut rows = Vec::new();
     for task in tasks {
         let cfg = args.physics.config(task);
-        let single = single_env_rate(&cfg, args.steps)?;
-        let vector = vector_env_rate(&cfg, args.envs, (args.steps / args.envs).max(100))?;
+        let repeats = args.repeat.max(1);
+        let mut single = Vec::with_capacity(repeats);
+        let mut vector = Vec::with_capacity(repeats);
+        for _ in 0..repeats {
+            single.push(single_env_rate(&cfg, args.steps)?);
+            vector.push(vector_env_rate(
+                &cfg,
+                args.envs,
+                (args.steps / args.envs).max(100),
+            )?);
+        }
+        let (single_best, single_median) = best_and_median(&mut single);
+        let (vector_best, vector_median) = best_and_median(&mut vector);
         rows.push(Row {
             task: task.name(),
             backend: cfg.backend.name(),
-            single_env_steps_per_s: single,
-            vector_env_steps_per_s: vector,
+            single_env_steps_per_s: single_best,
+            vector_env_steps_per_s: vector_best,
+            single_env_median: single_median,
+            vector_env_median: vector_median,
+            repeats,
             envs: args.envs,
             threads: rayon::current_num_threads(),
         });
@@ -105,16 +131,19 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         );
     } else {
         println!(
-            "{:<16} {:>8} {:>16} {:>22}",
-            "task", "backend", "1 env [steps/s]", "vector env [steps/s]"
+            "{:<16} {:>8} {:>22} {:>22}",
+            "task", "backend", "1 env: best (median)", "vector: best (median)"
         );
         for r in &rows {
             println!(
-                "{:<16} {:>8} {:>16.0} {:>14.0} ({} envs, {} threads)",
+                "{:<16} {:>8} {:>13.0} ({:>6.0}) {:>13.0} ({:>6.0})  {} runs, {} envs, {} threads",
                 r.task,
                 r.backend,
                 r.single_env_steps_per_s,
+                r.single_env_median,
                 r.vector_env_steps_per_s,
+                r.vector_env_median,
+                r.repeats,
                 r.envs,
                 r.threads
             );
