@@ -2,6 +2,7 @@
 
 mod bench;
 mod demo;
+mod export;
 mod fidelity;
 mod render;
 mod rollout;
@@ -37,6 +38,8 @@ pub enum Command {
     Fidelity(fidelity::FidelityArgs),
     /// One episode per task with a scripted gait and with random actions (the default).
     Demo(demo::DemoArgs),
+    /// Write the MuJoCo model (MJCF) generated from the task's URDF + sidecar assets.
+    ExportMjcf(export::ExportArgs),
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -141,5 +144,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Render(a)) => render::run(a),
         Some(Command::Bench(a)) => bench::run(a),
         Some(Command::Fidelity(a)) => fidelity::run(a),
+        Some(Command::ExportMjcf(a)) => export::run(a),
     }
 }

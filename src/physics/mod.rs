@@ -6,6 +6,7 @@
 pub mod backend;
 pub mod fluid;
 pub mod math;
+pub mod mjcf;
 pub mod model;
 pub mod rapier;
 pub mod sidecar;
