@@ -210,6 +210,13 @@ def translate(key, m, src_note):
         "floor": dict(name=floor[0]["name"], pos=floor[0]["pos"], quat=floor[0]["quat"], size=floor[0]["size"],
                       **contact(floor[0])),
         "geoms": {geom_name(key, g, bodies): contact(g) for g in m["geoms"] if g["body"] != 0},
+        # URDF rotations are roll-pitch-yaw; the exact compiled quaternions ride along so that a
+        # MuJoCo model built from these assets reproduces MuJoCo's to the last bit.
+        "rotations": {
+            "links": {body_name(key, i, b): b["quat"] for i, b in enumerate(bodies) if i > 0},
+            "inertials": {body_name(key, i, b): b["iquat"] for i, b in enumerate(bodies) if i > 0},
+            "geoms": {geom_name(key, g, bodies): g["quat"] for g in m["geoms"] if g["body"] != 0},
+        },
         "rapier": RAPIER_DEFAULTS[key],
     }
     return stem, "\n".join(out) + "\n", sidecar

@@ -297,7 +297,7 @@ impl Builder<'_> {
         let root = self.root(root_joint, &side)?;
         let mut links: Vec<Link> = Vec::with_capacity(link_defs.len());
         for l in &link_defs {
-            links.push(self.link(l, &side.geoms)?);
+            links.push(self.link(l, &side)?);
         }
         let mut joints: Vec<Hinge> = Vec::new();
         let mut has_parent = vec![false; links.len()];
@@ -326,7 +326,14 @@ impl Builder<'_> {
             }
             has_parent[child] = true;
             links[child].parent = Some(parent);
-            links[child].origin = pose_of(&j.origin);
+            let mut origin = pose_of(&j.origin);
+            origin.quat = self.exact_rotation(
+                &side.rotations.links,
+                "rotations.links",
+                &j.child.link,
+                origin.quat,
+            )?;
+            links[child].origin = origin;
             if !finite(&j.origin.xyz.0) || !finite(&j.origin.rpy.0) {
                 return Err(self.urdf_err(&el, "non-finite origin"));
             }
@@ -487,7 +494,13 @@ impl Builder<'_> {
 
     fn root(&self, j: &urdf_rs::Joint, side: &Sidecar) -> Result<Root> {
         let el = format!("joint '{}'", j.name);
-        let origin = pose_of(&j.origin);
+        let mut origin = pose_of(&j.origin);
+        origin.quat = self.exact_rotation(
+            &side.rotations.links,
+            "rotations.links",
+            &j.child.link,
+            origin.quat,
+        )?;
         match (j.joint_type.clone(), side.root.kind.as_str()) {
             (urdf_rs::JointType::Floating, "floating") => {
                 if side.root.dofs.len() != 1 || side.root.dofs[0].kind != "free" {
@@ -570,7 +583,31 @@ impl Builder<'_> {
         }
     }
 
-    fn link(&self, l: &urdf_rs::Link, contacts: &BTreeMap<String, ContactSpec>) -> Result<Link> {
+    /// The sidecar's exact quaternion for `name` if it has one (checked against the URDF's
+    /// roll-pitch-yaw), else the URDF's.
+    fn exact_rotation(
+        &self,
+        table: &BTreeMap<String, [f64; 4]>,
+        section: &str,
+        name: &str,
+        urdf: Quat,
+    ) -> Result<Quat> {
+        let Some(q) = table.get(name) else {
+            return Ok(urdf);
+        };
+        let n = q.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let dot: f64 = q.iter().zip(urdf.iter()).map(|(a, b)| a * b).sum::<f64>() / n;
+        if !(n.is_finite() && (n - 1.0).abs() < 1e-9 && (dot.abs() - 1.0).abs() < 1e-9) {
+            return Err(self.side_err(
+                format!("{section}.{name}"),
+                "must be a unit quaternion equal to the URDF's rotation (to 1e-9)",
+            ));
+        }
+        Ok(*q)
+    }
+
+    fn link(&self, l: &urdf_rs::Link, side: &Sidecar) -> Result<Link> {
+        let contacts = &side.geoms;
         let el = format!("link '{}'", l.name);
         let i = &l.inertial;
         if i.inertia.ixy != 0.0 || i.inertia.ixz != 0.0 || i.inertia.iyz != 0.0 {
@@ -613,10 +650,13 @@ impl Builder<'_> {
                     "missing contact parameters for this collision",
                 )
             })?;
+            let mut pose = pose_of(&c.origin);
+            pose.quat =
+                self.exact_rotation(&side.rotations.geoms, "rotations.geoms", &name, pose.quat)?;
             geoms.push(Geom {
                 name,
                 shape,
-                pose: pose_of(&c.origin),
+                pose,
                 contact,
             });
         }
@@ -628,7 +668,12 @@ impl Builder<'_> {
             mass: i.mass.value,
             com: frame.pos,
             principal_inertia: principal,
-            inertia_frame: frame.quat,
+            inertia_frame: self.exact_rotation(
+                &side.rotations.inertials,
+                "rotations.inertials",
+                &l.name,
+                frame.quat,
+            )?,
             geoms,
         })
     }

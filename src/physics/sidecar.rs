@@ -28,9 +28,28 @@ pub struct Sidecar {
     pub floor: FloorSpec,
     /// Contact parameters per URDF collision name.
     pub geoms: std::collections::BTreeMap<String, ContactSpec>,
+    /// Exact unit quaternions (w, x, y, z) of the frames the URDF gives as roll-pitch-yaw.
+    #[serde(default)]
+    pub rotations: Rotations,
     /// Rapier-specific tuning of this robot (not model data).
     #[serde(default)]
     pub rapier: RapierTuning,
+}
+
+/// Full-precision rotations. URDF's roll-pitch-yaw loses the last bit of a quaternion; where a
+/// quaternion is given here it must agree with the URDF's rotation (to 1e-9) and replaces it.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Rotations {
+    /// Link frame in its parent (the joint origin), by link name.
+    #[serde(default)]
+    pub links: std::collections::BTreeMap<String, [f64; 4]>,
+    /// Principal inertia frame in the link frame, by link name.
+    #[serde(default)]
+    pub inertials: std::collections::BTreeMap<String, [f64; 4]>,
+    /// Collision frame in the link frame, by collision name.
+    #[serde(default)]
+    pub geoms: std::collections::BTreeMap<String, [f64; 4]>,
 }
 
 /// MuJoCo `<option>` plus the environment's frame skip.
