@@ -1,6 +1,6 @@
 # deepsafempc — common tasks. Everything is plain cargo underneath.
 
-.PHONY: run test bench bench-cli fidelity lint fmt assets render clean
+.PHONY: run test bench bench-cli fidelity lint fmt assets render clean mujoco
 
 run:            ## every task for one episode: scripted gait and random actions
 	cargo run --release
@@ -35,3 +35,13 @@ render:         ## gait pictures of the scripted sine gait
 
 clean:
 	cargo clean
+
+MUJOCO_DIR := third_party/mujoco
+
+mujoco:         ## fetch MuJoCo 3.17.0 (PyPI wheel) into third_party/mujoco/lib for --features mujoco
+	mkdir -p $(MUJOCO_DIR)/wheel $(MUJOCO_DIR)/lib
+	python3 -m pip download "mujoco==3.17.0" --no-deps --only-binary=:all: -d $(MUJOCO_DIR)/wheel -q
+	python3 -c "import glob, zipfile; z = zipfile.ZipFile(sorted(glob.glob('$(MUJOCO_DIR)/wheel/mujoco-3.17.0-*.whl'))[0]); [z.extract(n, '$(MUJOCO_DIR)') for n in z.namelist() if n.startswith(('mujoco/libmujoco', 'mujoco/include/'))]"
+	cp $(MUJOCO_DIR)/mujoco/libmujoco.so.3.17.0 $(MUJOCO_DIR)/lib/
+	ln -sf libmujoco.so.3.17.0 $(MUJOCO_DIR)/lib/libmujoco.so
+	@echo "MuJoCo 3.17.0 in $(MUJOCO_DIR)/lib; now: cargo test --features mujoco"

@@ -98,7 +98,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         .unwrap_or_else(|| TaskId::ALL.to_vec());
     let mut rows = Vec::new();
     for task in tasks {
-        let cfg = args.physics.config(task);
+        let cfg = args.physics.config(task)?;
         let repeats = args.repeat.max(1);
         let mut single = Vec::with_capacity(repeats);
         let mut vector = Vec::with_capacity(repeats);

@@ -36,7 +36,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     let mut rows = Vec::new();
     for task in TaskId::ALL {
         for policy in ["scripted gait", "random"] {
-            let mut env = MultiAgentEnv::new(&args.physics.config(task))?;
+            let mut env = MultiAgentEnv::new(&args.physics.config(task)?)?;
             env.reset(Some(args.seed));
             let dims = env.action_dims();
             let gait = sine_gait(env.model().nu(), env.dt(), env.spec().max_episode_steps);

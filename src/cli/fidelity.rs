@@ -54,7 +54,7 @@ pub fn run(args: FidelityArgs) -> anyhow::Result<()> {
         .unwrap_or_else(|| TaskId::ALL.to_vec());
     let mut reports = Vec::new();
     for task in tasks {
-        let cfg = args.physics.config(task);
+        let cfg = args.physics.config(task)?;
         let trajectories = trajectory_metrics(&cfg, &refdata)?;
         let ensembles = if args.ensemble {
             ensemble_metrics(&cfg, &refdata, None)?

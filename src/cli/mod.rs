@@ -46,6 +46,8 @@ pub enum Command {
 pub enum BackendName {
     #[default]
     Rapier,
+    /// MuJoCo 3.17.0 (needs a build with `--features mujoco`).
+    Mujoco,
 }
 
 /// Physics options shared by the subcommands.
@@ -112,9 +114,15 @@ impl From<IntegratorName> for RapierIntegrator {
 }
 
 impl PhysicsArgs {
-    pub fn config(&self, task: TaskId) -> EnvConfig {
+    pub fn config(&self, task: TaskId) -> anyhow::Result<EnvConfig> {
         let mut c = EnvConfig::new(task);
         c.backend = match self.backend {
+            #[cfg(feature = "mujoco")]
+            BackendName::Mujoco => BackendKind::Mujoco,
+            #[cfg(not(feature = "mujoco"))]
+            BackendName::Mujoco => anyhow::bail!(
+                "this binary was built without MuJoCo: run `make mujoco`, then `cargo run --release --features mujoco -- ...`"
+            ),
             BackendName::Rapier => BackendKind::Rapier(RapierSettings {
                 substeps: self.substeps,
                 integrator: self.integrator.map(Into::into),
@@ -127,7 +135,7 @@ impl PhysicsArgs {
             }),
         };
         c.obs_mode = ObsMode::SafePo;
-        c
+        Ok(c)
     }
 }
 

@@ -27,7 +27,7 @@ pub struct RenderArgs {
 }
 
 pub fn run(args: RenderArgs) -> anyhow::Result<()> {
-    let mut env = MultiAgentEnv::new(&args.physics.config(args.task))?;
+    let mut env = MultiAgentEnv::new(&args.physics.config(args.task)?)?;
     let (nu, dt) = (env.model().nu(), env.dt());
     let (q0, v0, actions) = match &args.actions {
         Some(p) => {

@@ -25,7 +25,7 @@ pub struct RolloutArgs {
 
 pub fn run(args: RolloutArgs) -> anyhow::Result<()> {
     let run = ReferenceRun::load(&args.actions)?;
-    let mut env = MultiAgentEnv::new(&args.physics.config(args.task))?;
+    let mut env = MultiAgentEnv::new(&args.physics.config(args.task)?)?;
     let out = replay_reference(&mut env, &run)
         .with_context(|| format!("replaying {}", args.actions.display()))?;
     let text = serde_json::to_string(&out)?;

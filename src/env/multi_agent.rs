@@ -20,6 +20,9 @@ use crate::physics::{PhysicsBackend, RapierBackend, RapierSettings, RobotModel};
 #[derive(Debug, Clone)]
 pub enum BackendKind {
     Rapier(RapierSettings),
+    /// MuJoCo 3.17.0 built from the same assets (cargo feature `mujoco`).
+    #[cfg(feature = "mujoco")]
+    Mujoco,
 }
 
 impl Default for BackendKind {
@@ -32,11 +35,15 @@ impl BackendKind {
     pub fn build(&self, model: Arc<RobotModel>) -> Result<Box<dyn PhysicsBackend>> {
         match self {
             BackendKind::Rapier(s) => Ok(Box::new(RapierBackend::new(model, s)?)),
+            #[cfg(feature = "mujoco")]
+            BackendKind::Mujoco => Ok(Box::new(crate::physics::mujoco::MujocoBackend::new(model)?)),
         }
     }
     pub fn name(&self) -> &'static str {
         match self {
             BackendKind::Rapier(_) => "rapier",
+            #[cfg(feature = "mujoco")]
+            BackendKind::Mujoco => "mujoco",
         }
     }
 }
@@ -330,7 +337,7 @@ impl MultiAgentEnv {
         }
         let spec = self.spec.clone();
         let dt = self.dt();
-        let before = self.backend.link_pose(self.layout.velocity_link).pos;
+        let before = self.velocity_position();
         let (q_prev, v_prev) = (self.qpos.clone(), self.qvel.clone());
         self.backend.step(action);
         self.refresh_state();
@@ -359,7 +366,7 @@ impl MultiAgentEnv {
                 },
             });
         }
-        let after = self.backend.link_pose(self.layout.velocity_link).pos;
+        let after = self.velocity_position();
         let vx = (after[0] - before[0]) / dt;
         let vy = (after[1] - before[1]) / dt;
         let ctrl_cost = spec.ctrl_cost_weight * action.iter().map(|a| a * a).sum::<f64>();
@@ -403,6 +410,17 @@ impl MultiAgentEnv {
                 episode_step: self.steps,
             },
         })
+    }
+
+    /// The (x, y) whose finite difference is the task's velocity (see `TaskSpec::velocity_qpos`).
+    fn velocity_position(&self) -> [f64; 2] {
+        match self.spec.velocity_qpos {
+            Some((x, y)) => [self.qpos[x], y.map_or(0.0, |i| self.qpos[i])],
+            None => {
+                let p = self.backend.link_pose(self.layout.velocity_link).pos;
+                [p[0], p[1]]
+            }
+        }
     }
 
     /// The raw global state (the single-agent -v4 observation).

@@ -142,6 +142,9 @@ pub struct TaskSpec {
     pub max_episode_steps: usize,
     /// Link whose frame origin gives the velocities (the torso).
     pub velocity_link: &'static str,
+    /// HalfCheetah-v4 and Swimmer-v4 difference the root slides' qpos (x, and y if given) instead;
+    /// Ant-v4 differences `data.xpos` of the torso, which MuJoCo leaves one substep stale.
+    pub velocity_qpos: Option<(usize, Option<usize>)>,
 }
 
 impl TaskSpec {
@@ -214,6 +217,7 @@ fn half_cheetah_2x3() -> TaskSpec {
         qvel_noise: QvelNoise::Normal,
         max_episode_steps: 1000,
         velocity_link: "torso",
+        velocity_qpos: Some((0, None)),
     }
 }
 
@@ -262,6 +266,7 @@ fn swimmer_2x1() -> TaskSpec {
         qvel_noise: QvelNoise::Uniform,
         max_episode_steps: 1000,
         velocity_link: "torso",
+        velocity_qpos: Some((0, Some(1))),
     }
 }
 
@@ -314,5 +319,6 @@ fn ant_2x4() -> TaskSpec {
         qvel_noise: QvelNoise::Normal,
         max_episode_steps: 1000,
         velocity_link: "torso",
+        velocity_qpos: None,
     }
 }

@@ -8,6 +8,8 @@ pub mod fluid;
 pub mod math;
 pub mod mjcf;
 pub mod model;
+#[cfg(feature = "mujoco")]
+pub mod mujoco;
 pub mod rapier;
 pub mod sidecar;
 

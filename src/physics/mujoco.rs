@@ -1,0 +1,116 @@
+//! The MuJoCo backend (cargo feature `mujoco`, MuJoCo 3.17.0 through `mujoco-rs`).
+//!
+//! The MuJoCo model is compiled from the same URDF + sidecar assets as the Rapier world, via
+//! [`super::mjcf::to_mjcf`] — not from Gymnasium's XML — so running it cross-checks the assets.
+//! A step is Gymnasium's: `ctrl = a; mj_step × frame_skip`. `set_state` is Gymnasium's
+//! `set_state`: qpos, qvel, then `mj_forward`.
+
+use std::sync::Arc;
+
+use mujoco_rs::prelude::*;
+
+use super::backend::PhysicsBackend;
+use super::math::Pose;
+use super::mjcf::to_mjcf;
+use super::model::RobotModel;
+use crate::error::{Error, Result};
+
+pub struct MujocoBackend {
+    model: Arc<RobotModel>,
+    mj: Arc<MjModel>,
+    data: MjData<Arc<MjModel>>,
+    /// MuJoCo body id of every model link (world is body 0).
+    body_of_link: Vec<usize>,
+}
+
+impl MujocoBackend {
+    pub fn new(model: Arc<RobotModel>) -> Result<Self> {
+        let xml = to_mjcf(&model);
+        let mj = MjModel::from_xml_string(&xml).map_err(|e| Error::Asset {
+            path: model.sidecar_path.clone(),
+            element: "MuJoCo model".into(),
+            message: format!("MuJoCo rejected the generated MJCF: {e}"),
+        })?;
+        let (nq, nv, nu) = (
+            mj.ffi().nq as usize,
+            mj.ffi().nv as usize,
+            mj.ffi().nu as usize,
+        );
+        if (nq, nv, nu) != (model.nq(), model.nv(), model.nu()) {
+            return Err(Error::Asset {
+                path: model.sidecar_path.clone(),
+                element: "MuJoCo model".into(),
+                message: format!(
+                    "MuJoCo compiled nq/nv/nu {nq}/{nv}/{nu}, the assets say {}/{}/{}",
+                    model.nq(),
+                    model.nv(),
+                    model.nu()
+                ),
+            });
+        }
+        // Bodies are written depth-first in link order, so body i + 1 is link i.
+        let body_of_link = (0..model.links.len()).map(|i| i + 1).collect();
+        let mj = Arc::new(mj);
+        let mut data = MjData::new(mj.clone());
+        data.forward();
+        Ok(Self {
+            model,
+            mj,
+            data,
+            body_of_link,
+        })
+    }
+}
+
+impl PhysicsBackend for MujocoBackend {
+    fn name(&self) -> &'static str {
+        "mujoco"
+    }
+
+    fn model(&self) -> &RobotModel {
+        &self.model
+    }
+
+    fn set_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<()> {
+        let (nq, nv) = (self.model.nq(), self.model.nv());
+        if qpos.len() != nq || qvel.len() != nv {
+            return Err(Error::InvalidState(format!(
+                "expected qpos of length {nq} and qvel of length {nv}, got {} and {}",
+                qpos.len(),
+                qvel.len()
+            )));
+        }
+        if let Some(i) = qpos.iter().chain(qvel.iter()).position(|x| !x.is_finite()) {
+            return Err(Error::InvalidState(format!(
+                "non-finite entry at index {i} of [qpos, qvel]"
+            )));
+        }
+        // A fresh mjData: no solver warm start or time survives a state reset.
+        self.data = MjData::new(self.mj.clone());
+        self.data.qpos_mut().copy_from_slice(qpos);
+        self.data.qvel_mut().copy_from_slice(qvel);
+        self.data.forward();
+        Ok(())
+    }
+
+    fn get_state(&self, qpos: &mut [f64], qvel: &mut [f64]) {
+        qpos.copy_from_slice(self.data.qpos());
+        qvel.copy_from_slice(self.data.qvel());
+    }
+
+    fn step(&mut self, ctrl: &[f64]) {
+        let nu = self.model.nu();
+        self.data.ctrl_mut()[..nu].copy_from_slice(&ctrl[..nu]);
+        for _ in 0..self.model.options.frame_skip {
+            self.data.step();
+        }
+    }
+
+    fn link_pose(&self, link: usize) -> Pose {
+        let b = self.body_of_link[link];
+        Pose {
+            pos: self.data.xpos()[b],
+            quat: self.data.xquat()[b],
+        }
+    }
+}
