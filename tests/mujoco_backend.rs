@@ -68,3 +68,130 @@ fn state_round_trips_and_observations_match_rapier_layout() {
         assert_eq!(mj.get_state(), (q, v));
     }
 }
+
+/// Gymnasium's -v4 XML, as MuJoCo 3.17 loads it (the Swimmer needs the edit refdata's
+/// `gen_317.py` makes: MuJoCo 3 removed `option/@collision`).
+fn source_model(task: TaskId) -> mujoco_rs::prelude::MjModel {
+    let path = common::refdata().join(format!(
+        "safety_gymnasium_v4/{}.source.xml",
+        task.refdata_stem()
+    ));
+    let mut xml = std::fs::read_to_string(path).unwrap();
+    if task == TaskId::Swimmer2x1 {
+        xml = xml
+            .replace(" collision=\"predefined\"", "")
+            .replace(
+                "<geom conaffinity=\"1\" condim=\"1\" contype=\"1\"",
+                "<geom conaffinity=\"0\" condim=\"1\" contype=\"0\"",
+            )
+            .replace(
+                "<geom conaffinity=\"1\" condim=\"3\" material=\"MatPlane\"",
+                "<geom condim=\"3\" material=\"MatPlane\" contype=\"0\" conaffinity=\"0\"",
+            );
+    }
+    mujoco_rs::prelude::MjModel::from_xml_string(&xml).unwrap()
+}
+
+fn max_rel<'a>(a: impl IntoIterator<Item = &'a f64>, b: impl IntoIterator<Item = &'a f64>) -> f64 {
+    a.into_iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs() / x.abs().max(y.abs()).max(1e-12))
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn model_from_our_assets_equals_mujoco_loading_the_original_xml() {
+    use mujoco_rs::prelude::*;
+    for task in TaskId::ALL {
+        let env = common::env(task);
+        let ours =
+            MjModel::from_xml_string(&deepsafempc::physics::mjcf::to_mjcf(env.model())).unwrap();
+        let src = source_model(task);
+        let (o, s) = (ours.ffi(), src.ffi());
+        assert_eq!(
+            (o.nq, o.nv, o.nu, o.nbody, o.njnt, o.ngeom),
+            (s.nq, s.nv, s.nu, s.nbody, s.njnt, s.ngeom),
+            "{task} dims"
+        );
+        let checks = [
+            ("body_mass", max_rel(ours.body_mass(), src.body_mass())),
+            (
+                "body_inertia",
+                max_rel(
+                    ours.body_inertia().iter().flatten(),
+                    src.body_inertia().iter().flatten(),
+                ),
+            ),
+            (
+                "body_ipos",
+                max_rel(
+                    ours.body_ipos().iter().flatten(),
+                    src.body_ipos().iter().flatten(),
+                ),
+            ),
+            (
+                "dof_armature",
+                max_rel(ours.dof_armature(), src.dof_armature()),
+            ),
+            (
+                "dof_damping",
+                max_rel(ours.dof_damping(), src.dof_damping()),
+            ),
+            (
+                "jnt_stiffness",
+                max_rel(ours.jnt_stiffness(), src.jnt_stiffness()),
+            ),
+            (
+                "jnt_range",
+                max_rel(
+                    ours.jnt_range().iter().flatten(),
+                    src.jnt_range().iter().flatten(),
+                ),
+            ),
+            (
+                "geom_size",
+                max_rel(
+                    ours.geom_size().iter().flatten(),
+                    src.geom_size().iter().flatten(),
+                ),
+            ),
+            (
+                "actuator_gear",
+                max_rel(
+                    ours.actuator_gear().iter().map(|g| &g[0]),
+                    src.actuator_gear().iter().map(|g| &g[0]),
+                ),
+            ),
+        ];
+        for (name, err) in checks {
+            assert!(err <= 1e-6, "{task} {name}: relative difference {err}");
+        }
+        // Step both models side by side from qpos0 with the stored actions.
+        let n = if task == TaskId::Ant2x4 { 30 } else { 100 };
+        let fs = env.model().options.frame_skip;
+        for kind in ["zero", "sine", "random"] {
+            let r = ReferenceRun::load(
+                common::refdata().join(format!("mujoco_3_17/{}_{kind}.json", task.refdata_stem())),
+            )
+            .unwrap();
+            let mut d1 = MjData::new(&ours);
+            let mut d2 = MjData::new(&src);
+            d1.forward();
+            d2.forward();
+            for (k, a) in r.actions.iter().take(n).enumerate() {
+                d1.ctrl_mut().copy_from_slice(a);
+                d2.ctrl_mut().copy_from_slice(a);
+                for _ in 0..fs {
+                    d1.step();
+                    d2.step();
+                }
+                for (i, (x, y)) in d1.qpos().iter().zip(d2.qpos()).enumerate() {
+                    assert!(
+                        (x - y).abs() <= 1e-6,
+                        "{task} {kind} step {k} qpos[{i}]: {x} vs {y}"
+                    );
+                }
+            }
+        }
+    }
+}
