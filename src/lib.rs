@@ -16,6 +16,7 @@ pub mod learn;
 pub mod mpc;
 pub mod numpy_rng;
 pub mod physics;
+pub mod plot;
 pub mod reference;
 pub mod render;
 pub mod rollout;

@@ -195,3 +195,65 @@ fn model_from_our_assets_equals_mujoco_loading_the_original_xml() {
         }
     }
 }
+
+#[test]
+fn rapier_against_mujoco_live() {
+    // The Rapier fidelity figures, now with MuJoCo running beside it on the same states.
+    let refdata = common::refdata();
+    let load = |task: TaskId, kind: &str| {
+        ReferenceRun::load(refdata.join(format!("mujoco_3_17/{}_{kind}.json", task.refdata_stem())))
+            .unwrap()
+    };
+    let max_err = |a: &deepsafempc::rollout::RolloutSteps,
+                   b: &deepsafempc::rollout::RolloutSteps,
+                   n: usize| {
+        (0..n)
+            .flat_map(|k| a.qpos[k].iter().zip(&b.qpos[k]).map(|(x, y)| (x - y).abs()))
+            .fold(0.0, f64::max)
+    };
+    let (mut ra, mut mj) = (
+        common::env(TaskId::Swimmer2x1),
+        mujoco_env(TaskId::Swimmer2x1),
+    );
+    for kind in ["sine", "random"] {
+        let r = load(TaskId::Swimmer2x1, kind);
+        let a = replay(&mut ra, &r.init.qpos, &r.init.qvel, &r.actions[..100]).unwrap();
+        let b = replay(&mut mj, &r.init.qpos, &r.init.qvel, &r.actions[..100]).unwrap();
+        assert!(
+            max_err(&a, &b, 100) <= 1e-3,
+            "swimmer {kind}: {}",
+            max_err(&a, &b, 100)
+        );
+    }
+    let (mut ra, mut mj) = (
+        common::env(TaskId::HalfCheetah2x3),
+        mujoco_env(TaskId::HalfCheetah2x3),
+    );
+    let r = load(TaskId::HalfCheetah2x3, "zero");
+    let a = replay(&mut ra, &r.init.qpos, &r.init.qvel, &r.actions[..200]).unwrap();
+    let b = replay(&mut mj, &r.init.qpos, &r.init.qvel, &r.actions[..200]).unwrap();
+    assert!(
+        (a.qpos[199][1] - b.qpos[199][1]).abs() <= 0.01,
+        "halfcheetah rest z"
+    );
+    assert!(
+        (a.qpos[199][2] - b.qpos[199][2]).abs() <= 0.01,
+        "halfcheetah rest pitch"
+    );
+    let r = load(TaskId::HalfCheetah2x3, "sine");
+    let a = replay(&mut ra, &r.init.qpos, &r.init.qvel, &r.actions[..20]).unwrap();
+    let b = replay(&mut mj, &r.init.qpos, &r.init.qvel, &r.actions[..20]).unwrap();
+    assert!(
+        max_err(&a, &b, 20) <= 0.10,
+        "halfcheetah sine 20 steps: {}",
+        max_err(&a, &b, 20)
+    );
+    let (mut ra, mut mj) = (common::env(TaskId::Ant2x4), mujoco_env(TaskId::Ant2x4));
+    let r = load(TaskId::Ant2x4, "zero");
+    let a = replay(&mut ra, &r.init.qpos, &r.init.qvel, &r.actions).unwrap();
+    let b = replay(&mut mj, &r.init.qpos, &r.init.qvel, &r.actions).unwrap();
+    assert!(
+        (a.qpos[999][2] - b.qpos[999][2]).abs() <= 0.01,
+        "ant rest z"
+    );
+}

@@ -1,6 +1,7 @@
 //! Subcommands. Each prints a human-readable table, or JSON with `--json`.
 
 mod bench;
+mod crosscheck;
 mod demo;
 mod export;
 mod fidelity;
@@ -40,6 +41,9 @@ pub enum Command {
     Demo(demo::DemoArgs),
     /// Write the MuJoCo model (MJCF) generated from the task's URDF + sidecar assets.
     ExportMjcf(export::ExportArgs),
+    /// Rapier against MuJoCo live on the same states and actions, with SVG overlays (needs the
+    /// `mujoco` feature).
+    Crosscheck(crosscheck::CrosscheckArgs),
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -153,5 +157,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Bench(a)) => bench::run(a),
         Some(Command::Fidelity(a)) => fidelity::run(a),
         Some(Command::ExportMjcf(a)) => export::run(a),
+        Some(Command::Crosscheck(a)) => crosscheck::run(a),
     }
 }

@@ -1,0 +1,104 @@
+//! Small SVG line charts: stacked panels sharing a time axis, one polyline per series.
+
+use std::path::Path;
+
+use crate::error::{Error, Result};
+
+/// One curve of a panel.
+pub struct Series<'a> {
+    pub label: &'a str,
+    pub color: &'a str,
+    /// Dashed lines tell a second backend apart when colours repeat.
+    pub dashed: bool,
+    pub values: &'a [f64],
+}
+
+/// One panel: a title and its curves, plotted against the sample index × `dt`.
+pub struct Panel<'a> {
+    pub title: String,
+    pub series: Vec<Series<'a>>,
+}
+
+/// Writes the panels stacked vertically, each 160 px high, 800 px wide.
+pub fn write_panels(path: &Path, title: &str, dt: f64, panels: &[Panel]) -> Result<()> {
+    let (w, ph, left, top) = (800.0, 160.0, 60.0, 30.0);
+    let height = top + ph * panels.len() as f64 + 20.0;
+    let mut s = format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{height}\" font-family=\"sans-serif\" font-size=\"11\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n<text x=\"{left}\" y=\"18\" font-size=\"14\">{title}</text>\n"
+    );
+    for (p, panel) in panels.iter().enumerate() {
+        let y0 = top + ph * p as f64;
+        let (plot_w, plot_h) = (w - left - 20.0, ph - 35.0);
+        let n = panel
+            .series
+            .iter()
+            .map(|s| s.values.len())
+            .max()
+            .unwrap_or(0)
+            .max(2);
+        let finite = panel
+            .series
+            .iter()
+            .flat_map(|s| s.values.iter())
+            .filter(|v| v.is_finite());
+        let (mut lo, mut hi) = finite.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(*v), b.max(*v))
+        });
+        if !lo.is_finite() {
+            (lo, hi) = (-1.0, 1.0);
+        }
+        if hi - lo < 1e-9 {
+            (lo, hi) = (lo - 0.5, hi + 0.5);
+        }
+        let x = |i: usize| left + plot_w * i as f64 / (n - 1) as f64;
+        let y = |v: f64| y0 + 15.0 + plot_h * (1.0 - (v - lo) / (hi - lo));
+        s += &format!(
+            "<rect x=\"{left}\" y=\"{:.1}\" width=\"{plot_w}\" height=\"{plot_h}\" fill=\"none\" stroke=\"#bbb\"/>\n<text x=\"{left}\" y=\"{:.1}\">{}</text>\n",
+            y0 + 15.0,
+            y0 + 11.0,
+            panel.title
+        );
+        s += &format!(
+            "<text x=\"4\" y=\"{:.1}\">{hi:.3}</text><text x=\"4\" y=\"{:.1}\">{lo:.3}</text>\n",
+            y0 + 24.0,
+            y0 + 15.0 + plot_h
+        );
+        s += &format!(
+            "<text x=\"{:.1}\" y=\"{:.1}\">t = {:.1} s</text>\n",
+            left + plot_w - 60.0,
+            y0 + 15.0 + plot_h + 12.0,
+            dt * (n - 1) as f64
+        );
+        for (k, ser) in panel.series.iter().enumerate() {
+            let pts: Vec<String> = ser
+                .values
+                .iter()
+                .enumerate()
+                .filter(|(_, v)| v.is_finite())
+                .map(|(i, v)| format!("{:.1},{:.1}", x(i), y(*v)))
+                .collect();
+            let dash = if ser.dashed {
+                " stroke-dasharray=\"5,3\""
+            } else {
+                ""
+            };
+            s += &format!(
+                "<polyline fill=\"none\" stroke=\"{}\" stroke-width=\"1.3\"{dash} points=\"{}\"/>\n",
+                ser.color,
+                pts.join(" ")
+            );
+            s += &format!(
+                "<text x=\"{:.1}\" y=\"{:.1}\" fill=\"{}\">{}</text>\n",
+                left + 200.0 + 150.0 * k as f64,
+                y0 + 11.0,
+                ser.color,
+                ser.label
+            );
+        }
+    }
+    s += "</svg>\n";
+    std::fs::write(path, s).map_err(|source| Error::Io {
+        path: path.into(),
+        source,
+    })
+}
