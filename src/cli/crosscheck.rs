@@ -63,6 +63,9 @@ mod imp {
         rest_height_mujoco: Option<f64>,
     }
 
+    /// (name, init qpos, init qvel, global actions).
+    type Run = (String, Vec<f64>, Vec<f64>, Vec<Vec<f64>>);
+
     fn mean(v: &[f64]) -> f64 {
         v.iter().sum::<f64>() / v.len().max(1) as f64
     }
@@ -87,15 +90,14 @@ mod imp {
             cfg.backend = BackendKind::Mujoco;
             let mut mujoco = MultiAgentEnv::new(&cfg)?;
             let nu = rapier.model().nu();
-            let mut runs: Vec<(String, Vec<f64>, Vec<f64>, Vec<Vec<f64>>)> = Vec::new();
+            let mut runs: Vec<Run> = Vec::new();
             for kind in ["zero", "sine", "random"] {
                 let r = ReferenceRun::load(
                     refdata.join(format!("mujoco_3_17/{}_{kind}.json", task.refdata_stem())),
                 )?;
                 runs.push((kind.to_string(), r.init.qpos, r.init.qvel, r.actions));
             }
-            let reset = rapier.reset(Some(args.seed));
-            let _ = reset;
+            rapier.reset(Some(args.seed));
             let (q0, v0) = rapier.get_state();
             let mut rng = ChaCha8Rng::seed_from_u64(args.seed);
             let acts = (0..1000)
