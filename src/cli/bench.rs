@@ -25,8 +25,25 @@ pub struct BenchArgs {
     pub repeat: usize,
     #[arg(long)]
     pub json: bool,
+    /// Also measure the MuJoCo backend in the same run (needs `--features mujoco`).
+    #[arg(long)]
+    pub compare_mujoco: bool,
     #[command(flatten)]
     pub physics: PhysicsArgs,
+}
+
+#[cfg(feature = "mujoco")]
+fn mujoco_config(task: TaskId) -> anyhow::Result<EnvConfig> {
+    let mut c = EnvConfig::new(task);
+    c.backend = deepsafempc::env::BackendKind::Mujoco;
+    Ok(c)
+}
+
+#[cfg(not(feature = "mujoco"))]
+fn mujoco_config(_: TaskId) -> anyhow::Result<EnvConfig> {
+    anyhow::bail!(
+        "--compare-mujoco needs a build with MuJoCo: run `make mujoco`, then `--features mujoco`"
+    )
 }
 
 #[derive(Serialize)]
@@ -98,31 +115,36 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         .unwrap_or_else(|| TaskId::ALL.to_vec());
     let mut rows = Vec::new();
     for task in tasks {
-        let cfg = args.physics.config(task)?;
-        let repeats = args.repeat.max(1);
-        let mut single = Vec::with_capacity(repeats);
-        let mut vector = Vec::with_capacity(repeats);
-        for _ in 0..repeats {
-            single.push(single_env_rate(&cfg, args.steps)?);
-            vector.push(vector_env_rate(
-                &cfg,
-                args.envs,
-                (args.steps / args.envs).max(100),
-            )?);
+        let mut configs = vec![args.physics.config(task)?];
+        if args.compare_mujoco {
+            configs.push(mujoco_config(task)?);
         }
-        let (single_best, single_median) = best_and_median(&mut single);
-        let (vector_best, vector_median) = best_and_median(&mut vector);
-        rows.push(Row {
-            task: task.name(),
-            backend: cfg.backend.name(),
-            single_env_steps_per_s: single_best,
-            vector_env_steps_per_s: vector_best,
-            single_env_median: single_median,
-            vector_env_median: vector_median,
-            repeats,
-            envs: args.envs,
-            threads: rayon::current_num_threads(),
-        });
+        for cfg in configs {
+            let repeats = args.repeat.max(1);
+            let mut single = Vec::with_capacity(repeats);
+            let mut vector = Vec::with_capacity(repeats);
+            for _ in 0..repeats {
+                single.push(single_env_rate(&cfg, args.steps)?);
+                vector.push(vector_env_rate(
+                    &cfg,
+                    args.envs,
+                    (args.steps / args.envs).max(100),
+                )?);
+            }
+            let (single_best, single_median) = best_and_median(&mut single);
+            let (vector_best, vector_median) = best_and_median(&mut vector);
+            rows.push(Row {
+                task: task.name(),
+                backend: cfg.backend.name(),
+                single_env_steps_per_s: single_best,
+                vector_env_steps_per_s: vector_best,
+                single_env_median: single_median,
+                vector_env_median: vector_median,
+                repeats,
+                envs: args.envs,
+                threads: rayon::current_num_threads(),
+            });
+        }
     }
     if args.json {
         println!(
