@@ -5,8 +5,32 @@
 //! and trajectories can be compared across engines.
 
 use super::math::Pose;
-use super::model::RobotModel;
-use crate::error::Result;
+use super::model::{RobotModel, RootKind};
+use crate::error::{Error, Result};
+
+/// Checks a generalized state against the model before a backend accepts it: lengths, finite
+/// entries, and a non-zero root quaternion for free roots.
+pub fn validate_state(model: &RobotModel, qpos: &[f64], qvel: &[f64]) -> Result<()> {
+    let (nq, nv) = (model.nq(), model.nv());
+    if qpos.len() != nq || qvel.len() != nv {
+        return Err(Error::InvalidState(format!(
+            "expected qpos of length {nq} and qvel of length {nv}, got {} and {}",
+            qpos.len(),
+            qvel.len()
+        )));
+    }
+    if let Some(i) = qpos.iter().chain(qvel.iter()).position(|x| !x.is_finite()) {
+        return Err(Error::InvalidState(format!(
+            "non-finite entry at index {i} of [qpos, qvel]"
+        )));
+    }
+    if model.root.kind == RootKind::Free && qpos[3..7].iter().map(|x| x * x).sum::<f64>() < 1e-20 {
+        return Err(Error::InvalidState(
+            "root quaternion qpos[3..7] is zero".into(),
+        ));
+    }
+    Ok(())
+}
 
 pub trait PhysicsBackend: Send {
     /// Short engine name, e.g. `"rapier"`.

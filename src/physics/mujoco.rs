@@ -72,19 +72,7 @@ impl PhysicsBackend for MujocoBackend {
     }
 
     fn set_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<()> {
-        let (nq, nv) = (self.model.nq(), self.model.nv());
-        if qpos.len() != nq || qvel.len() != nv {
-            return Err(Error::InvalidState(format!(
-                "expected qpos of length {nq} and qvel of length {nv}, got {} and {}",
-                qpos.len(),
-                qvel.len()
-            )));
-        }
-        if let Some(i) = qpos.iter().chain(qvel.iter()).position(|x| !x.is_finite()) {
-            return Err(Error::InvalidState(format!(
-                "non-finite entry at index {i} of [qpos, qvel]"
-            )));
-        }
+        super::backend::validate_state(&self.model, qpos, qvel)?;
         // A fresh mjData: no solver warm start or time survives a state reset.
         self.data = MjData::new(self.mj.clone());
         self.data.qpos_mut().copy_from_slice(qpos);

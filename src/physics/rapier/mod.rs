@@ -342,26 +342,7 @@ impl PhysicsBackend for RapierBackend {
     }
 
     fn set_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<()> {
-        let (nq, nv) = (self.model.nq(), self.model.nv());
-        if qpos.len() != nq || qvel.len() != nv {
-            return Err(Error::InvalidState(format!(
-                "expected qpos of length {nq} and qvel of length {nv}, got {} and {}",
-                qpos.len(),
-                qvel.len()
-            )));
-        }
-        if let Some(i) = qpos.iter().chain(qvel.iter()).position(|x| !x.is_finite()) {
-            return Err(Error::InvalidState(format!(
-                "non-finite entry at index {i} of [qpos, qvel]"
-            )));
-        }
-        if self.model.root.kind == RootKind::Free
-            && qpos[3..7].iter().map(|x| x * x).sum::<f64>() < 1e-20
-        {
-            return Err(Error::InvalidState(
-                "root quaternion qpos[3..7] is zero".into(),
-            ));
-        }
+        crate::physics::backend::validate_state(&self.model, qpos, qvel)?;
         // A fresh world: no contact warm starts or island history survive a state reset.
         let mut fresh = build::build(
             self.model.clone(),
