@@ -76,8 +76,25 @@ fn mujoco_file(refdata: &Path, task: TaskId, kind: &str) -> PathBuf {
 }
 
 /// Replays one reference run; returns our steps and the reference.
-pub fn replay_file(env: &mut MultiAgentEnv, path: &Path) -> Result<(RolloutSteps, ReferenceRun)> {
+/// Fails with the file named if it holds fewer than `min_steps` actions or fewer recorded steps
+/// than actions.
+pub fn replay_file(
+    env: &mut MultiAgentEnv,
+    path: &Path,
+    min_steps: usize,
+) -> Result<(RolloutSteps, ReferenceRun)> {
     let run = ReferenceRun::load(path)?;
+    if run.actions.len() < min_steps.max(1) || run.steps.qpos.len() < run.actions.len() {
+        return Err(Error::Reference {
+            path: path.into(),
+            message: format!(
+                "needs at least {} actions with a recorded qpos each, has {} actions and {} steps",
+                min_steps.max(1),
+                run.actions.len(),
+                run.steps.qpos.len()
+            ),
+        });
+    }
     let ours = replay(env, &run.init.qpos, &run.init.qvel, &run.actions)?;
     if ours.qpos.len() != run.actions.len() {
         return Err(Error::Reference {
@@ -118,7 +135,7 @@ pub fn trajectory_metrics(config: &EnvConfig, refdata: &Path) -> Result<Vec<Metr
     match task {
         TaskId::Swimmer2x1 => {
             for kind in ["sine", "random", "zero"] {
-                let (ours, r) = replay_file(&mut env, &mujoco_file(refdata, task, kind))?;
+                let (ours, r) = replay_file(&mut env, &mujoco_file(refdata, task, kind), 100)?;
                 out.push(Metric::max_err(
                     &format!("{kind}: max |qpos err|, steps 1-100"),
                     max_qpos_error(&ours, &r, 100, &all),
@@ -136,7 +153,7 @@ pub fn trajectory_metrics(config: &EnvConfig, refdata: &Path) -> Result<Vec<Metr
             }
         }
         TaskId::HalfCheetah2x3 => {
-            let (ours, r) = replay_file(&mut env, &mujoco_file(refdata, task, "zero"))?;
+            let (ours, r) = replay_file(&mut env, &mujoco_file(refdata, task, "zero"), 200)?;
             out.push(Metric::abs(
                 "zero: rest torso z offset (qpos[1]) @200",
                 ours.qpos[199][1],
@@ -149,7 +166,7 @@ pub fn trajectory_metrics(config: &EnvConfig, refdata: &Path) -> Result<Vec<Metr
                 r.steps.qpos[199][2],
                 0.05,
             ));
-            let (ours, r) = replay_file(&mut env, &mujoco_file(refdata, task, "sine"))?;
+            let (ours, r) = replay_file(&mut env, &mujoco_file(refdata, task, "sine"), 20)?;
             out.push(Metric::max_err(
                 "sine: max |qpos err|, steps 1-20",
                 max_qpos_error(&ours, &r, 20, &all),
@@ -162,7 +179,7 @@ pub fn trajectory_metrics(config: &EnvConfig, refdata: &Path) -> Result<Vec<Metr
                 r.steps.qpos[last][0],
                 0.20,
             ));
-            let (ours, r) = replay_file(&mut env, &mujoco_file(refdata, task, "random"))?;
+            let (ours, r) = replay_file(&mut env, &mujoco_file(refdata, task, "random"), 20)?;
             out.push(Metric::max_err(
                 "random: max |qpos err|, steps 1-20",
                 max_qpos_error(&ours, &r, 20, &all),
@@ -170,7 +187,7 @@ pub fn trajectory_metrics(config: &EnvConfig, refdata: &Path) -> Result<Vec<Metr
             ));
         }
         TaskId::Ant2x4 => {
-            let (ours, r) = replay_file(&mut env, &mujoco_file(refdata, task, "zero"))?;
+            let (ours, r) = replay_file(&mut env, &mujoco_file(refdata, task, "zero"), 200)?;
             let last = ours.qpos.len() - 1;
             out.push(Metric::abs(
                 "zero: rest torso z @1000",
@@ -179,7 +196,7 @@ pub fn trajectory_metrics(config: &EnvConfig, refdata: &Path) -> Result<Vec<Metr
                 0.02,
             ));
             for kind in ["sine", "random"] {
-                let (ours, r) = replay_file(&mut env, &mujoco_file(refdata, task, kind))?;
+                let (ours, r) = replay_file(&mut env, &mujoco_file(refdata, task, kind), 100)?;
                 let speed = |vx: &[f64], vy: &[f64]| {
                     mean(
                         &vx.iter()

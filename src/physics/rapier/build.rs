@@ -232,7 +232,7 @@ pub(super) fn build(
         hinges.push(HingeDof {
             mb_link: 0,
             child: child_body,
-            parent: Some(parent_body),
+            parent: parent_body,
             axis_in_child: to_vec(hinge.axis),
             stiffness: hinge.stiffness,
             springref: hinge.springref,
@@ -419,6 +419,9 @@ pub(super) fn build(
         actuators,
         fluid,
         hinge_torque: vec![0.0; n_hinges],
+        scratch_angles: Vec::with_capacity(n_hinges),
+        scratch_limit: Vec::with_capacity(n_hinges),
+        scratch_twists: Vec::new(),
         integrator,
         settings: settings.clone(),
         soft_limits,

@@ -54,9 +54,9 @@ pub struct RapierSettings {
 struct HingeDof {
     /// Multibody link of the child body.
     mb_link: usize,
-    /// Index into `RapierBackend::bodies` of child and parent (`None`: the world).
+    /// Index into `RapierBackend::bodies` of child and parent.
     child: usize,
-    parent: Option<usize>,
+    parent: usize,
     /// Joint axis in the child body's frame.
     axis_in_child: Vector,
     stiffness: f64,
@@ -96,6 +96,11 @@ pub struct RapierBackend {
     actuators: Vec<(usize, f64, Option<[f64; 2]>)>,
     fluid: Vec<FluidLink>,
     hinge_torque: Vec<f64>,
+    /// Per-substep scratch (hinge angles, soft-limit torques, body twists), kept to avoid
+    /// allocating in the physics loop.
+    scratch_angles: Vec<f64>,
+    scratch_limit: Vec<f64>,
+    scratch_twists: Vec<(Vector, Vector)>,
     integrator: RapierIntegrator,
     settings: RapierSettings,
     /// RK4 only: MuJoCo-style soft limits, one per limited hinge.
@@ -248,20 +253,24 @@ impl RapierBackend {
 
     /// One Rapier step of `timestep / substeps` with the current hinge torques.
     fn substep(&mut self) {
-        let model = self.model.clone();
         for &handle in &self.bodies {
             let rb = &mut self.world.bodies[handle];
             rb.reset_forces(false);
             rb.reset_torques(false);
         }
-        let angles: Vec<f64> = {
+        let mut angles = std::mem::take(&mut self.scratch_angles);
+        let mut limit_torque = std::mem::take(&mut self.scratch_limit);
+        {
             let mb = self.multibody();
-            self.hinges
-                .iter()
-                .map(|h| mb.link(h.mb_link).expect("hinge link").joint().coords()[3])
-                .collect()
-        };
-        let mut limit_torque = vec![0.0; self.hinges.len()];
+            angles.clear();
+            angles.extend(
+                self.hinges
+                    .iter()
+                    .map(|h| mb.link(h.mb_link).expect("hinge link").joint().coords()[3]),
+            );
+        }
+        limit_torque.clear();
+        limit_torque.resize(self.hinges.len(), 0.0);
         if self.integrator == RapierIntegrator::Euler && !self.soft_limits.is_empty() {
             let mb = self.multibody();
             let v = mb.generalized_velocity();
@@ -276,13 +285,14 @@ impl RapierBackend {
             let child = &mut self.world.bodies[self.bodies[hinge.child]];
             let axis = child.rotation() * hinge.axis_in_child;
             child.add_torque(axis * tau, false);
-            if let Some(p) = hinge.parent {
-                self.world.bodies[self.bodies[p]].add_torque(-axis * tau, false);
-            }
+            self.world.bodies[self.bodies[hinge.parent]].add_torque(-axis * tau, false);
         }
+        self.scratch_angles = angles;
+        self.scratch_limit = limit_torque;
         if !self.fluid.is_empty() {
-            let (density, viscosity) = (model.options.density, model.options.viscosity);
-            let twists = self.body_twists();
+            let (density, viscosity) = (self.model.options.density, self.model.options.viscosity);
+            let mut twists = std::mem::take(&mut self.scratch_twists);
+            self.body_twists(&mut twists);
             for f in &self.fluid {
                 let (lin, w) = twists[f.body];
                 let rb = &mut self.world.bodies[self.bodies[f.body]];
@@ -302,33 +312,24 @@ impl RapierBackend {
                 rb.add_force(force, false);
                 rb.add_torque(torque, false);
             }
+            self.scratch_twists = twists;
         }
         self.world.step();
     }
 
     /// COM linear and angular velocity of every body, from the multibody Jacobians (the rigid
     /// bodies' own velocities are written by the solver and can lag the generalized ones).
-    fn body_twists(&self) -> Vec<(Vector, Vector)> {
+    fn body_twists(&self, out: &mut Vec<(Vector, Vector)>) {
         let mb = self.multibody();
         let v = mb.generalized_velocity();
-        self.body_mb_link
-            .iter()
-            .map(|&lid| {
-                let tw = mb.body_jacobian(lid) * v;
-                (
-                    Vector::new(tw[0], tw[1], tw[2]),
-                    Vector::new(tw[3], tw[4], tw[5]),
-                )
-            })
-            .collect()
-    }
-
-    /// Any non-finite or absurd value in the state.
-    pub fn state_is_finite(&self) -> bool {
-        let mut q = vec![0.0; self.model.nq()];
-        let mut v = vec![0.0; self.model.nv()];
-        self.get_state(&mut q, &mut v);
-        q.iter().chain(v.iter()).all(|x| x.is_finite())
+        out.clear();
+        out.extend(self.body_mb_link.iter().map(|&lid| {
+            let tw = mb.body_jacobian(lid) * v;
+            (
+                Vector::new(tw[0], tw[1], tw[2]),
+                Vector::new(tw[3], tw[4], tw[5]),
+            )
+        }));
     }
 }
 
