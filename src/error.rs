@@ -51,6 +51,15 @@ pub enum Error {
     /// A reference-data file did not have the expected layout.
     #[error("{path}: {message}")]
     Reference { path: PathBuf, message: String },
+    /// A training or evaluation configuration that cannot run.
+    #[error("invalid configuration: {0}")]
+    Config(String),
+    /// A checkpoint, policy or transition file that is missing parts or does not fit the task.
+    #[error("{path}: {message}")]
+    Checkpoint { path: PathBuf, message: String },
+    /// Training produced a non-finite number (loss, gradient or parameter).
+    #[error("training diverged: {0}")]
+    Diverged(String),
 }
 
 /// Library result type.

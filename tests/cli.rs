@@ -143,3 +143,77 @@ fn bad_input_files_fail_cleanly() {
         "{err}"
     );
 }
+
+#[test]
+fn train_eval_and_plot_work_from_the_command_line() {
+    let dir = std::env::temp_dir().join(format!("dsm-cli-train-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let cfg = dir.join("cfg.json");
+    std::fs::write(&cfg, r#"{"n_envs": 2, "rollout_steps": 50, "epochs": 1}"#).unwrap();
+    let run = dir.join("run");
+    let (c, r) = (cfg.to_str().unwrap(), run.to_str().unwrap());
+    let v = run_json(&[
+        "train",
+        "--task",
+        "swimmer-2x1",
+        "--steps",
+        "100",
+        "--config",
+        c,
+        "--out",
+        r,
+        "--lagrangian",
+        "--json",
+    ]);
+    assert_eq!(v["env_steps"], 100);
+    assert_eq!(v["iterations"], 1);
+    for f in [
+        "run.json",
+        "metrics.jsonl",
+        "checkpoint.safetensors",
+        "policy.safetensors",
+        "transitions.safetensors",
+        "learning_curves.svg",
+    ] {
+        assert!(run.join(f).is_file(), "{f} missing");
+    }
+    // Resume raises the budget by one iteration.
+    let v = run_json(&["train", "--resume", r, "--steps", "200", "--json"]);
+    assert_eq!(v["iterations"], 2);
+
+    let e = run_json(&[
+        "eval",
+        "--task",
+        "swimmer-2x1",
+        "--policy",
+        r,
+        "--episodes",
+        "2",
+        "--json",
+    ]);
+    assert_eq!(e["task"], "swimmer-2x1");
+    let eps = e["episodes"].as_array().unwrap();
+    assert_eq!(eps.len(), 2);
+    for k in ["return", "cost", "length"] {
+        assert!(eps[0][k].is_number(), "episode field {k}");
+    }
+    for k in ["mean_return", "mean_cost", "std_return", "std_cost"] {
+        assert!(e[k].is_number(), "{k}");
+    }
+    let out = bin().args(["plot", r]).output().unwrap();
+    assert!(out.status.success());
+    let svg = std::fs::read_to_string(run.join("learning_curves.svg")).unwrap();
+    assert!(
+        svg.contains("<polyline") || svg.contains("<path"),
+        "curves drawn"
+    );
+
+    // A policy of another task is refused with a message.
+    let out = bin()
+        .args(["eval", "--task", "ant-2x4", "--policy", r])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("swimmer-2x1"));
+}

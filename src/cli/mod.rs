@@ -3,11 +3,13 @@
 mod bench;
 mod crosscheck;
 mod demo;
+mod eval;
 mod export;
 mod fidelity;
 mod render;
 mod rollout;
 mod tasks;
+mod train;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use deepsafempc::env::{BackendKind, EnvConfig, ObsMode, TaskId};
@@ -44,6 +46,12 @@ pub enum Command {
     /// Rapier against MuJoCo live on the same states and actions, with SVG overlays (needs the
     /// `mujoco` feature).
     Crosscheck(crosscheck::CrosscheckArgs),
+    /// Train MAPPO (or MAPPO-Lagrangian with --lagrangian) on a task; resumable.
+    Train(train::TrainArgs),
+    /// Evaluate a trained policy: mean ± std of episode return and cost.
+    Eval(eval::EvalArgs),
+    /// Redraw a run's learning curves (return and cost against env steps) as SVG.
+    Plot(train::PlotArgs),
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -158,5 +166,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Fidelity(a)) => fidelity::run(a),
         Some(Command::ExportMjcf(a)) => export::run(a),
         Some(Command::Crosscheck(a)) => crosscheck::run(a),
+        Some(Command::Train(a)) => train::run(a),
+        Some(Command::Eval(a)) => eval::run(a),
+        Some(Command::Plot(a)) => train::plot(a),
     }
 }

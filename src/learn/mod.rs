@@ -1,2 +1,44 @@
-//! Learning: MAPPO / MAPPO-Lagrangian and the dynamics predictor (dfdx). Not implemented yet:
-//! it arrives with its own issue; nothing here pretends to work.
+//! Learning: MAPPO and MAPPO-Lagrangian (dfdx) on the vectorised tasks, the transition buffer the
+//! dynamics predictor learns from, and trained policies.
+//!
+//! - [`config`]: every hyperparameter with its documented default.
+//! - [`nets`], [`loss`], [`params`]: networks, the PPO and value losses, Adam and gradient clipping.
+//! - [`gae`], [`normalize`]: advantages and running statistics.
+//! - [`trainer`]: the algorithm, top to bottom; [`run`]: training runs with metrics, checkpoints
+//!   and resume; [`checkpoint`], [`tensorfile`]: the file formats.
+//! - [`policy`]: load a trained policy as a [`policy::JointPolicy`]; [`eval`]: evaluate it.
+//! - [`transitions`]: the buffer D of (state, joint action, next state, velocity, cost).
+
+pub mod checkpoint;
+pub mod config;
+pub mod eval;
+pub mod gae;
+pub mod loss;
+pub mod nets;
+pub mod normalize;
+pub mod params;
+pub mod policy;
+pub mod run;
+pub mod tensorfile;
+pub mod trainer;
+pub mod transitions;
+
+pub use config::{LagrangianConfig, MappoConfig, StdParam};
+pub use eval::{EvalReport, evaluate};
+pub use policy::{JointPolicy, load_policy};
+pub use run::{TrainOptions, TrainSummary, train};
+pub use trainer::{EpisodeStats, IterationMetrics, Trainer};
+pub use transitions::{Transition, TransitionBuffer};
+
+/// Calls `f::<OBS, ACT, STATE>(args)` with the network dimensions of `task` under the SafePO
+/// observation (per-agent obs = state + one-hot id; the critic sees the state).
+#[macro_export]
+macro_rules! dispatch_task {
+    ($task:expr, $f:ident ( $($arg:expr),* $(,)? )) => {
+        match $task {
+            $crate::env::TaskId::HalfCheetah2x3 => $f::<19, 3, 17>($($arg),*),
+            $crate::env::TaskId::Swimmer2x1 => $f::<10, 1, 8>($($arg),*),
+            $crate::env::TaskId::Ant2x4 => $f::<29, 4, 27>($($arg),*),
+        }
+    };
+}

@@ -1,0 +1,224 @@
+//! Checkpoints (`checkpoint.safetensors`: everything needed to resume bit for bit) and policies
+//! (`policy.safetensors`: the actors and their input statistics, what evaluation and the MPC load).
+//!
+//! Tensors are flat f32 parameter vectors in dfdx's visiting order (layer by layer: weight as
+//! out × in row-major, then bias; the actor's std parameter last), Adam moments beside them, and
+//! f64 normaliser statistics. Metadata: `format`, `task`, `config` (the [`MappoConfig`] as JSON),
+//! `backend`, and for checkpoints `progress` (the [`TrainerProgress`] as JSON).
+
+use std::path::Path;
+
+use super::config::MappoConfig;
+use super::nets::{ActorNet, Dev, build_actor};
+use super::normalize::RunningMeanStd;
+use super::params::{param_count, read_params, write_params};
+use super::tensorfile::{TensorFile, TensorFileWriter, checkpoint_error};
+use super::trainer::{Trainer, TrainerProgress};
+use crate::env::TaskId;
+use crate::error::{Error, Result};
+
+pub const CHECKPOINT_FORMAT: &str = "deepsafempc.checkpoint/1";
+pub const POLICY_FORMAT: &str = "deepsafempc.policy/1";
+pub const CHECKPOINT_FILE: &str = "checkpoint.safetensors";
+pub const POLICY_FILE: &str = "policy.safetensors";
+
+fn json_err(path: &Path, what: &str, e: serde_json::Error) -> Error {
+    checkpoint_error(path, format!("metadata '{what}' is not valid: {e}"))
+}
+
+fn write_policy_part<const O: usize, const A: usize>(
+    w: &mut TensorFileWriter,
+    actors: &[ActorNet<O, A>],
+    obs_norm: &[RunningMeanStd],
+    task: TaskId,
+    cfg: &MappoConfig,
+    backend: &str,
+) {
+    for (i, (actor, norm)) in actors.iter().zip(obs_norm).enumerate() {
+        let p = read_params(actor);
+        w.f32(format!("actor.{i}"), &[p.len()], p);
+        w.f64(format!("obs_norm.{i}.mean"), &[O], norm.mean.clone());
+        w.f64(format!("obs_norm.{i}.var"), &[O], norm.var.clone());
+    }
+    w.meta("task", task.name());
+    w.meta("n_agents", actors.len().to_string());
+    w.meta("obs_dim", O.to_string());
+    w.meta("action_dim", A.to_string());
+    w.meta("backend", backend);
+    w.meta(
+        "config",
+        serde_json::to_string(cfg).expect("config serialises"),
+    );
+}
+
+impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
+    /// Writes `dir/checkpoint.safetensors` and `dir/policy.safetensors` (atomically each).
+    pub fn save(&mut self, dir: &Path) -> Result<()> {
+        self.sync_rng();
+        let task = self.env_config.task;
+        let backend = self.env_config.backend.name();
+        let mut w = TensorFileWriter::default();
+        write_policy_part(
+            &mut w,
+            &self.actors,
+            &self.obs_norm,
+            task,
+            &self.cfg,
+            backend,
+        );
+        for (i, adam) in self.progress.actor_adam.iter().enumerate() {
+            w.f32(format!("actor.{i}.adam_m"), &[adam.m.len()], adam.m.clone());
+            w.f32(format!("actor.{i}.adam_v"), &[adam.v.len()], adam.v.clone());
+        }
+        let c = read_params(&self.critic);
+        w.f32("critic", &[c.len()], c);
+        let adam = &self.progress.critic_adam;
+        w.f32("critic.adam_m", &[adam.m.len()], adam.m.clone());
+        w.f32("critic.adam_v", &[adam.v.len()], adam.v.clone());
+        if let (Some(cc), Some(adam)) = (&self.cost_critic, &self.progress.cost_critic_adam) {
+            let c = read_params(cc);
+            w.f32("cost_critic", &[c.len()], c);
+            w.f32("cost_critic.adam_m", &[adam.m.len()], adam.m.clone());
+            w.f32("cost_critic.adam_v", &[adam.v.len()], adam.v.clone());
+        }
+        w.f64("state_norm.mean", &[S], self.state_norm.mean.clone());
+        w.f64("state_norm.var", &[S], self.state_norm.var.clone());
+        w.meta("format", CHECKPOINT_FORMAT);
+        w.meta(
+            "progress",
+            serde_json::to_string(&self.progress).expect("progress serialises"),
+        );
+        w.write_atomic(&dir.join(CHECKPOINT_FILE))?;
+
+        let mut p = TensorFileWriter::default();
+        write_policy_part(
+            &mut p,
+            &self.actors,
+            &self.obs_norm,
+            task,
+            &self.cfg,
+            backend,
+        );
+        p.meta("format", POLICY_FORMAT);
+        p.meta("iteration", self.progress.iteration.to_string());
+        p.meta("env_steps", self.progress.env_steps.to_string());
+        p.write_atomic(&dir.join(POLICY_FILE))
+    }
+
+    /// Restores everything `save` wrote. The trainer must have been built with the same task and
+    /// configuration (checked).
+    pub fn load(&mut self, dir: &Path) -> Result<()> {
+        let path = dir.join(CHECKPOINT_FILE);
+        let f = TensorFile::read(&path)?;
+        if f.meta("format")? != CHECKPOINT_FORMAT {
+            return Err(checkpoint_error(&path, "not a deepsafempc checkpoint"));
+        }
+        if f.meta("task")? != self.env_config.task.name() {
+            return Err(checkpoint_error(
+                &path,
+                format!(
+                    "checkpoint is for {}, not {}",
+                    f.meta("task")?,
+                    self.env_config.task.name()
+                ),
+            ));
+        }
+        let cfg: MappoConfig =
+            serde_json::from_str(f.meta("config")?).map_err(|e| json_err(&path, "config", e))?;
+        if cfg != self.cfg {
+            return Err(checkpoint_error(
+                &path,
+                "the checkpoint's configuration differs from this run's",
+            ));
+        }
+        let mut progress: TrainerProgress = serde_json::from_str(f.meta("progress")?)
+            .map_err(|e| json_err(&path, "progress", e))?;
+        let n_actor = param_count(&self.actors[0]);
+        if progress.actor_adam.len() != self.n_agents() {
+            return Err(checkpoint_error(&path, "agent count differs"));
+        }
+        for i in 0..self.n_agents() {
+            write_params(&mut self.actors[i], &f.f32(&format!("actor.{i}"), n_actor)?);
+            progress.actor_adam[i].m = f.f32(&format!("actor.{i}.adam_m"), n_actor)?;
+            progress.actor_adam[i].v = f.f32(&format!("actor.{i}.adam_v"), n_actor)?;
+            self.obs_norm[i].mean = f.f64(&format!("obs_norm.{i}.mean"), O)?;
+            self.obs_norm[i].var = f.f64(&format!("obs_norm.{i}.var"), O)?;
+            self.obs_norm[i].count = progress.obs_norm_count[i];
+        }
+        let n_critic = param_count(&self.critic);
+        write_params(&mut self.critic, &f.f32("critic", n_critic)?);
+        progress.critic_adam.m = f.f32("critic.adam_m", n_critic)?;
+        progress.critic_adam.v = f.f32("critic.adam_v", n_critic)?;
+        if let (Some(cc), Some(adam)) = (&mut self.cost_critic, &mut progress.cost_critic_adam) {
+            write_params(cc, &f.f32("cost_critic", n_critic)?);
+            adam.m = f.f32("cost_critic.adam_m", n_critic)?;
+            adam.v = f.f32("cost_critic.adam_v", n_critic)?;
+        }
+        self.state_norm.mean = f.f64("state_norm.mean", S)?;
+        self.state_norm.var = f.f64("state_norm.var", S)?;
+        self.state_norm.count = progress.state_norm_count;
+        self.progress = progress;
+        self.restore_rng();
+        Ok(())
+    }
+}
+
+/// The actors of a trained policy with their input statistics.
+pub struct PolicyWeights<const O: usize, const A: usize> {
+    pub task: TaskId,
+    pub cfg: MappoConfig,
+    pub actors: Vec<ActorNet<O, A>>,
+    pub obs_norm: Vec<RunningMeanStd>,
+    /// Training progress when saved (0 when unknown).
+    pub env_steps: u64,
+}
+
+/// Reads a policy or checkpoint file (both hold the actors).
+pub fn load_policy_weights<const O: usize, const A: usize>(
+    dev: &Dev,
+    path: &Path,
+) -> Result<PolicyWeights<O, A>> {
+    let f = TensorFile::read(path)?;
+    let format = f.meta("format")?;
+    if format != POLICY_FORMAT && format != CHECKPOINT_FORMAT {
+        return Err(checkpoint_error(path, format!("unknown format '{format}'")));
+    }
+    let task: TaskId = f.meta("task")?.parse()?;
+    let cfg: MappoConfig =
+        serde_json::from_str(f.meta("config")?).map_err(|e| json_err(path, "config", e))?;
+    let n_agents: usize = f
+        .meta("n_agents")?
+        .parse()
+        .map_err(|_| checkpoint_error(path, "n_agents is not a number"))?;
+    // Built only to be overwritten by the file's values.
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
+    let mut actors = Vec::new();
+    let mut obs_norm = Vec::new();
+    for i in 0..n_agents {
+        let mut actor: ActorNet<O, A> = build_actor(dev, cfg.actor_gain, cfg.std, &mut rng);
+        let n = param_count(&actor);
+        write_params(&mut actor, &f.f32(&format!("actor.{i}"), n)?);
+        actors.push(actor);
+        let mut norm = RunningMeanStd::new(O);
+        norm.mean = f.f64(&format!("obs_norm.{i}.mean"), O)?;
+        norm.var = f.f64(&format!("obs_norm.{i}.var"), O)?;
+        obs_norm.push(norm);
+    }
+    let env_steps = f
+        .meta("env_steps")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(0);
+    Ok(PolicyWeights {
+        task,
+        cfg,
+        actors,
+        obs_norm,
+        env_steps,
+    })
+}
+
+/// The task a policy or checkpoint file was trained on (to pick the network dimensions).
+pub fn policy_task(path: &Path) -> Result<TaskId> {
+    TensorFile::read(path)?.meta("task")?.parse()
+}

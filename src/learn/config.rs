@@ -1,0 +1,209 @@
+//! Every MAPPO / MAPPO-Lagrangian hyperparameter in one place, with its origin.
+//!
+//! Defaults follow what the paper's stack (SafePO's `mappo` config with its `mamujoco:` override
+//! block, which the DeepSafeMPC code loads) actually runs, not the paper's table where the two
+//! differ; each field says which.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+
+/// How the state-independent action standard deviation is parameterised.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum StdParam {
+    /// SafePO/HARL: `std = sigmoid(p / x_coef) · y_coef`, `p` initialised to `x_coef`
+    /// (with the defaults 1 and 0.5: std 0.366 at the start, bounded by 0.5).
+    Sigmoid { x_coef: f64, y_coef: f64 },
+    /// CleanRL: `std = exp(p)`, `p` initialised to `init_log_std`.
+    Exp { init_log_std: f64 },
+}
+
+impl Default for StdParam {
+    fn default() -> Self {
+        StdParam::Sigmoid {
+            x_coef: 1.0,
+            y_coef: 0.5,
+        }
+    }
+}
+
+/// MAPPO-Lagrangian: a cost critic and a multiplier λ that prices the episode cost.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LagrangianConfig {
+    /// Episode cost the policy may spend (SafePO: 25).
+    pub cost_limit: f64,
+    /// λ at the start (SafePO's single-agent PPO-Lag: 0.001).
+    pub lambda_init: f64,
+    /// Adam learning rate of λ on the loss −λ·(Jc − limit) (SafePO's PPO-Lag: 0.035).
+    /// SafePO's multi-agent `mappolag` instead moves λ by 1e-5 per update with plain SGD, which
+    /// needs ~10⁴ updates to matter; the Adam form converges within the 1e7-step budget.
+    pub lambda_lr: f64,
+    /// Cost critic learning rate (same as the reward critic by default).
+    pub cost_critic_lr: f64,
+}
+
+impl Default for LagrangianConfig {
+    fn default() -> Self {
+        Self {
+            cost_limit: 25.0,
+            lambda_init: 0.001,
+            lambda_lr: 0.035,
+            cost_critic_lr: 5e-3,
+        }
+    }
+}
+
+/// The whole trainer configuration; `serde` fills omitted fields with these defaults.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MappoConfig {
+    /// Parallel environments (SafePO MaMuJoCo: 10).
+    pub n_envs: usize,
+    /// Steps per environment per iteration (SafePO: 1000 = one whole episode). Environments are
+    /// reset at the start of every iteration (seeded from the run seed and the iteration), so an
+    /// iteration is self-contained and a checkpoint needs no simulator state. With fewer steps than
+    /// the episode limit, episodes are cut at the iteration end (bootstrapped like a time limit).
+    pub rollout_steps: usize,
+    /// Discount. The paper's table says 0.96; SafePO's MaMuJoCo override (what runs) uses 0.99.
+    pub gamma: f64,
+    /// GAE λ (paper and SafePO: 0.95).
+    pub gae_lambda: f64,
+    /// PPO ratio clip and value clip (paper and SafePO: 0.2).
+    pub clip: f64,
+    /// Clip the value update around the rollout's values (MAPPO's `use_clipped_value_loss`).
+    pub clip_value_loss: bool,
+    /// Passes over each rollout (paper and SafePO: 5).
+    pub epochs: usize,
+    /// Mini-batches per epoch. Paper and SafePO: 1 (the whole rollout); default 4, which with
+    /// `actor_lr` 3e-4 reached twice the return at 5e5 HalfCheetah steps (README, "Tuning").
+    pub minibatches: usize,
+    /// Actor Adam learning rate. Paper and SafePO: 9e-5; default 3e-4 (see `minibatches`).
+    pub actor_lr: f64,
+    /// Critic Adam learning rate (paper and SafePO: 5e-3).
+    pub critic_lr: f64,
+    /// Adam ε (paper: 1e-5).
+    pub adam_eps: f64,
+    /// Global-norm gradient clip per network (paper: 10).
+    pub max_grad_norm: f64,
+    /// Huber δ of the value loss (paper: 10).
+    pub huber_delta: f64,
+    /// Entropy bonus. The paper's table says 0; SafePO's MaMuJoCo override uses 0.01.
+    pub entropy_coef: f64,
+    /// Action noise parameterisation.
+    pub std: StdParam,
+    /// Orthogonal-init gain of the actor's output layer (SafePO: 0.01).
+    pub actor_gain: f64,
+    /// Running mean/std normalisation of actor and critic inputs (on top of SafePO's per-vector
+    /// z-scoring, which leaves each feature at its own scale).
+    pub normalize_inputs: bool,
+    /// Train the critic on normalised returns (MAPPO's ValueNorm, what SafePO calls PopArt).
+    pub value_norm: bool,
+    /// Save a checkpoint every this many iterations (and always at the end).
+    pub checkpoint_every: usize,
+    /// Transitions kept for the dynamics predictor (the paper's buffer D; 0 keeps none).
+    pub transitions_cap: usize,
+    /// `Some` makes the run MAPPO-Lagrangian.
+    pub lagrangian: Option<LagrangianConfig>,
+}
+
+impl Default for MappoConfig {
+    fn default() -> Self {
+        Self {
+            n_envs: 10,
+            rollout_steps: 1000,
+            gamma: 0.99,
+            gae_lambda: 0.95,
+            clip: 0.2,
+            clip_value_loss: true,
+            epochs: 5,
+            minibatches: 4,
+            actor_lr: 3e-4,
+            critic_lr: 5e-3,
+            adam_eps: 1e-5,
+            max_grad_norm: 10.0,
+            huber_delta: 10.0,
+            entropy_coef: 0.01,
+            std: StdParam::default(),
+            actor_gain: 0.01,
+            normalize_inputs: true,
+            value_norm: true,
+            checkpoint_every: 10,
+            transitions_cap: 100_000,
+            lagrangian: None,
+        }
+    }
+}
+
+impl MappoConfig {
+    /// Env steps (joint control steps summed over environments) per iteration.
+    pub fn steps_per_iteration(&self) -> usize {
+        self.n_envs * self.rollout_steps
+    }
+
+    /// Rejects settings the trainer cannot run, with the field named.
+    pub fn validate(&self) -> Result<()> {
+        let bad =
+            |field: &str, why: &str| Err(Error::Config(format!("MappoConfig.{field}: {why}")));
+        let positive = [
+            ("gamma", self.gamma),
+            ("clip", self.clip),
+            ("actor_lr", self.actor_lr),
+            ("critic_lr", self.critic_lr),
+            ("adam_eps", self.adam_eps),
+            ("max_grad_norm", self.max_grad_norm),
+            ("huber_delta", self.huber_delta),
+            ("actor_gain", self.actor_gain),
+        ];
+        for (name, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(name, &format!("must be finite and > 0, got {v}"));
+            }
+        }
+        if !(0.0..=1.0).contains(&self.gamma) || !(0.0..=1.0).contains(&self.gae_lambda) {
+            return bad("gamma/gae_lambda", "must lie in [0, 1]");
+        }
+        if !(self.entropy_coef.is_finite() && self.entropy_coef >= 0.0) {
+            return bad("entropy_coef", "must be finite and >= 0");
+        }
+        for (name, v) in [
+            ("n_envs", self.n_envs),
+            ("rollout_steps", self.rollout_steps),
+            ("epochs", self.epochs),
+            ("minibatches", self.minibatches),
+            ("checkpoint_every", self.checkpoint_every),
+        ] {
+            if v == 0 {
+                return bad(name, "must be >= 1");
+            }
+        }
+        if self.minibatches > self.steps_per_iteration() {
+            return bad(
+                "minibatches",
+                "more mini-batches than samples per iteration",
+            );
+        }
+        match self.std {
+            StdParam::Sigmoid { x_coef, y_coef } if !(x_coef > 0.0 && y_coef > 0.0) => {
+                return bad("std", "sigmoid coefficients must be > 0");
+            }
+            StdParam::Exp { init_log_std } if !init_log_std.is_finite() => {
+                return bad("std", "init_log_std must be finite");
+            }
+            _ => {}
+        }
+        if let Some(l) = &self.lagrangian {
+            if !(l.cost_limit.is_finite() && l.cost_limit >= 0.0) {
+                return bad("lagrangian.cost_limit", "must be finite and >= 0");
+            }
+            if !(l.lambda_init >= 0.0 && l.lambda_lr > 0.0 && l.cost_critic_lr > 0.0) {
+                return bad(
+                    "lagrangian",
+                    "lambda_init >= 0, lambda_lr and cost_critic_lr > 0",
+                );
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,270 @@
+//! Training runs: a directory with the run description, per-iteration metrics, checkpoints, the
+//! policy, the transition buffer and learning curves; resumable after a kill.
+//!
+//! ```text
+//! DIR/run.json                 task, seed, step budget, backend, configuration
+//! DIR/metrics.jsonl            one IterationMetrics per line
+//! DIR/checkpoint.safetensors   everything to resume (see checkpoint)
+//! DIR/policy.safetensors       actors + input statistics (what eval and the MPC load)
+//! DIR/transitions.safetensors  buffer D (see transitions), when transitions_cap > 0
+//! DIR/learning_curves.svg      episode return and cost against env steps
+//! ```
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+
+use super::checkpoint::CHECKPOINT_FILE;
+use super::config::MappoConfig;
+use super::trainer::{IterationMetrics, Trainer};
+use super::transitions::TransitionBuffer;
+use crate::env::{EnvConfig, TaskId};
+use crate::error::{Error, Result};
+use crate::plot::{Panel, Series, write_panels};
+
+pub const RUN_FILE: &str = "run.json";
+pub const METRICS_FILE: &str = "metrics.jsonl";
+pub const TRANSITIONS_FILE: &str = "transitions.safetensors";
+pub const CURVES_FILE: &str = "learning_curves.svg";
+
+/// What `run.json` records, enough to resume.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunDescription {
+    /// CLI task name, e.g. `halfcheetah-2x3`.
+    pub task: String,
+    pub seed: u64,
+    pub total_steps: u64,
+    pub backend: String,
+    pub config: MappoConfig,
+}
+
+/// A training run to start or continue.
+pub struct TrainOptions {
+    pub env: EnvConfig,
+    pub cfg: MappoConfig,
+    pub seed: u64,
+    /// Stop once this many env steps are done (rounded up to whole iterations).
+    pub total_steps: u64,
+    pub out_dir: PathBuf,
+    /// Continue from `out_dir`'s checkpoint instead of starting fresh.
+    pub resume: bool,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct TrainSummary {
+    pub iterations: usize,
+    pub env_steps: u64,
+    pub wall_seconds: f64,
+    /// Env steps per second over the iterations run in this call.
+    pub steps_per_second: f64,
+    pub last: Option<IterationMetrics>,
+}
+
+fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
+    move |e| Error::Io {
+        path: path.to_path_buf(),
+        source: e,
+    }
+}
+
+/// Reads `run.json` of a run directory.
+pub fn read_run(dir: &Path) -> Result<RunDescription> {
+    let path = dir.join(RUN_FILE);
+    let text = std::fs::read_to_string(&path).map_err(io_err(&path))?;
+    serde_json::from_str(&text).map_err(|e| Error::Checkpoint {
+        path,
+        message: format!("not a run description: {e}"),
+    })
+}
+
+/// Reads `metrics.jsonl` (skipping a torn last line).
+pub fn read_metrics(dir: &Path) -> Result<Vec<IterationMetrics>> {
+    let path = dir.join(METRICS_FILE);
+    let text = std::fs::read_to_string(&path).map_err(io_err(&path))?;
+    Ok(text
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect())
+}
+
+/// Trains, calling `on_iteration` after every iteration (progress bars, logging).
+pub fn train(
+    opts: &TrainOptions,
+    on_iteration: &mut dyn FnMut(&IterationMetrics),
+) -> Result<TrainSummary> {
+    crate::dispatch_task!(opts.env.task, train_typed(opts, on_iteration))
+}
+
+fn train_typed<const O: usize, const A: usize, const S: usize>(
+    opts: &TrainOptions,
+    on_iteration: &mut dyn FnMut(&IterationMetrics),
+) -> Result<TrainSummary> {
+    let dir = &opts.out_dir;
+    std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+    let mut trainer = Trainer::<O, A, S>::new(opts.cfg.clone(), opts.env.clone(), opts.seed)?;
+    let description = RunDescription {
+        task: opts.env.task.name().into(),
+        seed: opts.seed,
+        total_steps: opts.total_steps,
+        backend: opts.env.backend.name().into(),
+        config: opts.cfg.clone(),
+    };
+    let metrics_path = dir.join(METRICS_FILE);
+    if opts.resume {
+        if !dir.join(CHECKPOINT_FILE).exists() {
+            return Err(Error::Checkpoint {
+                path: dir.join(CHECKPOINT_FILE),
+                message: "nothing to resume: no checkpoint in this directory".into(),
+            });
+        }
+        trainer.load(dir)?;
+        let tpath = dir.join(TRANSITIONS_FILE);
+        if opts.cfg.transitions_cap > 0 && tpath.exists() {
+            let mut buf = TransitionBuffer::load(&tpath)?;
+            buf.capacity = opts.cfg.transitions_cap;
+            trainer.transitions = buf;
+        }
+        // Iterations after the checkpoint are recomputed (identically): drop their lines.
+        let done = trainer.progress.iteration;
+        let kept: Vec<IterationMetrics> = read_metrics(dir)
+            .unwrap_or_default()
+            .into_iter()
+            .filter(|m| m.iteration <= done)
+            .collect();
+        let mut text = String::new();
+        for m in &kept {
+            text.push_str(&serde_json::to_string(m).expect("metrics serialise"));
+            text.push('\n');
+        }
+        std::fs::write(&metrics_path, text).map_err(io_err(&metrics_path))?;
+    } else {
+        std::fs::write(&metrics_path, "").map_err(io_err(&metrics_path))?;
+    }
+    let run_path = dir.join(RUN_FILE);
+    std::fs::write(
+        &run_path,
+        serde_json::to_string_pretty(&description).expect("run serialises"),
+    )
+    .map_err(io_err(&run_path))?;
+
+    let mut metrics_file = std::fs::OpenOptions::new()
+        .append(true)
+        .open(&metrics_path)
+        .map_err(io_err(&metrics_path))?;
+    let start = Instant::now();
+    let first_steps = trainer.progress.env_steps;
+    let mut last = None;
+    let mut iterations = 0;
+    while trainer.progress.env_steps < opts.total_steps {
+        let m = trainer.iterate()?;
+        writeln!(
+            metrics_file,
+            "{}",
+            serde_json::to_string(&m).expect("metrics serialise")
+        )
+        .map_err(io_err(&metrics_path))?;
+        iterations += 1;
+        let finished = trainer.progress.env_steps >= opts.total_steps;
+        if finished || trainer.progress.iteration % opts.cfg.checkpoint_every == 0 {
+            save_all(&mut trainer, dir)?;
+        }
+        on_iteration(&m);
+        last = Some(m);
+    }
+    if iterations == 0 && !dir.join(CHECKPOINT_FILE).exists() {
+        save_all(&mut trainer, dir)?;
+    }
+    write_learning_curves(dir)?;
+    let wall = start.elapsed().as_secs_f64();
+    let done = trainer.progress.env_steps - first_steps;
+    Ok(TrainSummary {
+        iterations: trainer.progress.iteration,
+        env_steps: trainer.progress.env_steps,
+        wall_seconds: wall,
+        steps_per_second: done as f64 / wall.max(1e-9),
+        last,
+    })
+}
+
+fn save_all<const O: usize, const A: usize, const S: usize>(
+    trainer: &mut Trainer<O, A, S>,
+    dir: &Path,
+) -> Result<()> {
+    if trainer.cfg.transitions_cap > 0 {
+        let backend = trainer.env_config.backend.name();
+        trainer
+            .transitions
+            .save(&dir.join(TRANSITIONS_FILE), backend)?;
+    }
+    // The checkpoint goes last: a run killed in between resumes from the previous one, whose
+    // transitions file is then slightly newer, which only affects buffer D.
+    trainer.save(dir)
+}
+
+/// Writes `learning_curves.svg` (episode return and cost per iteration) from `metrics.jsonl`.
+pub fn write_learning_curves(dir: &Path) -> Result<PathBuf> {
+    let metrics = read_metrics(dir)?;
+    let run = read_run(dir)?;
+    let task: TaskId = run.task.parse()?;
+    let per_iter = run.config.steps_per_iteration() as f64;
+    let ret: Vec<f64> = metrics
+        .iter()
+        .map(|m| m.episode_return.unwrap_or(f64::NAN))
+        .collect();
+    let cost: Vec<f64> = metrics
+        .iter()
+        .map(|m| m.episode_cost.unwrap_or(f64::NAN))
+        .collect();
+    let mut panels = vec![
+        Panel {
+            title: "episode return".into(),
+            series: vec![Series {
+                label: "return",
+                color: "#1f77b4",
+                dashed: false,
+                values: &ret,
+            }],
+        },
+        Panel {
+            title: format!(
+                "episode cost (steps over the {} velocity limit, of 1000)",
+                task.spec().velocity_threshold
+            ),
+            series: vec![Series {
+                label: "cost",
+                color: "#d62728",
+                dashed: false,
+                values: &cost,
+            }],
+        },
+    ];
+    let limit: Vec<f64>;
+    if let Some(l) = &run.config.lagrangian {
+        limit = vec![l.cost_limit; cost.len()];
+        panels[1].series.push(Series {
+            label: "cost limit",
+            color: "#555555",
+            dashed: true,
+            values: &limit,
+        });
+    }
+    let path = dir.join(CURVES_FILE);
+    let algo = if run.config.lagrangian.is_some() {
+        "MAPPO-Lagrangian"
+    } else {
+        "MAPPO"
+    };
+    write_panels(
+        &path,
+        &format!(
+            "{algo} on {} ({}, seed {}); x axis: env steps",
+            run.task, run.backend, run.seed
+        ),
+        per_iter,
+        &panels,
+    )?;
+    Ok(path)
+}

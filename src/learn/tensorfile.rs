@@ -1,0 +1,192 @@
+//! Named f32/f64 arrays plus string metadata in one safetensors file, written atomically
+//! (temporary file in the same directory, then rename), so a killed run never leaves a torn file.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use safetensors::tensor::{Dtype, SafeTensors, TensorView};
+
+use crate::error::{Error, Result};
+
+enum Data {
+    F32(Vec<f32>),
+    F64(Vec<f64>),
+}
+
+/// A set of arrays to write.
+#[derive(Default)]
+pub struct TensorFileWriter {
+    arrays: Vec<(String, Vec<usize>, Data)>,
+    metadata: HashMap<String, String>,
+}
+
+impl TensorFileWriter {
+    pub fn f32(&mut self, name: impl Into<String>, shape: &[usize], data: Vec<f32>) {
+        debug_assert_eq!(shape.iter().product::<usize>(), data.len());
+        self.arrays
+            .push((name.into(), shape.to_vec(), Data::F32(data)));
+    }
+    pub fn f64(&mut self, name: impl Into<String>, shape: &[usize], data: Vec<f64>) {
+        debug_assert_eq!(shape.iter().product::<usize>(), data.len());
+        self.arrays
+            .push((name.into(), shape.to_vec(), Data::F64(data)));
+    }
+    pub fn meta(&mut self, key: &str, value: impl Into<String>) {
+        self.metadata.insert(key.into(), value.into());
+    }
+
+    pub fn write_atomic(&self, path: &Path) -> Result<()> {
+        let io = |e: std::io::Error| Error::Io {
+            path: path.to_path_buf(),
+            source: e,
+        };
+        let bytes: Vec<(String, Dtype, Vec<usize>, Vec<u8>)> = self
+            .arrays
+            .iter()
+            .map(|(n, s, d)| match d {
+                Data::F32(v) => (
+                    n.clone(),
+                    Dtype::F32,
+                    s.clone(),
+                    v.iter().flat_map(|x| x.to_le_bytes()).collect(),
+                ),
+                Data::F64(v) => (
+                    n.clone(),
+                    Dtype::F64,
+                    s.clone(),
+                    v.iter().flat_map(|x| x.to_le_bytes()).collect(),
+                ),
+            })
+            .collect();
+        let views = bytes
+            .iter()
+            .map(|(n, dt, s, b)| {
+                TensorView::new(*dt, s.clone(), b)
+                    .map(|v| (n.clone(), v))
+                    .map_err(|e| checkpoint_error(path, format!("{n}: {e:?}")))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let buf = safetensors::serialize(views, &Some(self.metadata.clone()))
+            .map_err(|e| checkpoint_error(path, format!("{e:?}")))?;
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(io)?;
+        }
+        let tmp = temp_path(path);
+        std::fs::write(&tmp, &buf).map_err(io)?;
+        std::fs::rename(&tmp, path).map_err(io)
+    }
+}
+
+fn temp_path(path: &Path) -> PathBuf {
+    let mut name = path.file_name().unwrap_or_default().to_os_string();
+    name.push(format!(".tmp{}", std::process::id()));
+    path.with_file_name(name)
+}
+
+pub fn checkpoint_error(path: &Path, message: impl Into<String>) -> Error {
+    Error::Checkpoint {
+        path: path.to_path_buf(),
+        message: message.into(),
+    }
+}
+
+/// A file read back into memory.
+pub struct TensorFile {
+    path: PathBuf,
+    bytes: Vec<u8>,
+    metadata: HashMap<String, String>,
+}
+
+impl TensorFile {
+    pub fn read(path: &Path) -> Result<Self> {
+        let bytes = std::fs::read(path).map_err(|e| Error::Io {
+            path: path.to_path_buf(),
+            source: e,
+        })?;
+        let (_, meta) = SafeTensors::read_metadata(&bytes)
+            .map_err(|e| checkpoint_error(path, format!("not a safetensors file: {e:?}")))?;
+        let metadata = meta.metadata().clone().unwrap_or_default();
+        Ok(Self {
+            path: path.to_path_buf(),
+            bytes,
+            metadata,
+        })
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    pub fn meta(&self, key: &str) -> Result<&str> {
+        self.metadata
+            .get(key)
+            .map(String::as_str)
+            .ok_or_else(|| checkpoint_error(&self.path, format!("metadata key '{key}' missing")))
+    }
+
+    fn view(&self, name: &str, dtype: Dtype, len: usize) -> Result<Vec<u8>> {
+        let st = SafeTensors::deserialize(&self.bytes)
+            .map_err(|e| checkpoint_error(&self.path, format!("{e:?}")))?;
+        let t = st
+            .tensor(name)
+            .map_err(|_| checkpoint_error(&self.path, format!("tensor '{name}' missing")))?;
+        let n: usize = t.shape().iter().product();
+        if t.dtype() != dtype || n != len {
+            return Err(checkpoint_error(
+                &self.path,
+                format!(
+                    "tensor '{name}' is {:?} × {n}, expected {dtype:?} × {len} (another task or network size?)",
+                    t.dtype()
+                ),
+            ));
+        }
+        Ok(t.data().to_vec())
+    }
+
+    pub fn has(&self, name: &str) -> bool {
+        SafeTensors::deserialize(&self.bytes)
+            .map(|st| st.tensor(name).is_ok())
+            .unwrap_or(false)
+    }
+
+    /// The array `name`, checked to hold `len` f32 values.
+    pub fn f32(&self, name: &str, len: usize) -> Result<Vec<f32>> {
+        let b = self.view(name, Dtype::F32, len)?;
+        let v: Vec<f32> = b
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect();
+        finite(&self.path, name, v.iter().map(|x| *x as f64))?;
+        Ok(v)
+    }
+
+    /// The array `name`, checked to hold `len` f64 values.
+    pub fn f64(&self, name: &str, len: usize) -> Result<Vec<f64>> {
+        let b = self.view(name, Dtype::F64, len)?;
+        let v: Vec<f64> = b
+            .chunks_exact(8)
+            .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
+            .collect();
+        finite(&self.path, name, v.iter().copied())?;
+        Ok(v)
+    }
+
+    /// Shape of `name` (for arrays whose length is not known in advance).
+    pub fn shape(&self, name: &str) -> Result<Vec<usize>> {
+        let st = SafeTensors::deserialize(&self.bytes)
+            .map_err(|e| checkpoint_error(&self.path, format!("{e:?}")))?;
+        st.tensor(name)
+            .map(|t| t.shape().to_vec())
+            .map_err(|_| checkpoint_error(&self.path, format!("tensor '{name}' missing")))
+    }
+}
+
+fn finite(path: &Path, name: &str, mut v: impl Iterator<Item = f64>) -> Result<()> {
+    match v.position(|x| !x.is_finite()) {
+        Some(i) => Err(checkpoint_error(
+            path,
+            format!("tensor '{name}' holds a non-finite value at index {i}"),
+        )),
+        None => Ok(()),
+    }
+}

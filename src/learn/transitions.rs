@@ -1,0 +1,144 @@
+//! The paper's transition buffer D (Algorithm 1, line 8): what the dynamics predictor learns from.
+//!
+//! File format (`transitions.safetensors`, metadata `format = deepsafempc.transitions/1`):
+//!
+//! | tensor | dtype | shape | meaning |
+//! |---|---|---|---|
+//! | `state` | F64 | n × S | raw global state (the -v4 single-agent observation) before the step |
+//! | `action` | F64 | n × A | joint action as applied: agent 0's actions, then agent 1's, each in the agent's local order |
+//! | `next_state` | F64 | n × S | the state the step reached (the final state when the episode ended there) |
+//! | `velocity` | F64 | n | the velocity the cost thresholds after the step (`info.cost_velocity`) |
+//! | `cost` | F64 | n | the step's cost (0 or 1) |
+//! | `terminated` | F64 | n | 1 when `next_state` is terminal (Ant fell), else 0 |
+//!
+//! Metadata also holds `task`, `state_dim`, `action_dim`, `threshold` and `backend`. Rows are in
+//! the order they were recorded, oldest first; once `capacity` is reached the oldest are dropped.
+
+use std::collections::VecDeque;
+use std::path::Path;
+
+use super::tensorfile::{TensorFile, TensorFileWriter, checkpoint_error};
+use crate::env::TaskId;
+use crate::error::Result;
+
+pub const TRANSITIONS_FORMAT: &str = "deepsafempc.transitions/1";
+
+/// One recorded step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Transition {
+    pub state: Vec<f64>,
+    pub action: Vec<f64>,
+    pub next_state: Vec<f64>,
+    pub velocity: f64,
+    pub cost: f64,
+    pub terminated: bool,
+}
+
+/// A bounded FIFO of transitions.
+#[derive(Debug, Clone)]
+pub struct TransitionBuffer {
+    pub task: TaskId,
+    pub state_dim: usize,
+    pub action_dim: usize,
+    pub capacity: usize,
+    rows: VecDeque<Transition>,
+}
+
+impl TransitionBuffer {
+    pub fn new(task: TaskId, state_dim: usize, action_dim: usize, capacity: usize) -> Self {
+        Self {
+            task,
+            state_dim,
+            action_dim,
+            capacity,
+            rows: VecDeque::with_capacity(capacity.min(1 << 20)),
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.rows.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.rows.is_empty()
+    }
+    pub fn iter(&self) -> impl Iterator<Item = &Transition> {
+        self.rows.iter()
+    }
+
+    pub fn push(&mut self, t: Transition) {
+        debug_assert_eq!(t.state.len(), self.state_dim);
+        debug_assert_eq!(t.action.len(), self.action_dim);
+        if self.capacity == 0 {
+            return;
+        }
+        if self.rows.len() == self.capacity {
+            self.rows.pop_front();
+        }
+        self.rows.push_back(t);
+    }
+
+    pub fn save(&self, path: &Path, backend: &str) -> Result<()> {
+        let n = self.rows.len();
+        let (s, a) = (self.state_dim, self.action_dim);
+        let mut w = TensorFileWriter::default();
+        let cat = |f: &dyn Fn(&Transition) -> &[f64]| -> Vec<f64> {
+            self.rows
+                .iter()
+                .flat_map(|t| f(t).iter().copied())
+                .collect()
+        };
+        w.f64("state", &[n, s], cat(&|t| &t.state));
+        w.f64("action", &[n, a], cat(&|t| &t.action));
+        w.f64("next_state", &[n, s], cat(&|t| &t.next_state));
+        let col =
+            |f: &dyn Fn(&Transition) -> f64| -> Vec<f64> { self.rows.iter().map(f).collect() };
+        w.f64("velocity", &[n], col(&|t| t.velocity));
+        w.f64("cost", &[n], col(&|t| t.cost));
+        w.f64("terminated", &[n], col(&|t| t.terminated as u8 as f64));
+        w.meta("format", TRANSITIONS_FORMAT);
+        w.meta("task", self.task.name());
+        w.meta("state_dim", s.to_string());
+        w.meta("action_dim", a.to_string());
+        w.meta("capacity", self.capacity.to_string());
+        w.meta("threshold", self.task.spec().velocity_threshold.to_string());
+        w.meta("backend", backend);
+        w.write_atomic(path)
+    }
+
+    pub fn load(path: &Path) -> Result<Self> {
+        let f = TensorFile::read(path)?;
+        if f.meta("format")? != TRANSITIONS_FORMAT {
+            return Err(checkpoint_error(path, "not a deepsafempc transitions file"));
+        }
+        let task: TaskId = f.meta("task")?.parse()?;
+        let parse = |k: &str| -> Result<usize> {
+            f.meta(k)?
+                .parse()
+                .map_err(|_| checkpoint_error(path, format!("metadata '{k}' is not a number")))
+        };
+        let (s, a, cap) = (
+            parse("state_dim")?,
+            parse("action_dim")?,
+            parse("capacity")?,
+        );
+        let n = f.shape("velocity")?.first().copied().unwrap_or(0);
+        let state = f.f64("state", n * s)?;
+        let action = f.f64("action", n * a)?;
+        let next = f.f64("next_state", n * s)?;
+        let vel = f.f64("velocity", n)?;
+        let cost = f.f64("cost", n)?;
+        let term = f.f64("terminated", n)?;
+        let mut buf = Self::new(task, s, a, cap.max(n));
+        for i in 0..n {
+            buf.push(Transition {
+                state: state[i * s..(i + 1) * s].to_vec(),
+                action: action[i * a..(i + 1) * a].to_vec(),
+                next_state: next[i * s..(i + 1) * s].to_vec(),
+                velocity: vel[i],
+                cost: cost[i],
+                terminated: term[i] != 0.0,
+            });
+        }
+        Ok(buf)
+    }
+}
