@@ -1,6 +1,6 @@
 # deepsafempc — common tasks. Everything is plain cargo underneath.
 
-.PHONY: run test bench bench-cli fidelity lint fmt assets render clean mujoco
+.PHONY: run test bench bench-cli bench-train fidelity lint fmt assets render clean mujoco train policies
 
 run:            ## every task for one episode: scripted gait and random actions
 	cargo run --release
@@ -13,6 +13,18 @@ bench:          ## criterion benchmarks (control steps/s per task, single and ve
 
 bench-cli:      ## the same figures from the CLI, as JSON
 	cargo run --release -- bench --json
+
+bench-train:    ## MAPPO training throughput end to end (env steps/s incl. learning), per task
+	cargo run --release -- bench-train
+
+train:          ## MAPPO on HalfCheetah 2x3, 1e7 steps (TASK=..., STEPS=..., SEED=...)
+	cargo run --release -- train --task $(or $(TASK),halfcheetah-2x3) --steps $(or $(STEPS),10000000) --seed $(or $(SEED),0)
+
+policies:       ## retrain the shipped policies exactly as the README lists them (long)
+	cargo run --release -- train --task halfcheetah-2x3 --steps 10000000 --seed 0 --out out/train/halfcheetah-2x3-seed0
+	cargo run --release -- train --task ant-2x4 --steps 3000000 --seed 0 --out out/train/ant-2x4-seed0
+	cargo run --release -- train --task swimmer-2x1 --steps 5000000 --seed 0 --out out/train/swimmer-2x1-seed0
+	cargo run --release -- train --task halfcheetah-2x3 --lagrangian --cost-limit 25 --steps 5000000 --seed 0 --out out/train/halfcheetah-2x3-lag-seed0
 
 fidelity:       ## Rapier vs MuJoCo tables, ensembles included
 	cargo run --release -- fidelity --ensemble

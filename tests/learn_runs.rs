@@ -238,8 +238,8 @@ fn the_lagrange_multiplier_rises_while_the_cost_exceeds_the_limit() {
 
 #[test]
 fn a_short_training_run_increases_the_return() {
-    // HalfCheetah from 200-step episodes: the random policy's return is about −30; a few dozen
-    // seeded iterations must move it up by a clear margin.
+    // HalfCheetah on 200-step episodes: the first iterations score about −15, the last (seeded)
+    // about 300; a clear margin below that must be crossed.
     let dir = tmp("learning");
     let cfg = MappoConfig {
         n_envs: 4,
@@ -266,8 +266,9 @@ fn a_short_training_run_increases_the_return() {
     let ret: Vec<f64> = m.iter().map(|m| m.episode_return.unwrap()).collect();
     let first = ret[..5].iter().sum::<f64>() / 5.0;
     let last = ret[ret.len() - 5..].iter().sum::<f64>() / 5.0;
+    eprintln!("return over the first 5 iterations {first:.1}, last 5 {last:.1}");
     assert!(
-        last > first + 40.0,
+        last > first + 150.0,
         "return {first:.1} -> {last:.1}: {ret:?}"
     );
 }

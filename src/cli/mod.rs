@@ -1,6 +1,7 @@
 //! Subcommands. Each prints a human-readable table, or JSON with `--json`.
 
 mod bench;
+mod bench_train;
 mod crosscheck;
 mod demo;
 mod eval;
@@ -37,6 +38,8 @@ pub enum Command {
     Render(render::RenderArgs),
     /// Control steps per second, single env and vectorised.
     Bench(bench::BenchArgs),
+    /// MAPPO training throughput end to end (env steps/s including learning) and its split.
+    BenchTrain(bench_train::BenchTrainArgs),
     /// Compare the backend with the MuJoCo reference data (trajectories and ensembles).
     Fidelity(fidelity::FidelityArgs),
     /// One episode per task with a scripted gait and with random actions (the default).
@@ -163,6 +166,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Rollout(a)) => rollout::run(a),
         Some(Command::Render(a)) => render::run(a),
         Some(Command::Bench(a)) => bench::run(a),
+        Some(Command::BenchTrain(a)) => bench_train::run(a),
         Some(Command::Fidelity(a)) => fidelity::run(a),
         Some(Command::ExportMjcf(a)) => export::run(a),
         Some(Command::Crosscheck(a)) => crosscheck::run(a),
