@@ -8,6 +8,7 @@
 //! Layers, each depending only on the ones before it:
 //! - [`physics`]: URDF + sidecar assets → [`physics::RobotModel`] → a physics backend.
 //! - [`env`]: task definitions, the multi-agent environment and its vectorised form.
+//! - [`learn`]: MAPPO / MAPPO-Lagrangian in dfdx, trained policies, the transition buffer D.
 
 pub mod env;
 pub mod error;

@@ -2,6 +2,7 @@ use std::time::Instant;
 
 use clap::Args;
 use deepsafempc::env::{MultiAgentEnv, TaskId};
+use deepsafempc::learn::{JointPolicy, load_policy};
 use deepsafempc::rollout::sine_gait;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -32,19 +33,39 @@ struct Episode {
     env_steps_per_s: f64,
 }
 
+/// The shipped policy of a task (`assets/policies/<task>/`, or under `$DEEPSAFEMPC_POLICIES`).
+fn shipped_policy(task: TaskId) -> Option<Box<dyn JointPolicy>> {
+    let root = std::env::var_os("DEEPSAFEMPC_POLICIES")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/policies"));
+    let dir = root.join(task.name());
+    dir.join("policy.safetensors")
+        .is_file()
+        .then(|| load_policy(&dir).ok())
+        .flatten()
+}
+
 pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     let mut rows = Vec::new();
     for task in TaskId::ALL {
-        for policy in ["scripted gait", "random"] {
+        let mappo = shipped_policy(task);
+        let kinds: &[&'static str] = if mappo.is_some() {
+            &["scripted gait", "random", "MAPPO (shipped)"]
+        } else {
+            &["scripted gait", "random"]
+        };
+        for &policy in kinds {
             let mut env = MultiAgentEnv::new(&args.physics.config(task)?)?;
-            env.reset(Some(args.seed));
+            let mut obs = env.reset(Some(args.seed)).obs;
             let dims = env.action_dims();
             let gait = sine_gait(env.model().nu(), env.dt(), env.spec().max_episode_steps);
             let mut rng = ChaCha8Rng::seed_from_u64(args.seed);
             let (mut ret, mut cost, mut speed, mut cv, mut n) = (0.0, 0.0, 0.0, 0.0, 0usize);
             let t = Instant::now();
             let term = loop {
-                let s = if policy == "random" {
+                let s = if let (true, Some(p)) = (policy.starts_with("MAPPO"), &mappo) {
+                    env.step(&p.act(&obs)?)?
+                } else if policy == "random" {
                     let a: Vec<Vec<f64>> = dims
                         .iter()
                         .map(|&d| (0..d).map(|_| rng.gen_range(-1.0..1.0)).collect())
@@ -54,6 +75,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
                     env.step_global(&gait[n])?
                 };
                 n += 1;
+                obs = s.obs.clone();
                 ret += s.reward;
                 cost += s.cost;
                 speed += s.info.speed;
@@ -88,12 +110,12 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         args.seed
     );
     println!(
-        "{:<16} {:<14} {:>5} {:>10} {:>10} {:>9} {:>6} {:>11}",
+        "{:<16} {:<16} {:>5} {:>10} {:>10} {:>9} {:>6} {:>11}",
         "task", "policy", "steps", "speed m/s", "return", "cost", "term", "env steps/s"
     );
     for r in &rows {
         println!(
-            "{:<16} {:<14} {:>5} {:>10.3} {:>10.2} {:>9.0} {:>6} {:>11.0}",
+            "{:<16} {:<16} {:>5} {:>10.3} {:>10.2} {:>9.0} {:>6} {:>11.0}",
             r.task,
             r.policy,
             r.steps,

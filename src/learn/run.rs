@@ -7,7 +7,7 @@
 //! DIR/checkpoint.safetensors   everything to resume (see checkpoint)
 //! DIR/policy.safetensors       actors + input statistics (what eval and the MPC load)
 //! DIR/transitions.safetensors  buffer D (see transitions), when transitions_cap > 0
-//! DIR/learning_curves.svg      episode return and cost against env steps
+//! DIR/learning_curves.svg      episode return and cost against env steps (+ .csv)
 //! ```
 
 use std::io::Write;
@@ -28,6 +28,7 @@ pub const RUN_FILE: &str = "run.json";
 pub const METRICS_FILE: &str = "metrics.jsonl";
 pub const TRANSITIONS_FILE: &str = "transitions.safetensors";
 pub const CURVES_FILE: &str = "learning_curves.svg";
+pub const CURVES_CSV: &str = "learning_curves.csv";
 
 /// What `run.json` records, enough to resume.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -204,9 +205,25 @@ fn save_all<const O: usize, const A: usize, const S: usize>(
     trainer.save(dir)
 }
 
-/// Writes `learning_curves.svg` (episode return and cost per iteration) from `metrics.jsonl`.
+/// Writes `learning_curves.svg` (episode return and cost per iteration) and the same numbers as
+/// `learning_curves.csv` (env_steps, episode_return, episode_cost, action_std, lagrange_multiplier)
+/// from `metrics.jsonl`.
 pub fn write_learning_curves(dir: &Path) -> Result<PathBuf> {
     let metrics = read_metrics(dir)?;
+    let opt = |v: Option<f64>| v.map_or(String::new(), |x| format!("{x}"));
+    let mut csv = String::from("env_steps,episode_return,episode_cost,action_std,lagrange_multiplier\n");
+    for m in &metrics {
+        csv.push_str(&format!(
+            "{},{},{},{},{}\n",
+            m.env_steps,
+            opt(m.episode_return),
+            opt(m.episode_cost),
+            m.action_std,
+            opt(m.lagrange_multiplier)
+        ));
+    }
+    let csv_path = dir.join(CURVES_CSV);
+    std::fs::write(&csv_path, csv).map_err(io_err(&csv_path))?;
     let run = read_run(dir)?;
     let task: TaskId = run.task.parse()?;
     let per_iter = run.config.steps_per_iteration() as f64;
