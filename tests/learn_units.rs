@@ -334,3 +334,26 @@ fn invalid_configurations_are_rejected_with_the_field_named() {
     assert_eq!(partial.n_envs, 3);
     assert_eq!(partial.rollout_steps, 1000);
 }
+
+#[test]
+fn the_plain_log_std_setting_is_exp_of_the_parameter() {
+    let dev = Dev::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let std = StdParam::Exp { init_log_std: -0.5 };
+    let actor = build_actor::<3, 2>(&dev, 0.01, std, &mut rng);
+    assert_eq!(log_std_values(std, &actor.1.as_vec()), vec![-0.5, -0.5]);
+    let obs = [0.1f32, 0.2, 0.3];
+    let actions = [0.0f32, 0.1];
+    let mean = mlp_forward(&dev, &actor.0, obs.to_vec());
+    let m: Vec<f64> = mean.iter().map(|&x| x as f64).collect();
+    let lp = gaussian_log_prob(&[0.0, 0.1], &m, &[-0.5, -0.5]) as f32;
+    let batch = ActorBatch {
+        obs: &obs,
+        actions: &actions,
+        old_log_prob: &[lp],
+        advantages: &[1.0],
+    };
+    let (_, s) = actor_loss(&dev, &actor, &batch, std, 0.2, 0.0);
+    assert!(close(s.entropy, -1.0 + 2.0 * (0.5 + HALF_LN_2PI), 1e-5));
+    assert!(s.approx_kl.abs() < 1e-5, "ratio 1 at the sampling parameters");
+}
