@@ -19,8 +19,27 @@ pub struct Panel<'a> {
     pub series: Vec<Series<'a>>,
 }
 
-/// Writes the panels stacked vertically, each 160 px high, 800 px wide.
+/// The shared horizontal axis: sample `i` sits at `start + i·step` (in `unit`).
+pub struct XAxis<'a> {
+    pub name: &'a str,
+    pub unit: &'a str,
+    pub start: f64,
+    pub step: f64,
+}
+
+/// Writes the panels stacked vertically against time (`t = i·dt` seconds).
 pub fn write_panels(path: &Path, title: &str, dt: f64, panels: &[Panel]) -> Result<()> {
+    let axis = XAxis {
+        name: "t",
+        unit: "s",
+        start: 0.0,
+        step: dt,
+    };
+    write_panels_on(path, title, &axis, panels)
+}
+
+/// Writes the panels stacked vertically, each 160 px high, 800 px wide.
+pub fn write_panels_on(path: &Path, title: &str, axis: &XAxis, panels: &[Panel]) -> Result<()> {
     let (w, ph, left, top) = (800.0, 160.0, 60.0, 30.0);
     let height = top + ph * panels.len() as f64 + 20.0;
     let mut s = format!(
@@ -63,11 +82,18 @@ pub fn write_panels(path: &Path, title: &str, dt: f64, panels: &[Panel]) -> Resu
             y0 + 24.0,
             y0 + 15.0 + plot_h
         );
+        let x_end = axis.start + axis.step * (n - 1) as f64;
         s += &format!(
-            "<text x=\"{:.1}\" y=\"{:.1}\">t = {:.1} s</text>\n",
-            left + plot_w - 60.0,
+            "<text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"end\">{} = {} {}</text>\n",
+            left + plot_w,
             y0 + 15.0 + plot_h + 12.0,
-            dt * (n - 1) as f64
+            axis.name,
+            if x_end.abs() >= 1e5 {
+                format!("{x_end:.3e}")
+            } else {
+                format!("{x_end:.1}")
+            },
+            axis.unit
         );
         for (k, ser) in panel.series.iter().enumerate() {
             let pts: Vec<String> = ser

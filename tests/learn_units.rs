@@ -355,5 +355,8 @@ fn the_plain_log_std_setting_is_exp_of_the_parameter() {
     };
     let (_, s) = actor_loss(&dev, &actor, &batch, std, 0.2, 0.0);
     assert!(close(s.entropy, -1.0 + 2.0 * (0.5 + HALF_LN_2PI), 1e-5));
-    assert!(s.approx_kl.abs() < 1e-5, "ratio 1 at the sampling parameters");
+    assert!(
+        s.approx_kl.abs() < 1e-5,
+        "ratio 1 at the sampling parameters"
+    );
 }

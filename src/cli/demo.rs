@@ -37,7 +37,9 @@ struct Episode {
 fn shipped_policy(task: TaskId) -> Option<Box<dyn JointPolicy>> {
     let root = std::env::var_os("DEEPSAFEMPC_POLICIES")
         .map(std::path::PathBuf::from)
-        .unwrap_or_else(|| std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/policies"));
+        .unwrap_or_else(|| {
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/policies")
+        });
     let dir = root.join(task.name());
     dir.join("policy.safetensors")
         .is_file()

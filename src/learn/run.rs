@@ -22,7 +22,7 @@ use super::trainer::{IterationMetrics, Trainer};
 use super::transitions::TransitionBuffer;
 use crate::env::{EnvConfig, TaskId};
 use crate::error::{Error, Result};
-use crate::plot::{Panel, Series, write_panels};
+use crate::plot::{Panel, Series, XAxis, write_panels_on};
 
 pub const RUN_FILE: &str = "run.json";
 pub const METRICS_FILE: &str = "metrics.jsonl";
@@ -211,7 +211,8 @@ fn save_all<const O: usize, const A: usize, const S: usize>(
 pub fn write_learning_curves(dir: &Path) -> Result<PathBuf> {
     let metrics = read_metrics(dir)?;
     let opt = |v: Option<f64>| v.map_or(String::new(), |x| format!("{x}"));
-    let mut csv = String::from("env_steps,episode_return,episode_cost,action_std,lagrange_multiplier\n");
+    let mut csv =
+        String::from("env_steps,episode_return,episode_cost,action_std,lagrange_multiplier\n");
     for m in &metrics {
         csv.push_str(&format!(
             "{},{},{},{},{}\n",
@@ -274,13 +275,19 @@ pub fn write_learning_curves(dir: &Path) -> Result<PathBuf> {
     } else {
         "MAPPO"
     };
-    write_panels(
+    let axis = XAxis {
+        name: "env steps",
+        unit: "",
+        start: metrics.first().map_or(per_iter, |m| m.env_steps as f64),
+        step: per_iter,
+    };
+    write_panels_on(
         &path,
         &format!(
             "{algo} on {} ({}, seed {}); x axis: env steps",
             run.task, run.backend, run.seed
         ),
-        per_iter,
+        &axis,
         &panels,
     )?;
     Ok(path)
