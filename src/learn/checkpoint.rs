@@ -134,8 +134,25 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
         let mut progress: TrainerProgress = serde_json::from_str(f.meta("progress")?)
             .map_err(|e| json_err(&path, "progress", e))?;
         let n_actor = param_count(&self.actors[0]);
-        if progress.actor_adam.len() != self.n_agents() {
+        if progress.actor_adam.len() != self.n_agents()
+            || progress.obs_norm_count.len() != self.n_agents()
+        {
             return Err(checkpoint_error(&path, "agent count differs"));
+        }
+        if progress.cost_critic_adam.is_some() != self.cost_critic.is_some() {
+            return Err(checkpoint_error(
+                &path,
+                "cost critic state does not match the configuration",
+            ));
+        }
+        if progress.seed != self.progress.seed {
+            return Err(checkpoint_error(
+                &path,
+                format!(
+                    "checkpoint was trained with seed {}, this run has seed {}",
+                    progress.seed, self.progress.seed
+                ),
+            ));
         }
         for i in 0..self.n_agents() {
             write_params(&mut self.actors[i], &f.f32(&format!("actor.{i}"), n_actor)?);

@@ -139,7 +139,7 @@ impl Default for MappoConfig {
 impl MappoConfig {
     /// Env steps (joint control steps summed over environments) per iteration.
     pub fn steps_per_iteration(&self) -> usize {
-        self.n_envs * self.rollout_steps
+        self.n_envs.saturating_mul(self.rollout_steps)
     }
 
     /// Rejects settings the trainer cannot run, with the field named.
@@ -178,6 +178,9 @@ impl MappoConfig {
                 return bad(name, "must be >= 1");
             }
         }
+        if self.n_envs.checked_mul(self.rollout_steps).is_none() {
+            return bad("n_envs × rollout_steps", "overflows");
+        }
         if self.minibatches > self.steps_per_iteration() {
             return bad(
                 "minibatches",
@@ -185,7 +188,9 @@ impl MappoConfig {
             );
         }
         match self.std {
-            StdParam::Sigmoid { x_coef, y_coef } if !(x_coef > 0.0 && y_coef > 0.0) => {
+            StdParam::Sigmoid { x_coef, y_coef }
+                if !(x_coef.is_finite() && y_coef.is_finite() && x_coef > 0.0 && y_coef > 0.0) =>
+            {
                 return bad("std", "sigmoid coefficients must be > 0");
             }
             StdParam::Exp { init_log_std } if !init_log_std.is_finite() => {
@@ -197,7 +202,10 @@ impl MappoConfig {
             if !(l.cost_limit.is_finite() && l.cost_limit >= 0.0) {
                 return bad("lagrangian.cost_limit", "must be finite and >= 0");
             }
-            if !(l.lambda_init >= 0.0 && l.lambda_lr > 0.0 && l.cost_critic_lr > 0.0) {
+            let finite = [l.lambda_init, l.lambda_lr, l.cost_critic_lr]
+                .iter()
+                .all(|v| v.is_finite());
+            if !(finite && l.lambda_init >= 0.0 && l.lambda_lr > 0.0 && l.cost_critic_lr > 0.0) {
                 return bad(
                     "lagrangian",
                     "lambda_init >= 0, lambda_lr and cost_critic_lr > 0",

@@ -62,7 +62,7 @@ pub fn evaluate(
     let mut stats = Vec::with_capacity(episodes);
     let (mut vel_sum, mut vel_n) = (0.0, 0usize);
     for i in 0..episodes {
-        let reset = env.reset(Some(seed + i as u64));
+        let reset = env.reset(Some(seed.wrapping_add(i as u64)));
         let mut obs = reset.obs;
         let mut state = reset.state;
         let mut ep = EpisodeStats {
@@ -82,7 +82,7 @@ pub fn evaluate(
             ep.length += 1;
             vel_sum += step.info.cost_velocity;
             vel_n += 1;
-            if let Some(buf) = transitions.as_deref_mut() {
+            if let Some(buf) = transitions.as_deref_mut().filter(|_| !step.info.diverged) {
                 buf.push(Transition {
                     state: state.clone(),
                     action: act.concat(),

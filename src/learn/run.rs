@@ -125,6 +125,15 @@ fn train_typed<const O: usize, const A: usize, const S: usize>(
         let tpath = dir.join(TRANSITIONS_FILE);
         if opts.cfg.transitions_cap > 0 && tpath.exists() {
             let mut buf = TransitionBuffer::load(&tpath)?;
+            let want = &trainer.transitions;
+            if (buf.task, buf.state_dim, buf.action_dim)
+                != (want.task, want.state_dim, want.action_dim)
+            {
+                return Err(Error::Checkpoint {
+                    path: tpath,
+                    message: "transitions are of another task or shape".into(),
+                });
+            }
             buf.capacity = opts.cfg.transitions_cap;
             trainer.transitions = buf;
         }

@@ -173,8 +173,8 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
             cost_critic_adam: lag
                 .as_ref()
                 .map(|l| Adam::new(critic_params, l.cost_critic_lr, cfg.adam_eps)),
-            obs_norm_count: vec![0.0; n_agents],
-            state_norm_count: 0.0,
+            obs_norm_count: vec![RunningMeanStd::new(O).count; n_agents],
+            state_norm_count: RunningMeanStd::new(S).count,
             value_norm: ValueNorm::default(),
             cost_value_norm: ValueNorm::default(),
         };
@@ -403,7 +403,8 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
                 ep_ret[e] += s.reward;
                 ep_cost[e] += s.cost;
                 ep_len[e] += 1;
-                if self.transitions.capacity > 0 {
+                // A diverged step was undone by the env: not a transition of the dynamics.
+                if self.transitions.capacity > 0 && !s.info.diverged {
                     self.transitions.push(Transition {
                         state: raw_state[e].clone(),
                         action: env_actions[e].concat(),
@@ -524,9 +525,15 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
             cadv.iter_mut().for_each(|c| *c -= mean);
             // λ ← max(0, λ − lr·Adam(−(Jc − limit))): the multiplier grows while the mean episode
             // cost exceeds the limit.
-            let jc = if r.episodes.is_empty() {
-                let steps = self.env_config.max_episode_steps.unwrap_or(1000) as f64;
-                r.costs.iter().sum::<f64>() / r.costs.len() as f64 * steps
+            // SafePO's Jc is the mean cost of the finished episodes. When iterations are shorter
+            // than an episode the finished ones are only early terminations, so the per-step
+            // cost rate × the episode limit estimates it instead.
+            let limit = self
+                .env_config
+                .max_episode_steps
+                .unwrap_or(self.env_config.task.spec().max_episode_steps);
+            let jc = if r.episodes.is_empty() || self.cfg.rollout_steps < limit {
+                r.costs.iter().sum::<f64>() / r.costs.len() as f64 * limit as f64
             } else {
                 r.episodes.iter().map(|e| e.cost).sum::<f64>() / r.episodes.len() as f64
             };

@@ -71,7 +71,7 @@ impl TransitionBuffer {
         if self.capacity == 0 {
             return;
         }
-        if self.rows.len() == self.capacity {
+        while self.rows.len() >= self.capacity {
             self.rows.pop_front();
         }
         self.rows.push_back(t);
@@ -122,9 +122,13 @@ impl TransitionBuffer {
             parse("capacity")?,
         );
         let n = f.shape("velocity")?.first().copied().unwrap_or(0);
-        let state = f.f64("state", n * s)?;
-        let action = f.f64("action", n * a)?;
-        let next = f.f64("next_state", n * s)?;
+        let size = |w: usize| {
+            n.checked_mul(w)
+                .ok_or_else(|| checkpoint_error(path, "array sizes overflow"))
+        };
+        let state = f.f64("state", size(s)?)?;
+        let action = f.f64("action", size(a)?)?;
+        let next = f.f64("next_state", size(s)?)?;
         let vel = f.f64("velocity", n)?;
         let cost = f.f64("cost", n)?;
         let term = f.f64("terminated", n)?;
