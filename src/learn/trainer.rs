@@ -252,6 +252,10 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
         metrics.time_inference = rollout.time_inference;
         metrics.time_learning = learn_start.elapsed().as_secs_f64();
         metrics.steps_per_second = n_steps as f64 / start.elapsed().as_secs_f64();
+        // The device cache keeps every dropped buffer for reuse, including those built from our
+        // input vectors, which no op ever asks for again: without emptying it once per iteration
+        // a 1e7-step run grew by ~2 GB per 1e6 steps (and was OOM-killed).
+        self.dev.empty_cache();
         Ok(metrics)
     }
 
