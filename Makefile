@@ -20,11 +20,17 @@ bench-train:    ## MAPPO training throughput end to end (env steps/s incl. learn
 train:          ## MAPPO on HalfCheetah 2x3, 1e7 steps (TASK=..., STEPS=..., SEED=...)
 	cargo run --release -- train --task $(or $(TASK),halfcheetah-2x3) --steps $(or $(STEPS),10000000) --seed $(or $(SEED),0)
 
-policies:       ## retrain the shipped policies exactly as the README lists them (long)
+policies:       ## retrain and re-ship the policies exactly as the README lists them (hours; needs make mujoco)
 	cargo run --release -- train --task halfcheetah-2x3 --steps 10000000 --seed 0 --out out/train/halfcheetah-2x3-seed0
 	cargo run --release -- train --task ant-2x4 --steps 3000000 --seed 0 --out out/train/ant-2x4-seed0
 	cargo run --release -- train --task swimmer-2x1 --steps 5000000 --seed 0 --out out/train/swimmer-2x1-seed0
 	cargo run --release -- train --task halfcheetah-2x3 --lagrangian --cost-limit 25 --steps 5000000 --seed 0 --out out/train/halfcheetah-2x3-lag-seed0
+	cargo run --release --features mujoco -- train --task halfcheetah-2x3 --backend mujoco --steps 10000000 --seed 0 --out out/train/halfcheetah-2x3-mujoco-seed0
+	tools/ship_policy.sh out/train/halfcheetah-2x3-seed0 halfcheetah-2x3
+	tools/ship_policy.sh out/train/ant-2x4-seed0 ant-2x4
+	tools/ship_policy.sh out/train/swimmer-2x1-seed0 swimmer-2x1
+	tools/ship_policy.sh out/train/halfcheetah-2x3-lag-seed0 halfcheetah-2x3 halfcheetah-2x3-lag
+	tools/ship_policy.sh out/train/halfcheetah-2x3-mujoco-seed0 halfcheetah-2x3 halfcheetah-2x3-mujoco mujoco
 
 fidelity:       ## Rapier vs MuJoCo tables, ensembles included
 	cargo run --release -- fidelity --ensemble
