@@ -26,11 +26,13 @@ policies:       ## retrain and re-ship the policies exactly as the README lists 
 	cargo run --release -- train --task swimmer-2x1 --steps 5000000 --seed 0 --out out/train/swimmer-2x1-seed0
 	cargo run --release -- train --task halfcheetah-2x3 --lagrangian --cost-limit 25 --steps 5000000 --seed 0 --out out/train/halfcheetah-2x3-lag-seed0
 	cargo run --release --features mujoco -- train --task halfcheetah-2x3 --backend mujoco --steps 10000000 --seed 0 --out out/train/halfcheetah-2x3-mujoco-seed0
+	cargo run --release --features mujoco -- train --task ant-2x4 --backend mujoco --steps 10000000 --seed 0 --out out/train/ant-2x4-mujoco-seed0
 	tools/ship_policy.sh out/train/halfcheetah-2x3-seed0 halfcheetah-2x3
 	tools/ship_policy.sh out/train/ant-2x4-seed0 ant-2x4
 	tools/ship_policy.sh out/train/swimmer-2x1-seed0 swimmer-2x1
 	tools/ship_policy.sh out/train/halfcheetah-2x3-lag-seed0 halfcheetah-2x3 halfcheetah-2x3-lag
 	tools/ship_policy.sh out/train/halfcheetah-2x3-mujoco-seed0 halfcheetah-2x3 halfcheetah-2x3-mujoco mujoco
+	tools/ship_policy.sh out/train/ant-2x4-mujoco-seed0 ant-2x4 ant-2x4-mujoco mujoco
 
 fidelity:       ## Rapier vs MuJoCo tables, ensembles included
 	cargo run --release -- fidelity --ensemble
