@@ -42,13 +42,20 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         );
     }
     let config = args.physics.config(args.task)?;
-    let mut buffer = args.transitions.as_ref().map(|_| {
-        let env = deepsafempc::env::MultiAgentEnv::new(&config);
-        let (s, a) = env
-            .map(|e| (e.state_dim(), e.action_dims().iter().sum()))
-            .unwrap_or((0, 0));
-        TransitionBuffer::new(args.task, s, a, usize::MAX)
-    });
+    // An env error (bad assets) surfaces here instead of yielding a 0-dimensional buffer.
+    let mut buffer = match &args.transitions {
+        Some(_) => {
+            let env = deepsafempc::env::MultiAgentEnv::new(&config)?;
+            let action_dim = env.action_dims().iter().sum();
+            Some(TransitionBuffer::new(
+                args.task,
+                env.state_dim(),
+                action_dim,
+                usize::MAX,
+            ))
+        }
+        None => None,
+    };
     let report = evaluate(
         policy.as_ref(),
         &config,

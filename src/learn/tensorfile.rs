@@ -143,12 +143,6 @@ impl TensorFile {
         Ok(t.data().to_vec())
     }
 
-    pub fn has(&self, name: &str) -> bool {
-        SafeTensors::deserialize(&self.bytes)
-            .map(|st| st.tensor(name).is_ok())
-            .unwrap_or(false)
-    }
-
     /// The array `name`, checked to hold `len` f32 values.
     pub fn f32(&self, name: &str, len: usize) -> Result<Vec<f32>> {
         let b = self.view(name, Dtype::F32, len)?;
