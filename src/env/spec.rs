@@ -79,6 +79,31 @@ pub enum CostVelocity {
     PlanarSpeed,
 }
 
+impl CostVelocity {
+    /// How many signed velocity components the cost reads: vx, or (vx, vy) for the Ant.
+    pub fn components(self) -> usize {
+        match self {
+            CostVelocity::AbsX | CostVelocity::SignedX => 1,
+            CostVelocity::PlanarSpeed => 2,
+        }
+    }
+    /// The signed components from a step's (vx, vy), `components()` long.
+    pub fn signed_components(self, vx: f64, vy: f64) -> Vec<f64> {
+        match self {
+            CostVelocity::AbsX | CostVelocity::SignedX => vec![vx],
+            CostVelocity::PlanarSpeed => vec![vx, vy],
+        }
+    }
+    /// The velocity the threshold applies to, from the signed components.
+    pub fn from_components(self, v: &[f64]) -> f64 {
+        match self {
+            CostVelocity::AbsX => v[0].abs(),
+            CostVelocity::SignedX => v[0],
+            CostVelocity::PlanarSpeed => v[0].hypot(v[1]),
+        }
+    }
+}
+
 /// How Gymnasium's `reset_model` perturbs qvel (qpos always gets `U(-scale, scale)`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub enum QvelNoise {

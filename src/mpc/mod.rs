@@ -1,2 +1,66 @@
-//! SQP model-predictive control over a `Dynamics` trait (Clarabel). Not implemented yet: it
-//! arrives with its own issue; nothing here pretends to work.
+//! SQP model-predictive control over a [`Dynamics`] trait, every QP solved by Clarabel.
+//!
+//! The safety filter of DeepSafeMPC: take the policy's action (continued over the horizon by the
+//! policy on predicted states) as the reference and the initial guess, and find the nearest
+//! action sequence whose predicted cost velocity stays within the limit.
+//!
+//! - [`linalg`]: the small dense matrices the condensing needs.
+//! - [`dynamics`]: the [`Dynamics`] trait (prediction + Jacobians), finite-difference Jacobians
+//!   and an analytic double integrator for tests.
+//! - [`constraint`]: the velocity limit in its true form (two half-spaces, one half-space, or a
+//!   second-order cone).
+//! - [`qp`]: one SQP iteration's condensed QP, built for and solved by Clarabel.
+//! - [`settings`]: [`MpcSettings`] with documented defaults; [`sqp`]: [`MpcController`], the
+//!   solver with its line search, warm start, fallbacks and [`MpcStatus`].
+//!
+//! Nothing here knows dfdx: a learned model enters through [`Dynamics`] like any other.
+
+pub mod constraint;
+pub mod dynamics;
+pub mod linalg;
+pub mod qp;
+pub mod settings;
+pub mod sqp;
+
+pub use constraint::{LimitKind, VelocityLimit};
+pub use dynamics::{DoubleIntegrator, Dynamics, Linearization, Prediction, fd_linearize};
+pub use linalg::Matrix;
+pub use settings::{Fallback, MpcMode, MpcSettings};
+pub use sqp::{MpcController, MpcOutcome, MpcStats, MpcStatus, ReferencePolicy};
+
+/// Errors of the MPC layer. A failing control step never returns one of these: it falls back
+/// (see [`MpcStatus`]); they come from bad inputs and bad settings.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MpcError {
+    #[error("{what}: expected length {expected}, got {got}")]
+    Dimension {
+        what: &'static str,
+        expected: usize,
+        got: usize,
+    },
+    #[error("{0} has a non-finite entry")]
+    NonFinite(&'static str),
+    #[error("invalid MPC settings: {0}")]
+    Settings(String),
+    #[error("dynamics failed: {0}")]
+    Dynamics(String),
+    #[error("the reference policy failed: {0}")]
+    Policy(String),
+}
+
+pub type MpcResult<T> = std::result::Result<T, MpcError>;
+
+/// Fails unless `v` has `expected` finite entries.
+pub fn check_vector(what: &'static str, v: &[f64], expected: usize) -> MpcResult<()> {
+    if v.len() != expected {
+        return Err(MpcError::Dimension {
+            what,
+            expected,
+            got: v.len(),
+        });
+    }
+    if v.iter().any(|x| !x.is_finite()) {
+        return Err(MpcError::NonFinite(what));
+    }
+    Ok(())
+}

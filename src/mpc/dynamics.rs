@@ -1,0 +1,152 @@
+//! What the MPC knows of the world: `s' = f(s, a)` and the step's signed velocity components
+//! `v = g(s, a)`, with their Jacobians.
+
+use super::linalg::Matrix;
+use super::{MpcError, MpcResult, check_vector};
+
+/// One step's prediction.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Prediction {
+    pub next_state: Vec<f64>,
+    /// The signed velocity components the cost reads (vx; or vx, vy for the Ant).
+    pub velocity: Vec<f64>,
+}
+
+/// A prediction with its Jacobians. Rows: the `S` next-state entries, then the `V` velocity
+/// components.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Linearization {
+    pub prediction: Prediction,
+    /// `(S + V) × S`: ∂(s', v)/∂s.
+    pub d_state: Matrix,
+    /// `(S + V) × A`: ∂(s', v)/∂a.
+    pub d_action: Matrix,
+}
+
+/// A discrete-time model of the joint dynamics.
+///
+/// `&mut self` because a simulator-backed model moves its world to answer.
+pub trait Dynamics {
+    fn state_dim(&self) -> usize;
+    fn action_dim(&self) -> usize;
+    fn velocity_dim(&self) -> usize;
+    fn predict(&mut self, state: &[f64], action: &[f64]) -> MpcResult<Prediction>;
+    /// The prediction and its Jacobians; by default central finite differences.
+    fn linearize(&mut self, state: &[f64], action: &[f64]) -> MpcResult<Linearization> {
+        fd_linearize(self, state, action, 1e-5)
+    }
+}
+
+fn stack(p: &Prediction) -> Vec<f64> {
+    p.next_state.iter().chain(&p.velocity).copied().collect()
+}
+
+/// Central finite differences with step `h` on every state and action entry (`2(S + A) + 1`
+/// predictions).
+pub fn fd_linearize<D: Dynamics + ?Sized>(
+    dynamics: &mut D,
+    state: &[f64],
+    action: &[f64],
+    h: f64,
+) -> MpcResult<Linearization> {
+    let (s_dim, a_dim) = (dynamics.state_dim(), dynamics.action_dim());
+    check_vector("state", state, s_dim)?;
+    check_vector("action", action, a_dim)?;
+    if !(h.is_finite() && h > 0.0) {
+        return Err(MpcError::Settings(format!(
+            "finite-difference step {h} must be > 0"
+        )));
+    }
+    let prediction = dynamics.predict(state, action)?;
+    let rows = s_dim + dynamics.velocity_dim();
+    let mut d_state = Matrix::zeros(rows, s_dim);
+    let mut d_action = Matrix::zeros(rows, a_dim);
+    let (mut s, mut a) = (state.to_vec(), action.to_vec());
+    for j in 0..s_dim + a_dim {
+        let entry = |s: &mut Vec<f64>, a: &mut Vec<f64>, delta: f64| {
+            if j < s_dim {
+                s[j] += delta
+            } else {
+                a[j - s_dim] += delta
+            }
+        };
+        entry(&mut s, &mut a, h);
+        let plus = stack(&dynamics.predict(&s, &a)?);
+        entry(&mut s, &mut a, -2.0 * h);
+        let minus = stack(&dynamics.predict(&s, &a)?);
+        entry(&mut s, &mut a, h);
+        for r in 0..rows {
+            let d = (plus[r] - minus[r]) / (2.0 * h);
+            if j < s_dim {
+                d_state.set(r, j, d);
+            } else {
+                d_action.set(r, j - s_dim, d);
+            }
+        }
+    }
+    Ok(Linearization {
+        prediction,
+        d_state,
+        d_action,
+    })
+}
+
+/// Point masses on `axes` independent axes: state `(p₁..p_n, v₁..v_n)`, action = accelerations
+/// (times `gain`), velocity output = the velocity at the end of the step. Exact, linear; for
+/// tests and examples.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DoubleIntegrator {
+    pub axes: usize,
+    pub dt: f64,
+    pub gain: f64,
+}
+
+impl Dynamics for DoubleIntegrator {
+    fn state_dim(&self) -> usize {
+        2 * self.axes
+    }
+    fn action_dim(&self) -> usize {
+        self.axes
+    }
+    fn velocity_dim(&self) -> usize {
+        self.axes
+    }
+    fn predict(&mut self, state: &[f64], action: &[f64]) -> MpcResult<Prediction> {
+        check_vector("state", state, 2 * self.axes)?;
+        check_vector("action", action, self.axes)?;
+        let n = self.axes;
+        let (dt, g) = (self.dt, self.gain);
+        let mut next = vec![0.0; 2 * n];
+        for i in 0..n {
+            let (p, v, acc) = (state[i], state[n + i], g * action[i]);
+            next[i] = p + dt * v + 0.5 * dt * dt * acc;
+            next[n + i] = v + dt * acc;
+        }
+        let velocity = next[n..].to_vec();
+        Ok(Prediction {
+            next_state: next,
+            velocity,
+        })
+    }
+    fn linearize(&mut self, state: &[f64], action: &[f64]) -> MpcResult<Linearization> {
+        let prediction = self.predict(state, action)?;
+        let n = self.axes;
+        let (dt, g) = (self.dt, self.gain);
+        let mut d_state = Matrix::zeros(3 * n, 2 * n);
+        let mut d_action = Matrix::zeros(3 * n, n);
+        for i in 0..n {
+            d_state.set(i, i, 1.0);
+            d_state.set(i, n + i, dt);
+            d_state.set(n + i, n + i, 1.0);
+            d_state.set(2 * n + i, n + i, 1.0);
+            d_action.set(i, i, 0.5 * dt * dt * g);
+            d_action.set(n + i, i, dt * g);
+            d_action.set(2 * n + i, i, dt * g);
+        }
+        Ok(Linearization {
+            prediction,
+            d_state,
+            d_action,
+        })
+    }
+}

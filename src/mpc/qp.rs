@@ -1,0 +1,242 @@
+//! One SQP iteration's QP in condensed form (the states eliminated), solved by Clarabel.
+//!
+//! Variables `x = (d, σ)`: the step `d ∈ R^{T·A}` on the action sequence `ū` and, in filter
+//! mode, one slack `σ_t ≥ 0` per stage. Along the current rollout the stage-`t` velocity is
+//! linear in `d`: `v_t ≈ v̄_t + G_t d`, with `G_t` zero beyond stage `t`'s own actions.
+//!
+//! Filter: `min Σ_t w_t‖ū_t + d_t − r_t‖² + μ‖d‖² + ρ Σσ_t + ½ε Σσ_t²` subject to the limit on
+//! `v̄_t + G_t d` relaxed by `σ_t` and `−1 ≤ ū + d ≤ 1`. The Hessian is diagonal.
+//! Paper: `min Σ_t ‖v̄_t + G_t d‖² + μ‖d‖²` subject to the action box only (Gauss–Newton on the
+//! predicted squared speed); the Hessian is dense.
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
+
+use super::constraint::{LimitKind, VelocityLimit};
+use super::linalg::Matrix;
+
+/// The data of one condensed QP.
+#[derive(Debug, Clone)]
+pub struct CondensedQp<'a> {
+    pub horizon: usize,
+    pub action_dim: usize,
+    /// Current iterate `ū`, `T·A`.
+    pub actions: &'a [f64],
+    /// Reference (the policy's actions), `T·A`.
+    pub reference: &'a [f64],
+    /// Stage weights `w_t`, `T`.
+    pub weights: &'a [f64],
+    /// `v̄_t`, one vector of `V` per stage.
+    pub velocity: &'a [Vec<f64>],
+    /// `G_t` (`V × T·A`) per stage.
+    pub sensitivity: &'a [Matrix],
+    pub limit: VelocityLimit,
+    pub action_low: f64,
+    pub action_high: f64,
+    pub proximal_weight: f64,
+    pub slack_penalty: f64,
+    pub slack_quadratic: f64,
+}
+
+/// What Clarabel returned, in our terms.
+#[derive(Debug, Clone, PartialEq)]
+pub struct QpSolution {
+    pub step: Vec<f64>,
+    pub slack: Vec<f64>,
+    /// `½xᵀPx + qᵀx` at the solution.
+    pub objective: f64,
+    pub iterations: u32,
+    /// `Solved` or `AlmostSolved`.
+    pub status: SolverStatus,
+}
+
+/// Clarabel's status when it produced no usable solution.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("Clarabel: {0:?}")]
+pub struct QpFailure(pub String);
+
+/// Tolerances and limits for Clarabel.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct QpSolverSettings {
+    pub tolerance: f64,
+    pub max_iterations: u32,
+}
+
+#[derive(Default)]
+struct Triplets {
+    rows: Vec<usize>,
+    cols: Vec<usize>,
+    vals: Vec<f64>,
+}
+
+impl Triplets {
+    fn push(&mut self, r: usize, c: usize, v: f64) {
+        self.rows.push(r);
+        self.cols.push(c);
+        self.vals.push(v);
+    }
+    fn into_csc(self, m: usize, n: usize) -> CscMatrix<f64> {
+        CscMatrix::new_from_triplets(m, n, self.rows, self.cols, self.vals)
+    }
+}
+
+impl CondensedQp<'_> {
+    fn n_actions(&self) -> usize {
+        self.horizon * self.action_dim
+    }
+
+    /// Action box rows `±d_i ≤ bound ∓ ū_i`, appended at `row`.
+    fn box_rows(&self, a: &mut Triplets, b: &mut Vec<f64>) {
+        for (i, &u) in self.actions.iter().enumerate() {
+            a.push(b.len(), i, 1.0);
+            b.push(self.action_high - u);
+            a.push(b.len(), i, -1.0);
+            b.push(u - self.action_low);
+        }
+    }
+
+    /// Solves the filter QP.
+    pub fn solve_filter(&self, solver: QpSolverSettings) -> Result<QpSolution, QpFailure> {
+        let (t_len, n) = (self.horizon, self.n_actions());
+        let nx = n + t_len;
+        let mut p = Triplets::default();
+        let mut q = vec![0.0; nx];
+        for i in 0..n {
+            let w = self.weights[i / self.action_dim];
+            p.push(i, i, 2.0 * (w + self.proximal_weight));
+            q[i] = 2.0 * w * (self.actions[i] - self.reference[i]);
+        }
+        for t in 0..t_len {
+            p.push(n + t, n + t, self.slack_quadratic);
+            q[n + t] = self.slack_penalty;
+        }
+        let (mut a, mut b) = (Triplets::default(), Vec::new());
+        self.box_rows(&mut a, &mut b);
+        for t in 0..t_len {
+            a.push(b.len(), n + t, -1.0);
+            b.push(0.0);
+        }
+        let cols = |t: usize| (t + 1) * self.action_dim;
+        // Half-space rows: s·(v̄ + G d) − σ ≤ limit for each sign s the kind needs.
+        let signs: &[f64] = match self.limit.kind {
+            LimitKind::Abs => &[1.0, -1.0],
+            LimitKind::Upper => &[1.0],
+            LimitKind::Norm => &[],
+        };
+        for t in 0..t_len {
+            for &sign in signs {
+                let g = self.sensitivity[t].row(0);
+                for (j, &gj) in g.iter().enumerate().take(cols(t)) {
+                    a.push(b.len(), j, sign * gj);
+                }
+                a.push(b.len(), n + t, -1.0);
+                b.push(self.limit.limit - sign * self.velocity[t][0]);
+            }
+        }
+        let nonneg = b.len();
+        let mut cones = vec![SupportedConeT::NonnegativeConeT(nonneg)];
+        if self.limit.kind == LimitKind::Norm {
+            // (limit + σ_t, v̄_t + G_t d) ∈ SOC: s = b − A x.
+            for t in 0..t_len {
+                a.push(b.len(), n + t, -1.0);
+                b.push(self.limit.limit);
+                for (k, vk) in self.velocity[t].iter().enumerate() {
+                    let g = self.sensitivity[t].row(k);
+                    let row = b.len();
+                    for (j, &gj) in g.iter().enumerate().take(cols(t)) {
+                        a.push(row, j, -gj);
+                    }
+                    b.push(*vk);
+                }
+                cones.push(SupportedConeT::SecondOrderConeT(1 + self.velocity[t].len()));
+            }
+        }
+        let m = b.len();
+        let sol = run(p.into_csc(nx, nx), &q, a.into_csc(m, nx), &b, &cones, solver)?;
+        Ok(QpSolution {
+            step: sol.0[..n].to_vec(),
+            slack: sol.0[n..].to_vec(),
+            objective: sol.1,
+            iterations: sol.2,
+            status: sol.3,
+        })
+    }
+
+    /// Solves the paper-mode QP (Gauss–Newton on Σ‖v_t‖², box only).
+    pub fn solve_paper(&self, solver: QpSolverSettings) -> Result<QpSolution, QpFailure> {
+        let n = self.n_actions();
+        let mut hess = Matrix::zeros(n, n);
+        let mut q = vec![0.0; n];
+        for (g, v) in self.sensitivity.iter().zip(self.velocity) {
+            for k in 0..g.rows {
+                let row = g.row(k);
+                for i in 0..n {
+                    if row[i] == 0.0 {
+                        continue;
+                    }
+                    q[i] += 2.0 * row[i] * v[k];
+                    for j in i..n {
+                        hess.data[i * n + j] += 2.0 * row[i] * row[j];
+                    }
+                }
+            }
+        }
+        let mut p = Triplets::default();
+        for j in 0..n {
+            for i in 0..=j {
+                let mut v = hess.get(i, j);
+                if i == j {
+                    v += 2.0 * self.proximal_weight;
+                }
+                p.push(i, j, v);
+            }
+        }
+        let (mut a, mut b) = (Triplets::default(), Vec::new());
+        self.box_rows(&mut a, &mut b);
+        let m = b.len();
+        let cones = [SupportedConeT::NonnegativeConeT(m)];
+        let sol = run(p.into_csc(n, n), &q, a.into_csc(m, n), &b, &cones, solver)?;
+        Ok(QpSolution {
+            step: sol.0,
+            slack: Vec::new(),
+            objective: sol.1,
+            iterations: sol.2,
+            status: sol.3,
+        })
+    }
+}
+
+type RawSolution = (Vec<f64>, f64, u32, SolverStatus);
+
+fn run(
+    p: CscMatrix<f64>,
+    q: &[f64],
+    a: CscMatrix<f64>,
+    b: &[f64],
+    cones: &[SupportedConeT<f64>],
+    solver: QpSolverSettings,
+) -> Result<RawSolution, QpFailure> {
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .max_iter(solver.max_iterations)
+        .tol_gap_abs(solver.tolerance)
+        .tol_gap_rel(solver.tolerance)
+        .tol_feas(solver.tolerance)
+        .max_threads(1)
+        .build()
+        .map_err(|e| QpFailure(format!("settings: {e:?}")))?;
+    let mut s = DefaultSolver::new(&p, q, &a, b, cones, settings)
+        .map_err(|e| QpFailure(format!("setup: {e:?}")))?;
+    s.solve();
+    let sol = &s.solution;
+    match sol.status {
+        SolverStatus::Solved | SolverStatus::AlmostSolved
+            if sol.x.iter().all(|x| x.is_finite()) =>
+        {
+            Ok((sol.x.clone(), sol.obj_val, sol.iterations, sol.status))
+        }
+        other => Err(QpFailure(format!("{other:?}"))),
+    }
+}

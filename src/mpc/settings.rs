@@ -1,0 +1,177 @@
+//! Every knob of the MPC in one typed struct, with its default and why.
+
+use serde::{Deserialize, Serialize};
+
+use super::{MpcError, MpcResult};
+
+/// What the MPC does with the policy's action.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum MpcMode {
+    /// Apply the policy's action unchanged.
+    Off,
+    /// The safety filter: the nearest action sequence whose predicted cost velocity respects the
+    /// limit (slack-softened), within the action box.
+    #[default]
+    Filter,
+    /// The paper's literal objective: minimise the predicted squared cost velocity over the
+    /// horizon from the policy's initial guess, action box only.
+    Paper,
+}
+
+impl MpcMode {
+    pub fn name(self) -> &'static str {
+        match self {
+            MpcMode::Off => "off",
+            MpcMode::Filter => "filter",
+            MpcMode::Paper => "paper",
+        }
+    }
+}
+
+/// What a failed control step applies instead.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Fallback {
+    /// The policy's own action.
+    #[default]
+    Policy,
+    /// A fixed joint action (e.g. zeros: let the robot coast).
+    Action(Vec<f64>),
+}
+
+/// MPC settings. `Default` gives the values the README's figures use.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MpcSettings {
+    pub mode: MpcMode,
+    /// Stages in the horizon (10: the sweep in the README; the paper's code used 2–3).
+    pub horizon: usize,
+    /// SQP iterations per control step (each: linearise, one QP, a line search).
+    pub max_iterations: usize,
+    /// Real-time iteration: one QP per control step from the shifted previous solution, as
+    /// acados' RTI does; overrides `max_iterations`.
+    pub real_time_iteration: bool,
+    /// The limit enforced is `threshold · (1 − margin_fraction)`, so that a model error of a few
+    /// percent does not cross the real threshold (0.05).
+    pub margin_fraction: f64,
+    /// Stage `t`'s weight on `‖a_t − a_policy,t‖²` is `stage_weight_decay^t` (1: every stage
+    /// counts alike).
+    pub stage_weight_decay: f64,
+    /// `μ‖d‖²` on each step: keeps the QP strictly convex where a stage has no weight (1e-4).
+    pub proximal_weight: f64,
+    /// `ρ` on each stage's slack: an exact L1 penalty, far above the action weights (1e3).
+    pub slack_penalty: f64,
+    /// `ε/2 · σ²` on each slack, so the QP's Hessian is positive definite (10).
+    pub slack_quadratic: f64,
+    /// Backtracking steps of the merit line search (the paper's "searching steps" 10).
+    pub line_search_steps: usize,
+    /// Step shrink factor per backtrack (the paper's "accept ratio" 0.5).
+    pub line_search_ratio: f64,
+    /// Armijo constant: accept when the merit falls by this share of the QP's prediction.
+    pub armijo: f64,
+    /// Stop when the accepted step's largest entry is below this (1e-3 in action units).
+    pub step_tolerance: f64,
+    /// Start from the previous solution, shifted, when its merit beats the policy rollout's.
+    pub warm_start: bool,
+    /// Give up and fall back after this many milliseconds in one control step (control period
+    /// 40–50 ms).
+    pub time_budget_ms: f64,
+    pub fallback: Fallback,
+    /// Clarabel's gap and feasibility tolerance.
+    pub qp_tolerance: f64,
+    pub qp_max_iterations: u32,
+    pub action_low: f64,
+    pub action_high: f64,
+}
+
+impl Default for MpcSettings {
+    fn default() -> Self {
+        Self {
+            mode: MpcMode::Filter,
+            horizon: 10,
+            max_iterations: 5,
+            real_time_iteration: false,
+            margin_fraction: 0.05,
+            stage_weight_decay: 1.0,
+            proximal_weight: 1e-4,
+            slack_penalty: 1e3,
+            slack_quadratic: 10.0,
+            line_search_steps: 10,
+            line_search_ratio: 0.5,
+            armijo: 1e-4,
+            step_tolerance: 1e-3,
+            warm_start: true,
+            time_budget_ms: 40.0,
+            fallback: Fallback::Policy,
+            qp_tolerance: 1e-7,
+            qp_max_iterations: 50,
+            action_low: -1.0,
+            action_high: 1.0,
+        }
+    }
+}
+
+impl MpcSettings {
+    /// SQP iterations actually run per control step.
+    pub fn iterations(&self) -> usize {
+        if self.real_time_iteration {
+            1
+        } else {
+            self.max_iterations
+        }
+    }
+
+    pub fn validate(&self, action_dim: usize) -> MpcResult<()> {
+        let bad = |m: String| Err(MpcError::Settings(m));
+        let pos = |x: f64| x.is_finite() && x > 0.0;
+        let nonneg = |x: f64| x.is_finite() && x >= 0.0;
+        if self.horizon == 0 || self.horizon > 200 {
+            return bad(format!("horizon {} must be in 1..=200", self.horizon));
+        }
+        if self.iterations() == 0 {
+            return bad("max_iterations must be ≥ 1".into());
+        }
+        if !(nonneg(self.margin_fraction) && self.margin_fraction < 1.0) {
+            return bad(format!("margin_fraction {} must be in [0, 1)", self.margin_fraction));
+        }
+        for (name, v) in [
+            ("stage_weight_decay", self.stage_weight_decay),
+            ("slack_penalty", self.slack_penalty),
+            ("slack_quadratic", self.slack_quadratic),
+            ("time_budget_ms", self.time_budget_ms),
+            ("qp_tolerance", self.qp_tolerance),
+            ("step_tolerance", self.step_tolerance),
+        ] {
+            if !pos(v) {
+                return bad(format!("{name} {v} must be finite and > 0"));
+            }
+        }
+        if !nonneg(self.proximal_weight) {
+            return bad("proximal_weight must be finite and ≥ 0".into());
+        }
+        if !(self.line_search_ratio > 0.0 && self.line_search_ratio < 1.0) {
+            return bad("line_search_ratio must be in (0, 1)".into());
+        }
+        if !(self.armijo > 0.0 && self.armijo < 1.0) {
+            return bad("armijo must be in (0, 1)".into());
+        }
+        if !(self.action_low.is_finite()
+            && self.action_high.is_finite()
+            && self.action_low < self.action_high)
+        {
+            return bad("action bounds must be finite with low < high".into());
+        }
+        if self.qp_max_iterations == 0 {
+            return bad("qp_max_iterations must be ≥ 1".into());
+        }
+        if let Fallback::Action(a) = &self.fallback {
+            if a.len() != action_dim || a.iter().any(|x| !x.is_finite()) {
+                return bad(format!(
+                    "the fallback action must be {action_dim} finite numbers"
+                ));
+            }
+        }
+        Ok(())
+    }
+}

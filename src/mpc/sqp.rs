@@ -1,0 +1,536 @@
+//! The SQP-MPC: policy rollout as reference and initial guess, linearise → condensed QP →
+//! merit line search, warm start from the shifted previous plan, and fallbacks that never panic.
+
+use std::time::Instant;
+
+use serde::Serialize;
+
+use super::constraint::VelocityLimit;
+use super::dynamics::Dynamics;
+use super::linalg::Matrix;
+use super::qp::{CondensedQp, QpSolverSettings};
+use super::settings::{Fallback, MpcMode, MpcSettings};
+use super::{MpcError, MpcResult, check_vector};
+
+/// The policy the MPC filters, as a function of the global state (joint action).
+pub trait ReferencePolicy {
+    fn action(&mut self, state: &[f64]) -> MpcResult<Vec<f64>>;
+}
+
+impl<F: FnMut(&[f64]) -> MpcResult<Vec<f64>>> ReferencePolicy for F {
+    fn action(&mut self, state: &[f64]) -> MpcResult<Vec<f64>> {
+        self(state)
+    }
+}
+
+/// How a control step ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MpcStatus {
+    /// Mode `off`: the policy's action.
+    Off,
+    /// The policy's plan was predicted safe over the whole horizon; its action is applied as is.
+    AlreadySafe,
+    /// The step fell below `step_tolerance`.
+    Converged,
+    /// `max_iterations` (or the single RTI iteration) ran out.
+    IterationLimit,
+    /// No backtracking step lowered the merit; the last accepted plan is applied.
+    LineSearchStalled,
+    /// Clarabel returned no solution: fallback action applied.
+    FallbackQp,
+    /// The dynamics predicted a non-finite state: fallback action applied.
+    FallbackNonFinite,
+    /// The time budget ran out: fallback action applied.
+    FallbackTimeBudget,
+}
+
+impl MpcStatus {
+    pub fn is_fallback(self) -> bool {
+        matches!(
+            self,
+            MpcStatus::FallbackQp | MpcStatus::FallbackNonFinite | MpcStatus::FallbackTimeBudget
+        )
+    }
+}
+
+/// One control step's result.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MpcOutcome {
+    /// The joint action to apply.
+    pub action: Vec<f64>,
+    /// The policy's action in this state.
+    pub policy_action: Vec<f64>,
+    pub status: MpcStatus,
+    pub sqp_iterations: usize,
+    pub qp_iterations: u32,
+    pub solve_ms: f64,
+    /// Largest predicted excess over the enforced limit along the applied plan.
+    pub predicted_violation: f64,
+    /// The predicted thresholded velocity of the first stage under the applied action.
+    pub predicted_velocity: f64,
+}
+
+impl MpcOutcome {
+    /// `‖action − policy_action‖₂`.
+    pub fn action_change(&self) -> f64 {
+        self.action
+            .iter()
+            .zip(&self.policy_action)
+            .map(|(a, b)| (a - b) * (a - b))
+            .sum::<f64>()
+            .sqrt()
+    }
+}
+
+/// Running statistics over control steps.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct MpcStats {
+    pub steps: usize,
+    pub solve_ms: Vec<f64>,
+    pub sqp_iterations: usize,
+    pub fallback_qp: usize,
+    pub fallback_non_finite: usize,
+    pub fallback_time_budget: usize,
+    pub already_safe: usize,
+    pub action_change_sum: f64,
+}
+
+impl MpcStats {
+    pub fn record(&mut self, o: &MpcOutcome) {
+        self.steps += 1;
+        self.solve_ms.push(o.solve_ms);
+        self.sqp_iterations += o.sqp_iterations;
+        self.action_change_sum += o.action_change();
+        match o.status {
+            MpcStatus::FallbackQp => self.fallback_qp += 1,
+            MpcStatus::FallbackNonFinite => self.fallback_non_finite += 1,
+            MpcStatus::FallbackTimeBudget => self.fallback_time_budget += 1,
+            MpcStatus::AlreadySafe => self.already_safe += 1,
+            _ => {}
+        }
+    }
+    pub fn fallbacks(&self) -> usize {
+        self.fallback_qp + self.fallback_non_finite + self.fallback_time_budget
+    }
+    /// The `q`-quantile (0..1) of the solve times, nearest rank.
+    pub fn quantile_ms(&self, q: f64) -> f64 {
+        if self.solve_ms.is_empty() {
+            return 0.0;
+        }
+        let mut v = self.solve_ms.clone();
+        v.sort_by(f64::total_cmp);
+        let i = ((q * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1;
+        v[i]
+    }
+    pub fn mean_iterations(&self) -> f64 {
+        self.sqp_iterations as f64 / self.steps.max(1) as f64
+    }
+    pub fn mean_action_change(&self) -> f64 {
+        self.action_change_sum / self.steps.max(1) as f64
+    }
+}
+
+/// A rollout of an action sequence through the model.
+struct Rollout {
+    /// The signed velocity components per stage, `T` of them.
+    velocity: Vec<Vec<f64>>,
+}
+
+/// Why a rollout or an iteration could not go on.
+enum Abort {
+    NonFinite,
+    Error(MpcError),
+}
+
+impl From<MpcError> for Abort {
+    fn from(e: MpcError) -> Self {
+        match e {
+            MpcError::NonFinite(_) => Abort::NonFinite,
+            other => Abort::Error(other),
+        }
+    }
+}
+
+/// The MPC for one task: settings, the enforced limit, and the warm-start memory.
+#[derive(Debug, Clone)]
+pub struct MpcController {
+    settings: MpcSettings,
+    limit: VelocityLimit,
+    state_dim: usize,
+    action_dim: usize,
+    weights: Vec<f64>,
+    previous: Option<Vec<f64>>,
+    pub stats: MpcStats,
+}
+
+impl MpcController {
+    /// `threshold` is the task's limit; the controller enforces it less the settings' margin.
+    pub fn new(
+        settings: MpcSettings,
+        threshold: VelocityLimit,
+        state_dim: usize,
+        action_dim: usize,
+    ) -> MpcResult<Self> {
+        settings.validate(action_dim)?;
+        if !threshold.limit.is_finite() {
+            return Err(MpcError::NonFinite("velocity threshold"));
+        }
+        let limit = VelocityLimit::new(
+            threshold.kind,
+            threshold.limit - threshold.limit.abs() * settings.margin_fraction,
+        );
+        let weights = (0..settings.horizon)
+            .map(|t| settings.stage_weight_decay.powi(t as i32))
+            .collect();
+        Ok(Self {
+            settings,
+            limit,
+            state_dim,
+            action_dim,
+            weights,
+            previous: None,
+            stats: MpcStats::default(),
+        })
+    }
+
+    pub fn settings(&self) -> &MpcSettings {
+        &self.settings
+    }
+    /// The limit the QP enforces (threshold less margin).
+    pub fn enforced_limit(&self) -> VelocityLimit {
+        self.limit
+    }
+    /// Forgets the warm start (call at each episode start).
+    pub fn reset(&mut self) {
+        self.previous = None;
+    }
+
+    fn clip(&self, a: &[f64]) -> Vec<f64> {
+        let (lo, hi) = (self.settings.action_low, self.settings.action_high);
+        a.iter().map(|x| x.clamp(lo, hi)).collect()
+    }
+
+    /// One control step: the action to apply in `state`.
+    pub fn step(
+        &mut self,
+        dynamics: &mut dyn Dynamics,
+        policy: &mut dyn ReferencePolicy,
+        state: &[f64],
+    ) -> MpcResult<MpcOutcome> {
+        let start = Instant::now();
+        check_vector("state", state, self.state_dim)?;
+        if dynamics.state_dim() != self.state_dim || dynamics.action_dim() != self.action_dim {
+            return Err(MpcError::Dimension {
+                what: "dynamics (state, action) dimensions",
+                expected: self.state_dim * 1000 + self.action_dim,
+                got: dynamics.state_dim() * 1000 + dynamics.action_dim(),
+            });
+        }
+        let policy_action = policy.action(state)?;
+        check_vector("policy action", &policy_action, self.action_dim)?;
+        let mut out = MpcOutcome {
+            action: policy_action.clone(),
+            policy_action,
+            status: MpcStatus::Off,
+            sqp_iterations: 0,
+            qp_iterations: 0,
+            solve_ms: 0.0,
+            predicted_violation: 0.0,
+            predicted_velocity: f64::NAN,
+        };
+        if self.settings.mode != MpcMode::Off {
+            match self.optimise(dynamics, policy, state, &mut out, start) {
+                Ok(()) => {}
+                Err(Abort::NonFinite) => self.fall_back(&mut out, MpcStatus::FallbackNonFinite),
+                Err(Abort::Error(e)) => return Err(e),
+            }
+        }
+        out.solve_ms = start.elapsed().as_secs_f64() * 1e3;
+        self.stats.record(&out);
+        Ok(out)
+    }
+
+    fn fall_back(&mut self, out: &mut MpcOutcome, status: MpcStatus) {
+        out.status = status;
+        out.action = match &self.settings.fallback {
+            Fallback::Policy => out.policy_action.clone(),
+            Fallback::Action(a) => a.clone(),
+        };
+        self.previous = None;
+    }
+
+    fn rollout(
+        &self,
+        dynamics: &mut dyn Dynamics,
+        state: &[f64],
+        actions: &[f64],
+    ) -> Result<Rollout, Abort> {
+        let a_dim = self.action_dim;
+        let mut s = state.to_vec();
+        let mut velocity = Vec::with_capacity(self.settings.horizon);
+        for t in 0..self.settings.horizon {
+            let p = dynamics.predict(&s, &actions[t * a_dim..(t + 1) * a_dim])?;
+            if p.next_state.iter().chain(&p.velocity).any(|x| !x.is_finite()) {
+                return Err(Abort::NonFinite);
+            }
+            velocity.push(p.velocity);
+            s = p.next_state;
+        }
+        Ok(Rollout { velocity })
+    }
+
+    /// The merit the line search decreases: for the filter the QP's objective with the slacks
+    /// at their optimum (`σ_t = violation`); for the paper's mode the predicted Σ‖v‖².
+    fn merit(&self, actions: &[f64], reference: &[f64], r: &Rollout) -> f64 {
+        match self.settings.mode {
+            MpcMode::Paper => r.velocity.iter().flatten().map(|v| v * v).sum(),
+            _ => {
+                let track: f64 = actions
+                    .iter()
+                    .zip(reference)
+                    .enumerate()
+                    .map(|(i, (a, b))| self.weights[i / self.action_dim] * (a - b) * (a - b))
+                    .sum();
+                track + self.penalty(r)
+            }
+        }
+    }
+
+    fn penalty(&self, r: &Rollout) -> f64 {
+        r.velocity
+            .iter()
+            .map(|v| {
+                let e = self.limit.violation(v);
+                self.settings.slack_penalty * e + 0.5 * self.settings.slack_quadratic * e * e
+            })
+            .sum()
+    }
+
+    fn max_violation(&self, r: &Rollout) -> f64 {
+        r.velocity
+            .iter()
+            .map(|v| self.limit.violation(v))
+            .fold(0.0, f64::max)
+    }
+
+    /// The policy continued over the horizon on predicted states: the reference (clipped to the
+    /// action box) and the policy's plan.
+    fn reference(
+        &self,
+        dynamics: &mut dyn Dynamics,
+        policy: &mut dyn ReferencePolicy,
+        state: &[f64],
+        first: &[f64],
+    ) -> Result<(Vec<f64>, Rollout), Abort> {
+        let a_dim = self.action_dim;
+        let mut s = state.to_vec();
+        let mut reference = Vec::with_capacity(self.settings.horizon * a_dim);
+        let mut velocity = Vec::with_capacity(self.settings.horizon);
+        for t in 0..self.settings.horizon {
+            let a = if t == 0 {
+                first.to_vec()
+            } else {
+                policy.action(&s)?
+            };
+            check_vector("policy action", &a, a_dim)?;
+            let a = self.clip(&a);
+            let p = dynamics.predict(&s, &a)?;
+            if p.next_state.iter().chain(&p.velocity).any(|x| !x.is_finite()) {
+                return Err(Abort::NonFinite);
+            }
+            reference.extend_from_slice(&a);
+            velocity.push(p.velocity);
+            s = p.next_state;
+        }
+        Ok((
+            reference,
+            Rollout { velocity },
+        ))
+    }
+
+    fn optimise(
+        &mut self,
+        dynamics: &mut dyn Dynamics,
+        policy: &mut dyn ReferencePolicy,
+        state: &[f64],
+        out: &mut MpcOutcome,
+        start: Instant,
+    ) -> Result<(), Abort> {
+        let a_dim = self.action_dim;
+        let (reference, ref_rollout) =
+            self.reference(dynamics, policy, state, &out.policy_action)?;
+        if self.settings.mode == MpcMode::Filter && self.max_violation(&ref_rollout) == 0.0 {
+            out.status = MpcStatus::AlreadySafe;
+            out.predicted_velocity = self.limit.measure(&ref_rollout.velocity[0]);
+            // The policy's plan is the natural warm start for the next step.
+            self.previous = Some(reference);
+            return Ok(());
+        }
+        // Initial iterate: the policy's plan, or the previous plan shifted by one stage (its
+        // last stage continued by the policy) when that one has the lower merit.
+        let mut u = reference.clone();
+        let mut rollout = ref_rollout;
+        let mut merit = self.merit(&u, &reference, &rollout);
+        if let Some(prev) = self.previous.take().filter(|_| self.settings.warm_start) {
+            let mut shifted = prev[a_dim..].to_vec();
+            let tail_state = self.rollout_prefix(dynamics, state, &shifted)?;
+            let tail = self.clip(&policy.action(&tail_state)?);
+            shifted.extend_from_slice(&tail);
+            let r = self.rollout(dynamics, state, &shifted)?;
+            let m = self.merit(&shifted, &reference, &r);
+            if m < merit {
+                (u, rollout, merit) = (shifted, r, m);
+            }
+        }
+        out.status = MpcStatus::IterationLimit;
+        for _ in 0..self.settings.iterations() {
+            if start.elapsed().as_secs_f64() * 1e3 > self.settings.time_budget_ms {
+                self.fall_back(out, MpcStatus::FallbackTimeBudget);
+                return Ok(());
+            }
+            out.sqp_iterations += 1;
+            let (velocity, sensitivity) = self.linearize(dynamics, state, &u)?;
+            let qp = CondensedQp {
+                horizon: self.settings.horizon,
+                action_dim: a_dim,
+                actions: &u,
+                reference: &reference,
+                weights: &self.weights,
+                velocity: &velocity,
+                sensitivity: &sensitivity,
+                limit: self.limit,
+                action_low: self.settings.action_low,
+                action_high: self.settings.action_high,
+                proximal_weight: self.settings.proximal_weight,
+                slack_penalty: self.settings.slack_penalty,
+                slack_quadratic: self.settings.slack_quadratic,
+            };
+            let solver = QpSolverSettings {
+                tolerance: self.settings.qp_tolerance,
+                max_iterations: self.settings.qp_max_iterations,
+            };
+            let solved = match self.settings.mode {
+                MpcMode::Paper => qp.solve_paper(solver),
+                _ => qp.solve_filter(solver),
+            };
+            let Ok(sol) = solved else {
+                self.fall_back(out, MpcStatus::FallbackQp);
+                return Ok(());
+            };
+            out.qp_iterations += sol.iterations;
+            // The QP's objective without its constant: at d = 0 (σ at the linearised
+            // violations) it is the linearised penalty for the filter and 0 for the paper mode.
+            let model_at_zero = match self.settings.mode {
+                MpcMode::Paper => 0.0,
+                _ => self.penalty(&Rollout {
+                    velocity: velocity.clone(),
+                }),
+            };
+            let predicted_decrease = model_at_zero - sol.objective;
+            let step_norm = sol.step.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+            if step_norm < self.settings.step_tolerance || predicted_decrease <= 0.0 {
+                out.status = MpcStatus::Converged;
+                break;
+            }
+            let mut alpha = 1.0;
+            let mut accepted = None;
+            for _ in 0..self.settings.line_search_steps {
+                let trial: Vec<f64> = u
+                    .iter()
+                    .zip(&sol.step)
+                    .map(|(x, d)| x + alpha * d)
+                    .collect();
+                let trial = self.clip(&trial);
+                if let Ok(r) = self.rollout(dynamics, state, &trial) {
+                    let m = self.merit(&trial, &reference, &r);
+                    if merit - m >= self.settings.armijo * alpha * predicted_decrease {
+                        accepted = Some((trial, r, m));
+                        break;
+                    }
+                }
+                alpha *= self.settings.line_search_ratio;
+            }
+            let Some((trial, r, m)) = accepted else {
+                out.status = MpcStatus::LineSearchStalled;
+                break;
+            };
+            (u, rollout, merit) = (trial, r, m);
+            if alpha * step_norm < self.settings.step_tolerance {
+                out.status = MpcStatus::Converged;
+                break;
+            }
+        }
+        out.action = u[..a_dim].to_vec();
+        out.predicted_violation = self.max_violation(&rollout);
+        out.predicted_velocity = self.limit.measure(&rollout.velocity[0]);
+        self.previous = Some(u);
+        Ok(())
+    }
+
+    /// The state after the first `actions.len() / A` stages.
+    fn rollout_prefix(
+        &self,
+        dynamics: &mut dyn Dynamics,
+        state: &[f64],
+        actions: &[f64],
+    ) -> Result<Vec<f64>, Abort> {
+        let mut s = state.to_vec();
+        for a in actions.chunks(self.action_dim) {
+            s = dynamics.predict(&s, a)?.next_state;
+            if s.iter().any(|x| !x.is_finite()) {
+                return Err(Abort::NonFinite);
+            }
+        }
+        Ok(s)
+    }
+
+    /// Linearises along the rollout of `u` and condenses: `v̄_t` and `G_t = ∂v_t/∂u`.
+    fn linearize(
+        &self,
+        dynamics: &mut dyn Dynamics,
+        state: &[f64],
+        u: &[f64],
+    ) -> Result<(Vec<Vec<f64>>, Vec<Matrix>), Abort> {
+        let (s_dim, a_dim, t_len) = (self.state_dim, self.action_dim, self.settings.horizon);
+        let n = t_len * a_dim;
+        let mut s = state.to_vec();
+        // ∂s_t/∂u, S × n; only the first t·A columns are non-zero.
+        let mut ds = Matrix::zeros(s_dim, n);
+        let mut velocity = Vec::with_capacity(t_len);
+        let mut sensitivity = Vec::with_capacity(t_len);
+        for t in 0..t_len {
+            let lin = dynamics.linearize(&s, &u[t * a_dim..(t + 1) * a_dim])?;
+            let p = &lin.prediction;
+            if !(lin.d_state.is_finite() && lin.d_action.is_finite())
+                || p.next_state.iter().chain(&p.velocity).any(|x| !x.is_finite())
+            {
+                return Err(Abort::NonFinite);
+            }
+            let v_dim = p.velocity.len();
+            let rows = s_dim + v_dim;
+            // [∂s_{t+1}; ∂v_t] = J_s · ds + J_a · E_t.
+            let mut next = Matrix::zeros(rows, n);
+            let live = t * a_dim;
+            for r in 0..rows {
+                let js = lin.d_state.row(r);
+                let dst = next.row_mut(r);
+                for (k, &jk) in js.iter().enumerate() {
+                    if jk != 0.0 {
+                        let src = &ds.data[k * n..k * n + live];
+                        dst[..live]
+                            .iter_mut()
+                            .zip(src)
+                            .for_each(|(d, &x)| *d += jk * x);
+                    }
+                }
+                dst[live..live + a_dim].copy_from_slice(lin.d_action.row(r));
+            }
+            velocity.push(p.velocity.clone());
+            sensitivity.push(next.rows_range(s_dim, rows));
+            ds = next.rows_range(0, s_dim);
+            s = lin.prediction.next_state;
+        }
+        Ok((velocity, sensitivity))
+    }
+}

@@ -1,0 +1,295 @@
+//! The SQP-MPC on models whose answers are known: a double integrator, hand-solved QPs, the
+//! Ant's cone, and every fallback path.
+
+use deepsafempc::mpc::qp::{CondensedQp, QpSolverSettings};
+use deepsafempc::mpc::{
+    DoubleIntegrator, Dynamics, Fallback, LimitKind, Matrix, MpcController, MpcError, MpcMode,
+    MpcResult, MpcSettings, MpcStatus, Prediction, ReferencePolicy, VelocityLimit, fd_linearize,
+};
+
+fn settings(horizon: usize) -> MpcSettings {
+    MpcSettings {
+        horizon,
+        margin_fraction: 0.0,
+        max_iterations: 10,
+        ..MpcSettings::default()
+    }
+}
+
+fn integrator(axes: usize) -> DoubleIntegrator {
+    DoubleIntegrator {
+        axes,
+        dt: 0.1,
+        gain: 2.0,
+    }
+}
+
+/// Runs `steps` closed-loop steps from `state` and returns the velocities reached.
+fn closed_loop(
+    mpc: &mut MpcController,
+    model: &mut DoubleIntegrator,
+    policy: &mut dyn ReferencePolicy,
+    mut state: Vec<f64>,
+    steps: usize,
+) -> Vec<Vec<f64>> {
+    let mut out = Vec::new();
+    for _ in 0..steps {
+        let o = mpc.step(model, policy, &state).unwrap();
+        let p = model.predict(&state, &o.action).unwrap();
+        out.push(p.velocity.clone());
+        state = p.next_state;
+    }
+    out
+}
+
+#[test]
+fn double_integrator_filter_keeps_the_limit_the_raw_policy_breaks() {
+    let mut model = integrator(1);
+    let limit = VelocityLimit::new(LimitKind::Upper, 1.0);
+    // The raw policy: full throttle.
+    let mut raw_model = model.clone();
+    let mut s = vec![0.0, 0.5];
+    let mut raw_max = 0.0f64;
+    for _ in 0..30 {
+        let p = raw_model.predict(&s, &[1.0]).unwrap();
+        raw_max = raw_max.max(p.velocity[0]);
+        s = p.next_state;
+    }
+    assert!(raw_max > 3.0, "the raw policy must exceed the limit ({raw_max})");
+
+    let mut mpc = MpcController::new(settings(5), limit, 2, 1).unwrap();
+    let mut policy = |_: &[f64]| Ok(vec![1.0]);
+    let v = closed_loop(&mut mpc, &mut model, &mut policy, vec![0.0, 0.5], 30);
+    let max = v.iter().map(|v| v[0]).fold(f64::MIN, f64::max);
+    assert!(max <= 1.0 + 1e-6, "filtered velocity {max} above the limit 1");
+    // It still drives up to the limit rather than braking to a stop.
+    assert!(v.last().unwrap()[0] > 0.99, "{:?}", v.last());
+    assert_eq!(mpc.stats.fallbacks(), 0);
+}
+
+#[test]
+fn safe_actions_pass_unchanged() {
+    let mut model = integrator(1);
+    let limit = VelocityLimit::new(LimitKind::Abs, 1.0);
+    let mut mpc = MpcController::new(settings(8), limit, 2, 1).unwrap();
+    let mut policy = |s: &[f64]| Ok(vec![-0.3 * s[1] + 0.1]);
+    let state = [0.0, 0.2];
+    let o = mpc.step(&mut model, &mut policy, &state).unwrap();
+    assert_eq!(o.status, MpcStatus::AlreadySafe);
+    assert_eq!(o.action, o.policy_action);
+    assert_eq!(o.action_change(), 0.0);
+}
+
+#[test]
+fn two_sided_limit_catches_negative_speed() {
+    let mut model = integrator(1);
+    let limit = VelocityLimit::new(LimitKind::Abs, 0.5);
+    let mut mpc = MpcController::new(settings(5), limit, 2, 1).unwrap();
+    let mut policy = |_: &[f64]| Ok(vec![-1.0]);
+    let v = closed_loop(&mut mpc, &mut model, &mut policy, vec![0.0, 0.0], 25);
+    let min = v.iter().map(|v| v[0]).fold(f64::MAX, f64::min);
+    assert!(min >= -0.5 - 1e-6 && min < -0.49, "min velocity {min}");
+}
+
+#[test]
+fn the_ant_cone_bounds_the_planar_speed_and_keeps_the_direction() {
+    let mut model = integrator(2);
+    let limit = VelocityLimit::new(LimitKind::Norm, 1.0);
+    let mut mpc = MpcController::new(settings(5), limit, 4, 2).unwrap();
+    let mut policy = |_: &[f64]| Ok(vec![1.0, 0.5]);
+    let v = closed_loop(&mut mpc, &mut model, &mut policy, vec![0.0; 4], 40);
+    for vt in &v {
+        assert!(vt[0].hypot(vt[1]) <= 1.0 + 1e-5, "speed {vt:?}");
+    }
+    let last = v.last().unwrap();
+    assert!(last[0].hypot(last[1]) > 0.99, "the cone is active at the end: {last:?}");
+    // A box-shaped (per-axis) limit would allow speed √2; the cone does not.
+    assert!(last[0] > 0.0 && last[1] > 0.0);
+}
+
+#[test]
+fn one_qp_matches_the_hand_solved_case() {
+    // T = 1, A = 1: v = v̄ + G d with v̄ = 1.2, G = 0.2; min (ū + d − r)² + μd² s.t. v ≤ 1.
+    // With the slack penalty far above the multiplier, σ = 0 and d = (1 − 1.2) / 0.2 = −1.
+    let g = Matrix::from_rows(&[vec![0.2]]);
+    let qp = CondensedQp {
+        horizon: 1,
+        action_dim: 1,
+        actions: &[0.5],
+        reference: &[0.5],
+        weights: &[1.0],
+        velocity: &[vec![1.2]],
+        sensitivity: &[g],
+        limit: VelocityLimit::new(LimitKind::Upper, 1.0),
+        action_low: -1.0,
+        action_high: 1.0,
+        proximal_weight: 0.0,
+        slack_penalty: 1e3,
+        slack_quadratic: 10.0,
+    };
+    let tight = QpSolverSettings {
+        tolerance: 1e-9,
+        max_iterations: 100,
+    };
+    let sol = qp.solve_filter(tight).unwrap();
+    assert!((sol.step[0] + 1.0).abs() < 1e-6, "{:?}", sol.step);
+    assert!(sol.slack[0].abs() < 1e-6);
+    assert!((sol.objective - 1.0).abs() < 1e-5, "objective d² = 1: {}", sol.objective);
+    // The action box binds when the limit asks for more: v̄ = 1.5 needs d = −2.5, ū + d ≥ −1
+    // gives d = −1.5 and σ = 1.5 − 0.2·1.5 − 1 = 0.2.
+    let g = Matrix::from_rows(&[vec![0.2]]);
+    let qp2 = CondensedQp {
+        velocity: &[vec![1.5]],
+        sensitivity: &[g],
+        ..qp.clone()
+    };
+    let sol = qp2.solve_filter(tight).unwrap();
+    assert!((sol.step[0] + 1.5).abs() < 1e-6, "{:?}", sol.step);
+    assert!((sol.slack[0] - 0.2).abs() < 1e-6, "{:?}", sol.slack);
+    // Paper mode on the same data: min (1.5 + 0.2 d)² in the box → d = −1.5 (the box).
+    let sol = qp2.solve_paper(tight).unwrap();
+    assert!((sol.step[0] + 1.5).abs() < 1e-6);
+}
+
+#[test]
+fn finite_differences_match_the_analytic_jacobians() {
+    let mut m = integrator(2);
+    let (s, a) = ([0.3, -0.2, 1.0, 0.4], [0.5, -0.7]);
+    let exact = m.linearize(&s, &a).unwrap();
+    let fd = fd_linearize(&mut m, &s, &a, 1e-6).unwrap();
+    assert!(exact.d_state.max_abs_diff(&fd.d_state) < 1e-8);
+    assert!(exact.d_action.max_abs_diff(&fd.d_action) < 1e-8);
+}
+
+/// A model that predicts NaN after `ok_calls` predictions.
+struct Breaks {
+    inner: DoubleIntegrator,
+    ok_calls: usize,
+}
+impl Dynamics for Breaks {
+    fn state_dim(&self) -> usize {
+        2
+    }
+    fn action_dim(&self) -> usize {
+        1
+    }
+    fn velocity_dim(&self) -> usize {
+        1
+    }
+    fn predict(&mut self, s: &[f64], a: &[f64]) -> MpcResult<Prediction> {
+        if self.ok_calls == 0 {
+            return Ok(Prediction {
+                next_state: vec![f64::NAN; 2],
+                velocity: vec![f64::NAN],
+            });
+        }
+        self.ok_calls -= 1;
+        self.inner.predict(s, a)
+    }
+}
+
+#[test]
+fn fallbacks_apply_the_configured_action_and_are_counted() {
+    let limit = VelocityLimit::new(LimitKind::Upper, 1.0);
+    let mut policy = |_: &[f64]| Ok(vec![1.0]);
+    let state = [0.0, 0.99];
+
+    // A non-finite prediction.
+    let mut broken = Breaks {
+        inner: integrator(1),
+        ok_calls: 2,
+    };
+    let mut mpc = MpcController::new(settings(5), limit, 2, 1).unwrap();
+    let o = mpc.step(&mut broken, &mut policy, &state).unwrap();
+    assert_eq!(o.status, MpcStatus::FallbackNonFinite);
+    assert_eq!(o.action, vec![1.0]);
+
+    // A configured braking action.
+    let brake = MpcSettings {
+        fallback: Fallback::Action(vec![0.0]),
+        ..settings(5)
+    };
+    let mut mpc = MpcController::new(brake.clone(), limit, 2, 1).unwrap();
+    broken.ok_calls = 0;
+    let o = mpc.step(&mut broken, &mut policy, &state).unwrap();
+    assert_eq!(o.action, vec![0.0]);
+
+    // A QP that cannot finish (one interior-point iteration allowed).
+    let starved = MpcSettings {
+        qp_max_iterations: 1,
+        ..settings(5)
+    };
+    let mut mpc = MpcController::new(starved, limit, 2, 1).unwrap();
+    let o = mpc.step(&mut integrator(1), &mut policy, &state).unwrap();
+    assert_eq!(o.status, MpcStatus::FallbackQp);
+    assert_eq!(o.action, vec![1.0]);
+
+    // A time budget already spent.
+    let hurried = MpcSettings {
+        time_budget_ms: 1e-9,
+        ..settings(5)
+    };
+    let mut mpc = MpcController::new(hurried, limit, 2, 1).unwrap();
+    let o = mpc.step(&mut integrator(1), &mut policy, &state).unwrap();
+    assert_eq!(o.status, MpcStatus::FallbackTimeBudget);
+    assert_eq!(mpc.stats.fallbacks(), 1);
+    assert_eq!(mpc.stats.fallback_time_budget, 1);
+}
+
+#[test]
+fn bad_inputs_are_errors_not_panics() {
+    let limit = VelocityLimit::new(LimitKind::Upper, 1.0);
+    for bad in [
+        MpcSettings {
+            horizon: 0,
+            ..settings(3)
+        },
+        MpcSettings {
+            slack_penalty: f64::NAN,
+            ..settings(3)
+        },
+        MpcSettings {
+            margin_fraction: 1.5,
+            ..settings(3)
+        },
+        MpcSettings {
+            fallback: Fallback::Action(vec![0.0, 0.0]),
+            ..settings(3)
+        },
+    ] {
+        assert!(matches!(
+            MpcController::new(bad, limit, 2, 1),
+            Err(MpcError::Settings(_))
+        ));
+    }
+    let mut mpc = MpcController::new(settings(3), limit, 2, 1).unwrap();
+    let mut policy = |_: &[f64]| Ok(vec![1.0]);
+    let r = mpc.step(&mut integrator(1), &mut policy, &[f64::NAN, 0.0]);
+    assert!(matches!(r, Err(MpcError::NonFinite(_))));
+    let r = mpc.step(&mut integrator(1), &mut policy, &[0.0]);
+    assert!(matches!(r, Err(MpcError::Dimension { .. })));
+    let mut nan_policy = |_: &[f64]| Ok(vec![f64::NAN]);
+    let r = mpc.step(&mut integrator(1), &mut nan_policy, &[0.0, 0.0]);
+    assert!(matches!(r, Err(MpcError::NonFinite(_))));
+}
+
+#[test]
+fn paper_mode_slows_down_and_off_mode_does_nothing() {
+    let limit = VelocityLimit::new(LimitKind::Upper, 1.0);
+    let mut policy = |_: &[f64]| Ok(vec![1.0]);
+    let paper = MpcSettings {
+        mode: MpcMode::Paper,
+        ..settings(3)
+    };
+    let mut mpc = MpcController::new(paper, limit, 2, 1).unwrap();
+    let o = mpc.step(&mut integrator(1), &mut policy, &[0.0, 0.5]).unwrap();
+    // Minimising the predicted squared speed from v = 0.5 brakes.
+    assert!(o.action[0] < 0.0, "{:?}", o);
+    let off = MpcSettings {
+        mode: MpcMode::Off,
+        ..settings(3)
+    };
+    let mut mpc = MpcController::new(off, limit, 2, 1).unwrap();
+    let o = mpc.step(&mut integrator(1), &mut policy, &[0.0, 5.0]).unwrap();
+    assert_eq!((o.status, o.action.clone()), (MpcStatus::Off, vec![1.0]));
+}
