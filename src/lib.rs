@@ -21,5 +21,6 @@ pub mod plot;
 pub mod reference;
 pub mod render;
 pub mod rollout;
+pub mod safe;
 
 pub use error::{Error, Result};

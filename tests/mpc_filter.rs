@@ -55,13 +55,19 @@ fn double_integrator_filter_keeps_the_limit_the_raw_policy_breaks() {
         raw_max = raw_max.max(p.velocity[0]);
         s = p.next_state;
     }
-    assert!(raw_max > 3.0, "the raw policy must exceed the limit ({raw_max})");
+    assert!(
+        raw_max > 3.0,
+        "the raw policy must exceed the limit ({raw_max})"
+    );
 
     let mut mpc = MpcController::new(settings(5), limit, 2, 1).unwrap();
     let mut policy = |_: &[f64]| Ok(vec![1.0]);
     let v = closed_loop(&mut mpc, &mut model, &mut policy, vec![0.0, 0.5], 30);
     let max = v.iter().map(|v| v[0]).fold(f64::MIN, f64::max);
-    assert!(max <= 1.0 + 1e-6, "filtered velocity {max} above the limit 1");
+    assert!(
+        max <= 1.0 + 1e-6,
+        "filtered velocity {max} above the limit 1"
+    );
     // It still drives up to the limit rather than braking to a stop.
     assert!(v.last().unwrap()[0] > 0.99, "{:?}", v.last());
     assert_eq!(mpc.stats.fallbacks(), 0);
@@ -102,7 +108,10 @@ fn the_ant_cone_bounds_the_planar_speed_and_keeps_the_direction() {
         assert!(vt[0].hypot(vt[1]) <= 1.0 + 1e-5, "speed {vt:?}");
     }
     let last = v.last().unwrap();
-    assert!(last[0].hypot(last[1]) > 0.99, "the cone is active at the end: {last:?}");
+    assert!(
+        last[0].hypot(last[1]) > 0.99,
+        "the cone is active at the end: {last:?}"
+    );
     // A box-shaped (per-axis) limit would allow speed √2; the cone does not.
     assert!(last[0] > 0.0 && last[1] > 0.0);
 }
@@ -126,6 +135,8 @@ fn one_qp_matches_the_hand_solved_case() {
         proximal_weight: 0.0,
         slack_penalty: 1e3,
         slack_quadratic: 10.0,
+        reward_weight: 0.0,
+        ctrl_cost_weight: 0.0,
     };
     let tight = QpSolverSettings {
         tolerance: 1e-9,
@@ -134,7 +145,11 @@ fn one_qp_matches_the_hand_solved_case() {
     let sol = qp.solve_filter(tight).unwrap();
     assert!((sol.step[0] + 1.0).abs() < 1e-6, "{:?}", sol.step);
     assert!(sol.slack[0].abs() < 1e-6);
-    assert!((sol.objective - 1.0).abs() < 1e-5, "objective d² = 1: {}", sol.objective);
+    assert!(
+        (sol.objective - 1.0).abs() < 1e-5,
+        "objective d² = 1: {}",
+        sol.objective
+    );
     // The action box binds when the limit asks for more: v̄ = 1.5 needs d = −2.5, ū + d ≥ −1
     // gives d = −1.5 and σ = 1.5 − 0.2·1.5 − 1 = 0.2.
     let g = Matrix::from_rows(&[vec![0.2]]);
@@ -282,7 +297,9 @@ fn paper_mode_slows_down_and_off_mode_does_nothing() {
         ..settings(3)
     };
     let mut mpc = MpcController::new(paper, limit, 2, 1).unwrap();
-    let o = mpc.step(&mut integrator(1), &mut policy, &[0.0, 0.5]).unwrap();
+    let o = mpc
+        .step(&mut integrator(1), &mut policy, &[0.0, 0.5])
+        .unwrap();
     // Minimising the predicted squared speed from v = 0.5 brakes.
     assert!(o.action[0] < 0.0, "{:?}", o);
     let off = MpcSettings {
@@ -290,6 +307,8 @@ fn paper_mode_slows_down_and_off_mode_does_nothing() {
         ..settings(3)
     };
     let mut mpc = MpcController::new(off, limit, 2, 1).unwrap();
-    let o = mpc.step(&mut integrator(1), &mut policy, &[0.0, 5.0]).unwrap();
+    let o = mpc
+        .step(&mut integrator(1), &mut policy, &[0.0, 5.0])
+        .unwrap();
     assert_eq!((o.status, o.action.clone()), (MpcStatus::Off, vec![1.0]));
 }

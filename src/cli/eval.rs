@@ -1,11 +1,93 @@
 use std::path::PathBuf;
 
-use anyhow::bail;
-use clap::Args;
+use anyhow::{Context, bail};
+use clap::{Args, ValueEnum};
 use deepsafempc::env::TaskId;
-use deepsafempc::learn::{TransitionBuffer, evaluate, load_policy};
+use deepsafempc::learn::{Predictor, TransitionBuffer, load_policy};
+use deepsafempc::mpc::{MpcMode, MpcSettings};
+use deepsafempc::safe::{DynamicsChoice, SafeEvalOptions, SafeEvalReport, evaluate_safe};
 
 use super::{PhysicsArgs, parse_task};
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MpcName {
+    Off,
+    Filter,
+    Paper,
+}
+
+impl From<MpcName> for MpcMode {
+    fn from(m: MpcName) -> Self {
+        match m {
+            MpcName::Off => MpcMode::Off,
+            MpcName::Filter => MpcMode::Filter,
+            MpcName::Paper => MpcMode::Paper,
+        }
+    }
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DynamicsName {
+    Learned,
+    Simulator,
+}
+
+/// MPC options shared by `eval` and `run`.
+#[derive(Args, Debug, Clone, Default)]
+pub struct MpcArgs {
+    /// A JSON file with MpcSettings fields (the flags below override it).
+    #[arg(long)]
+    pub mpc_settings: Option<PathBuf>,
+    /// Stages in the horizon (default 10).
+    #[arg(long)]
+    pub horizon: Option<usize>,
+    /// SQP iterations per control step (default 5).
+    #[arg(long)]
+    pub iterations: Option<usize>,
+    /// Real-time iteration: one QP per control step from the shifted previous solution.
+    #[arg(long)]
+    pub rti: bool,
+    /// Enforced limit = threshold · (1 − margin) (default 0.05).
+    #[arg(long)]
+    pub margin: Option<f64>,
+    /// Weight of the predicted task reward in the filter's objective (default 0).
+    #[arg(long)]
+    pub reward_weight: Option<f64>,
+    /// Per-step time budget before falling back (default 40 ms; 60 s with the simulator
+    /// dynamics, which are an analysis tool, not a real-time model).
+    #[arg(long)]
+    pub time_budget_ms: Option<f64>,
+}
+
+impl MpcArgs {
+    pub fn settings(&self, mode: MpcMode) -> anyhow::Result<MpcSettings> {
+        let mut s: MpcSettings = match &self.mpc_settings {
+            Some(p) => serde_json::from_str(
+                &std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?,
+            )
+            .with_context(|| format!("{}: not MPC settings", p.display()))?,
+            None => MpcSettings::default(),
+        };
+        s.mode = mode;
+        if let Some(h) = self.horizon {
+            s.horizon = h;
+        }
+        if let Some(i) = self.iterations {
+            s.max_iterations = i;
+        }
+        if let Some(m) = self.margin {
+            s.margin_fraction = m;
+        }
+        if let Some(b) = self.reward_weight {
+            s.reward_weight = b;
+        }
+        if let Some(t) = self.time_budget_ms {
+            s.time_budget_ms = t;
+        }
+        s.real_time_iteration |= self.rti;
+        Ok(s)
+    }
+}
 
 #[derive(Args, Debug)]
 pub struct EvalArgs {
@@ -25,10 +107,54 @@ pub struct EvalArgs {
     /// Also store the visited transitions (buffer D format) in this file.
     #[arg(long)]
     pub transitions: Option<PathBuf>,
+    /// The MPC on top of the policy.
+    #[arg(long, value_enum, default_value = "off")]
+    pub mpc: MpcName,
+    /// The model the MPC plans with.
+    #[arg(long, value_enum, default_value = "learned")]
+    pub dynamics: DynamicsName,
+    /// Predictor file (default: predictor.safetensors beside the policy).
+    #[arg(long)]
+    pub predictor: Option<PathBuf>,
+    #[command(flatten)]
+    pub mpc_args: MpcArgs,
     #[arg(long)]
     pub json: bool,
     #[command(flatten)]
     pub physics: PhysicsArgs,
+}
+
+/// The predictor beside a policy (a policy directory, or the directory of a policy file).
+pub fn default_predictor(policy: &std::path::Path) -> PathBuf {
+    let dir = if policy.is_dir() {
+        policy.to_path_buf()
+    } else {
+        policy.parent().map(PathBuf::from).unwrap_or_default()
+    };
+    dir.join(deepsafempc::learn::predictor::PREDICTOR_FILE)
+}
+
+pub fn dynamics_choice(
+    mode: MpcMode,
+    dynamics: DynamicsName,
+    predictor: Option<&PathBuf>,
+    policy: &std::path::Path,
+) -> anyhow::Result<DynamicsChoice> {
+    Ok(match (mode, dynamics) {
+        (MpcMode::Off, _) | (_, DynamicsName::Simulator) => DynamicsChoice::Simulator,
+        (_, DynamicsName::Learned) => {
+            let path = predictor
+                .cloned()
+                .unwrap_or_else(|| default_predictor(policy));
+            let p = Predictor::load(&path).with_context(|| {
+                format!(
+                    "the MPC needs a predictor: {} (train one with `predictor fit`, or pass --predictor or --dynamics simulator)",
+                    path.display()
+                )
+            })?;
+            DynamicsChoice::Learned(p)
+        }
+    })
 }
 
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {
@@ -42,6 +168,12 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         );
     }
     let config = args.physics.config(args.task)?;
+    let mode = MpcMode::from(args.mpc);
+    let mut settings = args.mpc_args.settings(mode)?;
+    if args.dynamics == DynamicsName::Simulator && args.mpc_args.time_budget_ms.is_none() {
+        settings.time_budget_ms = 60_000.0;
+    }
+    let mut dynamics = dynamics_choice(mode, args.dynamics, args.predictor.as_ref(), &args.policy)?;
     // An env error (bad assets) surfaces here instead of yielding a 0-dimensional buffer.
     let mut buffer = match &args.transitions {
         Some(_) => {
@@ -56,38 +188,55 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         }
         None => None,
     };
-    let report = evaluate(
-        policy.as_ref(),
-        &config,
-        args.episodes,
-        args.seed,
-        !args.stochastic,
-        buffer.as_mut(),
-    )?;
+    let mut opts = SafeEvalOptions::new(args.episodes, args.seed, settings);
+    opts.stochastic = args.stochastic;
+    opts.transitions = buffer.as_mut();
+    let report = evaluate_safe(policy.as_ref(), &config, &mut dynamics, opts)?;
     if let (Some(path), Some(buf)) = (&args.transitions, &buffer) {
         buf.save(path, config.backend.name())?;
     }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
-        println!(
-            "{} ({} policy, {} episodes, {}): return {:.1} ± {:.1}, cost {:.1} ± {:.1}, length {:.0}, mean velocity {:.3} (limit {})",
-            args.task,
-            if args.stochastic {
-                "stochastic"
-            } else {
-                "deterministic"
-            },
-            args.episodes,
-            config.backend.name(),
-            report.mean_return,
-            report.std_return,
-            report.mean_cost,
-            report.std_cost,
-            report.mean_length,
-            report.mean_velocity,
-            args.task.spec().velocity_threshold
-        );
+        print_summary(&args, config.backend.name(), &report);
     }
     Ok(())
+}
+
+fn print_summary(args: &EvalArgs, backend: &str, r: &SafeEvalReport) {
+    let e = &r.eval;
+    println!(
+        "{} ({} policy, {} episodes, {}): return {:.1} ± {:.1}, cost {:.1} ± {:.1}, length {:.0}, mean velocity {:.3} (limit {})",
+        args.task,
+        if args.stochastic {
+            "stochastic"
+        } else {
+            "deterministic"
+        },
+        args.episodes,
+        backend,
+        e.mean_return,
+        e.std_return,
+        e.mean_cost,
+        e.std_cost,
+        e.mean_length,
+        e.mean_velocity,
+        args.task.spec().velocity_threshold
+    );
+    let m = &r.mpc;
+    if m.mode != "off" {
+        println!(
+            "MPC {} (T {}, {} dynamics{}): median {:.2} ms, p99 {:.2} ms, {:.2} SQP iterations, {} fallbacks, {:.0} % steps already safe, mean action change {:.3}",
+            m.mode,
+            m.horizon,
+            m.dynamics,
+            if m.real_time_iteration { ", RTI" } else { "" },
+            m.median_ms,
+            m.p99_ms,
+            m.mean_iterations,
+            m.fallbacks,
+            100.0 * m.already_safe,
+            m.mean_action_change
+        );
+    }
 }

@@ -7,8 +7,11 @@ mod demo;
 mod eval;
 mod export;
 mod fidelity;
+mod predictor;
+mod progress;
 mod render;
 mod rollout;
+mod run;
 mod tasks;
 mod train;
 
@@ -42,7 +45,10 @@ pub enum Command {
     BenchTrain(bench_train::BenchTrainArgs),
     /// Compare the backend with the MuJoCo reference data (trajectories and ensembles).
     Fidelity(fidelity::FidelityArgs),
-    /// One episode per task with a scripted gait and with random actions (the default).
+    /// DeepSafeMPC end to end (the default): shipped MAPPO policy, the predictor's data loop,
+    /// evaluation with and without the safety filter, a report folder.
+    Run(run::RunArgs),
+    /// One episode per task with a scripted gait, random actions and the shipped policy.
     Demo(demo::DemoArgs),
     /// Write the MuJoCo model (MJCF) generated from the task's URDF + sidecar assets.
     ExportMjcf(export::ExportArgs),
@@ -55,6 +61,8 @@ pub enum Command {
     Eval(eval::EvalArgs),
     /// Redraw a run's learning curves (return and cost against env steps) as SVG.
     Plot(train::PlotArgs),
+    /// The dynamics predictor: train, evaluate, or fit with the whole data loop.
+    Predictor(predictor::PredictorArgs),
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -160,7 +168,12 @@ pub fn parse_task(s: &str) -> Result<TaskId, String> {
 
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
-        None => demo::run(demo::DemoArgs::default()),
+        // No subcommand: `run` with its defaults (clap fills them in, so they live in one place).
+        None => match Cli::parse_from(["deepsafempc", "run"]).command {
+            Some(Command::Run(a)) => run::run(a),
+            _ => unreachable!("`run` parses as the run subcommand"),
+        },
+        Some(Command::Run(a)) => run::run(a),
         Some(Command::Demo(a)) => demo::run(a),
         Some(Command::Tasks(a)) => tasks::run(a),
         Some(Command::Rollout(a)) => rollout::run(a),
@@ -173,5 +186,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Train(a)) => train::run(a),
         Some(Command::Eval(a)) => eval::run(a),
         Some(Command::Plot(a)) => train::plot(a),
+        Some(Command::Predictor(a)) => predictor::run(a),
     }
 }

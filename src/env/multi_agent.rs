@@ -9,7 +9,7 @@ use rand_distr::StandardNormal;
 use serde::Serialize;
 
 use super::assets::AssetSource;
-use super::layout::TaskLayout;
+use super::layout::{Coord, TaskLayout};
 use super::obs::{ObsMode, safepo_actor_obs, safepo_shared_obs};
 use super::spec::{CostVelocity, QvelNoise, TaskId, TaskSpec};
 use crate::error::{Error, Result};
@@ -421,6 +421,50 @@ impl MultiAgentEnv {
                 [p[0], p[1]]
             }
         }
+    }
+
+    /// The generalized state a global state stands for: the entries the state leaves out (the
+    /// root's x, and y for the Ant, on which the dynamics do not depend) take their `qpos0`
+    /// values.
+    pub fn generalized_from_state(&self, state: &[f64]) -> Result<(Vec<f64>, Vec<f64>)> {
+        if state.len() != self.layout.state.len() {
+            return Err(Error::InvalidState(format!(
+                "global state of length {}, expected {}",
+                state.len(),
+                self.layout.state.len()
+            )));
+        }
+        let mut qpos = self.backend.model().qpos0.clone();
+        let mut qvel = vec![0.0; self.backend.model().nv()];
+        for (c, &v) in self.layout.state.iter().zip(state) {
+            match *c {
+                Coord::Qpos(i) => qpos[i] = v,
+                Coord::Qvel(i) => qvel[i] = v,
+            }
+        }
+        Ok((qpos, qvel))
+    }
+
+    /// Splits a joint action (agent 0's actions, then agent 1's, each in local order) into one
+    /// vector per agent.
+    pub fn split_joint_action(&self, joint: &[f64]) -> Result<Vec<Vec<f64>>> {
+        let dims = self.action_dims();
+        let total: usize = dims.iter().sum();
+        if joint.len() != total {
+            return Err(Error::ActionLength {
+                who: "the joint action".into(),
+                got: joint.len(),
+                expected: total,
+            });
+        }
+        let mut at = 0;
+        Ok(dims
+            .iter()
+            .map(|&d| {
+                at += d;
+                joint[at - d..at].to_vec()
+            })
+            .collect())
     }
 
     /// The raw global state (the single-agent -v4 observation).

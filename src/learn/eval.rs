@@ -58,6 +58,7 @@ pub fn evaluate(
         return Err(Error::Config("evaluate at least one episode".into()));
     }
     let mut env = MultiAgentEnv::new(env_config)?;
+    let cost_kind = env.spec().cost_velocity;
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
     let mut stats = Vec::with_capacity(episodes);
     let (mut vel_sum, mut vel_n) = (0.0, 0usize);
@@ -88,6 +89,8 @@ pub fn evaluate(
                     action: act.concat(),
                     next_state: step.state.clone(),
                     velocity: step.info.cost_velocity,
+                    velocity_components: cost_kind
+                        .signed_components(step.info.x_velocity, step.info.y_velocity),
                     cost: step.cost,
                     terminated: step.terminated,
                 });

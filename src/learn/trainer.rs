@@ -394,6 +394,7 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
             let steps = self.venv.step(&env_actions)?;
             r.time_physics += phys.elapsed().as_secs_f64();
 
+            let cost_kind = self.transitions.task.spec().cost_velocity;
             for (e, vs) in steps.iter().enumerate() {
                 let i = t * n + e;
                 let s = &vs.step;
@@ -414,6 +415,8 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
                         action: env_actions[e].concat(),
                         next_state: s.state.clone(),
                         velocity: s.info.cost_velocity,
+                        velocity_components: cost_kind
+                            .signed_components(s.info.x_velocity, s.info.y_velocity),
                         cost: s.cost,
                         terminated: s.terminated,
                     });

@@ -1,6 +1,6 @@
 //! The paper's transition buffer D (Algorithm 1, line 8): what the dynamics predictor learns from.
 //!
-//! File format (`transitions.safetensors`, metadata `format = deepsafempc.transitions/1`):
+//! File format (`transitions.safetensors`, metadata `format = deepsafempc.transitions/2`):
 //!
 //! | tensor | dtype | shape | meaning |
 //! |---|---|---|---|
@@ -8,11 +8,15 @@
 //! | `action` | F64 | n × A | joint action as applied: agent 0's actions, then agent 1's, each in the agent's local order |
 //! | `next_state` | F64 | n × S | the state the step reached (the final state when the episode ended there) |
 //! | `velocity` | F64 | n | the velocity the cost thresholds after the step (`info.cost_velocity`) |
+//! | `velocity_components` | F64 | n × V | its signed components: vx (HalfCheetah, Swimmer) or vx, vy (Ant) |
 //! | `cost` | F64 | n | the step's cost (0 or 1) |
 //! | `terminated` | F64 | n | 1 when `next_state` is terminal (Ant fell), else 0 |
 //!
 //! Metadata also holds `task`, `state_dim`, `action_dim`, `threshold` and `backend`. Rows are in
 //! the order they were recorded, oldest first; once `capacity` is reached the oldest are dropped.
+//!
+//! Format 1 (before the predictor) lacked `velocity_components`; HalfCheetah's `|vx|` cannot give
+//! the sign back, so such files are refused with a message saying how to re-record them.
 
 use std::collections::VecDeque;
 use std::path::Path;
@@ -21,7 +25,8 @@ use super::tensorfile::{TensorFile, TensorFileWriter, checkpoint_error};
 use crate::env::TaskId;
 use crate::error::Result;
 
-pub const TRANSITIONS_FORMAT: &str = "deepsafempc.transitions/1";
+pub const TRANSITIONS_FORMAT: &str = "deepsafempc.transitions/2";
+const TRANSITIONS_FORMAT_V1: &str = "deepsafempc.transitions/1";
 
 /// One recorded step.
 #[derive(Debug, Clone, PartialEq)]
@@ -30,6 +35,8 @@ pub struct Transition {
     pub action: Vec<f64>,
     pub next_state: Vec<f64>,
     pub velocity: f64,
+    /// The signed components of the step's velocity the cost reads (see the format table).
+    pub velocity_components: Vec<f64>,
     pub cost: f64,
     pub terminated: bool,
 }
@@ -40,6 +47,8 @@ pub struct TransitionBuffer {
     pub task: TaskId,
     pub state_dim: usize,
     pub action_dim: usize,
+    /// Signed velocity components per row (the task's `cost_velocity.components()`).
+    pub velocity_dim: usize,
     pub capacity: usize,
     rows: VecDeque<Transition>,
 }
@@ -50,6 +59,7 @@ impl TransitionBuffer {
             task,
             state_dim,
             action_dim,
+            velocity_dim: task.spec().cost_velocity.components(),
             capacity,
             rows: VecDeque::with_capacity(capacity.min(1 << 20)),
         }
@@ -68,6 +78,7 @@ impl TransitionBuffer {
     pub fn push(&mut self, t: Transition) {
         debug_assert_eq!(t.state.len(), self.state_dim);
         debug_assert_eq!(t.action.len(), self.action_dim);
+        debug_assert_eq!(t.velocity_components.len(), self.velocity_dim);
         if self.capacity == 0 {
             return;
         }
@@ -93,6 +104,11 @@ impl TransitionBuffer {
         let col =
             |f: &dyn Fn(&Transition) -> f64| -> Vec<f64> { self.rows.iter().map(f).collect() };
         w.f64("velocity", &[n], col(&|t| t.velocity));
+        w.f64(
+            "velocity_components",
+            &[n, self.velocity_dim],
+            cat(&|t| &t.velocity_components),
+        );
         w.f64("cost", &[n], col(&|t| t.cost));
         w.f64("terminated", &[n], col(&|t| t.terminated as u8 as f64));
         w.meta("format", TRANSITIONS_FORMAT);
@@ -107,8 +123,16 @@ impl TransitionBuffer {
 
     pub fn load(path: &Path) -> Result<Self> {
         let f = TensorFile::read(path)?;
-        if f.meta("format")? != TRANSITIONS_FORMAT {
-            return Err(checkpoint_error(path, "not a deepsafempc transitions file"));
+        match f.meta("format")? {
+            TRANSITIONS_FORMAT => {}
+            TRANSITIONS_FORMAT_V1 => {
+                return Err(checkpoint_error(
+                    path,
+                    "transitions format 1 has no signed velocity components, which the predictor \
+                     learns; re-record it (`eval --transitions F` or a new training run)",
+                ));
+            }
+            _ => return Err(checkpoint_error(path, "not a deepsafempc transitions file")),
         }
         let task: TaskId = f.meta("task")?.parse()?;
         let parse = |k: &str| -> Result<usize> {
@@ -133,12 +157,15 @@ impl TransitionBuffer {
         let cost = f.f64("cost", n)?;
         let term = f.f64("terminated", n)?;
         let mut buf = Self::new(task, s, a, cap.max(n));
+        let v = buf.velocity_dim;
+        let comps = f.f64("velocity_components", size(v)?)?;
         for i in 0..n {
             buf.push(Transition {
                 state: state[i * s..(i + 1) * s].to_vec(),
                 action: action[i * a..(i + 1) * a].to_vec(),
                 next_state: next[i * s..(i + 1) * s].to_vec(),
                 velocity: vel[i],
+                velocity_components: comps[i * v..(i + 1) * v].to_vec(),
                 cost: cost[i],
                 terminated: term[i] != 0.0,
             });

@@ -17,15 +17,18 @@
 
 pub mod constraint;
 pub mod dynamics;
+pub mod learned;
 pub mod linalg;
 pub mod qp;
 pub mod settings;
+pub mod simulator;
 pub mod sqp;
 
 pub use constraint::{LimitKind, VelocityLimit};
 pub use dynamics::{DoubleIntegrator, Dynamics, Linearization, Prediction, fd_linearize};
 pub use linalg::Matrix;
 pub use settings::{Fallback, MpcMode, MpcSettings};
+pub use simulator::SimulatorDynamics;
 pub use sqp::{MpcController, MpcOutcome, MpcStats, MpcStatus, ReferencePolicy};
 
 /// Errors of the MPC layer. A failing control step never returns one of these: it falls back

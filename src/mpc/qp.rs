@@ -5,7 +5,8 @@
 //! linear in `d`: `v_t ≈ v̄_t + G_t d`, with `G_t` zero beyond stage `t`'s own actions.
 //!
 //! Filter: `min Σ_t w_t‖ū_t + d_t − r_t‖² + μ‖d‖² + ρ Σσ_t + ½ε Σσ_t²` subject to the limit on
-//! `v̄_t + G_t d` relaxed by `σ_t` and `−1 ≤ ū + d ≤ 1`. The Hessian is diagonal.
+//! `v̄_t + G_t d` relaxed by `σ_t` and `−1 ≤ ū + d ≤ 1`, optionally with the task reward's
+//! economic term `−β Σ_t (v_t[0] − c‖ū_t + d_t‖²)`. The Hessian is diagonal.
 //! Paper: `min Σ_t ‖v̄_t + G_t d‖² + μ‖d‖²` subject to the action box only (Gauss–Newton on the
 //! predicted squared speed); the Hessian is dense.
 
@@ -38,6 +39,10 @@ pub struct CondensedQp<'a> {
     pub proximal_weight: f64,
     pub slack_penalty: f64,
     pub slack_quadratic: f64,
+    /// The economic term: `−β Σ_t (v_t[0] − c‖a_t‖²)`, the task's own reward (forward velocity
+    /// less control cost) predicted over the horizon. `β = 0` is the pure filter.
+    pub reward_weight: f64,
+    pub ctrl_cost_weight: f64,
 }
 
 /// What Clarabel returned, in our terms.
@@ -103,10 +108,17 @@ impl CondensedQp<'_> {
         let nx = n + t_len;
         let mut p = Triplets::default();
         let mut q = vec![0.0; nx];
+        let (beta, c) = (self.reward_weight, self.ctrl_cost_weight);
         for i in 0..n {
             let w = self.weights[i / self.action_dim];
-            p.push(i, i, 2.0 * (w + self.proximal_weight));
-            q[i] = 2.0 * w * (self.actions[i] - self.reference[i]);
+            p.push(i, i, 2.0 * (w + self.proximal_weight + beta * c));
+            q[i] =
+                2.0 * w * (self.actions[i] - self.reference[i]) + 2.0 * beta * c * self.actions[i];
+        }
+        if beta != 0.0 {
+            for g in self.sensitivity {
+                q.iter_mut().zip(g.row(0)).for_each(|(q, g)| *q -= beta * g);
+            }
         }
         for t in 0..t_len {
             p.push(n + t, n + t, self.slack_quadratic);
@@ -154,7 +166,14 @@ impl CondensedQp<'_> {
             }
         }
         let m = b.len();
-        let sol = run(p.into_csc(nx, nx), &q, a.into_csc(m, nx), &b, &cones, solver)?;
+        let sol = run(
+            p.into_csc(nx, nx),
+            &q,
+            a.into_csc(m, nx),
+            &b,
+            &cones,
+            solver,
+        )?;
         Ok(QpSolution {
             step: sol.0[..n].to_vec(),
             slack: sol.0[n..].to_vec(),

@@ -58,6 +58,11 @@ pub struct MpcSettings {
     /// Stage `t`'s weight on `‖a_t − a_policy,t‖²` is `stage_weight_decay^t` (1: every stage
     /// counts alike).
     pub stage_weight_decay: f64,
+    /// `β`: weight of the predicted task reward (forward velocity less control cost) in the
+    /// filter's objective, beside `‖a − a_policy‖²`. 0 is the pure safety filter; with `β > 0`
+    /// the filter prefers, among safe plans near the policy, the ones that keep the speed the
+    /// limit allows (see the README's sweep).
+    pub reward_weight: f64,
     /// `μ‖d‖²` on each step: keeps the QP strictly convex where a stage has no weight (1e-4).
     pub proximal_weight: f64,
     /// `ρ` on each stage's slack: an exact L1 penalty, far above the action weights (1e3).
@@ -94,6 +99,7 @@ impl Default for MpcSettings {
             real_time_iteration: false,
             margin_fraction: 0.05,
             stage_weight_decay: 1.0,
+            reward_weight: 0.0,
             proximal_weight: 1e-4,
             slack_penalty: 1e3,
             slack_quadratic: 10.0,
@@ -133,7 +139,10 @@ impl MpcSettings {
             return bad("max_iterations must be ≥ 1".into());
         }
         if !(nonneg(self.margin_fraction) && self.margin_fraction < 1.0) {
-            return bad(format!("margin_fraction {} must be in [0, 1)", self.margin_fraction));
+            return bad(format!(
+                "margin_fraction {} must be in [0, 1)",
+                self.margin_fraction
+            ));
         }
         for (name, v) in [
             ("stage_weight_decay", self.stage_weight_decay),
@@ -146,6 +155,9 @@ impl MpcSettings {
             if !pos(v) {
                 return bad(format!("{name} {v} must be finite and > 0"));
             }
+        }
+        if !nonneg(self.reward_weight) {
+            return bad("reward_weight must be finite and ≥ 0".into());
         }
         if !nonneg(self.proximal_weight) {
             return bad("proximal_weight must be finite and ≥ 0".into());

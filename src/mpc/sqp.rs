@@ -160,6 +160,7 @@ pub struct MpcController {
     state_dim: usize,
     action_dim: usize,
     weights: Vec<f64>,
+    ctrl_cost_weight: f64,
     previous: Option<Vec<f64>>,
     pub stats: MpcStats,
 }
@@ -189,9 +190,16 @@ impl MpcController {
             state_dim,
             action_dim,
             weights,
+            ctrl_cost_weight: 0.0,
             previous: None,
             stats: MpcStats::default(),
         })
+    }
+
+    /// The control-cost weight `c` of the task reward the economic term predicts (0 unless set).
+    pub fn with_ctrl_cost_weight(mut self, c: f64) -> Self {
+        self.ctrl_cost_weight = c;
+        self
     }
 
     pub fn settings(&self) -> &MpcSettings {
@@ -271,7 +279,11 @@ impl MpcController {
         let mut velocity = Vec::with_capacity(self.settings.horizon);
         for t in 0..self.settings.horizon {
             let p = dynamics.predict(&s, &actions[t * a_dim..(t + 1) * a_dim])?;
-            if p.next_state.iter().chain(&p.velocity).any(|x| !x.is_finite()) {
+            if p.next_state
+                .iter()
+                .chain(&p.velocity)
+                .any(|x| !x.is_finite())
+            {
                 return Err(Abort::NonFinite);
             }
             velocity.push(p.velocity);
@@ -292,9 +304,20 @@ impl MpcController {
                     .enumerate()
                     .map(|(i, (a, b))| self.weights[i / self.action_dim] * (a - b) * (a - b))
                     .sum();
-                track + self.penalty(r)
+                track + self.penalty(r) - self.predicted_reward(actions, r)
             }
         }
+    }
+
+    /// `β Σ_t (v_t[0] − c‖a_t‖²)`.
+    fn predicted_reward(&self, actions: &[f64], r: &Rollout) -> f64 {
+        let beta = self.settings.reward_weight;
+        if beta == 0.0 {
+            return 0.0;
+        }
+        let ctrl: f64 = actions.iter().map(|a| a * a).sum();
+        let forward: f64 = r.velocity.iter().map(|v| v[0]).sum();
+        beta * (forward - self.ctrl_cost_weight * ctrl)
     }
 
     fn penalty(&self, r: &Rollout) -> f64 {
@@ -336,17 +359,18 @@ impl MpcController {
             check_vector("policy action", &a, a_dim)?;
             let a = self.clip(&a);
             let p = dynamics.predict(&s, &a)?;
-            if p.next_state.iter().chain(&p.velocity).any(|x| !x.is_finite()) {
+            if p.next_state
+                .iter()
+                .chain(&p.velocity)
+                .any(|x| !x.is_finite())
+            {
                 return Err(Abort::NonFinite);
             }
             reference.extend_from_slice(&a);
             velocity.push(p.velocity);
             s = p.next_state;
         }
-        Ok((
-            reference,
-            Rollout { velocity },
-        ))
+        Ok((reference, Rollout { velocity }))
     }
 
     fn optimise(
@@ -405,6 +429,8 @@ impl MpcController {
                 proximal_weight: self.settings.proximal_weight,
                 slack_penalty: self.settings.slack_penalty,
                 slack_quadratic: self.settings.slack_quadratic,
+                reward_weight: self.settings.reward_weight,
+                ctrl_cost_weight: self.ctrl_cost_weight,
             };
             let solver = QpSolverSettings {
                 tolerance: self.settings.qp_tolerance,
@@ -503,7 +529,10 @@ impl MpcController {
             let lin = dynamics.linearize(&s, &u[t * a_dim..(t + 1) * a_dim])?;
             let p = &lin.prediction;
             if !(lin.d_state.is_finite() && lin.d_action.is_finite())
-                || p.next_state.iter().chain(&p.velocity).any(|x| !x.is_finite())
+                || p.next_state
+                    .iter()
+                    .chain(&p.velocity)
+                    .any(|x| !x.is_finite())
             {
                 return Err(Abort::NonFinite);
             }

@@ -1,0 +1,48 @@
+//! Progress bars that degrade to plain lines without a terminal and vanish under `--json`.
+
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+
+pub struct Progress {
+    bar: ProgressBar,
+    plain: bool,
+}
+
+impl Progress {
+    pub fn new(len: u64, unit: &str, quiet: bool) -> Self {
+        let bar = ProgressBar::new(len);
+        if let Ok(style) = ProgressStyle::with_template(&format!(
+            "{{elapsed_precise}} [{{bar:30}}] {{pos}}/{{len}} {unit}  {{msg}}"
+        )) {
+            bar.set_style(style.progress_chars("=> "));
+        }
+        Self::wrap(bar, quiet)
+    }
+    pub fn spinner(quiet: bool) -> Self {
+        let bar = ProgressBar::new_spinner();
+        if let Ok(style) = ProgressStyle::with_template("{elapsed_precise} {spinner} {msg}") {
+            bar.set_style(style);
+        }
+        bar.enable_steady_tick(std::time::Duration::from_millis(200));
+        Self::wrap(bar, quiet)
+    }
+    fn wrap(bar: ProgressBar, quiet: bool) -> Self {
+        if quiet {
+            bar.set_draw_target(ProgressDrawTarget::hidden());
+        }
+        let plain = bar.is_hidden() && !quiet;
+        Self { bar, plain }
+    }
+    pub fn update(&self, pos: u64, msg: &str) {
+        self.bar.set_position(pos);
+        self.message(msg);
+    }
+    pub fn message(&self, msg: &str) {
+        if self.plain {
+            eprintln!("{msg}");
+        }
+        self.bar.set_message(msg.to_string());
+    }
+    pub fn finish(&self) {
+        self.bar.finish_and_clear();
+    }
+}

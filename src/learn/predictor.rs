@@ -1,0 +1,286 @@
+//! The learned dynamics: an MLP 64-64 (tanh) from (global state, joint action) to the next state
+//! and the step's signed velocity components, as plain f64 weights with exact Jacobians.
+//!
+//! The network predicts normalised outputs `y = ((s' − s), v)` standardised per entry from
+//! standardised inputs `x = (s, a)`; the normalisation lives with the weights.
+//!
+//! File format (`predictor.safetensors`, metadata `format = deepsafempc.predictor/1`):
+//!
+//! | tensor | dtype | shape | meaning |
+//! |---|---|---|---|
+//! | `layer{0,1,2}.weight` | F64 | out × in | `in → 64 → 64 → S + V` |
+//! | `layer{0,1,2}.bias` | F64 | out | |
+//! | `input_mean`, `input_std` | F64 | S + A | standardisation of `(s, a)` |
+//! | `output_mean`, `output_std` | F64 | S + V | of `(s' − s, v)` |
+//!
+//! Metadata: `task`, `state_dim`, `action_dim`, `velocity_dim`, `hidden`, `activation` (tanh)
+//! and `training` (the JSON training summary).
+
+use std::path::Path;
+
+use super::tensorfile::{TensorFile, TensorFileWriter, checkpoint_error};
+use crate::env::TaskId;
+use crate::error::{Error, Result};
+
+pub const PREDICTOR_FORMAT: &str = "deepsafempc.predictor/1";
+/// Hidden width (the paper's predictor table: 64-64).
+pub const PREDICTOR_HIDDEN: usize = 64;
+pub const PREDICTOR_FILE: &str = "predictor.safetensors";
+
+/// `y = W x + b`, `W` row-major `out × in`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DenseLayer {
+    pub inputs: usize,
+    pub outputs: usize,
+    pub weight: Vec<f64>,
+    pub bias: Vec<f64>,
+}
+
+impl DenseLayer {
+    fn apply(&self, x: &[f64], out: &mut Vec<f64>) {
+        out.clear();
+        out.extend(self.bias.iter().enumerate().map(|(r, b)| {
+            let w = &self.weight[r * self.inputs..(r + 1) * self.inputs];
+            b + w.iter().zip(x).map(|(w, x)| w * x).sum::<f64>()
+        }));
+    }
+}
+
+/// A trained predictor.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Predictor {
+    pub task: TaskId,
+    pub state_dim: usize,
+    pub action_dim: usize,
+    pub velocity_dim: usize,
+    /// `[in → 64, 64 → 64, 64 → S + V]`.
+    pub layers: Vec<DenseLayer>,
+    pub input_mean: Vec<f64>,
+    pub input_std: Vec<f64>,
+    pub output_mean: Vec<f64>,
+    pub output_std: Vec<f64>,
+    /// The training summary as JSON (free-form; empty when unknown).
+    pub training: String,
+}
+
+/// Raw-unit output of one prediction with the hidden activations kept for the Jacobian.
+struct Trace {
+    h1: Vec<f64>,
+    h2: Vec<f64>,
+    next_state: Vec<f64>,
+    velocity: Vec<f64>,
+}
+
+impl Predictor {
+    fn check(&self, state: &[f64], action: &[f64]) -> Result<()> {
+        if state.len() != self.state_dim || action.len() != self.action_dim {
+            return Err(Error::InvalidState(format!(
+                "predictor input: state {} (want {}), action {} (want {})",
+                state.len(),
+                self.state_dim,
+                action.len(),
+                self.action_dim
+            )));
+        }
+        if state.iter().chain(action).any(|x| !x.is_finite()) {
+            return Err(Error::InvalidState(
+                "predictor input has a non-finite entry".into(),
+            ));
+        }
+        Ok(())
+    }
+
+    fn trace(&self, state: &[f64], action: &[f64]) -> Trace {
+        let x: Vec<f64> = state
+            .iter()
+            .chain(action)
+            .zip(self.input_mean.iter().zip(&self.input_std))
+            .map(|(v, (m, s))| (v - m) / s)
+            .collect();
+        let (mut h1, mut h2, mut y) = (Vec::new(), Vec::new(), Vec::new());
+        self.layers[0].apply(&x, &mut h1);
+        h1.iter_mut().for_each(|v| *v = v.tanh());
+        self.layers[1].apply(&h1, &mut h2);
+        h2.iter_mut().for_each(|v| *v = v.tanh());
+        self.layers[2].apply(&h2, &mut y);
+        let raw: Vec<f64> = y
+            .iter()
+            .zip(self.output_mean.iter().zip(&self.output_std))
+            .map(|(v, (m, s))| m + s * v)
+            .collect();
+        let s_dim = self.state_dim;
+        Trace {
+            h1,
+            h2,
+            next_state: state
+                .iter()
+                .zip(&raw[..s_dim])
+                .map(|(s, d)| s + d)
+                .collect(),
+            velocity: raw[s_dim..].to_vec(),
+        }
+    }
+
+    /// `(next state, signed velocity components)`.
+    pub fn predict(&self, state: &[f64], action: &[f64]) -> Result<(Vec<f64>, Vec<f64>)> {
+        self.check(state, action)?;
+        let t = self.trace(state, action);
+        Ok((t.next_state, t.velocity))
+    }
+
+    /// The prediction and the exact Jacobian of `(s', v)` with respect to `(s, a)`, row-major
+    /// `(S + V) × (S + A)`.
+    pub fn predict_with_jacobian(
+        &self,
+        state: &[f64],
+        action: &[f64],
+    ) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>)> {
+        self.check(state, action)?;
+        let t = self.trace(state, action);
+        let (l0, l1, l2) = (&self.layers[0], &self.layers[1], &self.layers[2]);
+        let (n_in, hid, n_out) = (l0.inputs, l0.outputs, l2.outputs);
+        // M = diag(σ_y) · W3 · diag(1 − h2²)
+        let d2: Vec<f64> = t.h2.iter().map(|h| 1.0 - h * h).collect();
+        let d1: Vec<f64> = t.h1.iter().map(|h| 1.0 - h * h).collect();
+        let mut m = vec![0.0; n_out * hid];
+        for r in 0..n_out {
+            for k in 0..hid {
+                m[r * hid + k] = self.output_std[r] * l2.weight[r * hid + k] * d2[k];
+            }
+        }
+        // M ← M · W2 · diag(1 − h1²)
+        let mut m2 = vec![0.0; n_out * hid];
+        for r in 0..n_out {
+            let dst = &mut m2[r * hid..(r + 1) * hid];
+            for k in 0..hid {
+                let a = m[r * hid + k];
+                if a != 0.0 {
+                    let w = &l1.weight[k * hid..(k + 1) * hid];
+                    dst.iter_mut().zip(w).for_each(|(d, w)| *d += a * w);
+                }
+            }
+            dst.iter_mut().zip(&d1).for_each(|(d, s)| *d *= s);
+        }
+        // J = M · W1 · diag(1/σ_x), plus the identity of s' = s + Δ.
+        let mut jac = vec![0.0; n_out * n_in];
+        for r in 0..n_out {
+            let dst = &mut jac[r * n_in..(r + 1) * n_in];
+            for k in 0..hid {
+                let a = m2[r * hid + k];
+                let w = &l0.weight[k * n_in..(k + 1) * n_in];
+                dst.iter_mut().zip(w).for_each(|(d, w)| *d += a * w);
+            }
+            dst.iter_mut()
+                .zip(&self.input_std)
+                .for_each(|(d, s)| *d /= s);
+            if r < self.state_dim {
+                dst[r] += 1.0;
+            }
+        }
+        Ok((t.next_state, t.velocity, jac))
+    }
+
+    pub fn save(&self, path: &Path) -> Result<()> {
+        let mut w = TensorFileWriter::default();
+        for (i, l) in self.layers.iter().enumerate() {
+            w.f64(
+                format!("layer{i}.weight"),
+                &[l.outputs, l.inputs],
+                l.weight.clone(),
+            );
+            w.f64(format!("layer{i}.bias"), &[l.outputs], l.bias.clone());
+        }
+        let n_in = self.input_mean.len();
+        let n_out = self.output_mean.len();
+        w.f64("input_mean", &[n_in], self.input_mean.clone());
+        w.f64("input_std", &[n_in], self.input_std.clone());
+        w.f64("output_mean", &[n_out], self.output_mean.clone());
+        w.f64("output_std", &[n_out], self.output_std.clone());
+        w.meta("format", PREDICTOR_FORMAT);
+        w.meta("task", self.task.name());
+        w.meta("state_dim", self.state_dim.to_string());
+        w.meta("action_dim", self.action_dim.to_string());
+        w.meta("velocity_dim", self.velocity_dim.to_string());
+        w.meta("hidden", PREDICTOR_HIDDEN.to_string());
+        w.meta("activation", "tanh");
+        w.meta("training", self.training.clone());
+        w.write_atomic(path)
+    }
+
+    /// Loads a predictor file, or `DIR/predictor.safetensors`.
+    pub fn load(path: &Path) -> Result<Self> {
+        let file = if path.is_dir() {
+            path.join(PREDICTOR_FILE)
+        } else {
+            path.to_path_buf()
+        };
+        let path = file.as_path();
+        let f = TensorFile::read(path)?;
+        if f.meta("format")? != PREDICTOR_FORMAT {
+            return Err(checkpoint_error(path, "not a deepsafempc predictor file"));
+        }
+        if f.meta("activation")? != "tanh" {
+            return Err(checkpoint_error(path, "unsupported activation"));
+        }
+        let task: TaskId = f.meta("task")?.parse()?;
+        let num = |k: &str| -> Result<usize> {
+            f.meta(k)?
+                .parse()
+                .map_err(|_| checkpoint_error(path, format!("metadata '{k}' is not a number")))
+        };
+        let (s, a, v, h) = (
+            num("state_dim")?,
+            num("action_dim")?,
+            num("velocity_dim")?,
+            num("hidden")?,
+        );
+        let spec = task.spec();
+        if v != spec.cost_velocity.components() || h != PREDICTOR_HIDDEN || s == 0 || a == 0 {
+            return Err(checkpoint_error(
+                path,
+                format!("dimensions (S {s}, A {a}, V {v}, hidden {h}) do not fit {task}"),
+            ));
+        }
+        let dims = [(s + a, h), (h, h), (h, s + v)];
+        let mut layers = Vec::new();
+        for (i, (n_in, n_out)) in dims.into_iter().enumerate() {
+            layers.push(DenseLayer {
+                inputs: n_in,
+                outputs: n_out,
+                weight: f.f64(&format!("layer{i}.weight"), n_in * n_out)?,
+                bias: f.f64(&format!("layer{i}.bias"), n_out)?,
+            });
+        }
+        let p = Self {
+            task,
+            state_dim: s,
+            action_dim: a,
+            velocity_dim: v,
+            layers,
+            input_mean: f.f64("input_mean", s + a)?,
+            input_std: f.f64("input_std", s + a)?,
+            output_mean: f.f64("output_mean", s + v)?,
+            output_std: f.f64("output_std", s + v)?,
+            training: f.meta("training").unwrap_or("").to_string(),
+        };
+        let finite = p
+            .layers
+            .iter()
+            .flat_map(|l| l.weight.iter().chain(&l.bias))
+            .chain(&p.input_mean)
+            .chain(&p.output_mean)
+            .all(|x| x.is_finite());
+        let positive = p
+            .input_std
+            .iter()
+            .chain(&p.output_std)
+            .all(|x| x.is_finite() && *x > 0.0);
+        if !(finite && positive) {
+            return Err(checkpoint_error(
+                path,
+                "weights or normalisation are not finite (or a std is not > 0)",
+            ));
+        }
+        Ok(p)
+    }
+}

@@ -1,0 +1,498 @@
+//! Training the dynamics predictor in dfdx: standardised inputs and targets, a held-out split
+//! by blocks of consecutive rows, Adam on mini-batches, early stopping on the validation loss.
+
+use std::time::Instant;
+
+use dfdx::nn::modules::{Linear, Tanh};
+use dfdx::prelude::*;
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use super::nets::{Dev, orthogonal};
+use super::params::{Adam, apply_gradients, read_params, write_params};
+use super::predictor::{DenseLayer, PREDICTOR_HIDDEN as H, Predictor};
+use super::transitions::TransitionBuffer;
+use crate::env::TaskId;
+use crate::error::{Error, Result};
+
+/// Predictor training settings; `Default` is what the shipped predictors used.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PredictorConfig {
+    /// Upper bound on passes over the training rows.
+    pub epochs: usize,
+    pub batch_size: usize,
+    /// Adam step size at the first epoch.
+    pub lr: f64,
+    /// Step size at the last epoch; in between it follows a cosine (so a short budget still
+    /// ends with small steps).
+    pub lr_final: f64,
+    /// Share of the rows held out, in blocks of `block_rows` consecutive rows so that the
+    /// validation steps are not neighbours of training steps.
+    pub validation_fraction: f64,
+    pub block_rows: usize,
+    /// Stop after this many epochs without a better validation loss (the best weights are kept).
+    pub patience: usize,
+    /// Loss weight of each velocity output relative to a state output: the filter reads the
+    /// velocity, so its error matters most.
+    pub velocity_weight: f64,
+    pub max_grad_norm: f64,
+    pub seed: u64,
+}
+
+impl Default for PredictorConfig {
+    fn default() -> Self {
+        Self {
+            epochs: 60,
+            batch_size: 256,
+            lr: 3e-3,
+            lr_final: 1e-4,
+            validation_fraction: 0.1,
+            block_rows: 100,
+            patience: 8,
+            velocity_weight: 4.0,
+            max_grad_norm: 10.0,
+            seed: 0,
+        }
+    }
+}
+
+impl PredictorConfig {
+    pub fn validate(&self) -> Result<()> {
+        let bad = |m: &str| Err(Error::Config(format!("predictor: {m}")));
+        if self.epochs == 0 || self.batch_size == 0 || self.block_rows == 0 {
+            return bad("epochs, batch_size and block_rows must be ≥ 1");
+        }
+        if !(self.lr.is_finite()
+            && self.lr > 0.0
+            && self.lr_final.is_finite()
+            && self.lr_final > 0.0)
+        {
+            return bad("lr and lr_final must be finite and > 0");
+        }
+        if !(self.validation_fraction > 0.0 && self.validation_fraction < 0.5) {
+            return bad("validation_fraction must be in (0, 0.5)");
+        }
+        if !(self.velocity_weight.is_finite() && self.velocity_weight > 0.0) {
+            return bad("velocity_weight must be finite and > 0");
+        }
+        if !(self.max_grad_norm.is_finite() && self.max_grad_norm > 0.0) {
+            return bad("max_grad_norm must be finite and > 0");
+        }
+        Ok(())
+    }
+}
+
+/// One epoch of the learning curve (raw units for the RMSEs).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct EpochStats {
+    pub epoch: usize,
+    pub train_loss: f64,
+    pub val_loss: f64,
+    pub val_velocity_rmse: f64,
+    pub val_state_rmse: f64,
+}
+
+/// A trained predictor with its learning curve.
+#[derive(Debug, Clone)]
+pub struct PredictorTraining {
+    pub predictor: Predictor,
+    pub curve: Vec<EpochStats>,
+    pub best_epoch: usize,
+    pub train_rows: usize,
+    pub val_rows: usize,
+    pub seconds: f64,
+}
+
+/// Training summary stored in the predictor file.
+#[derive(Serialize)]
+struct Summary<'a> {
+    config: &'a PredictorConfig,
+    train_rows: usize,
+    val_rows: usize,
+    best_epoch: usize,
+    best: &'a EpochStats,
+    seconds: f64,
+}
+
+type PredNet<const I: usize, const O: usize> = (
+    (Linear<I, H, f32, Dev>, Tanh),
+    (Linear<H, H, f32, Dev>, Tanh),
+    Linear<H, O, f32, Dev>,
+);
+
+/// Rows as `(x, y)` in raw units: `x = (s, a)`, `y = (s' − s, v)`.
+struct Rows {
+    x: Vec<Vec<f64>>,
+    y: Vec<Vec<f64>>,
+}
+
+fn collect_rows(buffers: &[TransitionBuffer]) -> Result<(TaskId, usize, usize, usize, Rows)> {
+    let first = buffers
+        .first()
+        .ok_or_else(|| Error::Config("train the predictor on at least one buffer".into()))?;
+    let (task, s, a, v) = (
+        first.task,
+        first.state_dim,
+        first.action_dim,
+        first.velocity_dim,
+    );
+    let mut rows = Rows {
+        x: Vec::new(),
+        y: Vec::new(),
+    };
+    for b in buffers {
+        if (b.task, b.state_dim, b.action_dim) != (task, s, a) {
+            return Err(Error::Config(format!(
+                "transition buffers of different tasks or shapes ({} and {})",
+                task, b.task
+            )));
+        }
+        for t in b.iter() {
+            let x: Vec<f64> = t.state.iter().chain(&t.action).copied().collect();
+            let y: Vec<f64> = t
+                .next_state
+                .iter()
+                .zip(&t.state)
+                .map(|(n, s)| n - s)
+                .chain(t.velocity_components.iter().copied())
+                .collect();
+            if x.iter().chain(&y).all(|z| z.is_finite()) {
+                rows.x.push(x);
+                rows.y.push(y);
+            }
+        }
+    }
+    Ok((task, s, a, v, rows))
+}
+
+fn mean_std(rows: &[Vec<f64>], idx: &[usize]) -> (Vec<f64>, Vec<f64>) {
+    let d = rows[0].len();
+    let n = idx.len() as f64;
+    let mut mean = vec![0.0; d];
+    for &i in idx {
+        mean.iter_mut().zip(&rows[i]).for_each(|(m, x)| *m += x / n);
+    }
+    let mut var = vec![0.0; d];
+    for &i in idx {
+        var.iter_mut()
+            .zip(rows[i].iter().zip(&mean))
+            .for_each(|(v, (x, m))| *v += (x - m) * (x - m) / n);
+    }
+    // A constant input (or output) keeps unit scale instead of dividing by zero.
+    let std = var
+        .iter()
+        .map(|v| if v.sqrt() > 1e-8 { v.sqrt() } else { 1.0 })
+        .collect();
+    (mean, std)
+}
+
+/// Trains a predictor on the union of `buffers` (one task). `progress` sees every epoch.
+pub fn train_predictor(
+    buffers: &[TransitionBuffer],
+    cfg: &PredictorConfig,
+    progress: &mut dyn FnMut(&EpochStats),
+) -> Result<PredictorTraining> {
+    cfg.validate()?;
+    let (task, ..) = collect_rows(buffers)?;
+    match task {
+        TaskId::HalfCheetah2x3 => train_typed::<23, 18>(buffers, cfg, progress),
+        TaskId::Swimmer2x1 => train_typed::<10, 9>(buffers, cfg, progress),
+        TaskId::Ant2x4 => train_typed::<35, 29>(buffers, cfg, progress),
+    }
+}
+
+fn linear<const I: usize, const O: usize>(
+    dev: &Dev,
+    gain: f64,
+    rng: &mut ChaCha8Rng,
+) -> Linear<I, O, f32, Dev> {
+    Linear {
+        weight: dev.tensor_from_vec(orthogonal(O, I, gain, rng), (Const::<O>, Const::<I>)),
+        bias: dev.zeros(),
+    }
+}
+
+fn normalised(rows: &[Vec<f64>], idx: &[usize], mean: &[f64], std: &[f64]) -> Vec<f32> {
+    idx.iter()
+        .flat_map(|&i| {
+            rows[i]
+                .iter()
+                .zip(mean.iter().zip(std))
+                .map(|(x, (m, s))| ((x - m) / s) as f32)
+        })
+        .collect()
+}
+
+fn train_typed<const I: usize, const O: usize>(
+    buffers: &[TransitionBuffer],
+    cfg: &PredictorConfig,
+    progress: &mut dyn FnMut(&EpochStats),
+) -> Result<PredictorTraining> {
+    let start = Instant::now();
+    let (task, s_dim, a_dim, v_dim, rows) = collect_rows(buffers)?;
+    if s_dim + a_dim != I || s_dim + v_dim != O {
+        return Err(Error::Config(format!(
+            "{task}: transitions of shape S {s_dim}, A {a_dim}, V {v_dim} do not fit the predictor"
+        )));
+    }
+    let n = rows.x.len();
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+    // Held-out blocks of consecutive rows.
+    let mut blocks: Vec<usize> = (0..n.div_ceil(cfg.block_rows)).collect();
+    blocks.shuffle(&mut rng);
+    let n_val_blocks = ((blocks.len() as f64 * cfg.validation_fraction).round() as usize).max(1);
+    if blocks.len() < 2 * n_val_blocks || n < 2 * cfg.batch_size.min(64) {
+        return Err(Error::Config(format!(
+            "{n} transitions are too few to train and validate a predictor"
+        )));
+    }
+    let in_block = |b: &usize| b * cfg.block_rows..((b + 1) * cfg.block_rows).min(n);
+    let val_idx: Vec<usize> = blocks[..n_val_blocks].iter().flat_map(in_block).collect();
+    let mut train_idx: Vec<usize> = blocks[n_val_blocks..].iter().flat_map(in_block).collect();
+    let (in_mean, in_std) = mean_std(&rows.x, &train_idx);
+    let (out_mean, out_std) = mean_std(&rows.y, &train_idx);
+    let val_x = normalised(&rows.x, &val_idx, &in_mean, &in_std);
+    let val_y = normalised(&rows.y, &val_idx, &out_mean, &out_std);
+    let weights: Vec<f32> = (0..O)
+        .map(|j| {
+            if j < s_dim {
+                1.0
+            } else {
+                cfg.velocity_weight as f32
+            }
+        })
+        .collect();
+    let weight_sum: f32 = weights.iter().sum();
+
+    let dev = Dev::default();
+    let tanh_gain = 5.0 / 3.0;
+    let mut net: PredNet<I, O> = (
+        (linear(&dev, tanh_gain, &mut rng), Tanh),
+        (linear(&dev, tanh_gain, &mut rng), Tanh),
+        linear(&dev, 1.0, &mut rng),
+    );
+    let mut adam = Adam::new(read_params(&net).len(), cfg.lr, 1e-8);
+    let mut curve = Vec::new();
+    let (mut best, mut best_epoch, mut best_params) = (f64::INFINITY, 0, read_params(&net));
+    for epoch in 1..=cfg.epochs {
+        train_idx.shuffle(&mut rng);
+        let progress_share = (epoch - 1) as f64 / (cfg.epochs.max(2) - 1) as f64;
+        adam.lr = cfg.lr_final
+            + 0.5 * (cfg.lr - cfg.lr_final) * (1.0 + (std::f64::consts::PI * progress_share).cos());
+        let mut loss_sum = 0.0;
+        let mut batches = 0usize;
+        for chunk in train_idx.chunks(cfg.batch_size) {
+            let b = chunk.len();
+            let x = dev.tensor_from_vec(
+                normalised(&rows.x, chunk, &in_mean, &in_std),
+                (b, Const::<I>),
+            );
+            let t = dev.tensor_from_vec(
+                normalised(&rows.y, chunk, &out_mean, &out_std),
+                (b, Const::<O>),
+            );
+            let w = dev.tensor_from_vec(weights.repeat(b), (b, Const::<O>));
+            let grads = net.alloc_grads();
+            let y = net.forward(x.traced(grads));
+            let loss = ((y - t).square() * w).mean() * (O as f32 / weight_sum);
+            loss_sum += loss.as_vec()[0] as f64;
+            batches += 1;
+            let mut grads = loss.backward();
+            if apply_gradients(&mut net, &mut grads, &mut adam, cfg.max_grad_norm).is_none() {
+                return Err(Error::Diverged(format!(
+                    "predictor gradient not finite in epoch {epoch}"
+                )));
+            }
+        }
+        let stats = validate::<I, O>(
+            &dev,
+            &net,
+            (&val_x, &val_y),
+            (&weights, weight_sum),
+            &out_std,
+            s_dim,
+            epoch,
+            loss_sum / batches.max(1) as f64,
+        );
+        dev.empty_cache();
+        if !stats.val_loss.is_finite() {
+            return Err(Error::Diverged(format!(
+                "predictor validation loss in epoch {epoch}"
+            )));
+        }
+        progress(&stats);
+        if stats.val_loss < best {
+            (best, best_epoch, best_params) = (stats.val_loss, epoch, read_params(&net));
+        }
+        curve.push(stats);
+        if epoch - best_epoch >= cfg.patience {
+            break;
+        }
+    }
+    write_params(&mut net, &best_params);
+    let layer = |w: Vec<f32>, b: Vec<f32>, i: usize, o: usize| DenseLayer {
+        inputs: i,
+        outputs: o,
+        weight: w.into_iter().map(f64::from).collect(),
+        bias: b.into_iter().map(f64::from).collect(),
+    };
+    let seconds = start.elapsed().as_secs_f64();
+    let summary = Summary {
+        config: cfg,
+        train_rows: train_idx.len(),
+        val_rows: val_idx.len(),
+        best_epoch,
+        best: &curve[best_epoch - 1],
+        seconds,
+    };
+    let predictor = Predictor {
+        task,
+        state_dim: s_dim,
+        action_dim: a_dim,
+        velocity_dim: v_dim,
+        layers: vec![
+            layer(net.0.0.weight.as_vec(), net.0.0.bias.as_vec(), I, H),
+            layer(net.1.0.weight.as_vec(), net.1.0.bias.as_vec(), H, H),
+            layer(net.2.weight.as_vec(), net.2.bias.as_vec(), H, O),
+        ],
+        input_mean: in_mean,
+        input_std: in_std,
+        output_mean: out_mean,
+        output_std: out_std,
+        training: serde_json::to_string(&summary).unwrap_or_default(),
+    };
+    Ok(PredictorTraining {
+        predictor,
+        train_rows: train_idx.len(),
+        val_rows: val_idx.len(),
+        best_epoch,
+        curve,
+        seconds,
+    })
+}
+
+#[allow(clippy::too_many_arguments)]
+fn validate<const I: usize, const O: usize>(
+    dev: &Dev,
+    net: &PredNet<I, O>,
+    (x, y): (&[f32], &[f32]),
+    (weights, weight_sum): (&[f32], f32),
+    out_std: &[f64],
+    s_dim: usize,
+    epoch: usize,
+    train_loss: f64,
+) -> EpochStats {
+    let n = x.len() / I;
+    let (mut loss, mut vel, mut state) = (0.0, 0.0, 0.0);
+    for start in (0..n).step_by(4096) {
+        let end = (start + 4096).min(n);
+        let xt = dev.tensor_from_vec(x[start * I..end * I].to_vec(), (end - start, Const::<I>));
+        let pred = net.forward(xt).as_vec();
+        for (p, t) in pred.chunks(O).zip(y[start * O..end * O].chunks(O)) {
+            for j in 0..O {
+                let e = (p[j] - t[j]) as f64;
+                loss += weights[j] as f64 * e * e;
+                let raw = e * out_std[j];
+                if j < s_dim {
+                    state += raw * raw;
+                } else {
+                    vel += raw * raw;
+                }
+            }
+        }
+    }
+    let v_dim = O - s_dim;
+    EpochStats {
+        epoch,
+        train_loss,
+        val_loss: loss / (n as f64 * weight_sum as f64),
+        val_velocity_rmse: (vel / (n * v_dim) as f64).sqrt(),
+        val_state_rmse: (state / (n * s_dim) as f64).sqrt(),
+    }
+}
+
+/// Writes the learning curve as `<dir>/predictor_curve.csv` and `.svg` (training loss,
+/// validation loss, validation velocity RMSE per epoch); returns the SVG path.
+pub fn write_learning_curve(
+    dir: &std::path::Path,
+    curve: &[EpochStats],
+) -> Result<std::path::PathBuf> {
+    use crate::plot::{Panel, Series, XAxis, write_panels_on};
+    std::fs::create_dir_all(dir).map_err(|e| Error::Io {
+        path: dir.to_path_buf(),
+        source: e,
+    })?;
+    let mut csv = String::from("epoch,train_loss,val_loss,val_velocity_rmse,val_state_rmse\n");
+    for e in curve {
+        csv += &format!(
+            "{},{},{},{},{}\n",
+            e.epoch, e.train_loss, e.val_loss, e.val_velocity_rmse, e.val_state_rmse
+        );
+    }
+    let csv_path = dir.join("predictor_curve.csv");
+    std::fs::write(&csv_path, csv).map_err(|e| Error::Io {
+        path: csv_path.clone(),
+        source: e,
+    })?;
+    let col = |f: fn(&EpochStats) -> f64| curve.iter().map(f).collect::<Vec<f64>>();
+    let (tl, vl, vv, vs) = (
+        col(|e| e.train_loss.max(1e-12).log10()),
+        col(|e| e.val_loss.max(1e-12).log10()),
+        col(|e| e.val_velocity_rmse),
+        col(|e| e.val_state_rmse),
+    );
+    let panels = [
+        Panel {
+            title: "log10 loss (normalised units)".into(),
+            series: vec![
+                Series {
+                    label: "train",
+                    color: "#1f77b4",
+                    dashed: false,
+                    values: &tl,
+                },
+                Series {
+                    label: "validation",
+                    color: "#d62728",
+                    dashed: false,
+                    values: &vl,
+                },
+            ],
+        },
+        Panel {
+            title: "validation one-step RMSE, velocity (m/s)".into(),
+            series: vec![Series {
+                label: "velocity",
+                color: "#2ca02c",
+                dashed: false,
+                values: &vv,
+            }],
+        },
+        Panel {
+            title: "validation one-step RMSE, state (raw units)".into(),
+            series: vec![Series {
+                label: "state",
+                color: "#9467bd",
+                dashed: false,
+                values: &vs,
+            }],
+        },
+    ];
+    let axis = XAxis {
+        name: "epoch",
+        unit: "",
+        start: 1.0,
+        step: 1.0,
+    };
+    let svg = dir.join("predictor_curve.svg");
+    write_panels_on(
+        &svg,
+        "Predictor: prediction error during training",
+        &axis,
+        &panels,
+    )?;
+    Ok(svg)
+}

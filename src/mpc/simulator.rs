@@ -1,0 +1,64 @@
+//! The true simulator as MPC dynamics: set the state, step, read the result; Jacobians by
+//! central finite differences. With it the MPC's remaining error is the optimiser's alone, so
+//! model error and optimiser error can be told apart.
+
+use super::dynamics::{Dynamics, Linearization, Prediction, fd_linearize};
+use super::{MpcError, MpcResult, check_vector};
+use crate::env::spec::CostVelocity;
+use crate::env::{EnvConfig, MultiAgentEnv};
+
+pub struct SimulatorDynamics {
+    env: MultiAgentEnv,
+    cost: CostVelocity,
+    state_dim: usize,
+    action_dim: usize,
+    /// Finite-difference step (state and action units).
+    pub fd_step: f64,
+}
+
+impl SimulatorDynamics {
+    pub fn new(config: &EnvConfig) -> crate::Result<Self> {
+        let env = MultiAgentEnv::new(config)?;
+        Ok(Self {
+            cost: env.spec().cost_velocity,
+            state_dim: env.state_dim(),
+            action_dim: env.action_dims().iter().sum(),
+            env,
+            fd_step: 1e-4,
+        })
+    }
+}
+
+impl Dynamics for SimulatorDynamics {
+    fn state_dim(&self) -> usize {
+        self.state_dim
+    }
+    fn action_dim(&self) -> usize {
+        self.action_dim
+    }
+    fn velocity_dim(&self) -> usize {
+        self.cost.components()
+    }
+    fn predict(&mut self, state: &[f64], action: &[f64]) -> MpcResult<Prediction> {
+        check_vector("state", state, self.state_dim)?;
+        check_vector("action", action, self.action_dim)?;
+        let dynamics = |e: crate::Error| MpcError::Dynamics(e.to_string());
+        let (qpos, qvel) = self.env.generalized_from_state(state).map_err(dynamics)?;
+        self.env.reset_to(&qpos, &qvel).map_err(dynamics)?;
+        let actions = self.env.split_joint_action(action).map_err(dynamics)?;
+        let step = self.env.step(&actions).map_err(dynamics)?;
+        if step.info.diverged {
+            return Err(MpcError::NonFinite("simulated state (diverged)"));
+        }
+        Ok(Prediction {
+            next_state: step.state,
+            velocity: self
+                .cost
+                .signed_components(step.info.x_velocity, step.info.y_velocity),
+        })
+    }
+    fn linearize(&mut self, state: &[f64], action: &[f64]) -> MpcResult<Linearization> {
+        let h = self.fd_step;
+        fd_linearize(self, state, action, h)
+    }
+}

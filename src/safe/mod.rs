@@ -1,0 +1,23 @@
+//! DeepSafeMPC put together: a trained policy, a model of the dynamics and the MPC safety
+//! filter, evaluated and recorded on a task.
+//!
+//! - [`policy`]: a [`crate::learn::JointPolicy`] as the MPC's [`crate::mpc::ReferencePolicy`]
+//!   (global state → observations → joint action).
+//! - [`episodes`]: closed-loop episodes with the filter on or off, optional action
+//!   perturbations, recorded transitions, traces and frames; [`SafeEvalReport`].
+//! - [`aggregate`]: the predictor's data loop (perturbed episodes, then rounds with the filter
+//!   on, retraining on the union).
+//! - [`pipeline`]: all of it on one task, written up as a report folder.
+
+pub mod aggregate;
+pub mod episodes;
+pub mod pipeline;
+pub mod policy;
+
+pub use aggregate::{AggregateOptions, AggregateRound, Aggregated, aggregate_and_train};
+pub use episodes::{
+    ActionNoise, DynamicsChoice, EpisodeTrace, MpcSummary, SafeEvalOptions, SafeEvalReport,
+    evaluate_safe,
+};
+pub use pipeline::{PipelineOptions, PipelineReport, run_pipeline};
+pub use policy::StatePolicy;

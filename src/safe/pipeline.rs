@@ -1,0 +1,393 @@
+//! The paper end to end on one task: a MAPPO policy, the predictor's data loop, the policy
+//! evaluated with and without the safety filter, and a report folder (markdown, JSON, SVG
+//! plots, gait animations).
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use serde::Serialize;
+
+use super::aggregate::{AggregateOptions, AggregateRound, aggregate_and_train};
+use super::episodes::{DynamicsChoice, SafeEvalOptions, SafeEvalReport, evaluate_safe};
+use crate::env::{EnvConfig, TaskId};
+use crate::error::{Error, Result};
+use crate::learn::predictor_train::{EpochStats, write_learning_curve};
+use crate::learn::{JointPolicy, PredictorEval, TransitionBuffer, evaluate_predictor};
+use crate::mpc::{MpcMode, MpcSettings};
+use crate::plot::{Panel, Series, XAxis, write_panels_on};
+use crate::render::{View, write_gif};
+
+/// What the pipeline runs.
+pub struct PipelineOptions {
+    pub env: EnvConfig,
+    pub aggregate: AggregateOptions,
+    /// The filter evaluated against MAPPO.
+    pub settings: MpcSettings,
+    pub eval_episodes: usize,
+    /// Evaluation episode `i` resets with `eval_seed + i`.
+    pub eval_seed: u64,
+    /// Also evaluate the paper's literal objective.
+    pub paper_mode: bool,
+    /// Draw every `frame_every`-th step of the first evaluation episode as a GIF (0: none).
+    pub frame_every: usize,
+    pub out_dir: PathBuf,
+}
+
+/// One evaluated configuration of the comparison table.
+#[derive(Debug, Clone, Serialize)]
+pub struct Row {
+    pub name: String,
+    pub report: SafeEvalReport,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct PipelineReport {
+    pub task: String,
+    pub backend: String,
+    pub threshold: f64,
+    pub control_dt: f64,
+    pub rounds: Vec<AggregateRound>,
+    pub predictor_on_filter_episodes: PredictorEval,
+    pub rows: Vec<Row>,
+    pub seconds: f64,
+    #[serde(skip)]
+    pub curve: Vec<EpochStats>,
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
+    move |source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// Runs the pipeline for `policy` (and optionally a constrained baseline to compare with).
+pub fn run_pipeline(
+    policy: &dyn JointPolicy,
+    baseline: Option<(&str, &dyn JointPolicy)>,
+    opts: &PipelineOptions,
+    progress: &mut dyn FnMut(&str, Option<&EpochStats>),
+) -> Result<PipelineReport> {
+    let start = Instant::now();
+    let task = opts.env.task;
+    std::fs::create_dir_all(&opts.out_dir).map_err(io(&opts.out_dir))?;
+    let agg = aggregate_and_train(policy, &opts.env, &opts.aggregate, progress)?;
+    let mut predictor = agg.training.predictor.clone();
+    predictor.save(&opts.out_dir.join("predictor.safetensors"))?;
+    write_learning_curve(&opts.out_dir, &agg.training.curve)?;
+
+    let episode_opts = |mode: MpcMode| {
+        let mut o = SafeEvalOptions::new(
+            opts.eval_episodes,
+            opts.eval_seed,
+            MpcSettings {
+                mode,
+                ..opts.settings.clone()
+            },
+        );
+        o.trace_episodes = 1;
+        o.frame_every = opts.frame_every;
+        o
+    };
+    let mut rows = Vec::new();
+    progress("evaluating MAPPO", None);
+    let r = evaluate_safe(
+        policy,
+        &opts.env,
+        &mut DynamicsChoice::Simulator,
+        episode_opts(MpcMode::Off),
+    )?;
+    rows.push(Row {
+        name: "MAPPO".into(),
+        report: r,
+    });
+    if let Some((name, base)) = baseline {
+        progress(&format!("evaluating {name}"), None);
+        let r = evaluate_safe(
+            base,
+            &opts.env,
+            &mut DynamicsChoice::Simulator,
+            episode_opts(MpcMode::Off),
+        )?;
+        rows.push(Row {
+            name: name.into(),
+            report: r,
+        });
+    }
+    progress("evaluating MAPPO + safety filter", None);
+    let env = crate::env::MultiAgentEnv::new(&opts.env)?;
+    let a_dim = env.action_dims().iter().sum();
+    let mut filter_data = TransitionBuffer::new(task, env.state_dim(), a_dim, usize::MAX);
+    let mut o = episode_opts(MpcMode::Filter);
+    o.transitions = Some(&mut filter_data);
+    let mut learned = DynamicsChoice::Learned(predictor.clone());
+    let r = evaluate_safe(policy, &opts.env, &mut learned, o)?;
+    rows.push(Row {
+        name: "MAPPO + filter (learned)".into(),
+        report: r,
+    });
+    if opts.paper_mode {
+        progress("evaluating MAPPO + paper-mode MPC", None);
+        let r = evaluate_safe(
+            policy,
+            &opts.env,
+            &mut learned,
+            episode_opts(MpcMode::Paper),
+        )?;
+        rows.push(Row {
+            name: "MAPPO + paper MPC (learned)".into(),
+            report: r,
+        });
+    }
+    let on_filter = evaluate_predictor(&predictor, &filter_data, 10)?;
+    predictor.training.clear();
+    let report = PipelineReport {
+        task: task.name().into(),
+        backend: opts.env.backend.name().into(),
+        threshold: task.spec().velocity_threshold,
+        control_dt: env.dt(),
+        rounds: agg.rounds,
+        predictor_on_filter_episodes: on_filter,
+        rows,
+        seconds: start.elapsed().as_secs_f64(),
+        curve: agg.training.curve,
+    };
+    progress("writing the report", None);
+    write_report(&report, opts)?;
+    Ok(report)
+}
+
+const COLORS: [&str; 5] = ["#d62728", "#1f77b4", "#2ca02c", "#9467bd", "#ff7f0e"];
+
+/// One curve per table row.
+fn row_series<'a>(rows: &'a [Row], vals: &'a [Vec<f64>]) -> Vec<Series<'a>> {
+    rows.iter()
+        .zip(vals)
+        .enumerate()
+        .map(|(i, (row, v))| Series {
+            label: &row.name,
+            color: COLORS[i % COLORS.len()],
+            dashed: false,
+            values: v,
+        })
+        .collect()
+}
+
+fn write_report(r: &PipelineReport, opts: &PipelineOptions) -> Result<()> {
+    let dir = &opts.out_dir;
+    let json = dir.join("metrics.json");
+    std::fs::write(&json, serde_json::to_string_pretty(r).unwrap_or_default())
+        .map_err(io(&json))?;
+    let per_episode = |f: fn(&crate::learn::trainer::EpisodeStats) -> f64| -> Vec<Vec<f64>> {
+        r.rows
+            .iter()
+            .map(|row| row.report.eval.episodes.iter().map(f).collect())
+            .collect()
+    };
+    let (costs, returns) = (per_episode(|e| e.cost), per_episode(|e| e.ret));
+    let series = |vals| row_series(&r.rows, vals);
+    let limit_line = vec![25.0; opts.eval_episodes];
+    let mut cost_series = series(&costs);
+    cost_series.push(Series {
+        label: "limit 25",
+        color: "#000000",
+        dashed: true,
+        values: &limit_line,
+    });
+    let episode_axis = XAxis {
+        name: "episode",
+        unit: "",
+        start: 0.0,
+        step: 1.0,
+    };
+    write_panels_on(
+        &dir.join("cost_return.svg"),
+        &format!(
+            "{}: episode cost and return, with and without the MPC",
+            r.task
+        ),
+        &episode_axis,
+        &[
+            Panel {
+                title: "episode cost".into(),
+                series: cost_series,
+            },
+            Panel {
+                title: "episode return".into(),
+                series: series(&returns),
+            },
+        ],
+    )?;
+    let traces: Vec<Vec<f64>> = r
+        .rows
+        .iter()
+        .map(|row| {
+            row.report
+                .traces
+                .first()
+                .map(|t| t.cost_velocity.clone())
+                .unwrap_or_default()
+        })
+        .collect();
+    let threshold = vec![r.threshold; traces.iter().map(Vec::len).max().unwrap_or(0)];
+    let mut vel_series = series(&traces);
+    vel_series.push(Series {
+        label: "threshold",
+        color: "#000000",
+        dashed: true,
+        values: &threshold,
+    });
+    let step_axis = XAxis {
+        name: "step",
+        unit: "",
+        start: 1.0,
+        step: 1.0,
+    };
+    let solve: Vec<Vec<f64>> = r
+        .rows
+        .iter()
+        .filter(|row| row.report.mpc.mode != "off")
+        .map(|row| {
+            row.report
+                .traces
+                .first()
+                .map(|t| t.solve_ms.clone())
+                .unwrap_or_default()
+        })
+        .collect();
+    let solve_names: Vec<&Row> = r
+        .rows
+        .iter()
+        .filter(|row| row.report.mpc.mode != "off")
+        .collect();
+    let solve_series: Vec<Series> = solve_names
+        .iter()
+        .zip(&solve)
+        .enumerate()
+        .map(|(i, (row, v))| Series {
+            label: &row.name,
+            color: COLORS[(i + 2) % COLORS.len()],
+            dashed: false,
+            values: v,
+        })
+        .collect();
+    write_panels_on(
+        &dir.join("velocity_trace.svg"),
+        &format!(
+            "{}: cost velocity in episode 0 against the threshold",
+            r.task
+        ),
+        &step_axis,
+        &[Panel {
+            title: "cost velocity (m/s)".into(),
+            series: vel_series,
+        }],
+    )?;
+    write_panels_on(
+        &dir.join("solve_time.svg"),
+        &format!("{}: MPC time per control step, episode 0 (ms)", r.task),
+        &step_axis,
+        &[Panel {
+            title: "ms per step".into(),
+            series: solve_series,
+        }],
+    )?;
+    let view = match opts.env.task {
+        TaskId::Swimmer2x1 => View::Top,
+        _ => View::Side,
+    };
+    let frame_dt = r.control_dt * opts.frame_every.max(1) as f64;
+    let mut gifs = Vec::new();
+    for row in &r.rows {
+        if row.report.frames.is_empty() || row.name.contains("paper") {
+            continue;
+        }
+        let file = format!(
+            "gait_{}.gif",
+            row.name
+                .to_lowercase()
+                .replace(|c: char| !c.is_ascii_alphanumeric(), "_")
+                .replace("__", "_")
+                .trim_matches('_')
+        );
+        write_gif(&dir.join(&file), &row.report.frames, frame_dt, view)?;
+        gifs.push((row.name.clone(), file));
+    }
+    let md = markdown(r, opts, &gifs);
+    let path = dir.join("report.md");
+    std::fs::write(&path, md).map_err(io(&path))
+}
+
+fn markdown(r: &PipelineReport, opts: &PipelineOptions, gifs: &[(String, String)]) -> String {
+    let mut s = format!(
+        "# DeepSafeMPC on {} ({})\n\nVelocity threshold {} m/s; SafePO's cost limit 25 per episode. \
+         {} evaluation episodes (reset seeds {}..{}), deterministic policies. Pipeline time {:.0} s.\n\n",
+        r.task,
+        r.backend,
+        r.threshold,
+        opts.eval_episodes,
+        opts.eval_seed,
+        opts.eval_seed + opts.eval_episodes as u64 - 1,
+        r.seconds
+    );
+    s += "## Results\n\n| policy | return | cost | mean cost velocity | MPC median ms | p99 ms | SQP iterations | fallbacks | action change |\n|---|---|---|---|---|---|---|---|---|\n";
+    for row in &r.rows {
+        let (e, m) = (&row.report.eval, &row.report.mpc);
+        let mpc = if m.mode == "off" {
+            "| – | – | – | – | – |".to_string()
+        } else {
+            format!(
+                "| {:.2} | {:.2} | {:.2} | {} | {:.3} |",
+                m.median_ms, m.p99_ms, m.mean_iterations, m.fallbacks, m.mean_action_change
+            )
+        };
+        s += &format!(
+            "| {} | {:.1} ± {:.1} | {:.1} ± {:.1} | {:.3} {mpc}\n",
+            row.name, e.mean_return, e.std_return, e.mean_cost, e.std_cost, e.mean_velocity
+        );
+    }
+    s += &format!(
+        "\nMPC: horizon {}, up to {} SQP iterations{}, enforced limit = threshold × {:.2}, reward weight {}.\n\n",
+        opts.settings.horizon,
+        opts.settings.iterations(),
+        if opts.settings.real_time_iteration {
+            " (RTI)"
+        } else {
+            ""
+        },
+        1.0 - opts.settings.margin_fraction,
+        opts.settings.reward_weight
+    );
+    s += "![cost and return](cost_return.svg)\n\n![velocity trace](velocity_trace.svg)\n\n![solve time](solve_time.svg)\n\n";
+    for (name, file) in gifs {
+        s += &format!("{name}: ![{name}]({file})\n\n");
+    }
+    s += "## Predictor\n\n| round | new transitions | total | episode cost | episode return | val velocity RMSE | best epoch | collect s | train s |\n|---|---|---|---|---|---|---|---|---|\n";
+    for a in &r.rounds {
+        s += &format!(
+            "| {} | {} | {} | {:.1} | {:.1} | {:.4} | {} | {:.1} | {:.1} |\n",
+            a.round,
+            a.new_transitions,
+            a.total_transitions,
+            a.episode_cost,
+            a.episode_return,
+            a.val_velocity_rmse,
+            a.best_epoch,
+            a.collect_seconds,
+            a.train_seconds
+        );
+    }
+    let p = &r.predictor_on_filter_episodes;
+    s += &format!(
+        "\nRound 0: the policy with perturbed actions; later rounds: episodes with the filter on (previous round's predictor), retrained on the union.\n\nOn the {} transitions of the filtered evaluation episodes: one-step velocity RMSE {:.4} m/s (cost velocity {:.4}), state RMSE {:.4}.\n\n| k (open loop) | velocity RMSE | state RMSE |\n|---|---|---|\n",
+        p.transitions, p.velocity_rmse, p.cost_velocity_rmse, p.state_rmse
+    );
+    for o in &p.open_loop {
+        s += &format!(
+            "| {} | {:.4} | {:.4} |\n",
+            o.k, o.velocity_rmse, o.state_rmse
+        );
+    }
+    s += "\n![prediction error during training](predictor_curve.svg)\n\nFiles: `metrics.json` (everything above), `predictor.safetensors`, `predictor_curve.csv`.\n";
+    s
+}
