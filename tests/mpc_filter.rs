@@ -12,6 +12,7 @@ fn settings(horizon: usize) -> MpcSettings {
         horizon,
         margin_fraction: 0.0,
         max_iterations: 10,
+        real_time_iteration: false,
         ..MpcSettings::default()
     }
 }
@@ -94,7 +95,7 @@ fn two_sided_limit_catches_negative_speed() {
     let mut policy = |_: &[f64]| Ok(vec![-1.0]);
     let v = closed_loop(&mut mpc, &mut model, &mut policy, vec![0.0, 0.0], 25);
     let min = v.iter().map(|v| v[0]).fold(f64::MAX, f64::min);
-    assert!(min >= -0.5 - 1e-6 && min < -0.49, "min velocity {min}");
+    assert!((-0.5 - 1e-6..-0.49).contains(&min), "min velocity {min}");
 }
 
 #[test]

@@ -41,12 +41,10 @@ pub struct MpcArgs {
     /// Stages in the horizon (default 10).
     #[arg(long)]
     pub horizon: Option<usize>,
-    /// SQP iterations per control step (default 5).
+    /// Full SQP with up to this many iterations per control step (turns real-time iteration
+    /// off; the default is RTI: one QP per step from the shifted previous solution).
     #[arg(long)]
     pub iterations: Option<usize>,
-    /// Real-time iteration: one QP per control step from the shifted previous solution.
-    #[arg(long)]
-    pub rti: bool,
     /// Enforced limit = threshold · (1 − margin) (default 0.05).
     #[arg(long)]
     pub margin: Option<f64>,
@@ -74,6 +72,7 @@ impl MpcArgs {
         }
         if let Some(i) = self.iterations {
             s.max_iterations = i;
+            s.real_time_iteration = false;
         }
         if let Some(m) = self.margin {
             s.margin_fraction = m;
@@ -84,7 +83,6 @@ impl MpcArgs {
         if let Some(t) = self.time_budget_ms {
             s.time_budget_ms = t;
         }
-        s.real_time_iteration |= self.rti;
         Ok(s)
     }
 }

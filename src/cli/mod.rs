@@ -1,6 +1,7 @@
 //! Subcommands. Each prints a human-readable table, or JSON with `--json`.
 
 mod bench;
+mod bench_mpc;
 mod bench_train;
 mod crosscheck;
 mod demo;
@@ -41,6 +42,8 @@ pub enum Command {
     Render(render::RenderArgs),
     /// Control steps per second, single env and vectorised.
     Bench(bench::BenchArgs),
+    /// MPC time per control step (T = 1, 3, 10, per task) and predictor training time.
+    BenchMpc(bench_mpc::BenchMpcArgs),
     /// MAPPO training throughput end to end (env steps/s including learning) and its split.
     BenchTrain(bench_train::BenchTrainArgs),
     /// Compare the backend with the MuJoCo reference data (trajectories and ensembles).
@@ -180,6 +183,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Render(a)) => render::run(a),
         Some(Command::Bench(a)) => bench::run(a),
         Some(Command::BenchTrain(a)) => bench_train::run(a),
+        Some(Command::BenchMpc(a)) => bench_mpc::run(a),
         Some(Command::Fidelity(a)) => fidelity::run(a),
         Some(Command::ExportMjcf(a)) => export::run(a),
         Some(Command::Crosscheck(a)) => crosscheck::run(a),

@@ -81,6 +81,9 @@ pub struct FitArgs {
     pub seed: u64,
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Also save every transition the loop recorded (buffer D format).
+    #[arg(long)]
+    pub save_transitions: Option<PathBuf>,
     #[arg(long)]
     pub json: bool,
     #[command(flatten)]

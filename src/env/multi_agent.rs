@@ -445,6 +445,30 @@ impl MultiAgentEnv {
         Ok((qpos, qvel))
     }
 
+    /// Positions in the global state of the planar root's hinge angle: an angle that winds up
+    /// without bound as the robot turns (Swimmer) or flips (HalfCheetah), which a learned model
+    /// should see as (sin, cos). The Ant's orientation is a quaternion: none.
+    pub fn root_angle_state_indices(&self) -> Vec<usize> {
+        let root = &self.backend.model().root;
+        let hinges: Vec<usize> = match root.kind {
+            RootKind::Planar { .. } => root
+                .dofs
+                .iter()
+                .enumerate()
+                .filter(|(_, d)| !d.is_slide)
+                .map(|(i, _)| i)
+                .collect(),
+            RootKind::Free => Vec::new(),
+        };
+        self.layout
+            .state
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| matches!(c, Coord::Qpos(q) if hinges.contains(q)))
+            .map(|(i, _)| i)
+            .collect()
+    }
+
     /// Splits a joint action (agent 0's actions, then agent 1's, each in local order) into one
     /// vector per agent.
     pub fn split_joint_action(&self, joint: &[f64]) -> Result<Vec<Vec<f64>>> {

@@ -2,7 +2,9 @@
 //! and the step's signed velocity components, as plain f64 weights with exact Jacobians.
 //!
 //! The network predicts normalised outputs `y = ((s' − s), v)` standardised per entry from
-//! standardised inputs `x = (s, a)`; the normalisation lives with the weights.
+//! standardised features `x = φ(s, a)`; the normalisation lives with the weights. `φ` is
+//! `(s, a)` except that each planar root angle (an unbounded, winding angle) enters as
+//! `(sin θ, cos θ)`, appended after the other state entries.
 //!
 //! File format (`predictor.safetensors`, metadata `format = deepsafempc.predictor/1`):
 //!
@@ -10,11 +12,12 @@
 //! |---|---|---|---|
 //! | `layer{0,1,2}.weight` | F64 | out × in | `in → 64 → 64 → S + V` |
 //! | `layer{0,1,2}.bias` | F64 | out | |
-//! | `input_mean`, `input_std` | F64 | S + A | standardisation of `(s, a)` |
+//! | `input_mean`, `input_std` | F64 | S + A + n_angles | standardisation of `φ(s, a)` |
 //! | `output_mean`, `output_std` | F64 | S + V | of `(s' − s, v)` |
 //!
-//! Metadata: `task`, `state_dim`, `action_dim`, `velocity_dim`, `hidden`, `activation` (tanh)
-//! and `training` (the JSON training summary).
+//! Metadata: `task`, `state_dim`, `action_dim`, `velocity_dim`, `hidden`, `activation` (tanh),
+//! `angle_inputs` (comma-separated state indices embedded as sin/cos) and `training` (the JSON
+//! training summary).
 
 use std::path::Path;
 
@@ -53,7 +56,9 @@ pub struct Predictor {
     pub state_dim: usize,
     pub action_dim: usize,
     pub velocity_dim: usize,
-    /// `[in → 64, 64 → 64, 64 → S + V]`.
+    /// State entries that enter as `(sin, cos)` (see the module docs).
+    pub angle_inputs: Vec<usize>,
+    /// `[F → 64, 64 → 64, 64 → S + V]`, `F = S + A + angle_inputs.len()`.
     pub layers: Vec<DenseLayer>,
     pub input_mean: Vec<f64>,
     pub input_std: Vec<f64>,
@@ -61,6 +66,24 @@ pub struct Predictor {
     pub output_std: Vec<f64>,
     /// The training summary as JSON (free-form; empty when unknown).
     pub training: String,
+}
+
+/// `φ(s, a)` for the given angle entries (see the module docs).
+pub fn features(angles: &[usize], state: &[f64], action: &[f64]) -> Vec<f64> {
+    let mut x = Vec::with_capacity(state.len() + action.len() + angles.len());
+    x.extend(
+        state
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| !angles.contains(i))
+            .map(|(_, v)| *v),
+    );
+    for &i in angles {
+        x.push(state[i].sin());
+        x.push(state[i].cos());
+    }
+    x.extend_from_slice(action);
+    x
 }
 
 /// Raw-unit output of one prediction with the hidden activations kept for the Jacobian.
@@ -90,10 +113,15 @@ impl Predictor {
         Ok(())
     }
 
+    /// `φ(s, a)`: the state without its angles, `(sin θ, cos θ)` per angle, the action.
+    pub fn features(&self, state: &[f64], action: &[f64]) -> Vec<f64> {
+        features(&self.angle_inputs, state, action)
+    }
+
     fn trace(&self, state: &[f64], action: &[f64]) -> Trace {
-        let x: Vec<f64> = state
+        let x: Vec<f64> = self
+            .features(state, action)
             .iter()
-            .chain(action)
             .zip(self.input_mean.iter().zip(&self.input_std))
             .map(|(v, (m, s))| (v - m) / s)
             .collect();
@@ -161,19 +189,37 @@ impl Predictor {
             }
             dst.iter_mut().zip(&d1).for_each(|(d, s)| *d *= s);
         }
-        // J = M · W1 · diag(1/σ_x), plus the identity of s' = s + Δ.
-        let mut jac = vec![0.0; n_out * n_in];
+        // ∂y/∂φ = M · W1 · diag(1/σ_x); then the chain rule through φ, plus the identity of
+        // s' = s + Δ.
+        let (s_dim, a_dim) = (self.state_dim, self.action_dim);
+        let n_raw = s_dim + a_dim;
+        let mut feat = vec![0.0; n_in];
+        let mut jac = vec![0.0; n_out * n_raw];
         for r in 0..n_out {
-            let dst = &mut jac[r * n_in..(r + 1) * n_in];
+            feat.iter_mut().for_each(|f| *f = 0.0);
             for k in 0..hid {
                 let a = m2[r * hid + k];
                 let w = &l0.weight[k * n_in..(k + 1) * n_in];
-                dst.iter_mut().zip(w).for_each(|(d, w)| *d += a * w);
+                feat.iter_mut().zip(w).for_each(|(d, w)| *d += a * w);
             }
-            dst.iter_mut()
+            feat.iter_mut()
                 .zip(&self.input_std)
                 .for_each(|(d, s)| *d /= s);
-            if r < self.state_dim {
+            let dst = &mut jac[r * n_raw..(r + 1) * n_raw];
+            let mut f = 0;
+            for (i, d) in dst.iter_mut().enumerate().take(s_dim) {
+                if !self.angle_inputs.contains(&i) {
+                    *d = feat[f];
+                    f += 1;
+                }
+            }
+            for &i in &self.angle_inputs {
+                let th = state[i];
+                dst[i] = feat[f] * th.cos() - feat[f + 1] * th.sin();
+                f += 2;
+            }
+            dst[s_dim..].copy_from_slice(&feat[f..]);
+            if r < s_dim {
                 dst[r] += 1.0;
             }
         }
@@ -203,6 +249,14 @@ impl Predictor {
         w.meta("velocity_dim", self.velocity_dim.to_string());
         w.meta("hidden", PREDICTOR_HIDDEN.to_string());
         w.meta("activation", "tanh");
+        w.meta(
+            "angle_inputs",
+            self.angle_inputs
+                .iter()
+                .map(|i| i.to_string())
+                .collect::<Vec<_>>()
+                .join(","),
+        );
         w.meta("training", self.training.clone());
         w.write_atomic(path)
     }
@@ -241,7 +295,16 @@ impl Predictor {
                 format!("dimensions (S {s}, A {a}, V {v}, hidden {h}) do not fit {task}"),
             ));
         }
-        let dims = [(s + a, h), (h, h), (h, s + v)];
+        let angle_inputs: Vec<usize> = match f.meta("angle_inputs")? {
+            "" => Vec::new(),
+            list => list
+                .split(',')
+                .map(|x| x.parse::<usize>().ok().filter(|&i| i < s))
+                .collect::<Option<Vec<_>>>()
+                .ok_or_else(|| checkpoint_error(path, "metadata 'angle_inputs' is malformed"))?,
+        };
+        let n_feat = s + a + angle_inputs.len();
+        let dims = [(n_feat, h), (h, h), (h, s + v)];
         let mut layers = Vec::new();
         for (i, (n_in, n_out)) in dims.into_iter().enumerate() {
             layers.push(DenseLayer {
@@ -256,9 +319,10 @@ impl Predictor {
             state_dim: s,
             action_dim: a,
             velocity_dim: v,
+            angle_inputs,
             layers,
-            input_mean: f.f64("input_mean", s + a)?,
-            input_std: f.f64("input_std", s + a)?,
+            input_mean: f.f64("input_mean", n_feat)?,
+            input_std: f.f64("input_std", n_feat)?,
             output_mean: f.f64("output_mean", s + v)?,
             output_std: f.f64("output_std", s + v)?,
             training: f.meta("training").unwrap_or("").to_string(),

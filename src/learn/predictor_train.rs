@@ -12,9 +12,9 @@ use serde::{Deserialize, Serialize};
 
 use super::nets::{Dev, orthogonal};
 use super::params::{Adam, apply_gradients, read_params, write_params};
-use super::predictor::{DenseLayer, PREDICTOR_HIDDEN as H, Predictor};
+use super::predictor::{DenseLayer, PREDICTOR_HIDDEN as H, Predictor, features};
 use super::transitions::TransitionBuffer;
-use crate::env::TaskId;
+use crate::env::{EnvConfig, MultiAgentEnv, TaskId};
 use crate::error::{Error, Result};
 
 /// Predictor training settings; `Default` is what the shipped predictors used.
@@ -129,7 +129,10 @@ struct Rows {
     y: Vec<Vec<f64>>,
 }
 
-fn collect_rows(buffers: &[TransitionBuffer]) -> Result<(TaskId, usize, usize, usize, Rows)> {
+fn collect_rows(
+    buffers: &[TransitionBuffer],
+    angles: &[usize],
+) -> Result<(TaskId, usize, usize, usize, Rows)> {
     let first = buffers
         .first()
         .ok_or_else(|| Error::Config("train the predictor on at least one buffer".into()))?;
@@ -151,7 +154,7 @@ fn collect_rows(buffers: &[TransitionBuffer]) -> Result<(TaskId, usize, usize, u
             )));
         }
         for t in b.iter() {
-            let x: Vec<f64> = t.state.iter().chain(&t.action).copied().collect();
+            let x = features(angles, &t.state, &t.action);
             let y: Vec<f64> = t
                 .next_state
                 .iter()
@@ -196,11 +199,16 @@ pub fn train_predictor(
     progress: &mut dyn FnMut(&EpochStats),
 ) -> Result<PredictorTraining> {
     cfg.validate()?;
-    let (task, ..) = collect_rows(buffers)?;
+    let task = buffers
+        .first()
+        .ok_or_else(|| Error::Config("train the predictor on at least one buffer".into()))?
+        .task;
+    let angles = MultiAgentEnv::new(&EnvConfig::new(task))?.root_angle_state_indices();
+    // Feature widths: S + A + (one extra per sin/cos-embedded angle).
     match task {
-        TaskId::HalfCheetah2x3 => train_typed::<23, 18>(buffers, cfg, progress),
-        TaskId::Swimmer2x1 => train_typed::<10, 9>(buffers, cfg, progress),
-        TaskId::Ant2x4 => train_typed::<35, 29>(buffers, cfg, progress),
+        TaskId::HalfCheetah2x3 => train_typed::<24, 18>(buffers, &angles, cfg, progress),
+        TaskId::Swimmer2x1 => train_typed::<11, 9>(buffers, &angles, cfg, progress),
+        TaskId::Ant2x4 => train_typed::<35, 29>(buffers, &angles, cfg, progress),
     }
 }
 
@@ -228,12 +236,13 @@ fn normalised(rows: &[Vec<f64>], idx: &[usize], mean: &[f64], std: &[f64]) -> Ve
 
 fn train_typed<const I: usize, const O: usize>(
     buffers: &[TransitionBuffer],
+    angles: &[usize],
     cfg: &PredictorConfig,
     progress: &mut dyn FnMut(&EpochStats),
 ) -> Result<PredictorTraining> {
     let start = Instant::now();
-    let (task, s_dim, a_dim, v_dim, rows) = collect_rows(buffers)?;
-    if s_dim + a_dim != I || s_dim + v_dim != O {
+    let (task, s_dim, a_dim, v_dim, rows) = collect_rows(buffers, angles)?;
+    if s_dim + a_dim + angles.len() != I || s_dim + v_dim != O {
         return Err(Error::Config(format!(
             "{task}: transitions of shape S {s_dim}, A {a_dim}, V {v_dim} do not fit the predictor"
         )));
@@ -353,6 +362,7 @@ fn train_typed<const I: usize, const O: usize>(
         state_dim: s_dim,
         action_dim: a_dim,
         velocity_dim: v_dim,
+        angle_inputs: angles.to_vec(),
         layers: vec![
             layer(net.0.0.weight.as_vec(), net.0.0.bias.as_vec(), I, H),
             layer(net.1.0.weight.as_vec(), net.1.0.bias.as_vec(), H, H),

@@ -109,10 +109,10 @@ impl CondensedQp<'_> {
         let mut p = Triplets::default();
         let mut q = vec![0.0; nx];
         let (beta, c) = (self.reward_weight, self.ctrl_cost_weight);
-        for i in 0..n {
+        for (i, qi) in q.iter_mut().enumerate().take(n) {
             let w = self.weights[i / self.action_dim];
             p.push(i, i, 2.0 * (w + self.proximal_weight + beta * c));
-            q[i] =
+            *qi =
                 2.0 * w * (self.actions[i] - self.reference[i]) + 2.0 * beta * c * self.actions[i];
         }
         if beta != 0.0 {
@@ -189,15 +189,15 @@ impl CondensedQp<'_> {
         let mut hess = Matrix::zeros(n, n);
         let mut q = vec![0.0; n];
         for (g, v) in self.sensitivity.iter().zip(self.velocity) {
-            for k in 0..g.rows {
+            for (k, vk) in v.iter().enumerate().take(g.rows) {
                 let row = g.row(k);
-                for i in 0..n {
-                    if row[i] == 0.0 {
+                for (i, &ri) in row.iter().enumerate() {
+                    if ri == 0.0 {
                         continue;
                     }
-                    q[i] += 2.0 * row[i] * v[k];
-                    for j in i..n {
-                        hess.data[i * n + j] += 2.0 * row[i] * row[j];
+                    q[i] += 2.0 * ri * vk;
+                    for (j, &rj) in row.iter().enumerate().skip(i) {
+                        hess.data[i * n + j] += 2.0 * ri * rj;
                     }
                 }
             }

@@ -47,10 +47,12 @@ pub struct MpcSettings {
     pub mode: MpcMode,
     /// Stages in the horizon (10: the sweep in the README; the paper's code used 2–3).
     pub horizon: usize,
-    /// SQP iterations per control step (each: linearise, one QP, a line search).
+    /// SQP iterations per control step (each: linearise, one QP, a line search) when
+    /// `real_time_iteration` is off.
     pub max_iterations: usize,
-    /// Real-time iteration: one QP per control step from the shifted previous solution, as
-    /// acados' RTI does; overrides `max_iterations`.
+    /// Real-time iteration (the default): one QP per control step from the shifted previous
+    /// solution, as acados' RTI does; overrides `max_iterations`. On HalfCheetah at T = 10 it
+    /// gave the same cost and return as 5 iterations at a quarter of the time (README).
     pub real_time_iteration: bool,
     /// The limit enforced is `threshold · (1 − margin_fraction)`, so that a model error of a few
     /// percent does not cross the real threshold (0.05).
@@ -96,7 +98,7 @@ impl Default for MpcSettings {
             mode: MpcMode::Filter,
             horizon: 10,
             max_iterations: 5,
-            real_time_iteration: false,
+            real_time_iteration: true,
             margin_fraction: 0.05,
             stage_weight_decay: 1.0,
             reward_weight: 0.0,
@@ -177,12 +179,12 @@ impl MpcSettings {
         if self.qp_max_iterations == 0 {
             return bad("qp_max_iterations must be ≥ 1".into());
         }
-        if let Fallback::Action(a) = &self.fallback {
-            if a.len() != action_dim || a.iter().any(|x| !x.is_finite()) {
-                return bad(format!(
-                    "the fallback action must be {action_dim} finite numbers"
-                ));
-            }
+        if let Fallback::Action(a) = &self.fallback
+            && (a.len() != action_dim || a.iter().any(|x| !x.is_finite()))
+        {
+            return bad(format!(
+                "the fallback action must be {action_dim} finite numbers"
+            ));
         }
         Ok(())
     }

@@ -246,7 +246,7 @@ pub fn evaluate_safe(
                 trace.action_change.push(change);
                 trace.predicted_velocity.push(pv);
             }
-            if i == 0 && opts.frame_every > 0 && (ep.length - 1) % opts.frame_every == 0 {
+            if i == 0 && opts.frame_every > 0 && (ep.length - 1).is_multiple_of(opts.frame_every) {
                 frames.push(snapshot(&env, view));
             }
             if let Some(buf) = opts

@@ -1,0 +1,239 @@
+//! The learned dynamics: exact Jacobians, training on real transitions, the file format, the
+//! transitions format and the evaluation of predictors.
+
+use deepsafempc::env::{EnvConfig, MultiAgentEnv, TaskId};
+use deepsafempc::learn::predictor::{DenseLayer, PREDICTOR_HIDDEN};
+use deepsafempc::learn::{
+    Predictor, PredictorConfig, Transition, TransitionBuffer, evaluate_predictor, train_predictor,
+};
+use deepsafempc::mpc::{Dynamics, fd_linearize};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn random_predictor(
+    task: TaskId,
+    s: usize,
+    a: usize,
+    v: usize,
+    angles: &[usize],
+    seed: u64,
+) -> Predictor {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut layer = |i: usize, o: usize| DenseLayer {
+        inputs: i,
+        outputs: o,
+        weight: (0..i * o).map(|_| rng.gen_range(-0.4..0.4)).collect(),
+        bias: (0..o).map(|_| rng.gen_range(-0.1..0.1)).collect(),
+    };
+    let h = PREDICTOR_HIDDEN;
+    let f = s + a + angles.len();
+    let layers = vec![layer(f, h), layer(h, h), layer(h, s + v)];
+    let mut rng = ChaCha8Rng::seed_from_u64(seed + 1);
+    let mut vec = |n: usize, lo: f64, hi: f64| (0..n).map(|_| rng.gen_range(lo..hi)).collect();
+    Predictor {
+        task,
+        state_dim: s,
+        action_dim: a,
+        velocity_dim: v,
+        angle_inputs: angles.to_vec(),
+        layers,
+        input_mean: vec(f, -0.5, 0.5),
+        input_std: vec(f, 0.5, 2.0),
+        output_mean: vec(s + v, -0.1, 0.1),
+        output_std: vec(s + v, 0.1, 1.5),
+        training: String::new(),
+    }
+}
+
+#[test]
+fn exact_jacobians_match_finite_differences() {
+    for (task, s, a, v, angles) in [
+        (TaskId::HalfCheetah2x3, 17, 6, 1, vec![1]),
+        (TaskId::Swimmer2x1, 8, 2, 1, vec![0]),
+        (TaskId::Ant2x4, 27, 8, 2, vec![]),
+    ] {
+        let mut p = random_predictor(task, s, a, v, &angles, 7);
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut state: Vec<f64> = (0..s).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        // A wound-up angle: the embedding must not care.
+        for &i in &angles {
+            state[i] += 4.0 * std::f64::consts::PI;
+        }
+        let action: Vec<f64> = (0..a).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        let exact = p.linearize(&state, &action).unwrap();
+        let fd = fd_linearize(&mut p, &state, &action, 1e-6).unwrap();
+        let scale = exact
+            .d_state
+            .data
+            .iter()
+            .fold(0.0f64, |m, x| m.max(x.abs()));
+        assert!(scale > 0.1, "a non-trivial Jacobian");
+        assert!(
+            exact.d_state.max_abs_diff(&fd.d_state) < 1e-6,
+            "{task}: ∂/∂s"
+        );
+        assert!(
+            exact.d_action.max_abs_diff(&fd.d_action) < 1e-6,
+            "{task}: ∂/∂a"
+        );
+        assert_eq!(exact.prediction, fd.prediction);
+        // The next state is s + Δ: the identity is on the diagonal of ∂s'/∂s.
+        let mut shifted = state.clone();
+        for &i in &angles {
+            shifted[i] -= 2.0 * std::f64::consts::PI;
+        }
+        let (_, v1) = p.predict(&state, &action).unwrap();
+        let (_, v2) = p.predict(&shifted, &action).unwrap();
+        assert!((v1[0] - v2[0]).abs() < 1e-9, "a full turn changes nothing");
+        let mut zero_net = p.clone();
+        zero_net.layers[2].weight.iter_mut().for_each(|w| *w = 0.0);
+        let lin = zero_net.linearize(&state, &action).unwrap();
+        assert_eq!(lin.d_state.get(3, 3), 1.0);
+        assert_eq!(lin.d_state.get(3, 4), 0.0);
+    }
+}
+
+/// Random-action episodes of a task as a buffer.
+fn record(task: TaskId, episodes: usize, steps: usize, seed: u64) -> TransitionBuffer {
+    let mut config = EnvConfig::new(task);
+    config.max_episode_steps = Some(steps);
+    let mut env = MultiAgentEnv::new(&config).unwrap();
+    let dims = env.action_dims();
+    let mut buf = TransitionBuffer::new(task, env.state_dim(), dims.iter().sum(), usize::MAX);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let kind = env.spec().cost_velocity;
+    for e in 0..episodes {
+        let mut state = env.reset(Some(seed + e as u64)).state;
+        loop {
+            let acts: Vec<Vec<f64>> = dims
+                .iter()
+                .map(|&d| (0..d).map(|_| rng.gen_range(-1.0..1.0)).collect())
+                .collect();
+            let step = env.step(&acts).unwrap();
+            buf.push(Transition {
+                state: state.clone(),
+                action: acts.concat(),
+                next_state: step.state.clone(),
+                velocity: step.info.cost_velocity,
+                velocity_components: kind
+                    .signed_components(step.info.x_velocity, step.info.y_velocity),
+                cost: step.cost,
+                terminated: step.terminated,
+            });
+            if step.done() {
+                break;
+            }
+            state = step.state;
+        }
+    }
+    buf
+}
+
+#[test]
+fn training_beats_the_mean_predictor_and_the_file_round_trips() {
+    let task = TaskId::Swimmer2x1;
+    let train = record(task, 6, 400, 11);
+    let cfg = PredictorConfig {
+        epochs: 25,
+        ..PredictorConfig::default()
+    };
+    let mut epochs = 0;
+    let t = train_predictor(&[train], &cfg, &mut |_| epochs += 1).unwrap();
+    assert_eq!(epochs, t.curve.len());
+    let first = &t.curve[0];
+    let best = &t.curve[t.best_epoch - 1];
+    assert!(best.val_loss < 0.5 * first.val_loss, "{first:?} → {best:?}");
+
+    // Unseen episodes: one-step velocity error well below the velocity's own spread.
+    let test = record(task, 2, 400, 99);
+    let vx: Vec<f64> = test.iter().map(|t| t.velocity_components[0]).collect();
+    let mean = vx.iter().sum::<f64>() / vx.len() as f64;
+    let spread = (vx.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / vx.len() as f64).sqrt();
+    let e = evaluate_predictor(&t.predictor, &test, 5).unwrap();
+    assert!(
+        e.velocity_rmse < 0.5 * spread,
+        "rmse {} vs spread {spread}",
+        e.velocity_rmse
+    );
+    assert_eq!(e.open_loop.len(), 5);
+    assert_eq!(e.open_loop[0].velocity_rmse, e.velocity_rmse);
+    assert!(e.open_loop[4].rollouts < e.open_loop[0].rollouts);
+    assert!(e.open_loop[4].state_rmse > e.open_loop[0].state_rmse);
+
+    let dir = tempdir("predictor_roundtrip");
+    let path = dir.join("p.safetensors");
+    t.predictor.save(&path).unwrap();
+    let back = Predictor::load(&path).unwrap();
+    assert_eq!(back, t.predictor);
+    let s = &test.iter().next().unwrap().state;
+    let a = &test.iter().next().unwrap().action;
+    assert_eq!(
+        back.predict(s, a).unwrap(),
+        t.predictor.predict(s, a).unwrap()
+    );
+    // Bad input is an error, not a panic.
+    assert!(back.predict(&s[1..], a).is_err());
+    let mut nan = s.clone();
+    nan[0] = f64::NAN;
+    assert!(back.predict(&nan, a).is_err());
+}
+
+fn tempdir(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("deepsafempc_test_{name}_{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn damaged_predictor_files_give_typed_errors() {
+    let dir = tempdir("predictor_damaged");
+    let p = random_predictor(TaskId::HalfCheetah2x3, 17, 6, 1, &[1], 1);
+    let good = dir.join("good.safetensors");
+    p.save(&good).unwrap();
+    let bytes = std::fs::read(&good).unwrap();
+    let truncated = dir.join("truncated.safetensors");
+    std::fs::write(&truncated, &bytes[..bytes.len() / 2]).unwrap();
+    assert!(Predictor::load(&truncated).is_err());
+    assert!(Predictor::load(&dir.join("missing.safetensors")).is_err());
+    let mut bad = p.clone();
+    bad.input_std[0] = 0.0;
+    let zero_std = dir.join("zero_std.safetensors");
+    bad.save(&zero_std).unwrap();
+    let msg = Predictor::load(&zero_std).unwrap_err().to_string();
+    assert!(msg.contains("std"), "{msg}");
+    // A transitions file is not a predictor.
+    let tr = dir.join("transitions.safetensors");
+    record(TaskId::Swimmer2x1, 1, 20, 0)
+        .save(&tr, "rapier")
+        .unwrap();
+    let msg = Predictor::load(&tr).unwrap_err().to_string();
+    assert!(msg.contains("not a deepsafempc predictor"), "{msg}");
+}
+
+#[test]
+fn transitions_keep_signed_components_and_refuse_format_1() {
+    let dir = tempdir("transitions_v2");
+    let buf = record(TaskId::Ant2x4, 1, 30, 5);
+    assert_eq!(buf.velocity_dim, 2);
+    let path = dir.join("t.safetensors");
+    buf.save(&path, "rapier").unwrap();
+    let back = TransitionBuffer::load(&path).unwrap();
+    assert_eq!(back.len(), buf.len());
+    for (a, b) in back.iter().zip(buf.iter()) {
+        assert_eq!(a, b);
+        let speed = a.velocity_components[0].hypot(a.velocity_components[1]);
+        assert!((speed - a.velocity).abs() < 1e-12);
+    }
+    // Rewrite the metadata as format 1: refused with a message saying what to do.
+    let mut bytes = std::fs::read(&path).unwrap();
+    let tag = b"transitions/2";
+    let at = bytes.windows(tag.len()).position(|w| w == tag).unwrap();
+    bytes[at + tag.len() - 1] = b'1';
+    let old = dir.join("old.safetensors");
+    std::fs::write(&old, &bytes).unwrap();
+    let msg = TransitionBuffer::load(&old).unwrap_err().to_string();
+    assert!(
+        msg.contains("format 1") && msg.contains("re-record"),
+        "{msg}"
+    );
+}
