@@ -1,9 +1,15 @@
 # deepsafempc — common tasks. Everything is plain cargo underneath.
 
-.PHONY: run test bench bench-cli bench-train fidelity lint fmt assets render clean mujoco train policies
+.PHONY: run run-all demo test bench bench-cli bench-train bench-mpc mpc-table predictors fidelity lint fmt assets render clean mujoco train policies
 
-run:            ## every task for one episode: scripted gait and random actions
+run:            ## DeepSafeMPC end to end on HalfCheetah 2x3 (~2 min): report in out/run/halfcheetah-2x3/
 	cargo run --release
+
+run-all:        ## the same pipeline on all three tasks
+	cargo run --release -- run --task all
+
+demo:           ## every task for one episode: scripted gait, random actions, shipped policy
+	cargo run --release -- demo
 
 test:           ## the full test suite (needs ../shared/refdata or DEEPSAFEMPC_REFDATA)
 	cargo test
@@ -13,6 +19,21 @@ bench:          ## criterion benchmarks (control steps/s per task, single and ve
 
 bench-cli:      ## the same figures from the CLI, as JSON
 	cargo run --release -- bench --json
+
+bench-mpc:      ## MPC time per control step (T = 1, 3, 10 per task) and predictor training on 1e5 transitions
+	cargo run --release -- bench-mpc
+	cargo bench --bench mpc_step
+
+mpc-table:      ## the README's MPC comparison table (every shipped policy, filter off/on/paper, learned/simulator)
+	cargo build --release
+	tools/mpc_table.sh 10 3 50000
+
+predictors:     ## re-fit and re-ship the predictor beside each Rapier policy (~10 min)
+	for p in halfcheetah-2x3:halfcheetah-2x3 halfcheetah-2x3:halfcheetah-2x3-lag swimmer-2x1:swimmer-2x1; do \
+	  cargo run --release -- predictor fit --task $${p%%:*} --policy assets/policies/$${p##*:} --out assets/policies/$${p##*:} \
+	    --perturbed-episodes 32 --rounds 2 --filter-episodes 4 --config assets/policies/predictor_config.json; done
+	cargo run --release -- predictor fit --task ant-2x4 --policy assets/policies/ant-2x4 --out assets/policies/ant-2x4 \
+	  --perturbed-episodes 64 --rounds 2 --filter-episodes 6 --config assets/policies/ant-2x4/predictor_config.json
 
 bench-train:    ## MAPPO training throughput end to end (env steps/s incl. learning), per task
 	cargo run --release -- bench-train

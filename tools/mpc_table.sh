@@ -14,7 +14,7 @@ row() { # name task policy extra-args...
   local name=$1 task=$2 policy=$3; shift 3
   "$BIN" eval --task "$task" --policy "assets/policies/$policy" --seed "$SEED" --json "$@" > "$OUT/$name.json"
 }
-for t in halfcheetah-2x3 swimmer-2x1 ant-2x4; do
+for t in ${TASKS:-halfcheetah-2x3 swimmer-2x1 ant-2x4}; do
   row "$t-mappo" "$t" "$t" --episodes "$EPISODES"
   if [ -d "assets/policies/$t-lag" ]; then row "$t-lag" "$t" "$t-lag" --episodes "$EPISODES"; fi
   row "$t-filter" "$t" "$t" --episodes "$EPISODES" --mpc filter

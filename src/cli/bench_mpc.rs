@@ -69,13 +69,14 @@ pub fn run(args: BenchMpcArgs) -> anyhow::Result<()> {
             .with_context(|| format!("{}: no shipped predictor", dir.display()))?;
         let mut config = args.physics.config(task)?;
         config.max_episode_steps = Some(args.steps);
+        let base = super::eval::MpcArgs::default().settings_for(MpcMode::Filter, &dir)?;
         let mut configs: Vec<(usize, &'static str, MpcSettings)> = args
             .horizons
             .iter()
             .map(|&h| {
                 let s = MpcSettings {
                     horizon: h,
-                    ..MpcSettings::default()
+                    ..base.clone()
                 };
                 (h, "rti", s)
             })
@@ -87,7 +88,7 @@ pub fn run(args: BenchMpcArgs) -> anyhow::Result<()> {
                 horizon: 10,
                 real_time_iteration: false,
                 max_iterations: 5,
-                ..MpcSettings::default()
+                ..base.clone()
             },
         ));
         for (h, solver, settings) in configs {

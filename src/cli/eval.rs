@@ -57,7 +57,28 @@ pub struct MpcArgs {
     pub time_budget_ms: Option<f64>,
 }
 
+/// Settings shipped beside a policy (`mpc_settings.json`), if any.
+pub const SHIPPED_SETTINGS: &str = "mpc_settings.json";
+
 impl MpcArgs {
+    /// The settings: `--mpc-settings`, else the policy folder's `mpc_settings.json`, else the
+    /// defaults; then the flags.
+    pub fn settings_for(
+        &self,
+        mode: MpcMode,
+        policy: &std::path::Path,
+    ) -> anyhow::Result<MpcSettings> {
+        let shipped = policy.join(SHIPPED_SETTINGS);
+        if self.mpc_settings.is_none() && policy.is_dir() && shipped.is_file() {
+            let with = MpcArgs {
+                mpc_settings: Some(shipped),
+                ..self.clone()
+            };
+            return with.settings(mode);
+        }
+        self.settings(mode)
+    }
+
     pub fn settings(&self, mode: MpcMode) -> anyhow::Result<MpcSettings> {
         let mut s: MpcSettings = match &self.mpc_settings {
             Some(p) => serde_json::from_str(
@@ -167,7 +188,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     }
     let config = args.physics.config(args.task)?;
     let mode = MpcMode::from(args.mpc);
-    let mut settings = args.mpc_args.settings(mode)?;
+    let mut settings = args.mpc_args.settings_for(mode, &args.policy)?;
     if args.dynamics == DynamicsName::Simulator && args.mpc_args.time_budget_ms.is_none() {
         settings.time_budget_ms = 60_000.0;
     }

@@ -132,7 +132,13 @@ fn run_task(args: &RunArgs, task: TaskId) -> anyhow::Result<PathBuf> {
         && lag_dir.join("policy.safetensors").is_file())
     .then(|| load_policy(&lag_dir))
     .transpose()?;
-    let settings = args.mpc.settings(MpcMode::Filter)?;
+    let settings = match args.budget {
+        Budget::Quick => args.mpc.settings_for(
+            MpcMode::Filter,
+            &shipped_policy_dir(task, args.physics.backend),
+        )?,
+        Budget::Paper => args.mpc.settings(MpcMode::Filter)?,
+    };
     let mut predictor = read_config(&args.predictor_config)?;
     if args.predictor_config.is_none() {
         predictor.epochs = 120;
