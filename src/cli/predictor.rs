@@ -205,7 +205,11 @@ fn fit(args: FitArgs) -> anyhow::Result<()> {
     if let Some(e) = args.epochs {
         predictor.epochs = e;
     }
+    // Filter-on rounds run the MPC the policy ships with (mpc_settings.json), if any.
+    let settings = super::eval::MpcArgs::default()
+        .settings_for(deepsafempc::mpc::MpcMode::Filter, &args.policy)?;
     let opts = AggregateOptions {
+        settings,
         perturbed_episodes: args.perturbed_episodes,
         rounds: args.rounds,
         filter_episodes: args.filter_episodes,
@@ -225,10 +229,9 @@ fn fit(args: FitArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.out)?;
     let model = args.out.join("predictor.safetensors");
     agg.training.predictor.save(&model)?;
-    agg.data.save(
-        &args.out.join("predictor_transitions.safetensors"),
-        config.backend.name(),
-    )?;
+    if let Some(path) = &args.save_transitions {
+        agg.data.save(path, config.backend.name())?;
+    }
     write_learning_curve(&args.out, &agg.training.curve)?;
     let report = serde_json::json!({
         "task": args.task.name(),
