@@ -25,8 +25,8 @@ done
 python3 - "$OUT" <<'PY'
 import json, sys, glob, os
 out = sys.argv[1]
-names = [("mappo", "MAPPO"), ("lag", "MAPPO-Lagrangian"), ("filter", "MAPPO + filter, learned, T 10 RTI"),
-         ("filter-sqp5", "MAPPO + filter, learned, T 10, 5 SQP it."), ("paper", "MAPPO + paper MPC, learned, T 10 RTI"),
+names = [("mappo", "MAPPO"), ("lag", "MAPPO-Lagrangian"), ("filter", "MAPPO + filter, learned, shipped settings (RTI)"),
+         ("filter-sqp5", "MAPPO + filter, learned, shipped settings, 5 SQP it."), ("paper", "MAPPO + paper MPC, learned, shipped settings (RTI)"),
          ("filter-sim", "MAPPO + filter, simulator, T 3 RTI")]
 print("| task | policy | episodes | return | cost | mean cost velocity | length | MPC median / p99 ms | fallbacks | action change |")
 print("|---|---|---|---|---|---|---|---|---|---|")
