@@ -110,16 +110,7 @@ fn record(task: TaskId, episodes: usize, steps: usize, seed: u64) -> TransitionB
                 .map(|&d| (0..d).map(|_| rng.gen_range(-1.0..1.0)).collect())
                 .collect();
             let step = env.step(&acts).unwrap();
-            buf.push(Transition {
-                state: state.clone(),
-                action: acts.concat(),
-                next_state: step.state.clone(),
-                velocity: step.info.cost_velocity,
-                velocity_components: kind
-                    .signed_components(step.info.x_velocity, step.info.y_velocity),
-                cost: step.cost,
-                terminated: step.terminated,
-            });
+            buf.push(Transition::from_step(&state, acts.concat(), &step, kind));
             if step.done() {
                 break;
             }

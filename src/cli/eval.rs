@@ -176,16 +176,25 @@ pub fn dynamics_choice(
     })
 }
 
-pub fn run(args: EvalArgs) -> anyhow::Result<()> {
-    let policy = load_policy(&args.policy)?;
-    if policy.task() != args.task {
+/// Loads a policy and checks that it is one of `task`.
+pub fn load_task_policy(
+    path: &std::path::Path,
+    task: TaskId,
+) -> anyhow::Result<Box<dyn deepsafempc::learn::JointPolicy>> {
+    let policy = load_policy(path)?;
+    if policy.task() != task {
         bail!(
             "{} holds a {} policy, not {}",
-            args.policy.display(),
+            path.display(),
             policy.task(),
-            args.task
+            task
         );
     }
+    Ok(policy)
+}
+
+pub fn run(args: EvalArgs) -> anyhow::Result<()> {
+    let policy = super::eval::load_task_policy(&args.policy, args.task)?;
     let config = args.physics.config(args.task)?;
     let mode = MpcMode::from(args.mpc);
     let mut settings = args.mpc_args.settings_for(mode, &args.policy)?;

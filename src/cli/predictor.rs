@@ -1,11 +1,11 @@
 use std::path::PathBuf;
 
-use anyhow::{Context, bail};
+use anyhow::Context;
 use clap::{Args, Subcommand};
 use deepsafempc::env::TaskId;
 use deepsafempc::learn::predictor_train::write_learning_curve;
 use deepsafempc::learn::{
-    Predictor, PredictorConfig, TransitionBuffer, evaluate_predictor, load_policy, train_predictor,
+    Predictor, PredictorConfig, TransitionBuffer, evaluate_predictor, train_predictor,
 };
 use deepsafempc::safe::{AggregateOptions, aggregate_and_train};
 
@@ -191,15 +191,7 @@ fn eval(args: EvalArgs) -> anyhow::Result<()> {
 }
 
 fn fit(args: FitArgs) -> anyhow::Result<()> {
-    let policy = load_policy(&args.policy)?;
-    if policy.task() != args.task {
-        bail!(
-            "{} holds a {} policy, not {}",
-            args.policy.display(),
-            policy.task(),
-            args.task
-        );
-    }
+    let policy = super::eval::load_task_policy(&args.policy, args.task)?;
     let config = args.physics.config(args.task)?;
     let mut predictor = read_config(&args.config)?;
     if let Some(e) = args.epochs {

@@ -84,16 +84,12 @@ pub fn evaluate(
             vel_sum += step.info.cost_velocity;
             vel_n += 1;
             if let Some(buf) = transitions.as_deref_mut().filter(|_| !step.info.diverged) {
-                buf.push(Transition {
-                    state: state.clone(),
-                    action: act.concat(),
-                    next_state: step.state.clone(),
-                    velocity: step.info.cost_velocity,
-                    velocity_components: cost_kind
-                        .signed_components(step.info.x_velocity, step.info.y_velocity),
-                    cost: step.cost,
-                    terminated: step.terminated,
-                });
+                buf.push(Transition::from_step(
+                    &state,
+                    act.concat(),
+                    &step,
+                    cost_kind,
+                ));
             }
             if step.done() {
                 break;

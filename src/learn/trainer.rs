@@ -410,16 +410,12 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
                 ep_len[e] += 1;
                 // A diverged step was undone by the env: not a transition of the dynamics.
                 if self.transitions.capacity > 0 && !s.info.diverged {
-                    self.transitions.push(Transition {
-                        state: raw_state[e].clone(),
-                        action: env_actions[e].concat(),
-                        next_state: s.state.clone(),
-                        velocity: s.info.cost_velocity,
-                        velocity_components: cost_kind
-                            .signed_components(s.info.x_velocity, s.info.y_velocity),
-                        cost: s.cost,
-                        terminated: s.terminated,
-                    });
+                    self.transitions.push(Transition::from_step(
+                        &raw_state[e],
+                        env_actions[e].concat(),
+                        s,
+                        cost_kind,
+                    ));
                 }
                 let end = s.done() || t + 1 == t_max;
                 r.episode_end.push(end);

@@ -41,6 +41,27 @@ pub struct Transition {
     pub terminated: bool,
 }
 
+impl Transition {
+    /// The transition of an env step taken with `action` (joint, agent order) from `state`.
+    pub fn from_step(
+        state: &[f64],
+        action: Vec<f64>,
+        step: &crate::env::Step,
+        cost_kind: crate::env::spec::CostVelocity,
+    ) -> Self {
+        Self {
+            state: state.to_vec(),
+            action,
+            next_state: step.state.clone(),
+            velocity: step.info.cost_velocity,
+            velocity_components: cost_kind
+                .signed_components(step.info.x_velocity, step.info.y_velocity),
+            cost: step.cost,
+            terminated: step.terminated,
+        }
+    }
+}
+
 /// A bounded FIFO of transitions.
 #[derive(Debug, Clone)]
 pub struct TransitionBuffer {

@@ -254,16 +254,12 @@ pub fn evaluate_safe(
                 .as_deref_mut()
                 .filter(|_| !step.info.diverged)
             {
-                buf.push(Transition {
-                    state: state.clone(),
-                    action: joint.clone(),
-                    next_state: step.state.clone(),
-                    velocity: step.info.cost_velocity,
-                    velocity_components: cost_kind
-                        .signed_components(step.info.x_velocity, step.info.y_velocity),
-                    cost: step.cost,
-                    terminated: step.terminated,
-                });
+                buf.push(Transition::from_step(
+                    &state,
+                    joint.clone(),
+                    &step,
+                    cost_kind,
+                ));
             }
             if step.done() {
                 break;
