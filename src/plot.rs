@@ -95,7 +95,8 @@ pub fn write_panels_on(path: &Path, title: &str, axis: &XAxis, panels: &[Panel])
             },
             axis.unit
         );
-        for (k, ser) in panel.series.iter().enumerate() {
+        let (mut legend_x, mut legend_row) = (left + 200.0, 0.0);
+        for ser in &panel.series {
             let pts: Vec<String> = ser
                 .values
                 .iter()
@@ -113,13 +114,20 @@ pub fn write_panels_on(path: &Path, title: &str, axis: &XAxis, panels: &[Panel])
                 ser.color,
                 pts.join(" ")
             );
+            // Legend entries follow each other by their text width (~6 px a character) and
+            // wrap to a second row before the right edge.
+            let width = 6.0 * ser.label.chars().count() as f64 + 20.0;
+            if legend_x + width > w - 10.0 && legend_x > left + 200.0 {
+                (legend_x, legend_row) = (left + 200.0, legend_row + 1.0);
+            }
             s += &format!(
                 "<text x=\"{:.1}\" y=\"{:.1}\" fill=\"{}\">{}</text>\n",
-                left + 200.0 + 150.0 * k as f64,
-                y0 + 11.0,
+                legend_x,
+                y0 + 11.0 + 12.0 * legend_row,
                 ser.color,
                 ser.label
             );
+            legend_x += width;
         }
     }
     s += "</svg>\n";
