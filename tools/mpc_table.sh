@@ -16,7 +16,10 @@ row() { # name task policy extra-args...
 }
 for t in ${TASKS:-halfcheetah-2x3 swimmer-2x1 ant-2x4}; do
   row "$t-mappo" "$t" "$t" --episodes "$EPISODES"
-  if [ -d "assets/policies/$t-lag" ]; then row "$t-lag" "$t" "$t-lag" --episodes "$EPISODES"; fi
+  if [ -d "assets/policies/$t-lag" ]; then
+    row "$t-lag" "$t" "$t-lag" --episodes "$EPISODES"
+    row "$t-lag-filter" "$t" "$t-lag" --episodes "$EPISODES" --mpc filter
+  fi
   row "$t-filter" "$t" "$t" --episodes "$EPISODES" --mpc filter
   row "$t-filter-sqp5" "$t" "$t" --episodes "$EPISODES" --mpc filter --iterations 5
   row "$t-paper" "$t" "$t" --episodes "$EPISODES" --mpc paper
@@ -25,7 +28,7 @@ done
 python3 - "$OUT" <<'PY'
 import json, sys, glob, os
 out = sys.argv[1]
-names = [("mappo", "MAPPO"), ("lag", "MAPPO-Lagrangian"), ("filter", "MAPPO + filter, learned, shipped settings (RTI)"),
+names = [("mappo", "MAPPO"), ("lag", "MAPPO-Lagrangian"), ("lag-filter", "MAPPO-Lagrangian + filter, learned, shipped settings (RTI)"), ("filter", "MAPPO + filter, learned, shipped settings (RTI)"),
          ("filter-sqp5", "MAPPO + filter, learned, shipped settings, 5 SQP it."), ("paper", "MAPPO + paper MPC, learned, shipped settings (RTI)"),
          ("filter-sim", "MAPPO + filter, simulator, T 3 RTI")]
 print("| task | policy | episodes | return | cost | mean cost velocity | length | MPC median / p99 ms | fallbacks | action change |")
