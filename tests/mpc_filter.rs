@@ -284,6 +284,9 @@ fn bad_inputs_are_errors_not_panics() {
     assert!(matches!(r, Err(MpcError::NonFinite(_))));
     let r = mpc.step(&mut integrator(1), &mut policy, &[0.0]);
     assert!(matches!(r, Err(MpcError::Dimension { .. })));
+    let mut wrong_model = integrator(2);
+    let r = mpc.step(&mut wrong_model, &mut policy, &[0.0, 0.0]);
+    assert!(matches!(r, Err(MpcError::Settings(_))));
     let mut nan_policy = |_: &[f64]| Ok(vec![f64::NAN]);
     let r = mpc.step(&mut integrator(1), &mut nan_policy, &[0.0, 0.0]);
     assert!(matches!(r, Err(MpcError::NonFinite(_))));
@@ -312,4 +315,43 @@ fn paper_mode_slows_down_and_off_mode_does_nothing() {
         .step(&mut integrator(1), &mut policy, &[0.0, 5.0])
         .unwrap();
     assert_eq!((o.status, o.action.clone()), (MpcStatus::Off, vec![1.0]));
+}
+
+/// A user's model that breaks its own contract: wrong prediction or Jacobian shapes.
+struct Misshapen {
+    empty_velocity: bool,
+}
+impl Dynamics for Misshapen {
+    fn state_dim(&self) -> usize {
+        2
+    }
+    fn action_dim(&self) -> usize {
+        1
+    }
+    fn velocity_dim(&self) -> usize {
+        1
+    }
+    fn predict(&mut self, s: &[f64], a: &[f64]) -> MpcResult<Prediction> {
+        let mut p = integrator(1).predict(s, a)?;
+        if self.empty_velocity {
+            p.velocity.clear();
+        }
+        Ok(p)
+    }
+    fn linearize(&mut self, s: &[f64], a: &[f64]) -> MpcResult<deepsafempc::mpc::Linearization> {
+        let mut l = integrator(1).linearize(s, a)?;
+        l.d_state = Matrix::zeros(1, 1);
+        Ok(l)
+    }
+}
+
+#[test]
+fn a_misshapen_model_is_an_error_not_a_panic() {
+    let limit = VelocityLimit::new(LimitKind::Upper, 1.0);
+    let mut policy = |_: &[f64]| Ok(vec![1.0]);
+    for empty_velocity in [true, false] {
+        let mut mpc = MpcController::new(settings(3), limit, 2, 1).unwrap();
+        let r = mpc.step(&mut Misshapen { empty_velocity }, &mut policy, &[0.0, 0.99]);
+        assert!(matches!(r, Err(MpcError::Dimension { .. })), "{r:?}");
+    }
 }

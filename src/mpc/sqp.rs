@@ -6,7 +6,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use super::constraint::VelocityLimit;
-use super::dynamics::Dynamics;
+use super::dynamics::{Dynamics, Prediction};
 use super::linalg::Matrix;
 use super::qp::{CondensedQp, QpSolverSettings};
 use super::settings::{Fallback, MpcMode, MpcSettings};
@@ -152,6 +152,25 @@ impl From<MpcError> for Abort {
     }
 }
 
+/// A prediction of the expected shape with finite entries, or why not.
+fn check_prediction(p: &Prediction, s_dim: usize, v_dim: usize) -> Result<(), Abort> {
+    if p.next_state.len() != s_dim || p.velocity.len() != v_dim {
+        return Err(Abort::Error(MpcError::Dimension {
+            what: "prediction (next state + velocity)",
+            expected: s_dim + v_dim,
+            got: p.next_state.len() + p.velocity.len(),
+        }));
+    }
+    if p.next_state
+        .iter()
+        .chain(&p.velocity)
+        .any(|x| !x.is_finite())
+    {
+        return Err(Abort::NonFinite);
+    }
+    Ok(())
+}
+
 /// The MPC for one task: settings, the enforced limit, and the warm-start memory.
 #[derive(Debug, Clone)]
 pub struct MpcController {
@@ -174,6 +193,11 @@ impl MpcController {
         action_dim: usize,
     ) -> MpcResult<Self> {
         settings.validate(action_dim)?;
+        if state_dim == 0 || action_dim == 0 {
+            return Err(MpcError::Settings(
+                "state and action dimensions must be ≥ 1".into(),
+            ));
+        }
         if !threshold.limit.is_finite() {
             return Err(MpcError::NonFinite("velocity threshold"));
         }
@@ -228,12 +252,19 @@ impl MpcController {
     ) -> MpcResult<MpcOutcome> {
         let start = Instant::now();
         check_vector("state", state, self.state_dim)?;
-        if dynamics.state_dim() != self.state_dim || dynamics.action_dim() != self.action_dim {
-            return Err(MpcError::Dimension {
-                what: "dynamics (state, action) dimensions",
-                expected: self.state_dim * 1000 + self.action_dim,
-                got: dynamics.state_dim() * 1000 + dynamics.action_dim(),
-            });
+        if dynamics.state_dim() != self.state_dim
+            || dynamics.action_dim() != self.action_dim
+            || dynamics.velocity_dim() < self.limit.components()
+        {
+            return Err(MpcError::Settings(format!(
+                "the dynamics have state, action and velocity dimensions {}, {}, {}; the controller needs {}, {} and at least {}",
+                dynamics.state_dim(),
+                dynamics.action_dim(),
+                dynamics.velocity_dim(),
+                self.state_dim,
+                self.action_dim,
+                self.limit.components()
+            )));
         }
         let policy_action = policy.action(state)?;
         check_vector("policy action", &policy_action, self.action_dim)?;
@@ -279,13 +310,7 @@ impl MpcController {
         let mut velocity = Vec::with_capacity(self.settings.horizon);
         for t in 0..self.settings.horizon {
             let p = dynamics.predict(&s, &actions[t * a_dim..(t + 1) * a_dim])?;
-            if p.next_state
-                .iter()
-                .chain(&p.velocity)
-                .any(|x| !x.is_finite())
-            {
-                return Err(Abort::NonFinite);
-            }
+            check_prediction(&p, self.state_dim, dynamics.velocity_dim())?;
             velocity.push(p.velocity);
             s = p.next_state;
         }
@@ -359,13 +384,7 @@ impl MpcController {
             check_vector("policy action", &a, a_dim)?;
             let a = self.clip(&a);
             let p = dynamics.predict(&s, &a)?;
-            if p.next_state
-                .iter()
-                .chain(&p.velocity)
-                .any(|x| !x.is_finite())
-            {
-                return Err(Abort::NonFinite);
-            }
+            check_prediction(&p, self.state_dim, dynamics.velocity_dim())?;
             reference.extend_from_slice(&a);
             velocity.push(p.velocity);
             s = p.next_state;
@@ -503,10 +522,9 @@ impl MpcController {
     ) -> Result<Vec<f64>, Abort> {
         let mut s = state.to_vec();
         for a in actions.chunks(self.action_dim) {
-            s = dynamics.predict(&s, a)?.next_state;
-            if s.iter().any(|x| !x.is_finite()) {
-                return Err(Abort::NonFinite);
-            }
+            let p = dynamics.predict(&s, a)?;
+            check_prediction(&p, self.state_dim, dynamics.velocity_dim())?;
+            s = p.next_state;
         }
         Ok(s)
     }
@@ -528,16 +546,25 @@ impl MpcController {
         for t in 0..t_len {
             let lin = dynamics.linearize(&s, &u[t * a_dim..(t + 1) * a_dim])?;
             let p = &lin.prediction;
-            if !(lin.d_state.is_finite() && lin.d_action.is_finite())
-                || p.next_state
-                    .iter()
-                    .chain(&p.velocity)
-                    .any(|x| !x.is_finite())
-            {
+            let v_dim = dynamics.velocity_dim();
+            check_prediction(p, s_dim, v_dim)?;
+            let rows = s_dim + v_dim;
+            let shapes = (
+                lin.d_state.rows,
+                lin.d_state.cols,
+                lin.d_action.rows,
+                lin.d_action.cols,
+            );
+            if shapes != (rows, s_dim, rows, a_dim) {
+                return Err(Abort::Error(MpcError::Dimension {
+                    what: "Jacobian entries (∂/∂s and ∂/∂a)",
+                    expected: rows * (s_dim + a_dim),
+                    got: lin.d_state.data.len() + lin.d_action.data.len(),
+                }));
+            }
+            if !(lin.d_state.is_finite() && lin.d_action.is_finite()) {
                 return Err(Abort::NonFinite);
             }
-            let v_dim = p.velocity.len();
-            let rows = s_dim + v_dim;
             // [∂s_{t+1}; ∂v_t] = J_s · ds + J_a · E_t.
             let mut next = Matrix::zeros(rows, n);
             let live = t * a_dim;
