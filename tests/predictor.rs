@@ -192,6 +192,13 @@ fn damaged_predictor_files_give_typed_errors() {
     bad.save(&zero_std).unwrap();
     let msg = Predictor::load(&zero_std).unwrap_err().to_string();
     assert!(msg.contains("std"), "{msg}");
+    // A repeated angle index (a hand-edited file) is refused, not a panic later.
+    let mut twice = random_predictor(TaskId::HalfCheetah2x3, 17, 6, 1, &[1, 1], 1);
+    twice.training.clear();
+    let repeated = dir.join("repeated.safetensors");
+    twice.save(&repeated).unwrap();
+    let msg = Predictor::load(&repeated).unwrap_err().to_string();
+    assert!(msg.contains("repeats"), "{msg}");
     // A transitions file is not a predictor.
     let tr = dir.join("transitions.safetensors");
     record(TaskId::Swimmer2x1, 1, 20, 0)

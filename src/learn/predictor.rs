@@ -303,6 +303,22 @@ impl Predictor {
                 .collect::<Option<Vec<_>>>()
                 .ok_or_else(|| checkpoint_error(path, "metadata 'angle_inputs' is malformed"))?,
         };
+        let mut unique = angle_inputs.clone();
+        unique.sort_unstable();
+        unique.dedup();
+        if unique.len() != angle_inputs.len() {
+            return Err(checkpoint_error(
+                path,
+                "metadata 'angle_inputs' repeats an index",
+            ));
+        }
+        // Far above any task (27 + 8), so the sizes below cannot overflow.
+        if s > 10_000 || a > 10_000 {
+            return Err(checkpoint_error(
+                path,
+                "state or action dimension out of range",
+            ));
+        }
         let n_feat = s + a + angle_inputs.len();
         let dims = [(n_feat, h), (h, h), (h, s + v)];
         let mut layers = Vec::new();

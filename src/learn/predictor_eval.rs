@@ -65,14 +65,26 @@ pub fn evaluate_predictor(
     let (s_dim, v_dim) = (predictor.state_dim, predictor.velocity_dim);
     // run[i]: how many rows from i on continue one trajectory (including i).
     let mut run = vec![1usize; rows.len()];
+    let finite = |t: &super::transitions::Transition| {
+        t.state
+            .iter()
+            .chain(&t.action)
+            .chain(&t.next_state)
+            .chain(&t.velocity_components)
+            .all(|x| x.is_finite())
+    };
     for i in (0..rows.len().saturating_sub(1)).rev() {
-        if !rows[i].terminated && rows[i].next_state == rows[i + 1].state {
+        if !rows[i].terminated && finite(rows[i + 1]) && rows[i].next_state == rows[i + 1].state {
             run[i] = run[i + 1] + 1;
         }
     }
     let mut acc = vec![Acc::default(); max_k.max(1)];
     let stride = (rows.len() / 4000).max(1);
     for (i, r0) in rows.iter().enumerate() {
+        // A damaged row is skipped (as training skips it), not an error for the whole file.
+        if !finite(r0) {
+            continue;
+        }
         let k_here = if i % stride == 0 {
             max_k.max(1).min(run[i])
         } else {

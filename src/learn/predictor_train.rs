@@ -62,8 +62,8 @@ impl Default for PredictorConfig {
 impl PredictorConfig {
     pub fn validate(&self) -> Result<()> {
         let bad = |m: &str| Err(Error::Config(format!("predictor: {m}")));
-        if self.epochs == 0 || self.batch_size == 0 || self.block_rows == 0 {
-            return bad("epochs, batch_size and block_rows must be ≥ 1");
+        if self.epochs == 0 || self.batch_size == 0 || self.block_rows == 0 || self.patience == 0 {
+            return bad("epochs, batch_size, block_rows and patience must be ≥ 1");
         }
         if !(self.lr.is_finite()
             && self.lr > 0.0
@@ -147,7 +147,7 @@ fn collect_rows(
         y: Vec::new(),
     };
     for b in buffers {
-        if (b.task, b.state_dim, b.action_dim) != (task, s, a) {
+        if (b.task, b.state_dim, b.action_dim, b.velocity_dim) != (task, s, a, v) {
             return Err(Error::Config(format!(
                 "transition buffers of different tasks or shapes ({} and {})",
                 task, b.task

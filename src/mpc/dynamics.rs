@@ -75,6 +75,13 @@ pub fn fd_linearize<D: Dynamics + ?Sized>(
         entry(&mut s, &mut a, -2.0 * h);
         let minus = stack(&dynamics.predict(&s, &a)?);
         entry(&mut s, &mut a, h);
+        if plus.len() != rows || minus.len() != rows {
+            return Err(MpcError::Dimension {
+                what: "prediction (next state + velocity)",
+                expected: rows,
+                got: plus.len().min(minus.len()),
+            });
+        }
         for r in 0..rows {
             let d = (plus[r] - minus[r]) / (2.0 * h);
             if j < s_dim {

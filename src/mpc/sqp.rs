@@ -294,7 +294,7 @@ impl MpcController {
         out.status = status;
         out.action = match &self.settings.fallback {
             Fallback::Policy => out.policy_action.clone(),
-            Fallback::Action(a) => a.clone(),
+            Fallback::Action(a) => self.clip(a),
         };
         self.previous = None;
     }
@@ -481,18 +481,27 @@ impl MpcController {
             let mut alpha = 1.0;
             let mut accepted = None;
             for _ in 0..self.settings.line_search_steps {
+                if start.elapsed().as_secs_f64() * 1e3 > self.settings.time_budget_ms {
+                    self.fall_back(out, MpcStatus::FallbackTimeBudget);
+                    return Ok(());
+                }
                 let trial: Vec<f64> = u
                     .iter()
                     .zip(&sol.step)
                     .map(|(x, d)| x + alpha * d)
                     .collect();
                 let trial = self.clip(&trial);
-                if let Ok(r) = self.rollout(dynamics, state, &trial) {
-                    let m = self.merit(&trial, &reference, &r);
-                    if merit - m >= self.settings.armijo * alpha * predicted_decrease {
-                        accepted = Some((trial, r, m));
-                        break;
+                match self.rollout(dynamics, state, &trial) {
+                    Ok(r) => {
+                        let m = self.merit(&trial, &reference, &r);
+                        if merit - m >= self.settings.armijo * alpha * predicted_decrease {
+                            accepted = Some((trial, r, m));
+                            break;
+                        }
                     }
+                    // A trial the model cannot predict is a rejected step; other errors are real.
+                    Err(Abort::NonFinite) => {}
+                    Err(e) => return Err(e),
                 }
                 alpha *= self.settings.line_search_ratio;
             }

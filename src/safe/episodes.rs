@@ -224,6 +224,7 @@ pub fn evaluate_safe(
             let (mut joint, outcome) = if opts.settings.mode == MpcMode::Off {
                 (sp.joint_action(&state)?, None)
             } else {
+                sp.sample_next = opts.stochastic;
                 let o = controller.step(model, &mut sp, &state).map_err(mpc_err)?;
                 (o.action.clone(), Some(o))
             };

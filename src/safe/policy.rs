@@ -12,6 +12,9 @@ pub struct StatePolicy<'a> {
     pub n_agents: usize,
     /// Sample from the Gaussian policy instead of taking its mean.
     pub sampler: Option<ChaCha8Rng>,
+    /// With a sampler, the MPC's next query (the real state's action) is sampled; its queries
+    /// on predicted states take the mean, so the reference plan is not noise.
+    pub sample_next: bool,
 }
 
 impl<'a> StatePolicy<'a> {
@@ -20,15 +23,20 @@ impl<'a> StatePolicy<'a> {
             policy,
             n_agents,
             sampler: None,
+            sample_next: false,
         }
     }
 
-    /// The joint action in `state`.
+    /// The joint action in `state` (sampled when there is a sampler).
     pub fn joint_action(&mut self, state: &[f64]) -> crate::Result<Vec<f64>> {
+        self.action_of(state, self.sampler.is_some())
+    }
+
+    fn action_of(&mut self, state: &[f64], sample: bool) -> crate::Result<Vec<f64>> {
         let obs: Vec<Vec<f64>> = (0..self.n_agents)
             .map(|a| safepo_actor_obs(state, a, self.n_agents))
             .collect();
-        let acts = match self.sampler.as_mut() {
+        let acts = match self.sampler.as_mut().filter(|_| sample) {
             Some(rng) => self.policy.sample(&obs, rng)?,
             None => self.policy.act(&obs)?,
         };
@@ -41,7 +49,8 @@ impl ReferencePolicy for StatePolicy<'_> {
         if state.iter().any(|x| !x.is_finite()) {
             return Err(MpcError::NonFinite("state given to the policy"));
         }
-        self.joint_action(state)
+        let sample = std::mem::take(&mut self.sample_next);
+        self.action_of(state, sample)
             .map_err(|e| MpcError::Policy(e.to_string()))
     }
 }
