@@ -2,7 +2,7 @@
 
 .PHONY: run run-all demo test bench bench-cli bench-train bench-mpc mpc-table predictors fidelity lint fmt assets render clean mujoco train policies
 
-run:            ## DeepSafeMPC end to end on HalfCheetah 2x3 (~2 min): report in out/run/halfcheetah-2x3/
+run:            ## DeepSafeMPC end to end on HalfCheetah 2x3 (~1 min): report in out/run/halfcheetah-2x3/
 	cargo run --release
 
 run-all:        ## the same pipeline on all three tasks

@@ -60,6 +60,9 @@ pub enum Error {
     /// Training produced a non-finite number (loss, gradient or parameter).
     #[error("training diverged: {0}")]
     Diverged(String),
+    /// The MPC refused its inputs or settings (a failing control step falls back instead).
+    #[error("MPC: {0}")]
+    Mpc(#[from] crate::mpc::MpcError),
 }
 
 /// Library result type.

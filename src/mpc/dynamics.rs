@@ -63,18 +63,20 @@ pub fn fd_linearize<D: Dynamics + ?Sized>(
     let mut d_action = Matrix::zeros(rows, a_dim);
     let (mut s, mut a) = (state.to_vec(), action.to_vec());
     for j in 0..s_dim + a_dim {
-        let entry = |s: &mut Vec<f64>, a: &mut Vec<f64>, delta: f64| {
+        // Each entry is set from its original value (not stepped back by ±h), so the
+        // unperturbed entries stay bit-exact from column to column.
+        let at = |s: &mut Vec<f64>, a: &mut Vec<f64>, delta: f64| {
             if j < s_dim {
-                s[j] += delta
+                s[j] = state[j] + delta
             } else {
-                a[j - s_dim] += delta
+                a[j - s_dim] = action[j - s_dim] + delta
             }
         };
-        entry(&mut s, &mut a, h);
+        at(&mut s, &mut a, h);
         let plus = stack(&dynamics.predict(&s, &a)?);
-        entry(&mut s, &mut a, -2.0 * h);
+        at(&mut s, &mut a, -h);
         let minus = stack(&dynamics.predict(&s, &a)?);
-        entry(&mut s, &mut a, h);
+        at(&mut s, &mut a, 0.0);
         if plus.len() != rows || minus.len() != rows {
             return Err(MpcError::Dimension {
                 what: "prediction (next state + velocity)",

@@ -92,7 +92,7 @@ impl CondensedQp<'_> {
         self.horizon * self.action_dim
     }
 
-    /// Action box rows `±d_i ≤ bound ∓ ū_i`, appended at `row`.
+    /// Action box rows `d_i ≤ high − ū_i` and `−d_i ≤ ū_i − low`, appended to `a` and `b`.
     fn box_rows(&self, a: &mut Triplets, b: &mut Vec<f64>) {
         for (i, &u) in self.actions.iter().enumerate() {
             a.push(b.len(), i, 1.0);

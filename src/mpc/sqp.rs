@@ -238,6 +238,10 @@ impl MpcController {
         self.previous = None;
     }
 
+    fn over_budget(&self, start: Instant) -> bool {
+        start.elapsed().as_secs_f64() * 1e3 > self.settings.time_budget_ms
+    }
+
     fn clip(&self, a: &[f64]) -> Vec<f64> {
         let (lo, hi) = (self.settings.action_low, self.settings.action_high);
         a.iter().map(|x| x.clamp(lo, hi)).collect()
@@ -329,7 +333,7 @@ impl MpcController {
                     .enumerate()
                     .map(|(i, (a, b))| self.weights[i / self.action_dim] * (a - b) * (a - b))
                     .sum();
-                track + self.penalty(r) - self.predicted_reward(actions, r)
+                track + self.penalty(&r.velocity) - self.predicted_reward(actions, r)
             }
         }
     }
@@ -345,8 +349,9 @@ impl MpcController {
         beta * (forward - self.ctrl_cost_weight * ctrl)
     }
 
-    fn penalty(&self, r: &Rollout) -> f64 {
-        r.velocity
+    /// `Σ_t ρ e_t + ½ε e_t²` over the stages' violations `e_t`.
+    fn penalty(&self, velocity: &[Vec<f64>]) -> f64 {
+        velocity
             .iter()
             .map(|v| {
                 let e = self.limit.violation(v);
@@ -428,7 +433,7 @@ impl MpcController {
         }
         out.status = MpcStatus::IterationLimit;
         for _ in 0..self.settings.iterations() {
-            if start.elapsed().as_secs_f64() * 1e3 > self.settings.time_budget_ms {
+            if self.over_budget(start) {
                 self.fall_back(out, MpcStatus::FallbackTimeBudget);
                 return Ok(());
             }
@@ -468,9 +473,7 @@ impl MpcController {
             // violations) it is the linearised penalty for the filter and 0 for the paper mode.
             let model_at_zero = match self.settings.mode {
                 MpcMode::Paper => 0.0,
-                _ => self.penalty(&Rollout {
-                    velocity: velocity.clone(),
-                }),
+                _ => self.penalty(&velocity),
             };
             let predicted_decrease = model_at_zero - sol.objective;
             let step_norm = sol.step.iter().fold(0.0f64, |m, x| m.max(x.abs()));
@@ -481,7 +484,7 @@ impl MpcController {
             let mut alpha = 1.0;
             let mut accepted = None;
             for _ in 0..self.settings.line_search_steps {
-                if start.elapsed().as_secs_f64() * 1e3 > self.settings.time_budget_ms {
+                if self.over_budget(start) {
                     self.fall_back(out, MpcStatus::FallbackTimeBudget);
                     return Ok(());
                 }

@@ -178,24 +178,24 @@ pub fn evaluate_safe(
     }
     let mut env = MultiAgentEnv::new(env_config)?;
     let (s_dim, a_dim) = (env.state_dim(), env.action_dims().iter().sum::<usize>());
-    let mpc_err = |e: crate::mpc::MpcError| Error::Config(format!("MPC: {e}"));
-    let mut controller = MpcController::new(opts.settings.clone(), task_limit(&env), s_dim, a_dim)
-        .map_err(mpc_err)?
+    let mut controller = MpcController::new(opts.settings.clone(), task_limit(&env), s_dim, a_dim)?
         .with_ctrl_cost_weight(env.spec().ctrl_cost_weight);
+    if let DynamicsChoice::Learned(p) = dynamics
+        && p.task != env_config.task
+    {
+        return Err(Error::Config(format!(
+            "the predictor was trained on {}, not {}",
+            p.task, env_config.task
+        )));
+    }
+    // The model the MPC plans with; none with the MPC off (no simulator is built for nothing).
     let mut sim;
-    let model: &mut dyn Dynamics = match dynamics {
-        DynamicsChoice::Learned(p) => {
-            if p.task != env_config.task {
-                return Err(Error::Config(format!(
-                    "the predictor was trained on {}, not {}",
-                    p.task, env_config.task
-                )));
-            }
-            p
-        }
+    let mut model: Option<&mut dyn Dynamics> = match dynamics {
+        _ if opts.settings.mode == MpcMode::Off => None,
+        DynamicsChoice::Learned(p) => Some(p),
         DynamicsChoice::Simulator => {
             sim = SimulatorDynamics::new(env_config)?;
-            &mut sim
+            Some(&mut sim)
         }
     };
     let mut sp = StatePolicy::deterministic(policy, env.n_agents());
@@ -221,12 +221,13 @@ pub fn evaluate_safe(
         };
         let mut trace = EpisodeTrace::default();
         loop {
-            let (mut joint, outcome) = if opts.settings.mode == MpcMode::Off {
-                (sp.joint_action(&state)?, None)
-            } else {
-                sp.sample_next = opts.stochastic;
-                let o = controller.step(model, &mut sp, &state).map_err(mpc_err)?;
-                (o.action.clone(), Some(o))
+            let (mut joint, outcome) = match model.as_deref_mut() {
+                None => (sp.joint_action(&state)?, None),
+                Some(m) => {
+                    sp.sample_next = opts.stochastic;
+                    let o = controller.step(m, &mut sp, &state)?;
+                    (o.action.clone(), Some(o))
+                }
             };
             if let Some(n) = opts.noise {
                 perturb(&mut joint, n, &mut noise_rng);
