@@ -10,6 +10,8 @@
 //! - [`env`]: task definitions, the multi-agent environment and its vectorised form.
 //! - [`learn`]: MAPPO / MAPPO-Lagrangian in dfdx, trained policies, the transition buffer D.
 
+#[cfg(feature = "mujoco")]
+pub mod crosscheck;
 pub mod env;
 pub mod error;
 pub mod fidelity;

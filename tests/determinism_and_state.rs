@@ -80,20 +80,41 @@ fn set_state_round_trips_and_restores_the_future() {
             .map(|a| third.step(a).unwrap().reward)
             .collect();
         assert_eq!(replay, again, "{task}: two restores of one state");
-        // Against the run that was never restored: exact for HalfCheetah and the Swimmer. The
-        // Ant's free-root multibody keeps some Rapier state across steps that a restore
-        // cannot recreate (known gap, see README), so only closeness is required there.
-        if task == TaskId::Ant2x4 {
-            assert!(
-                (future[0] - replay[0]).abs() < 0.05,
-                "{task}: first restored step {} vs {}",
-                future[0],
-                replay[0]
-            );
-        } else {
-            for (x, y) in future.iter().zip(&replay) {
-                assert!((x - y).abs() < 1e-9, "{task}: restored future {x} vs {y}");
-            }
+        // Against the run that was never restored: the restore resets the constraint solver's
+        // warm start to MuJoCo's reset value, so the two agree to the solver's tolerance.
+        for (x, y) in future.iter().zip(&replay) {
+            assert!((x - y).abs() < 1e-6 * (1.0 + y.abs()), "{task}: restored future {x} vs {y}");
+        }
+    }
+}
+
+#[test]
+fn without_warm_start_every_step_is_a_function_of_the_state_alone() {
+    use deepsafempc::env::{BackendKind, EnvConfig, MultiAgentEnv};
+    use deepsafempc::physics::RapierSettings;
+    for task in TaskId::ALL {
+        let mut cfg = EnvConfig::new(task);
+        cfg.backend = BackendKind::Rapier(RapierSettings { warmstart: Some(false), ..Default::default() });
+        let mut env = MultiAgentEnv::new(&cfg).unwrap();
+        env.reset(Some(4));
+        let acts = random_actions(&env, 8, 35);
+        for a in &acts[..20] {
+            env.step(a).unwrap();
+        }
+        let (q, v) = env.get_state();
+        let future: Vec<(Vec<f64>, Vec<f64>)> = acts[20..]
+            .iter()
+            .map(|a| {
+                env.step(a).unwrap();
+                env.get_state()
+            })
+            .collect();
+        let mut other = MultiAgentEnv::new(&cfg).unwrap();
+        other.reset(Some(123));
+        other.set_state(&q, &v).unwrap();
+        for (a, expected) in acts[20..].iter().zip(&future) {
+            other.step(a).unwrap();
+            assert_eq!(&other.get_state(), expected, "{task}: restored future differs");
         }
     }
 }

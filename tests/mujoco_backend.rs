@@ -198,62 +198,89 @@ fn model_from_our_assets_equals_mujoco_loading_the_original_xml() {
 
 #[test]
 fn rapier_against_mujoco_live() {
-    // The Rapier fidelity figures, now with MuJoCo running beside it on the same states.
+    // The same reference actions on both backends from the same initial state: with MuJoCo's
+    // constraint model on Rapier the trajectories agree pointwise, not only statistically.
     let refdata = common::refdata();
-    let load = |task: TaskId, kind: &str| {
-        ReferenceRun::load(refdata.join(format!("mujoco_3_17/{}_{kind}.json", task.refdata_stem())))
-            .unwrap()
-    };
     let max_err = |a: &deepsafempc::rollout::RolloutSteps,
                    b: &deepsafempc::rollout::RolloutSteps,
                    n: usize| {
-        (0..n)
+        (0..n.min(a.qpos.len()).min(b.qpos.len()))
             .flat_map(|k| a.qpos[k].iter().zip(&b.qpos[k]).map(|(x, y)| (x - y).abs()))
             .fold(0.0, f64::max)
     };
-    let (mut ra, mut mj) = (
-        common::env(TaskId::Swimmer2x1),
-        mujoco_env(TaskId::Swimmer2x1),
-    );
-    for kind in ["sine", "random"] {
-        let r = load(TaskId::Swimmer2x1, kind);
-        let a = replay(&mut ra, &r.init.qpos, &r.init.qvel, &r.actions[..100]).unwrap();
-        let b = replay(&mut mj, &r.init.qpos, &r.init.qvel, &r.actions[..100]).unwrap();
-        assert!(
-            max_err(&a, &b, 100) <= 1e-3,
-            "swimmer {kind}: {}",
-            max_err(&a, &b, 100)
-        );
+    for task in TaskId::ALL {
+        let (mut ra, mut mj) = (common::env(task), mujoco_env(task));
+        for kind in ["zero", "sine", "random"] {
+            let r = ReferenceRun::load(
+                refdata.join(format!("mujoco_3_17/{}_{kind}.json", task.refdata_stem())),
+            )
+            .unwrap();
+            let n = r.actions.len().min(100);
+            let a = replay(&mut ra, &r.init.qpos, &r.init.qvel, &r.actions[..n]).unwrap();
+            let b = replay(&mut mj, &r.init.qpos, &r.init.qvel, &r.actions[..n]).unwrap();
+            let (e20, e100) = (max_err(&a, &b, 20), max_err(&a, &b, 100));
+            assert!(e20 <= 1e-4 && e100 <= 1e-3, "{task} {kind}: {e20:e} @20, {e100:e} @100");
+        }
     }
-    let (mut ra, mut mj) = (
-        common::env(TaskId::HalfCheetah2x3),
-        mujoco_env(TaskId::HalfCheetah2x3),
-    );
-    let r = load(TaskId::HalfCheetah2x3, "zero");
-    let a = replay(&mut ra, &r.init.qpos, &r.init.qvel, &r.actions[..200]).unwrap();
-    let b = replay(&mut mj, &r.init.qpos, &r.init.qvel, &r.actions[..200]).unwrap();
-    assert!(
-        (a.qpos[199][1] - b.qpos[199][1]).abs() <= 0.01,
-        "halfcheetah rest z"
-    );
-    assert!(
-        (a.qpos[199][2] - b.qpos[199][2]).abs() <= 0.01,
-        "halfcheetah rest pitch"
-    );
-    let r = load(TaskId::HalfCheetah2x3, "sine");
-    let a = replay(&mut ra, &r.init.qpos, &r.init.qvel, &r.actions[..20]).unwrap();
-    let b = replay(&mut mj, &r.init.qpos, &r.init.qvel, &r.actions[..20]).unwrap();
-    assert!(
-        max_err(&a, &b, 20) <= 0.10,
-        "halfcheetah sine 20 steps: {}",
-        max_err(&a, &b, 20)
-    );
-    let (mut ra, mut mj) = (common::env(TaskId::Ant2x4), mujoco_env(TaskId::Ant2x4));
-    let r = load(TaskId::Ant2x4, "zero");
-    let a = replay(&mut ra, &r.init.qpos, &r.init.qvel, &r.actions).unwrap();
-    let b = replay(&mut mj, &r.init.qpos, &r.init.qvel, &r.actions).unwrap();
-    assert!(
-        (a.qpos[999][2] - b.qpos[999][2]).abs() <= 0.01,
-        "ant rest z"
-    );
+}
+
+#[test]
+fn smooth_dynamics_and_constraint_solve_match_mujoco_state_by_state() {
+    // Along MuJoCo's random run: M, qfrc_smooth, qacc_smooth and the constrained qacc that the
+    // Rapier backend computes at MuJoCo's own states. Both start their solves from a zero warm
+    // start here, so qacc differs only by where the two Newton runs stop.
+    use deepsafempc::env::AssetSource;
+    use deepsafempc::physics::mujoco::MujocoBackend;
+    use deepsafempc::physics::{PhysicsBackend, RapierBackend, RapierSettings};
+    let refdata = common::refdata();
+    for task in TaskId::ALL {
+        let model = AssetSource::Embedded.load(task.spec().asset).unwrap();
+        let mut r = RapierBackend::new(model.clone(), &RapierSettings::default()).unwrap();
+        let mut mj = MujocoBackend::new(model.clone()).unwrap();
+        let run = ReferenceRun::load(
+            refdata.join(format!("mujoco_3_17/{}_random.json", task.refdata_stem())),
+        )
+        .unwrap();
+        mj.set_state(&run.init.qpos, &run.init.qvel).unwrap();
+        let (mut q, mut v) = (vec![0.0; model.nq()], vec![0.0; model.nv()]);
+        let relerr = |x: &[f64], y: &[f64]| {
+            x.iter().zip(y).map(|(a, b)| (a - b).abs() / (1.0 + b.abs())).fold(0.0, f64::max)
+        };
+        let mut worst = [0.0f64; 4];
+        for a in run.actions.iter().take(200) {
+            mj.get_state(&mut q, &mut v);
+            r.set_state(&q, &v).unwrap();
+            let s = r.constraint_snapshot(a).unwrap();
+            mj.set_state(&q, &v).unwrap();
+            mj.forward_report(a);
+            let (m, f_s, a_s, qacc) = mj.smooth_dynamics();
+            worst[0] = worst[0].max(relerr(&s.mass, &m));
+            worst[1] = worst[1].max(relerr(&s.qfrc_smooth, &f_s));
+            worst[2] = worst[2].max(relerr(&s.qacc_smooth, &a_s));
+            worst[3] = worst[3].max(relerr(&s.qacc, &qacc));
+            mj.step(a);
+        }
+        assert!(worst[0] < 1e-12 && worst[1] < 1e-11 && worst[2] < 1e-10, "{task}: {worst:?}");
+        assert!(worst[3] < 1e-8, "{task}: qacc {worst:?}");
+    }
+}
+
+#[test]
+fn contacts_and_forces_match_mujoco_on_the_same_states() {
+    use deepsafempc::crosscheck::compare_along;
+    let refdata = common::refdata();
+    for task in [TaskId::HalfCheetah2x3, TaskId::Ant2x4] {
+        for kind in ["sine", "random"] {
+            let r = ReferenceRun::load(
+                refdata.join(format!("mujoco_3_17/{}_{kind}.json", task.refdata_stem())),
+            )
+            .unwrap();
+            let c = compare_along(task, &r.init.qpos, &r.init.qvel, &r.actions[..300.min(r.actions.len())]).unwrap();
+            assert_eq!(c.contact_count_mismatches, 0, "{task} {kind}: {c:?}");
+            assert!(c.mean_active_contacts > 0.3, "{task} {kind}: the run must touch the floor: {c:?}");
+            assert!(c.max_penetration_err < 1e-10, "{task} {kind}: {c:?}");
+            assert!(c.max_normal_force_rel_err < 1e-6 && c.max_friction_force_rel_err < 1e-6, "{task} {kind}: {c:?}");
+            assert!(c.max_qpos_err < 1e-8 && c.max_qvel_err < 1e-6, "{task} {kind}: {c:?}");
+        }
+    }
 }

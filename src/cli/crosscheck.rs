@@ -34,6 +34,7 @@ pub fn run(args: CrosscheckArgs) -> anyhow::Result<()> {
 
 #[cfg(feature = "mujoco")]
 mod imp {
+    use deepsafempc::crosscheck::compare_along;
     use deepsafempc::env::{BackendKind, EnvConfig, MultiAgentEnv, TaskId};
     use deepsafempc::fidelity::default_refdata_dir;
     use deepsafempc::plot::{Panel, Series, write_panels};
@@ -84,6 +85,7 @@ mod imp {
             .map(|t| vec![t])
             .unwrap_or_else(|| TaskId::ALL.to_vec());
         let mut rows = Vec::new();
+        let mut step_rows = Vec::new();
         for task in tasks {
             let mut rapier = MultiAgentEnv::new(&EnvConfig::new(task))?;
             let mut cfg = EnvConfig::new(task);
@@ -110,6 +112,7 @@ mod imp {
                 TaskId::Swimmer2x1 => None,
             };
             for (name, q, v, a) in &runs {
+                step_rows.push((task.name(), name.clone(), compare_along(task, q, v, a)?));
                 let ra = replay(&mut rapier, q, v, a)?;
                 let mj = replay(&mut mujoco, q, v, a)?;
                 let speed = |s: &RolloutSteps| {
@@ -149,7 +152,13 @@ mod imp {
         if args.json {
             println!(
                 "{}",
-                serde_json::to_string_pretty(&serde_json::json!({ "runs": rows }))?
+                serde_json::to_string_pretty(&serde_json::json!({
+                    "runs": rows,
+                    "same_state_steps": step_rows
+                        .iter()
+                        .map(|(t, r, c)| serde_json::json!({ "task": t, "run": r, "comparison": c }))
+                        .collect::<Vec<_>>(),
+                }))?
             );
             return Ok(());
         }
@@ -182,6 +191,28 @@ mod imp {
                 r.cost_rate_rapier,
                 r.cost_rate_mujoco,
                 rest
+            );
+        }
+        println!(
+            "\nFrom MuJoCo's state at every control step (contacts at the state, state one step later):"
+        );
+        println!(
+            "{:<16} {:<16} {:>6} {:>9} {:>8} {:>10} {:>10} {:>10} {:>10} {:>10}",
+            "task", "run", "steps", "count≠", "contacts", "Δ depth", "Δ normal", "Δ friction", "Δ qpos", "Δ qvel"
+        );
+        for (t, r, c) in &step_rows {
+            println!(
+                "{:<16} {:<16} {:>6} {:>9} {:>8.2} {:>10.1e} {:>10.1e} {:>10.1e} {:>10.1e} {:>10.1e}",
+                t,
+                r,
+                c.steps,
+                c.contact_count_mismatches,
+                c.mean_active_contacts,
+                c.max_penetration_err,
+                c.max_normal_force_rel_err,
+                c.max_friction_force_rel_err,
+                c.max_qpos_err,
+                c.max_qvel_err
             );
         }
         println!(

@@ -19,6 +19,7 @@ mod train;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use deepsafempc::env::{BackendKind, EnvConfig, ObsMode, TaskId};
 use deepsafempc::physics::RapierSettings;
+use deepsafempc::physics::rapier::Contacts;
 use deepsafempc::physics::sidecar::{RapierIntegrator, RapierLimits};
 
 #[derive(Parser, Debug)]
@@ -107,6 +108,30 @@ pub struct PhysicsArgs {
     /// Rapier floor-contact softness: natural frequency (Hz) and damping ratio (Rapier: 60 10).
     #[arg(long, num_args = 2, value_names = ["HZ", "ZETA"])]
     pub contact_softness: Option<Vec<f64>>,
+    /// Contact and limit model on Rapier: MuJoCo's soft constraints (default) or Rapier's rigid
+    /// contacts and its own step (the other Rapier flags apply to `rapier` only).
+    #[arg(long, value_enum, default_value_t = ContactsName::Mujoco)]
+    pub contacts: ContactsName,
+    /// MuJoCo contacts: start each constraint solve from the unconstrained acceleration instead
+    /// of the previous step's, making every step a function of (qpos, qvel, ctrl) alone.
+    #[arg(long)]
+    pub no_warmstart: bool,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum ContactsName {
+    #[default]
+    Mujoco,
+    Rapier,
+}
+
+impl From<ContactsName> for Contacts {
+    fn from(c: ContactsName) -> Self {
+        match c {
+            ContactsName::Mujoco => Contacts::Mujoco,
+            ContactsName::Rapier => Contacts::Rapier,
+        }
+    }
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -158,6 +183,8 @@ impl PhysicsArgs {
                 max_corrective_velocity: self.max_corrective_velocity,
                 limits: self.limits.map(Into::into),
                 contact_softness: self.contact_softness.as_deref().map(|v| (v[0], v[1])),
+                contacts: self.contacts.into(),
+                warmstart: self.no_warmstart.then_some(false),
             }),
         };
         c.obs_mode = ObsMode::SafePo;

@@ -10,6 +10,7 @@ use std::sync::Arc;
 use mujoco_rs::prelude::*;
 
 use super::backend::PhysicsBackend;
+use super::constraint::ContactReport;
 use super::math::Pose;
 use super::mjcf::to_mjcf;
 use super::model::RobotModel;
@@ -59,6 +60,46 @@ impl MujocoBackend {
             data,
             body_of_link,
         })
+    }
+}
+
+impl MujocoBackend {
+    /// After [`Self::forward_report`]: MuJoCo's dense mass matrix (nv × nv), `qfrc_smooth`,
+    /// `qacc_smooth` and `qacc`, for comparisons of the smooth dynamics.
+    pub fn smooth_dynamics(&self) -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>) {
+        let nv = self.model.nv();
+        let mut m = vec![0.0; nv * nv];
+        self.data.full_m(&mut m).expect("dense M has nv × nv entries");
+        (
+            m,
+            self.data.qfrc_smooth().to_vec(),
+            self.data.qacc_smooth().to_vec(),
+            self.data.qacc().to_vec(),
+        )
+    }
+
+    /// Runs `mj_forward` at the current state with `ctrl` (nothing is stepped) and summarises
+    /// MuJoCo's contacts and their forces, for cross-checks of the Rapier backend's contacts.
+    pub fn forward_report(&mut self, ctrl: &[f64]) -> ContactReport {
+        let nu = self.model.nu();
+        self.data.ctrl_mut()[..nu].copy_from_slice(&ctrl[..nu]);
+        self.data.forward();
+        let contacts = self.data.contact();
+        let mut r = ContactReport {
+            contacts: contacts.len(),
+            rows: self.data.ffi().nefc as usize,
+            ..Default::default()
+        };
+        for (i, c) in contacts.iter().enumerate() {
+            r.min_dist = r.min_dist.min(c.dist);
+            if c.exclude == 0 {
+                r.active_contacts += 1;
+                let f = self.data.contact_force(i);
+                r.normal_force += f[0];
+                r.friction_force += f[1].hypot(f[2]);
+            }
+        }
+        r
     }
 }
 

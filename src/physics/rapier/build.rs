@@ -425,5 +425,6 @@ pub(super) fn build(
         integrator,
         settings: settings.clone(),
         soft_limits,
+        soft: None,
     })
 }

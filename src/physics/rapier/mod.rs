@@ -15,6 +15,10 @@
 
 mod build;
 mod rk4;
+mod soft;
+
+pub use crate::physics::constraint::ContactReport;
+pub use soft::ConstraintSnapshot;
 
 use std::sync::Arc;
 
@@ -47,6 +51,37 @@ pub struct RapierSettings {
     pub contact_softness: Option<(f64, f64)>,
     /// Joint limits under Euler; `None` takes the sidecar's `rapier.limits`.
     pub limits: Option<RapierLimits>,
+    /// Contact and limit model (default: MuJoCo's soft constraints).
+    pub contacts: Contacts,
+    /// MuJoCo contacts only: warm-start each constraint solve from the previous step's
+    /// acceleration, as MuJoCo does (default `true`). Off, every step is a function of
+    /// (qpos, qvel, ctrl) alone, also along a running trajectory.
+    pub warmstart: Option<bool>,
+}
+
+/// How contacts and joint limits act.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Contacts {
+    /// MuJoCo 3.17's soft-constraint model (impedance, reference acceleration, pyramidal
+    /// cones), solved by MuJoCo's Newton method on Rapier's multibody kinematics, integrated
+    /// with the model's own integrator (Euler or RK4).
+    #[default]
+    Mujoco,
+    /// Rapier's rigid velocity-level contacts and its own step (the `substeps`, `integrator`,
+    /// solver and `limits` settings apply to this mode only).
+    Rapier,
+}
+
+impl std::str::FromStr for Contacts {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        match s {
+            "mujoco" => Ok(Contacts::Mujoco),
+            "rapier" => Ok(Contacts::Rapier),
+            other => Err(format!("unknown contact model '{other}' (expected mujoco or rapier)")),
+        }
+    }
 }
 
 /// A hinge as the Rapier world sees it.
@@ -105,6 +140,8 @@ pub struct RapierBackend {
     settings: RapierSettings,
     /// RK4 only: MuJoCo-style soft limits, one per limited hinge.
     soft_limits: Vec<rk4::SoftLimit>,
+    /// `Contacts::Mujoco`: the soft-constraint dynamics that replace Rapier's step.
+    soft: Option<Box<soft::SoftEngine>>,
 }
 
 fn to_vec(v: m::Vec3) -> Vector {
@@ -126,6 +163,13 @@ fn from_rot(r: Rotation) -> m::Quat {
 impl RapierBackend {
     /// Builds the world at the model's `qpos0` with zero velocity.
     pub fn new(model: Arc<RobotModel>, settings: &RapierSettings) -> Result<Self> {
+        if settings.contacts == Contacts::Mujoco {
+            // Rapier's world serves kinematics only; its step settings do not apply.
+            let mut backend = build::build(model, 1, RapierIntegrator::Euler, settings)?;
+            let engine = soft::SoftEngine::new(&mut backend, settings.warmstart.unwrap_or(true))?;
+            backend.soft = Some(Box::new(engine));
+            return Ok(backend);
+        }
         let substeps = settings.substeps.unwrap_or(model.rapier.substeps);
         if substeps == 0 {
             return Err(Error::InvalidState(
@@ -151,6 +195,107 @@ impl RapierBackend {
     /// Time integration in use.
     pub fn integrator(&self) -> RapierIntegrator {
         self.integrator
+    }
+
+    /// The contact model in use.
+    pub fn contacts(&self) -> Contacts {
+        if self.soft.is_some() {
+            Contacts::Mujoco
+        } else {
+            Contacts::Rapier
+        }
+    }
+
+    /// MuJoCo contacts only: contacts, forces and solver outcome of the last constraint solve.
+    pub fn contact_report(&self) -> Option<&ContactReport> {
+        self.soft.as_ref().map(|s| &s.report)
+    }
+
+    /// MuJoCo contacts only: the constraint rows, forces and accelerations MuJoCo's forward
+    /// pass computes at the current state with `ctrl` (nothing is stepped). `None` with Rapier
+    /// contacts or when the dynamics fail.
+    pub fn constraint_snapshot(&mut self, ctrl: &[f64]) -> Option<ConstraintSnapshot> {
+        let mut engine = self.soft.take()?;
+        let model = self.model.clone();
+        let snap = engine.snapshot(&mut soft::RapierKinematics { backend: self }, &model, ctrl);
+        self.soft = Some(engine);
+        snap
+    }
+
+    /// MuJoCo contacts only: the compiled constraint model (geoms with their pair parameters,
+    /// limits, inverse weights).
+    pub fn constraint_model(&self) -> Option<&crate::physics::constraint::ConstraintModel> {
+        self.soft.as_ref().map(|s| s.constraint_model())
+    }
+
+    /// Writes `qpos` (MuJoCo layout) into the multibody coordinates and runs Rapier's forward
+    /// kinematics (poses and body Jacobians); velocities and rigid bodies are left alone.
+    fn write_positions(&mut self, qpos: &[f64]) {
+        let root_link = self.root_mb_link;
+        let root_off = self.root_dof_offset;
+        let free = self.model.root.kind == RootKind::Free;
+        let mb_index = self.multibody_index();
+        let mb = self
+            .world
+            .multibody_joints
+            .get_multibody_mut(mb_index)
+            .expect("multibody");
+        let mut disp = [0.0; 64];
+        let disp = &mut disp[..mb.ndofs()];
+        let root = *mb.link(root_link).expect("root link").joint();
+        let c = root.coords();
+        if free {
+            for i in 0..3 {
+                disp[root_off + i] = qpos[i] - c[i];
+            }
+            let target = to_rot(m::quat_normalize([qpos[3], qpos[4], qpos[5], qpos[6]]));
+            let ang = (target * root.joint_rot().inverse()).to_scaled_axis();
+            disp[root_off + 3] = ang.x;
+            disp[root_off + 4] = ang.y;
+            disp[root_off + 5] = ang.z;
+        } else {
+            for (k, &(coord, vidx, sign)) in self.root_map.iter().enumerate() {
+                disp[vidx] = sign * qpos[k] - c[coord];
+            }
+        }
+        for (h, joint) in self.model.joints.iter().enumerate() {
+            let c = mb.link(self.hinges[h].mb_link).expect("hinge link").joint().coords();
+            disp[self.hinge_vel[h]] = qpos[joint.qpos_index] - c[3];
+        }
+        mb.apply_displacements(disp);
+        mb.forward_kinematics(&self.world.bodies, false);
+    }
+
+    /// A Rapier body Jacobian (6 × ndofs, Rapier's velocity basis) as 6 × nv row-major in
+    /// MuJoCo's basis: planar root axes with their signs, a free root's angular velocity in
+    /// the body frame (`root_rot` maps it to the world), hinges in qvel order.
+    fn jacobian_to_mujoco(
+        &self,
+        jr: &rapier3d_f64::na::OMatrix<f64, rapier3d_f64::na::U6, rapier3d_f64::na::Dyn>,
+        root_rot: Option<&[[f64; 3]; 3]>,
+        out: &mut [f64],
+        nv: usize,
+    ) {
+        for r in 0..6 {
+            let row = &mut out[r * nv..(r + 1) * nv];
+            match root_rot {
+                Some(rot) => {
+                    let o = self.root_dof_offset;
+                    for k in 0..3 {
+                        row[k] = jr[(r, o + k)];
+                        row[3 + k] = (0..3).map(|i| jr[(r, o + 3 + i)] * rot[i][k]).sum();
+                    }
+                }
+                None => {
+                    for (k, &(_, vidx, sign)) in self.root_map.iter().enumerate() {
+                        row[k] = sign * jr[(r, vidx)];
+                    }
+                }
+            }
+            for (h, joint) in self.model.joints.iter().enumerate() {
+                row[joint.qvel_index] = jr[(r, self.hinge_vel[h])];
+            }
+        }
     }
 
     /// The multibody holding the robot (all bodies share one, found through the root body).
@@ -344,6 +489,12 @@ impl PhysicsBackend for RapierBackend {
 
     fn set_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<()> {
         crate::physics::backend::validate_state(&self.model, qpos, qvel)?;
+        if let Some(mut engine) = self.soft.take() {
+            engine.set_state(qpos, qvel);
+            engine.refresh(&mut soft::RapierKinematics { backend: self });
+            self.soft = Some(engine);
+            return Ok(());
+        }
         // A fresh world: no contact warm starts or island history survive a state reset.
         let mut fresh = build::build(
             self.model.clone(),
@@ -358,6 +509,12 @@ impl PhysicsBackend for RapierBackend {
     }
 
     fn get_state(&self, qpos: &mut [f64], qvel: &mut [f64]) {
+        if let Some(engine) = &self.soft {
+            let (q, v) = engine.state();
+            qpos.copy_from_slice(q);
+            qvel.copy_from_slice(v);
+            return;
+        }
         let mb = self.multibody();
         let v = mb.generalized_velocity();
         let root = mb.link(self.root_mb_link).expect("root link").joint();
@@ -395,6 +552,20 @@ impl PhysicsBackend for RapierBackend {
     }
 
     fn step(&mut self, ctrl: &[f64]) {
+        if let Some(mut engine) = self.soft.take() {
+            engine.set_controls(&self.model, ctrl);
+            let h = self.model.options.timestep;
+            let mut rb = soft::RapierKinematics { backend: self };
+            for _ in 0..rb.backend.model.options.frame_skip {
+                if !engine.timestep(&mut rb, h) {
+                    engine.mark_diverged();
+                    break;
+                }
+            }
+            engine.refresh(&mut rb);
+            self.soft = Some(engine);
+            return;
+        }
         self.hinge_torque.iter_mut().for_each(|t| *t = 0.0);
         for (a, &(hinge, gear, range)) in self.actuators.iter().enumerate() {
             let c = ctrl.get(a).copied().unwrap_or(0.0);
@@ -419,6 +590,9 @@ impl PhysicsBackend for RapierBackend {
     }
 
     fn link_pose(&self, link: usize) -> MPose {
+        if let Some(engine) = &self.soft {
+            return engine.link_world_pose(link);
+        }
         let (body, in_body) = self.link_body[link];
         let p = *self.world.bodies[self.bodies[body]].position() * in_body;
         MPose {

@@ -1,0 +1,283 @@
+//! MuJoCo 3.17's constraint model for these robots, independent of any engine: floor contacts
+//! of spheres and capsules with pyramidal friction cones, joint limits, soft-constraint
+//! impedance, reference acceleration and regulariser, and the convex problem over the
+//! accelerations that MuJoCo's Newton solver minimises (`research/mujoco-contacts.md`).
+//!
+//! An engine supplies the smooth quantities (mass matrix, bias force, link poses, point
+//! Jacobians) through [`ContactKinematics`]; this module turns them into constraint rows
+//! ([`rows::Rows`]) and solves for the constrained acceleration ([`newton::NewtonSolver`]).
+
+pub mod collision;
+pub mod dense;
+pub mod impedance;
+pub mod newton;
+pub mod rows;
+
+use super::math::{Pose, Vec3, quat_z_axis};
+use super::model::{RobotModel, RootKind, Shape};
+use crate::error::{Error, Result};
+use impedance::SolParams;
+
+/// What the constraint model needs from an engine at the current configuration.
+pub trait ContactKinematics {
+    /// World pose of a model link's frame.
+    fn link_pose(&self, link: usize) -> Pose;
+    /// Translational Jacobian (3 × nv, row-major, MuJoCo's velocity basis) of the world point
+    /// `p` moving rigidly with `link`.
+    fn point_jacobian(&self, link: usize, p: Vec3, out: &mut [f64]);
+}
+
+/// Figures of the last solve, for cross-checks against MuJoCo.
+#[derive(Debug, Clone, Default)]
+pub struct ContactReport {
+    /// Detected contacts (MuJoCo's `ncon`, excluded ones included).
+    pub contacts: usize,
+    /// Contacts with constraint rows.
+    pub active_contacts: usize,
+    /// Most negative contact distance (0 if none).
+    pub min_dist: f64,
+    /// Sum of normal and of |tangential| contact forces.
+    pub normal_force: f64,
+    pub friction_force: f64,
+    /// Constraint rows and the Newton iterations of the solve.
+    pub rows: usize,
+    pub status: Option<newton::SolveStatus>,
+}
+
+/// A robot geom that can touch the floor, with the pair parameters MuJoCo mixes for it.
+#[derive(Debug, Clone)]
+pub struct ContactGeom {
+    pub link: usize,
+    pub name: String,
+    pub shape: Shape,
+    pub pose: Pose,
+    /// Pair margin and gap: the sums of the two geoms' (MuJoCo ≥ 3.5).
+    pub margin: f64,
+    pub gap: f64,
+    /// Sliding friction of the pair (element-wise max of the two geoms', ≥ 1e-5).
+    pub mu: f64,
+    pub params: SolParams,
+    /// `body_invweight0` (translational) of the geom's own link, set at qpos0.
+    pub tran_invweight: f64,
+}
+
+/// A limited hinge.
+#[derive(Debug, Clone)]
+pub struct LimitSpec {
+    pub joint: usize,
+    pub qpos: usize,
+    pub dof: usize,
+    pub range: [f64; 2],
+    pub params: SolParams,
+    /// `dof_invweight0` of the hinge, set at qpos0.
+    pub invweight: f64,
+}
+
+/// Settings of MuJoCo's Newton solver (the models' `<option>` values by default).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SolverSettings {
+    pub iterations: usize,
+    pub tolerance: f64,
+    pub ls_iterations: usize,
+    pub ls_tolerance: f64,
+    /// Start each solve from the previous step's acceleration when it is cheaper than the
+    /// unconstrained one, as MuJoCo does. Off, every step starts from the unconstrained
+    /// acceleration, so the next state is a function of (qpos, qvel, ctrl) alone.
+    pub warmstart: bool,
+}
+
+impl Default for SolverSettings {
+    fn default() -> Self {
+        Self {
+            iterations: 100,
+            tolerance: 1e-8,
+            ls_iterations: 50,
+            ls_tolerance: 0.01,
+            warmstart: true,
+        }
+    }
+}
+
+/// The constraint model of one robot.
+#[derive(Debug, Clone)]
+pub struct ConstraintModel {
+    pub nv: usize,
+    pub impratio: f64,
+    pub floor_pos: Vec3,
+    pub floor_normal: Vec3,
+    pub geoms: Vec<ContactGeom>,
+    pub limits: Vec<LimitSpec>,
+    /// Per dof: `dof_invweight0`.
+    pub dof_invweight: Vec<f64>,
+    /// Per model link: `body_invweight0` translational part.
+    pub link_tran_invweight: Vec<f64>,
+    pub free_root: bool,
+}
+
+fn unsupported(model: &RobotModel, element: &str, message: &str) -> Error {
+    Error::Asset {
+        path: model.sidecar_path.clone(),
+        element: element.into(),
+        message: message.into(),
+    }
+}
+
+/// MuJoCo's contact parameter mixing for two geoms of equal priority (spec §2.2).
+fn mix_params(
+    (solmix1, solref1, solimp1): (f64, [f64; 2], [f64; 5]),
+    (solmix2, solref2, solimp2): (f64, [f64; 2], [f64; 5]),
+) -> ([f64; 2], [f64; 5]) {
+    let mix = match (solmix1 < 1e-15, solmix2 < 1e-15) {
+        (true, true) => 0.5,
+        (true, false) => 0.0,
+        (false, true) => 1.0,
+        (false, false) => solmix1 / (solmix1 + solmix2),
+    };
+    let solref = if solref1[0] > 0.0 && solref2[0] > 0.0 {
+        [0, 1].map(|k| mix * solref1[k] + (1.0 - mix) * solref2[k])
+    } else {
+        [0, 1].map(|k| solref1[k].min(solref2[k]))
+    };
+    let solimp = [0, 1, 2, 3, 4].map(|k| mix * solimp1[k] + (1.0 - mix) * solimp2[k]);
+    (solref, solimp)
+}
+
+impl ConstraintModel {
+    /// Compiles the contact pairs and limits of `model`. Inverse weights are zero until
+    /// [`Self::set_inverse_weights`] is called at qpos0.
+    pub fn new(model: &RobotModel) -> Result<Self> {
+        let dt = model.options.timestep;
+        let floor = &model.floor;
+        if model.options.cone != "pyramidal" {
+            return Err(unsupported(
+                model,
+                "options.cone",
+                "MuJoCo contacts on Rapier support the pyramidal cone only",
+            ));
+        }
+        let mut geoms = Vec::new();
+        for (l, link) in model.links.iter().enumerate() {
+            for g in &link.geoms {
+                let c = &g.contact;
+                let collides = (c.contype & floor.conaffinity) != 0
+                    || (floor.contype & c.conaffinity) != 0;
+                if !collides {
+                    continue;
+                }
+                if c.condim.max(floor.condim) != 3 {
+                    return Err(unsupported(
+                        model,
+                        &format!("geom '{}'", g.name),
+                        "MuJoCo contacts on Rapier support condim 3 only",
+                    ));
+                }
+                // solmix is 1 on every geom of these models (the sidecar does not carry it).
+                let (solref, solimp) =
+                    mix_params((1.0, c.solref, c.solimp), (1.0, floor.solref, floor.solimp));
+                geoms.push(ContactGeom {
+                    link: l,
+                    name: g.name.clone(),
+                    shape: g.shape,
+                    pose: g.pose,
+                    margin: c.margin + floor.margin,
+                    gap: c.gap + floor.gap,
+                    mu: c.friction[0].max(floor.friction[0]).max(1e-5),
+                    params: SolParams::sanitized(solref, solimp, dt),
+                    tran_invweight: 0.0,
+                });
+            }
+        }
+        let limits = model
+            .joints
+            .iter()
+            .enumerate()
+            .filter_map(|(h, j)| {
+                j.limit.map(|range| LimitSpec {
+                    joint: h,
+                    qpos: j.qpos_index,
+                    dof: j.qvel_index,
+                    range,
+                    params: SolParams::sanitized(j.solref_limit, j.solimp_limit, dt),
+                    invweight: 0.0,
+                })
+            })
+            .collect();
+        Ok(Self {
+            nv: model.nv(),
+            impratio: model.options.impratio,
+            floor_pos: floor.pos,
+            floor_normal: quat_z_axis(floor.quat),
+            geoms,
+            limits,
+            dof_invweight: vec![0.0; model.nv()],
+            link_tran_invweight: vec![0.0; model.links.len()],
+            free_root: model.root.kind == RootKind::Free,
+        })
+    }
+
+    /// MuJoCo's compile-time inverse weights from the mass matrix `m0` (nv × nv, armature
+    /// included) and every link's COM Jacobian (6 × nv: translation rows, then rotation) at
+    /// qpos0 (spec §4.4).
+    pub fn set_inverse_weights(&mut self, m0: &[f64], link_com_jacobians: &[Vec<f64>]) -> bool {
+        let nv = self.nv;
+        let mut l = m0.to_vec();
+        if !dense::cholesky(&mut l, nv) {
+            return false;
+        }
+        // diag(M⁻¹), with a free root's translational and rotational triples averaged.
+        let mut diag = vec![0.0; nv];
+        let mut col = vec![0.0; nv];
+        for k in 0..nv {
+            col.iter_mut().for_each(|c| *c = 0.0);
+            col[k] = 1.0;
+            dense::cholesky_solve(&l, nv, &mut col);
+            diag[k] = col[k];
+        }
+        if self.free_root {
+            for block in [0..3, 3..6] {
+                let mean = diag[block.clone()].iter().sum::<f64>() / 3.0;
+                diag[block].iter_mut().for_each(|d| *d = mean);
+            }
+        }
+        self.dof_invweight = diag;
+        self.link_tran_invweight = link_com_jacobians
+            .iter()
+            .map(|jac| {
+                // trace(Jt M⁻¹ Jtᵀ)/3 over the three translation rows.
+                let mut sum = 0.0;
+                for r in 0..3 {
+                    col.copy_from_slice(&jac[r * nv..(r + 1) * nv]);
+                    dense::cholesky_solve(&l, nv, &mut col);
+                    sum += dense::dot(&jac[r * nv..(r + 1) * nv], &col);
+                }
+                sum / 3.0
+            })
+            .collect();
+        for g in &mut self.geoms {
+            g.tran_invweight = self.link_tran_invweight[g.link];
+        }
+        for lim in &mut self.limits {
+            lim.invweight = self.dof_invweight[lim.dof];
+        }
+        true
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parameter_mixing() {
+        let a = (1.0, [0.02, 1.0], [0.9, 0.95, 0.001, 0.5, 2.0]);
+        let b = (3.0, [0.04, 0.5], [0.5, 0.9, 0.01, 0.3, 3.0]);
+        let (solref, solimp) = mix_params(a, b);
+        assert!((solref[0] - (0.25 * 0.02 + 0.75 * 0.04)).abs() < 1e-15);
+        assert!((solimp[4] - (0.25 * 2.0 + 0.75 * 3.0)).abs() < 1e-15);
+        // one direct-format solref: the element-wise min.
+        let (solref, _) = mix_params((1.0, [-100.0, -10.0], a.2), a);
+        assert_eq!(solref, [-100.0, -10.0]);
+        let (solref, _) = mix_params((0.0, [0.02, 1.0], a.2), (1.0, [0.04, 2.0], a.2));
+        assert_eq!(solref, [0.04, 2.0]);
+    }
+}

@@ -1,0 +1,754 @@
+//! MuJoCo's soft-constraint dynamics on Rapier's multibody (`--contacts mujoco`).
+//!
+//! Rapier supplies the kinematics: forward kinematics of the multibody and every body's COM
+//! Jacobian, read once per dynamics evaluation through its public API. From those this module
+//! assembles MuJoCo's smooth quantities in MuJoCo's velocity basis (the mass matrix
+//! `M = Σ Jᵀ diag(m, I) J + armature`, the bias force by a recursive pass over the same links,
+//! springs, dampers and fluid forces), hands contacts and limits to [`crate::physics::constraint`],
+//! and integrates as MuJoCo does: semi-implicit Euler with implicit joint damping, or RK4 with
+//! every stage re-detecting contacts and re-solving. Rapier's own solver and step are not used;
+//! its augmented mass carries `dt·damping` and its Coriolis term is semi-implicit and private.
+//!
+//! The state is kept as MuJoCo's `(qpos, qvel)` and written into the multibody only for
+//! kinematics, so nothing but `(qpos, qvel, ctrl)` and the solver warm start carries over.
+
+use rapier3d_f64::prelude::*;
+
+use super::{RapierBackend, from_rot, from_vec};
+use crate::physics::constraint::dense::{cholesky, cholesky_solve, mat_t_vec};
+use crate::physics::constraint::newton::{NewtonSolver, SolveStatus};
+use crate::physics::constraint::rows::Rows;
+use crate::physics::constraint::{ConstraintModel, ContactKinematics, ContactReport, SolverSettings};
+use crate::physics::math::{self as m, Pose as MPose, Vec3};
+use crate::physics::model::{RobotModel, RootKind};
+use crate::physics::sidecar::Integrator;
+use crate::error::{Error, Result};
+
+/// A Rapier body's constant mass data and its place in the tree.
+#[derive(Debug, Clone)]
+struct BodyInfo {
+    mb_link: usize,
+    /// Parent body index, `None` for the root body.
+    parent: Option<usize>,
+    mass: f64,
+    local_com: Vec3,
+    /// Our COM minus Rapier's (body frame): Rapier's Jacobians refer to its own COM.
+    com_shift: Vec3,
+    /// Inertia about the COM in the body frame.
+    local_inertia: [[f64; 3]; 3],
+    /// Joint anchor in the body frame (where the joint to the parent acts).
+    anchor: Vec3,
+}
+
+/// A body's kinematics at the current state, in world coordinates.
+#[derive(Debug, Clone, Default)]
+struct BodyKin {
+    rot: [[f64; 3]; 3],
+    /// Inertia about the COM in world axes.
+    inertia: [[f64; 3]; 3],
+    pos: Vec3,
+    com: Vec3,
+    /// COM Jacobian, 6 × nv row-major (linear rows, then angular), MuJoCo basis.
+    jac: Vec<f64>,
+    omega: Vec3,
+    vcom: Vec3,
+    /// Velocity-product accelerations (J̇ v): angular and COM-linear.
+    alpha: Vec3,
+    acom: Vec3,
+}
+
+pub(super) struct SoftEngine {
+    cm: ConstraintModel,
+    solver: NewtonSolver,
+    settings: SolverSettings,
+    integrator: Integrator,
+    nv: usize,
+    qpos: Vec<f64>,
+    qvel: Vec<f64>,
+    ctrl_force: Vec<f64>,
+    warm: Vec<f64>,
+    info: Vec<BodyInfo>,
+    kin: Vec<BodyKin>,
+    /// Model link → (body, link frame in body frame).
+    link_body: Vec<(usize, MPose)>,
+    armature: Vec<f64>,
+    damping: Vec<f64>,
+    /// (dof, qpos index, stiffness, springref) per spring.
+    springs: Vec<(usize, usize, f64, f64)>,
+    fluid: Vec<(usize, Vec3, m::Quat, crate::physics::fluid::InertiaBox)>,
+    kin_valid: bool,
+    // Per-evaluation buffers.
+    mass: Vec<f64>,
+    mass_chol: Vec<f64>,
+    f_smooth: Vec<f64>,
+    a_smooth: Vec<f64>,
+    qacc: Vec<f64>,
+    tmp: Vec<f64>,
+    rows: Rows,
+    rk: Rk4Buffers,
+    pub(super) report: ContactReport,
+}
+
+/// RK4 stage states and accelerations, reused across steps.
+#[derive(Debug, Clone, Default)]
+struct Rk4Buffers {
+    q0: Vec<f64>,
+    v0: Vec<f64>,
+    q: Vec<f64>,
+    v: [Vec<f64>; 4],
+    acc: [Vec<f64>; 4],
+    vbar: Vec<f64>,
+}
+
+/// Mass, COM and inertia about the COM (body frame) of body `b`: the sum of its links'.
+fn body_mass_properties(
+    model: &RobotModel,
+    link_body: &[(usize, Pose)],
+    b: usize,
+) -> (f64, Vec3, [[f64; 3]; 3]) {
+    let links: Vec<(usize, MPose)> = link_body
+        .iter()
+        .enumerate()
+        .filter(|(_, (body, _))| *body == b)
+        .map(|(l, (_, p))| (l, MPose { pos: from_vec(p.translation), quat: from_rot(p.rotation) }))
+        .collect();
+    let mass: f64 = links.iter().map(|(l, _)| model.links[*l].mass).sum();
+    let mut com = [0.0; 3];
+    for (l, pose) in &links {
+        let link = &model.links[*l];
+        com = m::add(com, m::scale(pose.transform_point(link.com), link.mass / mass.max(1e-300)));
+    }
+    if links.len() == 1 {
+        com = model.links[links[0].0].com;
+    }
+    let mut inertia = [[0.0; 3]; 3];
+    for (l, pose) in &links {
+        let link = &model.links[*l];
+        let frame = mat3_from_quat(m::quat_mul(pose.quat, link.inertia_frame));
+        let p = link.principal_inertia;
+        let diag = [[p[0], 0.0, 0.0], [0.0, p[1], 0.0], [0.0, 0.0, p[2]]];
+        let rotated = rotate_inertia(&frame, &diag);
+        let d = m::sub(pose.transform_point(link.com), com);
+        let dd = m::dot(d, d);
+        for i in 0..3 {
+            for j in 0..3 {
+                let parallel = link.mass * (if i == j { dd } else { 0.0 } - d[i] * d[j]);
+                inertia[i][j] += rotated[i][j] + parallel;
+            }
+        }
+    }
+    (mass, com, inertia)
+}
+
+fn mat3_from_quat(q: m::Quat) -> [[f64; 3]; 3] {
+    let c = |v: Vec3| m::quat_rotate(q, v);
+    let (x, y, z) = (c([1.0, 0.0, 0.0]), c([0.0, 1.0, 0.0]), c([0.0, 0.0, 1.0]));
+    [[x[0], y[0], z[0]], [x[1], y[1], z[1]], [x[2], y[2], z[2]]]
+}
+
+fn mat3_vec(a: &[[f64; 3]; 3], v: Vec3) -> Vec3 {
+    [0, 1, 2].map(|r| a[r][0] * v[0] + a[r][1] * v[1] + a[r][2] * v[2])
+}
+
+/// `R A Rᵀ`.
+fn rotate_inertia(r: &[[f64; 3]; 3], a: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
+    let mut ra = [[0.0; 3]; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            ra[i][j] = (0..3).map(|k| r[i][k] * a[k][j]).sum();
+        }
+    }
+    let mut out = [[0.0; 3]; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            out[i][j] = (0..3).map(|k| ra[i][k] * r[j][k]).sum();
+        }
+    }
+    out
+}
+
+impl SoftEngine {
+    pub(super) fn new(backend: &mut RapierBackend, warmstart: bool) -> Result<Self> {
+        let model_arc = backend.model.clone();
+        let model = &*model_arc;
+        let nv = model.nv();
+        let mut cm = ConstraintModel::new(model)?;
+        let mut info = Vec::with_capacity(backend.bodies.len());
+        let mb = backend.multibody();
+        for (b, &handle) in backend.bodies.iter().enumerate() {
+            let first_link = backend.link_body.iter().position(|&(body, _)| body == b).expect("every body holds a link");
+            let parent = model.links[first_link].parent.map(|p| backend.link_body[p].0);
+            if parent.is_some_and(|p| p >= b) {
+                return Err(Error::InvalidState("bodies are not in tree order".into()));
+            }
+            // Mass data summed exactly from the model's links: Rapier's own sum re-diagonalises
+            // the inertia numerically, which costs ~1e-11 relative accuracy in M.
+            let (mass, local_com, local_inertia) = body_mass_properties(model, &backend.link_body, b);
+            let rapier_com = from_vec(backend.world.bodies[handle].mass_properties().local_mprops.local_com);
+            let lid = backend.body_mb_link[b];
+            let anchor = mb.link(lid).expect("link").joint().data.local_frame2.translation;
+            info.push(BodyInfo {
+                mb_link: lid,
+                parent,
+                mass,
+                local_com,
+                com_shift: m::sub(local_com, rapier_com),
+                local_inertia,
+                anchor: from_vec(anchor),
+            });
+        }
+        let mut armature = vec![0.0; nv];
+        let mut damping = vec![0.0; nv];
+        let mut springs = Vec::new();
+        if let RootKind::Planar { .. } = model.root.kind {
+            for (k, d) in model.root.dofs.iter().enumerate() {
+                armature[k] = d.armature;
+                damping[k] = d.damping;
+                if d.stiffness != 0.0 {
+                    springs.push((k, k, d.stiffness, 0.0));
+                }
+            }
+        }
+        for j in &model.joints {
+            armature[j.qvel_index] = j.armature;
+            damping[j.qvel_index] = j.damping;
+            if j.stiffness != 0.0 {
+                springs.push((j.qvel_index, j.qpos_index, j.stiffness, j.springref));
+            }
+        }
+        let fluid = if model.options.density > 0.0 || model.options.viscosity > 0.0 {
+            model
+                .links
+                .iter()
+                .enumerate()
+                .filter_map(|(l, link)| {
+                    crate::physics::fluid::InertiaBox::new(link.mass, link.principal_inertia)
+                        .map(|ib| (l, link.com, link.inertia_frame, ib))
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let link_body = backend
+            .link_body
+            .iter()
+            .map(|(b, p)| (*b, MPose { pos: from_vec(p.translation), quat: from_rot(p.rotation) }))
+            .collect();
+        let mut engine = Self {
+            cm: cm.clone(),
+            solver: NewtonSolver::default(),
+            settings: SolverSettings { warmstart, ..SolverSettings::default() },
+            integrator: model.options.integrator,
+            nv,
+            qpos: model.qpos0.clone(),
+            qvel: vec![0.0; nv],
+            ctrl_force: vec![0.0; nv],
+            warm: vec![0.0; nv],
+            kin: vec![BodyKin { jac: vec![0.0; 6 * nv], ..Default::default() }; info.len()],
+            info,
+            link_body,
+            armature,
+            damping,
+            springs,
+            fluid,
+            kin_valid: false,
+            mass: vec![0.0; nv * nv],
+            mass_chol: vec![0.0; nv * nv],
+            f_smooth: vec![0.0; nv],
+            a_smooth: vec![0.0; nv],
+            qacc: vec![0.0; nv],
+            tmp: vec![0.0; nv],
+            rows: Rows::default(),
+            rk: Rk4Buffers { vbar: vec![0.0; nv], ..Default::default() },
+            report: ContactReport::default(),
+        };
+        // Compile-time inverse weights at qpos0 (MuJoCo's `mj_setConst`).
+        let q0 = model.qpos0.clone();
+        engine.kinematics(&mut RapierKinematics { backend }, &q0, &vec![0.0; nv]);
+        engine.mass_matrix();
+        let jacs: Vec<Vec<f64>> = (0..model.links.len())
+            .map(|l| {
+                let com = engine.link_pose(l).transform_point(model.links[l].com);
+                engine.point_jacobian6(l, com)
+            })
+            .collect();
+        if !cm.set_inverse_weights(&engine.mass, &jacs) {
+            return Err(Error::InvalidState("mass matrix at qpos0 is not positive definite".into()));
+        }
+        engine.cm = cm;
+        Ok(engine)
+    }
+
+    pub(super) fn state(&self) -> (&[f64], &[f64]) {
+        (&self.qpos, &self.qvel)
+    }
+
+    /// Sets the state; the warm start returns to MuJoCo's reset value (zero).
+    pub(super) fn set_state(&mut self, qpos: &[f64], qvel: &[f64]) {
+        self.qpos.copy_from_slice(qpos);
+        if self.cm.free_root {
+            let q = m::quat_normalize([qpos[3], qpos[4], qpos[5], qpos[6]]);
+            self.qpos[3..7].copy_from_slice(&q);
+        }
+        self.qvel.copy_from_slice(qvel);
+        self.warm.iter_mut().for_each(|w| *w = 0.0);
+        self.kin_valid = false;
+    }
+
+    /// Poisons the velocity so that the environment sees a diverged step.
+    pub(super) fn mark_diverged(&mut self) {
+        self.qvel.iter_mut().for_each(|v| *v = f64::NAN);
+    }
+
+    /// World pose of a model link at the last kinematics evaluation.
+    fn link_pose_at(&self, link: usize) -> MPose {
+        let (b, in_body) = self.link_body[link];
+        let k = &self.kin[b];
+        let body = MPose { pos: k.pos, quat: quat_from_mat3(&k.rot) };
+        body.compose(&in_body)
+    }
+
+    /// 6 × nv Jacobian of a world point moving with `link` (linear rows, then angular).
+    fn point_jacobian6(&self, link: usize, p: Vec3) -> Vec<f64> {
+        let mut out = vec![0.0; 6 * self.nv];
+        self.point_jacobian(link, p, &mut out[..3 * self.nv]);
+        let b = self.link_body[link].0;
+        out[3 * self.nv..].copy_from_slice(&self.kin[b].jac[3 * self.nv..]);
+        out
+    }
+
+    /// Writes `qpos` into the multibody, runs Rapier's forward kinematics and reads every
+    /// body's pose and COM Jacobian, converted to MuJoCo's velocity basis; then the body
+    /// velocities and velocity-product accelerations at `qvel`.
+    fn kinematics(&mut self, rb: &mut RapierKinematics<'_>, qpos: &[f64], qvel: &[f64]) {
+        rb.write_positions(qpos);
+        let nv = self.nv;
+        let root_rot = if self.cm.free_root {
+            Some(mat3_from_quat(m::quat_normalize([qpos[3], qpos[4], qpos[5], qpos[6]])))
+        } else {
+            None
+        };
+        let mb = rb.multibody();
+        for (b, info) in self.info.iter().enumerate() {
+            let link = mb.link(info.mb_link).expect("link");
+            let pose = link.local_to_world();
+            let k = &mut self.kin[b];
+            k.pos = from_vec(pose.translation);
+            k.rot = mat3_from_quat(from_rot(pose.rotation));
+            k.com = m::add(k.pos, mat3_vec(&k.rot, info.local_com));
+            k.inertia = rotate_inertia(&k.rot, &info.local_inertia);
+            let jr = mb.body_jacobian(info.mb_link);
+            rb.backend.jacobian_to_mujoco(jr, root_rot.as_ref(), &mut k.jac, nv);
+            // Move the linear rows from Rapier's COM to ours: v += ω × shift.
+            let shift = mat3_vec(&k.rot, info.com_shift);
+            if shift != [0.0; 3] {
+                for c in 0..nv {
+                    let w = [k.jac[3 * nv + c], k.jac[4 * nv + c], k.jac[5 * nv + c]];
+                    let d = m::cross(w, shift);
+                    for i in 0..3 {
+                        k.jac[i * nv + c] += d[i];
+                    }
+                }
+            }
+        }
+        self.velocities(qvel);
+        self.kin_valid = true;
+    }
+
+    /// Body twists from the Jacobians and the recursive velocity-product accelerations
+    /// `α_b = α_p + ω_p × ω_b`, `a_b = a_p + α_p × (j − c_p) + ω_p × (ω_p × (j − c_p)) +
+    /// α_b × (c_b − j) + ω_b × (ω_b × (c_b − j))` (j: the joint anchor; hinges and a root
+    /// joint to the fixed world only).
+    fn velocities(&mut self, qvel: &[f64]) {
+        let nv = self.nv;
+        for b in 0..self.kin.len() {
+            let k = &self.kin[b];
+            let row = |r: usize| crate::physics::constraint::dense::dot(&k.jac[r * nv..(r + 1) * nv], qvel);
+            let vcom = [row(0), row(1), row(2)];
+            let omega = [row(3), row(4), row(5)];
+            let anchor = m::add(k.pos, mat3_vec(&k.rot, self.info[b].anchor));
+            let (alpha_p, acc_p, omega_p, com_p) = match self.info[b].parent {
+                Some(p) => {
+                    let kp = &self.kin[p];
+                    (kp.alpha, kp.acom, kp.omega, kp.com)
+                }
+                None => ([0.0; 3], [0.0; 3], [0.0; 3], anchor),
+            };
+            let alpha = m::add(alpha_p, m::cross(omega_p, omega));
+            let r_pj = m::sub(anchor, com_p);
+            let r_jc = m::sub(self.kin[b].com, anchor);
+            let mut acom = m::add(acc_p, m::cross(alpha_p, r_pj));
+            acom = m::add(acom, m::cross(omega_p, m::cross(omega_p, r_pj)));
+            acom = m::add(acom, m::cross(alpha, r_jc));
+            acom = m::add(acom, m::cross(omega, m::cross(omega, r_jc)));
+            let k = &mut self.kin[b];
+            k.vcom = vcom;
+            k.omega = omega;
+            k.alpha = alpha;
+            k.acom = acom;
+        }
+    }
+
+    /// `M = Σ_b J_vᵀ m J_v + J_ωᵀ I J_ω + diag(armature)`.
+    fn mass_matrix(&mut self) {
+        let nv = self.nv;
+        self.mass.iter_mut().for_each(|x| *x = 0.0);
+        for (k, info) in self.kin.iter().zip(&self.info) {
+            let inertia = &k.inertia;
+            let (jv, jw) = k.jac.split_at(3 * nv);
+            for r in 0..nv {
+                // Column r of I·J_ω.
+                let w = [jw[r], jw[nv + r], jw[2 * nv + r]];
+                let iw = mat3_vec(inertia, w);
+                for c in 0..=r {
+                    let lin = info.mass * (jv[r] * jv[c] + jv[nv + r] * jv[nv + c] + jv[2 * nv + r] * jv[2 * nv + c]);
+                    let ang = iw[0] * jw[c] + iw[1] * jw[nv + c] + iw[2] * jw[2 * nv + c];
+                    self.mass[r * nv + c] += lin + ang;
+                }
+            }
+        }
+        for r in 0..nv {
+            self.mass[r * nv + r] += self.armature[r];
+            for c in 0..r {
+                self.mass[c * nv + r] = self.mass[r * nv + c];
+            }
+        }
+    }
+
+    /// `f_s = passive − bias + actuator` at the current kinematics.
+    fn smooth_force(&mut self, qpos: &[f64], qvel: &[f64], gravity: Vec3, density: f64, viscosity: f64) {
+        let nv = self.nv;
+        self.f_smooth.copy_from_slice(&self.ctrl_force);
+        for k in 0..nv {
+            self.f_smooth[k] -= self.damping[k] * qvel[k];
+        }
+        for &(dof, qi, stiffness, springref) in &self.springs {
+            self.f_smooth[dof] -= stiffness * (qpos[qi] - springref);
+        }
+        // Bias: Σ J_vᵀ m (a − g) + J_ωᵀ (I α + ω × I ω), subtracted.
+        for (k, info) in self.kin.iter().zip(&self.info) {
+            let inertia = &k.inertia;
+            let force = m::scale(m::sub(k.acom, gravity), info.mass);
+            let torque = m::add(mat3_vec(inertia, k.alpha), m::cross(k.omega, mat3_vec(inertia, k.omega)));
+            let wrench = [force[0], force[1], force[2], torque[0], torque[1], torque[2]];
+            for c in 0..nv {
+                let s: f64 = (0..6).map(|r| k.jac[r * nv + c] * wrench[r]).sum();
+                self.f_smooth[c] -= s;
+            }
+        }
+        if !self.fluid.is_empty() {
+            let fluid = std::mem::take(&mut self.fluid);
+            for (l, com, frame, ib) in &fluid {
+                let (b, _) = self.link_body[*l];
+                let pose = self.link_pose_at(*l);
+                let com_world = pose.transform_point(*com);
+                let kb = &self.kin[b];
+                let v = m::add(kb.vcom, m::cross(kb.omega, m::sub(com_world, kb.com)));
+                let q = m::quat_mul(pose.quat, *frame);
+                let qi = m::quat_conj(q);
+                let (fl, tl) = ib.wrench(m::quat_rotate(qi, v), m::quat_rotate(qi, kb.omega), density, viscosity);
+                let (force, torque) = (m::quat_rotate(q, fl), m::quat_rotate(q, tl));
+                // A force at p equals the same force at the body COM plus (p − c) × F.
+                let torque = m::add(torque, m::cross(m::sub(com_world, kb.com), force));
+                let wrench = [force[0], force[1], force[2], torque[0], torque[1], torque[2]];
+                for c in 0..nv {
+                    self.f_smooth[c] += (0..6).map(|r| kb.jac[r * nv + c] * wrench[r]).sum::<f64>();
+                }
+            }
+            self.fluid = fluid;
+        }
+    }
+
+    /// Everything of MuJoCo's `mj_forward` up to the constrained acceleration, at `(qpos, qvel)`;
+    /// leaves `qacc`, `mass`, `mass_chol`, `f_smooth` and the row forces.
+    fn forward(&mut self, rb: &mut RapierKinematics<'_>, qpos: &[f64], qvel: &[f64]) -> bool {
+        let opts = &rb.backend.model.options;
+        let (gravity, density, viscosity) = (opts.gravity, opts.density, opts.viscosity);
+        if !self.kin_valid {
+            self.kinematics(rb, qpos, qvel);
+        }
+        self.kin_valid = false;
+        self.mass_matrix();
+        self.smooth_force(qpos, qvel, gravity, density, viscosity);
+        self.mass_chol.copy_from_slice(&self.mass);
+        if !cholesky(&mut self.mass_chol, self.nv) {
+            return false;
+        }
+        self.a_smooth.copy_from_slice(&self.f_smooth);
+        cholesky_solve(&self.mass_chol, self.nv, &mut self.a_smooth);
+        let mut rows = std::mem::take(&mut self.rows);
+        rows.build(&self.cm, &*self, qpos, qvel);
+        let status = self.solver.solve(
+            &self.mass,
+            &self.mass_chol,
+            &self.a_smooth,
+            &self.f_smooth,
+            &rows,
+            Some(&self.warm),
+            &self.settings,
+            &mut self.qacc,
+        );
+        self.rows = rows;
+        self.report_solve(status);
+        status != SolveStatus::Singular
+    }
+
+    fn report_solve(&mut self, status: SolveStatus) {
+        let rows = &self.rows;
+        let force = self.solver.force();
+        let mut r = ContactReport { contacts: rows.contacts.len(), rows: rows.len(), status: Some(status), ..Default::default() };
+        for c in &rows.contacts {
+            r.min_dist = r.min_dist.min(c.geometry.dist);
+            if c.active {
+                r.active_contacts += 1;
+                let f = rows.contact_force(c, force);
+                r.normal_force += f[0];
+                r.friction_force += (f[1] * f[1] + f[2] * f[2]).sqrt();
+            }
+        }
+        self.report = r;
+    }
+
+    /// `q ⊕ h v` (MuJoCo's `mj_integratePos`): additive, except a free root's quaternion,
+    /// rotated by `h ω` in its own frame.
+    fn integrate_pos(&self, q: &mut [f64], v: &[f64], h: f64) {
+        let nv = self.nv;
+        if self.cm.free_root {
+            for i in 0..3 {
+                q[i] += h * v[i];
+            }
+            let w = [v[3], v[4], v[5]];
+            let speed = m::norm(w);
+            let quat = m::quat_normalize([q[3], q[4], q[5], q[6]]);
+            let rotated = if speed < 1e-15 {
+                quat
+            } else {
+                m::quat_mul(quat, m::quat_from_axis_angle(m::scale(w, 1.0 / speed), h * speed))
+            };
+            q[3..7].copy_from_slice(&m::quat_normalize(rotated));
+            for k in 6..nv {
+                q[k + 1] += h * v[k];
+            }
+        } else {
+            for k in 0..nv {
+                q[k] += h * v[k];
+            }
+        }
+    }
+
+    /// Sets the actuator forces for the next steps.
+    pub(super) fn set_controls(&mut self, model: &RobotModel, ctrl: &[f64]) {
+        self.ctrl_force.iter_mut().for_each(|f| *f = 0.0);
+        for (a, act) in model.actuators.iter().enumerate() {
+            let c = ctrl.get(a).copied().unwrap_or(0.0);
+            let c = match act.ctrlrange {
+                Some([lo, hi]) => c.clamp(lo, hi),
+                None => c,
+            };
+            self.ctrl_force[model.joints[act.joint].qvel_index] += act.gear * c;
+        }
+    }
+
+    /// One MuJoCo timestep. Returns `false` (state unchanged) when the dynamics failed.
+    pub(super) fn timestep(&mut self, rb: &mut RapierKinematics<'_>, h: f64) -> bool {
+        match self.integrator {
+            Integrator::Euler => self.euler(rb, h),
+            Integrator::Rk4 => self.rk4(rb, h),
+        }
+    }
+
+    fn euler(&mut self, rb: &mut RapierKinematics<'_>, h: f64) -> bool {
+        let (q, v) = (std::mem::take(&mut self.qpos), std::mem::take(&mut self.qvel));
+        let ok = self.forward(rb, &q, &v);
+        (self.qpos, self.qvel) = (q, v);
+        if !ok {
+            return false;
+        }
+        let nv = self.nv;
+        let mut a = std::mem::take(&mut self.tmp);
+        if self.damping.iter().any(|&d| d > 0.0) {
+            // (M + h·D) a = f_s + Jᵀ f: damping implicit in the velocity update only.
+            mat_t_vec(&self.rows.jac, self.solver.force(), &mut a);
+            for k in 0..nv {
+                a[k] += self.f_smooth[k];
+            }
+            // `mass_chol` is free again: it becomes the factor of M + h·D.
+            self.mass_chol.copy_from_slice(&self.mass);
+            for k in 0..nv {
+                self.mass_chol[k * nv + k] += h * self.damping[k];
+            }
+            if !cholesky(&mut self.mass_chol, nv) {
+                self.tmp = a;
+                return false;
+            }
+            cholesky_solve(&self.mass_chol, nv, &mut a);
+        } else {
+            a.copy_from_slice(&self.qacc);
+        }
+        for k in 0..nv {
+            self.qvel[k] += h * a[k];
+        }
+        self.tmp = a;
+        let mut q = std::mem::take(&mut self.qpos);
+        let v = std::mem::take(&mut self.qvel);
+        self.integrate_pos(&mut q, &v, h);
+        (self.qpos, self.qvel) = (q, v);
+        self.warm.copy_from_slice(&self.qacc);
+        self.qpos.iter().chain(&self.qvel).all(|x| x.is_finite())
+    }
+
+    fn rk4(&mut self, rb: &mut RapierKinematics<'_>, h: f64) -> bool {
+        let nv = self.nv;
+        let mut st = std::mem::take(&mut self.rk);
+        st.q0.clone_from(&self.qpos);
+        st.v0.clone_from(&self.qvel);
+        for stage in 0..4 {
+            st.q.clone_from(&st.q0);
+            st.v[stage].clone_from(&st.v0);
+            if stage > 0 {
+                let frac = if stage == 3 { 1.0 } else { 0.5 };
+                self.integrate_pos(&mut st.q, &st.v[stage - 1], frac * h);
+                for k in 0..nv {
+                    st.v[stage][k] += frac * h * st.acc[stage - 1][k];
+                }
+                self.kin_valid = false;
+            }
+            if !self.forward(rb, &st.q, &st.v[stage]) {
+                self.rk = st;
+                return false;
+            }
+            st.acc[stage].clone_from(&self.qacc);
+        }
+        let [v0, v1, v2, v3] = &st.v;
+        let [a0, a1, a2, a3] = &st.acc;
+        for k in 0..nv {
+            st.vbar[k] = (v0[k] + 2.0 * v1[k] + 2.0 * v2[k] + v3[k]) / 6.0;
+            self.qvel[k] = st.v0[k] + h * (a0[k] + 2.0 * a1[k] + 2.0 * a2[k] + a3[k]) / 6.0;
+        }
+        self.qpos.clone_from(&st.q0);
+        let mut q = std::mem::take(&mut self.qpos);
+        self.integrate_pos(&mut q, &st.vbar, h);
+        self.qpos = q;
+        self.warm.copy_from_slice(&st.acc[3]);
+        self.rk = st;
+        self.kin_valid = false;
+        self.qpos.iter().chain(&self.qvel).all(|x| x.is_finite())
+    }
+
+    /// Brings the body poses up to date with the state (for link poses after a step).
+    pub(super) fn refresh(&mut self, rb: &mut RapierKinematics<'_>) {
+        if !self.kin_valid {
+            let (q, v) = (self.qpos.clone(), self.qvel.clone());
+            self.kinematics(rb, &q, &v);
+        }
+    }
+
+    pub(super) fn link_world_pose(&self, link: usize) -> MPose {
+        self.link_pose_at(link)
+    }
+}
+
+impl ContactKinematics for SoftEngine {
+    fn link_pose(&self, link: usize) -> MPose {
+        self.link_pose_at(link)
+    }
+
+    fn point_jacobian(&self, link: usize, p: Vec3, out: &mut [f64]) {
+        let nv = self.nv;
+        let k = &self.kin[self.link_body[link].0];
+        // v_p = v_c + ω × (p − c) = v_c − [p − c]× ω.
+        let r = m::sub(p, k.com);
+        for c in 0..nv {
+            let w = [k.jac[3 * nv + c], k.jac[4 * nv + c], k.jac[5 * nv + c]];
+            let wr = m::cross(w, r);
+            for i in 0..3 {
+                out[i * nv + c] = k.jac[i * nv + c] + wr[i];
+            }
+        }
+    }
+}
+
+fn quat_from_mat3(r: &[[f64; 3]; 3]) -> m::Quat {
+    // Shepperd's method.
+    let tr = r[0][0] + r[1][1] + r[2][2];
+    let q = if tr > 0.0 {
+        let s = (tr + 1.0).sqrt() * 2.0;
+        [0.25 * s, (r[2][1] - r[1][2]) / s, (r[0][2] - r[2][0]) / s, (r[1][0] - r[0][1]) / s]
+    } else if r[0][0] > r[1][1] && r[0][0] > r[2][2] {
+        let s = (1.0 + r[0][0] - r[1][1] - r[2][2]).sqrt() * 2.0;
+        [(r[2][1] - r[1][2]) / s, 0.25 * s, (r[0][1] + r[1][0]) / s, (r[0][2] + r[2][0]) / s]
+    } else if r[1][1] > r[2][2] {
+        let s = (1.0 + r[1][1] - r[0][0] - r[2][2]).sqrt() * 2.0;
+        [(r[0][2] - r[2][0]) / s, (r[0][1] + r[1][0]) / s, 0.25 * s, (r[1][2] + r[2][1]) / s]
+    } else {
+        let s = (1.0 + r[2][2] - r[0][0] - r[1][1]).sqrt() * 2.0;
+        [(r[1][0] - r[0][1]) / s, (r[0][2] + r[2][0]) / s, (r[1][2] + r[2][1]) / s, 0.25 * s]
+    };
+    m::quat_normalize(q)
+}
+
+/// The multibody of a backend, borrowed for kinematics only.
+pub(super) struct RapierKinematics<'a> {
+    pub(super) backend: &'a mut RapierBackend,
+}
+
+impl RapierKinematics<'_> {
+    fn multibody(&self) -> &Multibody {
+        self.backend.multibody()
+    }
+
+    /// Writes `qpos` (MuJoCo layout) into the multibody and runs forward kinematics.
+    fn write_positions(&mut self, qpos: &[f64]) {
+        self.backend.write_positions(qpos);
+    }
+}
+
+/// Everything the constraint model computed at one state, for tests and cross-checks.
+#[derive(Debug, Clone)]
+pub struct ConstraintSnapshot {
+    pub rows: Rows,
+    /// Row forces (MuJoCo's `efc_force`).
+    pub force: Vec<f64>,
+    pub qacc: Vec<f64>,
+    /// `Jᵀ f` (MuJoCo's `qfrc_constraint`).
+    pub qfrc_constraint: Vec<f64>,
+    pub qacc_smooth: Vec<f64>,
+    /// Mass matrix (nv × nv, row-major) and `qfrc_smooth`.
+    pub mass: Vec<f64>,
+    pub qfrc_smooth: Vec<f64>,
+    pub dof_invweight: Vec<f64>,
+    pub link_tran_invweight: Vec<f64>,
+    pub status: SolveStatus,
+}
+
+impl SoftEngine {
+    /// Runs MuJoCo's forward pass at the current state with `ctrl`, without stepping.
+    pub(super) fn snapshot(&mut self, rb: &mut RapierKinematics<'_>, model: &RobotModel, ctrl: &[f64]) -> Option<ConstraintSnapshot> {
+        self.set_controls(model, ctrl);
+        let (q, v) = (self.qpos.clone(), self.qvel.clone());
+        self.kin_valid = false;
+        if !self.forward(rb, &q, &v) {
+            return None;
+        }
+        let mut qfrc = vec![0.0; self.nv];
+        mat_t_vec(&self.rows.jac, self.solver.force(), &mut qfrc);
+        let snap = ConstraintSnapshot {
+            rows: self.rows.clone(),
+            force: self.solver.force().to_vec(),
+            qacc: self.qacc.clone(),
+            qfrc_constraint: qfrc,
+            qacc_smooth: self.a_smooth.clone(),
+            mass: self.mass.clone(),
+            qfrc_smooth: self.f_smooth.clone(),
+            dof_invweight: self.cm.dof_invweight.clone(),
+            link_tran_invweight: self.cm.link_tran_invweight.clone(),
+            status: self.report.status.unwrap_or(SolveStatus::Unconstrained),
+        };
+        self.refresh(rb);
+        Some(snap)
+    }
+
+    pub(super) fn constraint_model(&self) -> &ConstraintModel {
+        &self.cm
+    }
+}
