@@ -43,7 +43,10 @@ pub fn compare_along(
     actions: &[Vec<f64>],
 ) -> Result<StepComparison> {
     let model = AssetSource::Embedded.load(task.spec().asset)?;
-    let settings = RapierSettings { contacts: Contacts::Mujoco, ..Default::default() };
+    let settings = RapierSettings {
+        contacts: Contacts::Mujoco,
+        ..Default::default()
+    };
     let mut rapier = RapierBackend::new(model.clone(), &settings)?;
     let mut mujoco = MujocoBackend::new(model.clone())?;
     let (nq, nv) = (model.nq(), model.nv());
@@ -65,7 +68,9 @@ pub fn compare_along(
         }
         active_sum += theirs.active_contacts;
         let scale = theirs.normal_force.max(1.0);
-        out.max_penetration_err = out.max_penetration_err.max((ours.min_dist - theirs.min_dist).abs());
+        out.max_penetration_err = out
+            .max_penetration_err
+            .max((ours.min_dist - theirs.min_dist).abs());
         out.max_normal_force_rel_err = out
             .max_normal_force_rel_err
             .max((ours.normal_force - theirs.normal_force).abs() / scale);

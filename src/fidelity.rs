@@ -125,6 +125,29 @@ fn mean(v: &[f64]) -> f64 {
     v.iter().sum::<f64>() / v.len().max(1) as f64
 }
 
+/// Max |qpos error| over the first 20 and 100 control steps of the zero, sine and random runs
+/// (targets 1e-4 and 1e-3; the files hold 6 significant digits). Runs that end earlier (the
+/// Ant's terminate) count the steps they have.
+fn pointwise(
+    env: &mut MultiAgentEnv,
+    refdata: &Path,
+    task: TaskId,
+    coords: &[usize],
+    out: &mut Vec<Metric>,
+) -> Result<()> {
+    for kind in ["zero", "sine", "random"] {
+        let (ours, r) = replay_file(env, &mujoco_file(refdata, task, kind), 1)?;
+        for (n, target) in [(20, 1e-4), (100, 1e-3)] {
+            out.push(Metric::max_err(
+                &format!("{kind}: max |qpos err|, steps 1-{n}"),
+                max_qpos_error(&ours, &r, n, coords),
+                target,
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// The trajectory figures of the fidelity targets for one task.
 pub fn trajectory_metrics(config: &EnvConfig, refdata: &Path) -> Result<Vec<Metric>> {
     let mut env = MultiAgentEnv::new(config)?;
@@ -166,24 +189,14 @@ pub fn trajectory_metrics(config: &EnvConfig, refdata: &Path) -> Result<Vec<Metr
                 r.steps.qpos[199][2],
                 0.05,
             ));
+            pointwise(&mut env, refdata, task, &all, &mut out)?;
             let (ours, r) = replay_file(&mut env, &mujoco_file(refdata, task, "sine"), 20)?;
-            out.push(Metric::max_err(
-                "sine: max |qpos err|, steps 1-20",
-                max_qpos_error(&ours, &r, 20, &all),
-                0.05,
-            ));
             let last = ours.qpos.len() - 1;
             out.push(Metric::rel(
                 "sine: x after 1000 steps (rel. err)",
                 ours.qpos[last][0],
                 r.steps.qpos[last][0],
                 0.20,
-            ));
-            let (ours, r) = replay_file(&mut env, &mujoco_file(refdata, task, "random"), 20)?;
-            out.push(Metric::max_err(
-                "random: max |qpos err|, steps 1-20",
-                max_qpos_error(&ours, &r, 20, &all),
-                f64::INFINITY,
             ));
         }
         TaskId::Ant2x4 => {
@@ -195,6 +208,7 @@ pub fn trajectory_metrics(config: &EnvConfig, refdata: &Path) -> Result<Vec<Metr
                 r.steps.qpos[last][2],
                 0.02,
             ));
+            pointwise(&mut env, refdata, task, &all, &mut out)?;
             for kind in ["sine", "random"] {
                 let (ours, r) = replay_file(&mut env, &mujoco_file(refdata, task, kind), 100)?;
                 let speed = |vx: &[f64], vy: &[f64]| {

@@ -83,7 +83,10 @@ fn set_state_round_trips_and_restores_the_future() {
         // Against the run that was never restored: the restore resets the constraint solver's
         // warm start to MuJoCo's reset value, so the two agree to the solver's tolerance.
         for (x, y) in future.iter().zip(&replay) {
-            assert!((x - y).abs() < 1e-6 * (1.0 + y.abs()), "{task}: restored future {x} vs {y}");
+            assert!(
+                (x - y).abs() < 1e-6 * (1.0 + y.abs()),
+                "{task}: restored future {x} vs {y}"
+            );
         }
     }
 }
@@ -94,27 +97,38 @@ fn without_warm_start_every_step_is_a_function_of_the_state_alone() {
     use deepsafempc::physics::RapierSettings;
     for task in TaskId::ALL {
         let mut cfg = EnvConfig::new(task);
-        cfg.backend = BackendKind::Rapier(RapierSettings { warmstart: Some(false), ..Default::default() });
+        cfg.backend = BackendKind::Rapier(RapierSettings {
+            warmstart: Some(false),
+            ..Default::default()
+        });
         let mut env = MultiAgentEnv::new(&cfg).unwrap();
         env.reset(Some(4));
         let acts = random_actions(&env, 8, 35);
         for a in &acts[..20] {
-            env.step(a).unwrap();
+            assert!(
+                !env.step(a).unwrap().terminated,
+                "{task}: pick a longer-lived seed"
+            );
         }
         let (q, v) = env.get_state();
-        let future: Vec<(Vec<f64>, Vec<f64>)> = acts[20..]
-            .iter()
-            .map(|a| {
-                env.step(a).unwrap();
-                env.get_state()
-            })
-            .collect();
+        let mut future: Vec<(Vec<f64>, Vec<f64>)> = Vec::new();
+        for a in &acts[20..] {
+            let out = env.step(a).unwrap();
+            future.push(env.get_state());
+            if out.terminated || out.truncated {
+                break;
+            }
+        }
         let mut other = MultiAgentEnv::new(&cfg).unwrap();
         other.reset(Some(123));
         other.set_state(&q, &v).unwrap();
         for (a, expected) in acts[20..].iter().zip(&future) {
             other.step(a).unwrap();
-            assert_eq!(&other.get_state(), expected, "{task}: restored future differs");
+            assert_eq!(
+                &other.get_state(),
+                expected,
+                "{task}: restored future differs"
+            );
         }
     }
 }

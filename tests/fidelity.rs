@@ -29,28 +29,36 @@ fn halfcheetah_trajectories() {
         trajectory_metrics(&EnvConfig::new(TaskId::HalfCheetah2x3), &common::refdata()).unwrap();
     check(&ms, "rest torso z", 0.01);
     check(&ms, "rest pitch", 0.01);
-    check(&ms, "sine: max |qpos err|, steps 1-20", 0.10);
-    check(&ms, "sine: x after 1000", 0.30);
-    check(&ms, "random: max |qpos err|, steps 1-20", 0.10);
+    pointwise(&ms);
+    check(&ms, "sine: x after 1000", 0.01);
+}
+
+/// The pointwise targets: ≤ 1e-4 over 20 control steps, ≤ 1e-3 over 100.
+fn pointwise(ms: &[Metric]) {
+    for kind in ["zero", "sine", "random"] {
+        check(ms, &format!("{kind}: max |qpos err|, steps 1-20"), 1e-4);
+        check(ms, &format!("{kind}: max |qpos err|, steps 1-100"), 1e-3);
+    }
 }
 
 #[test]
 fn swimmer_trajectories() {
     let ms = trajectory_metrics(&EnvConfig::new(TaskId::Swimmer2x1), &common::refdata()).unwrap();
-    check(&ms, "sine: max |qpos err|", 1e-3);
-    check(&ms, "random: max |qpos err|", 1e-3);
+    check(&ms, "sine: max |qpos err|", 1e-5);
+    check(&ms, "random: max |qpos err|", 1e-5);
     check(&ms, "zero: max |qpos err|", 1e-9);
-    check(&ms, "sine: x after 1000", 0.15);
+    check(&ms, "sine: x after 1000", 0.01);
 }
 
 #[test]
 fn ant_trajectories() {
     let ms = trajectory_metrics(&EnvConfig::new(TaskId::Ant2x4), &common::refdata()).unwrap();
-    check(&ms, "rest torso z", 0.01);
-    // Single chaotic runs: a last-bit change of the model moved the random figure from +19 % to
-    // +65 %, so these bounds only catch gross regressions; the ensembles are the real check.
+    check(&ms, "rest torso z", 1e-4);
+    pointwise(&ms);
+    // Over 1000 steps single runs are chaotic (a debug and a release build already part after
+    // ~100 steps: 0.30 against 0.06 here), so these bounds only catch gross regressions.
     check(&ms, "sine: mean planar speed", 0.45);
-    check(&ms, "random: mean planar speed", 0.90);
+    check(&ms, "random: mean planar speed", 0.45);
 }
 
 /// Every ensemble figure within the tolerance, except the listed known misses, which
@@ -84,27 +92,10 @@ fn swimmer_ensembles() {
 
 #[test]
 fn halfcheetah_ensembles() {
-    check_ensembles(
-        TaskId::HalfCheetah2x3,
-        &[
-            ("sine: mean mean_x_velocity", 0.08),
-            ("sine: mean return_", 80.0),
-        ],
-    );
+    check_ensembles(TaskId::HalfCheetah2x3, &[]);
 }
 
 #[test]
 fn ant_ensembles() {
-    check_ensembles(
-        TaskId::Ant2x4,
-        &[
-            ("random: mean mean_x_velocity", 0.05),
-            ("random: mean mean_sg_velocity", 0.25),
-            ("random: flipped fraction", 0.6),
-            ("sine: mean mean_x_velocity", 0.05),
-            // Not bounded: under the sine gait MuJoCo's Ant flips in 19 of 20 runs and ours in
-            // none (error 0.95, the largest possible). Listed so that the test documents it.
-            ("sine: flipped fraction", 1.0),
-        ],
-    );
+    check_ensembles(TaskId::Ant2x4, &[]);
 }

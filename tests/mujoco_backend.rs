@@ -219,7 +219,10 @@ fn rapier_against_mujoco_live() {
             let a = replay(&mut ra, &r.init.qpos, &r.init.qvel, &r.actions[..n]).unwrap();
             let b = replay(&mut mj, &r.init.qpos, &r.init.qvel, &r.actions[..n]).unwrap();
             let (e20, e100) = (max_err(&a, &b, 20), max_err(&a, &b, 100));
-            assert!(e20 <= 1e-4 && e100 <= 1e-3, "{task} {kind}: {e20:e} @20, {e100:e} @100");
+            assert!(
+                e20 <= 1e-4 && e100 <= 1e-3,
+                "{task} {kind}: {e20:e} @20, {e100:e} @100"
+            );
         }
     }
 }
@@ -244,7 +247,10 @@ fn smooth_dynamics_and_constraint_solve_match_mujoco_state_by_state() {
         mj.set_state(&run.init.qpos, &run.init.qvel).unwrap();
         let (mut q, mut v) = (vec![0.0; model.nq()], vec![0.0; model.nv()]);
         let relerr = |x: &[f64], y: &[f64]| {
-            x.iter().zip(y).map(|(a, b)| (a - b).abs() / (1.0 + b.abs())).fold(0.0, f64::max)
+            x.iter()
+                .zip(y)
+                .map(|(a, b)| (a - b).abs() / (1.0 + b.abs()))
+                .fold(0.0, f64::max)
         };
         let mut worst = [0.0f64; 4];
         for a in run.actions.iter().take(200) {
@@ -260,7 +266,10 @@ fn smooth_dynamics_and_constraint_solve_match_mujoco_state_by_state() {
             worst[3] = worst[3].max(relerr(&s.qacc, &qacc));
             mj.step(a);
         }
-        assert!(worst[0] < 1e-12 && worst[1] < 1e-11 && worst[2] < 1e-10, "{task}: {worst:?}");
+        assert!(
+            worst[0] < 1e-12 && worst[1] < 1e-11 && worst[2] < 1e-10,
+            "{task}: {worst:?}"
+        );
         assert!(worst[3] < 1e-8, "{task}: qacc {worst:?}");
     }
 }
@@ -275,12 +284,27 @@ fn contacts_and_forces_match_mujoco_on_the_same_states() {
                 refdata.join(format!("mujoco_3_17/{}_{kind}.json", task.refdata_stem())),
             )
             .unwrap();
-            let c = compare_along(task, &r.init.qpos, &r.init.qvel, &r.actions[..300.min(r.actions.len())]).unwrap();
+            let c = compare_along(
+                task,
+                &r.init.qpos,
+                &r.init.qvel,
+                &r.actions[..300.min(r.actions.len())],
+            )
+            .unwrap();
             assert_eq!(c.contact_count_mismatches, 0, "{task} {kind}: {c:?}");
-            assert!(c.mean_active_contacts > 0.3, "{task} {kind}: the run must touch the floor: {c:?}");
+            assert!(
+                c.mean_active_contacts > 0.3,
+                "{task} {kind}: the run must touch the floor: {c:?}"
+            );
             assert!(c.max_penetration_err < 1e-10, "{task} {kind}: {c:?}");
-            assert!(c.max_normal_force_rel_err < 1e-6 && c.max_friction_force_rel_err < 1e-6, "{task} {kind}: {c:?}");
-            assert!(c.max_qpos_err < 1e-8 && c.max_qvel_err < 1e-6, "{task} {kind}: {c:?}");
+            assert!(
+                c.max_normal_force_rel_err < 1e-6 && c.max_friction_force_rel_err < 1e-6,
+                "{task} {kind}: {c:?}"
+            );
+            assert!(
+                c.max_qpos_err < 1e-8 && c.max_qvel_err < 1e-6,
+                "{task} {kind}: {c:?}"
+            );
         }
     }
 }

@@ -18,7 +18,10 @@ struct Vectors {
 }
 
 fn numbers(s: &str) -> Vec<f64> {
-    s.replace(['[', ']', ','], " ").split_whitespace().filter_map(|t| t.parse().ok()).collect()
+    s.replace(['[', ']', ','], " ")
+        .split_whitespace()
+        .filter_map(|t| t.parse().ok())
+        .collect()
 }
 
 fn vectors(model: &str) -> Vectors {
@@ -27,7 +30,11 @@ fn vectors(model: &str) -> Vectors {
         .split("===== ")
         .find(|b| b.starts_with(model))
         .unwrap_or_else(|| panic!("no block for {model}"));
-    let mut v = Vectors { fields: HashMap::new(), body_tran: Vec::new(), contacts: Vec::new() };
+    let mut v = Vectors {
+        fields: HashMap::new(),
+        body_tran: Vec::new(),
+        contacts: Vec::new(),
+    };
     let mut in_bodies = false;
     for line in block.lines().skip(1) {
         let t = line.trim();
@@ -38,7 +45,8 @@ fn vectors(model: &str) -> Vectors {
         if in_bodies {
             let parts: Vec<&str> = t.splitn(3, ' ').collect();
             if parts.len() == 3 && parts[0].parse::<usize>().is_ok() {
-                v.body_tran.push((parts[1].to_string(), numbers(parts[2])[0]));
+                v.body_tran
+                    .push((parts[1].to_string(), numbers(parts[2])[0]));
                 continue;
             }
             in_bodies = false;
@@ -47,16 +55,27 @@ fn vectors(model: &str) -> Vectors {
             let mut c = HashMap::new();
             for key in ["dist", "pos", "includemargin"] {
                 let after = rest.split(&format!("{key} ")).nth(1).unwrap();
-                let val = if key == "pos" { after.split(']').next().unwrap().to_string() } else { after.split_whitespace().next().unwrap().to_string() };
+                let val = if key == "pos" {
+                    after.split(']').next().unwrap().to_string()
+                } else {
+                    after.split_whitespace().next().unwrap().to_string()
+                };
                 c.insert(key.to_string(), numbers(&val));
             }
             v.contacts.push(c);
         } else if let Some(rest) = t.strip_prefix("frame ") {
             let frame = rest.split(']').next().unwrap();
-            v.contacts.last_mut().unwrap().insert("frame".into(), numbers(frame));
+            v.contacts
+                .last_mut()
+                .unwrap()
+                .insert("frame".into(), numbers(frame));
         } else if let Some((key, rest)) = t.split_once([' ', ':']) {
-            if key.starts_with("dof_invweight0") || key.starts_with("efc_") || ["qpos", "qvel", "ctrl", "qacc", "qfrc_constraint"].contains(&key) {
-                v.fields.insert(key.trim_end_matches(':').to_string(), numbers(rest));
+            if key.starts_with("dof_invweight0")
+                || key.starts_with("efc_")
+                || ["qpos", "qvel", "ctrl", "qacc", "qfrc_constraint"].contains(&key)
+            {
+                v.fields
+                    .insert(key.trim_end_matches(':').to_string(), numbers(rest));
             }
         }
     }
@@ -65,18 +84,26 @@ fn vectors(model: &str) -> Vectors {
 
 fn backend(stem: &str) -> RapierBackend {
     let model = AssetSource::Embedded.load(stem).unwrap();
-    let settings = RapierSettings { contacts: Contacts::Mujoco, ..Default::default() };
+    let settings = RapierSettings {
+        contacts: Contacts::Mujoco,
+        ..Default::default()
+    };
     RapierBackend::new(model, &settings).unwrap()
 }
 
 fn close(a: f64, b: f64, rel: f64, what: &str) {
-    assert!((a - b).abs() <= rel * b.abs().max(1.0), "{what}: ours {a}, mujoco {b}");
+    assert!(
+        (a - b).abs() <= rel * b.abs().max(1.0),
+        "{what}: ours {a}, mujoco {b}"
+    );
 }
 
 fn snapshot(stem: &str, v: &Vectors) -> (RapierBackend, ConstraintSnapshot) {
     let mut b = backend(stem);
     b.set_state(&v.fields["qpos"], &v.fields["qvel"]).unwrap();
-    let snap = b.constraint_snapshot(&v.fields["ctrl"]).expect("forward pass");
+    let snap = b
+        .constraint_snapshot(&v.fields["ctrl"])
+        .expect("forward pass");
     (b, snap)
 }
 
@@ -90,7 +117,12 @@ fn check_model(stem: &str, name: &str) {
     assert_eq!(snap.dof_invweight.len(), v.fields["dof_invweight0"].len());
     // MuJoCo's bodies after the world are our links, in order.
     for (l, (body, tran)) in v.body_tran.iter().skip(1).enumerate() {
-        close(snap.link_tran_invweight[l], *tran, 1e-12, &format!("body_invweight0 of {body}"));
+        close(
+            snap.link_tran_invweight[l],
+            *tran,
+            1e-12,
+            &format!("body_invweight0 of {body}"),
+        );
     }
     // Contacts: count, distance, position, frame (exact up to rounding).
     let active: Vec<_> = snap.rows.contacts.iter().filter(|c| c.active).collect();
@@ -110,7 +142,15 @@ fn check_model(stem: &str, name: &str) {
     }
     assert!(!active.is_empty());
     // Rows: types in MuJoCo's order (limits 3 before contact edges 6), pos, KBIP, R, aref.
-    let types: Vec<f64> = snap.rows.kind.iter().map(|k| match k { RowKind::Limit { .. } => 3.0, RowKind::Contact { .. } => 6.0 }).collect();
+    let types: Vec<f64> = snap
+        .rows
+        .kind
+        .iter()
+        .map(|k| match k {
+            RowKind::Limit { .. } => 3.0,
+            RowKind::Contact { .. } => 6.0,
+        })
+        .collect();
     assert_eq!(types, v.fields["efc_type"], "row types");
     let kbip = &v.fields["efc_KBIP"];
     let model = b.constraint_model().unwrap();
@@ -118,7 +158,9 @@ fn check_model(stem: &str, name: &str) {
         close(snap.rows.pos[i], v.fields["efc_pos"][i], 1e-12, "efc_pos");
         let params = match snap.rows.kind[i] {
             RowKind::Limit { limit, .. } => model.limits[limit].params,
-            RowKind::Contact { contact, .. } => model.geoms[snap.rows.contacts[contact].geom].params,
+            RowKind::Contact { contact, .. } => {
+                model.geoms[snap.rows.contacts[contact].geom].params
+            }
         };
         let (k, bb) = params.stiffness_damping();
         close(k, kbip[4 * i], 1e-12, "K");
@@ -134,7 +176,11 @@ fn check_model(stem: &str, name: &str) {
     for (ours, theirs) in snap.qacc.iter().zip(&v.fields["qacc"]) {
         close(*ours, *theirs, 1e-5, "qacc");
     }
-    for (ours, theirs) in snap.qfrc_constraint.iter().zip(&v.fields["qfrc_constraint"]) {
+    for (ours, theirs) in snap
+        .qfrc_constraint
+        .iter()
+        .zip(&v.fields["qfrc_constraint"])
+    {
         close(*ours, *theirs, 1e-5, "qfrc_constraint");
     }
     optimality(&snap);
@@ -145,14 +191,24 @@ fn optimality(s: &ConstraintSnapshot) {
     let nv = s.qacc.len();
     let scale: f64 = (0..nv).map(|k| s.mass[k * nv + k]).sum();
     for r in 0..nv {
-        let lhs: f64 = (0..nv).map(|c| s.mass[r * nv + c] * (s.qacc[c] - s.qacc_smooth[c])).sum();
-        assert!((lhs - s.qfrc_constraint[r]).abs() < 1e-6 * scale.max(1.0) * (1.0 + lhs.abs()), "stationarity row {r}: {lhs} vs {}", s.qfrc_constraint[r]);
+        let lhs: f64 = (0..nv)
+            .map(|c| s.mass[r * nv + c] * (s.qacc[c] - s.qacc_smooth[c]))
+            .sum();
+        assert!(
+            (lhs - s.qfrc_constraint[r]).abs() < 1e-6 * scale.max(1.0) * (1.0 + lhs.abs()),
+            "stationarity row {r}: {lhs} vs {}",
+            s.qfrc_constraint[r]
+        );
     }
     for i in 0..s.rows.len() {
         let ja: f64 = (0..nv).map(|c| s.rows.jac[i * nv + c] * s.qacc[c]).sum();
         let f = s.rows.d[i] * (s.rows.aref[i] - ja).max(0.0);
         assert!(s.force[i] >= 0.0);
-        assert!((f - s.force[i]).abs() <= 1e-9 * (1.0 + f.abs()), "row {i} force {} vs {f}", s.force[i]);
+        assert!(
+            (f - s.force[i]).abs() <= 1e-9 * (1.0 + f.abs()),
+            "row {i} force {} vs {f}",
+            s.force[i]
+        );
     }
 }
 
@@ -169,7 +225,10 @@ fn ant_contact_state_matches_mujoco() {
 #[test]
 fn rapier_contacts_remain_available() {
     let model = AssetSource::Embedded.load("half_cheetah").unwrap();
-    let settings = RapierSettings { contacts: Contacts::Rapier, ..Default::default() };
+    let settings = RapierSettings {
+        contacts: Contacts::Rapier,
+        ..Default::default()
+    };
     let mut b = RapierBackend::new(model, &settings).unwrap();
     assert_eq!(b.contacts(), Contacts::Rapier);
     assert!(b.constraint_snapshot(&[0.0; 6]).is_none());

@@ -198,7 +198,16 @@ mod imp {
         );
         println!(
             "{:<16} {:<16} {:>6} {:>9} {:>8} {:>10} {:>10} {:>10} {:>10} {:>10}",
-            "task", "run", "steps", "count≠", "contacts", "Δ depth", "Δ normal", "Δ friction", "Δ qpos", "Δ qvel"
+            "task",
+            "run",
+            "steps",
+            "count≠",
+            "contacts",
+            "Δ depth",
+            "Δ normal",
+            "Δ friction",
+            "Δ qpos",
+            "Δ qvel"
         );
         for (t, r, c) in &step_rows {
             println!(

@@ -69,7 +69,9 @@ impl MujocoBackend {
     pub fn smooth_dynamics(&self) -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>) {
         let nv = self.model.nv();
         let mut m = vec![0.0; nv * nv];
-        self.data.full_m(&mut m).expect("dense M has nv × nv entries");
+        self.data
+            .full_m(&mut m)
+            .expect("dense M has nv × nv entries");
         (
             m,
             self.data.qfrc_smooth().to_vec(),

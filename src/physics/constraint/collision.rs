@@ -102,7 +102,7 @@ mod tests {
         // vectors_3.17.0.txt, HalfCheetah ffoot: axis toward −x gives t1 = (−1, 0, 0).
         let up = [0.0, 0.0, 1.0];
         let a = [-0.8, 0.0, -0.6];
-        let [first, second] = plane_capsule([0.0; 3], up, [0.0, 0.0, 0.05], a, 0.046, 0.1, 0.0);
+        let [first, second] = plane_capsule([0.0; 3], up, [0.0, 0.0, 0.05], a, 0.046, 0.1, 0.1);
         let (first, second) = (first.unwrap(), second.unwrap());
         assert_eq!(first.frame[1], [-1.0, 0.0, 0.0]);
         assert_eq!(first.frame[2], [0.0, -1.0, 0.0]);

@@ -112,7 +112,10 @@ mod tests {
         let p = SolParams::sanitized([0.01, 1.0], [0.9, 0.95, 0.001, 0.5, 2.0], 0.015);
         assert_eq!(p.solref[0], 0.03);
         // mixed signs fall back to the default; direct format keeps its values.
-        assert_eq!(SolParams::sanitized([-1.0, 1.0], p.solimp, 0.01).solref, [0.02, 1.0]);
+        assert_eq!(
+            SolParams::sanitized([-1.0, 1.0], p.solimp, 0.01).solref,
+            [0.02, 1.0]
+        );
         let d = SolParams::sanitized([-4000.0, -90.0], p.solimp, 0.01);
         let (k, b) = d.stiffness_damping();
         assert!((k - 4000.0 / 0.9025).abs() < 1e-9 && (b - 90.0 / 0.95).abs() < 1e-9);

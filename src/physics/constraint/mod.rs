@@ -159,8 +159,8 @@ impl ConstraintModel {
         for (l, link) in model.links.iter().enumerate() {
             for g in &link.geoms {
                 let c = &g.contact;
-                let collides = (c.contype & floor.conaffinity) != 0
-                    || (floor.contype & c.conaffinity) != 0;
+                let collides =
+                    (c.contype & floor.conaffinity) != 0 || (floor.contype & c.conaffinity) != 0;
                 if !collides {
                     continue;
                 }

@@ -65,7 +65,11 @@ struct Line<'a> {
 impl Line<'_> {
     fn eval(&mut self, alpha: f64) -> Point {
         self.evals += 1;
-        let (mut cost, mut d0, mut d1) = (alpha * alpha * self.qg2 + alpha * self.qg1, 2.0 * alpha * self.qg2 + self.qg1, 2.0 * self.qg2);
+        let (mut cost, mut d0, mut d1) = (
+            alpha * alpha * self.qg2 + alpha * self.qg1,
+            2.0 * alpha * self.qg2 + self.qg1,
+            2.0 * self.qg2,
+        );
         for i in 0..self.d.len() {
             let x = self.jaref[i] + alpha * self.jv[i];
             if x < 0.0 {
@@ -74,7 +78,12 @@ impl Line<'_> {
                 d1 += self.d[i] * self.jv[i] * self.jv[i];
             }
         }
-        Point { alpha, cost: cost - self.c0, d0, d1: if d1 <= 0.0 { MIN_VAL } else { d1 } }
+        Point {
+            alpha,
+            cost: cost - self.c0,
+            d0,
+            d1: if d1 <= 0.0 { MIN_VAL } else { d1 },
+        }
     }
 
     fn newton_from(&mut self, p: &Point) -> Point {
@@ -177,7 +186,14 @@ impl NewtonSolver {
         if n == 0 {
             return SolveStatus::Unconstrained;
         }
-        for v in [&mut self.grad, &mut self.mgrad, &mut self.search, &mut self.ma, &mut self.mv, &mut self.tmp] {
+        for v in [
+            &mut self.grad,
+            &mut self.mgrad,
+            &mut self.search,
+            &mut self.ma,
+            &mut self.mv,
+            &mut self.tmp,
+        ] {
             v.resize(nv, 0.0);
         }
         self.jar.resize(n, 0.0);
@@ -216,7 +232,10 @@ impl NewtonSolver {
             mat_vec(m, qacc, &mut self.ma);
             mat_vec(m, &self.search, &mut self.mv);
             mat_vec(&rows.jac, &self.search, &mut self.jv);
-            let c0: f64 = (0..n).filter(|&i| self.jar[i] < 0.0).map(|i| 0.5 * rows.d[i] * self.jar[i] * self.jar[i]).sum();
+            let c0: f64 = (0..n)
+                .filter(|&i| self.jar[i] < 0.0)
+                .map(|i| 0.5 * rows.d[i] * self.jar[i] * self.jar[i])
+                .sum();
             let mut line = Line {
                 d: &rows.d,
                 jaref: &self.jar,
@@ -226,7 +245,13 @@ impl NewtonSolver {
                 c0,
                 evals: 0,
             };
-            let (alpha, gain) = line_search(&mut line, norm(&self.search), scale, tol * settings.ls_tolerance, settings.ls_iterations);
+            let (alpha, gain) = line_search(
+                &mut line,
+                norm(&self.search),
+                scale,
+                tol * settings.ls_tolerance,
+                settings.ls_iterations,
+            );
             if alpha == 0.0 {
                 return SolveStatus::Stalled(it - 1);
             }
@@ -265,13 +290,20 @@ impl NewtonSolver {
     }
 
     fn constraint_cost(&self, rows: &Rows) -> f64 {
-        self.jar.iter().zip(&rows.d).filter(|(j, _)| **j < 0.0).map(|(j, d)| 0.5 * d * j * j).sum()
+        self.jar
+            .iter()
+            .zip(&rows.d)
+            .filter(|(j, _)| **j < 0.0)
+            .map(|(j, d)| 0.5 * d * j * j)
+            .sum()
     }
 
     fn total_cost(&mut self, m: &[f64], a_s: &[f64], f_s: &[f64], rows: &Rows, a: &[f64]) -> f64 {
         self.residual(rows, a);
         mat_vec(m, a, &mut self.tmp);
-        let gauss: f64 = (0..a.len()).map(|k| 0.5 * (self.tmp[k] - f_s[k]) * (a[k] - a_s[k])).sum();
+        let gauss: f64 = (0..a.len())
+            .map(|k| 0.5 * (self.tmp[k] - f_s[k]) * (a[k] - a_s[k]))
+            .sum();
         gauss + self.constraint_cost(rows)
     }
 
@@ -279,7 +311,11 @@ impl NewtonSolver {
     fn gradient(&mut self, m: &[f64], f_s: &[f64], rows: &Rows, a: &[f64]) {
         self.residual(rows, a);
         for i in 0..rows.len() {
-            self.force[i] = if self.jar[i] < 0.0 { -rows.d[i] * self.jar[i] } else { 0.0 };
+            self.force[i] = if self.jar[i] < 0.0 {
+                -rows.d[i] * self.jar[i]
+            } else {
+                0.0
+            };
         }
         mat_t_vec(&rows.jac, &self.force, &mut self.tmp);
         mat_vec(m, a, &mut self.grad);

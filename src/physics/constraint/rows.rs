@@ -5,7 +5,7 @@
 use super::collision::{PlaneContact, plane_capsule, plane_sphere};
 use super::impedance::{MIN_VAL, SolParams};
 use super::{ConstraintModel, ContactKinematics, dense};
-use crate::physics::math::{quat_z_axis, Vec3};
+use crate::physics::math::{Vec3, quat_z_axis};
 use crate::physics::model::Shape;
 
 /// What a row constrains.
@@ -97,12 +97,21 @@ impl Rows {
         self.clear(nv);
         for (i, lim) in model.limits.iter().enumerate() {
             let q = qpos[lim.qpos];
-            for (upper, dist, sign) in [(false, q - lim.range[0], 1.0), (true, lim.range[1] - q, -1.0)] {
+            for (upper, dist, sign) in [
+                (false, q - lim.range[0], 1.0),
+                (true, lim.range[1] - q, -1.0),
+            ] {
                 if dist < 0.0 {
                     let start = self.jac.len();
                     self.jac.resize(start + nv, 0.0);
                     self.jac[start + lim.dof] = sign;
-                    self.push(RowKind::Limit { limit: i, upper }, dist, 0.0, &lim.params, lim.invweight);
+                    self.push(
+                        RowKind::Limit { limit: i, upper },
+                        dist,
+                        0.0,
+                        &lim.params,
+                        lim.invweight,
+                    );
                 }
             }
         }
@@ -110,14 +119,31 @@ impl Rows {
             let pose = kin.link_pose(g.link).compose(&g.pose);
             let (p, n, reach) = (model.floor_pos, model.floor_normal, g.margin + g.gap);
             let found: [Option<PlaneContact>; 2] = match g.shape {
-                Shape::Sphere { radius } => [plane_sphere(p, n, pose.pos, radius, reach, None), None],
-                Shape::Capsule { radius, half_length } => {
-                    plane_capsule(p, n, pose.pos, quat_z_axis(pose.quat), radius, half_length, reach)
+                Shape::Sphere { radius } => {
+                    [plane_sphere(p, n, pose.pos, radius, reach, None), None]
                 }
+                Shape::Capsule {
+                    radius,
+                    half_length,
+                } => plane_capsule(
+                    p,
+                    n,
+                    pose.pos,
+                    quat_z_axis(pose.quat),
+                    radius,
+                    half_length,
+                    reach,
+                ),
             };
             for geometry in found.into_iter().flatten() {
                 let active = geometry.dist < g.margin;
-                self.contacts.push(Contact { geom: gi, geometry, mu: g.mu, active, first_row: self.len() });
+                self.contacts.push(Contact {
+                    geom: gi,
+                    geometry,
+                    mu: g.mu,
+                    active,
+                    first_row: self.len(),
+                });
                 if active {
                     self.push_contact(model, kin, self.contacts.len() - 1);
                 }
@@ -163,7 +189,13 @@ impl Rows {
                 self.jac[start + k] = jc[k] + s * mu * jc[t * nv + k];
             }
             let diag = g.tran_invweight * (1.0 + mu * mu);
-            self.push(RowKind::Contact { contact: c, edge }, contact.geometry.dist, g.margin, &g.params, diag);
+            self.push(
+                RowKind::Contact { contact: c, edge },
+                contact.geometry.dist,
+                g.margin,
+                &g.params,
+                diag,
+            );
         }
         self.frame_jac = jc;
         let r_py = (2.0 * mu * mu / model.impratio.max(MIN_VAL) * self.r[first]).max(MIN_VAL);
@@ -173,6 +205,10 @@ impl Rows {
     /// Normal force and tangential forces (t1, t2) of an active contact from the edge forces.
     pub fn contact_force(&self, contact: &Contact, edge_force: &[f64]) -> [f64; 3] {
         let f = &edge_force[contact.first_row..contact.first_row + 4];
-        [f.iter().sum(), contact.mu * (f[0] - f[1]), contact.mu * (f[2] - f[3])]
+        [
+            f.iter().sum(),
+            contact.mu * (f[0] - f[1]),
+            contact.mu * (f[2] - f[3]),
+        ]
     }
 }

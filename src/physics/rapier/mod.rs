@@ -79,7 +79,9 @@ impl std::str::FromStr for Contacts {
         match s {
             "mujoco" => Ok(Contacts::Mujoco),
             "rapier" => Ok(Contacts::Rapier),
-            other => Err(format!("unknown contact model '{other}' (expected mujoco or rapier)")),
+            other => Err(format!(
+                "unknown contact model '{other}' (expected mujoco or rapier)"
+            )),
         }
     }
 }
@@ -231,7 +233,6 @@ impl RapierBackend {
     /// Writes `qpos` (MuJoCo layout) into the multibody coordinates and runs Rapier's forward
     /// kinematics (poses and body Jacobians); velocities and rigid bodies are left alone.
     fn write_positions(&mut self, qpos: &[f64]) {
-        let root_link = self.root_mb_link;
         let root_off = self.root_dof_offset;
         let free = self.model.root.kind == RootKind::Free;
         let mb_index = self.multibody_index();
@@ -240,27 +241,28 @@ impl RapierBackend {
             .multibody_joints
             .get_multibody_mut(mb_index)
             .expect("multibody");
+        // Fresh joints, then absolute displacements: the coordinates are then a function of
+        // `qpos` alone, not of the multibody's history (bit for bit, as `set_state` promises).
+        for lid in 0..mb.num_links() {
+            let link = mb.link_mut(lid).expect("link");
+            link.joint = MultibodyJoint::new(link.joint.data, link.joint.kinematic);
+        }
         let mut disp = [0.0; 64];
         let disp = &mut disp[..mb.ndofs()];
-        let root = *mb.link(root_link).expect("root link").joint();
-        let c = root.coords();
         if free {
-            for i in 0..3 {
-                disp[root_off + i] = qpos[i] - c[i];
-            }
+            disp[root_off..root_off + 3].copy_from_slice(&qpos[..3]);
             let target = to_rot(m::quat_normalize([qpos[3], qpos[4], qpos[5], qpos[6]]));
-            let ang = (target * root.joint_rot().inverse()).to_scaled_axis();
+            let ang = target.to_scaled_axis();
             disp[root_off + 3] = ang.x;
             disp[root_off + 4] = ang.y;
             disp[root_off + 5] = ang.z;
         } else {
-            for (k, &(coord, vidx, sign)) in self.root_map.iter().enumerate() {
-                disp[vidx] = sign * qpos[k] - c[coord];
+            for (k, &(_, vidx, sign)) in self.root_map.iter().enumerate() {
+                disp[vidx] = sign * qpos[k];
             }
         }
         for (h, joint) in self.model.joints.iter().enumerate() {
-            let c = mb.link(self.hinges[h].mb_link).expect("hinge link").joint().coords();
-            disp[self.hinge_vel[h]] = qpos[joint.qpos_index] - c[3];
+            disp[self.hinge_vel[h]] = qpos[joint.qpos_index];
         }
         mb.apply_displacements(disp);
         mb.forward_kinematics(&self.world.bodies, false);

@@ -15,14 +15,16 @@
 use rapier3d_f64::prelude::*;
 
 use super::{RapierBackend, from_rot, from_vec};
+use crate::error::{Error, Result};
 use crate::physics::constraint::dense::{cholesky, cholesky_solve, mat_t_vec};
 use crate::physics::constraint::newton::{NewtonSolver, SolveStatus};
 use crate::physics::constraint::rows::Rows;
-use crate::physics::constraint::{ConstraintModel, ContactKinematics, ContactReport, SolverSettings};
+use crate::physics::constraint::{
+    ConstraintModel, ContactKinematics, ContactReport, SolverSettings,
+};
 use crate::physics::math::{self as m, Pose as MPose, Vec3};
 use crate::physics::model::{RobotModel, RootKind};
 use crate::physics::sidecar::Integrator;
-use crate::error::{Error, Result};
 
 /// A Rapier body's constant mass data and its place in the tree.
 #[derive(Debug, Clone)]
@@ -110,13 +112,24 @@ fn body_mass_properties(
         .iter()
         .enumerate()
         .filter(|(_, (body, _))| *body == b)
-        .map(|(l, (_, p))| (l, MPose { pos: from_vec(p.translation), quat: from_rot(p.rotation) }))
+        .map(|(l, (_, p))| {
+            (
+                l,
+                MPose {
+                    pos: from_vec(p.translation),
+                    quat: from_rot(p.rotation),
+                },
+            )
+        })
         .collect();
     let mass: f64 = links.iter().map(|(l, _)| model.links[*l].mass).sum();
     let mut com = [0.0; 3];
     for (l, pose) in &links {
         let link = &model.links[*l];
-        com = m::add(com, m::scale(pose.transform_point(link.com), link.mass / mass.max(1e-300)));
+        com = m::add(
+            com,
+            m::scale(pose.transform_point(link.com), link.mass / mass.max(1e-300)),
+        );
     }
     if links.len() == 1 {
         com = model.links[links[0].0].com;
@@ -176,17 +189,35 @@ impl SoftEngine {
         let mut info = Vec::with_capacity(backend.bodies.len());
         let mb = backend.multibody();
         for (b, &handle) in backend.bodies.iter().enumerate() {
-            let first_link = backend.link_body.iter().position(|&(body, _)| body == b).expect("every body holds a link");
-            let parent = model.links[first_link].parent.map(|p| backend.link_body[p].0);
+            let first_link = backend
+                .link_body
+                .iter()
+                .position(|&(body, _)| body == b)
+                .expect("every body holds a link");
+            let parent = model.links[first_link]
+                .parent
+                .map(|p| backend.link_body[p].0);
             if parent.is_some_and(|p| p >= b) {
                 return Err(Error::InvalidState("bodies are not in tree order".into()));
             }
             // Mass data summed exactly from the model's links: Rapier's own sum re-diagonalises
             // the inertia numerically, which costs ~1e-11 relative accuracy in M.
-            let (mass, local_com, local_inertia) = body_mass_properties(model, &backend.link_body, b);
-            let rapier_com = from_vec(backend.world.bodies[handle].mass_properties().local_mprops.local_com);
+            let (mass, local_com, local_inertia) =
+                body_mass_properties(model, &backend.link_body, b);
+            let rapier_com = from_vec(
+                backend.world.bodies[handle]
+                    .mass_properties()
+                    .local_mprops
+                    .local_com,
+            );
             let lid = backend.body_mb_link[b];
-            let anchor = mb.link(lid).expect("link").joint().data.local_frame2.translation;
+            let anchor = mb
+                .link(lid)
+                .expect("link")
+                .joint()
+                .data
+                .local_frame2
+                .translation;
             info.push(BodyInfo {
                 mb_link: lid,
                 parent,
@@ -232,19 +263,36 @@ impl SoftEngine {
         let link_body = backend
             .link_body
             .iter()
-            .map(|(b, p)| (*b, MPose { pos: from_vec(p.translation), quat: from_rot(p.rotation) }))
+            .map(|(b, p)| {
+                (
+                    *b,
+                    MPose {
+                        pos: from_vec(p.translation),
+                        quat: from_rot(p.rotation),
+                    },
+                )
+            })
             .collect();
         let mut engine = Self {
             cm: cm.clone(),
             solver: NewtonSolver::default(),
-            settings: SolverSettings { warmstart, ..SolverSettings::default() },
+            settings: SolverSettings {
+                warmstart,
+                ..SolverSettings::default()
+            },
             integrator: model.options.integrator,
             nv,
             qpos: model.qpos0.clone(),
             qvel: vec![0.0; nv],
             ctrl_force: vec![0.0; nv],
             warm: vec![0.0; nv],
-            kin: vec![BodyKin { jac: vec![0.0; 6 * nv], ..Default::default() }; info.len()],
+            kin: vec![
+                BodyKin {
+                    jac: vec![0.0; 6 * nv],
+                    ..Default::default()
+                };
+                info.len()
+            ],
             info,
             link_body,
             armature,
@@ -259,7 +307,10 @@ impl SoftEngine {
             qacc: vec![0.0; nv],
             tmp: vec![0.0; nv],
             rows: Rows::default(),
-            rk: Rk4Buffers { vbar: vec![0.0; nv], ..Default::default() },
+            rk: Rk4Buffers {
+                vbar: vec![0.0; nv],
+                ..Default::default()
+            },
             report: ContactReport::default(),
         };
         // Compile-time inverse weights at qpos0 (MuJoCo's `mj_setConst`).
@@ -273,7 +324,9 @@ impl SoftEngine {
             })
             .collect();
         if !cm.set_inverse_weights(&engine.mass, &jacs) {
-            return Err(Error::InvalidState("mass matrix at qpos0 is not positive definite".into()));
+            return Err(Error::InvalidState(
+                "mass matrix at qpos0 is not positive definite".into(),
+            ));
         }
         engine.cm = cm;
         Ok(engine)
@@ -304,7 +357,10 @@ impl SoftEngine {
     fn link_pose_at(&self, link: usize) -> MPose {
         let (b, in_body) = self.link_body[link];
         let k = &self.kin[b];
-        let body = MPose { pos: k.pos, quat: quat_from_mat3(&k.rot) };
+        let body = MPose {
+            pos: k.pos,
+            quat: quat_from_mat3(&k.rot),
+        };
         body.compose(&in_body)
     }
 
@@ -324,7 +380,9 @@ impl SoftEngine {
         rb.write_positions(qpos);
         let nv = self.nv;
         let root_rot = if self.cm.free_root {
-            Some(mat3_from_quat(m::quat_normalize([qpos[3], qpos[4], qpos[5], qpos[6]])))
+            Some(mat3_from_quat(m::quat_normalize([
+                qpos[3], qpos[4], qpos[5], qpos[6],
+            ])))
         } else {
             None
         };
@@ -338,7 +396,8 @@ impl SoftEngine {
             k.com = m::add(k.pos, mat3_vec(&k.rot, info.local_com));
             k.inertia = rotate_inertia(&k.rot, &info.local_inertia);
             let jr = mb.body_jacobian(info.mb_link);
-            rb.backend.jacobian_to_mujoco(jr, root_rot.as_ref(), &mut k.jac, nv);
+            rb.backend
+                .jacobian_to_mujoco(jr, root_rot.as_ref(), &mut k.jac, nv);
             // Move the linear rows from Rapier's COM to ours: v += ω × shift.
             let shift = mat3_vec(&k.rot, info.com_shift);
             if shift != [0.0; 3] {
@@ -363,7 +422,9 @@ impl SoftEngine {
         let nv = self.nv;
         for b in 0..self.kin.len() {
             let k = &self.kin[b];
-            let row = |r: usize| crate::physics::constraint::dense::dot(&k.jac[r * nv..(r + 1) * nv], qvel);
+            let row = |r: usize| {
+                crate::physics::constraint::dense::dot(&k.jac[r * nv..(r + 1) * nv], qvel)
+            };
             let vcom = [row(0), row(1), row(2)];
             let omega = [row(3), row(4), row(5)];
             let anchor = m::add(k.pos, mat3_vec(&k.rot, self.info[b].anchor));
@@ -401,7 +462,10 @@ impl SoftEngine {
                 let w = [jw[r], jw[nv + r], jw[2 * nv + r]];
                 let iw = mat3_vec(inertia, w);
                 for c in 0..=r {
-                    let lin = info.mass * (jv[r] * jv[c] + jv[nv + r] * jv[nv + c] + jv[2 * nv + r] * jv[2 * nv + c]);
+                    let lin = info.mass
+                        * (jv[r] * jv[c]
+                            + jv[nv + r] * jv[nv + c]
+                            + jv[2 * nv + r] * jv[2 * nv + c]);
                     let ang = iw[0] * jw[c] + iw[1] * jw[nv + c] + iw[2] * jw[2 * nv + c];
                     self.mass[r * nv + c] += lin + ang;
                 }
@@ -416,7 +480,14 @@ impl SoftEngine {
     }
 
     /// `f_s = passive − bias + actuator` at the current kinematics.
-    fn smooth_force(&mut self, qpos: &[f64], qvel: &[f64], gravity: Vec3, density: f64, viscosity: f64) {
+    fn smooth_force(
+        &mut self,
+        qpos: &[f64],
+        qvel: &[f64],
+        gravity: Vec3,
+        density: f64,
+        viscosity: f64,
+    ) {
         let nv = self.nv;
         self.f_smooth.copy_from_slice(&self.ctrl_force);
         for k in 0..nv {
@@ -429,8 +500,13 @@ impl SoftEngine {
         for (k, info) in self.kin.iter().zip(&self.info) {
             let inertia = &k.inertia;
             let force = m::scale(m::sub(k.acom, gravity), info.mass);
-            let torque = m::add(mat3_vec(inertia, k.alpha), m::cross(k.omega, mat3_vec(inertia, k.omega)));
-            let wrench = [force[0], force[1], force[2], torque[0], torque[1], torque[2]];
+            let torque = m::add(
+                mat3_vec(inertia, k.alpha),
+                m::cross(k.omega, mat3_vec(inertia, k.omega)),
+            );
+            let wrench = [
+                force[0], force[1], force[2], torque[0], torque[1], torque[2],
+            ];
             for c in 0..nv {
                 let s: f64 = (0..6).map(|r| k.jac[r * nv + c] * wrench[r]).sum();
                 self.f_smooth[c] -= s;
@@ -446,11 +522,18 @@ impl SoftEngine {
                 let v = m::add(kb.vcom, m::cross(kb.omega, m::sub(com_world, kb.com)));
                 let q = m::quat_mul(pose.quat, *frame);
                 let qi = m::quat_conj(q);
-                let (fl, tl) = ib.wrench(m::quat_rotate(qi, v), m::quat_rotate(qi, kb.omega), density, viscosity);
+                let (fl, tl) = ib.wrench(
+                    m::quat_rotate(qi, v),
+                    m::quat_rotate(qi, kb.omega),
+                    density,
+                    viscosity,
+                );
                 let (force, torque) = (m::quat_rotate(q, fl), m::quat_rotate(q, tl));
                 // A force at p equals the same force at the body COM plus (p − c) × F.
                 let torque = m::add(torque, m::cross(m::sub(com_world, kb.com), force));
-                let wrench = [force[0], force[1], force[2], torque[0], torque[1], torque[2]];
+                let wrench = [
+                    force[0], force[1], force[2], torque[0], torque[1], torque[2],
+                ];
                 for c in 0..nv {
                     self.f_smooth[c] += (0..6).map(|r| kb.jac[r * nv + c] * wrench[r]).sum::<f64>();
                 }
@@ -496,7 +579,12 @@ impl SoftEngine {
     fn report_solve(&mut self, status: SolveStatus) {
         let rows = &self.rows;
         let force = self.solver.force();
-        let mut r = ContactReport { contacts: rows.contacts.len(), rows: rows.len(), status: Some(status), ..Default::default() };
+        let mut r = ContactReport {
+            contacts: rows.contacts.len(),
+            rows: rows.len(),
+            status: Some(status),
+            ..Default::default()
+        };
         for c in &rows.contacts {
             r.min_dist = r.min_dist.min(c.geometry.dist);
             if c.active {
@@ -523,7 +611,10 @@ impl SoftEngine {
             let rotated = if speed < 1e-15 {
                 quat
             } else {
-                m::quat_mul(quat, m::quat_from_axis_angle(m::scale(w, 1.0 / speed), h * speed))
+                m::quat_mul(
+                    quat,
+                    m::quat_from_axis_angle(m::scale(w, 1.0 / speed), h * speed),
+                )
             };
             q[3..7].copy_from_slice(&m::quat_normalize(rotated));
             for k in 6..nv {
@@ -558,7 +649,10 @@ impl SoftEngine {
     }
 
     fn euler(&mut self, rb: &mut RapierKinematics<'_>, h: f64) -> bool {
-        let (q, v) = (std::mem::take(&mut self.qpos), std::mem::take(&mut self.qvel));
+        let (q, v) = (
+            std::mem::take(&mut self.qpos),
+            std::mem::take(&mut self.qvel),
+        );
         let ok = self.forward(rb, &q, &v);
         (self.qpos, self.qvel) = (q, v);
         if !ok {
@@ -673,16 +767,36 @@ fn quat_from_mat3(r: &[[f64; 3]; 3]) -> m::Quat {
     let tr = r[0][0] + r[1][1] + r[2][2];
     let q = if tr > 0.0 {
         let s = (tr + 1.0).sqrt() * 2.0;
-        [0.25 * s, (r[2][1] - r[1][2]) / s, (r[0][2] - r[2][0]) / s, (r[1][0] - r[0][1]) / s]
+        [
+            0.25 * s,
+            (r[2][1] - r[1][2]) / s,
+            (r[0][2] - r[2][0]) / s,
+            (r[1][0] - r[0][1]) / s,
+        ]
     } else if r[0][0] > r[1][1] && r[0][0] > r[2][2] {
         let s = (1.0 + r[0][0] - r[1][1] - r[2][2]).sqrt() * 2.0;
-        [(r[2][1] - r[1][2]) / s, 0.25 * s, (r[0][1] + r[1][0]) / s, (r[0][2] + r[2][0]) / s]
+        [
+            (r[2][1] - r[1][2]) / s,
+            0.25 * s,
+            (r[0][1] + r[1][0]) / s,
+            (r[0][2] + r[2][0]) / s,
+        ]
     } else if r[1][1] > r[2][2] {
         let s = (1.0 + r[1][1] - r[0][0] - r[2][2]).sqrt() * 2.0;
-        [(r[0][2] - r[2][0]) / s, (r[0][1] + r[1][0]) / s, 0.25 * s, (r[1][2] + r[2][1]) / s]
+        [
+            (r[0][2] - r[2][0]) / s,
+            (r[0][1] + r[1][0]) / s,
+            0.25 * s,
+            (r[1][2] + r[2][1]) / s,
+        ]
     } else {
         let s = (1.0 + r[2][2] - r[0][0] - r[1][1]).sqrt() * 2.0;
-        [(r[1][0] - r[0][1]) / s, (r[0][2] + r[2][0]) / s, (r[1][2] + r[2][1]) / s, 0.25 * s]
+        [
+            (r[1][0] - r[0][1]) / s,
+            (r[0][2] + r[2][0]) / s,
+            (r[1][2] + r[2][1]) / s,
+            0.25 * s,
+        ]
     };
     m::quat_normalize(q)
 }
@@ -723,7 +837,12 @@ pub struct ConstraintSnapshot {
 
 impl SoftEngine {
     /// Runs MuJoCo's forward pass at the current state with `ctrl`, without stepping.
-    pub(super) fn snapshot(&mut self, rb: &mut RapierKinematics<'_>, model: &RobotModel, ctrl: &[f64]) -> Option<ConstraintSnapshot> {
+    pub(super) fn snapshot(
+        &mut self,
+        rb: &mut RapierKinematics<'_>,
+        model: &RobotModel,
+        ctrl: &[f64],
+    ) -> Option<ConstraintSnapshot> {
         self.set_controls(model, ctrl);
         let (q, v) = (self.qpos.clone(), self.qvel.clone());
         self.kin_valid = false;
