@@ -2,6 +2,7 @@
 //! model recorded from mujoco 3.17.0 (`tests/data/mujoco_vectors_3.17.0.txt`, from
 //! `research/mujoco-contacts-verify/vectors.py`): inverse weights, contact geometry and frames,
 //! impedance, K/B, R, aref, the solved forces and accelerations, and the optimality conditions.
+#![allow(clippy::needless_range_loop)]
 
 use std::collections::HashMap;
 
@@ -69,14 +70,13 @@ fn vectors(model: &str) -> Vectors {
                 .last_mut()
                 .unwrap()
                 .insert("frame".into(), numbers(frame));
-        } else if let Some((key, rest)) = t.split_once([' ', ':']) {
-            if key.starts_with("dof_invweight0")
+        } else if let Some((key, rest)) = t.split_once([' ', ':'])
+            && (key.starts_with("dof_invweight0")
                 || key.starts_with("efc_")
-                || ["qpos", "qvel", "ctrl", "qacc", "qfrc_constraint"].contains(&key)
-            {
-                v.fields
-                    .insert(key.trim_end_matches(':').to_string(), numbers(rest));
-            }
+                || ["qpos", "qvel", "ctrl", "qacc", "qfrc_constraint"].contains(&key))
+        {
+            v.fields
+                .insert(key.trim_end_matches(':').to_string(), numbers(rest));
         }
     }
     v

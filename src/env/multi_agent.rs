@@ -39,6 +39,24 @@ impl BackendKind {
             BackendKind::Mujoco => Ok(Box::new(crate::physics::mujoco::MujocoBackend::new(model)?)),
         }
     }
+    /// The engine and the settings that change its numbers, e.g.
+    /// `rapier contacts=mujoco warmstart=true`.
+    pub fn describe(&self) -> String {
+        match self {
+            BackendKind::Rapier(s) => match s.contacts {
+                crate::physics::rapier::Contacts::Mujoco => {
+                    format!(
+                        "rapier contacts=mujoco warmstart={}",
+                        s.warmstart.unwrap_or(true)
+                    )
+                }
+                crate::physics::rapier::Contacts::Rapier => format!("rapier contacts=rapier {s:?}"),
+            },
+            #[cfg(feature = "mujoco")]
+            BackendKind::Mujoco => "mujoco 3.17.0".into(),
+        }
+    }
+
     pub fn name(&self) -> &'static str {
         match self {
             BackendKind::Rapier(_) => "rapier",

@@ -39,6 +39,10 @@ pub struct RunDescription {
     pub seed: u64,
     pub total_steps: u64,
     pub backend: String,
+    /// Physics settings beyond the engine that change the numbers (Rapier: contact model and
+    /// solver warm start); absent in runs recorded before they existed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub physics: Option<String>,
     pub config: MappoConfig,
 }
 
@@ -111,6 +115,7 @@ fn train_typed<const O: usize, const A: usize, const S: usize>(
         seed: opts.seed,
         total_steps: opts.total_steps,
         backend: opts.env.backend.name().into(),
+        physics: Some(opts.env.backend.describe()),
         config: opts.cfg.clone(),
     };
     let metrics_path = dir.join(METRICS_FILE);

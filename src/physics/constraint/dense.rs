@@ -3,6 +3,9 @@
 //! The constraint solver works on matrices of at most a few dozen rows (nv ≤ 14 here), where a
 //! plain Cholesky on a flat slice beats any general-purpose library call.
 
+// Dense index arithmetic over rows and dofs reads clearest as index loops.
+#![allow(clippy::needless_range_loop)]
+
 /// `y = A x` for row-major `A` (`rows × x.len()`).
 pub fn mat_vec(a: &[f64], x: &[f64], y: &mut [f64]) {
     let n = x.len();
@@ -40,7 +43,7 @@ pub fn cholesky(a: &mut [f64], n: usize) -> bool {
         for k in 0..j {
             d -= a[j * n + k] * a[j * n + k];
         }
-        if !(d > 0.0) {
+        if d.is_nan() || d <= 0.0 {
             return false;
         }
         let d = d.sqrt();

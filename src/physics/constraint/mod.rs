@@ -7,6 +7,9 @@
 //! Jacobians) through [`ContactKinematics`]; this module turns them into constraint rows
 //! ([`rows::Rows`]) and solves for the constrained acceleration ([`newton::NewtonSolver`]).
 
+// Dense index arithmetic over rows and dofs reads clearest as index loops.
+#![allow(clippy::needless_range_loop)]
+
 pub mod collision;
 pub mod dense;
 pub mod impedance;

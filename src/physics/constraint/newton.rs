@@ -6,6 +6,9 @@
 //! convex and piecewise quadratic, so its minimiser is unique; MuJoCo stops at a scaled
 //! tolerance, and following its steps tracks it far closer than any other exact solver would.
 
+// Dense index arithmetic over rows and dofs reads clearest as index loops.
+#![allow(clippy::needless_range_loop)]
+
 use super::SolverSettings;
 use super::dense::{cholesky, cholesky_solve, dot, mat_t_vec, mat_vec, norm};
 use super::impedance::MIN_VAL;

@@ -2,6 +2,9 @@
 //! Jacobian row, regulariser `R` (and `D = 1/R`) and reference acceleration (spec §3–4;
 //! MuJoCo's `mj_makeConstraint`, `mj_makeImpedance`, `mj_referenceConstraint`).
 
+// Dense index arithmetic over rows and dofs reads clearest as index loops.
+#![allow(clippy::needless_range_loop)]
+
 use super::collision::{PlaneContact, plane_capsule, plane_sphere};
 use super::impedance::{MIN_VAL, SolParams};
 use super::{ConstraintModel, ContactKinematics, dense};

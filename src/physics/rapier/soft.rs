@@ -12,6 +12,9 @@
 //! The state is kept as MuJoCo's `(qpos, qvel)` and written into the multibody only for
 //! kinematics, so nothing but `(qpos, qvel, ctrl)` and the solver warm start carries over.
 
+// Dense index arithmetic over rows and dofs reads clearest as index loops.
+#![allow(clippy::needless_range_loop)]
+
 use rapier3d_f64::prelude::*;
 
 use super::{RapierBackend, from_rot, from_vec};
@@ -40,6 +43,9 @@ struct BodyInfo {
     local_inertia: [[f64; 3]; 3],
     /// Joint anchor in the body frame (where the joint to the parent acts).
     anchor: Vec3,
+    /// MuJoCo dofs that move this body (the root's and its ancestors' hinges), ascending: the
+    /// only non-zero columns of its Jacobian.
+    dofs: Vec<usize>,
 }
 
 /// A body's kinematics at the current state, in world coordinates.
@@ -226,7 +232,23 @@ impl SoftEngine {
                 com_shift: m::sub(local_com, rapier_com),
                 local_inertia,
                 anchor: from_vec(anchor),
+                dofs: Vec::new(),
             });
+        }
+        for b in 0..info.len() {
+            let mut dofs: Vec<usize> = (0..model.root_nv()).collect();
+            let mut cur = Some(b);
+            while let Some(c) = cur {
+                for j in &model.joints {
+                    if backend.link_body[j.link].0 == c {
+                        dofs.push(j.qvel_index);
+                    }
+                }
+                cur = info[c].parent;
+            }
+            dofs.sort_unstable();
+            dofs.dedup();
+            info[b].dofs = dofs;
         }
         let mut armature = vec![0.0; nv];
         let mut damping = vec![0.0; nv];
@@ -457,11 +479,11 @@ impl SoftEngine {
         for (k, info) in self.kin.iter().zip(&self.info) {
             let inertia = &k.inertia;
             let (jv, jw) = k.jac.split_at(3 * nv);
-            for r in 0..nv {
+            for (ir, &r) in info.dofs.iter().enumerate() {
                 // Column r of I·J_ω.
                 let w = [jw[r], jw[nv + r], jw[2 * nv + r]];
                 let iw = mat3_vec(inertia, w);
-                for c in 0..=r {
+                for &c in &info.dofs[..=ir] {
                     let lin = info.mass
                         * (jv[r] * jv[c]
                             + jv[nv + r] * jv[nv + c]
