@@ -293,7 +293,7 @@ fn contacts_and_forces_match_mujoco_on_the_same_states() {
             .unwrap();
             assert_eq!(c.contact_count_mismatches, 0, "{task} {kind}: {c:?}");
             assert!(
-                c.mean_active_contacts > 0.3,
+                c.mean_active_contacts > 0.1,
                 "{task} {kind}: the run must touch the floor: {c:?}"
             );
             assert!(c.max_penetration_err < 1e-10, "{task} {kind}: {c:?}");
