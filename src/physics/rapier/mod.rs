@@ -138,6 +138,7 @@ pub struct RapierBackend {
     scratch_angles: Vec<f64>,
     scratch_limit: Vec<f64>,
     scratch_twists: Vec<(Vector, Vector)>,
+    scratch_disp: Vec<f64>,
     integrator: RapierIntegrator,
     settings: RapierSettings,
     /// RK4 only: MuJoCo-style soft limits, one per limited hinge.
@@ -247,8 +248,10 @@ impl RapierBackend {
             let link = mb.link_mut(lid).expect("link");
             link.joint = MultibodyJoint::new(link.joint.data, link.joint.kinematic);
         }
-        let mut disp = [0.0; 64];
-        let disp = &mut disp[..mb.ndofs()];
+        let mut disp_buf = std::mem::take(&mut self.scratch_disp);
+        disp_buf.clear();
+        disp_buf.resize(mb.ndofs(), 0.0);
+        let disp = &mut disp_buf[..];
         if free {
             disp[root_off..root_off + 3].copy_from_slice(&qpos[..3]);
             let target = to_rot(m::quat_normalize([qpos[3], qpos[4], qpos[5], qpos[6]]));
@@ -266,6 +269,7 @@ impl RapierBackend {
         }
         mb.apply_displacements(disp);
         mb.forward_kinematics(&self.world.bodies, false);
+        self.scratch_disp = disp_buf;
     }
 
     /// A Rapier body Jacobian (6 × ndofs, Rapier's velocity basis) as 6 × nv row-major in
