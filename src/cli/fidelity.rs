@@ -62,13 +62,7 @@ pub fn run(args: FidelityArgs) -> anyhow::Result<()> {
             vec![]
         };
         if !args.json {
-            println!(
-                "{task} ({}, substeps {})",
-                cfg.backend.name(),
-                args.physics
-                    .substeps
-                    .map_or("asset default".into(), |s| s.to_string())
-            );
+            println!("{task} ({})", cfg.backend.describe());
             print_metrics(&trajectories);
             for e in &ensembles {
                 println!("  ensemble {} ({} initial states):", e.kind, e.runs);

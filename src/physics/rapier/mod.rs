@@ -190,14 +190,18 @@ impl RapierBackend {
         Ok(backend)
     }
 
-    /// Rapier steps per MuJoCo timestep in use.
+    /// Rapier steps per MuJoCo timestep in use (1 with MuJoCo contacts: one solve per timestep).
     pub fn substeps(&self) -> usize {
         self.substeps
     }
 
-    /// Time integration in use.
+    /// Time integration in use; with MuJoCo contacts, the model's own (Euler or RK4).
     pub fn integrator(&self) -> RapierIntegrator {
-        self.integrator
+        match (&self.soft, self.model.options.integrator) {
+            (Some(_), crate::physics::sidecar::Integrator::Euler) => RapierIntegrator::Euler,
+            (Some(_), crate::physics::sidecar::Integrator::Rk4) => RapierIntegrator::Rk4,
+            (None, _) => self.integrator,
+        }
     }
 
     /// The contact model in use.
