@@ -43,7 +43,7 @@ train:          ## MAPPO on HalfCheetah 2x3, 1e7 steps (TASK=..., STEPS=..., SEE
 
 policies:       ## retrain and re-ship the policies exactly as the README lists them (hours; needs make mujoco)
 	cargo run --release -- train --task halfcheetah-2x3 --steps 10000000 --seed 0 --out out/train/halfcheetah-2x3-seed0
-	cargo run --release -- train --task ant-2x4 --steps 3000000 --seed 0 --out out/train/ant-2x4-seed0
+	cargo run --release -- train --task ant-2x4 --steps 10000000 --seed 0 --out out/train/ant-2x4-seed0
 	cargo run --release -- train --task swimmer-2x1 --steps 5000000 --seed 0 --out out/train/swimmer-2x1-seed0
 	cargo run --release -- train --task halfcheetah-2x3 --lagrangian --cost-limit 25 --steps 5000000 --seed 0 --out out/train/halfcheetah-2x3-lag-seed0
 	cargo run --release --features mujoco -- train --task halfcheetah-2x3 --backend mujoco --steps 10000000 --seed 0 --out out/train/halfcheetah-2x3-mujoco-seed0
