@@ -32,7 +32,7 @@ predictors:     ## re-fit and re-ship the predictor beside each Rapier policy (~
 	for p in halfcheetah-2x3:halfcheetah-2x3 halfcheetah-2x3:halfcheetah-2x3-lag swimmer-2x1:swimmer-2x1; do \
 	  cargo run --release -- predictor fit --task $${p%%:*} --policy assets/policies/$${p##*:} --out assets/policies/$${p##*:} \
 	    --perturbed-episodes 32 --rounds 2 --filter-episodes 4 --config assets/policies/predictor_config.json; done
-	cargo run --release -- predictor fit --task ant-2x4 --policy assets/policies/ant-2x4 --out assets/policies/ant-2x4 --rounds 3 \
+	cargo run --release -- predictor fit --task ant-2x4 --policy assets/policies/ant-2x4 --out assets/policies/ant-2x4 --rounds 1 \
 	  --perturbed-episodes 64 --filter-episodes 6 --config assets/policies/ant-2x4/predictor_config.json
 
 bench-train:    ## MAPPO training throughput end to end (env steps/s incl. learning), per task
