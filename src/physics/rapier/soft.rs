@@ -108,6 +108,14 @@ struct Rk4Buffers {
     vbar: Vec<f64>,
 }
 
+fn asset_error(model: &RobotModel, message: &str) -> Error {
+    Error::Asset {
+        path: model.sidecar_path.clone(),
+        element: "links".into(),
+        message: message.into(),
+    }
+}
+
 /// Mass, COM and inertia about the COM (body frame) of body `b`: the sum of its links'.
 fn body_mass_properties(
     model: &RobotModel,
@@ -191,7 +199,7 @@ impl SoftEngine {
         let model_arc = backend.model.clone();
         let model = &*model_arc;
         let nv = model.nv();
-        let mut cm = ConstraintModel::new(model)?;
+        let cm = ConstraintModel::new(model)?;
         let mut info = Vec::with_capacity(backend.bodies.len());
         let mb = backend.multibody();
         for (b, &handle) in backend.bodies.iter().enumerate() {
@@ -204,7 +212,7 @@ impl SoftEngine {
                 .parent
                 .map(|p| backend.link_body[p].0);
             if parent.is_some_and(|p| p >= b) {
-                return Err(Error::InvalidState("bodies are not in tree order".into()));
+                return Err(asset_error(model, "links are not listed parents first"));
             }
             // Mass data summed exactly from the model's links: Rapier's own sum re-diagonalises
             // the inertia numerically, which costs ~1e-11 relative accuracy in M.
@@ -296,7 +304,7 @@ impl SoftEngine {
             })
             .collect();
         let mut engine = Self {
-            cm: cm.clone(),
+            cm,
             solver: NewtonSolver::default(),
             settings: SolverSettings {
                 warmstart,
@@ -345,12 +353,12 @@ impl SoftEngine {
                 engine.point_jacobian6(l, com)
             })
             .collect();
-        if !cm.set_inverse_weights(&engine.mass, &jacs) {
-            return Err(Error::InvalidState(
-                "mass matrix at qpos0 is not positive definite".into(),
+        if !engine.cm.set_inverse_weights(&engine.mass, &jacs) {
+            return Err(asset_error(
+                model,
+                "mass matrix at qpos0 is not positive definite (a link without mass or inertia?)",
             ));
         }
-        engine.cm = cm;
         Ok(engine)
     }
 
