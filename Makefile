@@ -11,7 +11,7 @@ run-all:        ## the same pipeline on all three tasks
 demo:           ## every task for one episode: scripted gait, random actions, shipped policy
 	cargo run --release -- demo
 
-test:           ## the full test suite (needs ../shared/refdata or DEEPSAFEMPC_REFDATA)
+test:           ## the full test suite (reference data: assets/refdata, or DEEPSAFEMPC_REFDATA)
 	cargo test
 
 bench:          ## criterion benchmarks (control steps/s per task, single and vector env)

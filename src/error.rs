@@ -39,6 +39,13 @@ pub enum Error {
         index: usize,
         value: f64,
     },
+    /// A setting (physics, environment, training, CLI number) outside its valid range.
+    #[error("invalid setting {field} = {value}: {expected}")]
+    Setting {
+        field: String,
+        value: String,
+        expected: String,
+    },
     /// A state vector of the wrong length or with non-finite entries was given.
     #[error("invalid state: {0}")]
     InvalidState(String),
@@ -60,9 +67,49 @@ pub enum Error {
     /// Training produced a non-finite number (loss, gradient or parameter).
     #[error("training diverged: {0}")]
     Diverged(String),
+    /// A picture (SVG or GIF) could not be written.
+    #[error("{path}: {message}")]
+    Render { path: PathBuf, message: String },
     /// The MPC refused its inputs or settings (a failing control step falls back instead).
     #[error("MPC: {0}")]
     Mpc(#[from] crate::mpc::MpcError),
+}
+
+impl Error {
+    /// An [`Error::Setting`] naming the field, the value given and what was expected.
+    pub fn setting(field: &str, value: impl std::fmt::Display, expected: &str) -> Self {
+        Error::Setting {
+            field: field.into(),
+            value: value.to_string(),
+            expected: expected.into(),
+        }
+    }
+}
+
+/// Fails with [`Error::Setting`] unless `value` is finite and within `[min, max]`.
+pub fn check_range(field: &str, value: f64, min: f64, max: f64) -> Result<()> {
+    if value.is_finite() && value >= min && value <= max {
+        Ok(())
+    } else {
+        Err(Error::setting(
+            field,
+            value,
+            &format!("expected a finite number in [{min}, {max}]"),
+        ))
+    }
+}
+
+/// Fails with [`Error::Setting`] unless `min <= value <= max` (counts: iterations, envs, ...).
+pub fn check_count(field: &str, value: usize, min: usize, max: usize) -> Result<()> {
+    if (min..=max).contains(&value) {
+        Ok(())
+    } else {
+        Err(Error::setting(
+            field,
+            value,
+            &format!("expected a whole number in [{min}, {max}]"),
+        ))
+    }
 }
 
 /// Library result type.

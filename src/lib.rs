@@ -10,19 +10,13 @@
 //! - [`env`]: task definitions, the multi-agent environment and its vectorised form.
 //! - [`learn`]: MAPPO / MAPPO-Lagrangian in dfdx, trained policies, the transition buffer D.
 
-#[cfg(feature = "mujoco")]
-pub mod crosscheck;
 pub mod env;
 pub mod error;
-pub mod fidelity;
 pub mod learn;
 pub mod mpc;
-pub mod numpy_rng;
 pub mod physics;
-pub mod plot;
-pub mod reference;
-pub mod render;
-pub mod rollout;
 pub mod safe;
+pub mod validate;
+pub mod viz;
 
 pub use error::{Error, Result};

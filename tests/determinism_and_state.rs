@@ -97,10 +97,7 @@ fn without_warm_start_every_step_is_a_function_of_the_state_alone() {
     use deepsafempc::physics::RapierSettings;
     for task in TaskId::ALL {
         let mut cfg = EnvConfig::new(task);
-        cfg.backend = BackendKind::Rapier(RapierSettings {
-            warmstart: Some(false),
-            ..Default::default()
-        });
+        cfg.backend = BackendKind::Rapier(RapierSettings::default().with_warmstart(false));
         let mut env = MultiAgentEnv::new(&cfg).unwrap();
         env.reset(Some(4));
         let acts = random_actions(&env, 8, 35);

@@ -4,7 +4,7 @@
 mod common;
 
 use deepsafempc::env::{EnvConfig, TaskId};
-use deepsafempc::fidelity::{Metric, ensemble_metrics, trajectory_metrics};
+use deepsafempc::validate::fidelity::{Metric, ensemble_metrics, trajectory_metrics};
 
 /// Asserts `error <= bound` for the metric whose name contains `key`.
 fn check(ms: &[Metric], key: &str, bound: f64) {

@@ -5,8 +5,8 @@
 mod common;
 
 use deepsafempc::env::{BackendKind, EnvConfig, MultiAgentEnv, TaskId};
-use deepsafempc::reference::ReferenceRun;
-use deepsafempc::rollout::replay;
+use deepsafempc::validate::reference::ReferenceRun;
+use deepsafempc::validate::rollout::replay;
 
 fn mujoco_env(task: TaskId) -> MultiAgentEnv {
     let mut cfg = EnvConfig::new(task);
@@ -76,7 +76,7 @@ fn source_model(task: TaskId) -> mujoco_rs::prelude::MjModel {
         "safety_gymnasium_v4/{}.source.xml",
         task.refdata_stem()
     ));
-    let mut xml = std::fs::read_to_string(path).unwrap();
+    let mut xml = deepsafempc::validate::refdata::read_text(&path).unwrap();
     if task == TaskId::Swimmer2x1 {
         xml = xml
             .replace(" collision=\"predefined\"", "")
@@ -201,8 +201,8 @@ fn rapier_against_mujoco_live() {
     // The same reference actions on both backends from the same initial state: with MuJoCo's
     // constraint model on Rapier the trajectories agree pointwise, not only statistically.
     let refdata = common::refdata();
-    let max_err = |a: &deepsafempc::rollout::RolloutSteps,
-                   b: &deepsafempc::rollout::RolloutSteps,
+    let max_err = |a: &deepsafempc::validate::rollout::RolloutSteps,
+                   b: &deepsafempc::validate::rollout::RolloutSteps,
                    n: usize| {
         (0..n.min(a.qpos.len()).min(b.qpos.len()))
             .flat_map(|k| a.qpos[k].iter().zip(&b.qpos[k]).map(|(x, y)| (x - y).abs()))
@@ -276,7 +276,7 @@ fn smooth_dynamics_and_constraint_solve_match_mujoco_state_by_state() {
 
 #[test]
 fn contacts_and_forces_match_mujoco_on_the_same_states() {
-    use deepsafempc::crosscheck::compare_along;
+    use deepsafempc::validate::crosscheck::compare_along;
     let refdata = common::refdata();
     for task in [TaskId::HalfCheetah2x3, TaskId::Ant2x4] {
         for kind in ["sine", "random"] {

@@ -84,10 +84,7 @@ fn vectors(model: &str) -> Vectors {
 
 fn backend(stem: &str) -> RapierBackend {
     let model = AssetSource::Embedded.load(stem).unwrap();
-    let settings = RapierSettings {
-        contacts: Contacts::Mujoco,
-        ..Default::default()
-    };
+    let settings = RapierSettings::default().with_contacts(Contacts::Mujoco);
     RapierBackend::new(model, &settings).unwrap()
 }
 
@@ -225,10 +222,7 @@ fn ant_contact_state_matches_mujoco() {
 #[test]
 fn rapier_contacts_remain_available() {
     let model = AssetSource::Embedded.load("half_cheetah").unwrap();
-    let settings = RapierSettings {
-        contacts: Contacts::Rapier,
-        ..Default::default()
-    };
+    let settings = RapierSettings::default().with_contacts(Contacts::Rapier);
     let mut b = RapierBackend::new(model, &settings).unwrap();
     assert_eq!(b.contacts(), Contacts::Rapier);
     assert!(b.constraint_snapshot(&[0.0; 6]).is_none());

@@ -3,7 +3,7 @@
 mod common;
 
 use deepsafempc::env::TaskId;
-use deepsafempc::render::{View, snapshot, write_gif, write_svg};
+use deepsafempc::viz::render::{View, snapshot, write_gif, write_svg};
 
 #[test]
 fn capsules_project_where_the_robot_is() {

@@ -63,7 +63,7 @@ pub fn run(args: BenchMpcArgs) -> anyhow::Result<()> {
     };
     let mut rows = Vec::new();
     for &task in &tasks {
-        let dir = shipped_policy_dir(task, args.physics.backend);
+        let dir = shipped_policy_dir(task, args.physics.engine());
         let policy = load_policy(&dir)?;
         let predictor = Predictor::load(&dir)
             .with_context(|| format!("{}: no shipped predictor", dir.display()))?;
@@ -159,7 +159,7 @@ pub fn run(args: BenchMpcArgs) -> anyhow::Result<()> {
 /// Records perturbed episodes of the shipped policy until `train_rows` transitions, then times
 /// one predictor training with the default settings.
 fn bench_training(args: &BenchMpcArgs, task: TaskId) -> anyhow::Result<Training> {
-    let policy = load_policy(&shipped_policy_dir(task, args.physics.backend))?;
+    let policy = load_policy(&shipped_policy_dir(task, args.physics.engine()))?;
     let config = args.physics.config(task)?;
     let env = deepsafempc::env::MultiAgentEnv::new(&config)?;
     let a_dim = env.action_dims().iter().sum();

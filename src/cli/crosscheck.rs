@@ -34,12 +34,12 @@ pub fn run(args: CrosscheckArgs) -> anyhow::Result<()> {
 
 #[cfg(feature = "mujoco")]
 mod imp {
-    use deepsafempc::crosscheck::compare_along;
     use deepsafempc::env::{BackendKind, EnvConfig, MultiAgentEnv, TaskId};
-    use deepsafempc::fidelity::default_refdata_dir;
-    use deepsafempc::plot::{Panel, Series, write_panels};
-    use deepsafempc::reference::ReferenceRun;
-    use deepsafempc::rollout::{RolloutSteps, replay};
+    use deepsafempc::validate::crosscheck::compare_along;
+    use deepsafempc::validate::refdata::default_refdata_dir;
+    use deepsafempc::validate::reference::ReferenceRun;
+    use deepsafempc::validate::rollout::{RolloutSteps, replay};
+    use deepsafempc::viz::plot::{Panel, Series, write_panels};
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
     use serde::Serialize;

@@ -3,7 +3,7 @@ use std::time::Instant;
 use clap::Args;
 use deepsafempc::env::{MultiAgentEnv, TaskId};
 use deepsafempc::learn::{JointPolicy, load_policy};
-use deepsafempc::rollout::sine_gait;
+use deepsafempc::validate::rollout::sine_gait;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;

@@ -2,7 +2,8 @@ use std::path::PathBuf;
 
 use clap::Args;
 use deepsafempc::env::TaskId;
-use deepsafempc::fidelity::{Metric, default_refdata_dir, ensemble_metrics, trajectory_metrics};
+use deepsafempc::validate::fidelity::{Metric, ensemble_metrics, trajectory_metrics};
+use deepsafempc::validate::refdata::default_refdata_dir;
 use serde::Serialize;
 
 use super::{PhysicsArgs, parse_task};
@@ -15,7 +16,7 @@ pub struct FidelityArgs {
     /// Also replay the 20-state ensembles (sine and random), about 40k control steps per task.
     #[arg(long)]
     pub ensemble: bool,
-    /// Reference data folder (default: $DEEPSAFEMPC_REFDATA or ../shared/refdata).
+    /// Reference data folder (default: $DEEPSAFEMPC_REFDATA, else the compressed copy in assets/refdata).
     #[arg(long)]
     pub refdata: Option<PathBuf>,
     #[arg(long)]
@@ -29,7 +30,7 @@ struct TaskReport {
     task: &'static str,
     substeps: Option<usize>,
     trajectories: Vec<Metric>,
-    ensembles: Vec<deepsafempc::fidelity::EnsembleComparison>,
+    ensembles: Vec<deepsafempc::validate::fidelity::EnsembleComparison>,
 }
 
 fn print_metrics(ms: &[Metric]) {

@@ -80,9 +80,9 @@ pub enum BackendName {
 /// Physics options shared by the subcommands.
 #[derive(Args, Debug, Clone, Default)]
 pub struct PhysicsArgs {
-    /// Physics engine.
-    #[arg(long, value_enum, default_value = "rapier")]
-    pub backend: BackendName,
+    /// Physics engine [default: rapier; on --resume, the run's].
+    #[arg(long, value_enum)]
+    pub backend: Option<BackendName>,
     /// Rapier steps per MuJoCo timestep (default: the asset's `rapier.substeps`).
     #[arg(long)]
     pub substeps: Option<usize>,
@@ -110,8 +110,9 @@ pub struct PhysicsArgs {
     pub contact_softness: Option<Vec<f64>>,
     /// Contact and limit model on Rapier: MuJoCo's soft constraints (default) or Rapier's rigid
     /// contacts and its own step (the other Rapier flags apply to `rapier` only).
-    #[arg(long, value_enum, default_value_t = ContactsName::Mujoco)]
-    pub contacts: ContactsName,
+    /// [default: mujoco]
+    #[arg(long, value_enum)]
+    pub contacts: Option<ContactsName>,
     /// MuJoCo contacts: start each constraint solve from the unconstrained acceleration instead
     /// of the previous step's, making every step a function of (qpos, qvel, ctrl) alone.
     #[arg(long)]
@@ -165,30 +166,106 @@ impl From<IntegratorName> for RapierIntegrator {
 }
 
 impl PhysicsArgs {
+    /// The engine asked for (Rapier unless `--backend` says otherwise).
+    pub fn engine(&self) -> BackendName {
+        self.backend.unwrap_or_default()
+    }
+
+    /// The task's environment on these physics options over the defaults.
     pub fn config(&self, task: TaskId) -> anyhow::Result<EnvConfig> {
-        let mut c = EnvConfig::new(task);
-        c.backend = match self.backend {
-            #[cfg(feature = "mujoco")]
-            BackendName::Mujoco => BackendKind::Mujoco,
-            #[cfg(not(feature = "mujoco"))]
-            BackendName::Mujoco => anyhow::bail!(
-                "this binary was built without MuJoCo: run `make mujoco`, then `cargo run --release --features mujoco -- ...`"
-            ),
-            BackendName::Rapier => BackendKind::Rapier(RapierSettings {
-                substeps: self.substeps,
-                integrator: self.integrator.map(Into::into),
-                pgs_iterations: self.pgs_iterations,
-                stabilization_iterations: self.stabilization_iterations,
-                allowed_linear_error: self.allowed_linear_error,
-                max_corrective_velocity: self.max_corrective_velocity,
-                limits: self.limits.map(Into::into),
-                contact_softness: self.contact_softness.as_deref().map(|v| (v[0], v[1])),
-                contacts: self.contacts.into(),
-                warmstart: self.no_warmstart.then_some(false),
-            }),
-        };
+        self.apply(EnvConfig::new(task))
+    }
+
+    /// `base` with the options given on the command line applied; options not given keep
+    /// `base`'s values (how `train --resume` keeps the recorded physics).
+    pub fn apply(&self, base: EnvConfig) -> anyhow::Result<EnvConfig> {
+        let mut c = base;
+        let engine = self.backend.unwrap_or(match c.backend {
+            BackendKind::Rapier(_) => BackendName::Rapier,
+            _ => BackendName::Mujoco,
+        });
+        match engine {
+            BackendName::Rapier => {
+                let mut s = match &c.backend {
+                    BackendKind::Rapier(s) => s.clone(),
+                    _ => RapierSettings::default(),
+                };
+                self.apply_rapier(&mut s);
+                c.backend = BackendKind::Rapier(s);
+            }
+            BackendName::Mujoco => {
+                if let Some(flag) = self.rapier_flag_given() {
+                    anyhow::bail!(
+                        "{flag} applies to the Rapier backend only, not --backend mujoco"
+                    );
+                }
+                #[cfg(feature = "mujoco")]
+                {
+                    c.backend = BackendKind::Mujoco;
+                }
+                #[cfg(not(feature = "mujoco"))]
+                anyhow::bail!(
+                    "this binary was built without MuJoCo: run `make mujoco`, then `cargo run --release --features mujoco -- ...`"
+                );
+            }
+        }
         c.obs_mode = ObsMode::SafePo;
         Ok(c)
+    }
+
+    fn apply_rapier(&self, s: &mut RapierSettings) {
+        fn set<T: Copy>(slot: &mut Option<T>, given: Option<T>) {
+            if given.is_some() {
+                *slot = given;
+            }
+        }
+        set(&mut s.substeps, self.substeps);
+        set(&mut s.integrator, self.integrator.map(Into::into));
+        set(&mut s.pgs_iterations, self.pgs_iterations);
+        set(
+            &mut s.stabilization_iterations,
+            self.stabilization_iterations,
+        );
+        set(&mut s.allowed_linear_error, self.allowed_linear_error);
+        set(&mut s.max_corrective_velocity, self.max_corrective_velocity);
+        set(&mut s.limits, self.limits.map(Into::into));
+        set(
+            &mut s.contact_softness,
+            self.contact_softness.as_deref().map(|v| (v[0], v[1])),
+        );
+        if let Some(c) = self.contacts {
+            s.contacts = c.into();
+        }
+        if self.no_warmstart {
+            s.warmstart = Some(false);
+        }
+    }
+
+    /// The first Rapier-only option given, by its flag.
+    fn rapier_flag_given(&self) -> Option<&'static str> {
+        [
+            (self.substeps.is_some(), "--substeps"),
+            (self.integrator.is_some(), "--integrator"),
+            (self.pgs_iterations.is_some(), "--pgs-iterations"),
+            (
+                self.stabilization_iterations.is_some(),
+                "--stabilization-iterations",
+            ),
+            (
+                self.allowed_linear_error.is_some(),
+                "--allowed-linear-error",
+            ),
+            (
+                self.max_corrective_velocity.is_some(),
+                "--max-corrective-velocity",
+            ),
+            (self.limits.is_some(), "--limits"),
+            (self.contact_softness.is_some(), "--contact-softness"),
+            (self.contacts.is_some(), "--contacts"),
+            (self.no_warmstart, "--no-warmstart"),
+        ]
+        .into_iter()
+        .find_map(|(given, flag)| given.then_some(flag))
     }
 }
 

@@ -3,9 +3,9 @@ use std::path::PathBuf;
 use anyhow::bail;
 use clap::Args;
 use deepsafempc::env::{MultiAgentEnv, TaskId};
-use deepsafempc::reference::ReferenceRun;
-use deepsafempc::render::{View, snapshot, write_gif, write_svg};
-use deepsafempc::rollout::sine_gait;
+use deepsafempc::validate::reference::ReferenceRun;
+use deepsafempc::validate::rollout::sine_gait;
+use deepsafempc::viz::render::{View, snapshot, write_gif, write_svg};
 
 use super::{PhysicsArgs, parse_task};
 

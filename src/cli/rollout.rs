@@ -3,8 +3,8 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Args;
 use deepsafempc::env::{MultiAgentEnv, TaskId};
-use deepsafempc::reference::ReferenceRun;
-use deepsafempc::rollout::replay_reference;
+use deepsafempc::validate::reference::ReferenceRun;
+use deepsafempc::validate::rollout::replay_reference;
 
 use super::{PhysicsArgs, parse_task};
 

@@ -92,7 +92,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
 fn mappo(args: &RunArgs, task: TaskId, dir: &Path) -> anyhow::Result<Box<dyn JointPolicy>> {
     match args.budget {
         Budget::Quick => {
-            let p = shipped_policy_dir(task, args.physics.backend);
+            let p = shipped_policy_dir(task, args.physics.engine());
             load_policy(&p).with_context(|| format!("loading the shipped policy {}", p.display()))
         }
         Budget::Paper => {
@@ -128,14 +128,14 @@ fn run_task(args: &RunArgs, task: TaskId) -> anyhow::Result<PathBuf> {
     let policy = mappo(args, task, &out_dir)?;
     let lag_dir = policies_root().join(format!("{}-lag", task.name()));
     let lag = (args.budget == Budget::Quick
-        && args.physics.backend == BackendName::Rapier
+        && args.physics.engine() == BackendName::Rapier
         && lag_dir.join("policy.safetensors").is_file())
     .then(|| load_policy(&lag_dir))
     .transpose()?;
     let settings = match args.budget {
         Budget::Quick => args.mpc.settings_for(
             MpcMode::Filter,
-            &shipped_policy_dir(task, args.physics.backend),
+            &shipped_policy_dir(task, args.physics.engine()),
         )?,
         Budget::Paper => args.mpc.settings(MpcMode::Filter)?,
     };

@@ -4,27 +4,30 @@ use anyhow::{Context, bail};
 use clap::Args;
 use deepsafempc::env::TaskId;
 use deepsafempc::learn::run::{read_run, write_learning_curves};
-use deepsafempc::learn::{LagrangianConfig, MappoConfig, TrainOptions, train};
+use deepsafempc::learn::{MappoConfig, TrainOptions, train};
 use indicatif::{ProgressBar, ProgressStyle};
 
-use super::{BackendName, PhysicsArgs, parse_task};
+use super::{PhysicsArgs, parse_task};
 
 #[derive(Args, Debug)]
 pub struct TrainArgs {
     /// Task to train (required unless --resume).
     #[arg(long, value_parser = parse_task)]
     pub task: Option<TaskId>,
-    /// Env-step budget (joint control steps summed over the parallel envs).
-    #[arg(long, default_value_t = 10_000_000)]
-    pub steps: u64,
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
+    /// Env-step budget (joint control steps summed over the parallel envs) [default: 1e7; on
+    /// --resume, the run's; it may be raised].
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    pub steps: Option<u64>,
+    /// [default: 0]
+    #[arg(long)]
+    pub seed: Option<u64>,
     /// Run directory (default: out/train/<task>-seed<seed>).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Continue the run in this directory from its last checkpoint (task, seed and configuration
-    /// come from its run.json; --steps may raise the budget).
-    #[arg(long, conflicts_with_all = ["task", "config", "lagrangian", "out"])]
+    /// Continue the run in this directory from its last checkpoint. Task, seed, physics and
+    /// the whole configuration come from its run.json; a flag that contradicts them is an error
+    /// naming the field (only --steps may change, to extend the run).
+    #[arg(long, conflicts_with = "out")]
     pub resume: Option<PathBuf>,
     /// MAPPO configuration as JSON (omitted fields take the defaults).
     #[arg(long)]
@@ -32,15 +35,15 @@ pub struct TrainArgs {
     /// Train MAPPO-Lagrangian (a cost critic and a multiplier against --cost-limit).
     #[arg(long)]
     pub lagrangian: bool,
-    /// Episode cost limit for --lagrangian.
-    #[arg(long, default_value_t = 25.0)]
-    pub cost_limit: f64,
+    /// Episode cost limit for --lagrangian [default: 25].
+    #[arg(long, requires = "lagrangian")]
+    pub cost_limit: Option<f64>,
     /// Parallel environments (overrides the configuration).
-    #[arg(long)]
-    pub n_envs: Option<usize>,
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=4096))]
+    pub n_envs: Option<u64>,
     /// Checkpoint every K iterations (overrides the configuration).
-    #[arg(long)]
-    pub checkpoint_every: Option<usize>,
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    pub checkpoint_every: Option<u64>,
     /// Transitions kept for the predictor (overrides the configuration; 0 keeps none).
     #[arg(long)]
     pub transitions_cap: Option<usize>,
@@ -51,67 +54,76 @@ pub struct TrainArgs {
     pub physics: PhysicsArgs,
 }
 
+/// The MAPPO configuration: `base` with the command line's overrides applied.
+fn configure(args: &TrainArgs, base: MappoConfig) -> anyhow::Result<MappoConfig> {
+    let mut cfg = match &args.config {
+        Some(p) => {
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            serde_json::from_str::<MappoConfig>(&text)
+                .with_context(|| format!("{} is not a MAPPO configuration", p.display()))?
+        }
+        None => base,
+    };
+    if args.lagrangian {
+        let mut lag = cfg.lagrangian.unwrap_or_default();
+        if let Some(limit) = args.cost_limit {
+            lag.cost_limit = limit;
+        }
+        cfg.lagrangian = Some(lag);
+    }
+    if let Some(n) = args.n_envs {
+        cfg.n_envs = n as usize;
+    }
+    if let Some(k) = args.checkpoint_every {
+        cfg.checkpoint_every = k as usize;
+    }
+    if let Some(c) = args.transitions_cap {
+        cfg.transitions_cap = c;
+    }
+    cfg.validate()?;
+    Ok(cfg)
+}
+
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
-    let (task, seed, cfg, out, physics) = match &args.resume {
+    let (env, seed, cfg, out, steps) = match &args.resume {
         Some(dir) => {
+            // Start from the record; only flags actually given override it, and the library
+            // refuses any override that changes the run, naming the field.
             let run = read_run(dir)?;
-            let mut physics = args.physics.clone();
-            physics.backend = match run.backend.as_str() {
-                "mujoco" => BackendName::Mujoco,
-                _ => BackendName::Rapier,
-            };
-            (
-                run.task.parse::<TaskId>()?,
-                run.seed,
-                run.config,
-                dir.clone(),
-                physics,
-            )
+            let mut recorded = run.env_config()?;
+            if let Some(task) = args.task {
+                recorded.task = task;
+            }
+            let env = args.physics.apply(recorded)?;
+            let cfg = configure(&args, run.config.clone())?;
+            let steps = args.steps.unwrap_or(run.total_steps);
+            (env, args.seed.unwrap_or(run.seed), cfg, dir.clone(), steps)
         }
         None => {
             let Some(task) = args.task else {
                 bail!("--task is required (or --resume DIR)");
             };
-            let mut cfg = match &args.config {
-                Some(p) => {
-                    let text = std::fs::read_to_string(p)
-                        .with_context(|| format!("reading {}", p.display()))?;
-                    serde_json::from_str::<MappoConfig>(&text)
-                        .with_context(|| format!("{} is not a MAPPO configuration", p.display()))?
-                }
-                None => MappoConfig::default(),
-            };
-            if args.lagrangian {
-                cfg.lagrangian = Some(LagrangianConfig {
-                    cost_limit: args.cost_limit,
-                    ..cfg.lagrangian.unwrap_or_default()
-                });
-            }
-            if let Some(n) = args.n_envs {
-                cfg.n_envs = n;
-            }
-            if let Some(k) = args.checkpoint_every {
-                cfg.checkpoint_every = k;
-            }
-            if let Some(c) = args.transitions_cap {
-                cfg.transitions_cap = c;
-            }
+            let seed = args.seed.unwrap_or(0);
             let out = args
                 .out
                 .clone()
-                .unwrap_or_else(|| PathBuf::from(format!("out/train/{task}-seed{}", args.seed)));
-            (task, args.seed, cfg, out, args.physics.clone())
+                .unwrap_or_else(|| PathBuf::from(format!("out/train/{task}-seed{seed}")));
+            let cfg = configure(&args, MappoConfig::default())?;
+            let steps = args.steps.unwrap_or(10_000_000);
+            (args.physics.config(task)?, seed, cfg, out, steps)
         }
     };
+    let task = env.task;
     let opts = TrainOptions {
-        env: physics.config(task)?,
+        env,
         cfg,
         seed,
-        total_steps: args.steps,
+        total_steps: steps,
         out_dir: out.clone(),
         resume: args.resume.is_some(),
     };
-    let bar = ProgressBar::new(args.steps);
+    let bar = ProgressBar::new(steps);
     bar.set_style(
         ProgressStyle::with_template(
             "{elapsed_precise} [{bar:30}] {human_pos}/{human_len} steps  {msg}",
@@ -142,6 +154,13 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         bar.set_message(line);
     })?;
     bar.finish();
+    if let Some(line) = &summary.torn_metrics_line {
+        eprintln!(
+            "note: dropped the torn last line of {}/metrics.jsonl ({} bytes); its iteration was recomputed",
+            out.display(),
+            line.len()
+        );
+    }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {

@@ -24,7 +24,8 @@ macro_rules! embedded {
 embedded!("half_cheetah", "swimmer", "ant");
 
 /// Where robot models come from.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum AssetSource {
     /// The copies compiled into the crate (or `DEEPSAFEMPC_ASSETS` when set).
     #[default]

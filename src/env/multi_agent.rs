@@ -17,7 +17,9 @@ use crate::physics::model::RootKind;
 use crate::physics::{PhysicsBackend, RapierBackend, RapierSettings, RobotModel};
 
 /// Which physics engine steps the task.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+#[non_exhaustive]
 pub enum BackendKind {
     Rapier(RapierSettings),
     /// MuJoCo 3.17.0 built from the same assets (cargo feature `mujoco`).
@@ -67,8 +69,12 @@ impl BackendKind {
 }
 
 /// Everything needed to build an environment; defaults reproduce the paper's setting.
-#[derive(Debug, Clone)]
+/// Serialised whole into `run.json` and the policy file, so that a run records its physics.
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+#[non_exhaustive]
 pub struct EnvConfig {
+    #[serde(with = "super::spec::task_by_name")]
     pub task: TaskId,
     pub backend: BackendKind,
     /// Actor observation form (default: SafePO's, what DeepSafeMPC trains on).
@@ -89,6 +95,22 @@ impl EnvConfig {
             assets: AssetSource::Embedded,
             max_episode_steps: None,
             reset_noise_scale: None,
+        }
+    }
+
+    /// Checks the settings (episode length ≥ 1, finite non-negative noise, the backend's
+    /// knobs) and names the first that is out of range.
+    pub fn validate(&self) -> Result<()> {
+        if let Some(n) = self.max_episode_steps {
+            crate::error::check_count("env.max_episode_steps", n, 1, 100_000_000)?;
+        }
+        if let Some(x) = self.reset_noise_scale {
+            crate::error::check_range("env.reset_noise_scale", x, 0.0, 10.0)?;
+        }
+        match &self.backend {
+            BackendKind::Rapier(s) => s.validate(),
+            #[cfg(feature = "mujoco")]
+            BackendKind::Mujoco => Ok(()),
         }
     }
 }
@@ -165,6 +187,7 @@ pub struct MultiAgentEnv {
 
 impl MultiAgentEnv {
     pub fn new(config: &EnvConfig) -> Result<Self> {
+        config.validate()?;
         let spec = Arc::new(config.task.spec());
         let model = config.assets.load(spec.asset)?;
         let layout = Arc::new(TaskLayout::resolve(&spec, &model)?);

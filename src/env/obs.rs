@@ -7,12 +7,13 @@
 
 use serde::Serialize;
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum ObsMode {
     #[default]
-    #[value(name = "safepo")]
+    #[cfg_attr(feature = "cli", value(name = "safepo"))]
     SafePo,
-    #[value(name = "mamujoco")]
+    #[cfg_attr(feature = "cli", value(name = "mamujoco"))]
     MaMuJoCo,
 }
 

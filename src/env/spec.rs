@@ -347,3 +347,18 @@ fn ant_2x4() -> TaskSpec {
         velocity_qpos: None,
     }
 }
+
+/// Serde for a [`TaskId`] as its CLI name (`halfcheetah-2x3`), as run files record it.
+pub(crate) mod task_by_name {
+    use super::TaskId;
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(task: &TaskId, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(task.name())
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<TaskId, D::Error> {
+        let name = String::deserialize(d)?;
+        name.parse().map_err(serde::de::Error::custom)
+    }
+}

@@ -14,7 +14,7 @@ use super::normalize::RunningMeanStd;
 use super::params::{param_count, read_params, write_params};
 use super::tensorfile::{TensorFile, TensorFileWriter, checkpoint_error};
 use super::trainer::{Trainer, TrainerProgress};
-use crate::env::TaskId;
+use crate::env::{EnvConfig, TaskId};
 use crate::error::{Error, Result};
 
 pub const CHECKPOINT_FORMAT: &str = "deepsafempc.checkpoint/1";
@@ -30,9 +30,8 @@ fn write_policy_part<const O: usize, const A: usize>(
     w: &mut TensorFileWriter,
     actors: &[ActorNet<O, A>],
     obs_norm: &[RunningMeanStd],
-    task: TaskId,
+    env: &EnvConfig,
     cfg: &MappoConfig,
-    backend: &str,
 ) {
     for (i, (actor, norm)) in actors.iter().zip(obs_norm).enumerate() {
         let p = read_params(actor);
@@ -40,11 +39,16 @@ fn write_policy_part<const O: usize, const A: usize>(
         w.f64(format!("obs_norm.{i}.mean"), &[O], norm.mean.clone());
         w.f64(format!("obs_norm.{i}.var"), &[O], norm.var.clone());
     }
-    w.meta("task", task.name());
+    w.meta("task", env.task.name());
     w.meta("n_agents", actors.len().to_string());
     w.meta("obs_dim", O.to_string());
     w.meta("action_dim", A.to_string());
-    w.meta("backend", backend);
+    w.meta("backend", env.backend.name());
+    // The whole environment (every physics setting), so that a policy names what it was trained on.
+    w.meta(
+        "env",
+        serde_json::to_string(env).expect("env config serialises"),
+    );
     w.meta(
         "config",
         serde_json::to_string(cfg).expect("config serialises"),
@@ -55,16 +59,13 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
     /// Writes `dir/checkpoint.safetensors` and `dir/policy.safetensors` (atomically each).
     pub fn save(&mut self, dir: &Path) -> Result<()> {
         self.sync_rng();
-        let task = self.env_config.task;
-        let backend = self.env_config.backend.name();
         let mut w = TensorFileWriter::default();
         write_policy_part(
             &mut w,
             &self.actors,
             &self.obs_norm,
-            task,
+            &self.env_config,
             &self.cfg,
-            backend,
         );
         for (i, adam) in self.progress.actor_adam.iter().enumerate() {
             w.f32(format!("actor.{i}.adam_m"), &[adam.m.len()], adam.m.clone());
@@ -95,9 +96,8 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
             &mut p,
             &self.actors,
             &self.obs_norm,
-            task,
+            &self.env_config,
             &self.cfg,
-            backend,
         );
         p.meta("format", POLICY_FORMAT);
         p.meta("iteration", self.progress.iteration.to_string());
@@ -130,6 +130,17 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
                 &path,
                 "the checkpoint's configuration differs from this run's",
             ));
+        }
+        // Checkpoints written before the environment was recorded have no `env`.
+        if let Some(text) = f.meta_opt("env") {
+            let env: EnvConfig =
+                serde_json::from_str(text).map_err(|e| json_err(&path, "env", e))?;
+            if env != self.env_config {
+                return Err(checkpoint_error(
+                    &path,
+                    "the checkpoint's environment (physics settings) differs from this run's",
+                ));
+            }
         }
         let mut progress: TrainerProgress = serde_json::from_str(f.meta("progress")?)
             .map_err(|e| json_err(&path, "progress", e))?;

@@ -430,7 +430,7 @@ pub fn write_learning_curve(
     dir: &std::path::Path,
     curve: &[EpochStats],
 ) -> Result<std::path::PathBuf> {
-    use crate::plot::{Panel, Series, XAxis, write_panels_on};
+    use crate::viz::plot::{Panel, Series, XAxis, write_panels_on};
     std::fs::create_dir_all(dir).map_err(|e| Error::Io {
         path: dir.to_path_buf(),
         source: e,

@@ -22,7 +22,7 @@ use super::trainer::{IterationMetrics, Trainer};
 use super::transitions::TransitionBuffer;
 use crate::env::{EnvConfig, TaskId};
 use crate::error::{Error, Result};
-use crate::plot::{Panel, Series, XAxis, write_panels_on};
+use crate::viz::plot::{Panel, Series, XAxis, write_panels_on};
 
 pub const RUN_FILE: &str = "run.json";
 pub const METRICS_FILE: &str = "metrics.jsonl";
@@ -30,7 +30,7 @@ pub const TRANSITIONS_FILE: &str = "transitions.safetensors";
 pub const CURVES_FILE: &str = "learning_curves.svg";
 pub const CURVES_CSV: &str = "learning_curves.csv";
 
-/// What `run.json` records, enough to resume.
+/// What `run.json` records: everything that changes the run's numbers, enough to resume it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RunDescription {
@@ -38,12 +38,95 @@ pub struct RunDescription {
     pub task: String,
     pub seed: u64,
     pub total_steps: u64,
+    /// The engine's name (`rapier`, `mujoco`), for people reading the file; `env` is the record.
     pub backend: String,
-    /// Physics settings beyond the engine that change the numbers (Rapier: contact model and
-    /// solver warm start); absent in runs recorded before they existed.
+    /// The engine and the settings that change its numbers in one line, for people reading the
+    /// file; absent in runs recorded before it existed.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub physics: Option<String>,
+    /// The whole environment configuration: task, backend with every physics setting,
+    /// observation mode, assets, episode length and reset noise. Absent in runs recorded
+    /// before it existed (those ran on the named backend's defaults).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub env: Option<EnvConfig>,
     pub config: MappoConfig,
+}
+
+impl RunDescription {
+    /// The environment the run used: the recorded one, or for older files the named backend
+    /// with its default settings.
+    pub fn env_config(&self) -> Result<EnvConfig> {
+        if let Some(env) = &self.env {
+            return Ok(env.clone());
+        }
+        let task: TaskId = self.task.parse()?;
+        let mut env = EnvConfig::new(task);
+        env.backend = match self.backend.as_str() {
+            "rapier" => crate::env::BackendKind::default(),
+            #[cfg(feature = "mujoco")]
+            "mujoco" => crate::env::BackendKind::Mujoco,
+            other => {
+                return Err(Error::setting(
+                    "run.backend",
+                    other,
+                    "expected rapier (or mujoco in a build with --features mujoco)",
+                ));
+            }
+        };
+        Ok(env)
+    }
+
+    /// Every field where `other` differs from this record, as `field: recorded A, requested B`
+    /// (the step budget may differ: a resumed run can be extended).
+    pub fn differences(&self, other: &RunDescription) -> Vec<String> {
+        let mut a = serde_json::to_value(self).expect("run serialises");
+        let mut b = serde_json::to_value(other).expect("run serialises");
+        for v in [&mut a, &mut b] {
+            let o = v.as_object_mut().expect("run is an object");
+            // Derived from `env`, or free to change.
+            for k in ["total_steps", "backend", "physics"] {
+                o.remove(k);
+            }
+        }
+        if self.env.is_none() {
+            b.as_object_mut().expect("object").remove("env");
+            a.as_object_mut().expect("object").remove("env");
+        }
+        let mut out = Vec::new();
+        json_differences("", &a, &b, &mut out);
+        out
+    }
+}
+
+/// Leaf-by-leaf differences between two JSON values, named by their dotted path.
+fn json_differences(
+    path: &str,
+    a: &serde_json::Value,
+    b: &serde_json::Value,
+    out: &mut Vec<String>,
+) {
+    use serde_json::Value;
+    match (a, b) {
+        (Value::Object(x), Value::Object(y)) => {
+            let keys: std::collections::BTreeSet<&String> = x.keys().chain(y.keys()).collect();
+            for k in keys {
+                let sub = if path.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{path}.{k}")
+                };
+                let null = Value::Null;
+                json_differences(
+                    &sub,
+                    x.get(k).unwrap_or(&null),
+                    y.get(k).unwrap_or(&null),
+                    out,
+                );
+            }
+        }
+        _ if a != b => out.push(format!("{path}: recorded {a}, requested {b}")),
+        _ => {}
+    }
 }
 
 /// A training run to start or continue.
@@ -66,6 +149,9 @@ pub struct TrainSummary {
     /// Env steps per second over the iterations run in this call.
     pub steps_per_second: f64,
     pub last: Option<IterationMetrics>,
+    /// On resume: the torn last line of `metrics.jsonl` that was dropped (its iteration is
+    /// recomputed), if there was one.
+    pub torn_metrics_line: Option<String>,
 }
 
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
@@ -85,14 +171,42 @@ pub fn read_run(dir: &Path) -> Result<RunDescription> {
     })
 }
 
-/// Reads `metrics.jsonl` (skipping a torn last line).
-pub fn read_metrics(dir: &Path) -> Result<Vec<IterationMetrics>> {
+/// `metrics.jsonl` as read back.
+#[derive(Debug, Clone, Default)]
+pub struct MetricsLog {
+    pub rows: Vec<IterationMetrics>,
+    /// The last line, when it did not parse: a write cut short by a kill. It is dropped (the
+    /// iteration is recomputed on resume); any other bad line is an error.
+    pub torn_last_line: Option<String>,
+}
+
+/// Reads `metrics.jsonl`. Only a torn last line is tolerated (and reported in
+/// [`MetricsLog::torn_last_line`]); a bad line elsewhere is an error naming its number.
+pub fn read_metrics_log(dir: &Path) -> Result<MetricsLog> {
     let path = dir.join(METRICS_FILE);
     let text = std::fs::read_to_string(&path).map_err(io_err(&path))?;
-    Ok(text
-        .lines()
-        .filter_map(|l| serde_json::from_str(l).ok())
-        .collect())
+    let lines: Vec<&str> = text.lines().filter(|l| !l.trim().is_empty()).collect();
+    let mut log = MetricsLog::default();
+    for (i, line) in lines.iter().enumerate() {
+        match serde_json::from_str(line) {
+            Ok(m) => log.rows.push(m),
+            Err(_) if i + 1 == lines.len() && !text.ends_with('\n') => {
+                log.torn_last_line = Some(line.to_string());
+            }
+            Err(e) => {
+                return Err(Error::Checkpoint {
+                    path,
+                    message: format!("line {} is not an iteration record: {e}", i + 1),
+                });
+            }
+        }
+    }
+    Ok(log)
+}
+
+/// The rows of `metrics.jsonl` (see [`read_metrics_log`]).
+pub fn read_metrics(dir: &Path) -> Result<Vec<IterationMetrics>> {
+    Ok(read_metrics_log(dir)?.rows)
 }
 
 /// Trains, calling `on_iteration` after every iteration (progress bars, logging).
@@ -116,10 +230,21 @@ fn train_typed<const O: usize, const A: usize, const S: usize>(
         total_steps: opts.total_steps,
         backend: opts.env.backend.name().into(),
         physics: Some(opts.env.backend.describe()),
+        env: Some(opts.env.clone()),
         config: opts.cfg.clone(),
     };
     let metrics_path = dir.join(METRICS_FILE);
+    let mut torn_metrics_line = None;
     if opts.resume {
+        let recorded = read_run(dir)?;
+        let differences = recorded.differences(&description);
+        if !differences.is_empty() {
+            return Err(Error::Config(format!(
+                "resuming {} would change the recorded run: {}",
+                dir.display(),
+                differences.join("; ")
+            )));
+        }
         if !dir.join(CHECKPOINT_FILE).exists() {
             return Err(Error::Checkpoint {
                 path: dir.join(CHECKPOINT_FILE),
@@ -144,8 +269,10 @@ fn train_typed<const O: usize, const A: usize, const S: usize>(
         }
         // Iterations after the checkpoint are recomputed (identically): drop their lines.
         let done = trainer.progress.iteration;
-        let kept: Vec<IterationMetrics> = read_metrics(dir)
-            .unwrap_or_default()
+        let log = read_metrics_log(dir)?;
+        torn_metrics_line = log.torn_last_line;
+        let kept: Vec<IterationMetrics> = log
+            .rows
             .into_iter()
             .filter(|m| m.iteration <= done)
             .collect();
@@ -201,6 +328,7 @@ fn train_typed<const O: usize, const A: usize, const S: usize>(
         wall_seconds: wall,
         steps_per_second: done as f64 / wall.max(1e-9),
         last,
+        torn_metrics_line,
     })
 }
 

@@ -117,11 +117,25 @@ impl TensorFile {
         &self.path
     }
 
+    /// The tensor names, sorted.
+    pub fn names(&self) -> Result<Vec<String>> {
+        let st = SafeTensors::deserialize(&self.bytes)
+            .map_err(|e| checkpoint_error(&self.path, format!("{e:?}")))?;
+        let mut names: Vec<String> = st.names().into_iter().cloned().collect();
+        names.sort();
+        Ok(names)
+    }
+
     pub fn meta(&self, key: &str) -> Result<&str> {
         self.metadata
             .get(key)
             .map(String::as_str)
             .ok_or_else(|| checkpoint_error(&self.path, format!("metadata key '{key}' missing")))
+    }
+
+    /// A metadata entry that older files may lack.
+    pub fn meta_opt(&self, key: &str) -> Option<&str> {
+        self.metadata.get(key).map(String::as_str)
     }
 
     fn view(&self, name: &str, dtype: Dtype, len: usize) -> Result<Vec<u8>> {

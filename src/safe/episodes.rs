@@ -14,7 +14,7 @@ use crate::mpc::{
     Dynamics, LimitKind, MpcController, MpcMode, MpcSettings, MpcStats, SimulatorDynamics,
     VelocityLimit,
 };
-use crate::render::{Stroke, View, snapshot};
+use crate::viz::render::{Stroke, View, snapshot};
 
 /// The model the MPC plans with.
 pub enum DynamicsChoice {

@@ -9,13 +9,14 @@ use serde::Serialize;
 
 use super::aggregate::{AggregateOptions, AggregateRound, aggregate_and_train};
 use super::episodes::{DynamicsChoice, SafeEvalOptions, SafeEvalReport, evaluate_safe};
-use crate::env::{EnvConfig, TaskId};
+use crate::env::EnvConfig;
 use crate::error::{Error, Result};
 use crate::learn::predictor_train::{EpochStats, write_learning_curve};
 use crate::learn::{JointPolicy, PredictorEval, TransitionBuffer, evaluate_predictor};
 use crate::mpc::{MpcMode, MpcSettings};
-use crate::plot::{Panel, Series, XAxis, write_panels_on};
-use crate::render::{View, write_gif};
+use crate::viz::plot::{Panel, Series, XAxis, write_panels_on};
+#[cfg(feature = "gif")]
+use crate::viz::render::{View, write_gif};
 
 /// What the pipeline runs.
 pub struct PipelineOptions {
@@ -292,8 +293,21 @@ fn write_report(r: &PipelineReport, opts: &PipelineOptions) -> Result<()> {
             series: solve_series,
         }],
     )?;
+    let gifs = write_gait_gifs(dir, r, opts)?;
+    let md = markdown(r, opts, &gifs);
+    let path = dir.join("report.md");
+    std::fs::write(&path, md).map_err(io(&path))
+}
+
+/// One animated GIF of episode 0 per evaluated row (not the paper mode); returns (row, file).
+#[cfg(feature = "gif")]
+fn write_gait_gifs(
+    dir: &Path,
+    r: &PipelineReport,
+    opts: &PipelineOptions,
+) -> Result<Vec<(String, String)>> {
     let view = match opts.env.task {
-        TaskId::Swimmer2x1 => View::Top,
+        crate::env::TaskId::Swimmer2x1 => View::Top,
         _ => View::Side,
     };
     let frame_dt = r.control_dt * opts.frame_every.max(1) as f64;
@@ -313,9 +327,17 @@ fn write_report(r: &PipelineReport, opts: &PipelineOptions) -> Result<()> {
         write_gif(&dir.join(&file), &row.report.frames, frame_dt, view)?;
         gifs.push((row.name.clone(), file));
     }
-    let md = markdown(r, opts, &gifs);
-    let path = dir.join("report.md");
-    std::fs::write(&path, md).map_err(io(&path))
+    Ok(gifs)
+}
+
+/// Without the `gif` feature the report has no animations.
+#[cfg(not(feature = "gif"))]
+fn write_gait_gifs(
+    _dir: &Path,
+    _r: &PipelineReport,
+    _opts: &PipelineOptions,
+) -> Result<Vec<(String, String)>> {
+    Ok(Vec::new())
 }
 
 fn markdown(r: &PipelineReport, opts: &PipelineOptions, gifs: &[(String, String)]) -> String {

@@ -5,9 +5,9 @@ use std::path::PathBuf;
 
 use deepsafempc::env::{EnvConfig, MultiAgentEnv, TaskId};
 
-/// `../shared/refdata` (or `$DEEPSAFEMPC_REFDATA`).
+/// The reference data: the compressed copy in `assets/refdata`, or `$DEEPSAFEMPC_REFDATA`.
 pub fn refdata() -> PathBuf {
-    let p = deepsafempc::fidelity::default_refdata_dir();
+    let p = deepsafempc::validate::refdata::default_refdata_dir();
     assert!(
         p.join("mujoco_3_17").is_dir(),
         "reference data not found at {} (set DEEPSAFEMPC_REFDATA)",
@@ -17,7 +17,8 @@ pub fn refdata() -> PathBuf {
 }
 
 pub fn json(path: PathBuf) -> serde_json::Value {
-    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let text = deepsafempc::validate::refdata::read_text(&path)
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     serde_json::from_str(&text).unwrap()
 }
 

@@ -29,10 +29,12 @@ use super::fluid::InertiaBox;
 use super::math::{self as m, Pose as MPose};
 use super::model::{RobotModel, RootKind};
 use super::sidecar::{RapierIntegrator, RapierLimits};
-use crate::error::{Error, Result};
+use crate::error::Result;
 
 /// Settings of the Rapier backend that are not part of the model.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+#[non_exhaustive]
 pub struct RapierSettings {
     /// Rapier steps per MuJoCo timestep; `None` takes the sidecar's `rapier.substeps`.
     pub substeps: Option<usize>,
@@ -57,6 +59,51 @@ pub struct RapierSettings {
     /// acceleration, as MuJoCo does (default `true`). Off, every step is a function of
     /// (qpos, qvel, ctrl) alone, also along a running trajectory.
     pub warmstart: Option<bool>,
+}
+
+impl RapierSettings {
+    /// These settings with another contact model.
+    pub fn with_contacts(mut self, contacts: Contacts) -> Self {
+        self.contacts = contacts;
+        self
+    }
+
+    /// These settings with the MuJoCo-contact solver's warm start on or off.
+    pub fn with_warmstart(mut self, warmstart: bool) -> Self {
+        self.warmstart = Some(warmstart);
+        self
+    }
+
+    /// These settings with another number of Rapier steps per MuJoCo timestep.
+    pub fn with_substeps(mut self, substeps: usize) -> Self {
+        self.substeps = Some(substeps);
+        self
+    }
+
+    /// Checks every knob (counts ≥ 1, finite positive tolerances) and names the one that is not.
+    pub fn validate(&self) -> Result<()> {
+        use crate::error::{check_count, check_range};
+        if let Some(n) = self.substeps {
+            check_count("rapier.substeps", n, 1, 1000)?;
+        }
+        if let Some(n) = self.pgs_iterations {
+            check_count("rapier.pgs_iterations", n, 1, 1000)?;
+        }
+        if let Some(n) = self.stabilization_iterations {
+            check_count("rapier.stabilization_iterations", n, 0, 1000)?;
+        }
+        if let Some(x) = self.allowed_linear_error {
+            check_range("rapier.allowed_linear_error", x, 0.0, 1.0)?;
+        }
+        if let Some(x) = self.max_corrective_velocity {
+            check_range("rapier.max_corrective_velocity", x, 0.0, 1e6)?;
+        }
+        if let Some((hz, zeta)) = self.contact_softness {
+            check_range("rapier.contact_softness.hz", hz, 1e-3, 1e6)?;
+            check_range("rapier.contact_softness.zeta", zeta, 0.0, 1e6)?;
+        }
+        Ok(())
+    }
 }
 
 /// How contacts and joint limits act.
@@ -166,6 +213,7 @@ fn from_rot(r: Rotation) -> m::Quat {
 impl RapierBackend {
     /// Builds the world at the model's `qpos0` with zero velocity.
     pub fn new(model: Arc<RobotModel>, settings: &RapierSettings) -> Result<Self> {
+        settings.validate()?;
         if settings.contacts == Contacts::Mujoco {
             // Rapier's world serves kinematics only; its step settings do not apply.
             let mut backend = build::build(model, 1, RapierIntegrator::Euler, settings)?;
@@ -174,11 +222,7 @@ impl RapierBackend {
             return Ok(backend);
         }
         let substeps = settings.substeps.unwrap_or(model.rapier.substeps);
-        if substeps == 0 {
-            return Err(Error::InvalidState(
-                "rapier substeps must be at least 1".into(),
-            ));
-        }
+        crate::error::check_count("rapier.substeps", substeps, 1, 1000)?;
         let integrator = settings.integrator.unwrap_or(model.rapier.integrator);
         let mut backend = build::build(model, substeps, integrator, settings)?;
         let qpos0 = backend.model.qpos0.clone();

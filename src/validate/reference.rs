@@ -48,10 +48,7 @@ pub struct ReferenceRun {
 impl ReferenceRun {
     pub fn load(path: impl AsRef<Path>) -> Result<Self> {
         let path = path.as_ref().to_path_buf();
-        let text = std::fs::read_to_string(&path).map_err(|source| Error::Io {
-            path: path.clone(),
-            source,
-        })?;
+        let text = crate::validate::refdata::read_text(&path)?;
         let mut run: ReferenceRun = serde_json::from_str(&text).map_err(|e| Error::Reference {
             path: path.clone(),
             message: e.to_string(),

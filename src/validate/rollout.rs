@@ -5,7 +5,7 @@ use serde::Serialize;
 
 use crate::env::MultiAgentEnv;
 use crate::error::Result;
-use crate::reference::ReferenceRun;
+use crate::validate::reference::ReferenceRun;
 
 /// Per-step columns; row k is the state after `actions[k]` (same names as `refdata`).
 #[derive(Debug, Clone, Default, Serialize)]

@@ -10,10 +10,11 @@ use serde::{Deserialize, Serialize};
 
 use crate::env::{EnvConfig, MultiAgentEnv, TaskId};
 use crate::error::{Error, Result};
-use crate::numpy_rng::NumpyRng;
 use crate::physics::math::quat_z_axis;
-use crate::reference::ReferenceRun;
-use crate::rollout::{RolloutSteps, replay};
+use crate::validate::numpy_rng::NumpyRng;
+use crate::validate::refdata::read_text;
+use crate::validate::reference::ReferenceRun;
+use crate::validate::rollout::{RolloutSteps, replay};
 
 /// One compared figure.
 #[derive(Debug, Clone, Serialize)]
@@ -57,15 +58,6 @@ impl Metric {
     /// `err` is already a deviation (e.g. a max trajectory error); `mujoco` is 0.
     fn max_err(name: &str, err: f64, target: f64) -> Self {
         Self::new(name, err, 0.0, err, target)
-    }
-}
-
-/// Where the reference data lives: `$DEEPSAFEMPC_REFDATA`, else `../shared/refdata` next to the
-/// crate (the layout of this project's workspace and CI).
-pub fn default_refdata_dir() -> PathBuf {
-    match std::env::var_os("DEEPSAFEMPC_REFDATA") {
-        Some(p) => PathBuf::from(p),
-        None => Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/refdata"),
     }
 }
 
@@ -282,10 +274,7 @@ pub fn ensemble_metrics(
     let path = refdata
         .join("mujoco_3_17")
         .join(format!("ensemble_{}.json", task.refdata_stem()));
-    let text = std::fs::read_to_string(&path).map_err(|source| Error::Io {
-        path: path.clone(),
-        source,
-    })?;
+    let text = read_text(&path)?;
     let file: EnsembleFile = serde_json::from_str(&text).map_err(|e| Error::Reference {
         path: path.clone(),
         message: e.to_string(),

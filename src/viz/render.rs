@@ -1,6 +1,7 @@
 //! Pictures of a gait: the robot's capsules projected on a plane, frame by frame, written as an
 //! animated SVG (SMIL, plays in any browser) or an animated GIF.
 
+#[cfg(feature = "gif")]
 use std::io::Write;
 use std::path::Path;
 
@@ -141,7 +142,8 @@ pub fn write_svg(
     })
 }
 
-/// An animated GIF, 480 px wide, with the camera following the robot.
+/// An animated GIF, 480 px wide, with the camera following the robot (feature `gif`).
+#[cfg(feature = "gif")]
 pub fn write_gif(path: &Path, frames: &[Vec<Stroke>], frame_dt: f64, view: View) -> Result<()> {
     let [_, y0, _, y1] = bounds(frames);
     let span_y = (y1 - y0).max(1.0);
@@ -153,9 +155,9 @@ pub fn write_gif(path: &Path, frames: &[Vec<Stroke>], frame_dt: f64, view: View)
     })?;
     let palette = [255u8, 255, 255, 192, 112, 58, 106, 143, 106, 210, 210, 210];
     let mut enc = gif::Encoder::new(std::io::BufWriter::new(file), w, h, &palette)
-        .map_err(|e| Error::InvalidState(format!("gif: {e}")))?;
+        .map_err(|e| gif_error(path, e))?;
     enc.set_repeat(gif::Repeat::Infinite)
-        .map_err(|e| Error::InvalidState(format!("gif: {e}")))?;
+        .map_err(|e| gif_error(path, e))?;
     let delay = ((frame_dt * 100.0).round() as u16).max(2);
     for f in frames {
         let cx = f.iter().map(|s| 0.5 * (s.a[0] + s.b[0])).sum::<f64>() / f.len().max(1) as f64;
@@ -206,14 +208,19 @@ pub fn write_gif(path: &Path, frames: &[Vec<Stroke>], frame_dt: f64, view: View)
         }
         let mut frame = gif::Frame::from_indexed_pixels(w, h, buf, None);
         frame.delay = delay;
-        enc.write_frame(&frame)
-            .map_err(|e| Error::InvalidState(format!("gif: {e}")))?;
+        enc.write_frame(&frame).map_err(|e| gif_error(path, e))?;
     }
-    let mut inner = enc
-        .into_inner()
-        .map_err(|e| Error::InvalidState(format!("gif: {e}")))?;
+    let mut inner = enc.into_inner().map_err(|e| gif_error(path, e))?;
     inner.flush().map_err(|source| Error::Io {
         path: path.into(),
         source,
     })
+}
+
+#[cfg(feature = "gif")]
+fn gif_error(path: &Path, e: gif::EncodingError) -> Error {
+    Error::Render {
+        path: path.into(),
+        message: format!("GIF encoding: {e}"),
+    }
 }
