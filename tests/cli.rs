@@ -139,7 +139,7 @@ fn bad_input_files_fail_cleanly() {
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
-        err.contains("invalid state") && !err.contains("panicked"),
+        err.contains("init.qpos has 1 entries, expected 5") && !err.contains("panicked"),
         "{err}"
     );
 }

@@ -258,13 +258,13 @@ fn smooth_dynamics_and_constraint_solve_match_mujoco_state_by_state() {
             r.set_state(&q, &v).unwrap();
             let s = r.constraint_snapshot(a).unwrap();
             mj.set_state(&q, &v).unwrap();
-            mj.forward_report(a);
+            mj.forward_report(a).unwrap();
             let (m, f_s, a_s, qacc) = mj.smooth_dynamics();
             worst[0] = worst[0].max(relerr(&s.mass, &m));
             worst[1] = worst[1].max(relerr(&s.qfrc_smooth, &f_s));
             worst[2] = worst[2].max(relerr(&s.qacc_smooth, &a_s));
             worst[3] = worst[3].max(relerr(&s.qacc, &qacc));
-            mj.step(a);
+            mj.step(a).unwrap();
         }
         assert!(
             worst[0] < 1e-12 && worst[1] < 1e-11 && worst[2] < 1e-10,

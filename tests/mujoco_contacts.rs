@@ -226,7 +226,7 @@ fn rapier_contacts_remain_available() {
     let mut b = RapierBackend::new(model, &settings).unwrap();
     assert_eq!(b.contacts(), Contacts::Rapier);
     assert!(b.constraint_snapshot(&[0.0; 6]).is_none());
-    b.step(&[0.5; 6]);
+    b.step(&[0.5; 6]).unwrap();
     let mut q = vec![0.0; 9];
     let mut v = vec![0.0; 9];
     b.get_state(&mut q, &mut v);

@@ -14,14 +14,14 @@ pub struct BenchArgs {
     #[arg(long, value_parser = parse_task)]
     pub task: Option<TaskId>,
     /// Copies in the vectorised env.
-    #[arg(long, default_value_t = 8)]
+    #[arg(long, default_value_t = 8, value_parser = super::count)]
     pub envs: usize,
     /// Control steps per env.
-    #[arg(long, default_value_t = 5000)]
+    #[arg(long, default_value_t = 5000, value_parser = super::count)]
     pub steps: usize,
     /// Measure this many times and report the best and the median (the machine is shared, so
     /// single measurements spread by ±30 %).
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = super::count)]
     pub repeat: usize,
     #[arg(long)]
     pub json: bool,

@@ -18,13 +18,13 @@ pub struct BenchMpcArgs {
     /// A task name, or `all`.
     #[arg(long, default_value = "all")]
     pub task: String,
-    #[arg(long, value_delimiter = ',', default_value = "1,3,10")]
+    #[arg(long, value_delimiter = ',', default_value = "1,3,10", value_parser = super::count)]
     pub horizons: Vec<usize>,
     /// Control steps per configuration (one closed-loop episode, truncated).
-    #[arg(long, default_value_t = 1000)]
+    #[arg(long, default_value_t = 1000, value_parser = super::count)]
     pub steps: usize,
     /// Transitions for the predictor-training benchmark (0: skip it).
-    #[arg(long, default_value_t = 100_000)]
+    #[arg(long, default_value_t = 100_000, value_parser = super::count)]
     pub train_rows: usize,
     #[arg(long)]
     pub json: bool,

@@ -15,7 +15,7 @@ pub struct BenchTrainArgs {
     pub task: Option<TaskId>,
     /// Timed iterations of the default configuration (10 envs × 1000 steps each), after one
     /// untimed warm-up iteration.
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, default_value_t = 3, value_parser = super::count)]
     pub iterations: usize,
     #[arg(long)]
     pub json: bool,

@@ -1,5 +1,6 @@
 use std::time::Instant;
 
+use anyhow::Context;
 use clap::Args;
 use deepsafempc::env::{MultiAgentEnv, TaskId};
 use deepsafempc::learn::{JointPolicy, load_policy};
@@ -33,24 +34,23 @@ struct Episode {
     env_steps_per_s: f64,
 }
 
-/// The shipped policy of a task (`assets/policies/<task>/`, or under `$DEEPSAFEMPC_POLICIES`).
-fn shipped_policy(task: TaskId) -> Option<Box<dyn JointPolicy>> {
-    let root = std::env::var_os("DEEPSAFEMPC_POLICIES")
-        .map(std::path::PathBuf::from)
-        .unwrap_or_else(|| {
-            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/policies")
-        });
-    let dir = root.join(task.name());
-    dir.join("policy.safetensors")
-        .is_file()
-        .then(|| load_policy(&dir).ok())
-        .flatten()
+/// The shipped policy of a task (`assets/policies/<task>/`, or under `$DEEPSAFEMPC_POLICIES`):
+/// `None` when there is no policy file, an error naming the file when one is there but does not
+/// load (a damaged file is not the same as a missing one).
+fn shipped_policy(task: TaskId) -> anyhow::Result<Option<Box<dyn JointPolicy>>> {
+    let dir = super::run::policies_root().join(task.name());
+    if !dir.join("policy.safetensors").is_file() {
+        return Ok(None);
+    }
+    let policy = load_policy(&dir)
+        .with_context(|| format!("the shipped policy in {} does not load", dir.display()))?;
+    Ok(Some(policy))
 }
 
 pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     let mut rows = Vec::new();
     for task in TaskId::ALL {
-        let mappo = shipped_policy(task);
+        let mappo = shipped_policy(task)?;
         let kinds: &[&'static str] = if mappo.is_some() {
             &["scripted gait", "random", "MAPPO (shipped)"]
         } else {

@@ -39,21 +39,21 @@ pub struct MpcArgs {
     #[arg(long)]
     pub mpc_settings: Option<PathBuf>,
     /// Stages in the horizon (default 10).
-    #[arg(long)]
+    #[arg(long, value_parser = super::count)]
     pub horizon: Option<usize>,
     /// Full SQP with up to this many iterations per control step (turns real-time iteration
     /// off; the default is RTI: one QP per step from the shifted previous solution).
-    #[arg(long)]
+    #[arg(long, value_parser = super::count)]
     pub iterations: Option<usize>,
     /// Enforced limit = threshold · (1 − margin) (default 0.05).
-    #[arg(long)]
+    #[arg(long, value_parser = super::fraction)]
     pub margin: Option<f64>,
     /// Weight of the predicted task reward in the filter's objective (default 0).
-    #[arg(long)]
+    #[arg(long, value_parser = super::non_negative)]
     pub reward_weight: Option<f64>,
     /// Per-step time budget before falling back (default 40 ms; 60 s with the simulator
     /// dynamics, which are an analysis tool, not a real-time model).
-    #[arg(long)]
+    #[arg(long, value_parser = super::positive)]
     pub time_budget_ms: Option<f64>,
 }
 
@@ -115,7 +115,7 @@ pub struct EvalArgs {
     /// A run directory, an assets/policies/<task> directory, or a policy/checkpoint file.
     #[arg(long)]
     pub policy: PathBuf,
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = 10, value_parser = super::count)]
     pub episodes: usize,
     /// Episode i starts from reset seed `seed + i`.
     #[arg(long, default_value_t = 10_000)]

@@ -84,29 +84,29 @@ pub struct PhysicsArgs {
     #[arg(long, value_enum)]
     pub backend: Option<BackendName>,
     /// Rapier steps per MuJoCo timestep (default: the asset's `rapier.substeps`).
-    #[arg(long)]
+    #[arg(long, value_parser = count)]
     pub substeps: Option<usize>,
     /// Rapier time integration (default: the asset's `rapier.integrator`).
     #[arg(long, value_enum)]
     pub integrator: Option<IntegratorName>,
     /// Rapier PGS iterations per solver step (Rapier default 1).
-    #[arg(long)]
+    #[arg(long, value_parser = count)]
     pub pgs_iterations: Option<usize>,
     /// Rapier stabilization iterations (Rapier default 1).
     #[arg(long)]
     pub stabilization_iterations: Option<usize>,
     /// Rapier allowed penetration in m (Rapier default 0.005).
-    #[arg(long)]
+    #[arg(long, value_parser = non_negative)]
     pub allowed_linear_error: Option<f64>,
     /// Rapier max corrective velocity in m/s (Rapier default 3).
-    #[arg(long)]
+    #[arg(long, value_parser = non_negative)]
     pub max_corrective_velocity: Option<f64>,
     /// Joint limits under Euler: Rapier's hard constraints or MuJoCo-style soft ones (default:
     /// the asset's `rapier.limits`).
     #[arg(long, value_enum)]
     pub limits: Option<LimitsName>,
     /// Rapier floor-contact softness: natural frequency (Hz) and damping ratio (Rapier: 60 10).
-    #[arg(long, num_args = 2, value_names = ["HZ", "ZETA"])]
+    #[arg(long, num_args = 2, value_names = ["HZ", "ZETA"], value_parser = non_negative)]
     pub contact_softness: Option<Vec<f64>>,
     /// Contact and limit model on Rapier: MuJoCo's soft constraints (default) or Rapier's rigid
     /// contacts and its own step (the other Rapier flags apply to `rapier` only).
@@ -266,6 +266,46 @@ impl PhysicsArgs {
         ]
         .into_iter()
         .find_map(|(given, flag)| given.then_some(flag))
+    }
+}
+
+/// A count: a whole number ≥ 1 (steps, episodes, envs, iterations, horizons).
+pub fn count(s: &str) -> Result<usize, String> {
+    match s.trim().parse::<usize>() {
+        Ok(n) if n >= 1 => Ok(n),
+        _ => Err("expected a whole number ≥ 1".into()),
+    }
+}
+
+/// A finite number (no NaN, no infinity).
+pub fn finite(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(x) if x.is_finite() => Ok(x),
+        _ => Err("expected a finite number".into()),
+    }
+}
+
+/// A finite number ≥ 0.
+pub fn non_negative(s: &str) -> Result<f64, String> {
+    match finite(s) {
+        Ok(x) if x >= 0.0 => Ok(x),
+        _ => Err("expected a finite number ≥ 0".into()),
+    }
+}
+
+/// A finite number > 0.
+pub fn positive(s: &str) -> Result<f64, String> {
+    match finite(s) {
+        Ok(x) if x > 0.0 => Ok(x),
+        _ => Err("expected a finite number > 0".into()),
+    }
+}
+
+/// A fraction in [0, 1).
+pub fn fraction(s: &str) -> Result<f64, String> {
+    match finite(s) {
+        Ok(x) if (0.0..1.0).contains(&x) => Ok(x),
+        _ => Err("expected a number in [0, 1)".into()),
     }
 }
 

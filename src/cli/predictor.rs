@@ -38,7 +38,7 @@ pub struct TrainArgs {
     /// A JSON file with PredictorConfig fields (the others keep their defaults).
     #[arg(long)]
     pub config: Option<PathBuf>,
-    #[arg(long)]
+    #[arg(long, value_parser = super::count)]
     pub epochs: Option<usize>,
     #[arg(long)]
     pub seed: Option<u64>,
@@ -53,7 +53,7 @@ pub struct EvalArgs {
     #[arg(long)]
     pub transitions: PathBuf,
     /// Open-loop horizon.
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = 10, value_parser = super::count)]
     pub k: usize,
     #[arg(long)]
     pub json: bool,
@@ -68,14 +68,14 @@ pub struct FitArgs {
     #[arg(long)]
     pub out: PathBuf,
     /// Episodes of round 0 (the policy with perturbed actions).
-    #[arg(long, default_value_t = 16)]
+    #[arg(long, default_value_t = 16, value_parser = super::count)]
     pub perturbed_episodes: usize,
-    #[arg(long)]
+    #[arg(long, value_parser = super::count)]
     pub epochs: Option<usize>,
     /// Filter-on rounds after the perturbed round.
     #[arg(long, default_value_t = 2)]
     pub rounds: usize,
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = 4, value_parser = super::count)]
     pub filter_episodes: usize,
     #[arg(long, default_value_t = 1_000_000)]
     pub seed: u64,

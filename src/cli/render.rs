@@ -17,7 +17,7 @@ pub struct RenderArgs {
     #[arg(long)]
     pub actions: Option<PathBuf>,
     /// Control steps to draw.
-    #[arg(long, default_value_t = 200)]
+    #[arg(long, default_value_t = 200, value_parser = super::count)]
     pub steps: usize,
     /// `.gif` or `.svg`.
     #[arg(long)]

@@ -31,17 +31,17 @@ pub struct RunArgs {
     /// Report folder root; each task writes `<out>/<task>/`.
     #[arg(long, default_value = "out/run")]
     pub out: PathBuf,
-    #[arg(long, default_value_t = 5)]
+    #[arg(long, default_value_t = 5, value_parser = super::count)]
     pub episodes: usize,
     #[arg(long, default_value_t = 20_000)]
     pub seed: u64,
     /// Perturbed episodes of the predictor's round 0.
-    #[arg(long, default_value_t = 16)]
+    #[arg(long, default_value_t = 16, value_parser = super::count)]
     pub perturbed_episodes: usize,
     /// Filter-on rounds of the predictor's data loop.
     #[arg(long, default_value_t = 1)]
     pub rounds: usize,
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = 4, value_parser = super::count)]
     pub filter_episodes: usize,
     /// Predictor settings (JSON; defaults otherwise).
     #[arg(long)]

@@ -380,7 +380,7 @@ impl MultiAgentEnv {
         let dt = self.dt();
         let before = self.velocity_position();
         let (q_prev, v_prev) = (self.qpos.clone(), self.qvel.clone());
-        self.backend.step(action);
+        self.backend.step(action)?;
         self.refresh_state();
         self.steps += 1;
         let diverged = self

@@ -42,9 +42,30 @@ pub trait PhysicsBackend: Send {
     fn set_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<()>;
     /// Writes the generalized state into `qpos` (len nq) and `qvel` (len nv).
     fn get_state(&self, qpos: &mut [f64], qvel: &mut [f64]);
-    /// Advances one control step: `frame_skip` MuJoCo timesteps with `ctrl` (len nu, raw:
-    /// the backend applies each actuator's ctrlrange clamp) held constant.
-    fn step(&mut self, ctrl: &[f64]);
+    /// Advances one control step: `frame_skip` MuJoCo timesteps with `ctrl` (len nu, finite,
+    /// raw: the backend applies each actuator's ctrlrange clamp) held constant. A control vector
+    /// of the wrong length or with NaN/infinity is refused (see [`check_ctrl`]) before anything
+    /// moves.
+    fn step(&mut self, ctrl: &[f64]) -> Result<()>;
     /// World pose of a link's frame (index into `model().links`).
     fn link_pose(&self, link: usize) -> Pose;
+}
+
+/// Every backend's check of a control vector: exactly `nu` entries, all finite.
+pub fn check_ctrl(ctrl: &[f64], nu: usize) -> Result<()> {
+    if ctrl.len() != nu {
+        return Err(crate::error::Error::ActionLength {
+            who: "the control vector".into(),
+            got: ctrl.len(),
+            expected: nu,
+        });
+    }
+    match ctrl.iter().position(|c| !c.is_finite()) {
+        Some(index) => Err(crate::error::Error::NonFiniteAction {
+            who: "the control vector".into(),
+            index,
+            value: ctrl[index],
+        }),
+        None => Ok(()),
+    }
 }

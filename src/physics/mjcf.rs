@@ -53,12 +53,8 @@ pub fn to_mjcf(model: &RobotModel) -> String {
         v(&o.gravity),
         o.density,
         o.viscosity,
-        o.cone,
-        match o.solver.as_str() {
-            "newton" => "Newton",
-            "cg" => "CG",
-            _ => "PGS",
-        },
+        o.cone.mjcf_name(),
+        o.solver.mjcf_name(),
         o.iterations,
         o.tolerance,
         o.impratio

@@ -9,7 +9,9 @@ use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
 use super::math::{Pose, Quat, Vec3, norm, quat_from_rpy};
-use super::sidecar::{ContactSpec, FloorSpec, RapierTuning, SIDECAR_FORMAT, Sidecar, SimOptions};
+use super::sidecar::{
+    ContactSpec, DofType, FloorSpec, RapierTuning, RootType, SIDECAR_FORMAT, Sidecar, SimOptions,
+};
 use crate::error::{Error, Result};
 
 /// The world-to-root joint.
@@ -249,6 +251,8 @@ impl Builder<'_> {
             ));
         }
         self.check_options(&side.option)?;
+        side.check_numbers()
+            .map_err(|f| self.side_err(f.element, f.message))?;
 
         // The world link is the parent of the root joint and carries nothing.
         let root_joint = robot
@@ -501,9 +505,9 @@ impl Builder<'_> {
             &j.child.link,
             origin.quat,
         )?;
-        match (j.joint_type.clone(), side.root.kind.as_str()) {
-            (urdf_rs::JointType::Floating, "floating") => {
-                if side.root.dofs.len() != 1 || side.root.dofs[0].kind != "free" {
+        match (j.joint_type.clone(), side.root.kind) {
+            (urdf_rs::JointType::Floating, RootType::Floating) => {
+                if side.root.dofs.len() != 1 || side.root.dofs[0].kind != DofType::Free {
                     return Err(self.side_err(
                         "root.dofs",
                         "a floating root has exactly one dof entry of type 'free'",
@@ -516,7 +520,7 @@ impl Builder<'_> {
                     dofs: vec![],
                 })
             }
-            (urdf_rs::JointType::Planar, "planar") => {
+            (urdf_rs::JointType::Planar, RootType::Planar) => {
                 let normal = j.axis.xyz.0;
                 let n = norm(normal);
                 if n.is_nan() || n <= 1e-9 {
@@ -535,13 +539,13 @@ impl Builder<'_> {
                 for (i, d) in side.root.dofs.iter().enumerate() {
                     let del = format!("root.dofs[{i}] ('{}')", d.name);
                     let axis = d.axis.ok_or_else(|| self.side_err(&del, "missing axis"))?;
-                    let is_slide = match d.kind.as_str() {
-                        "slide" => true,
-                        "hinge" => false,
-                        k => {
+                    let is_slide = match d.kind {
+                        DofType::Slide => true,
+                        DofType::Hinge => false,
+                        DofType::Free => {
                             return Err(self.side_err(
                                 &del,
-                                format!("type must be slide or hinge, found '{k}'"),
+                                "a planar root's dofs are slide or hinge, not free",
                             ));
                         }
                     };
@@ -578,7 +582,7 @@ impl Builder<'_> {
             }
             (t, k) => Err(self.urdf_err(
                 &el,
-                format!("root joint type {t:?} does not match sidecar root type '{k}'"),
+                format!("root joint type {t:?} does not match sidecar root type {k:?}"),
             )),
         }
     }

@@ -82,9 +82,10 @@ impl MujocoBackend {
 
     /// Runs `mj_forward` at the current state with `ctrl` (nothing is stepped) and summarises
     /// MuJoCo's contacts and their forces, for cross-checks of the Rapier backend's contacts.
-    pub fn forward_report(&mut self, ctrl: &[f64]) -> ContactReport {
+    pub fn forward_report(&mut self, ctrl: &[f64]) -> Result<ContactReport> {
         let nu = self.model.nu();
-        self.data.ctrl_mut()[..nu].copy_from_slice(&ctrl[..nu]);
+        super::backend::check_ctrl(ctrl, nu)?;
+        self.data.ctrl_mut()[..nu].copy_from_slice(ctrl);
         self.data.forward();
         let contacts = self.data.contact();
         let mut r = ContactReport {
@@ -101,7 +102,7 @@ impl MujocoBackend {
                 r.friction_force += f[1].hypot(f[2]);
             }
         }
-        r
+        Ok(r)
     }
 }
 
@@ -129,12 +130,14 @@ impl PhysicsBackend for MujocoBackend {
         qvel.copy_from_slice(self.data.qvel());
     }
 
-    fn step(&mut self, ctrl: &[f64]) {
+    fn step(&mut self, ctrl: &[f64]) -> Result<()> {
         let nu = self.model.nu();
-        self.data.ctrl_mut()[..nu].copy_from_slice(&ctrl[..nu]);
+        super::backend::check_ctrl(ctrl, nu)?;
+        self.data.ctrl_mut()[..nu].copy_from_slice(ctrl);
         for _ in 0..self.model.options.frame_skip {
             self.data.step();
         }
+        Ok(())
     }
 
     fn link_pose(&self, link: usize) -> Pose {

@@ -66,8 +66,8 @@ pub struct SimOptions {
     pub density: f64,
     /// Fluid viscosity; 0 disables the viscous terms.
     pub viscosity: f64,
-    pub cone: String,
-    pub solver: String,
+    pub cone: Cone,
+    pub solver: ConstraintSolver,
     pub iterations: usize,
     pub tolerance: f64,
     pub impratio: f64,
@@ -80,6 +80,60 @@ pub enum Integrator {
     Rk4,
 }
 
+/// MuJoCo's friction cone (`option/@cone`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Cone {
+    Pyramidal,
+    Elliptic,
+}
+
+/// MuJoCo's constraint solver (`option/@solver`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ConstraintSolver {
+    Newton,
+    Cg,
+    Pgs,
+}
+
+impl ConstraintSolver {
+    /// The spelling MJCF uses.
+    pub fn mjcf_name(self) -> &'static str {
+        match self {
+            ConstraintSolver::Newton => "Newton",
+            ConstraintSolver::Cg => "CG",
+            ConstraintSolver::Pgs => "PGS",
+        }
+    }
+}
+
+impl Cone {
+    pub fn mjcf_name(self) -> &'static str {
+        match self {
+            Cone::Pyramidal => "pyramidal",
+            Cone::Elliptic => "elliptic",
+        }
+    }
+}
+
+/// The URDF root joint's type as the sidecar states it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RootType {
+    Planar,
+    Floating,
+}
+
+/// The MuJoCo joint type of one root degree of freedom.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DofType {
+    Slide,
+    Hinge,
+    Free,
+}
+
 /// The joint between the world and the root link, and how its degrees of freedom map to qpos.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -90,7 +144,7 @@ pub struct RootSpec {
     pub link: String,
     /// `planar` or `floating`, as in the URDF.
     #[serde(rename = "type")]
-    pub kind: String,
+    pub kind: RootType,
     /// MuJoCo joints that make up the root, in qpos order.
     pub dofs: Vec<RootDof>,
 }
@@ -101,7 +155,7 @@ pub struct RootDof {
     pub name: String,
     /// `slide`, `hinge` or `free`.
     #[serde(rename = "type")]
-    pub kind: String,
+    pub kind: DofType,
     #[serde(default)]
     pub axis: Option<[f64; 3]>,
     pub armature: f64,
@@ -222,5 +276,167 @@ impl Default for RapierTuning {
             integrator: RapierIntegrator::Euler,
             limits: RapierLimits::Hard,
         }
+    }
+}
+
+/// A number in a sidecar outside its range: the element (a dotted path) and what is wrong.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SidecarFault {
+    pub element: String,
+    pub message: String,
+}
+
+fn fault(element: impl Into<String>, message: impl Into<String>) -> SidecarFault {
+    SidecarFault {
+        element: element.into(),
+        message: message.into(),
+    }
+}
+
+/// `value` finite and within `[min, max]`, else a fault naming `element` and the value.
+fn in_range(element: &str, value: f64, min: f64, max: f64) -> Result<(), SidecarFault> {
+    if value.is_finite() && value >= min && value <= max {
+        Ok(())
+    } else {
+        Err(fault(
+            element,
+            format!("{value} is outside [{min}, {max}] or not finite"),
+        ))
+    }
+}
+
+/// MuJoCo's solref (time constant and damping ratio, both > 0; or stiffness and damping,
+/// both ≤ 0) and solimp (dmin, dmax, midpoint in [0, 1]; width ≥ 0; power ≥ 1). MuJoCo would
+/// silently replace mixed-sign solref with its default and clamp solimp; an asset that relies
+/// on that is a mistake, so it is refused.
+pub fn check_solref_solimp(
+    element: &str,
+    solref: [f64; 2],
+    solimp: [f64; 5],
+) -> Result<(), SidecarFault> {
+    if solref.iter().any(|x| !x.is_finite()) {
+        return Err(fault(
+            format!("{element}.solref"),
+            format!("{solref:?} is not finite"),
+        ));
+    }
+    if (solref[0] > 0.0) != (solref[1] > 0.0) {
+        return Err(fault(
+            format!("{element}.solref"),
+            format!(
+                "{solref:?} mixes signs: give (timeconst, dampratio) > 0 or (-stiffness, -damping) <= 0"
+            ),
+        ));
+    }
+    for (k, name) in [(0, "dmin"), (1, "dmax"), (3, "midpoint")] {
+        in_range(
+            &format!("{element}.solimp[{k}] ({name})"),
+            solimp[k],
+            0.0,
+            1.0,
+        )?;
+    }
+    in_range(
+        &format!("{element}.solimp[2] (width)"),
+        solimp[2],
+        0.0,
+        f64::MAX,
+    )?;
+    in_range(
+        &format!("{element}.solimp[4] (power)"),
+        solimp[4],
+        1.0,
+        f64::MAX,
+    )?;
+    Ok(())
+}
+
+fn check_contact(
+    element: &str,
+    friction: [f64; 3],
+    solref: [f64; 2],
+    solimp: [f64; 5],
+    margin: f64,
+    gap: f64,
+) -> Result<(), SidecarFault> {
+    for (k, f) in friction.iter().enumerate() {
+        in_range(&format!("{element}.friction[{k}]"), *f, 0.0, f64::MAX)?;
+    }
+    check_solref_solimp(element, solref, solimp)?;
+    in_range(&format!("{element}.margin"), margin, 0.0, f64::MAX)?;
+    in_range(&format!("{element}.gap"), gap, 0.0, f64::MAX)?;
+    Ok(())
+}
+
+impl Sidecar {
+    /// Range checks of every number the model takes from the sidecar (the option block is
+    /// checked where the model is built). Names the first element out of range.
+    pub fn check_numbers(&self) -> Result<(), SidecarFault> {
+        let big = f64::MAX;
+        let o = &self.option;
+        if o.iterations == 0 {
+            return Err(fault("option.iterations", "must be at least 1"));
+        }
+        in_range("option.tolerance", o.tolerance, 0.0, 1.0)?;
+        in_range("option.impratio", o.impratio, 1e-12, big)?;
+        if let Some(i) = self.qpos0.iter().position(|x| !x.is_finite()) {
+            return Err(fault(format!("qpos0[{i}]"), "not finite"));
+        }
+        for (i, d) in self.root.dofs.iter().enumerate() {
+            let el = format!("root.dofs[{i}]");
+            in_range(&format!("{el}.armature"), d.armature, 0.0, big)?;
+            in_range(&format!("{el}.damping"), d.damping, 0.0, big)?;
+            in_range(&format!("{el}.stiffness"), d.stiffness, 0.0, big)?;
+            in_range(&format!("{el}.springref"), d.springref, -big, big)?;
+            in_range(&format!("{el}.frictionloss"), d.frictionloss, 0.0, big)?;
+            if let Some(axis) = d.axis {
+                if axis.iter().any(|x| !x.is_finite()) {
+                    return Err(fault(format!("{el}.axis"), "not finite"));
+                }
+            }
+        }
+        for (name, j) in &self.joints {
+            let el = format!("joints.{name}");
+            in_range(&format!("{el}.armature"), j.armature, 0.0, big)?;
+            in_range(&format!("{el}.stiffness"), j.stiffness, 0.0, big)?;
+            in_range(&format!("{el}.springref"), j.springref, -big, big)?;
+            in_range(&format!("{el}.margin"), j.margin, 0.0, big)?;
+            check_solref_solimp(&format!("{el}.limit"), j.solref_limit, j.solimp_limit)?;
+        }
+        for (i, a) in self.actuators.iter().enumerate() {
+            let el = format!("actuators[{i}] ('{}')", a.name);
+            in_range(&format!("{el}.gear"), a.gear, -big, big)?;
+            let [lo, hi] = a.ctrlrange;
+            if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+                return Err(fault(
+                    format!("{el}.ctrlrange"),
+                    format!("[{lo}, {hi}] must be finite with low <= high"),
+                ));
+            }
+        }
+        let f = &self.floor;
+        check_contact("floor", f.friction, f.solref, f.solimp, f.margin, f.gap)?;
+        if f.pos
+            .iter()
+            .chain(&f.quat)
+            .chain(&f.size)
+            .any(|x| !x.is_finite())
+        {
+            return Err(fault("floor", "pos, quat and size must be finite"));
+        }
+        for (name, g) in &self.geoms {
+            check_contact(
+                &format!("geoms.{name}"),
+                g.friction,
+                g.solref,
+                g.solimp,
+                g.margin,
+                g.gap,
+            )?;
+        }
+        if self.rapier.substeps == 0 {
+            return Err(fault("rapier.substeps", "must be at least 1"));
+        }
+        Ok(())
     }
 }

@@ -62,7 +62,7 @@ pub fn compare_along(
             .constraint_snapshot(a)
             .ok_or_else(|| Error::InvalidState("the Rapier forward pass failed".into()))?;
         let ours = rapier.contact_report().cloned().unwrap_or_default();
-        let theirs = mujoco.forward_report(a);
+        let theirs = mujoco.forward_report(a)?;
         if ours.contacts != theirs.contacts || ours.active_contacts != theirs.active_contacts {
             out.contact_count_mismatches += 1;
         }
@@ -77,7 +77,7 @@ pub fn compare_along(
         out.max_friction_force_rel_err = out
             .max_friction_force_rel_err
             .max((ours.friction_force - theirs.friction_force).abs() / scale);
-        rapier.step(a);
+        rapier.step(a)?;
         mujoco.step(a);
         rapier.get_state(&mut q_r, &mut v_r);
         mujoco.get_state(&mut q, &mut v);

@@ -76,6 +76,8 @@ pub fn replay_file(
     min_steps: usize,
 ) -> Result<(RolloutSteps, ReferenceRun)> {
     let run = ReferenceRun::load(path)?;
+    let m = env.model();
+    run.check_dims(m.nq(), m.nv(), m.nu())?;
     if run.actions.len() < min_steps.max(1) || run.steps.qpos.len() < run.actions.len() {
         return Err(Error::Reference {
             path: path.into(),

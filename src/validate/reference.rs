@@ -56,4 +56,38 @@ impl ReferenceRun {
         run.path = path;
         Ok(run)
     }
+
+    /// Checks the file against a model's dimensions: `init` of length nq / nv, every action of
+    /// length nu, every recorded qpos / qvel row of length nq / nv, all finite. Names the first
+    /// row that is not.
+    pub fn check_dims(&self, nq: usize, nv: usize, nu: usize) -> Result<()> {
+        let bad = |message: String| Error::Reference {
+            path: self.path.clone(),
+            message,
+        };
+        let check = |what: &str, row: &[f64], len: usize| -> Result<()> {
+            if row.len() != len {
+                return Err(bad(format!(
+                    "{what} has {} entries, expected {len}",
+                    row.len()
+                )));
+            }
+            if let Some(i) = row.iter().position(|x| !x.is_finite()) {
+                return Err(bad(format!("{what}[{i}] is not finite ({})", row[i])));
+            }
+            Ok(())
+        };
+        check("init.qpos", &self.init.qpos, nq)?;
+        check("init.qvel", &self.init.qvel, nv)?;
+        for (k, a) in self.actions.iter().enumerate() {
+            check(&format!("actions[{k}]"), a, nu)?;
+        }
+        for (k, q) in self.steps.qpos.iter().enumerate() {
+            check(&format!("steps.qpos[{k}]"), q, nq)?;
+        }
+        for (k, v) in self.steps.qvel.iter().enumerate() {
+            check(&format!("steps.qvel[{k}]"), v, nv)?;
+        }
+        Ok(())
+    }
 }

@@ -84,6 +84,8 @@ pub fn replay(
 
 /// Replays a reference file's `init` and `actions`.
 pub fn replay_reference(env: &mut MultiAgentEnv, run: &ReferenceRun) -> Result<Rollout> {
+    let m = env.model();
+    run.check_dims(m.nq(), m.nv(), m.nu())?;
     let steps = replay(env, &run.init.qpos, &run.init.qvel, &run.actions)?;
     let m = env.model();
     Ok(Rollout {

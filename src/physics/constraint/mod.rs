@@ -151,11 +151,18 @@ impl ConstraintModel {
     pub fn new(model: &RobotModel) -> Result<Self> {
         let dt = model.options.timestep;
         let floor = &model.floor;
-        if model.options.cone != "pyramidal" {
+        if model.options.cone != crate::physics::sidecar::Cone::Pyramidal {
             return Err(unsupported(
                 model,
                 "options.cone",
                 "MuJoCo contacts on Rapier support the pyramidal cone only",
+            ));
+        }
+        if model.options.solver != crate::physics::sidecar::ConstraintSolver::Newton {
+            return Err(unsupported(
+                model,
+                "options.solver",
+                "MuJoCo contacts on Rapier implement MuJoCo's Newton solver only",
             ));
         }
         let mut geoms = Vec::new();

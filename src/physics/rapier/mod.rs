@@ -605,7 +605,8 @@ impl PhysicsBackend for RapierBackend {
         }
     }
 
-    fn step(&mut self, ctrl: &[f64]) {
+    fn step(&mut self, ctrl: &[f64]) -> Result<()> {
+        super::backend::check_ctrl(ctrl, self.model.nu())?;
         if let Some(mut engine) = self.soft.take() {
             engine.set_controls(&self.model, ctrl);
             let h = self.model.options.timestep;
@@ -618,11 +619,11 @@ impl PhysicsBackend for RapierBackend {
             }
             engine.refresh(&mut rb);
             self.soft = Some(engine);
-            return;
+            return Ok(());
         }
         self.hinge_torque.iter_mut().for_each(|t| *t = 0.0);
         for (a, &(hinge, gear, range)) in self.actuators.iter().enumerate() {
-            let c = ctrl.get(a).copied().unwrap_or(0.0);
+            let c = ctrl[a];
             let c = match range {
                 Some([lo, hi]) => c.clamp(lo, hi),
                 None => c,
@@ -641,6 +642,7 @@ impl PhysicsBackend for RapierBackend {
                 }
             }
         }
+        Ok(())
     }
 
     fn link_pose(&self, link: usize) -> MPose {
