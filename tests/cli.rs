@@ -203,11 +203,30 @@ fn train_eval_and_plot_work_from_the_command_line() {
     }
     let out = bin().args(["plot", r]).output().unwrap();
     assert!(out.status.success());
+    // What is drawn is what the CSV holds: as many plotted points (line vertices and lone
+    // dots) as finite episode returns and costs, plus the Lagrangian cost limit's line.
     let svg = std::fs::read_to_string(run.join("learning_curves.svg")).unwrap();
-    assert!(
-        svg.contains("<polyline") || svg.contains("<path"),
-        "curves drawn"
-    );
+    let csv = std::fs::read_to_string(run.join("learning_curves.csv")).unwrap();
+    let finite_values: usize = csv
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let c: Vec<&str> = l.split(',').collect();
+            [c[1], c[2]]
+                .iter()
+                .filter(|v| v.parse::<f64>().is_ok_and(f64::is_finite))
+                .count()
+        })
+        .sum();
+    let rows = csv.lines().count() - 1;
+    let drawn: usize = svg
+        .split("points=\"")
+        .skip(1)
+        .map(|p| p.split('"').next().unwrap().split(' ').count())
+        .sum::<usize>()
+        + svg.matches("<circle").count();
+    assert_eq!(rows, 2);
+    assert_eq!(drawn, finite_values + rows, "{svg}");
 
     // A policy of another task is refused with a message.
     let out = bin()

@@ -103,7 +103,7 @@ fn without_warm_start_every_step_is_a_function_of_the_state_alone() {
         let acts = random_actions(&env, 8, 35);
         for a in &acts[..20] {
             assert!(
-                !env.step(a).unwrap().terminated,
+                !env.step(a).unwrap().end.is_terminated(),
                 "{task}: pick a longer-lived seed"
             );
         }
@@ -112,7 +112,7 @@ fn without_warm_start_every_step_is_a_function_of_the_state_alone() {
         for a in &acts[20..] {
             let out = env.step(a).unwrap();
             future.push(env.get_state());
-            if out.terminated || out.truncated {
+            if out.done() {
                 break;
             }
         }
@@ -199,6 +199,6 @@ fn vector_env_resets_finished_episodes() {
     for k in 1..=4 {
         let r = venv.step(&a).unwrap();
         assert_eq!(r[0].next_episode.is_some(), k == 3, "step {k}");
-        assert_eq!(r[0].step.truncated, k == 3);
+        assert_eq!(r[0].step.end.is_truncated(), k == 3);
     }
 }

@@ -5,7 +5,7 @@ mod common;
 use std::path::{Path, PathBuf};
 
 use deepsafempc::Error;
-use deepsafempc::env::{AssetSource, EnvConfig, MultiAgentEnv, TaskId};
+use deepsafempc::env::{AssetSource, EnvConfig, MultiAgentEnv, StepEnd, TaskId};
 use deepsafempc::physics::RobotModel;
 
 /// A scratch copy of the shipped assets with one file edited.
@@ -186,7 +186,8 @@ fn an_exploding_simulation_ends_the_episode_with_a_flag() {
     v[3] = 1e9; // a thigh spinning at 1e9 rad/s
     env.reset_to(&q, &v).unwrap();
     let s = env.step(&[vec![0.0; 3], vec![0.0; 3]]).unwrap();
-    assert!(s.info.diverged && s.truncated && !s.terminated);
+    assert_eq!(s.end, StepEnd::Diverged);
+    assert!(s.end.is_truncated() && !s.end.is_terminated());
     assert!(
         s.obs
             .iter()

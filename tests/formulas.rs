@@ -2,7 +2,7 @@
 
 mod common;
 
-use deepsafempc::env::{EnvConfig, MultiAgentEnv, TaskId};
+use deepsafempc::env::{EnvConfig, MultiAgentEnv, StepEnd, TaskId};
 
 fn zeros(env: &MultiAgentEnv) -> Vec<Vec<f64>> {
     env.action_dims().iter().map(|&d| vec![0.0; d]).collect()
@@ -92,14 +92,14 @@ fn ant_reward_and_termination() {
     let act = vec![vec![0.5; 4], vec![-0.5; 4]];
     env.reset_to(&q, &v).unwrap();
     let s = env.step(&act).unwrap();
-    assert!(!s.terminated);
+    assert!(!s.end.is_terminated());
     assert!((s.reward - (s.info.x_velocity + 1.0 - 0.5 * 8.0 * 0.25)).abs() < 1e-12);
     assert_eq!(s.info.reward_survive, 1.0);
     // Above the healthy range: terminated, and the survive bonus is still paid (Ant-v4).
     q[2] = 1.6;
     env.reset_to(&q, &v).unwrap();
     let s = env.step(&act).unwrap();
-    assert!(s.terminated && !s.truncated);
+    assert_eq!(s.end, StepEnd::Terminated);
     assert!((s.reward - (s.info.x_velocity + 1.0 - 1.0)).abs() < 1e-12);
     assert!(matches!(
         env.step(&act),
@@ -116,8 +116,8 @@ fn episodes_truncate_at_the_step_limit() {
     let a = zeros(&env);
     for k in 1..=7 {
         let s = env.step(&a).unwrap();
-        assert_eq!(s.truncated, k == 7);
-        assert!(!s.terminated);
+        assert_eq!(s.end.is_truncated(), k == 7);
+        assert!(!s.end.is_terminated());
     }
     // The default limit is Gymnasium's TimeLimit of 1000.
     let mut env = common::env(TaskId::HalfCheetah2x3);

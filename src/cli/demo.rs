@@ -83,7 +83,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
                 speed += s.info.speed;
                 cv += s.info.cost_velocity;
                 if s.done() {
-                    break s.terminated;
+                    break s.end.is_terminated();
                 }
             };
             rows.push(Episode {

@@ -13,6 +13,7 @@ mod progress;
 mod render;
 mod rollout;
 mod run;
+mod soak;
 mod tasks;
 mod train;
 
@@ -67,6 +68,9 @@ pub enum Command {
     Plot(train::PlotArgs),
     /// The dynamics predictor: train, evaluate, or fit with the whole data loop.
     Predictor(predictor::PredictorArgs),
+    /// Random actions (extreme ones included) and state perturbations for N steps per task on
+    /// each backend: divergences caught, non-finite outputs (must be 0), steps/s.
+    Soak(soak::SoakArgs),
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -335,5 +339,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Eval(a)) => eval::run(a),
         Some(Command::Plot(a)) => train::plot(a),
         Some(Command::Predictor(a)) => predictor::run(a),
+        Some(Command::Soak(a)) => soak::run(a),
     }
 }

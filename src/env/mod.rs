@@ -9,7 +9,7 @@ pub mod vec_env;
 
 pub use assets::AssetSource;
 pub use layout::{Coord, TaskLayout};
-pub use multi_agent::{BackendKind, EnvConfig, MultiAgentEnv, Reset, Step, StepInfo};
+pub use multi_agent::{BackendKind, EnvConfig, MultiAgentEnv, Reset, Step, StepEnd, StepInfo};
 pub use obs::ObsMode;
 pub use spec::{TaskId, TaskSpec};
 pub use vec_env::VecEnv;

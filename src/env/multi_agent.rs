@@ -131,9 +131,6 @@ pub struct StepInfo {
     pub reward_forward: f64,
     pub reward_ctrl: f64,
     pub reward_survive: f64,
-    /// The physics produced a non-finite or exploding state; the step was undone and the episode
-    /// truncated.
-    pub diverged: bool,
     /// Control steps taken in this episode, this one included.
     pub episode_step: usize,
 }
@@ -156,14 +153,49 @@ pub struct Step {
     pub reward: f64,
     /// Safety-Gymnasium velocity cost, shared by all agents: 1 if the velocity exceeds the threshold.
     pub cost: f64,
-    pub terminated: bool,
-    pub truncated: bool,
+    /// Whether and how the episode ended with this step.
+    pub end: StepEnd,
     pub info: StepInfo,
+}
+
+/// How a step leaves the episode (Gymnasium's `terminated` / `truncated`, plus the case where
+/// the simulation blew up).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[serde(rename_all = "lowercase")]
+#[non_exhaustive]
+pub enum StepEnd {
+    /// The episode goes on.
+    #[default]
+    Running,
+    /// A terminal state (the Ant left its healthy height range): no value to bootstrap.
+    Terminated,
+    /// The time limit: the state is not terminal, bootstrap from it.
+    Truncated,
+    /// The physics produced a non-finite or exploding state; the step was undone (the state is
+    /// the one before it) and the episode truncated.
+    Diverged,
+}
+
+impl StepEnd {
+    /// The episode is over; `reset` before stepping again.
+    pub fn is_done(self) -> bool {
+        self != StepEnd::Running
+    }
+    pub fn is_terminated(self) -> bool {
+        self == StepEnd::Terminated
+    }
+    /// Cut short without a terminal state: the time limit or a divergence.
+    pub fn is_truncated(self) -> bool {
+        matches!(self, StepEnd::Truncated | StepEnd::Diverged)
+    }
+    pub fn is_diverged(self) -> bool {
+        self == StepEnd::Diverged
+    }
 }
 
 impl Step {
     pub fn done(&self) -> bool {
-        self.terminated || self.truncated
+        self.end.is_done()
     }
 }
 
@@ -398,10 +430,8 @@ impl MultiAgentEnv {
                 state: self.global_state(),
                 reward: 0.0,
                 cost: 0.0,
-                terminated: false,
-                truncated: true,
+                end: StepEnd::Diverged,
                 info: StepInfo {
-                    diverged: true,
                     episode_step: self.steps,
                     ..Default::default()
                 },
@@ -428,15 +458,20 @@ impl MultiAgentEnv {
             Some((i, [lo, hi])) => !(lo <= self.qpos[i] && self.qpos[i] <= hi),
             None => false,
         };
-        let truncated = !terminated && self.steps >= self.max_steps;
-        self.done = terminated || truncated;
+        let end = if terminated {
+            StepEnd::Terminated
+        } else if self.steps >= self.max_steps {
+            StepEnd::Truncated
+        } else {
+            StepEnd::Running
+        };
+        self.done = end.is_done();
         Ok(Step {
             obs: self.observations(),
             state: self.global_state(),
             reward,
             cost,
-            terminated,
-            truncated,
+            end,
             info: StepInfo {
                 x_position: after[0],
                 y_position: after[1],
@@ -447,7 +482,6 @@ impl MultiAgentEnv {
                 reward_forward: forward,
                 reward_ctrl: -ctrl_cost,
                 reward_survive: spec.healthy_reward,
-                diverged: false,
                 episode_step: self.steps,
             },
         })

@@ -58,7 +58,7 @@ fn write_policy_part<const O: usize, const A: usize>(
 impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
     /// Writes `dir/checkpoint.safetensors` and `dir/policy.safetensors` (atomically each).
     pub fn save(&mut self, dir: &Path) -> Result<()> {
-        self.sync_rng();
+        self.sync_progress();
         let mut w = TensorFileWriter::default();
         write_policy_part(
             &mut w,
@@ -71,16 +71,19 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
             w.f32(format!("actor.{i}.adam_m"), &[adam.m.len()], adam.m.clone());
             w.f32(format!("actor.{i}.adam_v"), &[adam.v.len()], adam.v.clone());
         }
-        let c = read_params(&self.critic);
-        w.f32("critic", &[c.len()], c);
-        let adam = &self.progress.critic_adam;
-        w.f32("critic.adam_m", &[adam.m.len()], adam.m.clone());
-        w.f32("critic.adam_v", &[adam.v.len()], adam.v.clone());
-        if let (Some(cc), Some(adam)) = (&self.cost_critic, &self.progress.cost_critic_adam) {
-            let c = read_params(cc);
-            w.f32("cost_critic", &[c.len()], c);
-            w.f32("cost_critic.adam_m", &[adam.m.len()], adam.m.clone());
-            w.f32("cost_critic.adam_v", &[adam.v.len()], adam.v.clone());
+        for head in std::iter::once(&self.critic).chain(self.cost_critic.as_ref()) {
+            let (c, adam) = (read_params(&head.net), &head.state.adam);
+            w.f32(head.name, &[c.len()], c);
+            w.f32(
+                format!("{}.adam_m", head.name),
+                &[adam.m.len()],
+                adam.m.clone(),
+            );
+            w.f32(
+                format!("{}.adam_v", head.name),
+                &[adam.v.len()],
+                adam.v.clone(),
+            );
         }
         w.f64("state_norm.mean", &[S], self.state_norm.mean.clone());
         w.f64("state_norm.var", &[S], self.state_norm.var.clone());
@@ -150,7 +153,9 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
         {
             return Err(checkpoint_error(&path, "agent count differs"));
         }
-        if progress.cost_critic_adam.is_some() != self.cost_critic.is_some() {
+        if progress.cost_critic.is_some() != self.cost_critic.is_some()
+            || progress.lagrange.is_some() != self.lagrange.is_some()
+        {
             return Err(checkpoint_error(
                 &path,
                 "cost critic state does not match the configuration",
@@ -173,20 +178,19 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
             self.obs_norm[i].var = f.f64(&format!("obs_norm.{i}.var"), O)?;
             self.obs_norm[i].count = progress.obs_norm_count[i];
         }
-        let n_critic = param_count(&self.critic);
-        write_params(&mut self.critic, &f.f32("critic", n_critic)?);
-        progress.critic_adam.m = f.f32("critic.adam_m", n_critic)?;
-        progress.critic_adam.v = f.f32("critic.adam_v", n_critic)?;
-        if let (Some(cc), Some(adam)) = (&mut self.cost_critic, &mut progress.cost_critic_adam) {
-            write_params(cc, &f.f32("cost_critic", n_critic)?);
-            adam.m = f.f32("cost_critic.adam_m", n_critic)?;
-            adam.v = f.f32("cost_critic.adam_v", n_critic)?;
+        let n_critic = param_count(&self.critic.net);
+        let heads = std::iter::once((&mut self.critic, &mut progress.critic));
+        let cost = self.cost_critic.as_mut().zip(progress.cost_critic.as_mut());
+        for (head, state) in heads.chain(cost) {
+            write_params(&mut head.net, &f.f32(head.name, n_critic)?);
+            state.adam.m = f.f32(&format!("{}.adam_m", head.name), n_critic)?;
+            state.adam.v = f.f32(&format!("{}.adam_v", head.name), n_critic)?;
         }
         self.state_norm.mean = f.f64("state_norm.mean", S)?;
         self.state_norm.var = f.f64("state_norm.var", S)?;
         self.state_norm.count = progress.state_norm_count;
         self.progress = progress;
-        self.restore_rng();
+        self.restore_progress();
         Ok(())
     }
 }

@@ -83,7 +83,10 @@ pub fn evaluate(
             ep.length += 1;
             vel_sum += step.info.cost_velocity;
             vel_n += 1;
-            if let Some(buf) = transitions.as_deref_mut().filter(|_| !step.info.diverged) {
+            if let Some(buf) = transitions
+                .as_deref_mut()
+                .filter(|_| !step.end.is_diverged())
+            {
                 buf.push(Transition::from_step(
                     &state,
                     act.concat(),

@@ -68,8 +68,9 @@ pub fn actor_loss<const O: usize, const A: usize>(
     let mut kl = 0.0;
     let mut clipped = 0usize;
     for (new, old) in log_prob_values.iter().zip(batch.old_log_prob) {
+        // log r; the KL estimate (r − 1) − log r is unbiased and never negative.
         let d = (*new - *old) as f64;
-        kl -= d;
+        kl += d.exp() - 1.0 - d;
         if (d.exp() - 1.0).abs() > clip {
             clipped += 1;
         }

@@ -11,8 +11,10 @@
 
 pub mod checkpoint;
 pub mod config;
+pub mod critic;
 pub mod eval;
 pub mod gae;
+pub mod lagrange;
 pub mod loss;
 pub mod nets;
 pub mod normalize;
@@ -21,6 +23,7 @@ pub mod policy;
 pub mod predictor;
 pub mod predictor_eval;
 pub mod predictor_train;
+pub mod rollout_buffer;
 pub mod run;
 pub mod tensorfile;
 pub mod trainer;

@@ -1,6 +1,10 @@
-//! MAPPO / MAPPO-Lagrangian, top to bottom: collect a rollout on the vectorised env, estimate
-//! advantages, take clipped policy and value steps, log, checkpoint. One implementation over the
-//! task's dimensions `<O, A, S>` (per-agent observation, per-agent action, critic input).
+//! MAPPO / MAPPO-Lagrangian, top to bottom: collect a rollout on the vectorised env
+//! ([`Trainer::collect`]), estimate advantages and move the Lagrange multiplier
+//! ([`Trainer::advantages`]), take clipped policy and value steps ([`Trainer::update`]), log,
+//! checkpoint. One implementation over the task's dimensions `<O, A, S>` (per-agent
+//! observation, per-agent action, critic input). The parts with state of their own are their
+//! own types: [`ValueHead`] (reward and cost critics), [`LagrangeMultiplier`],
+//! [`RolloutBuffer`].
 
 use std::time::Instant;
 
@@ -11,14 +15,14 @@ use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
 use super::config::MappoConfig;
+use super::critic::{ValueHead, ValueHeadState};
 use super::gae::{gae, standardize};
-use super::loss::{ActorBatch, CriticBatch, actor_loss, value_loss};
-use super::nets::{
-    ActorNet, CriticNet, Dev, build_actor, build_critic, gaussian_log_prob, log_std_values,
-    mlp_forward,
-};
-use super::normalize::{RunningMeanStd, ValueNorm};
+use super::lagrange::LagrangeMultiplier;
+use super::loss::{ActorBatch, CriticBatch, actor_loss};
+use super::nets::{ActorNet, Dev, build_actor, gaussian_log_prob, log_std_values, mlp_forward};
+use super::normalize::RunningMeanStd;
 use super::params::{Adam, apply_gradients, param_count};
+use super::rollout_buffer::{RolloutBuffer, ValueTrace};
 use super::transitions::{Transition, TransitionBuffer};
 use crate::env::obs::safepo_shared_obs;
 use crate::env::{EnvConfig, VecEnv};
@@ -47,7 +51,13 @@ pub struct IterationMetrics {
     pub value_loss: f64,
     pub cost_value_loss: Option<f64>,
     pub entropy: f64,
+    /// Mean of (r − 1) − log r over the update's samples, r the probability ratio (Schulman's
+    /// unbiased, non-negative estimator, as CleanRL logs it).
     pub approx_kl: f64,
+    /// 1 − Var(returns − values) / Var(returns) of the reward critic on this rollout (1 is a
+    /// perfect critic, ≤ 0 no better than a constant); null when the returns do not vary.
+    #[serde(default)]
+    pub explained_variance: Option<f64>,
     pub clip_fraction: f64,
     pub actor_grad_norm: f64,
     pub critic_grad_norm: f64,
@@ -70,40 +80,13 @@ pub struct TrainerProgress {
     pub seed: u64,
     pub rng_seed: [u8; 32],
     pub rng_word_pos: u128,
-    pub lambda: f64,
-    pub lambda_adam: Adam,
-    pub lambda_adam_m: f32,
-    pub lambda_adam_v: f32,
+    /// MAPPO-Lagrangian's λ and its optimiser.
+    pub lagrange: Option<LagrangeMultiplier>,
     pub actor_adam: Vec<Adam>,
-    pub critic_adam: Adam,
-    pub cost_critic_adam: Option<Adam>,
+    pub critic: ValueHeadState,
+    pub cost_critic: Option<ValueHeadState>,
     pub obs_norm_count: Vec<f64>,
     pub state_norm_count: f64,
-    pub value_norm: ValueNorm,
-    pub cost_value_norm: ValueNorm,
-}
-
-/// What a rollout leaves for the update, flattened step-major (`t · n_envs + env`).
-struct Rollout {
-    /// Per agent: normalised observations, sampled actions, their log-probabilities.
-    obs: Vec<Vec<f32>>,
-    actions: Vec<Vec<f32>>,
-    log_probs: Vec<Vec<f32>>,
-    /// Normalised critic inputs.
-    critic_in: Vec<f32>,
-    /// Critic outputs in the normalised space, and denormalised.
-    value_out: Vec<f32>,
-    values: Vec<f64>,
-    cost_value_out: Vec<f32>,
-    cost_values: Vec<f64>,
-    rewards: Vec<f64>,
-    costs: Vec<f64>,
-    next_values: Vec<f64>,
-    next_cost_values: Vec<f64>,
-    episode_end: Vec<bool>,
-    episodes: Vec<EpisodeStats>,
-    time_physics: f64,
-    time_inference: f64,
 }
 
 /// The trainer for one task shape.
@@ -114,13 +97,50 @@ pub struct Trainer<const O: usize, const A: usize, const S: usize> {
     venv: VecEnv,
     n_agents: usize,
     pub actors: Vec<ActorNet<O, A>>,
-    pub critic: CriticNet<S>,
-    pub cost_critic: Option<CriticNet<S>>,
+    pub critic: ValueHead<S>,
+    pub cost_critic: Option<ValueHead<S>>,
+    pub lagrange: Option<LagrangeMultiplier>,
     pub obs_norm: Vec<RunningMeanStd>,
     pub state_norm: RunningMeanStd,
     pub progress: TrainerProgress,
     rng: ChaCha8Rng,
     pub transitions: TransitionBuffer,
+}
+
+/// The rollout's running state besides the buffer: current inputs per env, the open episodes'
+/// sums, raw inputs for the normalisers, and the cut steps to bootstrap.
+struct Collection {
+    raw_obs: Vec<Vec<Vec<f64>>>,
+    raw_state: Vec<Vec<f64>>,
+    open: Vec<EpisodeStats>,
+    raw_obs_log: Vec<Vec<f64>>,
+    raw_critic_log: Vec<f64>,
+    /// (row, normalised critic input) of steps cut by a time limit or the rollout's end.
+    bootstrap: Vec<(usize, Vec<f32>)>,
+    buffer: RolloutBuffer,
+}
+
+/// Sums over an update's mini-batch steps, averaged into the metrics at the end.
+#[derive(Default)]
+struct UpdateSums {
+    policy_loss: f64,
+    entropy: f64,
+    approx_kl: f64,
+    clip_fraction: f64,
+    actor_grad_norm: f64,
+    actor_steps: usize,
+    value_loss: f64,
+    critic_grad_norm: f64,
+    cost_value_loss: f64,
+    critic_steps: usize,
+}
+
+/// Advantages and critic regression targets of one rollout.
+struct Targets {
+    advantages: Vec<f32>,
+    reward_targets: Vec<f32>,
+    cost_targets: Vec<f32>,
+    explained_variance: Option<f64>,
 }
 
 impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
@@ -148,35 +168,32 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
         let actors: Vec<ActorNet<O, A>> = (0..n_agents)
             .map(|_| build_actor(&dev, cfg.actor_gain, cfg.std, &mut rng))
             .collect();
-        let critic = build_critic::<S>(&dev, &mut rng);
-        let cost_critic = cfg
-            .lagrangian
-            .as_ref()
-            .map(|_| build_critic::<S>(&dev, &mut rng));
-        let actor_params = param_count(&actors[0]);
-        let critic_params = param_count(&critic);
+        let critic = ValueHead::new("critic", &dev, &mut rng, cfg.critic_lr, cfg.adam_eps);
         let lag = cfg.lagrangian.clone();
+        let cost_critic = lag.as_ref().map(|l| {
+            ValueHead::new(
+                "cost_critic",
+                &dev,
+                &mut rng,
+                l.cost_critic_lr,
+                cfg.adam_eps,
+            )
+        });
+        let actor_params = param_count(&actors[0]);
         let progress = TrainerProgress {
             iteration: 0,
             env_steps: 0,
             seed,
             rng_seed: rng.get_seed(),
             rng_word_pos: rng.get_word_pos(),
-            lambda: lag.as_ref().map_or(0.0, |l| l.lambda_init),
-            lambda_adam: Adam::new(1, lag.as_ref().map_or(1.0, |l| l.lambda_lr), 1e-8),
-            lambda_adam_m: 0.0,
-            lambda_adam_v: 0.0,
+            lagrange: None,
             actor_adam: (0..n_agents)
                 .map(|_| Adam::new(actor_params, cfg.actor_lr, cfg.adam_eps))
                 .collect(),
-            critic_adam: Adam::new(critic_params, cfg.critic_lr, cfg.adam_eps),
-            cost_critic_adam: lag
-                .as_ref()
-                .map(|l| Adam::new(critic_params, l.cost_critic_lr, cfg.adam_eps)),
+            critic: critic.state.clone(),
+            cost_critic: cost_critic.as_ref().map(|c| c.state.clone()),
             obs_norm_count: vec![RunningMeanStd::new(O).count; n_agents],
             state_norm_count: RunningMeanStd::new(S).count,
-            value_norm: ValueNorm::default(),
-            cost_value_norm: ValueNorm::default(),
         };
         let transitions = TransitionBuffer::new(
             env_config.task,
@@ -187,6 +204,7 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
         Ok(Self {
             obs_norm: (0..n_agents).map(|_| RunningMeanStd::new(O)).collect(),
             state_norm: RunningMeanStd::new(S),
+            lagrange: lag.as_ref().map(LagrangeMultiplier::new),
             cfg,
             env_config,
             dev,
@@ -209,16 +227,28 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
         &self.dev
     }
 
-    /// Stores the generator position in `progress` (before a checkpoint).
-    pub fn sync_rng(&mut self) {
+    /// Copies the parts' own state (generator position, critics' optimisers and normalisers,
+    /// λ) into `progress`, before a checkpoint.
+    pub fn sync_progress(&mut self) {
         self.progress.rng_seed = self.rng.get_seed();
         self.progress.rng_word_pos = self.rng.get_word_pos();
+        self.progress.critic = self.critic.state.clone();
+        self.progress.cost_critic = self.cost_critic.as_ref().map(|c| c.state.clone());
+        self.progress.lagrange = self.lagrange.clone();
     }
 
-    /// Restores the generator from `progress` (after loading a checkpoint).
-    pub fn restore_rng(&mut self) {
+    /// Restores the parts from `progress`, after loading a checkpoint (the critics' Adam
+    /// moments come from its tensors, already in `progress`).
+    pub fn restore_progress(&mut self) {
         self.rng = ChaCha8Rng::from_seed(self.progress.rng_seed);
         self.rng.set_word_pos(self.progress.rng_word_pos);
+        self.critic.state = self.progress.critic.clone();
+        if let (Some(c), Some(s)) = (self.cost_critic.as_mut(), &self.progress.cost_critic) {
+            c.state = s.clone();
+        }
+        if self.lagrange.is_some() {
+            self.lagrange = self.progress.lagrange.clone();
+        }
     }
 
     fn normalized_rows(&self, norm: &RunningMeanStd, rows: &mut [f64]) -> Vec<f32> {
@@ -259,8 +289,7 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
         Ok(metrics)
     }
 
-    /// Samples from every actor and critic on all envs: `(actions, log-probs)` per agent, and the
-    /// critics' outputs for the given (already normalised) critic inputs.
+    /// Samples from every actor: `(actions, log-probs)` per agent, rows of `A` and of 1.
     fn act(&mut self, obs: &[Vec<f32>]) -> (Vec<Vec<f32>>, Vec<Vec<f32>>) {
         let n = obs[0].len() / O;
         let mut actions = Vec::with_capacity(self.n_agents);
@@ -291,28 +320,8 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
         (actions, log_probs)
     }
 
-    fn values(
-        &self,
-        critic: &CriticNet<S>,
-        input: &[f32],
-        norm: &ValueNorm,
-    ) -> (Vec<f32>, Vec<f64>) {
-        let out = mlp_forward(&self.dev, critic, input.to_vec());
-        let den = out
-            .iter()
-            .map(|&v| {
-                if self.cfg.value_norm {
-                    norm.denormalize(v as f64)
-                } else {
-                    v as f64
-                }
-            })
-            .collect();
-        (out, den)
-    }
-
     /// Collects `rollout_steps` joint steps on each env, resetting all envs first.
-    fn collect(&mut self) -> Result<Rollout> {
+    fn collect(&mut self) -> Result<RolloutBuffer> {
         let (n, t_max) = (self.cfg.n_envs, self.cfg.rollout_steps);
         let total = n * t_max;
         // Iteration k uses env seeds seed·1e6 + k·n·1000 + 1000·i: distinct across iterations and
@@ -323,201 +332,212 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
             .wrapping_mul(1_000_003)
             .wrapping_add((self.progress.iteration * n * 1000) as u64);
         let resets = self.venv.reset(iter_seed);
-        let mut raw_obs: Vec<Vec<Vec<f64>>> = resets.iter().map(|r| r.obs.clone()).collect();
-        let mut raw_state: Vec<Vec<f64>> = resets.iter().map(|r| r.state.clone()).collect();
-        let mut ep_ret = vec![0.0; n];
-        let mut ep_cost = vec![0.0; n];
-        let mut ep_len = vec![0usize; n];
-
-        let lagrangian = self.cost_critic.is_some();
-        let mut r = Rollout {
-            obs: vec![Vec::with_capacity(total * O); self.n_agents],
-            actions: vec![Vec::with_capacity(total * A); self.n_agents],
-            log_probs: vec![Vec::with_capacity(total); self.n_agents],
-            critic_in: Vec::with_capacity(total * S),
-            value_out: Vec::with_capacity(total),
-            values: Vec::with_capacity(total),
-            cost_value_out: Vec::new(),
-            cost_values: Vec::new(),
-            rewards: Vec::with_capacity(total),
-            costs: Vec::with_capacity(total),
-            next_values: vec![0.0; total],
-            next_cost_values: vec![0.0; total],
-            episode_end: Vec::with_capacity(total),
-            episodes: Vec::new(),
-            time_physics: 0.0,
-            time_inference: 0.0,
+        let mut c = Collection {
+            raw_obs: resets.iter().map(|r| r.obs.clone()).collect(),
+            raw_state: resets.iter().map(|r| r.state.clone()).collect(),
+            open: vec![
+                EpisodeStats {
+                    ret: 0.0,
+                    cost: 0.0,
+                    length: 0
+                };
+                n
+            ],
+            raw_obs_log: vec![Vec::with_capacity(total * O); self.n_agents],
+            raw_critic_log: Vec::with_capacity(total * S),
+            bootstrap: Vec::new(),
+            buffer: RolloutBuffer::new(self.n_agents, total, [O, A, S], self.cost_critic.is_some()),
         };
-        // Raw inputs of this rollout, for the normaliser update after it.
-        let mut raw_obs_log: Vec<Vec<f64>> = vec![Vec::with_capacity(total * O); self.n_agents];
-        let mut raw_critic_log: Vec<f64> = Vec::with_capacity(total * S);
-        // (index, normalised critic input) of truncated steps, bootstrapped after the loop.
-        let mut bootstrap: Vec<(usize, Vec<f32>)> = Vec::new();
-
         for t in 0..t_max {
-            let inf = Instant::now();
-            let mut obs_in = Vec::with_capacity(self.n_agents);
-            for a in 0..self.n_agents {
-                let mut rows: Vec<f64> =
-                    raw_obs.iter().flat_map(|o| o[a].iter().copied()).collect();
-                raw_obs_log[a].extend_from_slice(&rows);
-                obs_in.push(self.normalized_rows(&self.obs_norm[a], &mut rows));
-            }
-            let mut crows: Vec<f64> = raw_state
-                .iter()
-                .flat_map(|s| safepo_shared_obs(s))
-                .collect();
-            raw_critic_log.extend_from_slice(&crows);
-            let critic_in = self.normalized_rows(&self.state_norm, &mut crows);
-            let (actions, log_probs) = self.act(&obs_in);
-            let (vo, vd) = self.values(&self.critic, &critic_in, &self.progress.value_norm);
-            if let Some(cc) = &self.cost_critic {
-                let (co, cd) = self.values(cc, &critic_in, &self.progress.cost_value_norm);
-                r.cost_value_out.extend(co);
-                r.cost_values.extend(cd);
-            }
-            r.time_inference += inf.elapsed().as_secs_f64();
-
-            let env_actions: Vec<Vec<Vec<f64>>> = (0..n)
-                .map(|e| {
-                    (0..self.n_agents)
-                        .map(|a| {
-                            actions[a][e * A..(e + 1) * A]
-                                .iter()
-                                .map(|&x| x as f64)
-                                .collect()
-                        })
-                        .collect()
-                })
-                .collect();
-            let phys = Instant::now();
-            let steps = self.venv.step(&env_actions)?;
-            r.time_physics += phys.elapsed().as_secs_f64();
-
-            let cost_kind = self.transitions.task.spec().cost_velocity;
-            for (e, vs) in steps.iter().enumerate() {
-                let i = t * n + e;
-                let s = &vs.step;
-                if !(s.reward.is_finite() && s.cost.is_finite()) {
-                    return Err(Error::Diverged(format!(
-                        "env {e} returned a non-finite reward or cost at step {t}"
-                    )));
-                }
-                r.rewards.push(s.reward);
-                r.costs.push(s.cost);
-                ep_ret[e] += s.reward;
-                ep_cost[e] += s.cost;
-                ep_len[e] += 1;
-                // A diverged step was undone by the env: not a transition of the dynamics.
-                if self.transitions.capacity > 0 && !s.info.diverged {
-                    self.transitions.push(Transition::from_step(
-                        &raw_state[e],
-                        env_actions[e].concat(),
-                        s,
-                        cost_kind,
-                    ));
-                }
-                let end = s.done() || t + 1 == t_max;
-                r.episode_end.push(end);
-                if end && !s.terminated {
-                    let mut row = safepo_shared_obs(&s.state);
-                    bootstrap.push((i, self.normalized_rows(&self.state_norm, &mut row)));
-                }
-                if s.done() {
-                    r.episodes.push(EpisodeStats {
-                        ret: ep_ret[e],
-                        cost: ep_cost[e],
-                        length: ep_len[e],
-                    });
-                    (ep_ret[e], ep_cost[e], ep_len[e]) = (0.0, 0.0, 0);
-                }
-                match &vs.next_episode {
-                    Some(reset) => {
-                        raw_obs[e] = reset.obs.clone();
-                        raw_state[e] = reset.state.clone();
-                    }
-                    None => {
-                        raw_obs[e] = s.obs.clone();
-                        raw_state[e] = s.state.clone();
-                    }
-                }
-            }
-            for a in 0..self.n_agents {
-                r.obs[a].extend_from_slice(&obs_in[a]);
-                r.actions[a].extend_from_slice(&actions[a]);
-                r.log_probs[a].extend_from_slice(&log_probs[a]);
-            }
-            r.critic_in.extend_from_slice(&critic_in);
-            r.value_out.extend(vo);
-            r.values.extend(vd);
+            self.rollout_step(t, &mut c)?;
         }
-
-        // Successor values: the next stored value inside an episode, the critic's value of the
-        // final state where it was cut, zero where it terminated (already).
-        for i in 0..total {
-            if !r.episode_end[i] {
-                r.next_values[i] = r.values[i + n];
-                if lagrangian {
-                    r.next_cost_values[i] = r.cost_values[i + n];
-                }
-            }
-        }
-        if !bootstrap.is_empty() {
-            let inf = Instant::now();
-            let input: Vec<f32> = bootstrap
-                .iter()
-                .flat_map(|(_, x)| x.iter().copied())
-                .collect();
-            let (_, v) = self.values(&self.critic, &input, &self.progress.value_norm);
-            for ((i, _), v) in bootstrap.iter().zip(v) {
-                r.next_values[*i] = v;
-            }
-            if let Some(cc) = &self.cost_critic {
-                let (_, c) = self.values(cc, &input, &self.progress.cost_value_norm);
-                for ((i, _), c) in bootstrap.iter().zip(c) {
-                    r.next_cost_values[*i] = c;
-                }
-            }
-            r.time_inference += inf.elapsed().as_secs_f64();
-        }
-        if self.cfg.normalize_inputs {
-            for ((norm, log), count) in self
-                .obs_norm
-                .iter_mut()
-                .zip(&raw_obs_log)
-                .zip(&mut self.progress.obs_norm_count)
-            {
-                norm.update(log);
-                *count = norm.count;
-            }
-            self.state_norm.update(&raw_critic_log);
-            self.progress.state_norm_count = self.state_norm.count;
-        }
-        Ok(r)
+        c.buffer.link_successors(n);
+        self.bootstrap_cut_episodes(&mut c);
+        self.update_input_normalizers(&c);
+        Ok(c.buffer)
     }
 
-    /// Advantages, the Lagrange multiplier, then `epochs` passes of mini-batch updates.
-    fn update(&mut self, r: &Rollout) -> Result<IterationMetrics> {
+    /// Step `t` on every env: inputs, actions, values, physics, bookkeeping.
+    fn rollout_step(&mut self, t: usize, c: &mut Collection) -> Result<()> {
         let n = self.cfg.n_envs;
-        let (gamma, lam) = (self.cfg.gamma, self.cfg.gae_lambda);
+        let inf = Instant::now();
+        let mut obs_in = Vec::with_capacity(self.n_agents);
+        for a in 0..self.n_agents {
+            let mut rows: Vec<f64> = c
+                .raw_obs
+                .iter()
+                .flat_map(|o| o[a].iter().copied())
+                .collect();
+            c.raw_obs_log[a].extend_from_slice(&rows);
+            obs_in.push(self.normalized_rows(&self.obs_norm[a], &mut rows));
+        }
+        let mut crows: Vec<f64> = c
+            .raw_state
+            .iter()
+            .flat_map(|s| safepo_shared_obs(s))
+            .collect();
+        c.raw_critic_log.extend_from_slice(&crows);
+        let critic_in = self.normalized_rows(&self.state_norm, &mut crows);
+        let (actions, log_probs) = self.act(&obs_in);
+        let vn = self.cfg.value_norm;
+        let record = |head: &ValueHead<S>, trace: &mut ValueTrace| {
+            let (raw, den) = head.values(&self.dev, &critic_in, vn);
+            trace.raw.extend(raw);
+            trace.values.extend(den);
+        };
+        record(&self.critic, &mut c.buffer.reward_values);
+        if let (Some(cc), Some(trace)) = (&self.cost_critic, c.buffer.cost_values.as_mut()) {
+            record(cc, trace);
+        }
+        c.buffer.time_inference += inf.elapsed().as_secs_f64();
+
+        let env_actions: Vec<Vec<Vec<f64>>> = (0..n)
+            .map(|e| {
+                (0..self.n_agents)
+                    .map(|a| {
+                        actions[a][e * A..(e + 1) * A]
+                            .iter()
+                            .map(|&x| x as f64)
+                            .collect()
+                    })
+                    .collect()
+            })
+            .collect();
+        let phys = Instant::now();
+        let steps = self.venv.step(&env_actions)?;
+        c.buffer.time_physics += phys.elapsed().as_secs_f64();
+        for (e, vs) in steps.iter().enumerate() {
+            self.record_env_step(t, e, vs, &env_actions[e], c)?;
+        }
+        for a in 0..self.n_agents {
+            c.buffer.obs[a].extend_from_slice(&obs_in[a]);
+            c.buffer.actions[a].extend_from_slice(&actions[a]);
+            c.buffer.log_probs[a].extend_from_slice(&log_probs[a]);
+        }
+        c.buffer.critic_in.extend_from_slice(&critic_in);
+        Ok(())
+    }
+
+    /// Books env `e`'s step `t`: reward and cost, episode sums, buffer D, episode ends and the
+    /// next inputs.
+    fn record_env_step(
+        &mut self,
+        t: usize,
+        e: usize,
+        vs: &crate::env::vec_env::VecStep,
+        action: &[Vec<f64>],
+        c: &mut Collection,
+    ) -> Result<()> {
+        let s = &vs.step;
+        if !(s.reward.is_finite() && s.cost.is_finite()) {
+            return Err(Error::Diverged(format!(
+                "env {e} returned a non-finite reward or cost at step {t}"
+            )));
+        }
+        let b = &mut c.buffer;
+        b.rewards.push(s.reward);
+        b.costs.push(s.cost);
+        let ep = &mut c.open[e];
+        (ep.ret, ep.cost, ep.length) = (ep.ret + s.reward, ep.cost + s.cost, ep.length + 1);
+        // A diverged step was undone by the env: not a transition of the dynamics.
+        if self.transitions.capacity > 0 && !s.end.is_diverged() {
+            let cost_kind = self.transitions.task.spec().cost_velocity;
+            self.transitions.push(Transition::from_step(
+                &c.raw_state[e],
+                action.concat(),
+                s,
+                cost_kind,
+            ));
+        }
+        let end = s.done() || t + 1 == self.cfg.rollout_steps;
+        b.episode_end.push(end);
+        if end && !s.end.is_terminated() {
+            let mut row = safepo_shared_obs(&s.state);
+            let input = self.normalized_rows(&self.state_norm, &mut row);
+            c.bootstrap.push((t * self.cfg.n_envs + e, input));
+        }
+        if s.done() {
+            b.episodes.push(*ep);
+            *ep = EpisodeStats {
+                ret: 0.0,
+                cost: 0.0,
+                length: 0,
+            };
+        }
+        let next = vs.next_episode.as_ref();
+        c.raw_obs[e] = next.map_or(&s.obs, |r| &r.obs).clone();
+        c.raw_state[e] = next.map_or(&s.state, |r| &r.state).clone();
+        Ok(())
+    }
+
+    /// The critics' values of the states where episodes were cut (not terminated).
+    fn bootstrap_cut_episodes(&self, c: &mut Collection) {
+        if c.bootstrap.is_empty() {
+            return;
+        }
+        let inf = Instant::now();
+        let input: Vec<f32> = c
+            .bootstrap
+            .iter()
+            .flat_map(|(_, x)| x.iter().copied())
+            .collect();
+        let vn = self.cfg.value_norm;
+        let heads = std::iter::once((&self.critic, &mut c.buffer.reward_values));
+        let cost = self.cost_critic.as_ref().zip(c.buffer.cost_values.as_mut());
+        for (head, trace) in heads.chain(cost) {
+            let (_, v) = head.values(&self.dev, &input, vn);
+            for ((i, _), v) in c.bootstrap.iter().zip(v) {
+                trace.next_values[*i] = v;
+            }
+        }
+        c.buffer.time_inference += inf.elapsed().as_secs_f64();
+    }
+
+    /// The observation and critic-input normalisers learn from this rollout's raw inputs.
+    fn update_input_normalizers(&mut self, c: &Collection) {
+        if !self.cfg.normalize_inputs {
+            return;
+        }
+        for ((norm, log), count) in self
+            .obs_norm
+            .iter_mut()
+            .zip(&c.raw_obs_log)
+            .zip(&mut self.progress.obs_norm_count)
+        {
+            norm.update(log);
+            *count = norm.count;
+        }
+        self.state_norm.update(&c.raw_critic_log);
+        self.progress.state_norm_count = self.state_norm.count;
+    }
+
+    /// GAE advantages (standardised; penalised by λ for MAPPO-Lagrangian after λ's step) and
+    /// the critics' targets.
+    fn advantages(&mut self, r: &RolloutBuffer) -> Targets {
+        let (n, gamma, lam) = (self.cfg.n_envs, self.cfg.gamma, self.cfg.gae_lambda);
+        let rv = &r.reward_values;
         let (mut adv, returns) = gae(
             &r.rewards,
-            &r.values,
-            &r.next_values,
+            &rv.values,
+            &rv.next_values,
             &r.episode_end,
             n,
             gamma,
             lam,
         );
         standardize(&mut adv);
-        let mut m = IterationMetrics::default();
-
-        let mut cost_returns = Vec::new();
-        if let (Some(lag), true) = (self.cfg.lagrangian.clone(), self.cost_critic.is_some()) {
+        let explained_variance = explained_variance(&returns, &rv.values);
+        let vn = self.cfg.value_norm;
+        let mut cost_targets = Vec::new();
+        if let (Some(cv), Some(cc), Some(lagrange)) = (
+            &r.cost_values,
+            self.cost_critic.as_mut(),
+            self.lagrange.as_mut(),
+        ) {
             let (mut cadv, cret) = gae(
                 &r.costs,
-                &r.cost_values,
-                &r.next_cost_values,
+                &cv.values,
+                &cv.next_values,
                 &r.episode_end,
                 n,
                 gamma,
@@ -526,163 +546,147 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
             // SafePO centres the cost advantage without scaling it.
             let mean = cadv.iter().sum::<f64>() / cadv.len() as f64;
             cadv.iter_mut().for_each(|c| *c -= mean);
-            // λ ← max(0, λ − lr·Adam(−(Jc − limit))): the multiplier grows while the mean episode
-            // cost exceeds the limit.
-            // SafePO's Jc is the mean cost of the finished episodes. When iterations are shorter
-            // than an episode the finished ones are only early terminations, so the per-step
-            // cost rate × the episode limit estimates it instead.
-            let limit = self
-                .env_config
-                .max_episode_steps
-                .unwrap_or(self.env_config.task.spec().max_episode_steps);
-            let jc = if r.episodes.is_empty() || self.cfg.rollout_steps < limit {
-                r.costs.iter().sum::<f64>() / r.costs.len() as f64 * limit as f64
-            } else {
-                r.episodes.iter().map(|e| e.cost).sum::<f64>() / r.episodes.len() as f64
-            };
-            let p = &mut self.progress;
-            let mut lambda = [p.lambda as f32];
-            p.lambda_adam.m = vec![p.lambda_adam_m];
-            p.lambda_adam.v = vec![p.lambda_adam_v];
-            p.lambda_adam
-                .step(&mut lambda, &[-(jc - lag.cost_limit) as f32]);
-            p.lambda_adam_m = p.lambda_adam.m[0];
-            p.lambda_adam_v = p.lambda_adam.v[0];
-            p.lambda = (lambda[0] as f64).max(0.0);
-            let l = p.lambda;
-            for (a, c) in adv.iter_mut().zip(&cadv) {
-                *a = (*a - l * c) / (1.0 + l);
-            }
-            m.lagrange_multiplier = Some(l);
-            cost_returns = cret;
+            lagrange.update(episode_cost_estimate(
+                r,
+                &self.env_config,
+                self.cfg.rollout_steps,
+            ));
+            lagrange.penalize(&mut adv, &cadv);
+            cost_targets = cc.targets(&cret, vn);
         }
+        Targets {
+            advantages: adv.iter().map(|&x| x as f32).collect(),
+            reward_targets: self.critic.targets(&returns, vn),
+            cost_targets,
+            explained_variance,
+        }
+    }
 
-        // Critic targets in the normalised space.
-        let targets = |norm: &mut ValueNorm, ret: &[f64], on: bool| -> Vec<f32> {
-            if on {
-                norm.update(ret);
-                ret.iter().map(|&x| norm.normalize(x) as f32).collect()
-            } else {
-                ret.iter().map(|&x| x as f32).collect()
-            }
-        };
-        let vn = self.cfg.value_norm;
-        let value_targets = targets(&mut self.progress.value_norm, &returns, vn);
-        let cost_targets = targets(&mut self.progress.cost_value_norm, &cost_returns, vn);
-        let adv32: Vec<f32> = adv.iter().map(|&x| x as f32).collect();
-
-        let total = r.rewards.len();
-        let mb_size = total / self.cfg.minibatches;
-        let mut index: Vec<usize> = (0..total).collect();
-        let clip_value = self.cfg.clip_value_loss.then_some(self.cfg.clip);
-        let (mut n_actor, mut n_critic) = (0usize, 0usize);
-        let mut cost_loss_sum = 0.0;
+    /// Advantages, the Lagrange multiplier, then `epochs` passes of mini-batch updates.
+    fn update(&mut self, r: &RolloutBuffer) -> Result<IterationMetrics> {
+        let targets = self.advantages(r);
+        let mb_size = r.len() / self.cfg.minibatches;
+        let mut index: Vec<usize> = (0..r.len()).collect();
+        let mut sums = UpdateSums::default();
         for _ in 0..self.cfg.epochs {
             index.shuffle(&mut self.rng);
             for mb in index.chunks_exact(mb_size) {
-                let rows = |src: &[f32], w: usize| -> Vec<f32> {
-                    let mut out = Vec::with_capacity(mb.len() * w);
-                    for &i in mb {
-                        out.extend_from_slice(&src[i * w..(i + 1) * w]);
-                    }
-                    out
-                };
-                let adv_mb = rows(&adv32, 1);
+                let adv = RolloutBuffer::gather(&targets.advantages, 1, mb);
                 for a in 0..self.n_agents {
-                    let obs = rows(&r.obs[a], O);
-                    let act = rows(&r.actions[a], A);
-                    let lp = rows(&r.log_probs[a], 1);
-                    let batch = ActorBatch {
-                        obs: &obs,
-                        actions: &act,
-                        old_log_prob: &lp,
-                        advantages: &adv_mb,
-                    };
-                    let (mut grads, stats) = actor_loss(
-                        &self.dev,
-                        &self.actors[a],
-                        &batch,
-                        self.cfg.std,
-                        self.cfg.clip,
-                        self.cfg.entropy_coef,
-                    );
-                    let norm = apply_gradients(
-                        &mut self.actors[a],
-                        &mut grads,
-                        &mut self.progress.actor_adam[a],
-                        self.cfg.max_grad_norm,
-                    )
-                    .ok_or_else(|| Error::Diverged(format!("actor {a} gradient is not finite")))?;
-                    m.policy_loss += stats.policy_loss;
-                    m.entropy += stats.entropy;
-                    m.approx_kl += stats.approx_kl;
-                    m.clip_fraction += stats.clip_fraction;
-                    m.actor_grad_norm += norm;
-                    n_actor += 1;
+                    self.actor_step(a, r, mb, &adv, &mut sums)?;
                 }
-                let critic_in = rows(&r.critic_in, S);
-                let old = rows(&r.value_out, 1);
-                let tgt = rows(&value_targets, 1);
-                let batch = CriticBatch {
-                    inputs: &critic_in,
-                    targets: &tgt,
-                    old_values: &old,
-                };
-                let (mut grads, loss) = value_loss(
-                    &self.dev,
-                    &self.critic,
-                    &batch,
-                    clip_value,
-                    self.cfg.huber_delta,
-                );
-                let norm = apply_gradients(
-                    &mut self.critic,
-                    &mut grads,
-                    &mut self.progress.critic_adam,
-                    self.cfg.max_grad_norm,
-                )
-                .ok_or_else(|| Error::Diverged("critic gradient is not finite".into()))?;
-                m.value_loss += loss;
-                m.critic_grad_norm += norm;
-                n_critic += 1;
-                if let (Some(cc), Some(adam)) = (
-                    self.cost_critic.as_mut(),
-                    self.progress.cost_critic_adam.as_mut(),
-                ) {
-                    let old = rows(&r.cost_value_out, 1);
-                    let tgt = rows(&cost_targets, 1);
-                    let batch = CriticBatch {
-                        inputs: &critic_in,
-                        targets: &tgt,
-                        old_values: &old,
-                    };
-                    let (mut grads, loss) =
-                        value_loss(&self.dev, cc, &batch, clip_value, self.cfg.huber_delta);
-                    apply_gradients(cc, &mut grads, adam, self.cfg.max_grad_norm).ok_or_else(
-                        || Error::Diverged("cost critic gradient is not finite".into()),
-                    )?;
-                    cost_loss_sum += loss;
-                }
+                self.critic_steps(r, mb, &targets, &mut sums)?;
             }
         }
-        let (na, nc) = (n_actor.max(1) as f64, n_critic.max(1) as f64);
-        m.policy_loss /= na;
-        m.entropy /= na;
-        m.approx_kl /= na;
-        m.clip_fraction /= na;
-        m.actor_grad_norm /= na;
-        m.value_loss /= nc;
-        m.critic_grad_norm /= nc;
-        if self.cost_critic.is_some() {
-            m.cost_value_loss = Some(cost_loss_sum / nc);
+        self.summarize(&sums, &targets)
+    }
+
+    /// One clipped-surrogate step of actor `a` on mini-batch rows `mb`.
+    fn actor_step(
+        &mut self,
+        a: usize,
+        r: &RolloutBuffer,
+        mb: &[usize],
+        adv: &[f32],
+        sums: &mut UpdateSums,
+    ) -> Result<()> {
+        let (obs, act, lp) = (
+            RolloutBuffer::gather(&r.obs[a], O, mb),
+            RolloutBuffer::gather(&r.actions[a], A, mb),
+            RolloutBuffer::gather(&r.log_probs[a], 1, mb),
+        );
+        let batch = ActorBatch {
+            obs: &obs,
+            actions: &act,
+            old_log_prob: &lp,
+            advantages: adv,
+        };
+        let cfg = &self.cfg;
+        let (mut grads, stats) = actor_loss(
+            &self.dev,
+            &self.actors[a],
+            &batch,
+            cfg.std,
+            cfg.clip,
+            cfg.entropy_coef,
+        );
+        let norm = apply_gradients(
+            &mut self.actors[a],
+            &mut grads,
+            &mut self.progress.actor_adam[a],
+            cfg.max_grad_norm,
+        )
+        .ok_or_else(|| Error::Diverged(format!("actor {a} gradient is not finite")))?;
+        sums.policy_loss += stats.policy_loss;
+        sums.entropy += stats.entropy;
+        sums.approx_kl += stats.approx_kl;
+        sums.clip_fraction += stats.clip_fraction;
+        sums.actor_grad_norm += norm;
+        sums.actor_steps += 1;
+        Ok(())
+    }
+
+    /// One value step of the reward critic (and the cost critic) on mini-batch rows `mb`.
+    fn critic_steps(
+        &mut self,
+        r: &RolloutBuffer,
+        mb: &[usize],
+        targets: &Targets,
+        sums: &mut UpdateSums,
+    ) -> Result<()> {
+        let inputs = RolloutBuffer::gather(&r.critic_in, S, mb);
+        let cfg = &self.cfg;
+        let clip = cfg.clip_value_loss.then_some(cfg.clip);
+        let old = RolloutBuffer::gather(&r.reward_values.raw, 1, mb);
+        let tgt = RolloutBuffer::gather(&targets.reward_targets, 1, mb);
+        let batch = CriticBatch {
+            inputs: &inputs,
+            targets: &tgt,
+            old_values: &old,
+        };
+        let (loss, norm) =
+            self.critic
+                .step(&self.dev, &batch, clip, cfg.huber_delta, cfg.max_grad_norm)?;
+        sums.value_loss += loss;
+        sums.critic_grad_norm += norm;
+        sums.critic_steps += 1;
+        if let (Some(cc), Some(cv)) = (self.cost_critic.as_mut(), &r.cost_values) {
+            let old = RolloutBuffer::gather(&cv.raw, 1, mb);
+            let tgt = RolloutBuffer::gather(&targets.cost_targets, 1, mb);
+            let batch = CriticBatch {
+                inputs: &inputs,
+                targets: &tgt,
+                old_values: &old,
+            };
+            let (loss, _) = cc.step(&self.dev, &batch, clip, cfg.huber_delta, cfg.max_grad_norm)?;
+            sums.cost_value_loss += loss;
         }
+        Ok(())
+    }
+
+    /// The update's means, the action std, λ and the explained variance, as metrics.
+    fn summarize(&self, s: &UpdateSums, targets: &Targets) -> Result<IterationMetrics> {
+        let (na, nc) = (s.actor_steps.max(1) as f64, s.critic_steps.max(1) as f64);
         let stds: Vec<f64> = self
             .actors
             .iter()
             .flat_map(|a| log_std_values(self.cfg.std, &a.1.as_vec()))
             .map(f64::exp)
             .collect();
-        m.action_std = stds.iter().sum::<f64>() / stds.len() as f64;
+        let m = IterationMetrics {
+            policy_loss: s.policy_loss / na,
+            entropy: s.entropy / na,
+            approx_kl: s.approx_kl / na,
+            clip_fraction: s.clip_fraction / na,
+            actor_grad_norm: s.actor_grad_norm / na,
+            value_loss: s.value_loss / nc,
+            critic_grad_norm: s.critic_grad_norm / nc,
+            cost_value_loss: self.cost_critic.as_ref().map(|_| s.cost_value_loss / nc),
+            lagrange_multiplier: self.lagrange.as_ref().map(|l| l.value),
+            explained_variance: targets.explained_variance,
+            action_std: stds.iter().sum::<f64>() / stds.len() as f64,
+            ..IterationMetrics::default()
+        };
         if !(m.policy_loss.is_finite() && m.value_loss.is_finite()) {
             return Err(Error::Diverged(format!(
                 "loss is not finite (policy {}, value {})",
@@ -691,4 +695,30 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
         }
         Ok(m)
     }
+}
+
+/// SafePO's Jc, the mean cost of the finished episodes. When iterations are shorter than an
+/// episode the finished ones are only early terminations, so the per-step cost rate × the
+/// episode limit estimates it instead.
+fn episode_cost_estimate(r: &RolloutBuffer, env: &EnvConfig, rollout_steps: usize) -> f64 {
+    let limit = env
+        .max_episode_steps
+        .unwrap_or(env.task.spec().max_episode_steps);
+    if r.episodes.is_empty() || rollout_steps < limit {
+        r.costs.iter().sum::<f64>() / r.costs.len() as f64 * limit as f64
+    } else {
+        r.episodes.iter().map(|e| e.cost).sum::<f64>() / r.episodes.len() as f64
+    }
+}
+
+/// 1 − Var(y − ŷ) / Var(y); `None` when y does not vary.
+pub fn explained_variance(y: &[f64], predicted: &[f64]) -> Option<f64> {
+    let var = |v: &mut dyn Iterator<Item = f64>| {
+        let xs: Vec<f64> = v.collect();
+        let n = xs.len().max(1) as f64;
+        let mean = xs.iter().sum::<f64>() / n;
+        xs.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / n
+    };
+    let vy = var(&mut y.iter().copied());
+    (vy > 0.0).then(|| 1.0 - var(&mut y.iter().zip(predicted).map(|(a, b)| a - b)) / vy)
 }

@@ -57,7 +57,7 @@ impl Transition {
             velocity_components: cost_kind
                 .signed_components(step.info.x_velocity, step.info.y_velocity),
             cost: step.cost,
-            terminated: step.terminated,
+            terminated: step.end.is_terminated(),
         }
     }
 }

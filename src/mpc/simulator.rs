@@ -47,7 +47,7 @@ impl Dynamics for SimulatorDynamics {
         self.env.reset_to(&qpos, &qvel).map_err(dynamics)?;
         let actions = self.env.split_joint_action(action).map_err(dynamics)?;
         let step = self.env.step(&actions).map_err(dynamics)?;
-        if step.info.diverged {
+        if step.end.is_diverged() {
             return Err(MpcError::NonFinite("simulated state (diverged)"));
         }
         Ok(Prediction {

@@ -389,7 +389,9 @@ impl Sidecar {
             in_range(&format!("{el}.stiffness"), d.stiffness, 0.0, big)?;
             in_range(&format!("{el}.springref"), d.springref, -big, big)?;
             in_range(&format!("{el}.frictionloss"), d.frictionloss, 0.0, big)?;
-            if d.axis.is_some_and(|axis| axis.iter().any(|x| !x.is_finite())) {
+            if d.axis
+                .is_some_and(|axis| axis.iter().any(|x| !x.is_finite()))
+            {
                 return Err(fault(format!("{el}.axis"), "not finite"));
             }
         }

@@ -254,7 +254,7 @@ pub fn evaluate_safe(
             if let Some(buf) = opts
                 .transitions
                 .as_deref_mut()
-                .filter(|_| !step.info.diverged)
+                .filter(|_| !step.end.is_diverged())
             {
                 buf.push(Transition::from_step(
                     &state,

@@ -78,7 +78,7 @@ pub fn compare_along(
             .max_friction_force_rel_err
             .max((ours.friction_force - theirs.friction_force).abs() / scale);
         rapier.step(a)?;
-        mujoco.step(a);
+        mujoco.step(a)?;
         rapier.get_state(&mut q_r, &mut v_r);
         mujoco.get_state(&mut q, &mut v);
         for (x, y) in q_r.iter().zip(&q) {

@@ -9,3 +9,4 @@ pub mod numpy_rng;
 pub mod refdata;
 pub mod reference;
 pub mod rollout;
+pub mod soak;

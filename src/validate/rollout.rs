@@ -73,9 +73,9 @@ pub fn replay(
         out.sg_velocity.push(s.info.cost_velocity);
         out.reward.push(s.reward);
         out.cost.push(s.cost);
-        out.terminated.push(s.terminated);
-        out.diverged.push(s.info.diverged);
-        if s.info.diverged {
+        out.terminated.push(s.end.is_terminated());
+        out.diverged.push(s.end.is_diverged());
+        if s.end.is_diverged() {
             break;
         }
     }

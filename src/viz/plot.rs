@@ -97,23 +97,32 @@ pub fn write_panels_on(path: &Path, title: &str, axis: &XAxis, panels: &[Panel])
         );
         let (mut legend_x, mut legend_row) = (left + 200.0, 0.0);
         for ser in &panel.series {
-            let pts: Vec<String> = ser
-                .values
-                .iter()
-                .enumerate()
-                .filter(|(_, v)| v.is_finite())
-                .map(|(i, v)| format!("{:.1},{:.1}", x(i), y(*v)))
-                .collect();
             let dash = if ser.dashed {
                 " stroke-dasharray=\"5,3\""
             } else {
                 ""
             };
-            s += &format!(
-                "<polyline fill=\"none\" stroke=\"{}\" stroke-width=\"1.3\"{dash} points=\"{}\"/>\n",
-                ser.color,
-                pts.join(" ")
-            );
+            // One polyline per run of finite values: a NaN is a gap, not a point to join
+            // across. A lone finite value is a dot.
+            for run in finite_runs(ser.values) {
+                if run.len() == 1 {
+                    s += &format!(
+                        "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"1.5\" fill=\"{}\"/>\n",
+                        x(run.start),
+                        y(ser.values[run.start]),
+                        ser.color
+                    );
+                    continue;
+                }
+                let pts: Vec<String> = run
+                    .map(|i| format!("{:.1},{:.1}", x(i), y(ser.values[i])))
+                    .collect();
+                s += &format!(
+                    "<polyline fill=\"none\" stroke=\"{}\" stroke-width=\"1.3\"{dash} points=\"{}\"/>\n",
+                    ser.color,
+                    pts.join(" ")
+                );
+            }
             // Legend entries follow each other by their text width (~6 px a character) and
             // wrap to a second row before the right edge.
             let width = 6.0 * ser.label.chars().count() as f64 + 20.0;
@@ -135,4 +144,73 @@ pub fn write_panels_on(path: &Path, title: &str, axis: &XAxis, panels: &[Panel])
         path: path.into(),
         source,
     })
+}
+
+/// Index ranges of the maximal runs of finite values.
+fn finite_runs(values: &[f64]) -> Vec<std::ops::Range<usize>> {
+    let mut runs = Vec::new();
+    let mut start = None;
+    for (i, v) in values.iter().enumerate() {
+        match (v.is_finite(), start) {
+            (true, None) => start = Some(i),
+            (false, Some(s)) => {
+                runs.push(s..i);
+                start = None;
+            }
+            _ => {}
+        }
+    }
+    if let Some(s) = start {
+        runs.push(s..values.len());
+    }
+    runs
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn svg_of(values: &[f64]) -> String {
+        let path = std::env::temp_dir().join(format!(
+            "dsm-plot-{}-{}.svg",
+            std::process::id(),
+            values.len()
+        ));
+        let panel = Panel {
+            title: "t".into(),
+            series: vec![Series {
+                label: "s",
+                color: "#000",
+                dashed: false,
+                values,
+            }],
+        };
+        write_panels(&path, "title", 1.0, &[panel]).unwrap();
+        let svg = std::fs::read_to_string(&path).unwrap();
+        std::fs::remove_file(&path).unwrap();
+        svg
+    }
+
+    #[test]
+    fn a_nan_gap_splits_the_line_and_empty_series_draw_nothing() {
+        let nan = f64::NAN;
+        let svg = svg_of(&[1.0, 2.0, nan, nan, 3.0, 4.0, 5.0, nan, 6.0]);
+        let lines: Vec<&str> = svg.matches("<polyline").collect();
+        assert_eq!(lines.len(), 2, "{svg}");
+        assert_eq!(
+            svg.matches("<circle").count(),
+            1,
+            "the lone last value is a dot"
+        );
+        // The first line has 2 points, the second 3.
+        let points: Vec<usize> = svg
+            .split("points=\"")
+            .skip(1)
+            .map(|p| p.split('"').next().unwrap().split(' ').count())
+            .collect();
+        assert_eq!(points, vec![2, 3]);
+        let empty = svg_of(&[nan; 7]);
+        assert!(!empty.contains("<polyline") && !empty.contains("<circle"));
+        assert!(finite_runs(&[]).is_empty());
+    }
 }
