@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 /// Everything that can go wrong when loading assets, building worlds or stepping environments.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum Error {
     /// A file could not be read.
     #[error("cannot read {path}: {source}")]
@@ -46,6 +47,10 @@ pub enum Error {
         value: String,
         expected: String,
     },
+    /// An input to a learned model (observations for a policy, state and action for the
+    /// predictor) of the wrong shape or with non-finite entries.
+    #[error("invalid input: {0}")]
+    Input(String),
     /// A state vector of the wrong length or with non-finite entries was given.
     #[error("invalid state: {0}")]
     InvalidState(String),

@@ -108,6 +108,39 @@ fn inconsistent_assets_name_file_and_element() {
             Box::new(|t: String| t.replacen("\"timestep\"", "\"time_step\"", 1)),
             "malformed sidecar",
         ),
+        // Range checks and typed enums of the sidecar.
+        (
+            "half_cheetah",
+            "half_cheetah.sim.json",
+            Box::new(|t: String| {
+                t.replacen("\"solref\": [\n   0.02,", "\"solref\": [\n   -0.02,", 1)
+            }),
+            "floor.solref",
+        ),
+        (
+            "half_cheetah",
+            "half_cheetah.sim.json",
+            Box::new(|t: String| {
+                t.replacen(
+                    "\"solimp_limit\": [\n    0.0,\n    0.8",
+                    "\"solimp_limit\": [\n    0.0,\n    1.8",
+                    1,
+                )
+            }),
+            "limit.solimp[1] (dmax)",
+        ),
+        (
+            "half_cheetah",
+            "half_cheetah.sim.json",
+            Box::new(|t: String| t.replacen("\"cone\": \"pyramidal\"", "\"cone\": \"round\"", 1)),
+            "unknown variant `round`",
+        ),
+        (
+            "half_cheetah",
+            "half_cheetah.sim.json",
+            Box::new(|t: String| t.replacen("\"type\": \"slide\"", "\"type\": \"prismatic\"", 1)),
+            "unknown variant `prismatic`",
+        ),
     ];
     for (stem, file, edit, element) in cases {
         let dir = broken_assets(file, edit);

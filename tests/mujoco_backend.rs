@@ -308,3 +308,43 @@ fn contacts_and_forces_match_mujoco_on_the_same_states() {
         }
     }
 }
+
+#[test]
+fn the_mujoco_backend_refuses_bad_controls_and_reports_its_silent_resets_as_divergences() {
+    use deepsafempc::Error;
+    use deepsafempc::env::StepEnd;
+    use deepsafempc::physics::PhysicsBackend;
+    use deepsafempc::physics::mujoco::MujocoBackend;
+    for task in TaskId::ALL {
+        let model = deepsafempc::env::AssetSource::Embedded
+            .load(task.spec().asset)
+            .unwrap();
+        let nu = model.nu();
+        let mut b = MujocoBackend::new(model).unwrap();
+        for len in [0, nu - 1, nu + 1] {
+            assert!(matches!(
+                b.step(&vec![0.1; len]),
+                Err(Error::ActionLength { got, .. }) if got == len
+            ));
+        }
+        assert!(matches!(
+            b.step(&vec![f64::INFINITY; nu]),
+            Err(Error::NonFiniteAction { .. })
+        ));
+        assert!(b.forward_report(&vec![0.0; nu + 2]).is_err());
+        // A velocity MuJoCo cannot integrate: it resets the simulation to qpos0 with a warning;
+        // the env sees a divergence (state restored, episode over), not a teleport.
+        let mut env = mujoco_env(task);
+        env.reset(Some(0));
+        let (q, mut v) = env.get_state();
+        v.iter_mut().for_each(|x| *x = 1e12);
+        env.reset_to(&q, &v).unwrap();
+        let s = env.step_global(&vec![0.0; nu]).unwrap();
+        assert_eq!(s.end, StepEnd::Diverged, "{task}");
+        assert_eq!(
+            env.get_state(),
+            (q, v),
+            "{task}: the state before the step is kept"
+        );
+    }
+}

@@ -117,6 +117,7 @@ impl EnvConfig {
 
 /// The `info` dict of a step (Gymnasium -v4 keys plus what the MPC needs).
 #[derive(Debug, Clone, Default, Serialize)]
+#[non_exhaustive]
 pub struct StepInfo {
     /// Torso frame position after the step.
     pub x_position: f64,

@@ -2,31 +2,32 @@
 //! dynamics predictor learns from, and trained policies.
 //!
 //! - [`config`]: every hyperparameter with its documented default.
-//! - [`nets`], [`loss`], [`params`]: networks, the PPO and value losses, Adam and gradient clipping.
-//! - [`gae`], [`normalize`]: advantages and running statistics.
-//! - [`trainer`]: the algorithm, top to bottom; [`run`]: training runs with metrics, checkpoints
-//!   and resume; [`checkpoint`], [`tensorfile`]: the file formats.
+//! - [`run`]: training runs with metrics, checkpoints and resume ([`train`]); the algorithm
+//!   itself (`trainer.rs`, with the networks, losses, GAE, Adam, normalisers, the critics and the
+//!   rollout buffer beside it) is internal to the crate.
+//! - [`lagrange`]: MAPPO-Lagrangian's multiplier, usable on its own.
+//! - [`checkpoint`], [`tensorfile`]: the file formats.
 //! - [`policy`]: load a trained policy as a [`policy::JointPolicy`]; [`eval`]: evaluate it.
 //! - [`transitions`]: the buffer D of (state, joint action, next state, velocity, cost).
 
 pub mod checkpoint;
 pub mod config;
-pub mod critic;
+pub(crate) mod critic;
 pub mod eval;
-pub mod gae;
+pub(crate) mod gae;
 pub mod lagrange;
-pub mod loss;
-pub mod nets;
-pub mod normalize;
-pub mod params;
+pub(crate) mod loss;
+pub(crate) mod nets;
+pub(crate) mod normalize;
+pub(crate) mod params;
 pub mod policy;
 pub mod predictor;
 pub mod predictor_eval;
 pub mod predictor_train;
-pub mod rollout_buffer;
+pub(crate) mod rollout_buffer;
 pub mod run;
 pub mod tensorfile;
-pub mod trainer;
+pub(crate) mod trainer;
 pub mod transitions;
 
 pub use config::{LagrangianConfig, MappoConfig, StdParam};
@@ -36,7 +37,7 @@ pub use predictor::Predictor;
 pub use predictor_eval::{PredictorEval, evaluate_predictor};
 pub use predictor_train::{PredictorConfig, PredictorTraining, train_predictor};
 pub use run::{TrainOptions, TrainSummary, train};
-pub use trainer::{EpisodeStats, IterationMetrics, Trainer};
+pub use trainer::{EpisodeStats, IterationMetrics};
 pub use transitions::{Transition, TransitionBuffer};
 
 /// Calls `f::<OBS, ACT, STATE>(args)` with the network dimensions of `task` under the SafePO
@@ -51,3 +52,6 @@ macro_rules! dispatch_task {
         }
     };
 }
+
+#[cfg(test)]
+mod unit_tests;

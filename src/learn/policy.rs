@@ -29,7 +29,7 @@ struct Policy<const O: usize, const A: usize> {
 impl<const O: usize, const A: usize> Policy<O, A> {
     fn means(&self, obs: &[Vec<f64>]) -> Result<Vec<Vec<f64>>> {
         if obs.len() != self.w.actors.len() {
-            return Err(Error::Config(format!(
+            return Err(Error::Input(format!(
                 "policy has {} agents, got {} observations",
                 self.w.actors.len(),
                 obs.len()
@@ -39,7 +39,7 @@ impl<const O: usize, const A: usize> Policy<O, A> {
             .enumerate()
             .map(|(a, o)| {
                 if o.len() != O || o.iter().any(|x| !x.is_finite()) {
-                    return Err(Error::InvalidState(format!(
+                    return Err(Error::Input(format!(
                         "observation of agent {a} must be {O} finite numbers"
                     )));
                 }

@@ -97,7 +97,7 @@ struct Trace {
 impl Predictor {
     fn check(&self, state: &[f64], action: &[f64]) -> Result<()> {
         if state.len() != self.state_dim || action.len() != self.action_dim {
-            return Err(Error::InvalidState(format!(
+            return Err(Error::Input(format!(
                 "predictor input: state {} (want {}), action {} (want {})",
                 state.len(),
                 self.state_dim,
@@ -106,7 +106,7 @@ impl Predictor {
             )));
         }
         if state.iter().chain(action).any(|x| !x.is_finite()) {
-            return Err(Error::InvalidState(
+            return Err(Error::Input(
                 "predictor input has a non-finite entry".into(),
             ));
         }

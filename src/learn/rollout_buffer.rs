@@ -60,10 +60,6 @@ impl RolloutBuffer {
         self.rewards.len()
     }
 
-    pub fn is_empty(&self) -> bool {
-        self.rewards.is_empty()
-    }
-
     /// Inside an episode the successor value is the next row of the same env (`n_envs` on);
     /// rows that end an episode keep what bootstrapping wrote (0 for a termination).
     pub fn link_successors(&mut self, n_envs: usize) {

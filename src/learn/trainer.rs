@@ -223,10 +223,6 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
         self.n_agents
     }
 
-    pub fn device(&self) -> &Dev {
-        &self.dev
-    }
-
     /// Copies the parts' own state (generator position, critics' optimisers and normalisers,
     /// λ) into `progress`, before a checkpoint.
     pub fn sync_progress(&mut self) {

@@ -7,6 +7,7 @@ use super::{MpcError, MpcResult};
 /// What the MPC does with the policy's action.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
+#[non_exhaustive]
 pub enum MpcMode {
     /// Apply the policy's action unchanged.
     Off,

@@ -26,6 +26,7 @@ impl<F: FnMut(&[f64]) -> MpcResult<Vec<f64>>> ReferencePolicy for F {
 /// How a control step ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
+#[non_exhaustive]
 pub enum MpcStatus {
     /// Mode `off`: the policy's action.
     Off,
@@ -56,6 +57,7 @@ impl MpcStatus {
 
 /// One control step's result.
 #[derive(Debug, Clone, PartialEq, Serialize)]
+#[non_exhaustive]
 pub struct MpcOutcome {
     /// The joint action to apply.
     pub action: Vec<f64>,
@@ -85,6 +87,7 @@ impl MpcOutcome {
 
 /// Running statistics over control steps.
 #[derive(Debug, Clone, Default, Serialize)]
+#[non_exhaustive]
 pub struct MpcStats {
     pub steps: usize,
     pub solve_ms: Vec<f64>,

@@ -80,6 +80,13 @@ impl MujocoBackend {
         )
     }
 
+    /// MuJoCo's counts of bad-value warnings (BADQPOS, BADQVEL, BADQACC), each raised when it
+    /// resets a simulation that blew up.
+    fn bad_value_warnings(&self) -> [i32; 3] {
+        let w = &self.data.ffi().warning;
+        [3, 4, 5].map(|i| w[i].number)
+    }
+
     /// Runs `mj_forward` at the current state with `ctrl` (nothing is stepped) and summarises
     /// MuJoCo's contacts and their forces, for cross-checks of the Rapier backend's contacts.
     pub fn forward_report(&mut self, ctrl: &[f64]) -> Result<ContactReport> {
@@ -134,8 +141,16 @@ impl PhysicsBackend for MujocoBackend {
         let nu = self.model.nu();
         super::backend::check_ctrl(ctrl, nu)?;
         self.data.ctrl_mut()[..nu].copy_from_slice(ctrl);
+        let before = self.bad_value_warnings();
         for _ in 0..self.model.options.frame_skip {
             self.data.step();
+        }
+        if self.bad_value_warnings() != before {
+            // MuJoCo met a NaN, infinity or |x| > 1e10 in qpos, qvel or qacc and silently reset
+            // the simulation to qpos0. Hand out a non-finite state instead, so that the env
+            // sees the blow-up as a divergence (it restores the previous state and ends the
+            // episode), as it does on Rapier, rather than a teleport to the initial pose.
+            self.data.qpos_mut().fill(f64::NAN);
         }
         Ok(())
     }

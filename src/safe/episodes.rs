@@ -17,6 +17,7 @@ use crate::mpc::{
 use crate::viz::render::{Stroke, View, snapshot};
 
 /// The model the MPC plans with.
+#[non_exhaustive]
 pub enum DynamicsChoice {
     /// A trained predictor.
     Learned(Predictor),

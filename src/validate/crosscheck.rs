@@ -60,7 +60,7 @@ pub fn compare_along(
         rapier.set_state(&q, &v)?;
         rapier
             .constraint_snapshot(a)
-            .ok_or_else(|| Error::InvalidState("the Rapier forward pass failed".into()))?;
+            .ok_or_else(|| Error::Diverged("the Rapier forward pass is not finite".into()))?;
         let ours = rapier.contact_report().cloned().unwrap_or_default();
         let theirs = mujoco.forward_report(a)?;
         if ours.contacts != theirs.contacts || ours.active_contacts != theirs.active_contacts {

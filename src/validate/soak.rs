@@ -41,6 +41,7 @@ impl SoakOptions {
 
 /// What a soak run saw.
 #[derive(Debug, Clone, Default, Serialize)]
+#[non_exhaustive]
 pub struct SoakReport {
     pub task: String,
     pub backend: String,

@@ -16,6 +16,7 @@ use super::rows::Rows;
 
 /// How a solve ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
 pub enum SolveStatus {
     /// No constraint rows: the acceleration is the unconstrained one.
     Unconstrained,

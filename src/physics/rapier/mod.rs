@@ -109,6 +109,7 @@ impl RapierSettings {
 /// How contacts and joint limits act.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
+#[non_exhaustive]
 pub enum Contacts {
     /// MuJoCo 3.17's soft-constraint model (impedance, reference acceleration, pyramidal
     /// cones), solved by MuJoCo's Newton method on Rapier's multibody kinematics, integrated

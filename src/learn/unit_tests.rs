@@ -1,15 +1,15 @@
 //! Unit-level checks of the learning pieces: GAE, the PPO and value losses, gradient clipping,
 //! Adam, the normalisers, configuration validation.
 
-use deepsafempc::learn::config::{MappoConfig, StdParam};
-use deepsafempc::learn::gae::{gae, standardize};
-use deepsafempc::learn::loss::{ActorBatch, CriticBatch, actor_loss, value_loss};
-use deepsafempc::learn::nets::{
+use crate::learn::config::{MappoConfig, StdParam};
+use crate::learn::gae::{gae, standardize};
+use crate::learn::loss::{ActorBatch, CriticBatch, actor_loss, value_loss};
+use crate::learn::nets::{
     ActorNet, Dev, HALF_LN_2PI, build_actor, build_critic, gaussian_log_prob, log_std_values,
     mlp_forward,
 };
-use deepsafempc::learn::normalize::{RunningMeanStd, ValueNorm};
-use deepsafempc::learn::params::{Adam, clip_grad_norm, param_count, read_grads, read_params};
+use crate::learn::normalize::{RunningMeanStd, ValueNorm};
+use crate::learn::params::{Adam, clip_grad_norm, param_count, read_grads, read_params};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -290,7 +290,7 @@ fn running_mean_std_merges_batches_like_one_batch() {
 #[test]
 fn orthogonal_init_has_orthonormal_rows_times_the_gain() {
     let mut rng = ChaCha8Rng::seed_from_u64(4);
-    let w = deepsafempc::learn::nets::orthogonal(3, 5, 2.0, &mut rng);
+    let w = crate::learn::nets::orthogonal(3, 5, 2.0, &mut rng);
     for i in 0..3 {
         for j in 0..3 {
             let d: f64 = (0..5)
