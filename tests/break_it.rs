@@ -26,9 +26,7 @@ fn tally(what: &'static str) {
     static COUNTS: Mutex<BTreeMap<&'static str, usize>> = Mutex::new(BTreeMap::new());
     let mut c = COUNTS.lock().unwrap_or_else(|e| e.into_inner());
     *c.entry(what).or_default() += 1;
-    if c.values().sum::<usize>() % 50 == 0 {
-        eprintln!("outcomes so far: {c:?}");
-    }
+    eprintln!("outcomes so far: {c:?}");
 }
 
 /// Cases per property (each `proptest!` block below states its own).

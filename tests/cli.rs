@@ -82,11 +82,12 @@ fn rollout_replays_a_reference_file_in_its_layout() {
         assert_eq!(steps[k].as_array().unwrap().len(), 1000, "{k}");
     }
     assert_eq!(steps["qpos"][0].as_array().unwrap().len(), 9);
-    // The first step happens before ground contact and matches MuJoCo closely.
+    // Target, not a measured value: the first step matches MuJoCo to the file's 6 significant
+    // digits (measured 5e-7 with MuJoCo's contacts on Rapier).
     let r = common::json(src);
     let e =
         (steps["qpos"][0][1].as_f64().unwrap() - r["steps"]["qpos"][0][1].as_f64().unwrap()).abs();
-    assert!(e < 2e-3, "first-step torso z error {e}");
+    assert!(e < 1e-5, "first-step torso z error {e}");
 }
 
 #[test]

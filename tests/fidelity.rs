@@ -57,6 +57,7 @@ fn ant_trajectories() {
     pointwise(&ms);
     // Over 1000 steps single runs are chaotic (a debug and a release build already part after
     // ~100 steps: 0.30 against 0.06 here), so these bounds only catch gross regressions.
+    // Measured-value regression bounds, not targets (the ensembles below are the yardstick).
     check(&ms, "sine: mean planar speed", 0.45);
     check(&ms, "random: mean planar speed", 0.45);
 }

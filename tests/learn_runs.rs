@@ -239,7 +239,7 @@ fn the_lagrange_multiplier_rises_while_the_cost_exceeds_the_limit() {
 #[test]
 fn a_short_training_run_increases_the_return() {
     // HalfCheetah on 200-step episodes: the first iterations score about −15, the last (seeded)
-    // about 300; a clear margin below that must be crossed.
+    // about 300; a clear margin below that must be crossed. Measured-value regression bound.
     let dir = tmp("learning");
     let cfg = MappoConfig {
         n_envs: 4,
