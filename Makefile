@@ -1,6 +1,6 @@
 # deepsafempc — common tasks. Everything is plain cargo underneath.
 
-.PHONY: run run-all demo test bench bench-cli bench-train bench-mpc mpc-table predictors fidelity lint fmt assets render clean mujoco train policies
+.PHONY: slurm-test k8s-validate sweep-headline report-headline run run-all demo test bench bench-cli bench-train bench-mpc mpc-table predictors fidelity lint fmt assets render clean mujoco train policies
 
 run:            ## DeepSafeMPC end to end on HalfCheetah 2x3 (~1 min): report in out/run/halfcheetah-2x3/
 	cargo run --release
@@ -54,6 +54,21 @@ policies:       ## retrain and re-ship the policies exactly as the README lists 
 	tools/ship_policy.sh out/train/halfcheetah-2x3-lag-seed0 halfcheetah-2x3 halfcheetah-2x3-lag
 	tools/ship_policy.sh out/train/halfcheetah-2x3-mujoco-seed0 halfcheetah-2x3 halfcheetah-2x3-mujoco mujoco
 	tools/ship_policy.sh out/train/ant-2x4-mujoco-seed0 ant-2x4 ant-2x4-mujoco mujoco
+
+slurm-test:     ## a real single-node Slurm (Debian's slurm-wlm + munge): a small sweep there and locally, compared bit for bit (root; ~3 min)
+	cargo build --release
+	tools/slurm_test.sh examples/sweeps/slurm-test.json
+
+k8s-validate:   ## the Kubernetes Indexed Job manifest against the API schema (kubernetes-validate from PyPI, offline schemas)
+	cargo build --release
+	python3 -m pip install -q kubernetes-validate==1.37.0
+	target/release/deepsafempc sweep emit examples/sweeps/slurm-test.json --k8s --out out/k8s-validate
+	kubernetes-validate --strict out/k8s-validate/sweep-job.yaml
+
+sweep-headline: ## the README's multi-seed table: 22 jobs (HalfCheetah 5 seeds, Swimmer and Ant 3), ~25 min on 2 cores
+	cargo build --release
+	target/release/deepsafempc sweep run examples/sweeps/headline.json --jobs 2
+	target/release/deepsafempc report out/sweeps/headline
 
 fidelity:       ## Rapier vs MuJoCo tables, ensembles included
 	cargo run --release -- fidelity --ensemble

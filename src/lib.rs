@@ -16,6 +16,8 @@ pub mod learn;
 pub mod mpc;
 pub mod physics;
 pub mod safe;
+pub mod stats;
+pub mod sweep;
 pub mod validate;
 pub mod viz;
 

@@ -14,6 +14,7 @@ mod render;
 mod rollout;
 mod run;
 mod soak;
+mod sweep;
 mod tasks;
 mod train;
 
@@ -71,6 +72,12 @@ pub enum Command {
     /// Random actions (extreme ones included) and state perturbations for N steps per task on
     /// each backend: divergences caught, non-finite outputs (must be 0), steps/s.
     Soak(soak::SoakArgs),
+    /// Sweeps over tasks, seeds, methods, budgets and backends: plan, run locally, emit Slurm or
+    /// Kubernetes jobs, compare outputs.
+    Sweep(sweep::SweepArgs),
+    /// Statistics over seeds of finished sweep jobs: mean, median, IQM with bootstrap intervals,
+    /// probability of improvement, learning curves with bands.
+    Report(sweep::ReportArgs),
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -340,5 +347,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Plot(a)) => train::plot(a),
         Some(Command::Predictor(a)) => predictor::run(a),
         Some(Command::Soak(a)) => soak::run(a),
+        Some(Command::Sweep(a)) => sweep::run(a),
+        Some(Command::Report(a)) => sweep::report(a),
     }
 }

@@ -146,6 +146,136 @@ pub fn write_panels_on(path: &Path, title: &str, axis: &XAxis, panels: &[Panel])
     })
 }
 
+/// Distinct line colours, in order.
+pub const COLORS: [&str; 6] = [
+    "#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b",
+];
+
+/// A curve with an interval band: `mean[i]` at `x[i]`, the band between `low[i]` and
+/// `high[i]`; non-finite entries are gaps.
+pub struct Band {
+    pub label: String,
+    pub x: Vec<f64>,
+    pub mean: Vec<f64>,
+    pub low: Vec<f64>,
+    pub high: Vec<f64>,
+}
+
+/// Stacked panels of curves with shaded interval bands against a shared numeric x axis.
+pub fn write_band_chart(
+    path: &Path,
+    title: &str,
+    x_name: &str,
+    panels: &[(&str, &[Band])],
+) -> Result<()> {
+    let (w, ph, left, right) = (800.0, 180.0, 70.0, 20.0);
+    let plot_w = w - left - right;
+    let h = 30.0 + panels.len() as f64 * (ph + 30.0);
+    let mut s = format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" font-family=\"sans-serif\" font-size=\"11\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n<text x=\"{left}\" y=\"16\" font-size=\"13\">{title}</text>\n"
+    );
+    let finite = |v: &[f64]| {
+        v.iter()
+            .copied()
+            .filter(|x| x.is_finite())
+            .collect::<Vec<_>>()
+    };
+    for (p, (name, bands)) in panels.iter().enumerate() {
+        let y0 = 30.0 + p as f64 * (ph + 30.0);
+        let xs: Vec<f64> = bands.iter().flat_map(|b| finite(&b.x)).collect();
+        let ys: Vec<f64> = bands
+            .iter()
+            .flat_map(|b| {
+                finite(&b.low)
+                    .into_iter()
+                    .chain(finite(&b.high))
+                    .chain(finite(&b.mean))
+            })
+            .collect();
+        let range = |v: &[f64]| {
+            let (lo, hi) = v
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+                    (a.min(*x), b.max(*x))
+                });
+            if !lo.is_finite() {
+                (0.0, 1.0)
+            } else if hi - lo < 1e-9 {
+                (lo - 0.5, hi + 0.5)
+            } else {
+                (lo, hi)
+            }
+        };
+        let ((x_lo, x_hi), (y_lo, y_hi)) = (range(&xs), range(&ys));
+        let px = |x: f64| left + plot_w * (x - x_lo) / (x_hi - x_lo);
+        let py = |y: f64| y0 + 15.0 + ph * (1.0 - (y - y_lo) / (y_hi - y_lo));
+        s += &format!(
+            "<rect x=\"{left}\" y=\"{:.1}\" width=\"{plot_w}\" height=\"{ph}\" fill=\"none\" stroke=\"#bbb\"/>\n<text x=\"{left}\" y=\"{:.1}\">{name}</text>\n<text x=\"4\" y=\"{:.1}\">{y_hi:.1}</text><text x=\"4\" y=\"{:.1}\">{y_lo:.1}</text>\n<text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"end\">{x_name} = {x_hi:.3e}</text>\n",
+            y0 + 15.0,
+            y0 + 11.0,
+            y0 + 24.0,
+            y0 + 15.0 + ph,
+            left + plot_w,
+            y0 + 15.0 + ph + 12.0
+        );
+        for (k, b) in bands.iter().enumerate() {
+            let color = COLORS[k % COLORS.len()];
+            // The band: one closed polygon per run of points where both bounds are finite.
+            let both: Vec<f64> = (0..b.x.len())
+                .map(|i| {
+                    if b.low[i].is_finite() && b.high[i].is_finite() && b.x[i].is_finite() {
+                        0.0
+                    } else {
+                        f64::NAN
+                    }
+                })
+                .collect();
+            for run in finite_runs(&both) {
+                let upper = run
+                    .clone()
+                    .map(|i| format!("{:.1},{:.1}", px(b.x[i]), py(b.high[i])));
+                let lower = run
+                    .clone()
+                    .rev()
+                    .map(|i| format!("{:.1},{:.1}", px(b.x[i]), py(b.low[i])));
+                let pts: Vec<String> = upper.chain(lower).collect();
+                s += &format!(
+                    "<polygon fill=\"{color}\" fill-opacity=\"0.18\" stroke=\"none\" points=\"{}\"/>\n",
+                    pts.join(" ")
+                );
+            }
+            for run in finite_runs(&b.mean) {
+                if run.len() == 1 {
+                    s += &format!(
+                        "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"1.5\" fill=\"{color}\"/>\n",
+                        px(b.x[run.start]),
+                        py(b.mean[run.start])
+                    );
+                    continue;
+                }
+                let pts: Vec<String> = run
+                    .map(|i| format!("{:.1},{:.1}", px(b.x[i]), py(b.mean[i])))
+                    .collect();
+                s += &format!(
+                    "<polyline fill=\"none\" stroke=\"{color}\" stroke-width=\"1.4\" points=\"{}\"/>\n",
+                    pts.join(" ")
+                );
+            }
+            s += &format!(
+                "<text x=\"{:.1}\" y=\"{:.1}\" fill=\"{color}\">{}</text>\n",
+                left + 150.0,
+                y0 + 11.0 + 12.0 * k as f64,
+                b.label
+            );
+        }
+    }
+    s += "</svg>\n";
+    std::fs::write(path, s).map_err(|source| Error::Io {
+        path: path.into(),
+        source,
+    })
+}
+
 /// Index ranges of the maximal runs of finite values.
 fn finite_runs(values: &[f64]) -> Vec<std::ops::Range<usize>> {
     let mut runs = Vec::new();

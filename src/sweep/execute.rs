@@ -1,0 +1,342 @@
+//! Running one job, idempotently, and comparing two result trees.
+//!
+//! ```text
+//! OUT/jobs/<folder>/job.json           the job (its hash names the folder)
+//! OUT/jobs/<folder>/train/             the training run (run.json, metrics, checkpoint, policy)
+//! OUT/jobs/<folder>/eval_<mode>.json   each evaluation's full report (with MPC timings)
+//! OUT/jobs/<folder>/predictor/         the predictor fitted for the MPC evaluations
+//! OUT/jobs/<folder>/result.json        the seed-fixed numbers, written last: the job is done
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use super::spec::{EvalMode, Job, Method};
+use crate::env::{BackendKind, EnvConfig, TaskId};
+use crate::error::{Error, Result};
+use crate::learn::run::read_metrics;
+use crate::learn::{LagrangianConfig, MappoConfig, Predictor, PredictorConfig, TrainOptions};
+use crate::mpc::{MpcMode, MpcSettings};
+use crate::physics::RapierSettings;
+use crate::physics::rapier::Contacts;
+use crate::safe::{
+    AggregateOptions, DynamicsChoice, SafeEvalOptions, aggregate_and_train, evaluate_safe,
+};
+
+pub const JOB_FILE: &str = "job.json";
+pub const RESULT_FILE: &str = "result.json";
+
+/// What [`run_job`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[non_exhaustive]
+pub enum JobOutcome {
+    /// `result.json` was already there.
+    AlreadyDone,
+    /// Ran (possibly resuming a killed attempt) and wrote `result.json`.
+    Done,
+}
+
+/// One evaluation's seed-fixed numbers.
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
+pub struct EvalResult {
+    pub mode: String,
+    pub horizon: usize,
+    pub mean_return: f64,
+    pub mean_cost: f64,
+    pub mean_length: f64,
+    pub returns: Vec<f64>,
+    pub costs: Vec<f64>,
+    /// MPC fallbacks (0 with the sweep's unbounded time budget unless a QP fails).
+    pub fallbacks: usize,
+}
+
+/// A finished job: everything in it is fixed by the job's configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
+pub struct JobResult {
+    pub id: String,
+    pub job: Job,
+    /// Per training iteration: env steps, mean return and cost of the episodes that finished
+    /// in it (null when none did).
+    pub curve: Vec<(u64, Option<f64>, Option<f64>)>,
+    pub evals: Vec<EvalResult>,
+    /// FNV-1a over the bits of the trained actors' weights.
+    pub policy_checksum: String,
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
+    move |source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// Writes `text` to `path` through a temporary file and a rename (a kill leaves the old file or
+/// none, never half of one).
+fn write_atomic(path: &Path, text: &str) -> Result<()> {
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, text).map_err(io(&tmp))?;
+    std::fs::rename(&tmp, path).map_err(io(path))
+}
+
+/// The job's environment.
+pub fn env_config(job: &Job) -> Result<EnvConfig> {
+    let task: TaskId = job.task.parse()?;
+    let mut env = EnvConfig::new(task);
+    env.backend = match job.backend.as_str() {
+        "rapier" => BackendKind::default(),
+        "rapier-rigid" => {
+            BackendKind::Rapier(RapierSettings::default().with_contacts(Contacts::Rapier))
+        }
+        #[cfg(feature = "mujoco")]
+        "mujoco" => BackendKind::Mujoco,
+        other => {
+            return Err(Error::setting(
+                "job.backend",
+                other,
+                "rapier, rapier-rigid, or mujoco in a build with --features mujoco",
+            ));
+        }
+    };
+    Ok(env)
+}
+
+/// The job's MAPPO configuration: defaults, the grid's overrides, the method.
+pub fn mappo_config(job: &Job) -> Result<MappoConfig> {
+    let mut v = serde_json::to_value(MappoConfig::default()).expect("serialises");
+    for (k, x) in &job.config {
+        v[k] = x.clone();
+    }
+    let mut cfg: MappoConfig =
+        serde_json::from_value(v).map_err(|e| Error::Config(format!("job config: {e}")))?;
+    if let Method::MappoLagrangian { cost_limit } = job.method {
+        cfg.lagrangian = Some(LagrangianConfig {
+            cost_limit,
+            ..LagrangianConfig::default()
+        });
+    }
+    cfg.validate()?;
+    Ok(cfg)
+}
+
+/// Runs `job` in `dir`: trains (resuming from a checkpoint if one is there), evaluates the
+/// policy alone and under each MPC mode (fitting a predictor first), and writes `result.json`
+/// last. Each step whose output exists is skipped, so a killed job redoes only what is missing.
+pub fn run_job(job: &Job, dir: &Path, progress: &mut dyn FnMut(&str)) -> Result<JobOutcome> {
+    std::fs::create_dir_all(dir).map_err(io(dir))?;
+    let job_path = dir.join(JOB_FILE);
+    let text = serde_json::to_string_pretty(job).expect("job serialises");
+    match std::fs::read_to_string(&job_path) {
+        Ok(existing) if existing != text => {
+            return Err(Error::Config(format!(
+                "{} holds another job; a job's folder is named by its configuration",
+                dir.display()
+            )));
+        }
+        Ok(_) => {}
+        Err(_) => write_atomic(&job_path, &text)?,
+    }
+    if dir.join(RESULT_FILE).is_file() {
+        return Ok(JobOutcome::AlreadyDone);
+    }
+    let env = env_config(job)?;
+    let train_dir = dir.join("train");
+    let resume = train_dir
+        .join(crate::learn::checkpoint::CHECKPOINT_FILE)
+        .is_file();
+    progress(if resume {
+        "training (resumed)"
+    } else {
+        "training"
+    });
+    let opts = TrainOptions {
+        env: env.clone(),
+        cfg: mappo_config(job)?,
+        seed: job.seed,
+        total_steps: job.steps,
+        out_dir: train_dir.clone(),
+        resume,
+    };
+    crate::learn::train(&opts, &mut |m| {
+        progress(&format!("training: {} env steps", m.env_steps));
+    })?;
+    let policy = crate::learn::load_policy(&train_dir)?;
+    let predictor = if job.needs_predictor() {
+        Some(fitted_predictor(job, &env, policy.as_ref(), dir, progress)?)
+    } else {
+        None
+    };
+    let mut evals = Vec::new();
+    for mode in &job.evals {
+        progress(&format!("evaluating {}", mode.label()));
+        evals.push(evaluate_mode(
+            job,
+            &env,
+            policy.as_ref(),
+            predictor.as_ref(),
+            mode,
+            dir,
+        )?);
+    }
+    let result = JobResult {
+        id: job.id(),
+        job: job.clone(),
+        curve: read_metrics(&train_dir)?
+            .iter()
+            .map(|m| (m.env_steps, m.episode_return, m.episode_cost))
+            .collect(),
+        evals,
+        policy_checksum: policy_checksum(&train_dir)?,
+    };
+    write_atomic(
+        &dir.join(RESULT_FILE),
+        &serde_json::to_string_pretty(&result).expect("result serialises"),
+    )?;
+    Ok(JobOutcome::Done)
+}
+
+/// MPC settings of the sweep's evaluations: the mode and horizon asked for, and no time budget,
+/// so that no fallback depends on how busy the machine is.
+fn mpc_settings(mode: &EvalMode) -> MpcSettings {
+    MpcSettings {
+        mode: match mode.mpc.as_str() {
+            "filter" => MpcMode::Filter,
+            "paper" => MpcMode::Paper,
+            _ => MpcMode::Off,
+        },
+        horizon: mode.horizon.max(1),
+        time_budget_ms: 1e12,
+        ..MpcSettings::default()
+    }
+}
+
+fn fitted_predictor(
+    job: &Job,
+    env: &EnvConfig,
+    policy: &dyn crate::learn::JointPolicy,
+    dir: &Path,
+    progress: &mut dyn FnMut(&str),
+) -> Result<Predictor> {
+    let path = dir
+        .join("predictor")
+        .join(crate::learn::predictor::PREDICTOR_FILE);
+    if path.is_file() {
+        return Predictor::load(&path);
+    }
+    let plan = &job.predictor;
+    let mut cfg = serde_json::to_value(PredictorConfig::default()).expect("serialises");
+    for (k, x) in &plan.config {
+        cfg[k] = x.clone();
+    }
+    let predictor: PredictorConfig = serde_json::from_value(cfg)
+        .map_err(|e| Error::Config(format!("job predictor config: {e}")))?;
+    let opts = AggregateOptions {
+        settings: mpc_settings(&EvalMode {
+            mpc: "filter".into(),
+            horizon: MpcSettings::default().horizon,
+        }),
+        perturbed_episodes: plan.perturbed_episodes,
+        rounds: plan.rounds,
+        filter_episodes: plan.filter_episodes,
+        seed: plan.seed,
+        predictor,
+        ..AggregateOptions::default()
+    };
+    let agg = aggregate_and_train(policy, env, &opts, &mut |msg, _| {
+        progress(&format!("predictor: {msg}"))
+    })?;
+    std::fs::create_dir_all(path.parent().expect("has a parent")).map_err(io(dir))?;
+    agg.training.predictor.save(&path)?;
+    Ok(agg.training.predictor)
+}
+
+fn evaluate_mode(
+    job: &Job,
+    env: &EnvConfig,
+    policy: &dyn crate::learn::JointPolicy,
+    predictor: Option<&Predictor>,
+    mode: &EvalMode,
+    dir: &Path,
+) -> Result<EvalResult> {
+    let mut dynamics = match predictor {
+        Some(p) if mode.mpc != "off" => DynamicsChoice::Learned(p.clone()),
+        _ => DynamicsChoice::Simulator,
+    };
+    let opts = SafeEvalOptions::new(job.eval_episodes, job.eval_seed, mpc_settings(mode));
+    let report = evaluate_safe(policy, env, &mut dynamics, opts)?;
+    write_atomic(
+        &dir.join(format!("eval_{}.json", mode.label())),
+        &serde_json::to_string_pretty(&report).expect("report serialises"),
+    )?;
+    let e = &report.eval;
+    Ok(EvalResult {
+        mode: mode.mpc.clone(),
+        horizon: mode.horizon,
+        mean_return: e.mean_return,
+        mean_cost: e.mean_cost,
+        mean_length: e.mean_length,
+        returns: e.episodes.iter().map(|s| s.ret).collect(),
+        costs: e.episodes.iter().map(|s| s.cost).collect(),
+        fallbacks: report.mpc.fallbacks,
+    })
+}
+
+/// FNV-1a over the bits of every actor tensor of the run's policy file, in name order.
+fn policy_checksum(train_dir: &Path) -> Result<String> {
+    let f = crate::learn::tensorfile::TensorFile::read(
+        &train_dir.join(crate::learn::checkpoint::POLICY_FILE),
+    )?;
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for name in f.names()? {
+        let len = f.shape(&name)?.iter().product();
+        let bits: Vec<u64> = match f.f32(&name, len) {
+            Ok(v) => v.iter().map(|x| u64::from(x.to_bits())).collect(),
+            Err(_) => f.f64(&name, len)?.iter().map(|x| x.to_bits()).collect(),
+        };
+        for b in name.bytes().map(u64::from).chain(bits) {
+            for byte in b.to_le_bytes() {
+                h ^= u64::from(byte);
+                h = h.wrapping_mul(0x0000_0100_0000_01b3);
+            }
+        }
+    }
+    Ok(format!("{h:016x}"))
+}
+
+/// The job folders of a sweep output (`OUT/jobs/*`) holding a `result.json`, sorted.
+pub fn result_folders(out: &Path) -> Result<Vec<PathBuf>> {
+    let jobs = out.join("jobs");
+    let mut v: Vec<PathBuf> = std::fs::read_dir(&jobs)
+        .map_err(io(&jobs))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.join(RESULT_FILE).is_file())
+        .collect();
+    v.sort();
+    Ok(v)
+}
+
+/// Compares two sweep outputs job by job: the lines name every job missing on one side or whose
+/// `result.json` differs (empty: identical).
+pub fn compare_results(a: &Path, b: &Path) -> Result<Vec<String>> {
+    let names = |out: &Path| -> Result<std::collections::BTreeSet<String>> {
+        Ok(result_folders(out)?
+            .iter()
+            .filter_map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
+            .collect())
+    };
+    let (na, nb) = (names(a)?, names(b)?);
+    let mut diff = Vec::new();
+    for n in na.symmetric_difference(&nb) {
+        diff.push(format!("{n}: finished on one side only"));
+    }
+    for n in na.intersection(&nb) {
+        let read = |root: &Path| {
+            let p = root.join("jobs").join(n).join(RESULT_FILE);
+            std::fs::read_to_string(&p).map_err(io(&p))
+        };
+        if read(a)? != read(b)? {
+            diff.push(format!("{n}: result.json differs"));
+        }
+    }
+    Ok(diff)
+}

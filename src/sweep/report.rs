@@ -1,0 +1,426 @@
+//! `report`: statistics over seeds of finished jobs, per task and method — mean, median and IQM
+//! of the evaluation return and cost with stratified-bootstrap 95 % intervals, the probability
+//! of improvement between methods, learning curves with interval bands, as markdown, JSON and
+//! SVG.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use super::execute::{JobResult, RESULT_FILE};
+use crate::error::{Error, Result};
+use crate::stats::{
+    Interval, iqm, mean, median, probability_of_improvement_interval, stratified_bootstrap,
+};
+
+/// Bootstrap resamples per interval.
+pub const BOOTSTRAP_REPS: usize = 2000;
+
+/// Mean, median and IQM of one metric over seeds.
+#[derive(Debug, Clone, Serialize)]
+pub struct MetricStats {
+    pub mean: Interval,
+    pub median: Interval,
+    pub iqm: Interval,
+}
+
+/// One row: a task, a method (training method + evaluation mode), its seeds' figures.
+#[derive(Debug, Clone, Serialize)]
+pub struct GroupStats {
+    pub task: String,
+    /// e.g. `mappo`, `mappo-lag25`, `mappo + filter-h10`.
+    pub method: String,
+    pub backend: String,
+    pub steps: u64,
+    /// The grid's `MappoConfig` overrides (`{}`: the defaults); runs with different overrides
+    /// are different rows.
+    pub config: String,
+    pub seeds: Vec<u64>,
+    pub episode_return: MetricStats,
+    pub episode_cost: MetricStats,
+    pub returns: Vec<f64>,
+    pub costs: Vec<f64>,
+}
+
+/// P(method a beats method b) on one task: higher return, and lower cost.
+#[derive(Debug, Clone, Serialize)]
+pub struct Improvement {
+    pub task: String,
+    pub a: String,
+    pub b: String,
+    pub higher_return: Interval,
+    pub lower_cost: Interval,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Report {
+    pub runs: usize,
+    pub groups: Vec<GroupStats>,
+    pub improvements: Vec<Improvement>,
+}
+
+/// Every `result.json` under the given folders: a job folder, a sweep output (`jobs/*`), or any
+/// folder above them.
+pub fn find_results(dirs: &[PathBuf]) -> Result<Vec<JobResult>> {
+    fn walk(dir: &Path, out: &mut Vec<PathBuf>, depth: usize) {
+        if dir.join(RESULT_FILE).is_file() {
+            out.push(dir.join(RESULT_FILE));
+            return;
+        }
+        if depth == 0 {
+            return;
+        }
+        if let Ok(entries) = std::fs::read_dir(dir) {
+            let mut subs: Vec<PathBuf> = entries
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.is_dir())
+                .collect();
+            subs.sort();
+            for s in subs {
+                walk(&s, out, depth - 1);
+            }
+        }
+    }
+    let mut files = Vec::new();
+    for d in dirs {
+        walk(d, &mut files, 3);
+    }
+    files.sort();
+    files.dedup();
+    files
+        .iter()
+        .map(|p| {
+            let text = std::fs::read_to_string(p).map_err(|source| Error::Io {
+                path: p.clone(),
+                source,
+            })?;
+            serde_json::from_str(&text).map_err(|e| Error::Checkpoint {
+                path: p.clone(),
+                message: format!("not a sweep job result: {e}"),
+            })
+        })
+        .collect()
+}
+
+fn metric(values: &[f64], seed: u64) -> MetricStats {
+    let strata = [values.to_vec()];
+    MetricStats {
+        mean: stratified_bootstrap(&strata, &mean, BOOTSTRAP_REPS, seed),
+        median: stratified_bootstrap(&strata, &median, BOOTSTRAP_REPS, seed + 1),
+        iqm: stratified_bootstrap(&strata, &iqm, BOOTSTRAP_REPS, seed + 2),
+    }
+}
+
+/// The row name of a job's evaluation.
+fn row_method(r: &JobResult, eval: &super::execute::EvalResult) -> String {
+    if eval.mode == "off" {
+        r.job.method.label()
+    } else {
+        format!("{} + {}-h{}", r.job.method.label(), eval.mode, eval.horizon)
+    }
+}
+
+/// Groups results by (task, method, backend, budget) and computes the statistics.
+pub fn build_report(results: &[JobResult]) -> Report {
+    type Key = (String, String, String, u64, String);
+    type Seeds = (Vec<u64>, Vec<f64>, Vec<f64>);
+    let mut groups: BTreeMap<Key, Seeds> = BTreeMap::new();
+    for r in results {
+        let config = serde_json::to_string(&r.job.config).expect("serialises");
+        for e in &r.evals {
+            let key = (
+                r.job.task.clone(),
+                row_method(r, e),
+                r.job.backend.clone(),
+                r.job.steps,
+                config.clone(),
+            );
+            let g = groups.entry(key).or_default();
+            g.0.push(r.job.seed);
+            g.1.push(e.mean_return);
+            g.2.push(e.mean_cost);
+        }
+    }
+    let stats: Vec<GroupStats> = groups
+        .into_iter()
+        .enumerate()
+        .map(
+            |(i, ((task, method, backend, steps, config), (seeds, returns, costs)))| GroupStats {
+                episode_return: metric(&returns, 10 * i as u64),
+                episode_cost: metric(&costs, 10 * i as u64 + 5),
+                task,
+                method,
+                backend,
+                steps,
+                config,
+                seeds,
+                returns,
+                costs,
+            },
+        )
+        .collect();
+    let mut improvements = Vec::new();
+    for (i, a) in stats.iter().enumerate() {
+        for b in stats.iter().skip(i + 1) {
+            if (&a.task, &a.backend, a.steps, &a.config)
+                != (&b.task, &b.backend, b.steps, &b.config)
+            {
+                continue;
+            }
+            let neg = |v: &[f64]| v.iter().map(|x| -x).collect::<Vec<_>>();
+            improvements.push(Improvement {
+                task: a.task.clone(),
+                a: a.method.clone(),
+                b: b.method.clone(),
+                higher_return: probability_of_improvement_interval(
+                    std::slice::from_ref(&a.returns),
+                    std::slice::from_ref(&b.returns),
+                    BOOTSTRAP_REPS,
+                    7,
+                ),
+                lower_cost: probability_of_improvement_interval(
+                    &[neg(&a.costs)],
+                    &[neg(&b.costs)],
+                    BOOTSTRAP_REPS,
+                    8,
+                ),
+            });
+        }
+    }
+    Report {
+        runs: results.len(),
+        groups: stats,
+        improvements,
+    }
+}
+
+fn fmt(i: &Interval) -> String {
+    format!("{:.1} [{:.1}, {:.1}]", i.estimate, i.low, i.high)
+}
+
+/// The report as a markdown document.
+pub fn markdown(r: &Report) -> String {
+    let mut s = format!(
+        "# Sweep report\n\n{} runs. Per task and method: evaluation return and cost over seeds (the mean of each run's deterministic evaluation episodes), as estimate [95 % stratified-bootstrap interval, {BOOTSTRAP_REPS} resamples].\n\n",
+        r.runs
+    );
+    s += "| task | method | backend | steps | config | seeds | return: mean | median | IQM | cost: mean | median | IQM |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+    for g in &r.groups {
+        s += &format!(
+            "| {} | {} | {} | {:.0e} | `{}` | {} | {} | {} | {} | {} | {} | {} |\n",
+            g.task,
+            g.method,
+            g.backend,
+            g.steps as f64,
+            g.config,
+            g.seeds.len(),
+            fmt(&g.episode_return.mean),
+            fmt(&g.episode_return.median),
+            fmt(&g.episode_return.iqm),
+            fmt(&g.episode_cost.mean),
+            fmt(&g.episode_cost.median),
+            fmt(&g.episode_cost.iqm),
+        );
+    }
+    if !r.improvements.is_empty() {
+        s += "\nProbability of improvement P(A > B) over seeds (Mann–Whitney, with its bootstrap interval): a higher return, and a lower cost.\n\n| task | A | B | P(return A > B) | P(cost A < B) |\n|---|---|---|---|---|\n";
+        for p in &r.improvements {
+            let f = |i: &Interval| format!("{:.2} [{:.2}, {:.2}]", i.estimate, i.low, i.high);
+            s += &format!(
+                "| {} | {} | {} | {} | {} |\n",
+                p.task,
+                p.a,
+                p.b,
+                f(&p.higher_return),
+                f(&p.lower_cost)
+            );
+        }
+    }
+    s
+}
+
+/// Learning curves per task: each training method's mean episode return and cost per
+/// iteration over seeds, with a 95 % bootstrap band (one SVG per task).
+pub fn write_curves(results: &[JobResult], dir: &Path) -> Result<Vec<PathBuf>> {
+    use crate::viz::plot::{Band, write_band_chart};
+    let mut by_task: BTreeMap<String, BTreeMap<String, Vec<&JobResult>>> = BTreeMap::new();
+    for r in results {
+        by_task
+            .entry(r.job.task.clone())
+            .or_default()
+            .entry(format!(
+                "{} ({}, {:.0e} steps{})",
+                r.job.method.label(),
+                r.job.backend,
+                r.job.steps as f64,
+                if r.job.config.is_empty() {
+                    String::new()
+                } else {
+                    format!(
+                        ", {}",
+                        serde_json::to_string(&r.job.config).expect("serialises")
+                    )
+                }
+            ))
+            .or_default()
+            .push(r);
+    }
+    let mut files = Vec::new();
+    for (task, methods) in by_task {
+        let mut bands: [Vec<Band>; 2] = [Vec::new(), Vec::new()];
+        for (label, runs) in &methods {
+            let len = runs.iter().map(|r| r.curve.len()).min().unwrap_or(0);
+            for (k, band) in bands.iter_mut().enumerate() {
+                let (mut x, mut m, mut lo, mut hi) =
+                    (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+                for i in 0..len {
+                    let v: Vec<f64> = runs
+                        .iter()
+                        .filter_map(|r| if k == 0 { r.curve[i].1 } else { r.curve[i].2 })
+                        .collect();
+                    let ci = stratified_bootstrap(std::slice::from_ref(&v), &mean, 500, i as u64);
+                    x.push(runs[0].curve[i].0 as f64);
+                    m.push(if v.is_empty() { f64::NAN } else { ci.estimate });
+                    lo.push(ci.low);
+                    hi.push(ci.high);
+                }
+                band.push(Band {
+                    label: format!("{label}, {} seeds", runs.len()),
+                    x,
+                    mean: m,
+                    low: lo,
+                    high: hi,
+                });
+            }
+        }
+        let path = dir.join(format!("curves_{task}.svg"));
+        write_band_chart(
+            &path,
+            &format!(
+                "{task}: training episode return and cost (mean over seeds, 95 % bootstrap band)"
+            ),
+            "env steps",
+            &[("episode return", &bands[0]), ("episode cost", &bands[1])],
+        )?;
+        files.push(path);
+    }
+    Ok(files)
+}
+
+/// Writes `report.md`, `report.json` and the curves into `dir`; returns the markdown path.
+pub fn write_report(results: &[JobResult], dir: &Path) -> Result<PathBuf> {
+    std::fs::create_dir_all(dir).map_err(|source| Error::Io {
+        path: dir.into(),
+        source,
+    })?;
+    let report = build_report(results);
+    let curves = write_curves(results, dir)?;
+    let mut md = markdown(&report);
+    for c in &curves {
+        if let Some(name) = c.file_name() {
+            md += &format!("\n![{0}]({0})\n", name.to_string_lossy());
+        }
+    }
+    let json = dir.join("report.json");
+    std::fs::write(
+        &json,
+        serde_json::to_string_pretty(&report).expect("serialises"),
+    )
+    .map_err(|source| Error::Io {
+        path: json.clone(),
+        source,
+    })?;
+    let path = dir.join("report.md");
+    std::fs::write(&path, md).map_err(|source| Error::Io {
+        path: path.clone(),
+        source,
+    })?;
+    Ok(path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sweep::execute::EvalResult;
+    use crate::sweep::spec::{EvalMode, Method, PredictorPlan};
+
+    fn result(method: Method, seed: u64, ret: f64, cost: f64) -> JobResult {
+        let job = crate::sweep::Job {
+            task: "swimmer-2x1".into(),
+            seed,
+            steps: 300,
+            backend: "rapier".into(),
+            method,
+            config: Default::default(),
+            eval_episodes: 1,
+            eval_seed: 0,
+            evals: vec![EvalMode {
+                mpc: "off".into(),
+                horizon: 0,
+            }],
+            predictor: PredictorPlan::default(),
+        };
+        JobResult {
+            id: job.id(),
+            curve: (1..=3)
+                .map(|i| {
+                    (
+                        100 * i,
+                        Some(ret * i as f64 / 3.0),
+                        if i == 2 { None } else { Some(cost) },
+                    )
+                })
+                .collect(),
+            evals: vec![EvalResult {
+                mode: "off".into(),
+                horizon: 0,
+                mean_return: ret,
+                mean_cost: cost,
+                mean_length: 1000.0,
+                returns: vec![ret],
+                costs: vec![cost],
+                fallbacks: 0,
+            }],
+            policy_checksum: String::new(),
+            job,
+        }
+    }
+
+    #[test]
+    fn groups_seeds_compares_methods_and_draws_bands() {
+        let lag = Method::MappoLagrangian { cost_limit: 25.0 };
+        let results: Vec<JobResult> = (0..4)
+            .map(|s| result(Method::Mappo, s, 10.0 + s as f64, 50.0))
+            .chain((0..4).map(|s| result(lag.clone(), s, 5.0 + s as f64, 10.0)))
+            .collect();
+        let r = build_report(&results);
+        assert_eq!(r.groups.len(), 2);
+        let mappo = r.groups.iter().find(|g| g.method == "mappo").unwrap();
+        assert_eq!(mappo.seeds, vec![0, 1, 2, 3]);
+        assert_eq!(mappo.episode_return.mean.estimate, 11.5);
+        assert_eq!(mappo.episode_return.iqm.estimate, 11.5);
+        let i = &mappo.episode_return.mean;
+        assert!(i.low >= 10.0 && i.high <= 13.0 && i.low < i.high, "{i:?}");
+        // MAPPO always has the higher return, the Lagrangian always the lower cost.
+        let p = &r.improvements[0];
+        let mappo_first = p.a == "mappo";
+        assert_eq!(
+            p.higher_return.estimate,
+            if mappo_first { 1.0 } else { 0.0 }
+        );
+        assert_eq!(p.lower_cost.estimate, if mappo_first { 0.0 } else { 1.0 });
+        let dir = std::env::temp_dir().join(format!("dsm-report-{}", std::process::id()));
+        let md = std::fs::read_to_string(write_report(&results, &dir).unwrap()).unwrap();
+        assert!(
+            md.contains("| swimmer-2x1 | mappo | rapier | 3e2 | `{}` | 4 | 11.5 ["),
+            "{md}"
+        );
+        let svg = std::fs::read_to_string(dir.join("curves_swimmer-2x1.svg")).unwrap();
+        // Two methods × (return band + mean line) and the cost curve split by its gap.
+        assert_eq!(svg.matches("<polygon").count(), 2 + 2 * 2, "{svg}");
+        assert_eq!(svg.matches("<polyline").count(), 2, "{svg}");
+        assert_eq!(svg.matches("<circle").count(), 2 * 2);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

@@ -1,0 +1,395 @@
+//! The sweep spec (JSON) and its expansion into jobs.
+//!
+//! ```json
+//! {
+//!   "name": "headline",
+//!   "grids": [{
+//!     "tasks": ["halfcheetah-2x3"], "seeds": [0, 1, 2, 3, 4], "steps": [500000],
+//!     "backends": ["rapier"],
+//!     "methods": [{"kind": "mappo"}, {"kind": "mappo-lagrangian", "cost_limits": [25]}],
+//!     "config": {"n_envs": 10},
+//!     "eval": {"episodes": 10, "seed": 10000, "mpc": [{"mode": "filter", "horizons": [10]}]}
+//!   }]
+//! }
+//! ```
+//!
+//! A grid is the product tasks × seeds × steps × backends × methods (each cost limit of a
+//! Lagrangian method its own method); the sweep is the union of its grids' jobs (duplicates
+//! dropped), in spec order. Evaluations belong to their job: after training, the deterministic
+//! policy alone (`off`), then each MPC mode and horizon (with a predictor fitted to the policy
+//! first).
+
+use serde::{Deserialize, Serialize};
+
+use crate::env::TaskId;
+use crate::error::{Error, Result};
+
+/// The whole spec.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SweepSpec {
+    /// Names the sweep (the default output folder, job names on the cluster).
+    pub name: String,
+    pub grids: Vec<Grid>,
+}
+
+/// One product of settings.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Grid {
+    pub tasks: Vec<String>,
+    pub seeds: Vec<u64>,
+    /// Env-step budgets.
+    pub steps: Vec<u64>,
+    /// `rapier` (MuJoCo's contacts on Rapier, the default), `rapier-rigid` (Rapier's own
+    /// contacts) or `mujoco` (a `--features mujoco` build).
+    #[serde(default = "default_backends")]
+    pub backends: Vec<String>,
+    pub methods: Vec<MethodSpec>,
+    /// `MappoConfig` fields to override (omitted ones keep their defaults).
+    #[serde(default)]
+    pub config: serde_json::Map<String, serde_json::Value>,
+    #[serde(default)]
+    pub eval: EvalSpec,
+    /// The predictor's data loop before MPC evaluations.
+    #[serde(default)]
+    pub predictor: PredictorPlan,
+}
+
+fn default_backends() -> Vec<String> {
+    vec!["rapier".into()]
+}
+
+/// A method of the grid; a Lagrangian method lists its cost limits.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum MethodSpec {
+    Mappo,
+    MappoLagrangian { cost_limits: Vec<f64> },
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EvalSpec {
+    /// Deterministic episodes per evaluation, reset seeds `seed, seed + 1, ...`.
+    #[serde(default = "ten")]
+    pub episodes: usize,
+    #[serde(default = "eval_seed")]
+    pub seed: u64,
+    /// MPC evaluations besides the policy alone.
+    #[serde(default)]
+    pub mpc: Vec<MpcEvalSpec>,
+}
+
+impl Default for EvalSpec {
+    fn default() -> Self {
+        Self {
+            episodes: 10,
+            seed: 10_000,
+            mpc: Vec::new(),
+        }
+    }
+}
+
+fn ten() -> usize {
+    10
+}
+
+fn eval_seed() -> u64 {
+    10_000
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MpcEvalSpec {
+    /// `filter` or `paper`.
+    pub mode: String,
+    pub horizons: Vec<usize>,
+}
+
+/// The predictor's data loop (as `predictor fit`): perturbed episodes, then filter-on rounds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PredictorPlan {
+    pub perturbed_episodes: usize,
+    pub rounds: usize,
+    pub filter_episodes: usize,
+    pub seed: u64,
+    /// `PredictorConfig` fields to override.
+    #[serde(default)]
+    pub config: serde_json::Map<String, serde_json::Value>,
+}
+
+impl Default for PredictorPlan {
+    fn default() -> Self {
+        Self {
+            perturbed_episodes: 16,
+            rounds: 1,
+            filter_episodes: 4,
+            seed: 1_000_000,
+            config: Default::default(),
+        }
+    }
+}
+
+/// The training method of one job.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case")]
+pub enum Method {
+    Mappo,
+    MappoLagrangian { cost_limit: f64 },
+}
+
+impl Method {
+    /// `mappo`, `mappo-lag25`.
+    pub fn label(&self) -> String {
+        match self {
+            Method::Mappo => "mappo".into(),
+            Method::MappoLagrangian { cost_limit } => format!("mappo-lag{cost_limit}"),
+        }
+    }
+}
+
+/// One evaluation of a job's policy.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvalMode {
+    /// `off`, `filter` or `paper`.
+    pub mpc: String,
+    /// The MPC horizon (0 for `off`).
+    pub horizon: usize,
+}
+
+impl EvalMode {
+    /// `off`, `filter-h10`.
+    pub fn label(&self) -> String {
+        if self.mpc == "off" {
+            "off".into()
+        } else {
+            format!("{}-h{}", self.mpc, self.horizon)
+        }
+    }
+}
+
+/// One job: a training run and its evaluations. Its folder is named by [`Job::id`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Job {
+    pub task: String,
+    pub seed: u64,
+    pub steps: u64,
+    pub backend: String,
+    pub method: Method,
+    pub config: serde_json::Map<String, serde_json::Value>,
+    pub eval_episodes: usize,
+    pub eval_seed: u64,
+    pub evals: Vec<EvalMode>,
+    /// Only used when an MPC evaluation is planned.
+    pub predictor: PredictorPlan,
+}
+
+impl Job {
+    /// 16 hex digits of FNV-1a over the job's canonical JSON (keys sorted, as serde_json's maps
+    /// are): the same configuration always gets the same folder, any change another.
+    pub fn id(&self) -> String {
+        let text = serde_json::to_string(self).expect("job serialises");
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        for b in text.bytes() {
+            h ^= u64::from(b);
+            h = h.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+        format!("{h:016x}")
+    }
+
+    /// `halfcheetah-2x3-mappo-s0-<id>`: readable and unique.
+    pub fn folder(&self) -> String {
+        format!(
+            "{}-{}-s{}-{}",
+            self.task,
+            self.method.label(),
+            self.seed,
+            self.id()
+        )
+    }
+
+    /// Whether any evaluation needs the MPC (and so a fitted predictor).
+    pub fn needs_predictor(&self) -> bool {
+        self.evals.iter().any(|e| e.mpc != "off")
+    }
+}
+
+impl SweepSpec {
+    /// Parses and checks a spec.
+    pub fn from_json(text: &str) -> Result<Self> {
+        let spec: SweepSpec =
+            serde_json::from_str(text).map_err(|e| Error::Config(format!("sweep spec: {e}")))?;
+        spec.plan()?;
+        Ok(spec)
+    }
+
+    /// The jobs, in spec order, duplicates dropped. Fails on an empty grid dimension, an
+    /// unknown task, backend or MPC mode, or a configuration override `MappoConfig` refuses.
+    pub fn plan(&self) -> Result<Vec<Job>> {
+        let bad = |m: String| Err(Error::Config(format!("sweep spec: {m}")));
+        if self.name.is_empty()
+            || !self
+                .name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+        {
+            return bad(format!(
+                "name '{}' must be letters, digits, '-' or '_'",
+                self.name
+            ));
+        }
+        let mut jobs: Vec<Job> = Vec::new();
+        for (g, grid) in self.grids.iter().enumerate() {
+            for (what, len) in [
+                ("tasks", grid.tasks.len()),
+                ("seeds", grid.seeds.len()),
+                ("steps", grid.steps.len()),
+                ("backends", grid.backends.len()),
+                ("methods", grid.methods.len()),
+            ] {
+                if len == 0 {
+                    return bad(format!("grids[{g}].{what} is empty"));
+                }
+            }
+            for t in &grid.tasks {
+                t.parse::<TaskId>()?;
+            }
+            for b in &grid.backends {
+                if !["rapier", "rapier-rigid", "mujoco"].contains(&b.as_str()) {
+                    return bad(format!(
+                        "grids[{g}]: unknown backend '{b}' (rapier, rapier-rigid, mujoco)"
+                    ));
+                }
+            }
+            if grid.steps.contains(&0) || grid.eval.episodes == 0 {
+                return bad(format!(
+                    "grids[{g}]: steps and eval.episodes must be at least 1"
+                ));
+            }
+            let mut cfg =
+                serde_json::to_value(crate::learn::MappoConfig::default()).expect("serialises");
+            for (k, v) in &grid.config {
+                cfg[k] = v.clone();
+            }
+            let cfg: crate::learn::MappoConfig = serde_json::from_value(cfg)
+                .map_err(|e| Error::Config(format!("sweep spec: grids[{g}].config: {e}")))?;
+            cfg.validate()?;
+            let mut evals = vec![EvalMode {
+                mpc: "off".into(),
+                horizon: 0,
+            }];
+            for m in &grid.eval.mpc {
+                if !["filter", "paper"].contains(&m.mode.as_str()) {
+                    return bad(format!(
+                        "grids[{g}]: unknown MPC mode '{}' (filter, paper)",
+                        m.mode
+                    ));
+                }
+                if m.horizons.is_empty() || m.horizons.contains(&0) {
+                    return bad(format!("grids[{g}]: MPC horizons must be at least 1"));
+                }
+                for &h in &m.horizons {
+                    evals.push(EvalMode {
+                        mpc: m.mode.clone(),
+                        horizon: h,
+                    });
+                }
+            }
+            let methods: Vec<Method> = grid
+                .methods
+                .iter()
+                .flat_map(|m| match m {
+                    MethodSpec::Mappo => vec![Method::Mappo],
+                    MethodSpec::MappoLagrangian { cost_limits } => cost_limits
+                        .iter()
+                        .map(|&c| Method::MappoLagrangian { cost_limit: c })
+                        .collect(),
+                })
+                .collect();
+            if methods.iter().any(|m| matches!(m, Method::MappoLagrangian { cost_limit } if !(cost_limit.is_finite() && *cost_limit >= 0.0))) || methods.is_empty() {
+                return bad(format!("grids[{g}]: Lagrangian cost limits must be finite, ≥ 0, and listed"));
+            }
+            for task in &grid.tasks {
+                for &seed in &grid.seeds {
+                    for &steps in &grid.steps {
+                        for backend in &grid.backends {
+                            for method in &methods {
+                                let job = Job {
+                                    task: task.parse::<TaskId>()?.name().into(),
+                                    seed,
+                                    steps,
+                                    backend: backend.clone(),
+                                    method: method.clone(),
+                                    config: grid.config.clone(),
+                                    eval_episodes: grid.eval.episodes,
+                                    eval_seed: grid.eval.seed,
+                                    evals: evals.clone(),
+                                    predictor: grid.predictor.clone(),
+                                };
+                                if !jobs.contains(&job) {
+                                    jobs.push(job);
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        if jobs.is_empty() {
+            return bad("no jobs (no grids)".into());
+        }
+        Ok(jobs)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const SPEC: &str = r#"{"name": "t", "grids": [{
+        "tasks": ["halfcheetah-2x3", "swimmer-2x1"], "seeds": [0, 1], "steps": [100],
+        "methods": [{"kind": "mappo"}, {"kind": "mappo-lagrangian", "cost_limits": [10, 25]}],
+        "config": {"n_envs": 2},
+        "eval": {"episodes": 2, "mpc": [{"mode": "filter", "horizons": [2, 5]}]}
+    }, {"tasks": ["swimmer-2x1"], "seeds": [1], "steps": [100], "methods": [{"kind": "mappo"}],
+        "config": {"n_envs": 2}, "eval": {"episodes": 2, "mpc": [{"mode": "filter", "horizons": [2, 5]}]}}]}"#;
+
+    #[test]
+    fn the_grid_expands_drops_duplicates_and_names_jobs_by_their_configuration() {
+        let spec = SweepSpec::from_json(SPEC).unwrap();
+        let jobs = spec.plan().unwrap();
+        // 2 tasks × 2 seeds × 3 methods; the second grid repeats a job of the first.
+        assert_eq!(jobs.len(), 12);
+        assert_eq!(jobs[0].evals.len(), 3);
+        let ids: std::collections::BTreeSet<String> = jobs.iter().map(Job::id).collect();
+        assert_eq!(ids.len(), 12);
+        assert_eq!(jobs[0].id(), spec.plan().unwrap()[0].id(), "stable");
+        let mut other = jobs[0].clone();
+        other.steps += 1;
+        assert_ne!(other.id(), jobs[0].id());
+        assert!(
+            jobs[1]
+                .folder()
+                .starts_with("halfcheetah-2x3-mappo-lag10-s0-")
+        );
+    }
+
+    #[test]
+    fn bad_specs_name_what_is_wrong() {
+        for (edit, needle) in [
+            (r#""seeds": [0, 1]"#, r#""seeds": []"#),
+            (r#""halfcheetah-2x3", "#, r#""cheetah", "#),
+            (r#""n_envs": 2"#, r#""n_envs": 0"#),
+            (r#""mode": "filter""#, r#""mode": "shield""#),
+            (r#""horizons": [2, 5]"#, r#""horizons": [0]"#),
+        ] {
+            let text = SPEC.replacen(edit, needle, 1);
+            assert!(SweepSpec::from_json(&text).is_err(), "{needle}");
+        }
+        assert!(SweepSpec::from_json(r#"{"name": "x y", "grids": []}"#).is_err());
+        assert!(SweepSpec::from_json(r#"{"name": "x", "grids": [], "extra": 1}"#).is_err());
+    }
+}

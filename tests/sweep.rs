@@ -1,0 +1,256 @@
+//! Sweeps: planning, the local runner, idempotence, kill and resume, emitted scripts, report.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_deepsafempc"))
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("dsm-sweep-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn ok(cmd: &mut Command) -> String {
+    let out = cmd.output().unwrap();
+    assert!(
+        out.status.success(),
+        "{cmd:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+const SPEC: &str = r#"{
+  "name": "t",
+  "grids": [{
+    "tasks": ["swimmer-2x1", "halfcheetah-2x3"], "seeds": [3, 4], "steps": [400],
+    "methods": [{"kind": "mappo"}, {"kind": "mappo-lagrangian", "cost_limits": [25]}],
+    "config": {"n_envs": 2, "rollout_steps": 100, "epochs": 1, "minibatches": 2, "transitions_cap": 0},
+    "eval": {"episodes": 1, "seed": 10000}
+  }, {
+    "tasks": ["swimmer-2x1"], "seeds": [5], "steps": [400], "methods": [{"kind": "mappo"}],
+    "config": {"n_envs": 2, "rollout_steps": 100, "epochs": 1, "minibatches": 2, "transitions_cap": 0},
+    "eval": {"episodes": 1, "seed": 10000, "mpc": [{"mode": "filter", "horizons": [2]}]},
+    "predictor": {"perturbed_episodes": 1, "rounds": 0, "filter_episodes": 1, "seed": 7, "config": {"epochs": 3}}
+  }]
+}"#;
+
+fn spec(dir: &Path) -> PathBuf {
+    let p = dir.join("spec.json");
+    std::fs::write(&p, SPEC).unwrap();
+    p
+}
+
+#[test]
+fn two_local_runs_agree_and_a_second_submission_does_nothing() {
+    let dir = scratch("local");
+    let s = spec(&dir);
+    let plan: serde_json::Value = serde_json::from_str(&ok(bin()
+        .args(["sweep", "plan", "--json"])
+        .arg(&s)
+        .arg("--out")
+        .arg(dir.join("a"))))
+    .unwrap();
+    let jobs = plan.as_array().unwrap();
+    assert_eq!(jobs.len(), 9);
+    assert!(jobs.iter().all(|j| j["state"] == "pending"));
+    ok(bin()
+        .args(["sweep", "run", "--jobs", "2"])
+        .arg(&s)
+        .arg("--out")
+        .arg(dir.join("a")));
+    ok(bin()
+        .args(["sweep", "run", "--jobs", "1"])
+        .arg(&s)
+        .arg("--out")
+        .arg(dir.join("b")));
+    let same = ok(bin()
+        .args(["sweep", "compare"])
+        .arg(dir.join("a"))
+        .arg(dir.join("b")));
+    assert!(same.contains("identical"), "{same}");
+    // Re-submitting is safe: nothing is redone, nothing changes.
+    let before = std::fs::read_to_string(
+        dir.join("a/jobs")
+            .join(jobs[0]["folder"].as_str().unwrap())
+            .join("result.json"),
+    )
+    .unwrap();
+    let t = std::time::Instant::now();
+    ok(bin()
+        .args(["sweep", "run"])
+        .arg(&s)
+        .arg("--out")
+        .arg(dir.join("a")));
+    assert!(t.elapsed().as_secs_f64() < 5.0);
+    let after = std::fs::read_to_string(
+        dir.join("a/jobs")
+            .join(jobs[0]["folder"].as_str().unwrap())
+            .join("result.json"),
+    )
+    .unwrap();
+    assert_eq!(before, after);
+    // The MPC job fitted a predictor and evaluated with the filter.
+    let mpc = jobs
+        .iter()
+        .find(|j| j["job"]["evals"].as_array().unwrap().len() == 2)
+        .unwrap();
+    let r: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(
+            dir.join("a/jobs")
+                .join(mpc["folder"].as_str().unwrap())
+                .join("result.json"),
+        )
+        .unwrap(),
+    )
+    .unwrap();
+    assert_eq!(r["evals"][1]["mode"], "filter");
+    assert!(
+        dir.join("a/jobs")
+            .join(mpc["folder"].as_str().unwrap())
+            .join("predictor/predictor.safetensors")
+            .is_file()
+    );
+    // A changed result is caught by compare.
+    let f = dir
+        .join("b/jobs")
+        .join(jobs[1]["folder"].as_str().unwrap())
+        .join("result.json");
+    let text = std::fs::read_to_string(&f)
+        .unwrap()
+        .replacen("\"seed\": 3", "\"seed\": 30", 1);
+    std::fs::write(&f, text).unwrap();
+    let out = bin()
+        .args(["sweep", "compare"])
+        .arg(dir.join("a"))
+        .arg(dir.join("b"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+
+    // The report: a row per task and method with intervals, curves, the comparison table.
+    ok(bin()
+        .arg("report")
+        .arg(dir.join("a"))
+        .arg("--out")
+        .arg(dir.join("report")));
+    let md = std::fs::read_to_string(dir.join("report/report.md")).unwrap();
+    // Swimmer MAPPO: seeds 3, 4 of the first grid and 5 of the second (same training).
+    let cfg =
+        r#"`{"epochs":1,"minibatches":2,"n_envs":2,"rollout_steps":100,"transitions_cap":0}`"#;
+    for row in [
+        format!("| swimmer-2x1 | mappo | rapier | 4e2 | {cfg} | 3 |"),
+        format!("| swimmer-2x1 | mappo + filter-h2 | rapier | 4e2 | {cfg} | 1 |"),
+        "| halfcheetah-2x3 | mappo-lag25 |".into(),
+        "P(return A > B)".into(),
+    ] {
+        assert!(md.contains(&row), "{row}: {md}");
+    }
+    // No episode finishes within these 400-step runs: the curves exist and are empty (the
+    // band drawing is tested on synthetic curves in the crate).
+    let svg = std::fs::read_to_string(dir.join("report/curves_swimmer-2x1.svg")).unwrap();
+    assert!(!svg.contains("<polyline"), "nothing to draw");
+}
+
+#[test]
+fn a_killed_job_resumes_to_the_uninterrupted_result() {
+    let dir = scratch("kill");
+    let s = dir.join("spec.json");
+    std::fs::write(
+        &s,
+        r#"{"name": "k", "grids": [{"tasks": ["halfcheetah-2x3"], "seeds": [1], "steps": [6000],
+            "methods": [{"kind": "mappo"}],
+            "config": {"n_envs": 2, "rollout_steps": 500, "epochs": 2, "minibatches": 2, "checkpoint_every": 1, "transitions_cap": 0},
+            "eval": {"episodes": 1}}]}"#,
+    )
+    .unwrap();
+    ok(bin()
+        .args(["sweep", "job"])
+        .arg(&s)
+        .arg("0")
+        .arg("--out")
+        .arg(dir.join("whole")));
+    let mut child = bin()
+        .args(["sweep", "job"])
+        .arg(&s)
+        .arg("0")
+        .arg("--out")
+        .arg(dir.join("killed"))
+        .spawn()
+        .unwrap();
+    let jobs = dir.join("killed/jobs");
+    let t = std::time::Instant::now();
+    loop {
+        let cp = std::fs::read_dir(&jobs)
+            .ok()
+            .and_then(|mut d| d.next())
+            .map(|e| e.unwrap().path().join("train/checkpoint.safetensors"));
+        if cp.is_some_and(|p| p.is_file()) || t.elapsed().as_secs() > 120 {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    ok(bin()
+        .args(["sweep", "job"])
+        .arg(&s)
+        .arg("0")
+        .arg("--out")
+        .arg(dir.join("killed")));
+    let same = ok(bin()
+        .args(["sweep", "compare"])
+        .arg(dir.join("whole"))
+        .arg(dir.join("killed")));
+    assert!(same.contains("identical"), "{same}");
+}
+
+#[test]
+fn emitted_scripts_run_sweep_job_for_every_index_and_bad_specs_are_refused() {
+    let dir = scratch("emit");
+    let s = spec(&dir);
+    ok(bin()
+        .args(["sweep", "emit", "--slurm", "--throttle", "3"])
+        .arg(&s)
+        .arg("--out")
+        .arg(dir.join("o")));
+    let sb = std::fs::read_to_string(dir.join("o/sweep.sbatch")).unwrap();
+    assert!(
+        sb.contains("#SBATCH --array=0-8%3")
+            && sb.contains("sweep job")
+            && sb.contains("--requeue"),
+        "{sb}"
+    );
+    ok(bin()
+        .args(["sweep", "emit", "--k8s"])
+        .arg(&s)
+        .arg("--out")
+        .arg(dir.join("o")));
+    let k = std::fs::read_to_string(dir.join("o/sweep-job.yaml")).unwrap();
+    assert!(
+        k.contains("completions: 9") && k.contains("JOB_COMPLETION_INDEX"),
+        "{k}"
+    );
+    assert!(dir.join("o/Dockerfile").is_file());
+    let bad = dir.join("bad.json");
+    std::fs::write(&bad, SPEC.replacen("\"seeds\": [3, 4]", "\"seeds\": []", 1)).unwrap();
+    let out = bin().args(["sweep", "plan"]).arg(&bad).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success()
+            && err.contains("grids[0].seeds is empty")
+            && !err.contains("panicked"),
+        "{err}"
+    );
+    let out = bin()
+        .args(["sweep", "job"])
+        .arg(&s)
+        .arg("99")
+        .output()
+        .unwrap();
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("out of range"));
+}
