@@ -79,10 +79,13 @@ pub fn stratified_bootstrap(
         };
     }
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut stats: Vec<f64> = (0..reps.max(1))
-        .map(|_| stat(&resample(strata, &mut rng).concat()))
-        .collect();
-    stats.sort_by(f64::total_cmp);
+    let stats = (0..reps.max(1)).map(|_| stat(&resample(strata, &mut rng).concat()));
+    percentile_interval(estimate, stats)
+}
+
+/// The estimate with the 2.5 % and 97.5 % quantiles of its bootstrap replicates.
+fn percentile_interval(estimate: f64, replicates: impl Iterator<Item = f64>) -> Interval {
+    let stats = sorted(&replicates.collect::<Vec<_>>());
     Interval {
         estimate,
         low: quantile(&stats, 0.025),
@@ -126,15 +129,8 @@ pub fn probability_of_improvement_interval(
     };
     let estimate = poi(x, y);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut stats: Vec<f64> = (0..reps.max(1))
-        .map(|_| poi(&resample(x, &mut rng), &resample(y, &mut rng)))
-        .collect();
-    stats.sort_by(f64::total_cmp);
-    Interval {
-        estimate,
-        low: quantile(&stats, 0.025),
-        high: quantile(&stats, 0.975),
-    }
+    let stats = (0..reps.max(1)).map(|_| poi(&resample(x, &mut rng), &resample(y, &mut rng)));
+    percentile_interval(estimate, stats)
 }
 
 #[cfg(test)]
