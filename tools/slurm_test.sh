@@ -56,6 +56,8 @@ AccountingStorageType=accounting_storage/none
 SelectType=select/cons_tres
 SelectTypeParameters=CR_Core
 SchedulerType=sched/backfill
+# A test node: schedule as soon as a task ends (the defaults wait up to 30 s between passes).
+SchedulerParameters=bf_interval=1,sched_interval=1
 MpiDefault=none
 ReturnToService=2
 SlurmctldPort=16817
