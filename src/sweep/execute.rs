@@ -197,17 +197,21 @@ pub fn run_job(job: &Job, dir: &Path, progress: &mut dyn FnMut(&str)) -> Result<
 
 /// MPC settings of the sweep's evaluations: the mode and horizon asked for, and no time budget,
 /// so that no fallback depends on how busy the machine is.
-fn mpc_settings(mode: &EvalMode) -> MpcSettings {
-    MpcSettings {
-        mode: match mode.mpc.as_str() {
-            "filter" => MpcMode::Filter,
-            "paper" => MpcMode::Paper,
-            _ => MpcMode::Off,
-        },
-        horizon: mode.horizon.max(1),
-        time_budget_ms: 1e12,
-        ..MpcSettings::default()
+pub(crate) fn mpc_settings(mode: &EvalMode) -> Result<MpcSettings> {
+    let mut v = serde_json::to_value(MpcSettings::default()).expect("serialises");
+    for (k, x) in &mode.settings {
+        v[k] = x.clone();
     }
+    let mut s: MpcSettings =
+        serde_json::from_value(v).map_err(|e| Error::Config(format!("sweep MPC settings: {e}")))?;
+    s.mode = match mode.mpc.as_str() {
+        "filter" => MpcMode::Filter,
+        "paper" => MpcMode::Paper,
+        _ => MpcMode::Off,
+    };
+    s.horizon = mode.horizon.max(1);
+    s.time_budget_ms = 1e12;
+    Ok(s)
 }
 
 fn fitted_predictor(
@@ -230,11 +234,22 @@ fn fitted_predictor(
     }
     let predictor: PredictorConfig = serde_json::from_value(cfg)
         .map_err(|e| Error::Config(format!("job predictor config: {e}")))?;
-    let opts = AggregateOptions {
-        settings: mpc_settings(&EvalMode {
+    // The filter-on rounds run the job's first MPC evaluation's settings, as `predictor fit`
+    // runs a policy's shipped ones.
+    let first = job
+        .evals
+        .iter()
+        .find(|e| e.mpc != "off")
+        .cloned()
+        .unwrap_or(EvalMode {
             mpc: "filter".into(),
             horizon: MpcSettings::default().horizon,
-        }),
+            settings: Default::default(),
+        });
+    let mut settings = mpc_settings(&first)?;
+    settings.mode = MpcMode::Filter;
+    let opts = AggregateOptions {
+        settings,
         perturbed_episodes: plan.perturbed_episodes,
         rounds: plan.rounds,
         filter_episodes: plan.filter_episodes,
@@ -262,7 +277,7 @@ fn evaluate_mode(
         Some(p) if mode.mpc != "off" => DynamicsChoice::Learned(p.clone()),
         _ => DynamicsChoice::Simulator,
     };
-    let opts = SafeEvalOptions::new(job.eval_episodes, job.eval_seed, mpc_settings(mode));
+    let opts = SafeEvalOptions::new(job.eval_episodes, job.eval_seed, mpc_settings(mode)?);
     let report = evaluate_safe(policy, env, &mut dynamics, opts)?;
     write_atomic(
         &dir.join(format!("eval_{}.json", mode.label())),

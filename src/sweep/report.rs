@@ -137,6 +137,11 @@ pub fn build_report(results: &[JobResult]) -> Report {
                 config.clone(),
             );
             let g = groups.entry(key).or_default();
+            // The same training (config is in the key) evaluated the same way by two jobs
+            // that differ elsewhere (say, another MPC horizon) is one seed, counted once.
+            if g.0.contains(&r.job.seed) {
+                continue;
+            }
             g.0.push(r.job.seed);
             g.1.push(e.mean_return);
             g.2.push(e.mean_cost);
@@ -358,6 +363,7 @@ mod tests {
             evals: vec![EvalMode {
                 mpc: "off".into(),
                 horizon: 0,
+                settings: Default::default(),
             }],
             predictor: PredictorPlan::default(),
         };
@@ -394,10 +400,12 @@ mod tests {
             .map(|s| result(Method::Mappo, s, 10.0 + s as f64, 50.0))
             .chain((0..4).map(|s| result(lag.clone(), s, 5.0 + s as f64, 10.0)))
             .collect();
-        let r = build_report(&results);
+        let mut twice = results.clone();
+        twice.push(results[0].clone());
+        let r = build_report(&twice);
         assert_eq!(r.groups.len(), 2);
         let mappo = r.groups.iter().find(|g| g.method == "mappo").unwrap();
-        assert_eq!(mappo.seeds, vec![0, 1, 2, 3]);
+        assert_eq!(mappo.seeds, vec![0, 1, 2, 3], "a seed evaluated twice counts once");
         assert_eq!(mappo.episode_return.mean.estimate, 11.5);
         assert_eq!(mappo.episode_return.iqm.estimate, 11.5);
         let i = &mappo.episode_return.mean;

@@ -105,6 +105,10 @@ pub struct MpcEvalSpec {
     /// `filter` or `paper`.
     pub mode: String,
     pub horizons: Vec<usize>,
+    /// `MpcSettings` fields to override (e.g. `margin_fraction`); mode, horizon and the time
+    /// budget are the sweep's.
+    #[serde(default)]
+    pub settings: serde_json::Map<String, serde_json::Value>,
 }
 
 /// The predictor's data loop (as `predictor fit`): perturbed episodes, then filter-on rounds.
@@ -157,6 +161,9 @@ pub struct EvalMode {
     pub mpc: String,
     /// The MPC horizon (0 for `off`).
     pub horizon: usize,
+    /// `MpcSettings` overrides (absent when none, so that such jobs keep their hash).
+    #[serde(default, skip_serializing_if = "serde_json::Map::is_empty")]
+    pub settings: serde_json::Map<String, serde_json::Value>,
 }
 
 impl EvalMode {
@@ -280,6 +287,7 @@ impl SweepSpec {
             let mut evals = vec![EvalMode {
                 mpc: "off".into(),
                 horizon: 0,
+                settings: Default::default(),
             }];
             for m in &grid.eval.mpc {
                 if !["filter", "paper"].contains(&m.mode.as_str()) {
@@ -292,10 +300,13 @@ impl SweepSpec {
                     return bad(format!("grids[{g}]: MPC horizons must be at least 1"));
                 }
                 for &h in &m.horizons {
-                    evals.push(EvalMode {
+                    let mode = EvalMode {
                         mpc: m.mode.clone(),
                         horizon: h,
-                    });
+                        settings: m.settings.clone(),
+                    };
+                    crate::sweep::execute::mpc_settings(&mode)?;
+                    evals.push(mode);
                 }
             }
             let methods: Vec<Method> = grid
@@ -389,6 +400,24 @@ mod tests {
             let text = SPEC.replacen(edit, needle, 1);
             assert!(SweepSpec::from_json(&text).is_err(), "{needle}");
         }
+        let bad_setting = SPEC.replacen(
+            r#""horizons": [2, 5]"#,
+            r#""horizons": [2], "settings": {"margin_fraction": "x"}"#,
+            1,
+        );
+        assert!(SweepSpec::from_json(&bad_setting).is_err());
+        // An MPC override is part of the job (another folder); none keeps the old hash.
+        let with = SPEC.replacen(
+            r#""horizons": [2, 5]"#,
+            r#""horizons": [2, 5], "settings": {"margin_fraction": 0.1}"#,
+            1,
+        );
+        let (a, b) = (
+            SweepSpec::from_json(SPEC).unwrap().plan().unwrap(),
+            SweepSpec::from_json(&with).unwrap().plan().unwrap(),
+        );
+        assert_ne!(a[0].id(), b[0].id());
+        assert!(!serde_json::to_string(&a[0]).unwrap().contains("settings"));
         assert!(SweepSpec::from_json(r#"{"name": "x y", "grids": []}"#).is_err());
         assert!(SweepSpec::from_json(r#"{"name": "x", "grids": [], "extra": 1}"#).is_err());
     }
