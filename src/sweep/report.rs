@@ -103,6 +103,13 @@ pub fn find_results(dirs: &[PathBuf]) -> Result<Vec<JobResult>> {
         .collect()
 }
 
+/// FNV-1a of a text.
+fn fnv(text: &str) -> u64 {
+    text.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
+    })
+}
+
 fn metric(values: &[f64], seed: u64) -> MetricStats {
     let strata = [values.to_vec()];
     MetricStats {
@@ -149,19 +156,23 @@ pub fn build_report(results: &[JobResult]) -> Report {
     }
     let stats: Vec<GroupStats> = groups
         .into_iter()
-        .enumerate()
         .map(
-            |(i, ((task, method, backend, steps, config), (seeds, returns, costs)))| GroupStats {
-                episode_return: metric(&returns, 10 * i as u64),
-                episode_cost: metric(&costs, 10 * i as u64 + 5),
-                task,
-                method,
-                backend,
-                steps,
-                config,
-                seeds,
-                returns,
-                costs,
+            |((task, method, backend, steps, config), (seeds, returns, costs))| {
+                // Resampling seeded by the row itself: adding rows to a report leaves the
+                // others' intervals unchanged.
+                let seed = fnv(&format!("{task}|{method}|{backend}|{steps}|{config}"));
+                GroupStats {
+                    episode_return: metric(&returns, seed),
+                    episode_cost: metric(&costs, seed ^ 0x5555),
+                    task,
+                    method,
+                    backend,
+                    steps,
+                    config,
+                    seeds,
+                    returns,
+                    costs,
+                }
             },
         )
         .collect();
@@ -182,13 +193,13 @@ pub fn build_report(results: &[JobResult]) -> Report {
                     std::slice::from_ref(&a.returns),
                     std::slice::from_ref(&b.returns),
                     BOOTSTRAP_REPS,
-                    7,
+                    fnv(&format!("{}|{}|{}|return", a.task, a.method, b.method)),
                 ),
                 lower_cost: probability_of_improvement_interval(
                     &[neg(&a.costs)],
                     &[neg(&b.costs)],
                     BOOTSTRAP_REPS,
-                    8,
+                    fnv(&format!("{}|{}|{}|cost", a.task, a.method, b.method)),
                 ),
             });
         }
@@ -405,7 +416,11 @@ mod tests {
         let r = build_report(&twice);
         assert_eq!(r.groups.len(), 2);
         let mappo = r.groups.iter().find(|g| g.method == "mappo").unwrap();
-        assert_eq!(mappo.seeds, vec![0, 1, 2, 3], "a seed evaluated twice counts once");
+        assert_eq!(
+            mappo.seeds,
+            vec![0, 1, 2, 3],
+            "a seed evaluated twice counts once"
+        );
         assert_eq!(mappo.episode_return.mean.estimate, 11.5);
         assert_eq!(mappo.episode_return.iqm.estimate, 11.5);
         let i = &mappo.episode_return.mean;
