@@ -71,6 +71,12 @@ fn cli_numbers_at_and_beyond_their_bounds_are_refused_by_name() {
         &["--contact-softness"],
     );
     fails_with(&["eval", "--margin=1"], &["--margin", "[0, 1)"]);
+    for bad in ["nan", "-1", "inf"] {
+        fails_with(
+            &["train", "--lagrangian", &format!("--cost-limit={bad}")],
+            &["--cost-limit"],
+        );
+    }
 }
 
 #[test]

@@ -36,7 +36,7 @@ pub struct TrainArgs {
     #[arg(long)]
     pub lagrangian: bool,
     /// Episode cost limit for --lagrangian [default: 25].
-    #[arg(long, requires = "lagrangian")]
+    #[arg(long, requires = "lagrangian", value_parser = super::non_negative)]
     pub cost_limit: Option<f64>,
     /// Parallel environments (overrides the configuration).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=4096))]
