@@ -238,3 +238,42 @@ fn only_a_torn_last_metrics_line_is_dropped_and_it_is_reported() {
     let e = read_metrics_log(&dir).unwrap_err().to_string();
     assert!(e.contains("line 1"), "{e}");
 }
+
+#[test]
+fn a_kill_between_the_policy_and_checkpoint_writes_is_repaired_on_resume() {
+    use deepsafempc::learn::checkpoint::POLICY_FILE;
+    let dir = tmp("repair");
+    let cfg = MappoConfig {
+        n_envs: 2,
+        rollout_steps: 50,
+        epochs: 1,
+        minibatches: 2,
+        transitions_cap: 0,
+        checkpoint_every: 10,
+        ..MappoConfig::default()
+    };
+    let opts = |resume| TrainOptions {
+        env: EnvConfig::new(TaskId::Swimmer2x1),
+        cfg: cfg.clone(),
+        seed: 2,
+        total_steps: 200,
+        out_dir: dir.clone(),
+        resume,
+    };
+    train(&opts(false), &mut |_| {}).unwrap();
+    let want = TensorFile::read(&dir.join(POLICY_FILE)).unwrap();
+    // The final save's policy write is lost: resuming at the full budget runs no iteration
+    // but writes the policy again, equal to what the uninterrupted run wrote.
+    std::fs::remove_file(dir.join(POLICY_FILE)).unwrap();
+    train(&opts(true), &mut |_| {}).unwrap();
+    let got = TensorFile::read(&dir.join(POLICY_FILE)).unwrap();
+    let n = want.shape("actor.0").unwrap()[0];
+    assert_eq!(
+        want.f32("actor.0", n).unwrap(),
+        got.f32("actor.0", n).unwrap()
+    );
+    assert_eq!(
+        want.meta("iteration").unwrap(),
+        got.meta("iteration").unwrap()
+    );
+}

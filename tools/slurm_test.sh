@@ -78,7 +78,9 @@ sinfo
 
 echo "== the sweep on Slurm"
 "$bin" sweep plan "$spec" --out "$work/slurm-out"
-"$bin" sweep emit "$spec" --slurm --out "$work/slurm-out" --cpus 1 --throttle "$(nproc)" --time 00:30:00
+# All CPUs per array task under Slurm (RAYON_NUM_THREADS = nproc) against one thread per job
+# locally (--jobs nproc): the results must not depend on the thread count either.
+"$bin" sweep emit "$spec" --slurm --out "$work/slurm-out" --cpus "$(nproc)" --throttle "$(nproc)" --time 00:30:00
 start=$(date +%s)
 sbatch --wait "$work/slurm-out/sweep.sbatch"
 echo "slurm: $(( $(date +%s) - start )) s"

@@ -17,7 +17,11 @@ use super::trainer::{Trainer, TrainerProgress};
 use crate::env::{EnvConfig, TaskId};
 use crate::error::{Error, Result};
 
-pub const CHECKPOINT_FORMAT: &str = "deepsafempc.checkpoint/1";
+/// Version 2: the critics, their optimisers and λ are stored per part (`ValueHead`,
+/// `LagrangeMultiplier`); version-1 checkpoints cannot be resumed.
+pub const CHECKPOINT_FORMAT: &str = "deepsafempc.checkpoint/2";
+/// Checkpoints of the earlier layout: their actors still load as a policy.
+const CHECKPOINT_FORMAT_V1: &str = "deepsafempc.checkpoint/1";
 pub const POLICY_FORMAT: &str = "deepsafempc.policy/1";
 pub const CHECKPOINT_FILE: &str = "checkpoint.safetensors";
 pub const POLICY_FILE: &str = "policy.safetensors";
@@ -92,8 +96,6 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
             "progress",
             serde_json::to_string(&self.progress).expect("progress serialises"),
         );
-        w.write_atomic(&dir.join(CHECKPOINT_FILE))?;
-
         let mut p = TensorFileWriter::default();
         write_policy_part(
             &mut p,
@@ -105,7 +107,10 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
         p.meta("format", POLICY_FORMAT);
         p.meta("iteration", self.progress.iteration.to_string());
         p.meta("env_steps", self.progress.env_steps.to_string());
-        p.write_atomic(&dir.join(POLICY_FILE))
+        // The policy first: a kill between the two renames leaves a policy at least as new as
+        // the checkpoint, and resuming from that checkpoint rewrites both.
+        p.write_atomic(&dir.join(POLICY_FILE))?;
+        w.write_atomic(&dir.join(CHECKPOINT_FILE))
     }
 
     /// Restores everything `save` wrote. The trainer must have been built with the same task and
@@ -113,8 +118,15 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
     pub fn load(&mut self, dir: &Path) -> Result<()> {
         let path = dir.join(CHECKPOINT_FILE);
         let f = TensorFile::read(&path)?;
-        if f.meta("format")? != CHECKPOINT_FORMAT {
-            return Err(checkpoint_error(&path, "not a deepsafempc checkpoint"));
+        match f.meta("format")? {
+            CHECKPOINT_FORMAT => {}
+            CHECKPOINT_FORMAT_V1 => {
+                return Err(checkpoint_error(
+                    &path,
+                    "a version-1 checkpoint (before the trainer's critics and multiplier became their own parts): it cannot be resumed; its policy still loads",
+                ));
+            }
+            _ => return Err(checkpoint_error(&path, "not a deepsafempc checkpoint")),
         }
         if f.meta("task")? != self.env_config.task.name() {
             return Err(checkpoint_error(
@@ -212,7 +224,7 @@ pub fn load_policy_weights<const O: usize, const A: usize>(
 ) -> Result<PolicyWeights<O, A>> {
     let f = TensorFile::read(path)?;
     let format = f.meta("format")?;
-    if format != POLICY_FORMAT && format != CHECKPOINT_FORMAT {
+    if ![POLICY_FORMAT, CHECKPOINT_FORMAT, CHECKPOINT_FORMAT_V1].contains(&format) {
         return Err(checkpoint_error(path, format!("unknown format '{format}'")));
     }
     let task: TaskId = f.meta("task")?.parse()?;

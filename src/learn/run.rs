@@ -88,10 +88,6 @@ impl RunDescription {
                 o.remove(k);
             }
         }
-        if self.env.is_none() {
-            b.as_object_mut().expect("object").remove("env");
-            a.as_object_mut().expect("object").remove("env");
-        }
         let mut out = Vec::new();
         json_differences("", &a, &b, &mut out);
         out
@@ -159,6 +155,14 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
         path: path.to_path_buf(),
         source: e,
     }
+}
+
+/// Writes a text file through a temporary file in the same folder and a rename, so that a kill
+/// leaves the old file or the new one, never a torn one.
+fn write_text_atomic(path: &Path, text: &str) -> Result<()> {
+    let tmp = path.with_extension(format!("tmp{}", std::process::id()));
+    std::fs::write(&tmp, text).map_err(io_err(&tmp))?;
+    std::fs::rename(&tmp, path).map_err(io_err(path))
 }
 
 /// Reads `run.json` of a run directory.
@@ -237,6 +241,14 @@ fn train_typed<const O: usize, const A: usize, const S: usize>(
     let mut torn_metrics_line = None;
     if opts.resume {
         let recorded = read_run(dir)?;
+        if recorded.env.is_none() {
+            return Err(Error::Checkpoint {
+                path: dir.join(RUN_FILE),
+                message: "recorded before runs recorded their whole environment: its physics \
+                          settings are not known, so it cannot be resumed safely"
+                    .into(),
+            });
+        }
         let differences = recorded.differences(&description);
         if !differences.is_empty() {
             return Err(Error::Config(format!(
@@ -281,16 +293,14 @@ fn train_typed<const O: usize, const A: usize, const S: usize>(
             text.push_str(&serde_json::to_string(m).expect("metrics serialise"));
             text.push('\n');
         }
-        std::fs::write(&metrics_path, text).map_err(io_err(&metrics_path))?;
+        write_text_atomic(&metrics_path, &text)?;
     } else {
-        std::fs::write(&metrics_path, "").map_err(io_err(&metrics_path))?;
+        write_text_atomic(&metrics_path, "")?;
     }
-    let run_path = dir.join(RUN_FILE);
-    std::fs::write(
-        &run_path,
-        serde_json::to_string_pretty(&description).expect("run serialises"),
-    )
-    .map_err(io_err(&run_path))?;
+    write_text_atomic(
+        &dir.join(RUN_FILE),
+        &serde_json::to_string_pretty(&description).expect("run serialises"),
+    )?;
 
     let mut metrics_file = std::fs::OpenOptions::new()
         .append(true)
@@ -316,7 +326,21 @@ fn train_typed<const O: usize, const A: usize, const S: usize>(
         on_iteration(&m);
         last = Some(m);
     }
-    if iterations == 0 && !dir.join(CHECKPOINT_FILE).exists() {
+    // Nothing ran: save if there is no checkpoint yet, or if the policy file is missing or
+    // older than the checkpoint (a kill between the two writes of an earlier save).
+    let policy_iteration = crate::learn::tensorfile::TensorFile::read(
+        &dir.join(crate::learn::checkpoint::POLICY_FILE),
+    )
+    .ok()
+    .and_then(|f| {
+        f.meta("iteration")
+            .ok()
+            .and_then(|i| i.parse::<usize>().ok())
+    });
+    if iterations == 0
+        && (!dir.join(CHECKPOINT_FILE).exists()
+            || policy_iteration != Some(trainer.progress.iteration))
+    {
         save_all(&mut trainer, dir)?;
     }
     write_learning_curves(dir)?;

@@ -100,7 +100,17 @@ impl Default for K8sOptions {
 /// A `batch/v1` Indexed Job: one completion index per sweep job; a failed pod is retried per
 /// index (`backoffLimitPerIndex`) and resumes from the checkpoint on the shared volume.
 pub fn k8s_manifest(name: &str, jobs: usize, o: &K8sOptions) -> String {
-    let k8s_name = format!("dsm-{}", name.to_lowercase().replace('_', "-"));
+    // A DNS label: lowercase letters, digits and '-', at most 63 characters, alphanumeric ends
+    // (Indexed Jobs add "-<index>-<suffix>" to pod names, so the name is kept to 40).
+    let mut k8s_name: String = format!("dsm-{name}")
+        .to_lowercase()
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() { c } else { '-' })
+        .take(40)
+        .collect();
+    while k8s_name.ends_with('-') {
+        k8s_name.pop();
+    }
     format!(
         "# deepsafempc sweep '{name}': {jobs} jobs as one Indexed Job.\n\
          # kubectl create configmap {cm} --from-file=sweep.json=SPEC; kubectl apply -f THIS\n\
@@ -160,7 +170,9 @@ pub fn k8s_manifest(name: &str, jobs: usize, o: &K8sOptions) -> String {
 /// A two-stage Dockerfile for the release binary (built with no system libraries; the shipped
 /// policies and reference data stay at the path the binary was built with).
 pub fn dockerfile() -> String {
-    "# deepsafempc release binary for sweeps: docker build -t deepsafempc:latest -f Dockerfile.sweep .\n\
+    "# deepsafempc release binary for sweeps, built from the repository root:\n\
+     #   docker build -t deepsafempc:latest -f OUT/Dockerfile .\n\
+     # (a .dockerignore with `target` and `out` keeps the build context small)\n\
      FROM rust:1.95-bookworm AS build\n\
      WORKDIR /opt/deepsafempc\n\
      COPY . .\n\
@@ -198,5 +210,19 @@ mod tests {
         assert!(k.contains("completionMode: Indexed") && k.contains("completions: 4"));
         assert!(k.contains("parallelism: 4"));
         assert!(dockerfile().contains("cargo build --release --locked"));
+        let long = k8s_manifest(
+            "A_very_long_sweep_name_with_CAPITALS_and_more_text_",
+            1,
+            &K8sOptions::default(),
+        );
+        let name = long
+            .lines()
+            .find_map(|l| l.strip_prefix("  name: "))
+            .unwrap();
+        assert!(name.len() <= 40 && !name.ends_with('-'), "{name}");
+        assert!(
+            name.chars()
+                .all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '-')
+        );
     }
 }

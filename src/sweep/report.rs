@@ -119,29 +119,42 @@ fn metric(values: &[f64], seed: u64) -> MetricStats {
     }
 }
 
-/// The row name of a job's evaluation.
-fn row_method(r: &JobResult, eval: &super::execute::EvalResult) -> String {
-    if eval.mode == "off" {
-        r.job.method.label()
-    } else {
-        format!("{} + {}-h{}", r.job.method.label(), eval.mode, eval.horizon)
+/// The row name of a job's `i`-th evaluation: the method, and the MPC mode, horizon and
+/// settings overrides when there is one.
+fn row_method(r: &JobResult, i: usize) -> String {
+    match r.job.evals.get(i) {
+        Some(mode) if mode.mpc != "off" => format!("{} + {}", r.job.method.label(), mode.label()),
+        _ => r.job.method.label(),
     }
+}
+
+/// What else must agree for two evaluations to share a row: the evaluation episodes and, for
+/// MPC rows, the predictor's data loop.
+fn eval_key(r: &JobResult, i: usize) -> String {
+    let mpc = r.job.evals.get(i).is_some_and(|m| m.mpc != "off");
+    let predictor = if mpc {
+        serde_json::to_string(&r.job.predictor).expect("serialises")
+    } else {
+        String::new()
+    };
+    format!("{}|{}|{predictor}", r.job.eval_episodes, r.job.eval_seed)
 }
 
 /// Groups results by (task, method, backend, budget) and computes the statistics.
 pub fn build_report(results: &[JobResult]) -> Report {
-    type Key = (String, String, String, u64, String);
+    type Key = (String, String, String, u64, String, String);
     type Seeds = (Vec<u64>, Vec<f64>, Vec<f64>);
     let mut groups: BTreeMap<Key, Seeds> = BTreeMap::new();
     for r in results {
         let config = serde_json::to_string(&r.job.config).expect("serialises");
-        for e in &r.evals {
+        for (i, e) in r.evals.iter().enumerate() {
             let key = (
                 r.job.task.clone(),
-                row_method(r, e),
+                row_method(r, i),
                 r.job.backend.clone(),
                 r.job.steps,
                 config.clone(),
+                eval_key(r, i),
             );
             let g = groups.entry(key).or_default();
             // The same training (config is in the key) evaluated the same way by two jobs
@@ -157,10 +170,12 @@ pub fn build_report(results: &[JobResult]) -> Report {
     let stats: Vec<GroupStats> = groups
         .into_iter()
         .map(
-            |((task, method, backend, steps, config), (seeds, returns, costs))| {
+            |((task, method, backend, steps, config, evaluation), (seeds, returns, costs))| {
                 // Resampling seeded by the row itself: adding rows to a report leaves the
                 // others' intervals unchanged.
-                let seed = fnv(&format!("{task}|{method}|{backend}|{steps}|{config}"));
+                let seed = fnv(&format!(
+                    "{task}|{method}|{backend}|{steps}|{config}|{evaluation}"
+                ));
                 GroupStats {
                     episode_return: metric(&returns, seed),
                     episode_cost: metric(&costs, seed ^ 0x5555),
@@ -281,6 +296,13 @@ pub fn write_curves(results: &[JobResult], dir: &Path) -> Result<Vec<PathBuf>> {
             ))
             .or_default()
             .push(r);
+    }
+    // One training run per seed: jobs that differ only in their evaluations share it.
+    for methods in by_task.values_mut() {
+        for runs in methods.values_mut() {
+            let mut seen = std::collections::BTreeSet::new();
+            runs.retain(|r| seen.insert(r.job.seed));
+        }
     }
     let mut files = Vec::new();
     for (task, methods) in by_task {

@@ -167,13 +167,16 @@ pub struct EvalMode {
 }
 
 impl EvalMode {
-    /// `off`, `filter-h10`.
+    /// `off`, `filter-h10`, or with settings overrides `filter-h10-margin_fraction=0.1`.
     pub fn label(&self) -> String {
         if self.mpc == "off" {
-            "off".into()
-        } else {
-            format!("{}-h{}", self.mpc, self.horizon)
+            return "off".into();
         }
+        let mut l = format!("{}-h{}", self.mpc, self.horizon);
+        for (k, v) in &self.settings {
+            l += &format!("-{k}={v}");
+        }
+        l
     }
 }
 
