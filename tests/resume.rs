@@ -214,6 +214,30 @@ fn the_cli_resumes_with_the_recorded_physics_and_refuses_contradictions() {
     }
     let e = run_err(&["train", "--resume", p, "--lagrangian", "--cost-limit", "3"]);
     assert!(e.contains("lagrangian"), "{e}");
+    // `eval` says when a policy runs on other physics than it was trained on.
+    let eval = |extra: &[&str]| {
+        let mut args = vec![
+            "eval",
+            "--task",
+            "swimmer-2x1",
+            "--policy",
+            p,
+            "--episodes",
+            "1",
+            "--json",
+        ];
+        args.extend_from_slice(extra);
+        let out = bin().args(&args).output().unwrap();
+        assert!(out.status.success());
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
+    let other = eval(&[]);
+    assert!(
+        other.contains("trained on other settings")
+            && other.contains("env.backend.rapier.contacts"),
+        "{other}"
+    );
+    assert!(!eval(&physics).contains("trained on other settings"));
 }
 
 #[test]

@@ -193,9 +193,25 @@ pub fn load_task_policy(
     Ok(policy)
 }
 
+/// A note on stderr when the policy was trained on other physics than it is now run on
+/// (legitimate, e.g. a transfer test, but worth saying).
+pub fn warn_if_other_physics(policy: &std::path::Path, config: &deepsafempc::env::EnvConfig) {
+    if let Ok(Some(recorded)) = deepsafempc::learn::policy::recorded_env(policy) {
+        let diff = deepsafempc::learn::run::env_differences(&recorded, config);
+        if !diff.is_empty() {
+            eprintln!(
+                "note: {} was trained on other settings than this run uses: {}",
+                policy.display(),
+                diff.join("; ")
+            );
+        }
+    }
+}
+
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let policy = super::eval::load_task_policy(&args.policy, args.task)?;
     let config = args.physics.config(args.task)?;
+    warn_if_other_physics(&args.policy, &config);
     let mode = MpcMode::from(args.mpc);
     let mut settings = args.mpc_args.settings_for(mode, &args.policy)?;
     if args.dynamics == DynamicsName::Simulator && args.mpc_args.time_budget_ms.is_none() {

@@ -193,6 +193,7 @@ fn eval(args: EvalArgs) -> anyhow::Result<()> {
 fn fit(args: FitArgs) -> anyhow::Result<()> {
     let policy = super::eval::load_task_policy(&args.policy, args.task)?;
     let config = args.physics.config(args.task)?;
+    super::eval::warn_if_other_physics(&args.policy, &config);
     let mut predictor = read_config(&args.config)?;
     if let Some(e) = args.epochs {
         predictor.epochs = e;

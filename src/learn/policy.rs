@@ -102,3 +102,22 @@ pub fn load_policy(path: &Path) -> Result<Box<dyn JointPolicy>> {
     let task = policy_task(&file)?;
     crate::dispatch_task!(task, load_typed(&file))
 }
+
+/// The environment a policy file says it was trained on (its `env` metadata), or `None` for
+/// files written before policies recorded it.
+pub fn recorded_env(path: &Path) -> Result<Option<crate::env::EnvConfig>> {
+    let file = if path.is_dir() {
+        path.join(super::checkpoint::POLICY_FILE)
+    } else {
+        path.to_path_buf()
+    };
+    let f = super::tensorfile::TensorFile::read(&file)?;
+    f.meta_opt("env")
+        .map(|text| {
+            serde_json::from_str(text).map_err(|e| Error::Checkpoint {
+                path: file.clone(),
+                message: format!("metadata 'env' is not valid: {e}"),
+            })
+        })
+        .transpose()
+}

@@ -94,6 +94,16 @@ impl RunDescription {
     }
 }
 
+/// Every setting where `requested` differs from `recorded`, as `field: recorded A, requested B`
+/// (e.g. to tell a user that a policy is evaluated on other physics than it was trained on).
+pub fn env_differences(recorded: &EnvConfig, requested: &EnvConfig) -> Vec<String> {
+    let a = serde_json::to_value(recorded).expect("env serialises");
+    let b = serde_json::to_value(requested).expect("env serialises");
+    let mut out = Vec::new();
+    json_differences("env", &a, &b, &mut out);
+    out
+}
+
 /// Leaf-by-leaf differences between two JSON values, named by their dotted path.
 fn json_differences(
     path: &str,
