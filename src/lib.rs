@@ -6,9 +6,20 @@
 //! Ant 2x4) rebuilt on Rapier from shared URDF assets.
 //!
 //! Layers, each depending only on the ones before it:
-//! - [`physics`]: URDF + sidecar assets → [`physics::RobotModel`] → a physics backend.
+//! - [`physics`]: URDF + sidecar assets → [`physics::RobotModel`] → a physics backend (Rapier
+//!   with MuJoCo's soft constraints, or MuJoCo itself with the `mujoco` feature).
 //! - [`env`]: task definitions, the multi-agent environment and its vectorised form.
-//! - [`learn`]: MAPPO / MAPPO-Lagrangian in dfdx, trained policies, the transition buffer D.
+//! - [`learn`]: MAPPO / MAPPO-Lagrangian in dfdx, trained policies, the transition buffer D,
+//!   the dynamics predictor.
+//! - [`mpc`]: the SQP-MPC safety filter over a [`mpc::Dynamics`] trait (Clarabel QPs).
+//! - [`safe`]: DeepSafeMPC put together: evaluation with the filter, the predictor's data loop,
+//!   the pipeline.
+//! - [`validate`]: reference data, replays, fidelity tables, soak; [`viz`]: SVG/GIF output.
+//! - [`sweep`], [`stats`]: grids of runs on local, Slurm or Kubernetes runners, and statistics
+//!   over seeds.
+//!
+//! Features: `cli` (default) builds the binary; `gif` adds GIF output; `mujoco` the MuJoCo
+//! backend. `default-features = false` compiles the library alone.
 
 pub mod env;
 pub mod error;
