@@ -8,7 +8,7 @@
 //! Layers, each depending only on the ones before it:
 //! - [`physics`]: URDF + sidecar assets → [`physics::RobotModel`] → a physics backend (Rapier
 //!   with MuJoCo's soft constraints, or MuJoCo itself with the `mujoco` feature).
-//! - [`env`]: task definitions, the multi-agent environment and its vectorised form.
+//! - [`env`](mod@env): task definitions, the multi-agent environment and its vectorised form.
 //! - [`learn`]: MAPPO / MAPPO-Lagrangian in dfdx, trained policies, the transition buffer D,
 //!   the dynamics predictor.
 //! - [`mpc`]: the SQP-MPC safety filter over a [`mpc::Dynamics`] trait (Clarabel QPs).

@@ -160,7 +160,7 @@ pub struct TaskSpec {
     /// Ant-v4 termination: not (state finite and `lo <= qpos[index] <= hi`).
     pub healthy_z: Option<(usize, [f64; 2])>,
     pub cost_velocity: CostVelocity,
-    /// Safety-Gymnasium `TASK_VELCITY_THRESHOLD[scenario][agent_conf]`; cost = 1[v > threshold].
+    /// Safety-Gymnasium `TASK_VELCITY_THRESHOLD[scenario][agent_conf]`; cost = 1 if v > threshold.
     pub velocity_threshold: f64,
     pub reset_noise_scale: f64,
     pub qvel_noise: QvelNoise,

@@ -4,7 +4,7 @@
 //! Tensors are flat f32 parameter vectors in dfdx's visiting order (layer by layer: weight as
 //! out × in row-major, then bias; the actor's std parameter last), Adam moments beside them, and
 //! f64 normaliser statistics. Metadata: `format`, `task`, `config` (the [`MappoConfig`] as JSON),
-//! `backend`, and for checkpoints `progress` (the [`TrainerProgress`] as JSON).
+//! `backend`, and for checkpoints `progress` (the trainer's `TrainerProgress` as JSON).
 
 use std::path::Path;
 
