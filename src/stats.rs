@@ -128,6 +128,13 @@ pub fn probability_of_improvement_interval(
         )
     };
     let estimate = poi(x, y);
+    if x.iter().chain(y).any(|s| s.is_empty()) {
+        return Interval {
+            estimate,
+            low: f64::NAN,
+            high: f64::NAN,
+        };
+    }
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let stats = (0..reps.max(1)).map(|_| poi(&resample(x, &mut rng), &resample(y, &mut rng)));
     percentile_interval(estimate, stats)
@@ -159,6 +166,8 @@ mod tests {
         // A constant sample has a zero-width interval; strata are resampled separately.
         let c = stratified_bootstrap(&[vec![2.0; 4], vec![4.0; 4]], &mean, 500, 2);
         assert_eq!((c.low, c.estimate, c.high), (3.0, 3.0, 3.0));
+        let empty = probability_of_improvement_interval(&[vec![1.0]], &[vec![]], 10, 4);
+        assert!(empty.low.is_nan() && empty.high.is_nan());
         let p = probability_of_improvement_interval(&[vec![2.0, 3.0]], &[vec![0.0, 1.0]], 500, 3);
         assert_eq!((p.estimate, p.low, p.high), (1.0, 1.0, 1.0));
     }

@@ -169,7 +169,7 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
 
 /// Writes a text file through a temporary file in the same folder and a rename, so that a kill
 /// leaves the old file or the new one, never a torn one.
-fn write_text_atomic(path: &Path, text: &str) -> Result<()> {
+pub(crate) fn write_text_atomic(path: &Path, text: &str) -> Result<()> {
     let tmp = path.with_extension(format!("tmp{}", std::process::id()));
     std::fs::write(&tmp, text).map_err(io_err(&tmp))?;
     std::fs::rename(&tmp, path).map_err(io_err(path))

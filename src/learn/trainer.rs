@@ -118,6 +118,8 @@ struct Collection {
     /// (row, normalised critic input) of steps cut by a time limit or the rollout's end.
     bootstrap: Vec<(usize, Vec<f32>)>,
     buffer: RolloutBuffer,
+    /// The velocity buffer D records (looked up once per rollout, not per step).
+    cost_kind: crate::env::spec::CostVelocity,
 }
 
 /// Sums over an update's mini-batch steps, averaged into the metrics at the end.
@@ -343,6 +345,7 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
             raw_critic_log: Vec::with_capacity(total * S),
             bootstrap: Vec::new(),
             buffer: RolloutBuffer::new(self.n_agents, total, [O, A, S], self.cost_critic.is_some()),
+            cost_kind: self.env_config.task.spec().cost_velocity,
         };
         for t in 0..t_max {
             self.rollout_step(t, &mut c)?;
@@ -437,12 +440,11 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
         (ep.ret, ep.cost, ep.length) = (ep.ret + s.reward, ep.cost + s.cost, ep.length + 1);
         // A diverged step was undone by the env: not a transition of the dynamics.
         if self.transitions.capacity > 0 && !s.end.is_diverged() {
-            let cost_kind = self.transitions.task.spec().cost_velocity;
             self.transitions.push(Transition::from_step(
                 &c.raw_state[e],
                 action.concat(),
                 s,
-                cost_kind,
+                c.cost_kind,
             ));
         }
         let end = s.done() || t + 1 == self.cfg.rollout_steps;

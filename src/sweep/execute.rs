@@ -71,13 +71,7 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
     }
 }
 
-/// Writes `text` to `path` through a temporary file and a rename (a kill leaves the old file or
-/// none, never half of one).
-fn write_atomic(path: &Path, text: &str) -> Result<()> {
-    let tmp = path.with_extension(format!("tmp{}", std::process::id()));
-    std::fs::write(&tmp, text).map_err(io(&tmp))?;
-    std::fs::rename(&tmp, path).map_err(io(path))
-}
+use crate::learn::run::write_text_atomic as write_atomic;
 
 /// The job's environment.
 pub fn env_config(job: &Job) -> Result<EnvConfig> {
@@ -103,12 +97,8 @@ pub fn env_config(job: &Job) -> Result<EnvConfig> {
 
 /// The job's MAPPO configuration: defaults, the grid's overrides, the method.
 pub fn mappo_config(job: &Job) -> Result<MappoConfig> {
-    let mut v = serde_json::to_value(MappoConfig::default()).expect("serialises");
-    for (k, x) in &job.config {
-        v[k] = x.clone();
-    }
     let mut cfg: MappoConfig =
-        serde_json::from_value(v).map_err(|e| Error::Config(format!("job config: {e}")))?;
+        super::with_overrides(&MappoConfig::default(), &job.config, "job config")?;
     if let Method::MappoLagrangian { cost_limit } = job.method {
         cfg.lagrangian = Some(LagrangianConfig {
             cost_limit,
@@ -198,12 +188,11 @@ pub fn run_job(job: &Job, dir: &Path, progress: &mut dyn FnMut(&str)) -> Result<
 /// MPC settings of the sweep's evaluations: the mode and horizon asked for, and no time budget,
 /// so that no fallback depends on how busy the machine is.
 pub(crate) fn mpc_settings(mode: &EvalMode) -> Result<MpcSettings> {
-    let mut v = serde_json::to_value(MpcSettings::default()).expect("serialises");
-    for (k, x) in &mode.settings {
-        v[k] = x.clone();
-    }
-    let mut s: MpcSettings =
-        serde_json::from_value(v).map_err(|e| Error::Config(format!("sweep MPC settings: {e}")))?;
+    let mut s: MpcSettings = super::with_overrides(
+        &MpcSettings::default(),
+        &mode.settings,
+        "sweep MPC settings",
+    )?;
     s.mode = match mode.mpc.as_str() {
         "filter" => MpcMode::Filter,
         "paper" => MpcMode::Paper,
@@ -228,12 +217,11 @@ fn fitted_predictor(
         return Predictor::load(&path);
     }
     let plan = &job.predictor;
-    let mut cfg = serde_json::to_value(PredictorConfig::default()).expect("serialises");
-    for (k, x) in &plan.config {
-        cfg[k] = x.clone();
-    }
-    let predictor: PredictorConfig = serde_json::from_value(cfg)
-        .map_err(|e| Error::Config(format!("job predictor config: {e}")))?;
+    let predictor: PredictorConfig = super::with_overrides(
+        &PredictorConfig::default(),
+        &plan.config,
+        "job predictor config",
+    )?;
     // The filter-on rounds run the job's first MPC evaluation's settings, as `predictor fit`
     // runs a policy's shipped ones.
     let first = job
@@ -301,20 +289,17 @@ fn policy_checksum(train_dir: &Path) -> Result<String> {
     let f = crate::learn::tensorfile::TensorFile::read(
         &train_dir.join(crate::learn::checkpoint::POLICY_FILE),
     )?;
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    // Each name byte and each value as a little-endian u64.
+    let mut words: Vec<u64> = Vec::new();
     for name in f.names()? {
         let len = f.shape(&name)?.iter().product();
-        let bits: Vec<u64> = match f.f32(&name, len) {
-            Ok(v) => v.iter().map(|x| u64::from(x.to_bits())).collect(),
-            Err(_) => f.f64(&name, len)?.iter().map(|x| x.to_bits()).collect(),
-        };
-        for b in name.bytes().map(u64::from).chain(bits) {
-            for byte in b.to_le_bytes() {
-                h ^= u64::from(byte);
-                h = h.wrapping_mul(0x0000_0100_0000_01b3);
-            }
+        words.extend(name.bytes().map(u64::from));
+        match f.f32(&name, len) {
+            Ok(v) => words.extend(v.iter().map(|x| u64::from(x.to_bits()))),
+            Err(_) => words.extend(f.f64(&name, len)?.iter().map(|x| x.to_bits())),
         }
     }
+    let h = super::fnv1a(words.iter().flat_map(|w| w.to_le_bytes()));
     Ok(format!("{h:016x}"))
 }
 

@@ -18,3 +18,27 @@ pub mod spec;
 
 pub use execute::{JobOutcome, RESULT_FILE, compare_results, run_job};
 pub use spec::{EvalMode, Job, Method, SweepSpec};
+
+/// 64-bit FNV-1a of a byte stream: job folder names, weight checksums, resampling seeds.
+pub(crate) fn fnv1a(bytes: impl IntoIterator<Item = u8>) -> u64 {
+    bytes.into_iter().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
+    })
+}
+
+/// `base` with the fields of `overrides` replaced (as serde sees them), checked by
+/// deserialising again; `what` prefixes the error.
+pub(crate) fn with_overrides<T>(
+    base: &T,
+    overrides: &serde_json::Map<String, serde_json::Value>,
+    what: &str,
+) -> crate::Result<T>
+where
+    T: serde::Serialize + serde::de::DeserializeOwned,
+{
+    let mut v = serde_json::to_value(base).expect("settings serialise");
+    for (k, x) in overrides {
+        v[k] = x.clone();
+    }
+    serde_json::from_value(v).map_err(|e| crate::Error::Config(format!("{what}: {e}")))
+}

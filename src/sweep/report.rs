@@ -103,11 +103,8 @@ pub fn find_results(dirs: &[PathBuf]) -> Result<Vec<JobResult>> {
         .collect()
 }
 
-/// FNV-1a of a text.
 fn fnv(text: &str) -> u64 {
-    text.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
-        (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
-    })
+    super::fnv1a(text.bytes())
 }
 
 fn metric(values: &[f64], seed: u64) -> MetricStats {

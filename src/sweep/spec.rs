@@ -202,12 +202,7 @@ impl Job {
     /// are): the same configuration always gets the same folder, any change another.
     pub fn id(&self) -> String {
         let text = serde_json::to_string(self).expect("job serialises");
-        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-        for b in text.bytes() {
-            h ^= u64::from(b);
-            h = h.wrapping_mul(0x0000_0100_0000_01b3);
-        }
-        format!("{h:016x}")
+        format!("{:016x}", super::fnv1a(text.bytes()))
     }
 
     /// `halfcheetah-2x3-mappo-s0-<id>`: readable and unique.
@@ -279,14 +274,12 @@ impl SweepSpec {
                     "grids[{g}]: steps and eval.episodes must be at least 1"
                 ));
             }
-            let mut cfg =
-                serde_json::to_value(crate::learn::MappoConfig::default()).expect("serialises");
-            for (k, v) in &grid.config {
-                cfg[k] = v.clone();
-            }
-            let cfg: crate::learn::MappoConfig = serde_json::from_value(cfg)
-                .map_err(|e| Error::Config(format!("sweep spec: grids[{g}].config: {e}")))?;
-            cfg.validate()?;
+            super::with_overrides(
+                &crate::learn::MappoConfig::default(),
+                &grid.config,
+                &format!("sweep spec: grids[{g}].config"),
+            )?
+            .validate()?;
             let mut evals = vec![EvalMode {
                 mpc: "off".into(),
                 horizon: 0,
