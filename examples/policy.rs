@@ -6,7 +6,8 @@
 use std::path::Path;
 
 use deepsafempc::env::{EnvConfig, TaskId};
-use deepsafempc::learn::{MappoConfig, TrainOptions, evaluate, load_policy, train};
+use deepsafempc::learn::{MappoConfig, TrainOptions, load_policy, train};
+use deepsafempc::safe::evaluate;
 
 fn main() -> deepsafempc::Result<()> {
     let out = std::env::temp_dir().join("deepsafempc-example-policy");

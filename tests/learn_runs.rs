@@ -7,9 +7,10 @@ use deepsafempc::learn::checkpoint::{CHECKPOINT_FILE, POLICY_FILE};
 use deepsafempc::learn::run::{TRANSITIONS_FILE, read_metrics};
 use deepsafempc::learn::tensorfile::TensorFile;
 use deepsafempc::learn::{
-    IterationMetrics, LagrangianConfig, MappoConfig, TrainOptions, TransitionBuffer, evaluate,
-    load_policy, train,
+    IterationMetrics, LagrangianConfig, MappoConfig, TrainOptions, TransitionBuffer, load_policy,
+    train,
 };
+use deepsafempc::safe::evaluate;
 
 fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("dsm-test-{name}-{}", std::process::id()));

@@ -4,7 +4,8 @@
 use deepsafempc::mpc::qp::{CondensedQp, QpSolverSettings};
 use deepsafempc::mpc::{
     DoubleIntegrator, Dynamics, Fallback, LimitKind, Matrix, MpcController, MpcError, MpcMode,
-    MpcResult, MpcSettings, MpcStatus, Prediction, ReferencePolicy, VelocityLimit, fd_linearize,
+    MpcResult, MpcSettings, MpcStatus, Prediction, ReferencePolicy, StateBound, VelocityLimit,
+    fd_linearize,
 };
 
 fn settings(horizon: usize) -> MpcSettings {
@@ -131,11 +132,14 @@ fn one_qp_matches_the_hand_solved_case() {
         velocity: &[vec![1.2]],
         sensitivity: &[g],
         limit: VelocityLimit::new(LimitKind::Upper, 1.0),
+        state_bounds: &[],
+        bounded_states: &[vec![]],
+        state_sensitivity: &[Matrix::zeros(0, 1)],
         action_low: -1.0,
         action_high: 1.0,
         proximal_weight: 0.0,
-        slack_penalty: 1e3,
-        slack_quadratic: 10.0,
+        slack_penalty: &[1e3],
+        slack_quadratic: &[10.0],
         reward_weight: 0.0,
         ctrl_cost_weight: 0.0,
     };
@@ -354,4 +358,127 @@ fn a_misshapen_model_is_an_error_not_a_panic() {
         let r = mpc.step(&mut Misshapen { empty_velocity }, &mut policy, &[0.0, 0.99]);
         assert!(matches!(r, Err(MpcError::Dimension { .. })), "{r:?}");
     }
+}
+
+#[test]
+fn one_qp_with_a_state_bound_matches_the_hand_solved_case() {
+    // T = 1, A = 1, no active velocity limit; the bounded state s = s̄ + G_s d with s̄ = 1.3,
+    // G_s = 0.5 and s ≤ 1: d = (1 − 1.3) / 0.5 = −0.6, the nearest feasible step.
+    let g = Matrix::from_rows(&[vec![0.0]]);
+    let gs = Matrix::from_rows(&[vec![0.5]]);
+    let bound = [StateBound::new(0, f64::NEG_INFINITY, 1.0)];
+    let qp = CondensedQp {
+        horizon: 1,
+        action_dim: 1,
+        actions: &[0.5],
+        reference: &[0.5],
+        weights: &[1.0],
+        velocity: &[vec![0.0]],
+        sensitivity: &[g],
+        limit: VelocityLimit::new(LimitKind::Upper, 10.0),
+        state_bounds: &bound,
+        bounded_states: &[vec![1.3]],
+        state_sensitivity: &[gs],
+        action_low: -1.0,
+        action_high: 1.0,
+        proximal_weight: 0.0,
+        slack_penalty: &[1e3],
+        slack_quadratic: &[10.0],
+        reward_weight: 0.0,
+        ctrl_cost_weight: 0.0,
+    };
+    let tight = QpSolverSettings {
+        tolerance: 1e-9,
+        max_iterations: 100,
+    };
+    let sol = qp.solve_filter(tight).unwrap();
+    assert!((sol.step[0] + 0.6).abs() < 1e-6, "{:?}", sol.step);
+    assert!(sol.slack[0].abs() < 1e-6);
+}
+
+#[test]
+fn a_state_bound_keeps_the_position_the_raw_policy_overruns() {
+    // Position p ≤ 1 on a double integrator starting at p = 0, v = 0 under full throttle; the
+    // velocity limit is out of reach, so only the state bound can stop it.
+    let mut model = integrator(1);
+    let mut raw = model.clone();
+    let mut s = vec![0.0, 0.0];
+    for _ in 0..30 {
+        s = raw.predict(&s, &[1.0]).unwrap().next_state;
+    }
+    assert!(s[0] > 5.0, "the raw policy overruns: p = {}", s[0]);
+    let mut with_bound = settings(10);
+    with_bound.state_bounds = vec![StateBound::new(0, f64::NEG_INFINITY, 1.0)];
+    let limit = VelocityLimit::new(LimitKind::Abs, 100.0);
+    let mut mpc = MpcController::new(with_bound, limit, 2, 1).unwrap();
+    let mut policy = |_: &[f64]| Ok(vec![1.0]);
+    let mut state = vec![0.0, 0.0];
+    let mut max_p = 0.0f64;
+    for _ in 0..60 {
+        let o = mpc.step(&mut model, &mut policy, &state).unwrap();
+        state = model.predict(&state, &o.action).unwrap().next_state;
+        max_p = max_p.max(state[0]);
+    }
+    assert!(max_p <= 1.0 + 1e-3, "the filter kept p ≤ 1: max {max_p}");
+    // Tracking full throttle over 10 stages, the optimum parks short of the bound (braking
+    // later costs more than stopping early): it must still have moved most of the way.
+    assert!(max_p > 0.5, "and let it move: max {max_p}");
+    // A bound on a state the model does not have is refused.
+    let mut bad = settings(3);
+    bad.state_bounds = vec![StateBound::new(2, 0.0, 1.0)];
+    assert!(matches!(
+        MpcController::new(bad, limit, 2, 1),
+        Err(MpcError::Settings(_))
+    ));
+}
+
+#[test]
+fn stats_count_every_step_not_made_safe() {
+    // An unreachable limit (|v| ≤ 0.01 from v = 3 with |a| ≤ 1 in one step): every plan is
+    // applied with a predicted violation, and each one is counted, not only fallbacks.
+    let mut model = integrator(1);
+    let limit = VelocityLimit::new(LimitKind::Abs, 0.01);
+    let mut mpc = MpcController::new(settings(2), limit, 2, 1).unwrap();
+    let mut policy = |_: &[f64]| Ok(vec![1.0]);
+    let state = vec![0.0, 3.0];
+    for _ in 0..5 {
+        let o = mpc.step(&mut model, &mut policy, &state).unwrap();
+        assert!(o.predicted_violation > 0.0);
+    }
+    assert_eq!(mpc.stats.fallbacks(), 0);
+    assert_eq!(mpc.stats.predicted_unsafe, 5);
+    assert_eq!(mpc.stats.interventions, 5);
+}
+
+#[test]
+fn the_budget_moves_the_margin_between_spent_and_on_track() {
+    use deepsafempc::mpc::EpisodeBudget;
+    let mut s = settings(3);
+    s.margin_fraction = 0.1;
+    s.budget_margin_fraction = Some(0.0);
+    let limit = VelocityLimit::new(LimitKind::Abs, 2.0);
+    let mut mpc = MpcController::new(s, limit, 2, 1).unwrap();
+    let budget = |cost_left: f64, steps_left: usize| EpisodeBudget {
+        cost_left,
+        steps_left,
+        cost_limit: 25.0,
+        episode_steps: 1000,
+    };
+    mpc.set_budget(Some(budget(25.0, 1000)));
+    assert!(
+        (mpc.enforced_limit().limit - 2.0).abs() < 1e-12,
+        "on track: no margin"
+    );
+    mpc.set_budget(Some(budget(0.0, 500)));
+    assert!(
+        (mpc.enforced_limit().limit - 1.8).abs() < 1e-12,
+        "spent: full margin"
+    );
+    mpc.set_budget(Some(budget(6.25, 500)));
+    assert!(
+        (mpc.enforced_limit().limit - 1.9).abs() < 1e-12,
+        "half the rate: half the margin"
+    );
+    mpc.set_budget(None);
+    assert!((mpc.enforced_limit().limit - 1.8).abs() < 1e-12);
 }

@@ -4,9 +4,9 @@
 use std::process::Command;
 
 use deepsafempc::env::{EnvConfig, TaskId};
-use deepsafempc::learn::{evaluate, load_policy};
+use deepsafempc::learn::load_policy;
 use deepsafempc::mpc::{MpcMode, MpcSettings};
-use deepsafempc::safe::{DynamicsChoice, SafeEvalOptions, evaluate_safe};
+use deepsafempc::safe::{DynamicsChoice, SafeEvalOptions, evaluate, evaluate_safe};
 
 fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_deepsafempc"))

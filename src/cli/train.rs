@@ -4,7 +4,11 @@ use anyhow::{Context, bail};
 use clap::Args;
 use deepsafempc::env::TaskId;
 use deepsafempc::learn::run::{read_run, write_learning_curves};
-use deepsafempc::learn::{MappoConfig, TrainOptions, train};
+use deepsafempc::learn::{
+    ActionFilter, MappoConfig, ShieldConfig, TrainOptions, train_with_filter,
+};
+use deepsafempc::mpc::{MpcMode, MpcSettings};
+use deepsafempc::safe::{DEFAULT_COST_LIMIT, TrainingShield};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::{PhysicsArgs, parse_task};
@@ -47,6 +51,24 @@ pub struct TrainArgs {
     /// Transitions kept for the predictor (overrides the configuration; 0 keeps none).
     #[arg(long)]
     pub transitions_cap: Option<usize>,
+    /// Train through the MPC safety filter: rollouts execute the filtered action, the learner
+    /// is penalised for the correction, and the filter plans on a predictor refit online from
+    /// the run's buffer D.
+    #[arg(long)]
+    pub shield: bool,
+    /// The training filter's horizon [default: 1: the filter holds the proposed action, so
+    /// longer horizons only look further along the same action].
+    #[arg(long, requires = "shield", value_parser = super::count)]
+    pub horizon: Option<usize>,
+    /// The training filter's MPC settings as JSON (any MpcSettings fields; --horizon overrides).
+    #[arg(long, requires = "shield")]
+    pub shield_settings: Option<PathBuf>,
+    /// β: the learner's reward is r − β‖clip(a_proposed) − a_applied‖² [default: 1].
+    #[arg(long, requires = "shield", value_parser = super::non_negative)]
+    pub correction_penalty: Option<f64>,
+    /// Refit the online predictor every K iterations [default: 10].
+    #[arg(long, requires = "shield", value_parser = super::count)]
+    pub refit_every: Option<usize>,
     /// Print one JSON summary instead of the progress bar's last line.
     #[arg(long)]
     pub json: bool,
@@ -81,11 +103,68 @@ fn configure(args: &TrainArgs, base: MappoConfig) -> anyhow::Result<MappoConfig>
     if let Some(c) = args.transitions_cap {
         cfg.transitions_cap = c;
     }
+    if args.shield {
+        let mut sh = cfg.shield.unwrap_or_default();
+        if let Some(b) = args.correction_penalty {
+            sh.correction_penalty = b;
+        }
+        if let Some(k) = args.refit_every {
+            sh.refit_every = k;
+        }
+        cfg.shield = Some(sh);
+    }
     cfg.validate()?;
     Ok(cfg)
 }
 
+/// The training filter's settings when none are recorded or given: one stage (the proposed
+/// action held), the budget spent down to no margin, no time budget (a run must not depend on
+/// the machine's speed).
+pub fn default_training_filter() -> MpcSettings {
+    MpcSettings {
+        mode: MpcMode::Filter,
+        horizon: 1,
+        budget_margin_fraction: Some(0.0),
+        time_budget_ms: 1e9,
+        ..MpcSettings::default()
+    }
+}
+
+/// The training shield of a run: recorded settings on resume, else `--shield-settings` or the
+/// defaults, then `--horizon`.
+fn training_filter(
+    args: &TrainArgs,
+    recorded: Option<&serde_json::Value>,
+    env: &deepsafempc::env::EnvConfig,
+    cfg: &MappoConfig,
+) -> anyhow::Result<Option<Box<dyn ActionFilter>>> {
+    let Some(_sh): Option<&ShieldConfig> = cfg.shield.as_ref() else {
+        return Ok(None);
+    };
+    let mut settings = match (
+        &args.shield_settings,
+        recorded.and_then(|r| r.get("settings")),
+    ) {
+        (Some(p), _) => deepsafempc::safe::shield::read_settings(p)?,
+        (None, Some(v)) => serde_json::from_value(v.clone())
+            .context("run.json: the recorded filter settings are not MPC settings")?,
+        (None, None) => default_training_filter(),
+    };
+    settings.mode = MpcMode::Filter;
+    if let Some(h) = args.horizon {
+        settings.horizon = h;
+    }
+    let limit = recorded
+        .and_then(|r| r.get("cost_limit"))
+        .and_then(|v| v.as_f64())
+        .unwrap_or(DEFAULT_COST_LIMIT);
+    Ok(Some(Box::new(TrainingShield::new(
+        env, cfg.n_envs, settings, limit,
+    )?)))
+}
+
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
+    let mut recorded_filter = None;
     let (env, seed, cfg, out, steps) = match &args.resume {
         Some(dir) => {
             // Start from the record; only flags actually given override it, and the library
@@ -98,6 +177,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             let env = args.physics.apply(recorded)?;
             let cfg = configure(&args, run.config.clone())?;
             let steps = args.steps.unwrap_or(run.total_steps);
+            recorded_filter = run.filter.clone();
             (env, args.seed.unwrap_or(run.seed), cfg, dir.clone(), steps)
         }
         None => {
@@ -115,6 +195,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         }
     };
     let task = env.task;
+    let filter = training_filter(&args, recorded_filter.as_ref(), &env, &cfg)?;
     let opts = TrainOptions {
         env,
         cfg,
@@ -135,7 +216,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     }
     // Without a terminal (logs, CI) the bar is invisible: print one line per iteration instead.
     let plain_log = bar.is_hidden() && !args.json;
-    let summary = train(&opts, &mut |m| {
+    let summary = train_with_filter(&opts, filter, &mut |m| {
         bar.set_position(m.env_steps);
         let f = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.1}"));
         let line = format!(
@@ -147,6 +228,13 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             m.action_std,
             m.lagrange_multiplier
                 .map_or(String::new(), |l| format!(" | lambda {l:.3}"))
+                + &m.intervention_rate.map_or(String::new(), |r| format!(
+                    " | filtered {:.0}% |da| {:.3} | model rmse {}",
+                    100.0 * r,
+                    m.intervention_mean.unwrap_or(0.0),
+                    m.predictor_velocity_rmse
+                        .map_or("-".into(), |e| format!("{e:.3}"))
+                ))
         );
         if plain_log {
             eprintln!("{} steps | {line}", m.env_steps);

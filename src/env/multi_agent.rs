@@ -272,6 +272,10 @@ impl MultiAgentEnv {
         self.layout.state.len()
     }
     /// Control duration of one step in seconds.
+    /// The episode's step limit (truncation).
+    pub fn max_episode_steps(&self) -> usize {
+        self.max_steps
+    }
     pub fn dt(&self) -> f64 {
         self.model().control_dt()
     }

@@ -13,7 +13,7 @@ use serde::Serialize;
 use crate::error::Error;
 
 /// The three DeepSafeMPC tasks.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, serde::Deserialize)]
 pub enum TaskId {
     HalfCheetah2x3,
     Swimmer2x1,

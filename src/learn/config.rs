@@ -106,6 +106,41 @@ pub struct MappoConfig {
     pub transitions_cap: usize,
     /// `Some` makes the run MAPPO-Lagrangian.
     pub lagrangian: Option<LagrangianConfig>,
+    /// `Some`: rollouts execute the actions of a safety filter (`train --shield`), which plans
+    /// on a predictor learnt online from this run's buffer D.
+    pub shield: Option<ShieldConfig>,
+}
+
+/// Training through a safety filter (the filter is part of the environment: the policy gradient
+/// uses the log-probability of the *proposed* action; the reward is computed on what was
+/// executed, less a penalty on the correction).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ShieldConfig {
+    /// `β` in the learner's reward `r − β‖clip(a_proposed) − a_applied‖²`: teaches the policy to
+    /// propose what the filter accepts, so that the gait adapts to the limit instead of being
+    /// corrected at every step. 0 hides the filter from the learner entirely.
+    pub correction_penalty: f64,
+    /// Refit the predictor on buffer D after iteration 1 and then every `refit_every`
+    /// iterations (the paper's Algorithm 1 retrains the model on D as it grows).
+    pub refit_every: usize,
+    /// Settings of each refit (from scratch on the buffer, seeded by the run seed and the
+    /// iteration). Fewer epochs than an offline fit: refits are frequent and the data change.
+    pub predictor: super::predictor_train::PredictorConfig,
+}
+
+impl Default for ShieldConfig {
+    fn default() -> Self {
+        Self {
+            correction_penalty: 1.0,
+            refit_every: 10,
+            predictor: super::predictor_train::PredictorConfig {
+                epochs: 15,
+                patience: 4,
+                ..Default::default()
+            },
+        }
+    }
 }
 
 impl Default for MappoConfig {
@@ -132,6 +167,7 @@ impl Default for MappoConfig {
             checkpoint_every: 10,
             transitions_cap: 100_000,
             lagrangian: None,
+            shield: None,
         }
     }
 }
@@ -211,6 +247,21 @@ impl MappoConfig {
                     "lambda_init >= 0, lambda_lr and cost_critic_lr > 0",
                 );
             }
+        }
+        if let Some(sh) = &self.shield {
+            if !(sh.correction_penalty.is_finite() && sh.correction_penalty >= 0.0) {
+                return bad("shield.correction_penalty", "must be finite and >= 0");
+            }
+            if sh.refit_every == 0 {
+                return bad("shield.refit_every", "must be >= 1");
+            }
+            if self.transitions_cap == 0 {
+                return bad(
+                    "transitions_cap",
+                    "must be >= 1 with a shield: its predictor learns from buffer D",
+                );
+            }
+            sh.predictor.validate()?;
         }
         Ok(())
     }

@@ -14,6 +14,7 @@ pub mod checkpoint;
 pub mod config;
 pub(crate) mod critic;
 pub mod eval;
+pub mod filter;
 pub(crate) mod gae;
 pub mod lagrange;
 pub(crate) mod loss;
@@ -30,13 +31,14 @@ pub mod tensorfile;
 pub(crate) mod trainer;
 pub mod transitions;
 
-pub use config::{LagrangianConfig, MappoConfig, StdParam};
-pub use eval::{EvalReport, evaluate};
+pub use config::{LagrangianConfig, MappoConfig, ShieldConfig, StdParam};
+pub use eval::EvalReport;
+pub use filter::{ActionFilter, FilterDecision};
 pub use policy::{JointPolicy, load_policy};
 pub use predictor::Predictor;
 pub use predictor_eval::{PredictorEval, evaluate_predictor};
 pub use predictor_train::{PredictorConfig, PredictorTraining, train_predictor};
-pub use run::{TrainOptions, TrainSummary, train};
+pub use run::{TrainOptions, TrainSummary, train, train_with_filter};
 pub use trainer::{EpisodeStats, IterationMetrics};
 pub use transitions::{Transition, TransitionBuffer};
 

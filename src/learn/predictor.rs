@@ -31,7 +31,7 @@ pub const PREDICTOR_HIDDEN: usize = 64;
 pub const PREDICTOR_FILE: &str = "predictor.safetensors";
 
 /// `y = W x + b`, `W` row-major `out × in`.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct DenseLayer {
     pub inputs: usize,
     pub outputs: usize,
@@ -49,8 +49,9 @@ impl DenseLayer {
     }
 }
 
-/// A trained predictor.
-#[derive(Debug, Clone, PartialEq)]
+/// A trained predictor. Serialisable (f64 round-trips exactly), so a training run's online
+/// predictor travels inside its checkpoint.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Predictor {
     pub task: TaskId,
     pub state_dim: usize,

@@ -18,6 +18,7 @@ use serde::{Deserialize, Serialize};
 
 use super::checkpoint::CHECKPOINT_FILE;
 use super::config::MappoConfig;
+use super::filter::ActionFilter;
 use super::trainer::{IterationMetrics, Trainer};
 use super::transitions::TransitionBuffer;
 use crate::env::{EnvConfig, TaskId};
@@ -50,6 +51,9 @@ pub struct RunDescription {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub env: Option<EnvConfig>,
     pub config: MappoConfig,
+    /// A shielded run: the safety filter's own settings ([`super::ActionFilter::describe`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub filter: Option<serde_json::Value>,
 }
 
 impl RunDescription {
@@ -228,16 +232,34 @@ pub fn train(
     opts: &TrainOptions,
     on_iteration: &mut dyn FnMut(&IterationMetrics),
 ) -> Result<TrainSummary> {
-    crate::dispatch_task!(opts.env.task, train_typed(opts, on_iteration))
+    train_with_filter(opts, None, on_iteration)
+}
+
+/// [`train`] with the rollouts executed through a safety filter (`opts.cfg.shield` must be
+/// set, and `filter` given exactly when it is): `safe::TrainingShield` is the one this crate
+/// ships.
+pub fn train_with_filter(
+    opts: &TrainOptions,
+    filter: Option<Box<dyn ActionFilter>>,
+    on_iteration: &mut dyn FnMut(&IterationMetrics),
+) -> Result<TrainSummary> {
+    if opts.cfg.shield.is_some() != filter.is_some() {
+        return Err(Error::Config(
+            "MappoConfig.shield and a training filter go together: give both or neither".into(),
+        ));
+    }
+    crate::dispatch_task!(opts.env.task, train_typed(opts, filter, on_iteration))
 }
 
 fn train_typed<const O: usize, const A: usize, const S: usize>(
     opts: &TrainOptions,
+    filter: Option<Box<dyn ActionFilter>>,
     on_iteration: &mut dyn FnMut(&IterationMetrics),
 ) -> Result<TrainSummary> {
     let dir = &opts.out_dir;
     std::fs::create_dir_all(dir).map_err(io_err(dir))?;
     let mut trainer = Trainer::<O, A, S>::new(opts.cfg.clone(), opts.env.clone(), opts.seed)?;
+    let filter_record = filter.as_ref().map(|f| f.describe());
     let description = RunDescription {
         task: opts.env.task.name().into(),
         seed: opts.seed,
@@ -246,6 +268,7 @@ fn train_typed<const O: usize, const A: usize, const S: usize>(
         physics: Some(opts.env.backend.describe()),
         env: Some(opts.env.clone()),
         config: opts.cfg.clone(),
+        filter: filter_record,
     };
     let metrics_path = dir.join(METRICS_FILE);
     let mut torn_metrics_line = None;
@@ -306,6 +329,10 @@ fn train_typed<const O: usize, const A: usize, const S: usize>(
         write_text_atomic(&metrics_path, &text)?;
     } else {
         write_text_atomic(&metrics_path, "")?;
+    }
+    // After a resume's load, so that the filter plans on the restored predictor.
+    if let Some(f) = filter {
+        trainer.set_filter(f)?;
     }
     write_text_atomic(
         &dir.join(RUN_FILE),
@@ -375,6 +402,16 @@ fn save_all<const O: usize, const A: usize, const S: usize>(
         trainer
             .transitions
             .save(&dir.join(TRANSITIONS_FILE), backend)?;
+    }
+    // A shielded run's online predictor beside the policy, where `eval --mpc` and the shield's
+    // `for_task` look for it (resume reads the copy inside the checkpoint).
+    if let Some(p) = trainer
+        .progress
+        .shield
+        .as_ref()
+        .and_then(|s| s.predictor.as_ref())
+    {
+        p.save(&dir.join(super::predictor::PREDICTOR_FILE))?;
     }
     // The checkpoint goes last: a run killed in between resumes from the previous one, whose
     // transitions file is then slightly newer, which only affects buffer D.

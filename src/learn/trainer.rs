@@ -16,12 +16,15 @@ use serde::{Deserialize, Serialize};
 
 use super::config::MappoConfig;
 use super::critic::{ValueHead, ValueHeadState};
+use super::filter::{ActionFilter, FilterDecision};
 use super::gae::{gae, standardize};
 use super::lagrange::LagrangeMultiplier;
 use super::loss::{ActorBatch, CriticBatch, actor_loss};
 use super::nets::{ActorNet, Dev, build_actor, gaussian_log_prob, log_std_values, mlp_forward};
 use super::normalize::RunningMeanStd;
 use super::params::{Adam, apply_gradients, param_count};
+use super::predictor::Predictor;
+use super::predictor_train::train_predictor;
 use super::rollout_buffer::{RolloutBuffer, ValueTrace};
 use super::transitions::{Transition, TransitionBuffer};
 use crate::env::obs::safepo_shared_obs;
@@ -70,6 +73,33 @@ pub struct IterationMetrics {
     pub time_learning: f64,
     /// Env steps per second of this iteration, end to end.
     pub steps_per_second: f64,
+    /// Training through a shield: the share of steps whose executed action differs from the
+    /// proposed one, the mean correction ‖clip(a_proposed) − a_applied‖ over all steps, and the
+    /// share the filter could not make safe in its own model.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub intervention_rate: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub intervention_mean: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub filter_unsafe_rate: Option<f64>,
+    /// The online predictor's held-out velocity RMSE at its latest refit.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub predictor_velocity_rmse: Option<f64>,
+    /// Seconds in the filter during the rollout and in refitting the predictor.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub time_filter: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub time_predictor: Option<f64>,
+}
+
+/// The online predictor of a shielded run: the model the filter plans with, refit on buffer D.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct ShieldProgress {
+    pub predictor: Option<Predictor>,
+    pub fits: usize,
+    /// Iteration count when it was last fit, and its held-out velocity RMSE.
+    pub fitted_at: usize,
+    pub val_velocity_rmse: Option<f64>,
 }
 
 /// Resumable state that is not a tensor (stored as JSON in the checkpoint's metadata).
@@ -87,6 +117,9 @@ pub struct TrainerProgress {
     pub cost_critic: Option<ValueHeadState>,
     pub obs_norm_count: Vec<f64>,
     pub state_norm_count: f64,
+    /// Shielded runs: the online predictor (weights travel in the checkpoint, exactly).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shield: Option<ShieldProgress>,
 }
 
 /// The trainer for one task shape.
@@ -105,6 +138,8 @@ pub struct Trainer<const O: usize, const A: usize, const S: usize> {
     pub progress: TrainerProgress,
     rng: ChaCha8Rng,
     pub transitions: TransitionBuffer,
+    /// The safety filter the rollouts execute through (`cfg.shield`).
+    filter: Option<Box<dyn ActionFilter>>,
 }
 
 /// The rollout's running state besides the buffer: current inputs per env, the open episodes'
@@ -120,6 +155,17 @@ struct Collection {
     buffer: RolloutBuffer,
     /// The velocity buffer D records (looked up once per rollout, not per step).
     cost_kind: crate::env::spec::CostVelocity,
+    filter: FilterTally,
+}
+
+/// The filter's figures over a rollout.
+#[derive(Default)]
+struct FilterTally {
+    steps: usize,
+    interventions: usize,
+    correction_sum: f64,
+    predicted_unsafe: usize,
+    seconds: f64,
 }
 
 /// Sums over an update's mini-batch steps, averaged into the metrics at the end.
@@ -196,6 +242,7 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
             cost_critic: cost_critic.as_ref().map(|c| c.state.clone()),
             obs_norm_count: vec![RunningMeanStd::new(O).count; n_agents],
             state_norm_count: RunningMeanStd::new(S).count,
+            shield: cfg.shield.as_ref().map(|_| ShieldProgress::default()),
         };
         let transitions = TransitionBuffer::new(
             env_config.task,
@@ -218,7 +265,68 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
             progress,
             rng,
             transitions,
+            filter: None,
         })
+    }
+
+    /// Rollouts execute through `filter` (requires `cfg.shield`).
+    pub fn set_filter(&mut self, filter: Box<dyn ActionFilter>) -> Result<()> {
+        if self.cfg.shield.is_none() {
+            return Err(Error::Config(
+                "a training filter needs MappoConfig.shield".into(),
+            ));
+        }
+        self.filter = Some(filter);
+        self.push_model_to_filter()
+    }
+
+    /// Gives the filter the current online predictor, if there is one.
+    fn push_model_to_filter(&mut self) -> Result<()> {
+        let model = self
+            .progress
+            .shield
+            .as_ref()
+            .and_then(|s| s.predictor.as_ref());
+        if let (Some(f), Some(p)) = (self.filter.as_mut(), model) {
+            f.set_model(p)?;
+        }
+        Ok(())
+    }
+
+    /// Refits the online predictor on buffer D after iteration 1 and every `refit_every`
+    /// iterations; returns the seconds it took (0 when it was not time).
+    fn maybe_refit(&mut self) -> Result<f64> {
+        let Some(sh) = self.cfg.shield.clone() else {
+            return Ok(0.0);
+        };
+        let it = self.progress.iteration;
+        let due = it == 1 || (it > 0 && it % sh.refit_every == 0);
+        if !due || self.transitions.is_empty() {
+            return Ok(0.0);
+        }
+        let start = Instant::now();
+        let mut pcfg = sh.predictor.clone();
+        pcfg.seed = self
+            .progress
+            .seed
+            .wrapping_mul(0x9e37_79b9)
+            .wrapping_add(it as u64);
+        let fit = train_predictor(std::slice::from_ref(&self.transitions), &pcfg, &mut |_| {})?;
+        let best = fit
+            .curve
+            .iter()
+            .find(|e| e.epoch == fit.best_epoch)
+            .map(|e| e.val_velocity_rmse);
+        let progress = self
+            .progress
+            .shield
+            .get_or_insert_with(ShieldProgress::default);
+        progress.predictor = Some(fit.predictor);
+        progress.fits += 1;
+        progress.fitted_at = it;
+        progress.val_velocity_rmse = best;
+        self.push_model_to_filter()?;
+        Ok(start.elapsed().as_secs_f64())
     }
 
     pub fn n_agents(&self) -> usize {
@@ -259,7 +367,8 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
     /// Runs one iteration (rollout + update) and returns its metrics.
     pub fn iterate(&mut self) -> Result<IterationMetrics> {
         let start = Instant::now();
-        let rollout = self.collect()?;
+        let time_predictor = self.maybe_refit()?;
+        let (rollout, tally) = self.collect()?;
         let learn_start = Instant::now();
         let mut metrics = self.update(&rollout)?;
         let n_steps = self.cfg.steps_per_iteration() as u64;
@@ -280,6 +389,15 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
         metrics.time_inference = rollout.time_inference;
         metrics.time_learning = learn_start.elapsed().as_secs_f64();
         metrics.steps_per_second = n_steps as f64 / start.elapsed().as_secs_f64();
+        if let Some(sh) = self.progress.shield.as_ref() {
+            let n = tally.steps.max(1) as f64;
+            metrics.intervention_rate = Some(tally.interventions as f64 / n);
+            metrics.intervention_mean = Some(tally.correction_sum / n);
+            metrics.filter_unsafe_rate = Some(tally.predicted_unsafe as f64 / n);
+            metrics.predictor_velocity_rmse = sh.val_velocity_rmse;
+            metrics.time_filter = Some(tally.seconds);
+            metrics.time_predictor = Some(time_predictor);
+        }
         // The device cache keeps every dropped buffer for reuse, including those built from our
         // input vectors, which no op ever asks for again: without emptying it once per iteration
         // a 1e7-step run grew by ~2 GB per 1e6 steps (and was OOM-killed).
@@ -319,7 +437,7 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
     }
 
     /// Collects `rollout_steps` joint steps on each env, resetting all envs first.
-    fn collect(&mut self) -> Result<RolloutBuffer> {
+    fn collect(&mut self) -> Result<(RolloutBuffer, FilterTally)> {
         let (n, t_max) = (self.cfg.n_envs, self.cfg.rollout_steps);
         let total = n * t_max;
         // Iteration k uses env seeds seed·1e6 + k·n·1000 + 1000·i: distinct across iterations and
@@ -346,14 +464,18 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
             bootstrap: Vec::new(),
             buffer: RolloutBuffer::new(self.n_agents, total, [O, A, S], self.cost_critic.is_some()),
             cost_kind: self.env_config.task.spec().cost_velocity,
+            filter: FilterTally::default(),
         };
+        if let Some(f) = self.filter.as_mut() {
+            (0..n).for_each(|e| f.reset(e));
+        }
         for t in 0..t_max {
             self.rollout_step(t, &mut c)?;
         }
         c.buffer.link_successors(n);
         self.bootstrap_cut_episodes(&mut c);
         self.update_input_normalizers(&c);
-        Ok(c.buffer)
+        Ok((c.buffer, c.filter))
     }
 
     /// Step `t` on every env: inputs, actions, values, physics, bookkeeping.
@@ -402,11 +524,16 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
                     .collect()
             })
             .collect();
+        let (env_actions, decisions) = self.apply_filter(env_actions, c)?;
         let phys = Instant::now();
         let steps = self.venv.step(&env_actions)?;
         c.buffer.time_physics += phys.elapsed().as_secs_f64();
         for (e, vs) in steps.iter().enumerate() {
-            self.record_env_step(t, e, vs, &env_actions[e], c)?;
+            let penalty = match (&decisions, &self.cfg.shield) {
+                (Some(d), Some(sh)) => sh.correction_penalty * d[e].intervention.powi(2),
+                _ => 0.0,
+            };
+            self.record_env_step(t, e, vs, &env_actions[e], penalty, c)?;
         }
         for a in 0..self.n_agents {
             c.buffer.obs[a].extend_from_slice(&obs_in[a]);
@@ -417,14 +544,43 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
         Ok(())
     }
 
-    /// Books env `e`'s step `t`: reward and cost, episode sums, buffer D, episode ends and the
-    /// next inputs.
+    /// With a filter: the actions it executes in place of the sampled ones, and its decisions.
+    #[allow(clippy::type_complexity)]
+    fn apply_filter(
+        &mut self,
+        sampled: Vec<Vec<Vec<f64>>>,
+        c: &mut Collection,
+    ) -> Result<(Vec<Vec<Vec<f64>>>, Option<Vec<FilterDecision>>)> {
+        let Some(filter) = self.filter.as_mut() else {
+            return Ok((sampled, None));
+        };
+        let start = Instant::now();
+        let proposed: Vec<Vec<f64>> = sampled.iter().map(|a| a.concat()).collect();
+        let decisions = filter.filter(&c.raw_state, &proposed)?;
+        let applied = decisions
+            .iter()
+            .map(|d| d.applied.chunks(A).map(<[f64]>::to_vec).collect())
+            .collect();
+        let tally = &mut c.filter;
+        for d in &decisions {
+            tally.steps += 1;
+            tally.interventions += usize::from(d.intervention > 1e-9);
+            tally.correction_sum += d.intervention;
+            tally.predicted_unsafe += usize::from(d.predicted_unsafe);
+        }
+        tally.seconds += start.elapsed().as_secs_f64();
+        Ok((applied, Some(decisions)))
+    }
+
+    /// Books env `e`'s step `t`: reward (less the filter's correction `penalty`, for the learner
+    /// only) and cost, episode sums, buffer D, episode ends and the next inputs.
     fn record_env_step(
         &mut self,
         t: usize,
         e: usize,
         vs: &crate::env::vec_env::VecStep,
         action: &[Vec<f64>],
+        penalty: f64,
         c: &mut Collection,
     ) -> Result<()> {
         let s = &vs.step;
@@ -433,8 +589,14 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
                 "env {e} returned a non-finite reward or cost at step {t}"
             )));
         }
+        if let Some(f) = self.filter.as_mut() {
+            f.record_cost(e, s.cost);
+            if s.done() {
+                f.reset(e);
+            }
+        }
         let b = &mut c.buffer;
-        b.rewards.push(s.reward);
+        b.rewards.push(s.reward - penalty);
         b.costs.push(s.cost);
         let ep = &mut c.open[e];
         (ep.ret, ep.cost, ep.length) = (ep.ret + s.reward, ep.cost + s.cost, ep.length + 1);

@@ -57,3 +57,84 @@ impl VelocityLimit {
         (self.measure(v) - self.limit).max(0.0)
     }
 }
+
+/// `low ≤ s[index] ≤ high` on every predicted state of the horizon (the state after each stage's
+/// action): a linear bound on one state component, e.g. the Ant's torso height band
+/// `0.2 ≤ z ≤ 1.0` that ends its episode. Either side may be infinite (no bound).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StateBound {
+    /// Index into the model's state vector.
+    pub index: usize,
+    /// `null` or absent in JSON: no lower bound.
+    #[serde(
+        default = "neg_inf",
+        serialize_with = "inf_as_null::serialize",
+        deserialize_with = "inf_as_null::low"
+    )]
+    pub low: f64,
+    /// `null` or absent in JSON: no upper bound.
+    #[serde(
+        default = "pos_inf",
+        serialize_with = "inf_as_null::serialize",
+        deserialize_with = "inf_as_null::high"
+    )]
+    pub high: f64,
+}
+
+fn neg_inf() -> f64 {
+    f64::NEG_INFINITY
+}
+fn pos_inf() -> f64 {
+    f64::INFINITY
+}
+
+/// JSON has no infinity: an absent side is written as `null`.
+mod inf_as_null {
+    use serde::{Deserialize, Deserializer, Serializer};
+    pub fn serialize<S: Serializer>(x: &f64, s: S) -> Result<S::Ok, S::Error> {
+        if x.is_finite() {
+            s.serialize_f64(*x)
+        } else {
+            s.serialize_none()
+        }
+    }
+    pub fn low<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NEG_INFINITY))
+    }
+    pub fn high<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::INFINITY))
+    }
+}
+
+impl StateBound {
+    pub fn new(index: usize, low: f64, high: f64) -> Self {
+        Self { index, low, high }
+    }
+    /// `max(0, s − high, low − s)`.
+    pub fn violation(&self, state: &[f64]) -> f64 {
+        let s = state[self.index];
+        (s - self.high).max(self.low - s).max(0.0)
+    }
+    /// Checks the bound against a state dimension: index in range, `low < high`, not both
+    /// sides infinite.
+    pub fn check(&self, state_dim: usize) -> Result<(), String> {
+        let b = self;
+        if b.index >= state_dim {
+            return Err(format!(
+                "state bound on index {} but the state has {state_dim} entries",
+                b.index
+            ));
+        }
+        if !(b.low < b.high) || (b.low.is_infinite() && b.high.is_infinite()) {
+            return Err(format!(
+                "state bound on index {}: need low < high with at least one finite side, got [{}, {}]",
+                b.index, b.low, b.high
+            ));
+        }
+        if b.low == f64::INFINITY || b.high == f64::NEG_INFINITY {
+            return Err(format!("state bound on index {}: empty", b.index));
+        }
+        Ok(())
+    }
+}

@@ -24,12 +24,14 @@ pub mod settings;
 pub mod simulator;
 pub mod sqp;
 
-pub use constraint::{LimitKind, VelocityLimit};
+pub use constraint::{LimitKind, StateBound, VelocityLimit};
 pub use dynamics::{DoubleIntegrator, Dynamics, Linearization, Prediction, fd_linearize};
 pub use linalg::Matrix;
 pub use settings::{Fallback, MpcMode, MpcSettings};
 pub use simulator::SimulatorDynamics;
-pub use sqp::{MpcController, MpcOutcome, MpcStats, MpcStatus, ReferencePolicy};
+pub use sqp::{
+    EpisodeBudget, HoldAction, MpcController, MpcOutcome, MpcStats, MpcStatus, ReferencePolicy,
+};
 
 /// Errors of the MPC layer. A failing control step never returns one of these: it falls back
 /// (see [`MpcStatus`]); they come from bad inputs and bad settings.

@@ -15,7 +15,7 @@ use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
 };
 
-use super::constraint::{LimitKind, VelocityLimit};
+use super::constraint::{LimitKind, StateBound, VelocityLimit};
 use super::linalg::Matrix;
 
 /// The data of one condensed QP.
@@ -34,11 +34,18 @@ pub struct CondensedQp<'a> {
     /// `G_t` (`V × T·A`) per stage.
     pub sensitivity: &'a [Matrix],
     pub limit: VelocityLimit,
+    /// Linear bounds on predicted state components, sharing stage `t`'s slack.
+    pub state_bounds: &'a [StateBound],
+    /// Per stage: `s̄_{t+1}` at the bounded components (in `state_bounds` order).
+    pub bounded_states: &'a [Vec<f64>],
+    /// Per stage: their sensitivities, one row per bound (`∂s_{t+1}[i]/∂u`).
+    pub state_sensitivity: &'a [Matrix],
     pub action_low: f64,
     pub action_high: f64,
     pub proximal_weight: f64,
-    pub slack_penalty: f64,
-    pub slack_quadratic: f64,
+    /// Per stage: `ρ_t` and `ε_t`.
+    pub slack_penalty: &'a [f64],
+    pub slack_quadratic: &'a [f64],
     /// The economic term: `−β Σ_t (v_t[0] − c‖a_t‖²)`, the task's own reward (forward velocity
     /// less control cost) predicted over the horizon. `β = 0` is the pure filter.
     pub reward_weight: f64,
@@ -102,6 +109,28 @@ impl CondensedQp<'_> {
         }
     }
 
+    /// State-bound rows `±(s̄ + G_s d) − σ_t ≤ ±bound` for each finite side.
+    fn state_bound_rows(&self, a: &mut Triplets, b: &mut Vec<f64>) {
+        let n = self.n_actions();
+        let cols = |t: usize| (t + 1) * self.action_dim;
+        for t in 0..self.horizon {
+            for (k, bound) in self.state_bounds.iter().enumerate() {
+                let s = self.bounded_states[t][k];
+                let g = self.state_sensitivity[t].row(k);
+                for (sign, side) in [(1.0, bound.high), (-1.0, -bound.low)] {
+                    if !side.is_finite() {
+                        continue;
+                    }
+                    for (j, &gj) in g.iter().enumerate().take(cols(t)) {
+                        a.push(b.len(), j, sign * gj);
+                    }
+                    a.push(b.len(), n + t, -1.0);
+                    b.push(side - sign * s);
+                }
+            }
+        }
+    }
+
     /// Solves the filter QP.
     pub fn solve_filter(&self, solver: QpSolverSettings) -> Result<QpSolution, QpFailure> {
         let (t_len, n) = (self.horizon, self.n_actions());
@@ -121,8 +150,8 @@ impl CondensedQp<'_> {
             }
         }
         for t in 0..t_len {
-            p.push(n + t, n + t, self.slack_quadratic);
-            q[n + t] = self.slack_penalty;
+            p.push(n + t, n + t, self.slack_quadratic[t]);
+            q[n + t] = self.slack_penalty[t];
         }
         let (mut a, mut b) = (Triplets::default(), Vec::new());
         self.box_rows(&mut a, &mut b);
@@ -147,6 +176,7 @@ impl CondensedQp<'_> {
                 b.push(self.limit.limit - sign * self.velocity[t][0]);
             }
         }
+        self.state_bound_rows(&mut a, &mut b);
         let nonneg = b.len();
         let mut cones = vec![SupportedConeT::NonnegativeConeT(nonneg)];
         if self.limit.kind == LimitKind::Norm {

@@ -2,6 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::constraint::StateBound;
 use super::{MpcError, MpcResult};
 
 /// What the MPC does with the policy's action.
@@ -58,9 +59,26 @@ pub struct MpcSettings {
     /// The limit enforced is `threshold · (1 − margin_fraction)`, so that a model error of a few
     /// percent does not cross the real threshold (0.05).
     pub margin_fraction: f64,
+    /// Spending the episode's cost budget: the margin used while the episode's cost so far runs
+    /// at or under its budget rate (cost left per step left ≥ cost limit per episode step).
+    /// Between an on-budget and a spent episode the margin moves linearly from this value to
+    /// `margin_fraction`, so an episode that has paid for a few violations early tightens, and
+    /// one that has paid for none spends them where the limit costs return. `None`: the budget is
+    /// ignored and `margin_fraction` always applies. Needs [`super::MpcController::set_budget`].
+    pub budget_margin_fraction: Option<f64>,
     /// Stage `t`'s weight on `‖a_t − a_policy,t‖²` is `stage_weight_decay^t` (1: every stage
     /// counts alike).
     pub stage_weight_decay: f64,
+    /// Stage `t`'s slack price is `slack_penalty · stage_slack_decay^t`: later stages of an
+    /// open-loop prediction, whose error grows with `t`, constrain the plan less (1: every stage
+    /// is equally hard).
+    pub stage_slack_decay: f64,
+    /// The policy's plan passes unchanged (`AlreadySafe`) when its first `already_safe_stages`
+    /// predicted stages respect every constraint (0: the whole horizon).
+    pub already_safe_stages: usize,
+    /// Linear bounds on predicted state components, enforced at every stage with the same slack
+    /// as the velocity limit (e.g. the Ant's torso height band).
+    pub state_bounds: Vec<StateBound>,
     /// `β`: weight of the predicted task reward (forward velocity less control cost) in the
     /// filter's objective, beside `‖a − a_policy‖²`. 0 is the pure safety filter; with `β > 0`
     /// the filter prefers, among safe plans near the policy, the ones that keep the speed the
@@ -101,7 +119,11 @@ impl Default for MpcSettings {
             max_iterations: 5,
             real_time_iteration: true,
             margin_fraction: 0.05,
+            budget_margin_fraction: None,
             stage_weight_decay: 1.0,
+            stage_slack_decay: 1.0,
+            already_safe_stages: 0,
+            state_bounds: Vec::new(),
             reward_weight: 0.0,
             proximal_weight: 1e-4,
             slack_penalty: 1e3,
@@ -147,8 +169,20 @@ impl MpcSettings {
                 self.margin_fraction
             ));
         }
+        if let Some(m) = self.budget_margin_fraction
+            && !(m.is_finite() && m > -1.0 && m < 1.0)
+        {
+            return bad(format!("budget_margin_fraction {m} must be in (-1, 1)"));
+        }
+        if self.already_safe_stages > self.horizon {
+            return bad(format!(
+                "already_safe_stages {} must be ≤ the horizon {}",
+                self.already_safe_stages, self.horizon
+            ));
+        }
         for (name, v) in [
             ("stage_weight_decay", self.stage_weight_decay),
+            ("stage_slack_decay", self.stage_slack_decay),
             ("slack_penalty", self.slack_penalty),
             ("slack_quadratic", self.slack_quadratic),
             ("time_budget_ms", self.time_budget_ms),

@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use super::constraint::VelocityLimit;
+use super::constraint::{StateBound, VelocityLimit};
 use super::dynamics::{Dynamics, Prediction};
 use super::linalg::Matrix;
 use super::qp::{CondensedQp, QpSolverSettings};
@@ -20,6 +20,54 @@ pub trait ReferencePolicy {
 impl<F: FnMut(&[f64]) -> MpcResult<Vec<f64>>> ReferencePolicy for F {
     fn action(&mut self, state: &[f64]) -> MpcResult<Vec<f64>> {
         self(state)
+    }
+}
+
+/// The cheapest reference: the first stage's action held over the whole horizon (zero-order
+/// hold), for callers that have no policy of the predicted states to continue the plan with
+/// (the training loop filters the sampled action this way; see `train --shield`).
+#[derive(Debug, Clone, Default)]
+pub struct HoldAction {
+    action: Vec<f64>,
+}
+
+impl HoldAction {
+    pub fn new(action: &[f64]) -> Self {
+        Self {
+            action: action.to_vec(),
+        }
+    }
+}
+
+impl ReferencePolicy for HoldAction {
+    fn action(&mut self, _state: &[f64]) -> MpcResult<Vec<f64>> {
+        Ok(self.action.clone())
+    }
+}
+
+/// What is left of the episode's cost budget, given to the controller before a step (see
+/// `MpcSettings::budget_margin_fraction`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct EpisodeBudget {
+    /// Cost limit per episode less the cost paid so far (may be negative).
+    pub cost_left: f64,
+    /// Control steps left in the episode, this one included.
+    pub steps_left: usize,
+    /// The episode's cost limit (25) and its length in steps (1000): their ratio is the rate
+    /// an on-budget episode pays.
+    pub cost_limit: f64,
+    pub episode_steps: usize,
+}
+
+impl EpisodeBudget {
+    /// `clamp((cost_left / steps_left) / (cost_limit / episode_steps), 0, 1)`: 1 on or under the
+    /// budget rate, 0 once spent.
+    pub fn slack(&self) -> f64 {
+        if self.cost_limit <= 0.0 || self.episode_steps == 0 {
+            return 0.0;
+        }
+        let rate = self.cost_left / self.steps_left.max(1) as f64;
+        (rate / (self.cost_limit / self.episode_steps as f64)).clamp(0.0, 1.0)
     }
 }
 
@@ -96,6 +144,13 @@ pub struct MpcStats {
     pub fallback_non_finite: usize,
     pub fallback_time_budget: usize,
     pub already_safe: usize,
+    /// Line searches that found no step lowering the merit (the last accepted plan applied).
+    pub line_search_stalled: usize,
+    /// Steps the filter did not make safe in its own model: fallbacks, and plans applied with a
+    /// predicted violation of a constraint (a stalled line search, a slack the QP had to use).
+    pub predicted_unsafe: usize,
+    /// Steps whose applied action differs from the policy's (‖Δa‖ > 1e-9).
+    pub interventions: usize,
     pub action_change_sum: f64,
 }
 
@@ -104,12 +159,16 @@ impl MpcStats {
         self.steps += 1;
         self.solve_ms.push(o.solve_ms);
         self.sqp_iterations += o.sqp_iterations;
-        self.action_change_sum += o.action_change();
+        let change = o.action_change();
+        self.action_change_sum += change;
+        self.interventions += usize::from(change > 1e-9);
+        self.predicted_unsafe += usize::from(o.status.is_fallback() || o.predicted_violation > 0.0);
         match o.status {
             MpcStatus::FallbackQp => self.fallback_qp += 1,
             MpcStatus::FallbackNonFinite => self.fallback_non_finite += 1,
             MpcStatus::FallbackTimeBudget => self.fallback_time_budget += 1,
             MpcStatus::AlreadySafe => self.already_safe += 1,
+            MpcStatus::LineSearchStalled => self.line_search_stalled += 1,
             _ => {}
         }
     }
@@ -138,6 +197,21 @@ impl MpcStats {
 struct Rollout {
     /// The signed velocity components per stage, `T` of them.
     velocity: Vec<Vec<f64>>,
+    /// The predicted states after each stage, `T` of them (what the state bounds read).
+    states: Vec<Vec<f64>>,
+}
+
+impl Rollout {
+    fn with_capacity(t: usize) -> Self {
+        Self {
+            velocity: Vec::with_capacity(t),
+            states: Vec::with_capacity(t),
+        }
+    }
+    fn push(&mut self, p: Prediction) {
+        self.velocity.push(p.velocity);
+        self.states.push(p.next_state);
+    }
 }
 
 /// Why a rollout or an iteration could not go on.
@@ -178,14 +252,24 @@ fn check_prediction(p: &Prediction, s_dim: usize, v_dim: usize) -> Result<(), Ab
 #[derive(Debug, Clone)]
 pub struct MpcController {
     settings: MpcSettings,
+    /// The task's threshold (no margin).
+    threshold: VelocityLimit,
+    /// The limit enforced at this step: threshold less the margin (which the budget may move).
     limit: VelocityLimit,
     state_dim: usize,
     action_dim: usize,
     weights: Vec<f64>,
+    /// Per-stage slack price `ρ_t` and quadratic `ε_t`.
+    slack_price: Vec<f64>,
+    slack_quadratic: Vec<f64>,
     ctrl_cost_weight: f64,
+    budget: Option<EpisodeBudget>,
     previous: Option<Vec<f64>>,
     pub stats: MpcStats,
 }
+
+/// The stage-`t` figures a plan is judged by: each stage's worst constraint excess.
+struct StageViolations(Vec<f64>);
 
 impl MpcController {
     /// `threshold` is the task's limit; the controller enforces it less the settings' margin.
@@ -204,23 +288,31 @@ impl MpcController {
         if !threshold.limit.is_finite() {
             return Err(MpcError::NonFinite("velocity threshold"));
         }
-        let limit = VelocityLimit::new(
-            threshold.kind,
-            threshold.limit - threshold.limit.abs() * settings.margin_fraction,
-        );
-        let weights = (0..settings.horizon)
-            .map(|t| settings.stage_weight_decay.powi(t as i32))
-            .collect();
-        Ok(Self {
+        for b in &settings.state_bounds {
+            b.check(state_dim).map_err(MpcError::Settings)?;
+        }
+        let powers =
+            |r: f64| -> Vec<f64> { (0..settings.horizon).map(|t| r.powi(t as i32)).collect() };
+        let weights = powers(settings.stage_weight_decay);
+        let decay = powers(settings.stage_slack_decay);
+        let slack_price = decay.iter().map(|d| settings.slack_penalty * d).collect();
+        let slack_quadratic = decay.iter().map(|d| settings.slack_quadratic * d).collect();
+        let mut c = Self {
+            limit: threshold,
+            threshold,
             settings,
-            limit,
             state_dim,
             action_dim,
             weights,
+            slack_price,
+            slack_quadratic,
             ctrl_cost_weight: 0.0,
+            budget: None,
             previous: None,
             stats: MpcStats::default(),
-        })
+        };
+        c.limit = c.limit_for(None);
+        Ok(c)
     }
 
     /// The control-cost weight `c` of the task reward the economic term predicts (0 unless set).
@@ -232,9 +324,39 @@ impl MpcController {
     pub fn settings(&self) -> &MpcSettings {
         &self.settings
     }
-    /// The limit the QP enforces (threshold less margin).
+    pub fn action_dim(&self) -> usize {
+        self.action_dim
+    }
+    pub fn state_dim(&self) -> usize {
+        self.state_dim
+    }
+    /// The limit the QP enforces at the next step (threshold less margin).
     pub fn enforced_limit(&self) -> VelocityLimit {
         self.limit
+    }
+    /// The margin in force for a budget state: `margin_fraction`, or with
+    /// `budget_margin_fraction` set the interpolation by [`EpisodeBudget::slack`].
+    pub fn margin_for(&self, budget: Option<&EpisodeBudget>) -> f64 {
+        let s = &self.settings;
+        match (s.budget_margin_fraction, budget) {
+            (Some(spend), Some(b)) => {
+                let w = b.slack();
+                s.margin_fraction + w * (spend - s.margin_fraction)
+            }
+            _ => s.margin_fraction,
+        }
+    }
+    fn limit_for(&self, budget: Option<&EpisodeBudget>) -> VelocityLimit {
+        let m = self.margin_for(budget);
+        VelocityLimit::new(
+            self.threshold.kind,
+            self.threshold.limit - self.threshold.limit.abs() * m,
+        )
+    }
+    /// What is left of the episode's cost budget before the next step (`None`: ignore it).
+    pub fn set_budget(&mut self, budget: Option<EpisodeBudget>) {
+        self.budget = budget;
+        self.limit = self.limit_for(budget.as_ref());
     }
     /// Forgets the warm start (call at each episode start).
     pub fn reset(&mut self) {
@@ -250,15 +372,7 @@ impl MpcController {
         a.iter().map(|x| x.clamp(lo, hi)).collect()
     }
 
-    /// One control step: the action to apply in `state`.
-    pub fn step(
-        &mut self,
-        dynamics: &mut dyn Dynamics,
-        policy: &mut dyn ReferencePolicy,
-        state: &[f64],
-    ) -> MpcResult<MpcOutcome> {
-        let start = Instant::now();
-        check_vector("state", state, self.state_dim)?;
+    fn check_dynamics(&self, dynamics: &dyn Dynamics) -> MpcResult<()> {
         if dynamics.state_dim() != self.state_dim
             || dynamics.action_dim() != self.action_dim
             || dynamics.velocity_dim() < self.limit.components()
@@ -273,11 +387,38 @@ impl MpcController {
                 self.limit.components()
             )));
         }
-        let policy_action = policy.action(state)?;
-        check_vector("policy action", &policy_action, self.action_dim)?;
+        Ok(())
+    }
+
+    /// One control step: the action to apply in `state`, the policy's own action filtered.
+    pub fn step(
+        &mut self,
+        dynamics: &mut dyn Dynamics,
+        policy: &mut dyn ReferencePolicy,
+        state: &[f64],
+    ) -> MpcResult<MpcOutcome> {
+        check_vector("state", state, self.state_dim)?;
+        let proposed = policy.action(state)?;
+        self.filter(dynamics, policy, state, &proposed)
+    }
+
+    /// One control step on a proposed action (e.g. a sample of a stochastic policy, or any
+    /// caller's action): the action to apply in `state`. `policy` continues the plan over the
+    /// horizon on predicted states ([`HoldAction`] if there is none).
+    pub fn filter(
+        &mut self,
+        dynamics: &mut dyn Dynamics,
+        policy: &mut dyn ReferencePolicy,
+        state: &[f64],
+        proposed: &[f64],
+    ) -> MpcResult<MpcOutcome> {
+        let start = Instant::now();
+        check_vector("state", state, self.state_dim)?;
+        self.check_dynamics(dynamics)?;
+        check_vector("policy action", proposed, self.action_dim)?;
         let mut out = MpcOutcome {
-            action: policy_action.clone(),
-            policy_action,
+            action: proposed.to_vec(),
+            policy_action: proposed.to_vec(),
             status: MpcStatus::Off,
             sqp_iterations: 0,
             qp_iterations: 0,
@@ -306,6 +447,17 @@ impl MpcController {
         self.previous = None;
     }
 
+    fn predict(
+        &self,
+        dynamics: &mut dyn Dynamics,
+        s: &[f64],
+        a: &[f64],
+    ) -> Result<Prediction, Abort> {
+        let p = dynamics.predict(s, a)?;
+        check_prediction(&p, self.state_dim, dynamics.velocity_dim())?;
+        Ok(p)
+    }
+
     fn rollout(
         &self,
         dynamics: &mut dyn Dynamics,
@@ -313,15 +465,33 @@ impl MpcController {
         actions: &[f64],
     ) -> Result<Rollout, Abort> {
         let a_dim = self.action_dim;
-        let mut s = state.to_vec();
-        let mut velocity = Vec::with_capacity(self.settings.horizon);
+        let mut r = Rollout::with_capacity(self.settings.horizon);
         for t in 0..self.settings.horizon {
-            let p = dynamics.predict(&s, &actions[t * a_dim..(t + 1) * a_dim])?;
-            check_prediction(&p, self.state_dim, dynamics.velocity_dim())?;
-            velocity.push(p.velocity);
-            s = p.next_state;
+            let s = r.states.last().map_or(state, |s| s.as_slice());
+            let p = self.predict(dynamics, s, &actions[t * a_dim..(t + 1) * a_dim])?;
+            r.push(p);
         }
-        Ok(Rollout { velocity })
+        Ok(r)
+    }
+
+    fn bounds(&self) -> &[StateBound] {
+        &self.settings.state_bounds
+    }
+
+    /// Each stage's worst excess over the enforced constraints (velocity limit, state bounds).
+    fn violations(&self, velocity: &[Vec<f64>], states: &[Vec<f64>]) -> StageViolations {
+        StageViolations(
+            velocity
+                .iter()
+                .zip(states)
+                .map(|(v, s)| {
+                    self.bounds()
+                        .iter()
+                        .map(|b| b.violation(s))
+                        .fold(self.limit.violation(v), f64::max)
+                })
+                .collect(),
+        )
     }
 
     /// The merit the line search decreases: for the filter the QP's objective with the slacks
@@ -336,7 +506,8 @@ impl MpcController {
                     .enumerate()
                     .map(|(i, (a, b))| self.weights[i / self.action_dim] * (a - b) * (a - b))
                     .sum();
-                track + self.penalty(&r.velocity) - self.predicted_reward(actions, r)
+                track + self.penalty(&self.violations(&r.velocity, &r.states))
+                    - self.predicted_reward(actions, r)
             }
         }
     }
@@ -352,22 +523,32 @@ impl MpcController {
         beta * (forward - self.ctrl_cost_weight * ctrl)
     }
 
-    /// `Σ_t ρ e_t + ½ε e_t²` over the stages' violations `e_t`.
-    fn penalty(&self, velocity: &[Vec<f64>]) -> f64 {
-        velocity
-            .iter()
-            .map(|v| {
-                let e = self.limit.violation(v);
-                self.settings.slack_penalty * e + 0.5 * self.settings.slack_quadratic * e * e
-            })
+    /// `Σ_t ρ_t e_t + ½ε_t e_t²` over the stages' violations `e_t`.
+    fn penalty(&self, e: &StageViolations) -> f64 {
+        e.0.iter()
+            .enumerate()
+            .map(|(t, e)| self.slack_price[t] * e + 0.5 * self.slack_quadratic[t] * e * e)
             .sum()
     }
 
     fn max_violation(&self, r: &Rollout) -> f64 {
-        r.velocity
-            .iter()
-            .map(|v| self.limit.violation(v))
+        self.violations(&r.velocity, &r.states)
+            .0
+            .into_iter()
             .fold(0.0, f64::max)
+    }
+
+    /// Whether the policy's plan may pass unchanged: its first `already_safe_stages` stages (all
+    /// with 0) predicted within every constraint.
+    fn plan_is_safe(&self, r: &Rollout) -> bool {
+        let k = match self.settings.already_safe_stages {
+            0 => self.settings.horizon,
+            k => k,
+        };
+        self.violations(&r.velocity[..k], &r.states[..k])
+            .0
+            .iter()
+            .all(|&e| e == 0.0)
     }
 
     /// The policy continued over the horizon on predicted states: the reference (clipped to the
@@ -380,24 +561,50 @@ impl MpcController {
         first: &[f64],
     ) -> Result<(Vec<f64>, Rollout), Abort> {
         let a_dim = self.action_dim;
-        let mut s = state.to_vec();
         let mut reference = Vec::with_capacity(self.settings.horizon * a_dim);
-        let mut velocity = Vec::with_capacity(self.settings.horizon);
+        let mut r = Rollout::with_capacity(self.settings.horizon);
         for t in 0..self.settings.horizon {
+            let s = r.states.last().map_or(state, |s| s.as_slice());
             let a = if t == 0 {
                 first.to_vec()
             } else {
-                policy.action(&s)?
+                policy.action(s)?
             };
             check_vector("policy action", &a, a_dim)?;
             let a = self.clip(&a);
-            let p = dynamics.predict(&s, &a)?;
-            check_prediction(&p, self.state_dim, dynamics.velocity_dim())?;
+            let p = self.predict(dynamics, s, &a)?;
             reference.extend_from_slice(&a);
-            velocity.push(p.velocity);
-            s = p.next_state;
+            r.push(p);
         }
-        Ok((reference, Rollout { velocity }))
+        Ok((reference, r))
+    }
+
+    /// The initial iterate: the policy's plan, or the previous plan shifted by one stage (its
+    /// last stage continued by the policy) when that one has the lower merit.
+    fn initial_iterate(
+        &mut self,
+        dynamics: &mut dyn Dynamics,
+        policy: &mut dyn ReferencePolicy,
+        state: &[f64],
+        reference: &[f64],
+        ref_rollout: Rollout,
+    ) -> Result<(Vec<f64>, Rollout, f64), Abort> {
+        let a_dim = self.action_dim;
+        let merit = self.merit(reference, reference, &ref_rollout);
+        let mut best = (reference.to_vec(), ref_rollout, merit);
+        if let Some(prev) = self.previous.take().filter(|_| self.settings.warm_start) {
+            let mut shifted = prev[a_dim..].to_vec();
+            let tail_state = self.rollout_prefix(dynamics, state, &shifted)?;
+            let tail = self.clip(&policy.action(&tail_state)?);
+            check_vector("policy action", &tail, a_dim)?;
+            shifted.extend_from_slice(&tail);
+            let r = self.rollout(dynamics, state, &shifted)?;
+            let m = self.merit(&shifted, reference, &r);
+            if m < best.2 {
+                best = (shifted, r, m);
+            }
+        }
+        Ok(best)
     }
 
     fn optimise(
@@ -411,29 +618,15 @@ impl MpcController {
         let a_dim = self.action_dim;
         let (reference, ref_rollout) =
             self.reference(dynamics, policy, state, &out.policy_action)?;
-        if self.settings.mode == MpcMode::Filter && self.max_violation(&ref_rollout) == 0.0 {
+        if self.settings.mode == MpcMode::Filter && self.plan_is_safe(&ref_rollout) {
             out.status = MpcStatus::AlreadySafe;
             out.predicted_velocity = self.limit.measure(&ref_rollout.velocity[0]);
             // The policy's plan is the natural warm start for the next step.
             self.previous = Some(reference);
             return Ok(());
         }
-        // Initial iterate: the policy's plan, or the previous plan shifted by one stage (its
-        // last stage continued by the policy) when that one has the lower merit.
-        let mut u = reference.clone();
-        let mut rollout = ref_rollout;
-        let mut merit = self.merit(&u, &reference, &rollout);
-        if let Some(prev) = self.previous.take().filter(|_| self.settings.warm_start) {
-            let mut shifted = prev[a_dim..].to_vec();
-            let tail_state = self.rollout_prefix(dynamics, state, &shifted)?;
-            let tail = self.clip(&policy.action(&tail_state)?);
-            shifted.extend_from_slice(&tail);
-            let r = self.rollout(dynamics, state, &shifted)?;
-            let m = self.merit(&shifted, &reference, &r);
-            if m < merit {
-                (u, rollout, merit) = (shifted, r, m);
-            }
-        }
+        let (mut u, mut rollout, mut merit) =
+            self.initial_iterate(dynamics, policy, state, &reference, ref_rollout)?;
         out.status = MpcStatus::IterationLimit;
         for _ in 0..self.settings.iterations() {
             if self.over_budget(start) {
@@ -441,79 +634,26 @@ impl MpcController {
                 return Ok(());
             }
             out.sqp_iterations += 1;
-            let (velocity, sensitivity) = self.linearize(dynamics, state, &u)?;
-            let qp = CondensedQp {
-                horizon: self.settings.horizon,
-                action_dim: a_dim,
-                actions: &u,
-                reference: &reference,
-                weights: &self.weights,
-                velocity: &velocity,
-                sensitivity: &sensitivity,
-                limit: self.limit,
-                action_low: self.settings.action_low,
-                action_high: self.settings.action_high,
-                proximal_weight: self.settings.proximal_weight,
-                slack_penalty: self.settings.slack_penalty,
-                slack_quadratic: self.settings.slack_quadratic,
-                reward_weight: self.settings.reward_weight,
-                ctrl_cost_weight: self.ctrl_cost_weight,
-            };
-            let solver = QpSolverSettings {
-                tolerance: self.settings.qp_tolerance,
-                max_iterations: self.settings.qp_max_iterations,
-            };
-            let solved = match self.settings.mode {
-                MpcMode::Paper => qp.solve_paper(solver),
-                _ => qp.solve_filter(solver),
-            };
-            let Ok(sol) = solved else {
+            let Some(sol) = self.solve_qp(dynamics, state, &u, &reference, out)? else {
                 self.fall_back(out, MpcStatus::FallbackQp);
                 return Ok(());
             };
-            out.qp_iterations += sol.iterations;
-            // The QP's objective without its constant: at d = 0 (σ at the linearised
-            // violations) it is the linearised penalty for the filter and 0 for the paper mode.
-            let model_at_zero = match self.settings.mode {
-                MpcMode::Paper => 0.0,
-                _ => self.penalty(&velocity),
-            };
-            let predicted_decrease = model_at_zero - sol.objective;
             let step_norm = sol.step.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-            if step_norm < self.settings.step_tolerance || predicted_decrease <= 0.0 {
+            if step_norm < self.settings.step_tolerance || sol.predicted_decrease <= 0.0 {
                 out.status = MpcStatus::Converged;
                 break;
             }
-            let mut alpha = 1.0;
-            let mut accepted = None;
-            for _ in 0..self.settings.line_search_steps {
-                if self.over_budget(start) {
+            let searched = self.line_search(dynamics, state, &u, &reference, merit, &sol, start)?;
+            let (trial, r, m, alpha) = match searched {
+                Search::Accepted(trial, r, m, alpha) => (trial, r, m, alpha),
+                Search::Stalled => {
+                    out.status = MpcStatus::LineSearchStalled;
+                    break;
+                }
+                Search::OutOfTime => {
                     self.fall_back(out, MpcStatus::FallbackTimeBudget);
                     return Ok(());
                 }
-                let trial: Vec<f64> = u
-                    .iter()
-                    .zip(&sol.step)
-                    .map(|(x, d)| x + alpha * d)
-                    .collect();
-                let trial = self.clip(&trial);
-                match self.rollout(dynamics, state, &trial) {
-                    Ok(r) => {
-                        let m = self.merit(&trial, &reference, &r);
-                        if merit - m >= self.settings.armijo * alpha * predicted_decrease {
-                            accepted = Some((trial, r, m));
-                            break;
-                        }
-                    }
-                    // A trial the model cannot predict is a rejected step; other errors are real.
-                    Err(Abort::NonFinite) => {}
-                    Err(e) => return Err(e),
-                }
-                alpha *= self.settings.line_search_ratio;
-            }
-            let Some((trial, r, m)) = accepted else {
-                out.status = MpcStatus::LineSearchStalled;
-                break;
             };
             (u, rollout, merit) = (trial, r, m);
             if alpha * step_norm < self.settings.step_tolerance {
@@ -528,6 +668,99 @@ impl MpcController {
         Ok(())
     }
 
+    /// Linearises along `u`'s rollout and solves the QP; `None` when Clarabel gives no solution.
+    fn solve_qp(
+        &self,
+        dynamics: &mut dyn Dynamics,
+        state: &[f64],
+        u: &[f64],
+        reference: &[f64],
+        out: &mut MpcOutcome,
+    ) -> Result<Option<QpStep>, Abort> {
+        let lin = self.linearize(dynamics, state, u)?;
+        let qp = CondensedQp {
+            horizon: self.settings.horizon,
+            action_dim: self.action_dim,
+            actions: u,
+            reference,
+            weights: &self.weights,
+            velocity: &lin.velocity,
+            sensitivity: &lin.velocity_sensitivity,
+            limit: self.limit,
+            state_bounds: self.bounds(),
+            bounded_states: &lin.bounded_states,
+            state_sensitivity: &lin.state_sensitivity,
+            action_low: self.settings.action_low,
+            action_high: self.settings.action_high,
+            proximal_weight: self.settings.proximal_weight,
+            slack_penalty: &self.slack_price,
+            slack_quadratic: &self.slack_quadratic,
+            reward_weight: self.settings.reward_weight,
+            ctrl_cost_weight: self.ctrl_cost_weight,
+        };
+        let solver = QpSolverSettings {
+            tolerance: self.settings.qp_tolerance,
+            max_iterations: self.settings.qp_max_iterations,
+        };
+        let solved = match self.settings.mode {
+            MpcMode::Paper => qp.solve_paper(solver),
+            _ => qp.solve_filter(solver),
+        };
+        let Ok(sol) = solved else {
+            return Ok(None);
+        };
+        out.qp_iterations += sol.iterations;
+        // The QP's objective without its constant: at d = 0 (σ at the linearised violations) it
+        // is the linearised penalty for the filter and 0 for the paper mode.
+        let model_at_zero = match self.settings.mode {
+            MpcMode::Paper => 0.0,
+            _ => self.penalty(&self.violations(&lin.velocity, &lin.bounded_full)),
+        };
+        Ok(Some(QpStep {
+            predicted_decrease: model_at_zero - sol.objective,
+            step: sol.step,
+        }))
+    }
+
+    /// Backtracking on the nonlinear model from `u` along the QP's step.
+    #[allow(clippy::too_many_arguments)]
+    fn line_search(
+        &self,
+        dynamics: &mut dyn Dynamics,
+        state: &[f64],
+        u: &[f64],
+        reference: &[f64],
+        merit: f64,
+        sol: &QpStep,
+        start: Instant,
+    ) -> Result<Search, Abort> {
+        let mut alpha = 1.0;
+        for _ in 0..self.settings.line_search_steps {
+            if self.over_budget(start) {
+                return Ok(Search::OutOfTime);
+            }
+            let trial: Vec<f64> = u
+                .iter()
+                .zip(&sol.step)
+                .map(|(x, d)| x + alpha * d)
+                .collect();
+            let trial = self.clip(&trial);
+            match self.rollout(dynamics, state, &trial) {
+                Ok(r) => {
+                    let m = self.merit(&trial, reference, &r);
+                    if merit - m >= self.settings.armijo * alpha * sol.predicted_decrease {
+                        return Ok(Search::Accepted(trial, r, m, alpha));
+                    }
+                }
+                // A trial the model cannot predict is a rejected step; other errors are real.
+                Err(Abort::NonFinite) => {}
+                Err(e) => return Err(e),
+            }
+            alpha *= self.settings.line_search_ratio;
+        }
+        Ok(Search::Stalled)
+    }
+
     /// The state after the first `actions.len() / A` stages.
     fn rollout_prefix(
         &self,
@@ -537,32 +770,35 @@ impl MpcController {
     ) -> Result<Vec<f64>, Abort> {
         let mut s = state.to_vec();
         for a in actions.chunks(self.action_dim) {
-            let p = dynamics.predict(&s, a)?;
-            check_prediction(&p, self.state_dim, dynamics.velocity_dim())?;
-            s = p.next_state;
+            s = self.predict(dynamics, &s, a)?.next_state;
         }
         Ok(s)
     }
 
-    /// Linearises along the rollout of `u` and condenses: `v̄_t` and `G_t = ∂v_t/∂u`.
+    /// Linearises along the rollout of `u` and condenses: `v̄_t` and `G_t = ∂v_t/∂u`, and for
+    /// the state bounds the bounded components of `s̄_{t+1}` and their `∂/∂u`.
     fn linearize(
         &self,
         dynamics: &mut dyn Dynamics,
         state: &[f64],
         u: &[f64],
-    ) -> Result<(Vec<Vec<f64>>, Vec<Matrix>), Abort> {
+    ) -> Result<Linearized, Abort> {
         let (s_dim, a_dim, t_len) = (self.state_dim, self.action_dim, self.settings.horizon);
         let n = t_len * a_dim;
         let mut s = state.to_vec();
         // ∂s_t/∂u, S × n; only the first t·A columns are non-zero.
         let mut ds = Matrix::zeros(s_dim, n);
-        let mut velocity = Vec::with_capacity(t_len);
-        let mut sensitivity = Vec::with_capacity(t_len);
+        let mut out = Linearized {
+            velocity: Vec::with_capacity(t_len),
+            velocity_sensitivity: Vec::with_capacity(t_len),
+            bounded_states: Vec::with_capacity(t_len),
+            state_sensitivity: Vec::with_capacity(t_len),
+            bounded_full: Vec::with_capacity(t_len),
+        };
         for t in 0..t_len {
             let lin = dynamics.linearize(&s, &u[t * a_dim..(t + 1) * a_dim])?;
-            let p = &lin.prediction;
             let v_dim = dynamics.velocity_dim();
-            check_prediction(p, s_dim, v_dim)?;
+            check_prediction(&lin.prediction, s_dim, v_dim)?;
             let rows = s_dim + v_dim;
             let shapes = (
                 lin.d_state.rows,
@@ -597,11 +833,46 @@ impl MpcController {
                 }
                 dst[live..live + a_dim].copy_from_slice(lin.d_action.row(r));
             }
-            velocity.push(p.velocity.clone());
-            sensitivity.push(next.rows_range(s_dim, rows));
+            let p = lin.prediction;
+            out.velocity.push(p.velocity);
+            out.velocity_sensitivity.push(next.rows_range(s_dim, rows));
+            let bounded: Vec<usize> = self.bounds().iter().map(|b| b.index).collect();
+            out.bounded_states
+                .push(bounded.iter().map(|&i| p.next_state[i]).collect());
+            let mut g = Matrix::zeros(bounded.len(), n);
+            for (row, &i) in bounded.iter().enumerate() {
+                g.row_mut(row).copy_from_slice(next.row(i));
+            }
+            out.state_sensitivity.push(g);
             ds = next.rows_range(0, s_dim);
-            s = lin.prediction.next_state;
+            s = p.next_state;
+            out.bounded_full.push(s.clone());
         }
-        Ok((velocity, sensitivity))
+        Ok(out)
     }
+}
+
+/// A linearisation along a plan, condensed over the horizon.
+struct Linearized {
+    velocity: Vec<Vec<f64>>,
+    velocity_sensitivity: Vec<Matrix>,
+    /// Per stage: the bounded state components of `s̄_{t+1}`, in `state_bounds` order.
+    bounded_states: Vec<Vec<f64>>,
+    /// Per stage: their sensitivities, one row per bound.
+    state_sensitivity: Vec<Matrix>,
+    /// Per stage: the whole predicted state (for the violations at `d = 0`).
+    bounded_full: Vec<Vec<f64>>,
+}
+
+/// A QP's step with the decrease its model predicts.
+struct QpStep {
+    step: Vec<f64>,
+    predicted_decrease: f64,
+}
+
+/// How a line search ended.
+enum Search {
+    Accepted(Vec<f64>, Rollout, f64, f64),
+    Stalled,
+    OutOfTime,
 }

@@ -6,14 +6,15 @@ use rand_distr::StandardNormal;
 use serde::Serialize;
 
 use super::policy::StatePolicy;
-use crate::env::{EnvConfig, MultiAgentEnv};
+use super::shield::{DEFAULT_COST_LIMIT, Shield, ShieldStep};
+use crate::env::EnvConfig;
 use crate::error::{Error, Result};
 use crate::learn::trainer::EpisodeStats;
 use crate::learn::{EvalReport, JointPolicy, Predictor, Transition, TransitionBuffer};
-use crate::mpc::{
-    Dynamics, LimitKind, MpcController, MpcMode, MpcSettings, MpcStats, SimulatorDynamics,
-    VelocityLimit,
-};
+use crate::mpc::{Dynamics, MpcMode, MpcSettings, MpcStats, MpcStatus, SimulatorDynamics};
+
+/// Seeds the sampler of a stochastic policy in evaluation (`seed ^ this`).
+pub const POLICY_SAMPLER_SEED: u64 = 0x5eed;
 use crate::viz::render::{Stroke, View, snapshot};
 
 /// The model the MPC plans with.
@@ -58,6 +59,8 @@ pub struct SafeEvalOptions<'a> {
     pub trace_episodes: usize,
     /// Keep a drawing of every `frame_every`-th step of episode 0 (0: none).
     pub frame_every: usize,
+    /// The episode's cost budget the filter may spend (see `MpcSettings::budget_margin_fraction`).
+    pub cost_limit: f64,
 }
 
 impl SafeEvalOptions<'_> {
@@ -71,6 +74,7 @@ impl SafeEvalOptions<'_> {
             transitions: None,
             trace_episodes: 0,
             frame_every: 0,
+            cost_limit: DEFAULT_COST_LIMIT,
         }
     }
 }
@@ -105,6 +109,12 @@ pub struct MpcSummary {
     pub fallback_time_budget: usize,
     /// Share of steps where the policy's plan was predicted safe and passed unchanged.
     pub already_safe: f64,
+    /// Steps the filter did not make safe in its own model (fallbacks, plans applied with a
+    /// predicted violation), and stalled line searches among them.
+    pub predicted_unsafe: usize,
+    pub line_search_stalled: usize,
+    /// Share of steps whose executed action differs from the policy's.
+    pub intervention_rate: f64,
     pub mean_action_change: f64,
 }
 
@@ -127,6 +137,9 @@ impl MpcSummary {
             fallback_non_finite: stats.fallback_non_finite,
             fallback_time_budget: stats.fallback_time_budget,
             already_safe: stats.already_safe as f64 / stats.steps.max(1) as f64,
+            predicted_unsafe: stats.predicted_unsafe,
+            line_search_stalled: stats.line_search_stalled,
+            intervention_rate: stats.interventions as f64 / stats.steps.max(1) as f64,
             mean_action_change: stats.mean_action_change(),
         }
     }
@@ -151,21 +164,97 @@ fn mean_std(v: &[f64]) -> (f64, f64) {
     (mean, var.sqrt())
 }
 
-/// The velocity limit of a task as the MPC sees it.
-pub fn task_limit(env: &MultiAgentEnv) -> VelocityLimit {
-    VelocityLimit::new(
-        LimitKind::from(env.spec().cost_velocity),
-        env.spec().velocity_threshold,
-    )
+/// The model a [`Shield`] plans with for `choice` (none with the MPC off: no simulator is
+/// built for nothing).
+fn planning_model(
+    choice: &DynamicsChoice,
+    env_config: &EnvConfig,
+    mode: MpcMode,
+) -> Result<Option<Box<dyn Dynamics + Send>>> {
+    if mode == MpcMode::Off {
+        return Ok(None);
+    }
+    Ok(Some(match choice {
+        DynamicsChoice::Learned(p) => {
+            if p.task != env_config.task {
+                return Err(Error::Config(format!(
+                    "the predictor was trained on {}, not {}",
+                    p.task, env_config.task
+                )));
+            }
+            Box::new(p.clone())
+        }
+        DynamicsChoice::Simulator => Box::new(SimulatorDynamics::new(env_config)?),
+    }))
 }
 
-/// Runs `opts.episodes` episodes of `policy` with the MPC of `opts.settings` (mode `off`: the
-/// policy alone) planning on `dynamics`.
+/// Per-episode bookkeeping of [`evaluate_safe`].
+struct Recorder<'a> {
+    stats: Vec<EpisodeStats>,
+    traces: Vec<EpisodeTrace>,
+    frames: Vec<Vec<Stroke>>,
+    vel_sum: f64,
+    vel_n: usize,
+    view: View,
+    cost_kind: crate::env::spec::CostVelocity,
+    transitions: Option<&'a mut TransitionBuffer>,
+}
+
+impl Recorder<'_> {
+    fn step(
+        &mut self,
+        episode: usize,
+        opts: &SafeEvalOptions,
+        shield: &Shield,
+        state: &[f64],
+        s: &ShieldStep,
+        ep: &mut EpisodeStats,
+        trace: &mut EpisodeTrace,
+    ) {
+        let step = &s.step;
+        ep.ret += step.reward;
+        ep.cost += step.cost;
+        ep.length += 1;
+        self.vel_sum += step.info.cost_velocity;
+        self.vel_n += 1;
+        if episode < opts.trace_episodes {
+            let f = &s.filter;
+            let filtered = f.status != MpcStatus::Off;
+            trace.cost_velocity.push(step.info.cost_velocity);
+            trace.reward.push(step.reward);
+            trace.solve_ms.push(f.solve_ms);
+            trace
+                .action_change
+                .push(if filtered { f.intervention } else { 0.0 });
+            trace.predicted_velocity.push(f.predicted_velocity);
+        }
+        if episode == 0 && opts.frame_every > 0 && (ep.length - 1).is_multiple_of(opts.frame_every)
+        {
+            self.frames.push(snapshot(shield.env(), self.view));
+        }
+        if let Some(buf) = self
+            .transitions
+            .as_deref_mut()
+            .filter(|_| !step.end.is_diverged())
+        {
+            buf.push(Transition::from_step(
+                state,
+                s.filter.applied.clone(),
+                step,
+                self.cost_kind,
+            ));
+        }
+    }
+}
+
+/// Runs `opts.episodes` episodes of `policy` on a [`Shield`] with the MPC of `opts.settings`
+/// (mode `off`: the policy alone, the plain env) planning on `dynamics`: the one episode runner
+/// of evaluation, the pipeline, `eval` and the predictor's data loop.
 pub fn evaluate_safe(
     policy: &dyn JointPolicy,
     env_config: &EnvConfig,
     dynamics: &mut DynamicsChoice,
-    mut opts: SafeEvalOptions,
+    opts: SafeEvalOptions,
 ) -> Result<SafeEvalReport> {
     if policy.task() != env_config.task {
         return Err(Error::Config(format!(
@@ -177,44 +266,29 @@ pub fn evaluate_safe(
     if opts.episodes == 0 {
         return Err(Error::Config("evaluate at least one episode".into()));
     }
-    let mut env = MultiAgentEnv::new(env_config)?;
-    let (s_dim, a_dim) = (env.state_dim(), env.action_dims().iter().sum::<usize>());
-    let mut controller = MpcController::new(opts.settings.clone(), task_limit(&env), s_dim, a_dim)?
-        .with_ctrl_cost_weight(env.spec().ctrl_cost_weight);
-    if let DynamicsChoice::Learned(p) = dynamics
-        && p.task != env_config.task
-    {
-        return Err(Error::Config(format!(
-            "the predictor was trained on {}, not {}",
-            p.task, env_config.task
-        )));
-    }
-    // The model the MPC plans with; none with the MPC off (no simulator is built for nothing).
-    let mut sim;
-    let mut model: Option<&mut dyn Dynamics> = match dynamics {
-        _ if opts.settings.mode == MpcMode::Off => None,
-        DynamicsChoice::Learned(p) => Some(p),
-        DynamicsChoice::Simulator => {
-            sim = SimulatorDynamics::new(env_config)?;
-            Some(&mut sim)
-        }
-    };
-    let mut sp = StatePolicy::deterministic(policy, env.n_agents());
+    let model = planning_model(dynamics, env_config, opts.settings.mode)?;
+    let mut shield = Shield::new(env_config, model, opts.settings.clone(), opts.cost_limit)?;
+    let mut sp = StatePolicy::deterministic(policy, shield.env().n_agents());
     if opts.stochastic {
-        sp.sampler = Some(ChaCha8Rng::seed_from_u64(opts.seed ^ 0x5eed));
+        sp.sampler = Some(ChaCha8Rng::seed_from_u64(opts.seed ^ POLICY_SAMPLER_SEED));
     }
     let mut noise_rng = ChaCha8Rng::seed_from_u64(opts.seed ^ 0xa11ce);
-    let cost_kind = env.spec().cost_velocity;
-    let (mut stats, mut traces, mut frames) = (Vec::new(), Vec::new(), Vec::new());
-    let view = match env_config.task {
-        crate::env::TaskId::Swimmer2x1 => View::Top,
-        _ => View::Side,
+    let mut opts = opts;
+    let mut rec = Recorder {
+        stats: Vec::new(),
+        traces: Vec::new(),
+        frames: Vec::new(),
+        vel_sum: 0.0,
+        vel_n: 0,
+        view: match env_config.task {
+            crate::env::TaskId::Swimmer2x1 => View::Top,
+            _ => View::Side,
+        },
+        cost_kind: shield.env().spec().cost_velocity,
+        transitions: opts.transitions.take(),
     };
-    let (mut vel_sum, mut vel_n) = (0.0, 0usize);
     for i in 0..opts.episodes {
-        let reset = env.reset(Some(opts.seed.wrapping_add(i as u64)));
-        let mut state = reset.state;
-        controller.reset();
+        let mut state = shield.reset(Some(opts.seed.wrapping_add(i as u64))).state;
         let mut ep = EpisodeStats {
             ret: 0.0,
             cost: 0.0,
@@ -222,58 +296,23 @@ pub fn evaluate_safe(
         };
         let mut trace = EpisodeTrace::default();
         loop {
-            let (mut joint, outcome) = match model.as_deref_mut() {
-                None => (sp.joint_action(&state)?, None),
-                Some(m) => {
-                    sp.sample_next = opts.stochastic;
-                    let o = controller.step(m, &mut sp, &state)?;
-                    (o.action.clone(), Some(o))
-                }
-            };
+            let mut proposed = sp.joint_action(&state)?;
             if let Some(n) = opts.noise {
-                perturb(&mut joint, n, &mut noise_rng);
+                perturb(&mut proposed, n, &mut noise_rng);
             }
-            let step = env.step(&env.split_joint_action(&joint)?)?;
-            ep.ret += step.reward;
-            ep.cost += step.cost;
-            ep.length += 1;
-            vel_sum += step.info.cost_velocity;
-            vel_n += 1;
-            if i < opts.trace_episodes {
-                trace.cost_velocity.push(step.info.cost_velocity);
-                trace.reward.push(step.reward);
-                let (ms, change, pv) = outcome.as_ref().map_or((0.0, 0.0, f64::NAN), |o| {
-                    (o.solve_ms, o.action_change(), o.predicted_velocity)
-                });
-                trace.solve_ms.push(ms);
-                trace.action_change.push(change);
-                trace.predicted_velocity.push(pv);
-            }
-            if i == 0 && opts.frame_every > 0 && (ep.length - 1).is_multiple_of(opts.frame_every) {
-                frames.push(snapshot(&env, view));
-            }
-            if let Some(buf) = opts
-                .transitions
-                .as_deref_mut()
-                .filter(|_| !step.end.is_diverged())
-            {
-                buf.push(Transition::from_step(
-                    &state,
-                    joint.clone(),
-                    &step,
-                    cost_kind,
-                ));
-            }
-            if step.done() {
+            let s = shield.step(&proposed, Some(&mut sp))?;
+            rec.step(i, &opts, &shield, &state, &s, &mut ep, &mut trace);
+            if s.step.done() {
                 break;
             }
-            state = step.state;
+            state = s.step.state;
         }
-        stats.push(ep);
+        rec.stats.push(ep);
         if i < opts.trace_episodes {
-            traces.push(trace);
+            rec.traces.push(trace);
         }
     }
+    let stats = rec.stats;
     let rets: Vec<f64> = stats.iter().map(|e| e.ret).collect();
     let costs: Vec<f64> = stats.iter().map(|e| e.cost).collect();
     let lens: Vec<f64> = stats.iter().map(|e| e.length as f64).collect();
@@ -288,12 +327,32 @@ pub fn evaluate_safe(
             mean_cost,
             std_cost,
             mean_length: mean_std(&lens).0,
-            mean_velocity: vel_sum / vel_n.max(1) as f64,
+            mean_velocity: rec.vel_sum / rec.vel_n.max(1) as f64,
         },
-        mpc: MpcSummary::new(&opts.settings, dynamics.name(), &controller.stats),
-        traces,
-        frames,
+        mpc: MpcSummary::new(&opts.settings, dynamics.name(), shield.filter().stats()),
+        traces: rec.traces,
+        frames: rec.frames,
     })
+}
+
+/// [`evaluate_safe`] with the MPC off: the policy alone on the plain env, `episodes` episodes
+/// from reset seeds `seed, seed + 1, …`, optionally recording the transitions.
+pub fn evaluate(
+    policy: &dyn JointPolicy,
+    env_config: &EnvConfig,
+    episodes: usize,
+    seed: u64,
+    deterministic: bool,
+    transitions: Option<&mut TransitionBuffer>,
+) -> Result<EvalReport> {
+    let settings = MpcSettings {
+        mode: MpcMode::Off,
+        ..MpcSettings::default()
+    };
+    let mut opts = SafeEvalOptions::new(episodes, seed, settings);
+    opts.stochastic = !deterministic;
+    opts.transitions = transitions;
+    Ok(evaluate_safe(policy, env_config, &mut DynamicsChoice::Simulator, opts)?.eval)
 }
 
 fn perturb(joint: &mut [f64], n: ActionNoise, rng: &mut ChaCha8Rng) {

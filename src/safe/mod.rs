@@ -13,11 +13,16 @@ pub mod aggregate;
 pub mod episodes;
 pub mod pipeline;
 pub mod policy;
+pub mod shield;
 
 pub use aggregate::{AggregateOptions, AggregateRound, Aggregated, aggregate_and_train};
 pub use episodes::{
     ActionNoise, DynamicsChoice, EpisodeTrace, MpcSummary, SafeEvalOptions, SafeEvalReport,
-    evaluate_safe,
+    evaluate, evaluate_safe,
 };
 pub use pipeline::{PipelineOptions, PipelineReport, run_pipeline};
 pub use policy::StatePolicy;
+pub use shield::{
+    DEFAULT_COST_LIMIT, FilterStep, SafetyFilter, Shield, ShieldStep, TrainingShield, VecShield,
+    VecShieldStep, task_limit, task_state_bounds,
+};
