@@ -321,7 +321,16 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
             .progress
             .shield
             .get_or_insert_with(ShieldProgress::default);
-        progress.predictor = Some(fit.predictor);
+        let mut predictor = fit.predictor;
+        // The training summary carries wall-clock seconds: drop them, so that the checkpoint
+        // (which holds this predictor) is the same however fast the machine ran.
+        if let Ok(mut v) = serde_json::from_str::<serde_json::Value>(&predictor.training) {
+            if let Some(o) = v.as_object_mut() {
+                o.remove("seconds");
+            }
+            predictor.training = v.to_string();
+        }
+        progress.predictor = Some(predictor);
         progress.fits += 1;
         progress.fitted_at = it;
         progress.val_velocity_rmse = best;
