@@ -482,8 +482,39 @@ pub fn write_learning_curves(dir: &Path) -> Result<PathBuf> {
             values: &limit,
         });
     }
+    // Shielded runs: what the filter did and how well its online model predicts.
+    let interventions: Vec<f64> = metrics
+        .iter()
+        .map(|m| m.intervention_rate.unwrap_or(f64::NAN))
+        .collect();
+    let model_error: Vec<f64> = metrics
+        .iter()
+        .map(|m| m.predictor_velocity_rmse.unwrap_or(f64::NAN))
+        .collect();
+    if run.config.shield.is_some() {
+        panels.push(Panel {
+            title: "shield: share of steps corrected; predictor's held-out velocity RMSE (m/s)"
+                .into(),
+            series: vec![
+                Series {
+                    label: "corrected",
+                    color: "#2ca02c",
+                    dashed: false,
+                    values: &interventions,
+                },
+                Series {
+                    label: "model RMSE",
+                    color: "#9467bd",
+                    dashed: true,
+                    values: &model_error,
+                },
+            ],
+        });
+    }
     let path = dir.join(CURVES_FILE);
-    let algo = if run.config.lagrangian.is_some() {
+    let algo = if run.config.shield.is_some() {
+        "MAPPO through the shield"
+    } else if run.config.lagrangian.is_some() {
         "MAPPO-Lagrangian"
     } else {
         "MAPPO"
