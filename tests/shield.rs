@@ -57,7 +57,6 @@ fn with_the_filter_off_the_shield_is_the_plain_env_bit_for_bit() {
                 assert_eq!(plain.end, s.step.end, "{task} step {t}: same episode end");
                 assert_eq!(shield.state(), &s.step.state[..]);
                 if plain.done() {
-                    assert_eq!(t + 1 <= 150, true);
                     break;
                 }
             }

@@ -107,7 +107,9 @@ pub struct MappoConfig {
     /// `Some` makes the run MAPPO-Lagrangian.
     pub lagrangian: Option<LagrangianConfig>,
     /// `Some`: rollouts execute the actions of a safety filter (`train --shield`), which plans
-    /// on a predictor learnt online from this run's buffer D.
+    /// on a predictor learnt online from this run's buffer D. Omitted from the JSON when
+    /// absent, so plain runs record (and sweeps hash) the same configuration as before.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub shield: Option<ShieldConfig>,
 }
 

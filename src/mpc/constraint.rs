@@ -126,7 +126,8 @@ impl StateBound {
                 b.index
             ));
         }
-        if !(b.low < b.high) || (b.low.is_infinite() && b.high.is_infinite()) {
+        let ordered = b.low < b.high;
+        if !ordered || (b.low.is_infinite() && b.high.is_infinite()) {
             return Err(format!(
                 "state bound on index {}: need low < high with at least one finite side, got [{}, {}]",
                 b.index, b.low, b.high

@@ -201,6 +201,7 @@ struct Recorder<'a> {
 }
 
 impl Recorder<'_> {
+    #[allow(clippy::too_many_arguments)]
     fn step(
         &mut self,
         episode: usize,
