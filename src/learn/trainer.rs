@@ -300,7 +300,7 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
             return Ok(0.0);
         };
         let it = self.progress.iteration;
-        let due = it == 1 || (it > 0 && it % sh.refit_every == 0);
+        let due = it == 1 || (it > 0 && it.is_multiple_of(sh.refit_every));
         if !due || self.transitions.is_empty() {
             return Ok(0.0);
         }
