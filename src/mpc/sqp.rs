@@ -714,7 +714,7 @@ impl MpcController {
         // is the linearised penalty for the filter and 0 for the paper mode.
         let model_at_zero = match self.settings.mode {
             MpcMode::Paper => 0.0,
-            _ => self.penalty(&self.violations(&lin.velocity, &lin.bounded_full)),
+            _ => self.penalty(&self.violations(&lin.velocity, &lin.states)),
         };
         Ok(Some(QpStep {
             predicted_decrease: model_at_zero - sol.objective,
@@ -793,7 +793,7 @@ impl MpcController {
             velocity_sensitivity: Vec::with_capacity(t_len),
             bounded_states: Vec::with_capacity(t_len),
             state_sensitivity: Vec::with_capacity(t_len),
-            bounded_full: Vec::with_capacity(t_len),
+            states: Vec::with_capacity(t_len),
         };
         for t in 0..t_len {
             let lin = dynamics.linearize(&s, &u[t * a_dim..(t + 1) * a_dim])?;
@@ -836,17 +836,17 @@ impl MpcController {
             let p = lin.prediction;
             out.velocity.push(p.velocity);
             out.velocity_sensitivity.push(next.rows_range(s_dim, rows));
-            let bounded: Vec<usize> = self.bounds().iter().map(|b| b.index).collect();
+            let bounds = self.bounds();
             out.bounded_states
-                .push(bounded.iter().map(|&i| p.next_state[i]).collect());
-            let mut g = Matrix::zeros(bounded.len(), n);
-            for (row, &i) in bounded.iter().enumerate() {
-                g.row_mut(row).copy_from_slice(next.row(i));
+                .push(bounds.iter().map(|b| p.next_state[b.index]).collect());
+            let mut g = Matrix::zeros(bounds.len(), n);
+            for (row, b) in bounds.iter().enumerate() {
+                g.row_mut(row).copy_from_slice(next.row(b.index));
             }
             out.state_sensitivity.push(g);
             ds = next.rows_range(0, s_dim);
             s = p.next_state;
-            out.bounded_full.push(s.clone());
+            out.states.push(s.clone());
         }
         Ok(out)
     }
@@ -861,7 +861,7 @@ struct Linearized {
     /// Per stage: their sensitivities, one row per bound.
     state_sensitivity: Vec<Matrix>,
     /// Per stage: the whole predicted state (for the violations at `d = 0`).
-    bounded_full: Vec<Vec<f64>>,
+    states: Vec<Vec<f64>>,
 }
 
 /// A QP's step with the decrease its model predicts.
