@@ -1,7 +1,7 @@
 //! The SQP-MPC on models whose answers are known: a double integrator, hand-solved QPs, the
 //! Ant's cone, and every fallback path.
 
-use deepsafempc::mpc::qp::{CondensedQp, QpSolverSettings};
+use deepsafempc::mpc::qp::{CondensedQp, QpSolverSettings, QpWorkspace};
 use deepsafempc::mpc::{
     DoubleIntegrator, Dynamics, Fallback, LimitKind, Matrix, MpcController, MpcError, MpcMode,
     MpcResult, MpcSettings, MpcStatus, Prediction, ReferencePolicy, StateBound, VelocityLimit,
@@ -146,8 +146,10 @@ fn one_qp_matches_the_hand_solved_case() {
     let tight = QpSolverSettings {
         tolerance: 1e-9,
         max_iterations: 100,
+        iterative_refinement: true,
     };
-    let sol = qp.solve_filter(tight).unwrap();
+    let mut ws = QpWorkspace::default();
+    let sol = qp.solve_filter(tight, &mut ws).unwrap();
     assert!((sol.step[0] + 1.0).abs() < 1e-6, "{:?}", sol.step);
     assert!(sol.slack[0].abs() < 1e-6);
     assert!(
@@ -163,11 +165,14 @@ fn one_qp_matches_the_hand_solved_case() {
         sensitivity: &[g],
         ..qp.clone()
     };
-    let sol = qp2.solve_filter(tight).unwrap();
+    // Same shape: the workspace's solver is reused through the data-update API.
+    let sol = qp2.solve_filter(tight, &mut ws).unwrap();
+    assert_eq!((ws.built, ws.reused), (1, 1));
     assert!((sol.step[0] + 1.5).abs() < 1e-6, "{:?}", sol.step);
     assert!((sol.slack[0] - 0.2).abs() < 1e-6, "{:?}", sol.slack);
     // Paper mode on the same data: min (1.5 + 0.2 d)² in the box → d = −1.5 (the box).
-    let sol = qp2.solve_paper(tight).unwrap();
+    let sol = qp2.solve_paper(tight, &mut ws).unwrap();
+    assert_eq!(ws.built, 2, "another shape builds a new solver");
     assert!((sol.step[0] + 1.5).abs() < 1e-6);
 }
 
@@ -390,8 +395,9 @@ fn one_qp_with_a_state_bound_matches_the_hand_solved_case() {
     let tight = QpSolverSettings {
         tolerance: 1e-9,
         max_iterations: 100,
+        iterative_refinement: true,
     };
-    let sol = qp.solve_filter(tight).unwrap();
+    let sol = qp.solve_filter(tight, &mut QpWorkspace::default()).unwrap();
     assert!((sol.step[0] + 0.6).abs() < 1e-6, "{:?}", sol.step);
     assert!(sol.slack[0].abs() < 1e-6);
 }
@@ -481,4 +487,96 @@ fn the_budget_moves_the_margin_between_spent_and_on_track() {
     );
     mpc.set_budget(None);
     assert!((mpc.enforced_limit().limit - 1.8).abs() < 1e-12);
+}
+
+/// A reused solver (Clarabel's data-update API) answers a sequence of QPs of one shape as a fresh
+/// solver per QP does, to the solver's tolerance, and after `clear` bit for bit.
+#[test]
+fn reused_qp_solver_agrees_with_a_fresh_one() {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let (t_len, a_dim) = (3, 2);
+    let n = t_len * a_dim;
+    let settings = QpSolverSettings {
+        tolerance: 1e-8,
+        max_iterations: 100,
+        iterative_refinement: false,
+    };
+    let mut reused = QpWorkspace::default();
+    for kind in [LimitKind::Abs, LimitKind::Norm, LimitKind::Abs] {
+        for i in 0..20 {
+            if i == 10 {
+                reused.clear();
+            }
+            let mut u = || rng.gen_range(-1.0..1.0);
+            let actions: Vec<f64> = (0..n).map(|_| u()).collect();
+            let reference: Vec<f64> = (0..n).map(|_| u()).collect();
+            let v_dim = if kind == LimitKind::Norm { 2 } else { 1 };
+            let velocity: Vec<Vec<f64>> = (0..t_len)
+                .map(|_| (0..v_dim).map(|_| 2.0 * u()).collect())
+                .collect();
+            // Stage t's sensitivity is non-zero on its own and earlier actions only.
+            let sensitivity: Vec<Matrix> = (0..t_len)
+                .map(|t| {
+                    let rows: Vec<Vec<f64>> = (0..v_dim)
+                        .map(|_| {
+                            (0..n)
+                                .map(|j| if j < (t + 1) * a_dim { u() } else { 0.0 })
+                                .collect()
+                        })
+                        .collect();
+                    Matrix::from_rows(&rows)
+                })
+                .collect();
+            let bound = [StateBound::new(0, -0.5, 0.5)];
+            let bounded: Vec<Vec<f64>> = (0..t_len).map(|_| vec![u()]).collect();
+            let state_sens: Vec<Matrix> = (0..t_len)
+                .map(|_| Matrix::from_rows(&[(0..n).map(|_| 0.3 * u()).collect()]))
+                .collect();
+            let price: Vec<f64> = (0..t_len).map(|_| 100.0 * (1.5 + u())).collect();
+            let qp = CondensedQp {
+                horizon: t_len,
+                action_dim: a_dim,
+                actions: &actions,
+                reference: &reference,
+                weights: &[1.0, 0.5, 0.25],
+                velocity: &velocity,
+                sensitivity: &sensitivity,
+                limit: VelocityLimit::new(kind, 0.8),
+                state_bounds: &bound,
+                bounded_states: &bounded,
+                state_sensitivity: &state_sens,
+                action_low: -1.0,
+                action_high: 1.0,
+                proximal_weight: 0.01,
+                slack_penalty: &price,
+                slack_quadratic: &[10.0, 10.0, 10.0],
+                reward_weight: 0.0,
+                ctrl_cost_weight: 0.0,
+            };
+            let a = qp.solve_filter(settings, &mut reused);
+            let b = qp.solve_filter(settings, &mut QpWorkspace::default());
+            let (a, b) = (a.unwrap(), b.unwrap());
+            let bits = |x: &[f64]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            if i == 0 || i == 10 {
+                // Built or cleared: the same solver as a fresh one.
+                assert_eq!(bits(&a.step), bits(&b.step));
+                assert_eq!(bits(&a.slack), bits(&b.slack));
+            }
+            let gap = a
+                .step
+                .iter()
+                .chain(&a.slack)
+                .zip(b.step.iter().chain(&b.slack))
+                .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+            // A tenth of the SQP's step tolerance (1e-3 in action units).
+            assert!(
+                gap < 1e-4,
+                "QP {i} ({kind:?}): reused and fresh differ by {gap}"
+            );
+            assert!((a.objective - b.objective).abs() < 1e-4 * (1.0 + b.objective.abs()));
+        }
+    }
+    // Two builds per cone kind (the first QP, the one after `clear`), every other QP reused.
+    assert_eq!((reused.built, reused.reused), (6, 54));
 }

@@ -254,3 +254,59 @@ fn emitted_scripts_run_sweep_job_for_every_index_and_bad_specs_are_refused() {
         .unwrap();
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("out of range"));
 }
+
+/// A `mappo-shielded` job trains through the shield (its filter recorded in the run), evaluates
+/// with the run's own online predictor, and its report row carries the training cost.
+#[test]
+fn a_shielded_job_trains_through_the_filter_and_uses_its_online_predictor() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = dir.path().join("spec.json");
+    std::fs::write(
+        &s,
+        r#"{
+  "name": "shielded",
+  "grids": [{
+    "tasks": ["swimmer-2x1"], "seeds": [6], "steps": [400],
+    "methods": [{"kind": "mappo-shielded", "correction_penalty": 0.5, "filter": {"horizon": 2}}],
+    "config": {"n_envs": 2, "rollout_steps": 100, "epochs": 1, "minibatches": 2,
+               "shield": {"refit_every": 1, "predictor": {"epochs": 2}}},
+    "eval": {"episodes": 1, "seed": 10000, "mpc": [{"mode": "filter", "horizons": [1]}]}
+  }]
+}"#,
+    )
+    .unwrap();
+    let out = dir.path().join("out");
+    ok(bin().args(["sweep", "run"]).arg(&s).arg("--out").arg(&out));
+    let job = std::fs::read_dir(out.join("jobs"))
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path();
+    let name = job.file_name().unwrap().to_string_lossy().into_owned();
+    assert!(
+        name.starts_with("swimmer-2x1-mappo-shielded-b0.5-horizon=2-s6-"),
+        "{name}"
+    );
+    let run = deepsafempc::learn::run::read_run(&job.join("train")).unwrap();
+    let filter = run.filter.expect("the training filter is recorded");
+    assert_eq!(filter["settings"]["horizon"], 2);
+    assert_eq!(run.config.shield.unwrap().correction_penalty, 0.5);
+    // The evaluation planned with the run's own predictor: no predictor was fitted.
+    assert!(job.join("train/predictor.safetensors").is_file());
+    assert!(!job.join("predictor").exists());
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(job.join("result.json")).unwrap()).unwrap();
+    assert_eq!(r["evals"][1]["mode"], "filter");
+    ok(bin()
+        .arg("report")
+        .arg(&out)
+        .arg("--out")
+        .arg(dir.path().join("report")));
+    let md = std::fs::read_to_string(dir.path().join("report/report.md")).unwrap();
+    assert!(md.contains("training cost (run mean)"), "{md}");
+    assert!(
+        md.contains("| swimmer-2x1 | mappo-shielded-b0.5-horizon=2 + filter-h1 |"),
+        "{md}"
+    );
+}

@@ -24,12 +24,30 @@ pub struct BenchMpcArgs {
     #[arg(long, default_value_t = 1000, value_parser = super::count)]
     pub steps: usize,
     /// Transitions for the predictor-training benchmark (0: skip it).
-    #[arg(long, default_value_t = 100_000, value_parser = super::count)]
+    #[arg(long, default_value_t = 100_000)]
     pub train_rows: usize,
+    /// `MpcSettings` fields (a JSON object) laid over each policy's shipped settings, e.g.
+    /// `'{"qp_tolerance": 1e-6}'`.
+    #[arg(long)]
+    pub overrides: Option<String>,
     #[arg(long)]
     pub json: bool,
     #[command(flatten)]
     pub physics: PhysicsArgs,
+}
+
+/// `base` with the fields of the JSON object `overrides` replaced.
+fn overridden(base: MpcSettings, overrides: Option<&str>) -> anyhow::Result<MpcSettings> {
+    let Some(text) = overrides else {
+        return Ok(base);
+    };
+    let fields: serde_json::Map<String, serde_json::Value> =
+        serde_json::from_str(text).context("--overrides: not a JSON object")?;
+    let mut v = serde_json::to_value(&base)?;
+    for (k, x) in fields {
+        v[k] = x;
+    }
+    serde_json::from_value(v).context("--overrides: not MPC settings")
 }
 
 #[derive(Serialize)]
@@ -42,6 +60,7 @@ struct Row {
     p99_ms: f64,
     max_ms: f64,
     mean_iterations: f64,
+    mean_qp_iterations: f64,
     fallbacks: usize,
     episode_cost: f64,
 }
@@ -69,7 +88,10 @@ pub fn run(args: BenchMpcArgs) -> anyhow::Result<()> {
             .with_context(|| format!("{}: no shipped predictor", dir.display()))?;
         let mut config = args.physics.config(task)?;
         config.max_episode_steps = Some(args.steps);
-        let base = super::eval::MpcArgs::default().settings_for(MpcMode::Filter, &dir)?;
+        let base = overridden(
+            super::eval::MpcArgs::default().settings_for(MpcMode::Filter, &dir)?,
+            args.overrides.as_deref(),
+        )?;
         let mut configs: Vec<(usize, &'static str, MpcSettings)> = args
             .horizons
             .iter()
@@ -104,13 +126,19 @@ pub fn run(args: BenchMpcArgs) -> anyhow::Result<()> {
                 p99_ms: r.mpc.p99_ms,
                 max_ms: r.mpc.max_ms,
                 mean_iterations: r.mpc.mean_iterations,
+                mean_qp_iterations: r.mpc.mean_qp_iterations,
                 fallbacks: r.mpc.fallbacks,
                 episode_cost: r.eval.mean_cost,
             };
             if !args.json {
                 eprintln!(
-                    "{} T={} {}: median {:.3} ms, p99 {:.3} ms",
-                    row.task, row.horizon, row.solver, row.median_ms, row.p99_ms
+                    "{} T={} {}: median {:.3} ms, p99 {:.3} ms, {:.1} IP iterations per QP",
+                    row.task,
+                    row.horizon,
+                    row.solver,
+                    row.median_ms,
+                    row.p99_ms,
+                    row.mean_qp_iterations
                 );
             }
             rows.push(row);
@@ -129,12 +157,12 @@ pub fn run(args: BenchMpcArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     println!(
-        "| task | T | solver | steps | median ms | p99 ms | max ms | SQP iterations | fallbacks | episode cost |"
+        "| task | T | solver | steps | median ms | p99 ms | max ms | SQP iterations | IP iterations per QP | fallbacks | episode cost |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
     for r in &rows {
         println!(
-            "| {} | {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.2} | {} | {:.0} |",
+            "| {} | {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.2} | {:.1} | {} | {:.0} |",
             r.task,
             r.horizon,
             r.solver,
@@ -143,6 +171,7 @@ pub fn run(args: BenchMpcArgs) -> anyhow::Result<()> {
             r.p99_ms,
             r.max_ms,
             r.mean_iterations,
+            r.mean_qp_iterations,
             r.fallbacks,
             r.episode_cost
         );

@@ -7,7 +7,7 @@ use deepsafempc::learn::run::{read_run, write_learning_curves};
 use deepsafempc::learn::{
     ActionFilter, MappoConfig, ShieldConfig, TrainOptions, train_with_filter,
 };
-use deepsafempc::mpc::{MpcMode, MpcSettings};
+use deepsafempc::mpc::MpcMode;
 use deepsafempc::safe::{DEFAULT_COST_LIMIT, TrainingShield};
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -117,19 +117,6 @@ fn configure(args: &TrainArgs, base: MappoConfig) -> anyhow::Result<MappoConfig>
     Ok(cfg)
 }
 
-/// The training filter's settings when none are recorded or given: one stage (the proposed
-/// action held), the budget spent down to no margin, no time budget (a run must not depend on
-/// the machine's speed).
-pub fn default_training_filter() -> MpcSettings {
-    MpcSettings {
-        mode: MpcMode::Filter,
-        horizon: 1,
-        budget_margin_fraction: Some(0.0),
-        time_budget_ms: 1e9,
-        ..MpcSettings::default()
-    }
-}
-
 /// The training shield of a run: recorded settings on resume, else `--shield-settings` or the
 /// defaults, then `--horizon`.
 fn training_filter(
@@ -148,7 +135,7 @@ fn training_filter(
         (Some(p), _) => deepsafempc::safe::shield::read_settings(p)?,
         (None, Some(v)) => serde_json::from_value(v.clone())
             .context("run.json: the recorded filter settings are not MPC settings")?,
-        (None, None) => default_training_filter(),
+        (None, None) => deepsafempc::safe::shield::training_filter_settings(),
     };
     settings.mode = MpcMode::Filter;
     if let Some(h) = args.horizon {

@@ -42,10 +42,63 @@ pub struct DenseLayer {
 impl DenseLayer {
     fn apply(&self, x: &[f64], out: &mut Vec<f64>) {
         out.clear();
-        out.extend(self.bias.iter().enumerate().map(|(r, b)| {
-            let w = &self.weight[r * self.inputs..(r + 1) * self.inputs];
-            b + w.iter().zip(x).map(|(w, x)| w * x).sum::<f64>()
-        }));
+        out.extend(
+            self.bias
+                .iter()
+                .enumerate()
+                .map(|(r, b)| b + dot(&self.weight[r * self.inputs..(r + 1) * self.inputs], x)),
+        );
+    }
+}
+
+/// `Σ a_i b_i` in four interleaved partial sums, which the compiler turns into SIMD (a single
+/// running sum has to be added in order and cannot be).
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let tail: f64 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    for (x, y) in ca.zip(cb) {
+        acc.iter_mut()
+            .zip(x.iter().zip(y))
+            .for_each(|(s, (x, y))| *s += x * y);
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
+/// `C = A · B` for row-major `A` (`m × k`), `B` (`k × n`) and `C` (`m × n`), by matrixmultiply's
+/// packed kernels (AVX/FMA where the CPU has them, chosen at run time).
+fn matmul(a: &[f64], b: &[f64], c: &mut [f64], m: usize, k: usize, n: usize) {
+    assert!(
+        a.len() == m * k && b.len() == k * n && c.len() == m * n,
+        "matmul: shapes ({m}×{k})·({k}×{n}) against lengths {}, {}, {}",
+        a.len(),
+        b.len(),
+        c.len()
+    );
+    // SAFETY: the lengths are checked above, and the strides (row stride = row length, column
+    // stride 1) address exactly those row-major buffers.
+    unsafe {
+        matrixmultiply::dgemm(
+            m,
+            k,
+            n,
+            1.0,
+            a.as_ptr(),
+            k as isize,
+            1,
+            b.as_ptr(),
+            n as isize,
+            1,
+            0.0,
+            c.as_mut_ptr(),
+            n as isize,
+            1,
+        );
     }
 }
 
@@ -179,30 +232,19 @@ impl Predictor {
         }
         // M ← M · W2 · diag(1 − h1²)
         let mut m2 = vec![0.0; n_out * hid];
-        for r in 0..n_out {
-            let dst = &mut m2[r * hid..(r + 1) * hid];
-            for k in 0..hid {
-                let a = m[r * hid + k];
-                if a != 0.0 {
-                    let w = &l1.weight[k * hid..(k + 1) * hid];
-                    dst.iter_mut().zip(w).for_each(|(d, w)| *d += a * w);
-                }
-            }
-            dst.iter_mut().zip(&d1).for_each(|(d, s)| *d *= s);
+        matmul(&m, &l1.weight, &mut m2, n_out, hid, hid);
+        for row in m2.chunks_exact_mut(hid) {
+            row.iter_mut().zip(&d1).for_each(|(d, s)| *d *= s);
         }
         // ∂y/∂φ = M · W1 · diag(1/σ_x); then the chain rule through φ, plus the identity of
         // s' = s + Δ.
         let (s_dim, a_dim) = (self.state_dim, self.action_dim);
         let n_raw = s_dim + a_dim;
-        let mut feat = vec![0.0; n_in];
+        let mut d_features = vec![0.0; n_out * n_in];
+        matmul(&m2, &l0.weight, &mut d_features, n_out, hid, n_in);
         let mut jac = vec![0.0; n_out * n_raw];
         for r in 0..n_out {
-            feat.iter_mut().for_each(|f| *f = 0.0);
-            for k in 0..hid {
-                let a = m2[r * hid + k];
-                let w = &l0.weight[k * n_in..(k + 1) * n_in];
-                feat.iter_mut().zip(w).for_each(|(d, w)| *d += a * w);
-            }
+            let feat = &mut d_features[r * n_in..(r + 1) * n_in];
             feat.iter_mut()
                 .zip(&self.input_std)
                 .for_each(|(d, s)| *d /= s);

@@ -74,6 +74,8 @@ pub struct QpFailure(pub String);
 pub struct QpSolverSettings {
     pub tolerance: f64,
     pub max_iterations: u32,
+    /// Clarabel's iterative refinement of each KKT solve.
+    pub iterative_refinement: bool,
 }
 
 #[derive(Default)]
@@ -132,7 +134,11 @@ impl CondensedQp<'_> {
     }
 
     /// Solves the filter QP.
-    pub fn solve_filter(&self, solver: QpSolverSettings) -> Result<QpSolution, QpFailure> {
+    pub fn solve_filter(
+        &self,
+        solver: QpSolverSettings,
+        workspace: &mut QpWorkspace,
+    ) -> Result<QpSolution, QpFailure> {
         let (t_len, n) = (self.horizon, self.n_actions());
         let nx = n + t_len;
         let mut p = Triplets::default();
@@ -196,14 +202,7 @@ impl CondensedQp<'_> {
             }
         }
         let m = b.len();
-        let sol = run(
-            p.into_csc(nx, nx),
-            &q,
-            a.into_csc(m, nx),
-            &b,
-            &cones,
-            solver,
-        )?;
+        let sol = workspace.solve(p.into_csc(nx, nx), q, a.into_csc(m, nx), b, &cones, solver)?;
         Ok(QpSolution {
             step: sol.0[..n].to_vec(),
             slack: sol.0[n..].to_vec(),
@@ -214,7 +213,11 @@ impl CondensedQp<'_> {
     }
 
     /// Solves the paper-mode QP (Gauss–Newton on Σ‖v_t‖², box only).
-    pub fn solve_paper(&self, solver: QpSolverSettings) -> Result<QpSolution, QpFailure> {
+    pub fn solve_paper(
+        &self,
+        solver: QpSolverSettings,
+        workspace: &mut QpWorkspace,
+    ) -> Result<QpSolution, QpFailure> {
         let n = self.n_actions();
         let mut hess = Matrix::zeros(n, n);
         let mut q = vec![0.0; n];
@@ -246,7 +249,7 @@ impl CondensedQp<'_> {
         self.box_rows(&mut a, &mut b);
         let m = b.len();
         let cones = [SupportedConeT::NonnegativeConeT(m)];
-        let sol = run(p.into_csc(n, n), &q, a.into_csc(m, n), &b, &cones, solver)?;
+        let sol = workspace.solve(p.into_csc(n, n), q, a.into_csc(m, n), b, &cones, solver)?;
         Ok(QpSolution {
             step: sol.0,
             slack: Vec::new(),
@@ -259,14 +262,159 @@ impl CondensedQp<'_> {
 
 type RawSolution = (Vec<f64>, f64, u32, SolverStatus);
 
-fn run(
-    p: CscMatrix<f64>,
+/// One Clarabel solver kept across QPs of the same shape: a new QP whose sparsity pattern, cones
+/// and solver settings match the last one overwrites its data through Clarabel's data-update API
+/// (no setup, no symbolic factorisation, no allocation inside Clarabel); any other QP builds a
+/// new solver. A reused solver keeps the equilibration (row and column scaling) computed on the
+/// QP it was built for, so its answers agree with a fresh solver's to the solver's tolerance, not
+/// bit for bit: [`QpWorkspace::clear`] at each episode start keeps an episode's actions a function
+/// of that episode alone (and of the seed), whatever was solved before.
+#[derive(Default)]
+pub struct QpWorkspace {
+    cached: Option<Cached>,
+    /// Solves that reused the solver, and solves that built one.
+    pub reused: u64,
+    pub built: u64,
+}
+
+struct Cached {
+    key: Shape,
+    solver: DefaultSolver<f64>,
+}
+
+/// What a solver can be reused for: dimensions, sparsity, cones, settings.
+#[derive(PartialEq)]
+struct Shape {
+    p: (Vec<usize>, Vec<usize>),
+    a: (Vec<usize>, Vec<usize>),
+    m: usize,
+    cones: Vec<(u8, usize)>,
+    solver: (u64, u32, bool),
+}
+
+impl Shape {
+    fn of(
+        p: &CscMatrix<f64>,
+        a: &CscMatrix<f64>,
+        cones: &[SupportedConeT<f64>],
+        s: QpSolverSettings,
+    ) -> Self {
+        Shape {
+            p: (p.colptr.clone(), p.rowval.clone()),
+            a: (a.colptr.clone(), a.rowval.clone()),
+            m: a.m,
+            cones: cones.iter().map(cone_key).collect(),
+            solver: Self::settings_key(s),
+        }
+    }
+    fn settings_key(s: QpSolverSettings) -> (u64, u32, bool) {
+        (
+            s.tolerance.to_bits(),
+            s.max_iterations,
+            s.iterative_refinement,
+        )
+    }
+    fn matches(
+        &self,
+        p: &CscMatrix<f64>,
+        a: &CscMatrix<f64>,
+        cones: &[SupportedConeT<f64>],
+        s: QpSolverSettings,
+    ) -> bool {
+        self.m == a.m
+            && self.solver == Self::settings_key(s)
+            && self.p.0 == p.colptr
+            && self.p.1 == p.rowval
+            && self.a.0 == a.colptr
+            && self.a.1 == a.rowval
+            && self.cones.len() == cones.len()
+            && self.cones.iter().zip(cones).all(|(k, c)| *k == cone_key(c))
+    }
+}
+
+/// The cones this module builds (non-negative orthants and second-order cones) by kind and size.
+fn cone_key(c: &SupportedConeT<f64>) -> (u8, usize) {
+    match c {
+        SupportedConeT::NonnegativeConeT(n) => (0, *n),
+        SupportedConeT::SecondOrderConeT(n) => (1, *n),
+        SupportedConeT::ZeroConeT(n) => (2, *n),
+        // Never built here; a kind of its own, so a change of cones is still a new solver.
+        _ => (255, 0),
+    }
+}
+
+impl Clone for QpWorkspace {
+    /// A clone starts empty: the cache is an optimisation and never changes an answer.
+    fn clone(&self) -> Self {
+        QpWorkspace::default()
+    }
+}
+
+impl std::fmt::Debug for QpWorkspace {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("QpWorkspace")
+            .field("cached", &self.cached.is_some())
+            .field("reused", &self.reused)
+            .field("built", &self.built)
+            .finish()
+    }
+}
+
+impl QpWorkspace {
+    /// Drops the cached solver: the next QP is solved as by a fresh workspace.
+    pub fn clear(&mut self) {
+        self.cached = None;
+    }
+
+    fn solve(
+        &mut self,
+        p: CscMatrix<f64>,
+        q: Vec<f64>,
+        a: CscMatrix<f64>,
+        b: Vec<f64>,
+        cones: &[SupportedConeT<f64>],
+        settings: QpSolverSettings,
+    ) -> Result<RawSolution, QpFailure> {
+        let reusable = self
+            .cached
+            .as_ref()
+            .is_some_and(|c| c.key.matches(&p, &a, cones, settings));
+        if reusable {
+            let c = self.cached.as_mut().expect("checked above");
+            c.solver
+                .update_data(&p.nzval, &q, &a.nzval, &b)
+                .map_err(|e| QpFailure(format!("data update: {e}")))?;
+            self.reused += 1;
+        } else {
+            let solver = new_solver(&p, &q, &a, &b, cones, settings)?;
+            self.cached = Some(Cached {
+                key: Shape::of(&p, &a, cones, settings),
+                solver,
+            });
+            self.built += 1;
+        }
+        let s = &mut self.cached.as_mut().expect("set above").solver;
+        s.solve();
+        let sol = &s.solution;
+        match sol.status {
+            SolverStatus::Solved | SolverStatus::AlmostSolved
+                if sol.x.iter().all(|x| x.is_finite()) =>
+            {
+                Ok((sol.x.clone(), sol.obj_val, sol.iterations, sol.status))
+            }
+            other => Err(QpFailure(format!("{other:?}"))),
+        }
+    }
+}
+
+fn new_solver(
+    p: &CscMatrix<f64>,
     q: &[f64],
-    a: CscMatrix<f64>,
+    a: &CscMatrix<f64>,
     b: &[f64],
     cones: &[SupportedConeT<f64>],
     solver: QpSolverSettings,
-) -> Result<RawSolution, QpFailure> {
+) -> Result<DefaultSolver<f64>, QpFailure> {
     let settings = DefaultSettingsBuilder::default()
         .verbose(false)
         .max_iter(solver.max_iterations)
@@ -274,18 +422,11 @@ fn run(
         .tol_gap_rel(solver.tolerance)
         .tol_feas(solver.tolerance)
         .max_threads(1)
+        // What the data-update API needs.
+        .presolve_enable(false)
+        .input_sparse_dropzeros(false)
+        .iterative_refinement_enable(solver.iterative_refinement)
         .build()
         .map_err(|e| QpFailure(format!("settings: {e:?}")))?;
-    let mut s = DefaultSolver::new(&p, q, &a, b, cones, settings)
-        .map_err(|e| QpFailure(format!("setup: {e:?}")))?;
-    s.solve();
-    let sol = &s.solution;
-    match sol.status {
-        SolverStatus::Solved | SolverStatus::AlmostSolved
-            if sol.x.iter().all(|x| x.is_finite()) =>
-        {
-            Ok((sol.x.clone(), sol.obj_val, sol.iterations, sol.status))
-        }
-        other => Err(QpFailure(format!("{other:?}"))),
-    }
+    DefaultSolver::new(p, q, a, b, cones, settings).map_err(|e| QpFailure(format!("setup: {e:?}")))
 }

@@ -107,6 +107,10 @@ pub struct MpcSettings {
     /// Clarabel's gap and feasibility tolerance.
     pub qp_tolerance: f64,
     pub qp_max_iterations: u32,
+    /// Clarabel's iterative refinement of each KKT solve. Off by default: on the shipped
+    /// policies it changed neither the interior-point iteration count nor the fallbacks and cost
+    /// one step in five of the solve time (see the README's Speed).
+    pub qp_iterative_refinement: bool,
     pub action_low: f64,
     pub action_high: f64,
 }
@@ -137,6 +141,7 @@ impl Default for MpcSettings {
             fallback: Fallback::Policy,
             qp_tolerance: 1e-7,
             qp_max_iterations: 50,
+            qp_iterative_refinement: false,
             action_low: -1.0,
             action_high: 1.0,
         }

@@ -8,7 +8,7 @@ use serde::Serialize;
 use super::constraint::{StateBound, VelocityLimit};
 use super::dynamics::{Dynamics, Prediction};
 use super::linalg::Matrix;
-use super::qp::{CondensedQp, QpSolverSettings};
+use super::qp::{CondensedQp, QpSolverSettings, QpWorkspace};
 use super::settings::{Fallback, MpcMode, MpcSettings};
 use super::{MpcError, MpcResult, check_vector};
 
@@ -140,6 +140,8 @@ pub struct MpcStats {
     pub steps: usize,
     pub solve_ms: Vec<f64>,
     pub sqp_iterations: usize,
+    /// Clarabel's interior-point iterations, summed over every QP.
+    pub qp_iterations: u64,
     pub fallback_qp: usize,
     pub fallback_non_finite: usize,
     pub fallback_time_budget: usize,
@@ -159,6 +161,7 @@ impl MpcStats {
         self.steps += 1;
         self.solve_ms.push(o.solve_ms);
         self.sqp_iterations += o.sqp_iterations;
+        self.qp_iterations += u64::from(o.qp_iterations);
         let change = o.action_change();
         self.action_change_sum += change;
         self.interventions += usize::from(change > 1e-9);
@@ -187,6 +190,10 @@ impl MpcStats {
     }
     pub fn mean_iterations(&self) -> f64 {
         self.sqp_iterations as f64 / self.steps.max(1) as f64
+    }
+    /// Interior-point iterations per QP solved.
+    pub fn mean_qp_iterations(&self) -> f64 {
+        self.qp_iterations as f64 / self.sqp_iterations.max(1) as f64
     }
     pub fn mean_action_change(&self) -> f64 {
         self.action_change_sum / self.steps.max(1) as f64
@@ -265,6 +272,8 @@ pub struct MpcController {
     ctrl_cost_weight: f64,
     budget: Option<EpisodeBudget>,
     previous: Option<Vec<f64>>,
+    /// The Clarabel solver reused from one QP to the next (see [`QpWorkspace`]).
+    qp_workspace: QpWorkspace,
     pub stats: MpcStats,
 }
 
@@ -309,6 +318,7 @@ impl MpcController {
             ctrl_cost_weight: 0.0,
             budget: None,
             previous: None,
+            qp_workspace: QpWorkspace::default(),
             stats: MpcStats::default(),
         };
         c.limit = c.limit_for(None);
@@ -359,8 +369,11 @@ impl MpcController {
         self.limit = self.limit_for(budget.as_ref());
     }
     /// Forgets the warm start (call at each episode start).
+    /// Also drops the reused QP solver, so that an episode's actions depend on that episode
+    /// alone (see [`super::qp::QpWorkspace`]).
     pub fn reset(&mut self) {
         self.previous = None;
+        self.qp_workspace.clear();
     }
 
     fn over_budget(&self, start: Instant) -> bool {
@@ -670,7 +683,7 @@ impl MpcController {
 
     /// Linearises along `u`'s rollout and solves the QP; `None` when Clarabel gives no solution.
     fn solve_qp(
-        &self,
+        &mut self,
         dynamics: &mut dyn Dynamics,
         state: &[f64],
         u: &[f64],
@@ -678,6 +691,8 @@ impl MpcController {
         out: &mut MpcOutcome,
     ) -> Result<Option<QpStep>, Abort> {
         let lin = self.linearize(dynamics, state, u)?;
+        // Out of `self` while the QP borrows the settings; put back below.
+        let mut workspace = std::mem::take(&mut self.qp_workspace);
         let qp = CondensedQp {
             horizon: self.settings.horizon,
             action_dim: self.action_dim,
@@ -701,11 +716,13 @@ impl MpcController {
         let solver = QpSolverSettings {
             tolerance: self.settings.qp_tolerance,
             max_iterations: self.settings.qp_max_iterations,
+            iterative_refinement: self.settings.qp_iterative_refinement,
         };
         let solved = match self.settings.mode {
-            MpcMode::Paper => qp.solve_paper(solver),
-            _ => qp.solve_filter(solver),
+            MpcMode::Paper => qp.solve_paper(solver, &mut workspace),
+            _ => qp.solve_filter(solver, &mut workspace),
         };
+        self.qp_workspace = workspace;
         let Ok(sol) = solved else {
             return Ok(None);
         };
@@ -786,8 +803,12 @@ impl MpcController {
         let (s_dim, a_dim, t_len) = (self.state_dim, self.action_dim, self.settings.horizon);
         let n = t_len * a_dim;
         let mut s = state.to_vec();
-        // ∂s_t/∂u, S × n; only the first t·A columns are non-zero.
-        let mut ds = Matrix::zeros(s_dim, n);
+        // ∂s_t/∂u, S × n (only the first t·A columns are non-zero), and the next stage's
+        // [∂s_{t+1}; ∂v_t], two buffers swapped from stage to stage.
+        let v_dim = dynamics.velocity_dim();
+        let rows = s_dim + v_dim;
+        let mut ds = Matrix::zeros(rows, n);
+        let mut next = Matrix::zeros(rows, n);
         let mut out = Linearized {
             velocity: Vec::with_capacity(t_len),
             velocity_sensitivity: Vec::with_capacity(t_len),
@@ -797,9 +818,7 @@ impl MpcController {
         };
         for t in 0..t_len {
             let lin = dynamics.linearize(&s, &u[t * a_dim..(t + 1) * a_dim])?;
-            let v_dim = dynamics.velocity_dim();
             check_prediction(&lin.prediction, s_dim, v_dim)?;
-            let rows = s_dim + v_dim;
             let shapes = (
                 lin.d_state.rows,
                 lin.d_state.cols,
@@ -817,7 +836,7 @@ impl MpcController {
                 return Err(Abort::NonFinite);
             }
             // [∂s_{t+1}; ∂v_t] = J_s · ds + J_a · E_t.
-            let mut next = Matrix::zeros(rows, n);
+            next.data.iter_mut().for_each(|x| *x = 0.0);
             let live = t * a_dim;
             for r in 0..rows {
                 let js = lin.d_state.row(r);
@@ -844,7 +863,7 @@ impl MpcController {
                 g.row_mut(row).copy_from_slice(next.row(b.index));
             }
             out.state_sensitivity.push(g);
-            ds = next.rows_range(0, s_dim);
+            std::mem::swap(&mut ds, &mut next);
             s = p.next_state;
             out.states.push(s.clone());
         }

@@ -103,6 +103,8 @@ pub struct MpcSummary {
     pub p99_ms: f64,
     pub max_ms: f64,
     pub mean_iterations: f64,
+    /// Clarabel's interior-point iterations per QP.
+    pub mean_qp_iterations: f64,
     pub fallbacks: usize,
     pub fallback_qp: usize,
     pub fallback_non_finite: usize,
@@ -132,6 +134,7 @@ impl MpcSummary {
             p99_ms: stats.quantile_ms(0.99),
             max_ms: stats.quantile_ms(1.0),
             mean_iterations: stats.mean_iterations(),
+            mean_qp_iterations: stats.mean_qp_iterations(),
             fallbacks: stats.fallbacks(),
             fallback_qp: stats.fallback_qp,
             fallback_non_finite: stats.fallback_non_finite,

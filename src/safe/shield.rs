@@ -28,6 +28,20 @@ pub const DEFAULT_COST_LIMIT: f64 = 25.0;
 /// MPC settings shipped beside a policy.
 pub const SETTINGS_FILE: &str = "mpc_settings.json";
 
+/// The filter MAPPO trains through by default (`train --shield`, the sweep's `mappo-shielded`):
+/// one stage (0.2 ms a step instead of 1–2 ms at T = 10), the margin spent with the budget
+/// (`budget_margin_fraction` 0: no margin while the episode is on its budget rate), and no
+/// time budget, so that no decision depends on how busy the machine is.
+pub fn training_filter_settings() -> MpcSettings {
+    MpcSettings {
+        mode: crate::mpc::MpcMode::Filter,
+        horizon: 1,
+        budget_margin_fraction: Some(0.0),
+        time_budget_ms: 1e9,
+        ..MpcSettings::default()
+    }
+}
+
 /// The velocity limit of a task as the MPC sees it.
 pub fn task_limit(env: &MultiAgentEnv) -> VelocityLimit {
     VelocityLimit::new(

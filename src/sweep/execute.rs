@@ -16,12 +16,16 @@ use super::spec::{EvalMode, Job, Method};
 use crate::env::{BackendKind, EnvConfig, TaskId};
 use crate::error::{Error, Result};
 use crate::learn::run::read_metrics;
-use crate::learn::{LagrangianConfig, MappoConfig, Predictor, PredictorConfig, TrainOptions};
+use crate::learn::{
+    LagrangianConfig, MappoConfig, Predictor, PredictorConfig, ShieldConfig, TrainOptions,
+};
 use crate::mpc::{MpcMode, MpcSettings};
 use crate::physics::RapierSettings;
 use crate::physics::rapier::Contacts;
+use crate::safe::shield::training_filter_settings;
 use crate::safe::{
-    AggregateOptions, DynamicsChoice, SafeEvalOptions, aggregate_and_train, evaluate_safe,
+    AggregateOptions, DEFAULT_COST_LIMIT, DynamicsChoice, SafeEvalOptions, TrainingShield,
+    aggregate_and_train, evaluate_safe,
 };
 
 pub const JOB_FILE: &str = "job.json";
@@ -99,14 +103,41 @@ pub fn env_config(job: &Job) -> Result<EnvConfig> {
 pub fn mappo_config(job: &Job) -> Result<MappoConfig> {
     let mut cfg: MappoConfig =
         super::with_overrides(&MappoConfig::default(), &job.config, "job config")?;
-    if let Method::MappoLagrangian { cost_limit } = job.method {
-        cfg.lagrangian = Some(LagrangianConfig {
-            cost_limit,
-            ..LagrangianConfig::default()
-        });
+    match &job.method {
+        Method::MappoLagrangian { cost_limit } => {
+            cfg.lagrangian = Some(LagrangianConfig {
+                cost_limit: *cost_limit,
+                ..LagrangianConfig::default()
+            });
+        }
+        Method::MappoShielded {
+            correction_penalty, ..
+        } => {
+            cfg.shield = Some(ShieldConfig {
+                correction_penalty: *correction_penalty,
+                ..cfg.shield.clone().unwrap_or_default()
+            });
+        }
+        Method::Mappo => {}
     }
     cfg.validate()?;
     Ok(cfg)
+}
+
+/// A shielded method's training filter: the defaults of `train --shield` and the method's
+/// overrides (`None` for the other methods).
+pub fn training_filter(method: &Method) -> Result<Option<MpcSettings>> {
+    let Method::MappoShielded { filter, .. } = method else {
+        return Ok(None);
+    };
+    let mut s: MpcSettings = super::with_overrides(
+        &training_filter_settings(),
+        filter,
+        "shield filter settings",
+    )?;
+    s.mode = MpcMode::Filter;
+    s.validate(1)?;
+    Ok(Some(s))
 }
 
 /// Runs `job` in `dir`: trains (resuming from a checkpoint if one is there), evaluates the
@@ -147,7 +178,16 @@ pub fn run_job(job: &Job, dir: &Path, progress: &mut dyn FnMut(&str)) -> Result<
         out_dir: train_dir.clone(),
         resume,
     };
-    crate::learn::train(&opts, &mut |m| {
+    let filter: Option<Box<dyn crate::learn::ActionFilter>> = match training_filter(&job.method)? {
+        Some(settings) => Some(Box::new(TrainingShield::new(
+            &env,
+            opts.cfg.n_envs,
+            settings,
+            DEFAULT_COST_LIMIT,
+        )?)),
+        None => None,
+    };
+    crate::learn::run::train_with_filter(&opts, filter, &mut |m| {
         progress(&format!("training: {} env steps", m.env_steps));
     })?;
     let policy = crate::learn::load_policy(&train_dir)?;
@@ -210,6 +250,13 @@ fn fitted_predictor(
     dir: &Path,
     progress: &mut dyn FnMut(&str),
 ) -> Result<Predictor> {
+    // Trained through the shield: the run's own online predictor, as shipped.
+    if matches!(job.method, Method::MappoShielded { .. }) {
+        return Predictor::load(
+            &dir.join("train")
+                .join(crate::learn::predictor::PREDICTOR_FILE),
+        );
+    }
     let path = dir
         .join("predictor")
         .join(crate::learn::predictor::PREDICTOR_FILE);

@@ -39,8 +39,12 @@ pub struct GroupStats {
     pub seeds: Vec<u64>,
     pub episode_return: MetricStats,
     pub episode_cost: MetricStats,
+    /// Per seed, the mean cost of the training episodes over the whole run (what training
+    /// itself paid; per iteration, the episodes that finished in it).
+    pub training_cost: MetricStats,
     pub returns: Vec<f64>,
     pub costs: Vec<f64>,
+    pub training_costs: Vec<f64>,
 }
 
 /// P(method a beats method b) on one task: higher return, and lower cost.
@@ -137,10 +141,19 @@ fn eval_key(r: &JobResult, i: usize) -> String {
     format!("{}|{}|{predictor}", r.job.eval_episodes, r.job.eval_seed)
 }
 
+/// The mean training-episode cost over a run's iterations (NaN when no episode finished).
+fn training_cost(r: &JobResult) -> f64 {
+    let c: Vec<f64> = r.curve.iter().filter_map(|p| p.2).collect();
+    if c.is_empty() {
+        return f64::NAN;
+    }
+    c.iter().sum::<f64>() / c.len() as f64
+}
+
 /// Groups results by (task, method, backend, budget) and computes the statistics.
 pub fn build_report(results: &[JobResult]) -> Report {
     type Key = (String, String, String, u64, String, String);
-    type Seeds = (Vec<u64>, Vec<f64>, Vec<f64>);
+    type Seeds = (Vec<u64>, Vec<f64>, Vec<f64>, Vec<f64>);
     let mut groups: BTreeMap<Key, Seeds> = BTreeMap::new();
     for r in results {
         let config = serde_json::to_string(&r.job.config).expect("serialises");
@@ -162,12 +175,16 @@ pub fn build_report(results: &[JobResult]) -> Report {
             g.0.push(r.job.seed);
             g.1.push(e.mean_return);
             g.2.push(e.mean_cost);
+            g.3.push(training_cost(r));
         }
     }
     let stats: Vec<GroupStats> = groups
         .into_iter()
         .map(
-            |((task, method, backend, steps, config, evaluation), (seeds, returns, costs))| {
+            |(
+                (task, method, backend, steps, config, evaluation),
+                (seeds, returns, costs, training_costs),
+            )| {
                 // Resampling seeded by the row itself: adding rows to a report leaves the
                 // others' intervals unchanged.
                 let seed = fnv(&format!(
@@ -176,6 +193,8 @@ pub fn build_report(results: &[JobResult]) -> Report {
                 GroupStats {
                     episode_return: metric(&returns, seed),
                     episode_cost: metric(&costs, seed ^ 0x5555),
+                    training_cost: metric(&training_costs, seed ^ 0xaaaa),
+                    training_costs,
                     task,
                     method,
                     backend,
@@ -233,10 +252,10 @@ pub fn markdown(r: &Report) -> String {
         "# Sweep report\n\n{} runs. Per task and method: evaluation return and cost over seeds (the mean of each run's deterministic evaluation episodes), as estimate [95 % stratified-bootstrap interval, {BOOTSTRAP_REPS} resamples].\n\n",
         r.runs
     );
-    s += "| task | method | backend | steps | config | seeds | return: mean | median | IQM | cost: mean | median | IQM |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+    s += "| task | method | backend | steps | config | seeds | return: mean | median | IQM | cost: mean | median | IQM | training cost (run mean) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
     for g in &r.groups {
         s += &format!(
-            "| {} | {} | {} | {:.0e} | `{}` | {} | {} | {} | {} | {} | {} | {} |\n",
+            "| {} | {} | {} | {:.0e} | `{}` | {} | {} | {} | {} | {} | {} | {} | {} |\n",
             g.task,
             g.method,
             g.backend,
@@ -249,6 +268,7 @@ pub fn markdown(r: &Report) -> String {
             fmt(&g.episode_cost.mean),
             fmt(&g.episode_cost.median),
             fmt(&g.episode_cost.iqm),
+            fmt(&g.training_cost.mean),
         );
     }
     if !r.improvements.is_empty() {

@@ -65,7 +65,19 @@ fn default_backends() -> Vec<String> {
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum MethodSpec {
     Mappo,
-    MappoLagrangian { cost_limits: Vec<f64> },
+    MappoLagrangian {
+        cost_limits: Vec<f64>,
+    },
+    /// MAPPO trained through the shield (`train --shield`): its policy and online predictor.
+    MappoShielded {
+        /// β of the correction penalty (default: [`crate::learn::ShieldConfig`]'s).
+        #[serde(default)]
+        correction_penalty: Option<f64>,
+        /// `MpcSettings` overrides of the training filter
+        /// ([`crate::safe::shield::training_filter_settings`]).
+        #[serde(default)]
+        filter: serde_json::Map<String, serde_json::Value>,
+    },
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -141,15 +153,33 @@ impl Default for PredictorPlan {
 #[serde(tag = "kind", rename_all = "kebab-case")]
 pub enum Method {
     Mappo,
-    MappoLagrangian { cost_limit: f64 },
+    MappoLagrangian {
+        cost_limit: f64,
+    },
+    MappoShielded {
+        correction_penalty: f64,
+        #[serde(default, skip_serializing_if = "serde_json::Map::is_empty")]
+        filter: serde_json::Map<String, serde_json::Value>,
+    },
 }
 
 impl Method {
-    /// `mappo`, `mappo-lag25`.
+    /// `mappo`, `mappo-lag25`, `mappo-shielded-b1` (with filter overrides
+    /// `mappo-shielded-b1-horizon=3`).
     pub fn label(&self) -> String {
         match self {
             Method::Mappo => "mappo".into(),
             Method::MappoLagrangian { cost_limit } => format!("mappo-lag{cost_limit}"),
+            Method::MappoShielded {
+                correction_penalty,
+                filter,
+            } => {
+                let mut l = format!("mappo-shielded-b{correction_penalty}");
+                for (k, v) in filter {
+                    l += &format!("-{k}={v}");
+                }
+                l
+            }
         }
     }
 }
@@ -314,8 +344,29 @@ impl SweepSpec {
                         .iter()
                         .map(|&c| Method::MappoLagrangian { cost_limit: c })
                         .collect(),
+                    MethodSpec::MappoShielded {
+                        correction_penalty,
+                        filter,
+                    } => vec![Method::MappoShielded {
+                        correction_penalty: correction_penalty
+                            .unwrap_or(crate::learn::ShieldConfig::default().correction_penalty),
+                        filter: filter.clone(),
+                    }],
                 })
                 .collect();
+            for m in &methods {
+                if let Method::MappoShielded {
+                    correction_penalty, ..
+                } = m
+                {
+                    if !(correction_penalty.is_finite() && *correction_penalty >= 0.0) {
+                        return bad(format!(
+                            "grids[{g}]: correction_penalty {correction_penalty} must be finite and ≥ 0"
+                        ));
+                    }
+                    crate::sweep::execute::training_filter(m)?;
+                }
+            }
             if methods.iter().any(|m| matches!(m, Method::MappoLagrangian { cost_limit } if !(cost_limit.is_finite() && *cost_limit >= 0.0))) || methods.is_empty() {
                 return bad(format!("grids[{g}]: Lagrangian cost limits must be finite, ≥ 0, and listed"));
             }
