@@ -1,6 +1,6 @@
 # deepsafempc — common tasks. Everything is plain cargo underneath.
 
-.PHONY: slurm-test k8s-validate sweep-headline report-headline run run-all demo test bench bench-cli bench-train bench-mpc mpc-table predictors fidelity lint fmt assets render clean mujoco train policies
+.PHONY: slurm-test k8s-validate sweep-headline report-headline run run-all demo test bench bench-cli bench-train bench-mpc mpc-table predictors fidelity lint fmt assets render clean mujoco train policies shielded-policies sweep-safe-return
 
 run:            ## DeepSafeMPC end to end on HalfCheetah 2x3 (~1 min): report in out/run/halfcheetah-2x3/
 	cargo run --release
@@ -55,6 +55,14 @@ policies:       ## retrain and re-ship the policies exactly as the README lists 
 	tools/ship_policy.sh out/train/halfcheetah-2x3-mujoco-seed0 halfcheetah-2x3 halfcheetah-2x3-mujoco mujoco
 	tools/ship_policy.sh out/train/ant-2x4-mujoco-seed0 ant-2x4 ant-2x4-mujoco mujoco
 
+shielded-policies: ## retrain and re-ship the policies trained through the shield (hours)
+	cargo run --release -- train --task halfcheetah-2x3 --shield --steps 3600000 --seed 0 --out out/train/halfcheetah-2x3-shield-seed0
+	tools/ship_shielded.sh out/train/halfcheetah-2x3-shield-seed0 halfcheetah-2x3 '{"horizon": 1, "budget_margin_fraction": 0.01}'
+	cargo run --release -- train --task swimmer-2x1 --shield --shield-settings tools/shield/swimmer-training-filter.json --correction-penalty 0.05 --steps 5000000 --seed 0 --out out/train/swimmer-2x1-shield-seed0
+	tools/ship_shielded.sh out/train/swimmer-2x1-shield-seed0 swimmer-2x1 '{"horizon": 2, "margin_fraction": 0.4, "budget_margin_fraction": 0.15}'
+	cargo run --release -- train --task ant-2x4 --shield --steps 6300000 --seed 0 --out out/train/ant-2x4-shield-seed0
+	tools/ship_shielded.sh out/train/ant-2x4-shield-seed0 ant-2x4 '{"horizon": 1, "budget_margin_fraction": 0.02}'
+
 slurm-test:     ## a real single-node Slurm (Debian's slurm-wlm + munge): a small sweep there and locally, compared bit for bit (root; ~3 min)
 	cargo build --release
 	tools/slurm_test.sh examples/sweeps/slurm-test.json
@@ -64,6 +72,11 @@ k8s-validate:   ## the Kubernetes Indexed Job manifest against the API schema (k
 	python3 -m pip install -q kubernetes-validate==1.37.0
 	target/release/deepsafempc sweep emit examples/sweeps/slurm-test.json --k8s --out out/k8s-validate
 	kubernetes-validate --strict out/k8s-validate/sweep-job.yaml
+
+sweep-safe-return: ## issue 16's comparison: 3 tasks x 5 seeds x {MAPPO-Lagrangian, MAPPO + filter, MAPPO through the shield + filter}, 45 jobs (many hours on 2 cores; resumes)
+	cargo build --release
+	target/release/deepsafempc sweep run examples/sweeps/safe-return.json --jobs 1
+	target/release/deepsafempc report out/sweeps/safe-return
 
 sweep-headline: ## the README's multi-seed table: 22 jobs (HalfCheetah 5 seeds, Swimmer and Ant 3), ~25 min on 2 cores
 	cargo build --release

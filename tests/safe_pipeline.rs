@@ -126,7 +126,17 @@ fn run_writes_a_report_and_eval_reports_the_mpc() {
         &std::fs::read_to_string(out.join("swimmer-2x1/metrics.json")).unwrap(),
     )
     .unwrap();
-    assert_eq!(metrics["rows"].as_array().unwrap().len(), 2);
+    // MAPPO, the shipped policy trained through the shield with its own filter, MAPPO + filter.
+    let rows = metrics["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 3);
+    assert_eq!(
+        rows[1]["name"],
+        "MAPPO trained through the shield + its filter"
+    );
+    assert_eq!(
+        rows[1]["report"]["mpc"]["horizon"], 2,
+        "its own mpc_settings.json"
+    );
     assert_eq!(metrics["rounds"].as_array().unwrap().len(), 2);
 
     // eval with that predictor: the JSON keeps the summary and adds the MPC's figures.

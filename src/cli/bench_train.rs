@@ -3,7 +3,11 @@
 
 use clap::Args;
 use deepsafempc::env::TaskId;
-use deepsafempc::learn::{IterationMetrics, MappoConfig, TrainOptions, train};
+use deepsafempc::learn::{
+    ActionFilter, IterationMetrics, MappoConfig, ShieldConfig, TrainOptions, train_with_filter,
+};
+use deepsafempc::safe::shield::training_filter_settings;
+use deepsafempc::safe::{DEFAULT_COST_LIMIT, TrainingShield};
 use serde::Serialize;
 
 use super::{PhysicsArgs, parse_task};
@@ -17,6 +21,12 @@ pub struct BenchTrainArgs {
     /// untimed warm-up iteration.
     #[arg(long, default_value_t = 3, value_parser = super::count)]
     pub iterations: usize,
+    /// Train through the default training shield (`train --shield`). Two warm-up iterations:
+    /// the first collects buffer D, the second starts with the first predictor fit, whose time
+    /// (a refit happens once every `refit_every` iterations) is reported and amortised
+    /// separately.
+    #[arg(long)]
+    pub shield: bool,
     #[arg(long)]
     pub json: bool,
     #[command(flatten)]
@@ -33,7 +43,13 @@ struct Row {
     physics: f64,
     inference: f64,
     learning: f64,
+    /// The shield's share (0 without `--shield`).
+    filter: f64,
     other: f64,
+    /// Seconds of the predictor refit (in the warm-up iteration; 0 without `--shield`).
+    refit_seconds: f64,
+    /// Env steps/s with one refit per `refit_every` iterations added to the timed wall time.
+    env_steps_per_s_with_refits: f64,
     threads: usize,
 }
 
@@ -48,11 +64,23 @@ pub fn run(args: BenchTrainArgs) -> anyhow::Result<()> {
         ));
         let cfg = MappoConfig {
             checkpoint_every: usize::MAX,
+            shield: args.shield.then(ShieldConfig::default),
             ..MappoConfig::default()
         };
-        let steps = (cfg.steps_per_iteration() * (args.iterations + 1)) as u64;
+        let warm_up = if args.shield { 2 } else { 1 };
+        let steps = (cfg.steps_per_iteration() * (args.iterations + warm_up)) as u64;
         let env = args.physics.config(task)?;
         let backend = env.backend.name();
+        let filter: Option<Box<dyn ActionFilter>> = if args.shield {
+            Some(Box::new(TrainingShield::new(
+                &env,
+                cfg.n_envs,
+                training_filter_settings(),
+                DEFAULT_COST_LIMIT,
+            )?))
+        } else {
+            None
+        };
         let opts = TrainOptions {
             env,
             cfg,
@@ -62,28 +90,38 @@ pub fn run(args: BenchTrainArgs) -> anyhow::Result<()> {
             resume: false,
         };
         let mut timed: Vec<IterationMetrics> = Vec::new();
-        train(&opts, &mut |m| {
-            if m.iteration > 1 {
+        let mut refit_seconds = 0.0;
+        train_with_filter(&opts, filter, &mut |m| {
+            if m.iteration > warm_up {
                 timed.push(m.clone());
+            } else {
+                refit_seconds += m.time_predictor.unwrap_or(0.0);
             }
         })?;
         let _ = std::fs::remove_dir_all(&dir);
         let sum = |f: &dyn Fn(&IterationMetrics) -> f64| timed.iter().map(f).sum::<f64>();
         let wall = sum(&|m| opts.cfg.steps_per_iteration() as f64 / m.steps_per_second);
-        let (p, i, l) = (
+        let (p, i, l, f) = (
             sum(&|m| m.time_physics),
             sum(&|m| m.time_inference),
             sum(&|m| m.time_learning),
+            sum(&|m| m.time_filter.unwrap_or(0.0)),
         );
+        let steps_timed = (timed.len() * opts.cfg.steps_per_iteration()) as f64;
+        let refit_every = opts.cfg.shield.as_ref().map_or(1, |s| s.refit_every) as f64;
+        let amortised = refit_seconds * timed.len() as f64 / refit_every;
         rows.push(Row {
             task: task.name(),
             backend,
             iterations: timed.len(),
-            env_steps_per_s: (timed.len() * opts.cfg.steps_per_iteration()) as f64 / wall,
+            env_steps_per_s: steps_timed / wall,
             physics: p / wall,
             inference: i / wall,
             learning: l / wall,
-            other: (wall - p - i - l).max(0.0) / wall,
+            filter: f / wall,
+            other: (wall - p - i - l - f).max(0.0) / wall,
+            refit_seconds,
+            env_steps_per_s_with_refits: steps_timed / (wall + amortised),
             threads: rayon::current_num_threads(),
         });
     }
@@ -94,24 +132,28 @@ pub fn run(args: BenchTrainArgs) -> anyhow::Result<()> {
         );
     } else {
         println!(
-            "| task | backend | env steps/s (training, end to end) | physics | inference | learning | other |"
+            "| task | backend | env steps/s (training, end to end) | with refits | physics | inference | learning | shield | other | refit s |"
         );
-        println!("|---|---|---|---|---|---|---|");
+        println!("|---|---|---|---|---|---|---|---|---|---|");
         for r in &rows {
             println!(
-                "| {} | {} | {:.0} | {:.0} % | {:.0} % | {:.0} % | {:.0} % |",
+                "| {} | {} | {:.0} | {:.0} | {:.0} % | {:.0} % | {:.0} % | {:.0} % | {:.0} % | {:.1} |",
                 r.task,
                 r.backend,
                 r.env_steps_per_s,
+                r.env_steps_per_s_with_refits,
                 100.0 * r.physics,
                 100.0 * r.inference,
                 100.0 * r.learning,
-                100.0 * r.other
+                100.0 * r.filter,
+                100.0 * r.other,
+                r.refit_seconds
             );
         }
         println!(
-            "({} timed iterations of 10 envs × 1000 steps each after one warm-up, {} threads)",
+            "({} timed iterations of 10 envs × 1000 steps each after {} warm-up, {} threads)",
             args.iterations,
+            if args.shield { "two" } else { "one" },
             rayon::current_num_threads()
         );
     }

@@ -5,7 +5,7 @@ use clap::{Args, ValueEnum};
 use deepsafempc::env::TaskId;
 use deepsafempc::learn::{JointPolicy, MappoConfig, TrainOptions, load_policy, train};
 use deepsafempc::mpc::MpcMode;
-use deepsafempc::safe::{AggregateOptions, PipelineOptions, run_pipeline};
+use deepsafempc::safe::{AggregateOptions, Comparison, PipelineOptions, run_pipeline};
 
 use super::eval::MpcArgs;
 use super::predictor::read_config;
@@ -126,12 +126,39 @@ fn mappo(args: &RunArgs, task: TaskId, dir: &Path) -> anyhow::Result<Box<dyn Joi
 fn run_task(args: &RunArgs, task: TaskId) -> anyhow::Result<PathBuf> {
     let out_dir = args.out.join(task.name());
     let policy = mappo(args, task, &out_dir)?;
-    let lag_dir = policies_root().join(format!("{}-lag", task.name()));
-    let lag = (args.budget == Budget::Quick
-        && args.physics.engine() == BackendName::Rapier
-        && lag_dir.join("policy.safetensors").is_file())
-    .then(|| load_policy(&lag_dir))
-    .transpose()?;
+    // Beside MAPPO, the shipped policies of the same task on Rapier: MAPPO-Lagrangian alone, and
+    // the policy trained through the shield with its own predictor and deployment filter.
+    let shipped = |suffix: &str| {
+        let dir = policies_root().join(format!("{}-{suffix}", task.name()));
+        (args.budget == Budget::Quick
+            && args.physics.engine() == BackendName::Rapier
+            && dir.join("policy.safetensors").is_file())
+        .then_some(dir)
+    };
+    let lag = shipped("lag").map(|d| load_policy(&d)).transpose()?;
+    let shielded = match shipped("shielded") {
+        Some(d) => Some((
+            load_policy(&d)?,
+            deepsafempc::learn::Predictor::load(&d)?,
+            MpcArgs::default().settings_for(MpcMode::Filter, &d)?,
+        )),
+        None => None,
+    };
+    let mut comparisons = Vec::new();
+    if let Some(p) = &lag {
+        comparisons.push(Comparison {
+            name: "MAPPO-Lagrangian".into(),
+            policy: p.as_ref(),
+            filter: None,
+        });
+    }
+    if let Some((p, model, settings)) = &shielded {
+        comparisons.push(Comparison {
+            name: "MAPPO trained through the shield + its filter".into(),
+            policy: p.as_ref(),
+            filter: Some((model.clone(), settings.clone())),
+        });
+    }
     let settings = match args.budget {
         Budget::Quick => args.mpc.settings_for(
             MpcMode::Filter,
@@ -164,7 +191,7 @@ fn run_task(args: &RunArgs, task: TaskId) -> anyhow::Result<PathBuf> {
     let bar = Progress::spinner(false);
     let report = run_pipeline(
         policy.as_ref(),
-        lag.as_deref().map(|p| ("MAPPO-Lagrangian", p)),
+        &comparisons,
         &opts,
         &mut |msg, e| match e {
             Some(e) => bar.message(&format!(

@@ -20,7 +20,7 @@ pub use episodes::{
     ActionNoise, DynamicsChoice, EpisodeTrace, MpcSummary, SafeEvalOptions, SafeEvalReport,
     evaluate, evaluate_safe,
 };
-pub use pipeline::{PipelineOptions, PipelineReport, run_pipeline};
+pub use pipeline::{Comparison, PipelineOptions, PipelineReport, run_pipeline};
 pub use policy::StatePolicy;
 pub use shield::{
     DEFAULT_COST_LIMIT, FilterStep, SafetyFilter, Shield, ShieldStep, TrainingShield, VecShield,

@@ -34,6 +34,14 @@ pub struct PipelineOptions {
     pub out_dir: PathBuf,
 }
 
+/// A policy evaluated beside MAPPO (MAPPO-Lagrangian, a policy trained through the shield):
+/// alone, or with its own filter (its predictor and deployment settings).
+pub struct Comparison<'a> {
+    pub name: String,
+    pub policy: &'a dyn JointPolicy,
+    pub filter: Option<(crate::learn::Predictor, MpcSettings)>,
+}
+
 /// One evaluated configuration of the comparison table.
 #[derive(Debug, Clone, Serialize)]
 pub struct Row {
@@ -65,7 +73,7 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
 /// Runs the pipeline for `policy` (and optionally a constrained baseline to compare with).
 pub fn run_pipeline(
     policy: &dyn JointPolicy,
-    baseline: Option<(&str, &dyn JointPolicy)>,
+    comparisons: &[Comparison<'_>],
     opts: &PipelineOptions,
     progress: &mut dyn FnMut(&str, Option<&EpochStats>),
 ) -> Result<PipelineReport> {
@@ -102,16 +110,24 @@ pub fn run_pipeline(
         name: "MAPPO".into(),
         report: r,
     });
-    if let Some((name, base)) = baseline {
-        progress(&format!("evaluating {name}"), None);
-        let r = evaluate_safe(
-            base,
-            &opts.env,
-            &mut DynamicsChoice::Simulator,
-            episode_opts(MpcMode::Off),
-        )?;
+    for c in comparisons {
+        progress(&format!("evaluating {}", c.name), None);
+        let r = match &c.filter {
+            None => evaluate_safe(
+                c.policy,
+                &opts.env,
+                &mut DynamicsChoice::Simulator,
+                episode_opts(MpcMode::Off),
+            )?,
+            Some((model, settings)) => {
+                let mut o = episode_opts(MpcMode::Filter);
+                o.settings = settings.clone();
+                let mut dynamics = DynamicsChoice::Learned(model.clone());
+                evaluate_safe(c.policy, &opts.env, &mut dynamics, o)?
+            }
+        };
         rows.push(Row {
-            name: name.into(),
+            name: c.name.clone(),
             report: r,
         });
     }
