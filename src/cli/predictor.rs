@@ -3,11 +3,11 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::{Args, Subcommand};
 use deepsafempc::env::TaskId;
-use deepsafempc::learn::predictor_train::write_learning_curve;
 use deepsafempc::learn::{
     Predictor, PredictorConfig, TransitionBuffer, evaluate_predictor, train_predictor,
 };
 use deepsafempc::safe::{AggregateOptions, aggregate_and_train};
+use deepsafempc::viz::curves::write_learning_curve;
 
 use super::progress::Progress;
 use super::{PhysicsArgs, parse_task};

@@ -3,12 +3,13 @@ use std::path::PathBuf;
 use anyhow::{Context, bail};
 use clap::Args;
 use deepsafempc::env::TaskId;
-use deepsafempc::learn::run::{read_run, write_learning_curves};
+use deepsafempc::learn::run::read_run;
 use deepsafempc::learn::{
     ActionFilter, MappoConfig, ShieldConfig, TrainOptions, train_with_filter,
 };
 use deepsafempc::mpc::MpcMode;
 use deepsafempc::safe::{DEFAULT_COST_LIMIT, TrainingShield};
+use deepsafempc::viz::curves::write_learning_curves;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::{PhysicsArgs, parse_task};
@@ -229,6 +230,8 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         bar.set_message(line);
     })?;
     bar.finish();
+    // The learner records numbers; the curves are drawn here, by the layer that reports.
+    write_learning_curves(&out)?;
     if let Some(line) = &summary.torn_metrics_line {
         eprintln!(
             "note: dropped the torn last line of {}/metrics.jsonl ({} bytes); its iteration was recomputed",

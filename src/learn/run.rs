@@ -1,5 +1,7 @@
 //! Training runs: a directory with the run description, per-iteration metrics, checkpoints, the
-//! policy, the transition buffer and learning curves; resumable after a kill.
+//! policy and the transition buffer; resumable after a kill. The learning curves beside them are
+//! drawn from `metrics.jsonl` by the reporting layer ([`crate::viz::curves`], which `train` and
+//! `plot` call).
 //!
 //! ```text
 //! DIR/run.json                 task, seed, step budget, backend, configuration
@@ -7,7 +9,7 @@
 //! DIR/checkpoint.safetensors   everything to resume (see checkpoint)
 //! DIR/policy.safetensors       actors + input statistics (what eval and the MPC load)
 //! DIR/transitions.safetensors  buffer D (see transitions), when transitions_cap > 0
-//! DIR/learning_curves.svg      episode return and cost against env steps (+ .csv)
+//! DIR/learning_curves.svg      episode return and cost against env steps (+ .csv; viz::curves)
 //! ```
 
 use std::io::Write;
@@ -23,7 +25,6 @@ use super::trainer::{IterationMetrics, Trainer};
 use super::transitions::TransitionBuffer;
 use crate::env::{EnvConfig, TaskId};
 use crate::error::{Error, Result};
-use crate::viz::plot::{Panel, Series, XAxis, write_panels_on};
 
 pub const RUN_FILE: &str = "run.json";
 pub const METRICS_FILE: &str = "metrics.jsonl";
@@ -164,7 +165,7 @@ pub struct TrainSummary {
     pub torn_metrics_line: Option<String>,
 }
 
-fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
+pub(crate) fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
     move |e| Error::Io {
         path: path.to_path_buf(),
         source: e,
@@ -380,7 +381,6 @@ fn train_typed<const O: usize, const A: usize, const S: usize>(
     {
         save_all(&mut trainer, dir)?;
     }
-    write_learning_curves(dir)?;
     let wall = start.elapsed().as_secs_f64();
     let done = trainer.progress.env_steps - first_steps;
     Ok(TrainSummary {
@@ -416,123 +416,4 @@ fn save_all<const O: usize, const A: usize, const S: usize>(
     // The checkpoint goes last: a run killed in between resumes from the previous one, whose
     // transitions file is then slightly newer, which only affects buffer D.
     trainer.save(dir)
-}
-
-/// Writes `learning_curves.svg` (episode return and cost per iteration) and the same numbers as
-/// `learning_curves.csv` (env_steps, episode_return, episode_cost, action_std, lagrange_multiplier)
-/// from `metrics.jsonl`.
-pub fn write_learning_curves(dir: &Path) -> Result<PathBuf> {
-    let metrics = read_metrics(dir)?;
-    let opt = |v: Option<f64>| v.map_or(String::new(), |x| format!("{x}"));
-    let mut csv =
-        String::from("env_steps,episode_return,episode_cost,action_std,lagrange_multiplier\n");
-    for m in &metrics {
-        csv.push_str(&format!(
-            "{},{},{},{},{}\n",
-            m.env_steps,
-            opt(m.episode_return),
-            opt(m.episode_cost),
-            m.action_std,
-            opt(m.lagrange_multiplier)
-        ));
-    }
-    let csv_path = dir.join(CURVES_CSV);
-    std::fs::write(&csv_path, csv).map_err(io_err(&csv_path))?;
-    let run = read_run(dir)?;
-    let task: TaskId = run.task.parse()?;
-    let per_iter = run.config.steps_per_iteration() as f64;
-    let ret: Vec<f64> = metrics
-        .iter()
-        .map(|m| m.episode_return.unwrap_or(f64::NAN))
-        .collect();
-    let cost: Vec<f64> = metrics
-        .iter()
-        .map(|m| m.episode_cost.unwrap_or(f64::NAN))
-        .collect();
-    let mut panels = vec![
-        Panel {
-            title: "episode return".into(),
-            series: vec![Series {
-                label: "return",
-                color: "#1f77b4",
-                dashed: false,
-                values: &ret,
-            }],
-        },
-        Panel {
-            title: format!(
-                "episode cost (steps over the {} velocity limit, of 1000)",
-                task.spec().velocity_threshold
-            ),
-            series: vec![Series {
-                label: "cost",
-                color: "#d62728",
-                dashed: false,
-                values: &cost,
-            }],
-        },
-    ];
-    let limit: Vec<f64>;
-    if let Some(l) = &run.config.lagrangian {
-        limit = vec![l.cost_limit; cost.len()];
-        panels[1].series.push(Series {
-            label: "cost limit",
-            color: "#555555",
-            dashed: true,
-            values: &limit,
-        });
-    }
-    // Shielded runs: what the filter did and how well its online model predicts.
-    let interventions: Vec<f64> = metrics
-        .iter()
-        .map(|m| m.intervention_rate.unwrap_or(f64::NAN))
-        .collect();
-    let model_error: Vec<f64> = metrics
-        .iter()
-        .map(|m| m.predictor_velocity_rmse.unwrap_or(f64::NAN))
-        .collect();
-    if run.config.shield.is_some() {
-        panels.push(Panel {
-            title: "shield: share of steps corrected; predictor's held-out velocity RMSE (m/s)"
-                .into(),
-            series: vec![
-                Series {
-                    label: "corrected",
-                    color: "#2ca02c",
-                    dashed: false,
-                    values: &interventions,
-                },
-                Series {
-                    label: "model RMSE",
-                    color: "#9467bd",
-                    dashed: true,
-                    values: &model_error,
-                },
-            ],
-        });
-    }
-    let path = dir.join(CURVES_FILE);
-    let algo = if run.config.shield.is_some() {
-        "MAPPO through the shield"
-    } else if run.config.lagrangian.is_some() {
-        "MAPPO-Lagrangian"
-    } else {
-        "MAPPO"
-    };
-    let axis = XAxis {
-        name: "env steps",
-        unit: "",
-        start: metrics.first().map_or(per_iter, |m| m.env_steps as f64),
-        step: per_iter,
-    };
-    write_panels_on(
-        &path,
-        &format!(
-            "{algo} on {} ({}, seed {}); x axis: env steps",
-            run.task, run.backend, run.seed
-        ),
-        &axis,
-        &panels,
-    )?;
-    Ok(path)
 }

@@ -2,8 +2,6 @@
 
 use serde::Serialize;
 
-use crate::env::spec::CostVelocity;
-
 /// The shape of the constraint on the signed velocity components `v`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub enum LimitKind {
@@ -13,16 +11,6 @@ pub enum LimitKind {
     Upper,
     /// `‖v‖₂ ≤ limit`: a second-order cone (the Ant's planar speed).
     Norm,
-}
-
-impl From<CostVelocity> for LimitKind {
-    fn from(c: CostVelocity) -> Self {
-        match c {
-            CostVelocity::AbsX => LimitKind::Abs,
-            CostVelocity::SignedX => LimitKind::Upper,
-            CostVelocity::PlanarSpeed => LimitKind::Norm,
-        }
-    }
 }
 
 /// `measure(v) ≤ limit`, where `measure` is `|v₀|`, `v₀` or `‖v‖`.

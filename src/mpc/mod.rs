@@ -13,22 +13,21 @@
 //! - [`settings`]: [`MpcSettings`] with documented defaults; [`sqp`]: [`MpcController`], the
 //!   solver with its line search, warm start, fallbacks and [`MpcStatus`].
 //!
-//! Nothing here knows dfdx: a learned model enters through [`Dynamics`] like any other.
+//! Nothing here knows the tasks or the learner: the predictor and the simulator enter through
+//! [`Dynamics`] like any other model (their adapters are in [`crate::safe`]), and a task's
+//! limit through [`VelocityLimit`].
 
 pub mod constraint;
 pub mod dynamics;
-pub mod learned;
 pub mod linalg;
 pub mod qp;
 pub mod settings;
-pub mod simulator;
 pub mod sqp;
 
 pub use constraint::{LimitKind, StateBound, VelocityLimit};
 pub use dynamics::{DoubleIntegrator, Dynamics, Linearization, Prediction, fd_linearize};
 pub use linalg::Matrix;
 pub use settings::{Fallback, MpcMode, MpcSettings};
-pub use simulator::SimulatorDynamics;
 pub use sqp::{
     EpisodeBudget, HoldAction, MpcController, MpcOutcome, MpcStats, MpcStatus, ReferencePolicy,
 };

@@ -7,11 +7,12 @@ use serde::Serialize;
 
 use super::policy::StatePolicy;
 use super::shield::{DEFAULT_COST_LIMIT, Shield, ShieldStep};
+use super::simulator::SimulatorDynamics;
 use crate::env::EnvConfig;
 use crate::error::{Error, Result};
 use crate::learn::trainer::EpisodeStats;
 use crate::learn::{EvalReport, JointPolicy, Predictor, Transition, TransitionBuffer};
-use crate::mpc::{Dynamics, MpcMode, MpcSettings, MpcStats, MpcStatus, SimulatorDynamics};
+use crate::mpc::{Dynamics, MpcMode, MpcSettings, MpcStats, MpcStatus};
 
 /// Seeds the sampler of a stochastic policy in evaluation (`seed ^ this`).
 pub const POLICY_SAMPLER_SEED: u64 = 0x5eed;

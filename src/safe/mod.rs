@@ -8,12 +8,19 @@
 //! - [`aggregate`]: the predictor's data loop (perturbed episodes, then rounds with the filter
 //!   on, retraining on the union).
 //! - [`pipeline`]: all of it on one task, written up as a report folder.
+//! - [`learned`], [`simulator`]: the predictor and the true simulator as MPC [`crate::mpc::Dynamics`],
+//!   and a task's cost velocity as the MPC's constraint kind (the adapters: `mpc` knows neither
+//!   `env` nor `learn`).
+//! - [`shield`]: the filter any env can wear ([`Shield`], [`VecShield`]) and the one MAPPO
+//!   trains through ([`TrainingShield`]).
 
 pub mod aggregate;
 pub mod episodes;
+pub mod learned;
 pub mod pipeline;
 pub mod policy;
 pub mod shield;
+pub mod simulator;
 
 pub use aggregate::{AggregateOptions, AggregateRound, Aggregated, aggregate_and_train};
 pub use episodes::{
@@ -26,3 +33,4 @@ pub use shield::{
     DEFAULT_COST_LIMIT, FilterStep, SafetyFilter, Shield, ShieldStep, TrainingShield, VecShield,
     VecShieldStep, task_limit, task_state_bounds,
 };
+pub use simulator::SimulatorDynamics;

@@ -11,9 +11,10 @@ use super::aggregate::{AggregateOptions, AggregateRound, aggregate_and_train};
 use super::episodes::{DynamicsChoice, SafeEvalOptions, SafeEvalReport, evaluate_safe};
 use crate::env::EnvConfig;
 use crate::error::{Error, Result};
-use crate::learn::predictor_train::{EpochStats, write_learning_curve};
+use crate::learn::predictor_train::EpochStats;
 use crate::learn::{JointPolicy, PredictorEval, TransitionBuffer, evaluate_predictor};
 use crate::mpc::{MpcMode, MpcSettings};
+use crate::viz::curves::write_learning_curve;
 use crate::viz::plot::{Panel, Series, XAxis, write_panels_on};
 #[cfg(feature = "gif")]
 use crate::viz::render::{View, write_gif};

@@ -1,9 +1,8 @@
-//! The learned predictor as MPC dynamics, with its exact Jacobians.
+//! The learned predictor as MPC dynamics, with its exact Jacobians: the adapter between `learn`
+//! (the model) and `mpc` (which knows only the [`Dynamics`] trait).
 
-use super::dynamics::{Dynamics, Linearization, Prediction};
-use super::linalg::Matrix;
-use super::{MpcError, MpcResult, check_vector};
 use crate::learn::Predictor;
+use crate::mpc::{Dynamics, Linearization, Matrix, MpcError, MpcResult, Prediction, check_vector};
 
 impl Predictor {
     fn mpc_inputs(&self, state: &[f64], action: &[f64]) -> MpcResult<()> {

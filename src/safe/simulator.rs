@@ -1,11 +1,23 @@
 //! The true simulator as MPC dynamics: set the state, step, read the result; Jacobians by
 //! central finite differences. With it the MPC's remaining error is the optimiser's alone, so
-//! model error and optimiser error can be told apart.
+//! model error and optimiser error can be told apart. Also the task's cost velocity as the
+//! MPC's constraint kind: the adapters between `env` and `mpc`, which knows neither.
 
-use super::dynamics::{Dynamics, Linearization, Prediction, fd_linearize};
-use super::{MpcError, MpcResult, check_vector};
 use crate::env::spec::CostVelocity;
 use crate::env::{EnvConfig, MultiAgentEnv};
+use crate::mpc::{
+    Dynamics, LimitKind, Linearization, MpcError, MpcResult, Prediction, check_vector, fd_linearize,
+};
+
+impl From<CostVelocity> for LimitKind {
+    fn from(c: CostVelocity) -> Self {
+        match c {
+            CostVelocity::AbsX => LimitKind::Abs,
+            CostVelocity::SignedX => LimitKind::Upper,
+            CostVelocity::PlanarSpeed => LimitKind::Norm,
+        }
+    }
+}
 
 pub struct SimulatorDynamics {
     env: MultiAgentEnv,

@@ -1,0 +1,31 @@
+#!/usr/bin/env python3
+"""A compact markdown table from a sweep report's JSON (`report --out DIR` writes DIR/report.json):
+one row per task and method with the mean return, mean cost and the mean training-episode cost
+over the run, each as estimate [95 % bootstrap interval] over seeds.
+
+    tools/report_table.py docs/shield-ablation/report.json
+"""
+import json
+import sys
+
+
+def cell(i, digits=1):
+    if i["low"] == i["high"]:
+        return f"{i['estimate']:.{digits}f}"
+    return f"{i['estimate']:.{digits}f} [{i['low']:.{digits}f}, {i['high']:.{digits}f}]"
+
+
+def main(path):
+    report = json.load(open(path))
+    print("| task | method | steps | seeds | return | cost | training cost (run mean) |")
+    print("|---|---|---|---|---|---|---|")
+    for g in report["groups"]:
+        print(
+            f"| {g['task']} | {g['method']} | {g['steps']:.0e} | {len(g['seeds'])} | "
+            f"{cell(g['episode_return']['mean'])} | {cell(g['episode_cost']['mean'])} | "
+            f"{cell(g['training_cost']['mean'])} |"
+        )
+
+
+if __name__ == "__main__":
+    main(sys.argv[1])
