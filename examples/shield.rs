@@ -1,5 +1,5 @@
-//! A task wearing the safety filter: the shipped HalfCheetah 2x3 policy, its learned predictor
-//! and its MPC settings put together by `Shield::for_task`, one episode stepped through the
+//! A task wearing the safety filter: the shipped HalfCheetah 2x3 policy trained through the
+//! shield, its online predictor and its deployment settings put together by `Shield::for_task`, one episode stepped through the
 //! shield's reset/step API, with what the filter did at each step.
 //!
 //! `cargo run --release --example shield [-- POLICY_DIR]`
@@ -11,7 +11,10 @@ use deepsafempc::safe::{Shield, StatePolicy};
 
 fn main() -> deepsafempc::Result<()> {
     let folder = std::env::args().nth(1).map_or_else(
-        || PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/policies/halfcheetah-2x3"),
+        || {
+            PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+                .join("assets/policies/halfcheetah-2x3-shielded")
+        },
         PathBuf::from,
     );
     let config = EnvConfig::new(TaskId::HalfCheetah2x3);

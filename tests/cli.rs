@@ -58,7 +58,7 @@ fn bench_json_has_the_documented_fields() {
 #[test]
 fn rollout_replays_a_reference_file_in_its_layout() {
     let src = common::refdata().join("mujoco_3_17/halfcheetah_sine.json");
-    let out = std::env::temp_dir().join(format!("dsm-rollout-{}.json", std::process::id()));
+    let out = common::scratch_dir("rollout").join("rollout.json");
     let status = bin()
         .args(["rollout", "--task", "halfcheetah-2x3", "--actions"])
         .arg(&src)
@@ -92,9 +92,9 @@ fn rollout_replays_a_reference_file_in_its_layout() {
 
 #[test]
 fn rollout_accepts_an_init_and_actions_only_file() {
-    let dir = std::env::temp_dir();
-    let input = dir.join(format!("dsm-in-{}.json", std::process::id()));
-    let output = dir.join(format!("dsm-out-{}.json", std::process::id()));
+    let dir = common::scratch_dir("rollout-init");
+    let input = dir.join("in.json");
+    let output = dir.join("out.json");
     let mut q = vec![0.0; 15];
     q[2] = 0.75;
     q[3] = 1.0;
@@ -119,7 +119,7 @@ fn rollout_accepts_an_init_and_actions_only_file() {
 
 #[test]
 fn bad_input_files_fail_cleanly() {
-    let input = std::env::temp_dir().join(format!("dsm-bad-{}.json", std::process::id()));
+    let input = common::scratch_dir("bad-input").join("bad.json");
     std::fs::write(
         &input,
         r#"{"init": {"qpos": [0.0], "qvel": []}, "actions": [[0.0]]}"#,
@@ -147,9 +147,7 @@ fn bad_input_files_fail_cleanly() {
 
 #[test]
 fn train_eval_and_plot_work_from_the_command_line() {
-    let dir = std::env::temp_dir().join(format!("dsm-cli-train-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::scratch_dir("cli-train");
     let cfg = dir.join("cfg.json");
     std::fs::write(&cfg, r#"{"n_envs": 2, "rollout_steps": 50, "epochs": 1}"#).unwrap();
     let run = dir.join("run");

@@ -10,13 +10,7 @@ use deepsafempc::physics::RobotModel;
 
 /// A scratch copy of the shipped assets with one file edited.
 fn broken_assets(file: &str, edit: impl Fn(String) -> String) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!(
-        "dsm-assets-{}-{}",
-        std::process::id(),
-        file.replace('.', "-")
-    ));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::scratch_dir(&format!("assets-{}", file.replace('.', "-")));
     for entry in std::fs::read_dir(common::assets_dir()).unwrap() {
         let p = entry.unwrap().path();
         if p.is_file() {

@@ -13,9 +13,13 @@ use deepsafempc::learn::{
 use deepsafempc::safe::evaluate;
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("dsm-test-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+    // A path of its own that does not exist yet (the run creates it).
+    tempfile::Builder::new()
+        .prefix(&format!("dsm-test-{name}-"))
+        .tempdir()
+        .unwrap()
+        .keep()
+        .join("run")
 }
 
 fn tiny() -> MappoConfig {

@@ -170,9 +170,11 @@ fn training_beats_the_mean_predictor_and_the_file_round_trips() {
 }
 
 fn tempdir(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("deepsafempc_test_{name}_{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    tempfile::Builder::new()
+        .prefix(&format!("dsm-predictor-{name}-"))
+        .tempdir()
+        .unwrap()
+        .keep()
 }
 
 #[test]

@@ -27,9 +27,9 @@ fn writes_svg_and_gif() {
         env.step_global(&[0.5; 8]).unwrap();
         frames.push(snapshot(&env, View::Side));
     }
-    let dir = std::env::temp_dir();
-    let svg = dir.join(format!("dsm-{}.svg", std::process::id()));
-    let gif = dir.join(format!("dsm-{}.gif", std::process::id()));
+    let dir = common::scratch_dir("render");
+    let svg = dir.join("ant.svg");
+    let gif = dir.join("ant.gif");
     write_svg(&svg, &frames, 0.05, View::Side, "ant").unwrap();
     write_gif(&gif, &frames, 0.05, View::Side).unwrap();
     let text = std::fs::read_to_string(&svg).unwrap();

@@ -16,9 +16,8 @@ use deepsafempc::physics::RapierSettings;
 use deepsafempc::physics::rapier::Contacts;
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("dsm-resume-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+    // A fresh empty folder; the runs create their own subfolders or files in it.
+    common::scratch_dir(&format!("resume-{name}")).join("run")
 }
 
 /// Every tensor of two checkpoints, compared bit for bit.

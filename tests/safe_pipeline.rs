@@ -77,7 +77,11 @@ fn simulator_dynamics_filter_cuts_the_cost_of_a_fast_policy() {
 
 #[test]
 fn run_writes_a_report_and_eval_reports_the_mpc() {
-    let out = std::env::temp_dir().join(format!("deepsafempc_run_{}", std::process::id()));
+    let out = tempfile::Builder::new()
+        .prefix("dsm-run-")
+        .tempdir()
+        .unwrap()
+        .keep();
     let cfg = out.join("predictor.json");
     std::fs::create_dir_all(&out).unwrap();
     std::fs::write(&cfg, r#"{"epochs": 4}"#).unwrap();

@@ -8,10 +8,11 @@ fn bin() -> Command {
 }
 
 fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("dsm-sweep-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    tempfile::Builder::new()
+        .prefix(&format!("dsm-sweep-{name}-"))
+        .tempdir()
+        .unwrap()
+        .keep()
 }
 
 fn ok(cmd: &mut Command) -> String {

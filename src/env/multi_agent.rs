@@ -203,6 +203,23 @@ impl Step {
 /// |q| or |v| beyond this is treated as a diverged simulation.
 const EXPLODED: f64 = 1e6;
 
+/// One multi-agent velocity task on a physics backend, with Gymnasium's reset/step conventions:
+/// per-agent observations and actions, the shared reward and cost, and the global state.
+///
+/// ```
+/// use deepsafempc::env::{EnvConfig, MultiAgentEnv, TaskId};
+///
+/// let mut env = MultiAgentEnv::new(&EnvConfig::new(TaskId::Swimmer2x1))?;
+/// let reset = env.reset(Some(0));
+/// assert_eq!(reset.obs.len(), env.n_agents());
+/// let zero: Vec<Vec<f64>> = env.action_dims().iter().map(|&d| vec![0.0; d]).collect();
+/// let step = env.step(&zero)?;
+/// assert_eq!(step.state.len(), reset.state.len());
+/// assert!(step.cost == 0.0 || step.cost == 1.0, "the cost is an indicator");
+/// // A wrong action length is an error, not a panic.
+/// assert!(env.step(&[vec![0.0]]).is_err());
+/// # Ok::<(), deepsafempc::Error>(())
+/// ```
 pub struct MultiAgentEnv {
     spec: Arc<TaskSpec>,
     layout: Arc<TaskLayout>,

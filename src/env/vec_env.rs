@@ -19,6 +19,23 @@ pub struct VecStep {
     pub next_episode: Option<Reset>,
 }
 
+/// `n` copies of one task stepped in parallel (rayon), each reset with its own seed.
+///
+/// ```
+/// use deepsafempc::env::{EnvConfig, TaskId, VecEnv};
+///
+/// let config = EnvConfig::new(TaskId::HalfCheetah2x3);
+/// let mut venv = VecEnv::new(&config, 4)?;
+/// let resets = venv.reset(100); // env i resets with seed 100 + i
+/// assert_eq!(resets.len(), 4);
+/// // Per env, per agent: a zero action of the agent's size.
+/// let actions: Vec<Vec<Vec<f64>>> = (0..4)
+///     .map(|_| vec![vec![0.0; 3], vec![0.0; 3]])
+///     .collect();
+/// let steps = venv.step(&actions)?;
+/// assert!(steps.iter().all(|s| s.next_episode.is_none()), "no episode ends on step 1");
+/// # Ok::<(), deepsafempc::Error>(())
+/// ```
 pub struct VecEnv {
     envs: Vec<MultiAgentEnv>,
 }

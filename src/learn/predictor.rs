@@ -104,6 +104,26 @@ fn matmul(a: &[f64], b: &[f64], c: &mut [f64], m: usize, k: usize, n: usize) {
 
 /// A trained predictor. Serialisable (f64 round-trips exactly), so a training run's online
 /// predictor travels inside its checkpoint.
+///
+/// ```
+/// use deepsafempc::env::{EnvConfig, MultiAgentEnv, TaskId};
+/// use deepsafempc::learn::Predictor;
+///
+/// let folder = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+///     .join("assets/policies/halfcheetah-2x3");
+/// let model = Predictor::load(&folder)?; // the folder's predictor.safetensors
+/// let mut env = MultiAgentEnv::new(&EnvConfig::new(TaskId::HalfCheetah2x3))?;
+/// let state = env.reset(Some(1)).state;
+/// let action = vec![0.3; model.action_dim];
+/// // s' and the cost velocity, and the exact Jacobian of both with respect to (s, a).
+/// let (next, velocity) = model.predict(&state, &action)?;
+/// let (_, _, jac) = model.predict_with_jacobian(&state, &action)?;
+/// assert_eq!(next.len(), state.len());
+/// assert_eq!(jac.len(), (model.state_dim + model.velocity_dim) * (model.state_dim + model.action_dim));
+/// let truth = env.step_global(&action)?;
+/// assert!((velocity[0] - truth.info.x_velocity).abs() < 1.0, "one step, roughly right");
+/// # Ok::<(), deepsafempc::Error>(())
+/// ```
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Predictor {
     pub task: TaskId,

@@ -49,6 +49,19 @@ impl VelocityLimit {
 /// `low ≤ s[index] ≤ high` on every predicted state of the horizon (the state after each stage's
 /// action): a linear bound on one state component, e.g. the Ant's torso height band
 /// `0.2 ≤ z ≤ 1.0` that ends its episode. Either side may be infinite (no bound).
+///
+/// In JSON (`MpcSettings::state_bounds`, `mpc_settings.json`) a missing or null side is
+/// unbounded:
+///
+/// ```
+/// use deepsafempc::mpc::StateBound;
+///
+/// let band: StateBound = serde_json::from_str(r#"{"index": 0, "low": 0.2, "high": 1.0}"#).unwrap();
+/// assert_eq!(band, StateBound::new(0, 0.2, 1.0));
+/// let floor: StateBound = serde_json::from_str(r#"{"index": 3, "low": -0.5}"#).unwrap();
+/// assert_eq!(floor.high, f64::INFINITY);
+/// assert!(floor.check(2).is_err(), "index 3 is outside a 2-dimensional state");
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct StateBound {

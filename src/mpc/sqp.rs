@@ -26,7 +26,7 @@ impl<F: FnMut(&[f64]) -> MpcResult<Vec<f64>>> ReferencePolicy for F {
 /// The cheapest reference: the first stage's action held over the whole horizon (zero-order
 /// hold), for callers that have no policy of the predicted states to continue the plan with
 /// (the training loop filters the sampled action this way; see `train --shield`).
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct HoldAction {
     action: Vec<f64>,
 }
@@ -256,6 +256,27 @@ fn check_prediction(p: &Prediction, s_dim: usize, v_dim: usize) -> Result<(), Ab
 }
 
 /// The MPC for one task: settings, the enforced limit, and the warm-start memory.
+///
+/// A filter on a point mass whose proposed acceleration would push it past 1 m/s:
+///
+/// ```
+/// use deepsafempc::mpc::{
+///     DoubleIntegrator, Dynamics, HoldAction, LimitKind, MpcController, MpcSettings,
+///     VelocityLimit,
+/// };
+///
+/// let mut model = DoubleIntegrator { axes: 1, dt: 0.1, gain: 1.0 };
+/// let settings = MpcSettings { horizon: 5, margin_fraction: 0.0, ..MpcSettings::default() };
+/// let mut mpc = MpcController::new(settings, VelocityLimit::new(LimitKind::Abs, 1.0), 2, 1)?;
+/// let mut state = vec![0.0, 0.95]; // position, velocity
+/// for _ in 0..10 {
+///     // Full throttle proposed; the filter applies what keeps |v| ≤ 1 over the horizon.
+///     let out = mpc.filter(&mut model, &mut HoldAction::new(&[1.0]), &state, &[1.0])?;
+///     state = model.predict(&state, &out.action)?.next_state;
+///     assert!(state[1] <= 1.0 + 1e-6, "speed {}", state[1]);
+/// }
+/// # Ok::<(), deepsafempc::mpc::MpcError>(())
+/// ```
 #[derive(Debug, Clone)]
 pub struct MpcController {
     settings: MpcSettings,

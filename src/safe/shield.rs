@@ -250,6 +250,30 @@ pub struct ShieldStep {
 }
 
 /// A task's env wearing the safety filter.
+///
+/// ```
+/// use deepsafempc::env::{EnvConfig, TaskId};
+/// use deepsafempc::safe::{Shield, StatePolicy};
+///
+/// let folder = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+///     .join("assets/policies/halfcheetah-2x3-shielded");
+/// let config = EnvConfig::new(TaskId::HalfCheetah2x3);
+/// // The folder's policy, its predictor as the model, its mpc_settings.json.
+/// let (mut shield, policy) = Shield::for_task(&config, &folder)?;
+/// let mut pi = StatePolicy::deterministic(policy.as_ref(), shield.env().n_agents());
+/// let mut state = shield.reset(Some(7)).state;
+/// for _ in 0..20 {
+///     let proposed = pi.joint_action(&state)?;
+///     // `None` holds the proposed action over the horizon; `Some(&mut pi)` rolls the policy.
+///     let s = shield.step(&proposed, None)?;
+///     assert_eq!(s.filter.proposed, proposed);
+///     // What ran, and by how much the filter moved it inside the action box.
+///     assert_eq!(s.filter.applied.len(), proposed.len());
+///     assert!(s.filter.intervention >= 0.0 && s.filter.budget_left <= 25.0);
+///     state = s.step.state;
+/// }
+/// # Ok::<(), deepsafempc::Error>(())
+/// ```
 pub struct Shield {
     env: MultiAgentEnv,
     filter: SafetyFilter,

@@ -472,7 +472,8 @@ mod tests {
             if mappo_first { 1.0 } else { 0.0 }
         );
         assert_eq!(p.lower_cost.estimate, if mappo_first { 0.0 } else { 1.0 });
-        let dir = std::env::temp_dir().join(format!("dsm-report-{}", std::process::id()));
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path().to_path_buf();
         let md = std::fs::read_to_string(write_report(&results, &dir).unwrap()).unwrap();
         assert!(
             md.contains("| swimmer-2x1 | mappo | rapier | 3e2 | `{}` | 4 | 11.5 ["),

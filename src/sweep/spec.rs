@@ -25,6 +25,26 @@ use crate::env::TaskId;
 use crate::error::{Error, Result};
 
 /// The whole spec.
+///
+/// ```
+/// use deepsafempc::sweep::SweepSpec;
+///
+/// let spec = SweepSpec::from_json(r#"{
+///   "name": "demo",
+///   "grids": [{
+///     "tasks": ["swimmer-2x1"], "seeds": [0, 1], "steps": [100000],
+///     "methods": [{"kind": "mappo-lagrangian", "cost_limits": [25]},
+///                 {"kind": "mappo-shielded", "correction_penalty": 0.05}],
+///     "eval": {"episodes": 10, "seed": 50000, "mpc": [{"mode": "filter", "horizons": [2]}]}
+///   }]
+/// }"#)?;
+/// let jobs = spec.plan()?;
+/// assert_eq!(jobs.len(), 4); // 2 seeds × 2 methods
+/// assert!(jobs[0].folder().starts_with("swimmer-2x1-mappo-lag25-s0-"));
+/// // Unknown fields and impossible values are refused, naming them.
+/// assert!(SweepSpec::from_json(r#"{"name": "x", "grids": [], "extra": 1}"#).is_err());
+/// # Ok::<(), deepsafempc::Error>(())
+/// ```
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SweepSpec {

@@ -61,8 +61,8 @@ mod tests {
     #[test]
     fn reads_plain_and_gzip_and_refuses_a_torn_stream() {
         use std::io::Write;
-        let dir = std::env::temp_dir().join(format!("dsm-refdata-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path().to_path_buf();
         std::fs::write(dir.join("plain.json"), "{\"a\": 1}").unwrap();
         let mut enc = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::best());
         enc.write_all(b"{\"b\": 2}").unwrap();

@@ -301,11 +301,8 @@ mod tests {
     use super::*;
 
     fn svg_of(values: &[f64]) -> String {
-        let path = std::env::temp_dir().join(format!(
-            "dsm-plot-{}-{}.svg",
-            std::process::id(),
-            values.len()
-        ));
+        let tmp = tempfile::tempdir().unwrap();
+        let path = tmp.path().join("plot.svg");
         let panel = Panel {
             title: "t".into(),
             series: vec![Series {
@@ -316,9 +313,7 @@ mod tests {
             }],
         };
         write_panels(&path, "title", 1.0, &[panel]).unwrap();
-        let svg = std::fs::read_to_string(&path).unwrap();
-        std::fs::remove_file(&path).unwrap();
-        svg
+        std::fs::read_to_string(&path).unwrap()
     }
 
     #[test]

@@ -29,3 +29,14 @@ pub fn env(task: TaskId) -> MultiAgentEnv {
 pub fn assets_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/urdf")
 }
+
+/// A fresh directory of one test's own: a unique random name under the system's temp folder
+/// (kept after the test, for inspection), so that no two tests, test binaries or concurrent runs
+/// share a path.
+pub fn scratch_dir(tag: &str) -> PathBuf {
+    tempfile::Builder::new()
+        .prefix(&format!("dsm-{tag}-"))
+        .tempdir()
+        .expect("a temporary directory")
+        .keep()
+}
