@@ -14,7 +14,7 @@ const SHARED: &[&str] = &["error", "Error", "Result"];
 const ALLOWED: &[(&str, &[&str])] = &[
     ("physics", &["error"]),
     ("env", &["error", "physics"]),
-    ("learn", &["error", "physics", "env", "dispatch_task"]),
+    ("learn", &["error", "physics", "env"]),
     ("mpc", &[]),
     ("viz", &["error", "physics", "env", "learn"]),
     ("validate", &["error", "physics", "env"]),

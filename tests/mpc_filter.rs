@@ -122,7 +122,7 @@ fn the_ant_cone_bounds_the_planar_speed_and_keeps_the_direction() {
 fn one_qp_matches_the_hand_solved_case() {
     // T = 1, A = 1: v = v̄ + G d with v̄ = 1.2, G = 0.2; min (ū + d − r)² + μd² s.t. v ≤ 1.
     // With the slack penalty far above the multiplier, σ = 0 and d = (1 − 1.2) / 0.2 = −1.
-    let g = Matrix::from_rows(&[vec![0.2]]);
+    let g = Matrix::from_rows(&[vec![0.2]]).unwrap();
     let qp = CondensedQp {
         horizon: 1,
         action_dim: 1,
@@ -159,7 +159,7 @@ fn one_qp_matches_the_hand_solved_case() {
     );
     // The action box binds when the limit asks for more: v̄ = 1.5 needs d = −2.5, ū + d ≥ −1
     // gives d = −1.5 and σ = 1.5 − 0.2·1.5 − 1 = 0.2.
-    let g = Matrix::from_rows(&[vec![0.2]]);
+    let g = Matrix::from_rows(&[vec![0.2]]).unwrap();
     let qp2 = CondensedQp {
         velocity: &[vec![1.5]],
         sensitivity: &[g],
@@ -369,8 +369,8 @@ fn a_misshapen_model_is_an_error_not_a_panic() {
 fn one_qp_with_a_state_bound_matches_the_hand_solved_case() {
     // T = 1, A = 1, no active velocity limit; the bounded state s = s̄ + G_s d with s̄ = 1.3,
     // G_s = 0.5 and s ≤ 1: d = (1 − 1.3) / 0.5 = −0.6, the nearest feasible step.
-    let g = Matrix::from_rows(&[vec![0.0]]);
-    let gs = Matrix::from_rows(&[vec![0.5]]);
+    let g = Matrix::from_rows(&[vec![0.0]]).unwrap();
+    let gs = Matrix::from_rows(&[vec![0.5]]).unwrap();
     let bound = [StateBound::new(0, f64::NEG_INFINITY, 1.0)];
     let qp = CondensedQp {
         horizon: 1,
@@ -525,13 +525,13 @@ fn reused_qp_solver_agrees_with_a_fresh_one() {
                                 .collect()
                         })
                         .collect();
-                    Matrix::from_rows(&rows)
+                    Matrix::from_rows(&rows).unwrap()
                 })
                 .collect();
             let bound = [StateBound::new(0, -0.5, 0.5)];
             let bounded: Vec<Vec<f64>> = (0..t_len).map(|_| vec![u()]).collect();
             let state_sens: Vec<Matrix> = (0..t_len)
-                .map(|_| Matrix::from_rows(&[(0..n).map(|_| 0.3 * u()).collect()]))
+                .map(|_| Matrix::from_rows(&[(0..n).map(|_| 0.3 * u()).collect()]).unwrap())
                 .collect();
             let price: Vec<f64> = (0..t_len).map(|_| 100.0 * (1.5 + u())).collect();
             let qp = CondensedQp {

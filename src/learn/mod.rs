@@ -43,8 +43,8 @@ pub use trainer::{EpisodeStats, IterationMetrics};
 pub use transitions::{Transition, TransitionBuffer};
 
 /// Calls `f::<OBS, ACT, STATE>(args)` with the network dimensions of `task` under the SafePO
-/// observation (per-agent obs = state + one-hot id; the critic sees the state).
-#[macro_export]
+/// observation (per-agent obs = state + one-hot id; the critic sees the state). Crate-internal:
+/// not part of the public API, so not exported at the crate root.
 macro_rules! dispatch_task {
     ($task:expr, $f:ident ( $($arg:expr),* $(,)? )) => {
         match $task {
@@ -54,6 +54,7 @@ macro_rules! dispatch_task {
         }
     };
 }
+pub(crate) use dispatch_task;
 
 #[cfg(test)]
 mod unit_tests;

@@ -100,7 +100,7 @@ pub fn load_policy(path: &Path) -> Result<Box<dyn JointPolicy>> {
         path.to_path_buf()
     };
     let task = policy_task(&file)?;
-    crate::dispatch_task!(task, load_typed(&file))
+    super::dispatch_task!(task, load_typed(&file))
 }
 
 /// The environment a policy file says it was trained on (its `env` metadata), or `None` for

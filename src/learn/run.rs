@@ -249,7 +249,7 @@ pub fn train_with_filter(
             "MappoConfig.shield and a training filter go together: give both or neither".into(),
         ));
     }
-    crate::dispatch_task!(opts.env.task, train_typed(opts, filter, on_iteration))
+    super::dispatch_task!(opts.env.task, train_typed(opts, filter, on_iteration))
 }
 
 fn train_typed<const O: usize, const A: usize, const S: usize>(

@@ -1,4 +1,6 @@
-//! Row-major dense matrices, just what the condensing and the Jacobians need.
+//! Row-major dense matrices, just what the condensing and the Jacobians need (the products
+//! that matter run on slices: the condensing's in `sqp`, the predictor's Jacobian through
+//! `matrixmultiply`).
 
 /// A `rows × cols` row-major matrix.
 #[derive(Debug, Clone, PartialEq)]
@@ -16,19 +18,24 @@ impl Matrix {
             data: vec![0.0; rows * cols],
         }
     }
-    pub fn identity(n: usize) -> Self {
-        let mut m = Self::zeros(n, n);
-        (0..n).for_each(|i| m.data[i * n + i] = 1.0);
-        m
-    }
-    pub fn from_rows(rows: &[Vec<f64>]) -> Self {
+    /// The matrix with these rows; rows of different lengths are an error, not a panic.
+    pub fn from_rows(rows: &[Vec<f64>]) -> super::MpcResult<Self> {
         let cols = rows.first().map_or(0, Vec::len);
-        Self {
+        if let Some(bad) = rows.iter().find(|r| r.len() != cols) {
+            return Err(super::MpcError::Dimension {
+                what: "matrix row",
+                expected: cols,
+                got: bad.len(),
+            });
+        }
+        Ok(Self {
             rows: rows.len(),
             cols,
             data: rows.concat(),
-        }
+        })
     }
+    /// Entry `(r, c)`; like slice indexing, out of range panics (an internal invariant: every
+    /// caller sizes its matrices from the same dimensions).
     #[inline]
     pub fn get(&self, r: usize, c: usize) -> f64 {
         self.data[r * self.cols + c]
@@ -50,28 +57,6 @@ impl Matrix {
             cols: self.cols,
             data: self.data[from * self.cols..to * self.cols].to_vec(),
         }
-    }
-    /// `self · other`.
-    pub fn mul(&self, other: &Matrix) -> Matrix {
-        assert_eq!(self.cols, other.rows, "matrix product dimensions");
-        let mut out = Matrix::zeros(self.rows, other.cols);
-        for r in 0..self.rows {
-            let dst = &mut out.data[r * other.cols..(r + 1) * other.cols];
-            for (k, &a) in self.row(r).iter().enumerate() {
-                if a != 0.0 {
-                    dst.iter_mut()
-                        .zip(other.row(k))
-                        .for_each(|(d, &b)| *d += a * b);
-                }
-            }
-        }
-        out
-    }
-    /// `self · v`.
-    pub fn mul_vec(&self, v: &[f64]) -> Vec<f64> {
-        (0..self.rows)
-            .map(|r| self.row(r).iter().zip(v).map(|(a, b)| a * b).sum())
-            .collect()
     }
     pub fn max_abs_diff(&self, other: &Matrix) -> f64 {
         self.data

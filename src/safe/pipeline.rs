@@ -194,8 +194,15 @@ fn row_series<'a>(rows: &'a [Row], vals: &'a [Vec<f64>]) -> Vec<Series<'a>> {
 fn write_report(r: &PipelineReport, opts: &PipelineOptions) -> Result<()> {
     let dir = &opts.out_dir;
     let json = dir.join("metrics.json");
-    std::fs::write(&json, serde_json::to_string_pretty(r).unwrap_or_default())
-        .map_err(io(&json))?;
+    // A report that does not serialise (a NaN would not: serde_json writes null) is an error,
+    // never an empty file.
+    let text = serde_json::to_string_pretty(r).map_err(|e| {
+        Error::Config(format!(
+            "{}: the report does not serialise: {e}",
+            json.display()
+        ))
+    })?;
+    std::fs::write(&json, text).map_err(io(&json))?;
     let per_episode = |f: fn(&crate::learn::trainer::EpisodeStats) -> f64| -> Vec<Vec<f64>> {
         r.rows
             .iter()
