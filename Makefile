@@ -1,6 +1,9 @@
 # deepsafempc — common tasks. Everything is plain cargo underneath.
 
-.PHONY: slurm-test k8s-validate sweep-headline report-headline run run-all demo test bench bench-cli bench-train bench-mpc mpc-table predictors fidelity lint fmt assets render clean mujoco train policies shielded-policies sweep-safe-return
+.PHONY: help slurm-test k8s-validate sweep-headline report-headline run run-all demo test bench bench-cli bench-train bench-mpc mpc-table predictors fidelity lint fmt assets render clean mujoco train policies shielded-policies sweep-safe-return docs
+
+help:           ## this list
+	@grep -E '^[a-z-]+:.*##' Makefile | sed 's/:[^#]*##/ —/'
 
 run:            ## DeepSafeMPC end to end on HalfCheetah 2x3 (~1 min): report in out/run/halfcheetah-2x3/
 	cargo run --release
@@ -24,7 +27,7 @@ bench-mpc:      ## MPC time per control step (T = 1, 3, 10 per task) and predict
 	cargo run --release -- bench-mpc
 	cargo bench --bench mpc_step
 
-mpc-table:      ## the README's MPC comparison table (every shipped policy, filter off/on/paper, learned/simulator)
+mpc-table:      ## the book's MPC comparison table (every shipped policy, filter off/on/paper, learned/simulator)
 	cargo build --release
 	tools/mpc_table.sh 10 3 50000
 
@@ -41,7 +44,7 @@ bench-train:    ## MAPPO training throughput end to end (env steps/s incl. learn
 train:          ## MAPPO on HalfCheetah 2x3, 1e7 steps (TASK=..., STEPS=..., SEED=...)
 	cargo run --release -- train --task $(or $(TASK),halfcheetah-2x3) --steps $(or $(STEPS),10000000) --seed $(or $(SEED),0)
 
-policies:       ## retrain and re-ship the policies exactly as the README lists them (hours; needs make mujoco)
+policies:       ## retrain and re-ship the policies exactly as the book lists them (hours; needs make mujoco)
 	cargo run --release -- train --task halfcheetah-2x3 --steps 10000000 --seed 0 --out out/train/halfcheetah-2x3-seed0
 	cargo run --release -- train --task ant-2x4 --steps 10000000 --seed 0 --out out/train/ant-2x4-seed0
 	cargo run --release -- train --task swimmer-2x1 --steps 5000000 --seed 0 --out out/train/swimmer-2x1-seed0
@@ -76,12 +79,16 @@ k8s-validate:   ## the Kubernetes Indexed Job manifest against the API schema (k
 sweep-safe-return: ## issue 16's comparison: 3 tasks x 5 seeds x {MAPPO-Lagrangian, MAPPO + filter, MAPPO through the shield + filter}, 45 jobs (many hours on 2 cores; resumes)
 	cargo build --release
 	target/release/deepsafempc sweep run examples/sweeps/safe-return.json --jobs 1
-	target/release/deepsafempc report out/sweeps/safe-return
+	target/release/deepsafempc report out/sweeps/safe-return --out docs/src/results/safe-return
 
-sweep-headline: ## the README's multi-seed table: 22 jobs (HalfCheetah 5 seeds, Swimmer and Ant 3), ~25 min on 2 cores
+sweep-headline: ## the book's multi-seed headline table: 22 jobs (HalfCheetah 5 seeds, Swimmer and Ant 3), ~25 min on 2 cores
 	cargo build --release
 	target/release/deepsafempc sweep run examples/sweeps/headline.json --jobs 2
-	target/release/deepsafempc report out/sweeps/headline
+	target/release/deepsafempc report out/sweeps/headline --out docs/src/results/sweep-headline
+
+docs:           ## the book (docs/book/index.html) and the README's table of the shipped shielded policies
+	tools/shielded_table.py > /dev/null
+	mdbook build docs
 
 fidelity:       ## Rapier vs MuJoCo tables, ensembles included
 	cargo run --release -- fidelity --ensemble

@@ -33,3 +33,8 @@ pub mod validate;
 pub mod viz;
 
 pub use error::{Error, Result};
+
+/// The README's quick start, compiled and run with the doctests.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+pub struct ReadmeDoctests;

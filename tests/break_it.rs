@@ -2,7 +2,7 @@
 //! safetensors (policies, checkpoints, transitions, predictors), malformed configuration and
 //! action JSON. Every case must come back as a value or a typed error: a panic fails the test,
 //! an abort kills it. Cases are generated from fixed seeds, so a run is reproducible; the
-//! counts below are what the README reports.
+//! counts below are what the book's Hardening chapter reports.
 
 mod common;
 

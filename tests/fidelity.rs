@@ -1,5 +1,5 @@
 //! Rapier against the MuJoCo 3.17 reference data: the tolerances this backend reaches, so that a
-//! regression fails. The targets, and where they are missed, are in the README.
+//! regression fails. The targets, and where they are missed, are in the book's Fidelity chapter.
 
 mod common;
 

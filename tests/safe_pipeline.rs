@@ -56,7 +56,7 @@ fn simulator_dynamics_filter_cuts_the_cost_of_a_fast_policy() {
     };
     let o = SafeEvalOptions::new(1, 5, settings);
     let on = evaluate_safe(policy.as_ref(), &config, &mut DynamicsChoice::Simulator, o).unwrap();
-    // Measured-value regression bounds (this seed: see the README's MPC tables for figures).
+    // Measured-value regression bounds (this seed: see the book's MPC tables for figures).
     assert!(
         off.mean_cost > 80.0,
         "the raw policy runs above the limit: {}",

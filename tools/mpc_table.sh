@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The README's MPC comparison: every shipped policy with the filter off, on (learned and
+# The book's MPC comparison: every shipped policy with the filter off, on (learned and
 # simulator dynamics) and in the paper's mode, on held-out seeds. Writes out/mpc_table/*.json
 # and prints a markdown table. Usage: tools/mpc_table.sh [EPISODES] [SIM_EPISODES] [SEED]
 set -euo pipefail

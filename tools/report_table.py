@@ -3,7 +3,7 @@
 one row per task and method with the mean return, mean cost and the mean training-episode cost
 over the run, each as estimate [95 % bootstrap interval] over seeds.
 
-    tools/report_table.py docs/shield-ablation/report.json
+    tools/report_table.py docs/src/results/shield-ablation/report.json
 """
 import json
 import sys

@@ -77,7 +77,7 @@ pub struct MappoConfig {
     /// Passes over each rollout (paper and SafePO: 5).
     pub epochs: usize,
     /// Mini-batches per epoch. Paper and SafePO: 1 (the whole rollout); default 4, which with
-    /// `actor_lr` 3e-4 reached twice the return at 5e5 HalfCheetah steps (README, "Tuning").
+    /// `actor_lr` 3e-4 reached twice the return at 5e5 HalfCheetah steps (the book's Learning chapter, "Tuning").
     pub minibatches: usize,
     /// Actor Adam learning rate. Paper and SafePO: 9e-5; default 3e-4 (see `minibatches`).
     pub actor_lr: f64,

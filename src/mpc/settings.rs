@@ -42,19 +42,19 @@ pub enum Fallback {
     Action(Vec<f64>),
 }
 
-/// MPC settings. `Default` gives the values the README's figures use.
+/// MPC settings. `Default` gives the values the book's figures use.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct MpcSettings {
     pub mode: MpcMode,
-    /// Stages in the horizon (10: the sweep in the README; the paper's code used 2–3).
+    /// Stages in the horizon (10: the sweep in the book's DeepSafeMPC chapter; the paper's code used 2–3).
     pub horizon: usize,
     /// SQP iterations per control step (each: linearise, one QP, a line search) when
     /// `real_time_iteration` is off.
     pub max_iterations: usize,
     /// Real-time iteration (the default): one QP per control step from the shifted previous
     /// solution, as acados' RTI does; overrides `max_iterations`. On HalfCheetah at T = 10 it
-    /// gave the same cost and return as 5 iterations at a quarter of the time (README).
+    /// gave the same cost and return as 5 iterations at a quarter of the time (the book's DeepSafeMPC chapter).
     pub real_time_iteration: bool,
     /// The limit enforced is `threshold · (1 − margin_fraction)`, so that a model error of a few
     /// percent does not cross the real threshold (0.05).
@@ -82,7 +82,7 @@ pub struct MpcSettings {
     /// `β`: weight of the predicted task reward (forward velocity less control cost) in the
     /// filter's objective, beside `‖a − a_policy‖²`. 0 is the pure safety filter; with `β > 0`
     /// the filter prefers, among safe plans near the policy, the ones that keep the speed the
-    /// limit allows (see the README's sweep).
+    /// limit allows (see the book's sweep).
     pub reward_weight: f64,
     /// `μ‖d‖²` on each step: keeps the QP strictly convex where a stage has no weight (1e-4).
     pub proximal_weight: f64,
@@ -109,7 +109,7 @@ pub struct MpcSettings {
     pub qp_max_iterations: u32,
     /// Clarabel's iterative refinement of each KKT solve. Off by default: on the shipped
     /// policies it changed neither the interior-point iteration count nor the fallbacks and cost
-    /// one step in five of the solve time (see the README's Speed).
+    /// one step in five of the solve time (see the book's DeepSafeMPC chapter, Speed).
     pub qp_iterative_refinement: bool,
     pub action_low: f64,
     pub action_high: f64,

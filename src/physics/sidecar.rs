@@ -226,7 +226,7 @@ pub struct FloorSpec {
 }
 
 /// How the Rapier backend discretises this robot. Defaults are the measured best trade-off
-/// per robot (see the README's fidelity tables); they can be overridden per world.
+/// per robot (see the book's Fidelity chapter); they can be overridden per world.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RapierTuning {

@@ -2,7 +2,7 @@
 //! trajectory figures of each task and the 20-state ensemble statistics.
 //!
 //! Every figure is recomputed from a live replay; nothing is cached. The same numbers feed the
-//! `fidelity` CLI table, the README and the regression tests.
+//! `fidelity` CLI table, the book and the regression tests.
 
 use std::path::{Path, PathBuf};
 

@@ -1,7 +1,7 @@
 //! Where the MuJoCo reference data lives and how it is read.
 //!
 //! The part the tests, `fidelity` and `crosscheck` need ships in `assets/refdata`, each file
-//! gzip-compressed (`tools/pack_refdata.sh` writes it; provenance in the README). Any other
+//! gzip-compressed (`tools/pack_refdata.sh` writes it; provenance in the book's Hardening chapter). Any other
 //! folder with the same layout, compressed or not, can be named by `$DEEPSAFEMPC_REFDATA`
 //! (for example the full reference set, uncompressed).
 
