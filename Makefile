@@ -86,8 +86,10 @@ sweep-headline: ## the book's multi-seed headline table: 22 jobs (HalfCheetah 5 
 	target/release/deepsafempc sweep run examples/sweeps/headline.json --jobs 2
 	target/release/deepsafempc report out/sweeps/headline --out docs/src/results/sweep-headline
 
-docs:           ## the book (docs/book/index.html) and the README's table of the shipped shielded policies
-	tools/shielded_table.py > /dev/null
+docs:           ## check the tables against their JSON and the links, then build the book into docs/book (needs cargo install mdbook)
+	tools/shielded_table.py --check README.md
+	tools/shielded_table.py --check docs/src/deepsafempc.md
+	tools/check_links.py
 	mdbook build docs
 
 fidelity:       ## Rapier vs MuJoCo tables, ensembles included
