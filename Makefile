@@ -92,6 +92,11 @@ docs:           ## check the tables against their JSON and the links, then build
 	tools/check_links.py
 	mdbook build docs
 
+tables:         ## re-render every generated table and the CLI reference from committed data and the clap definitions
+	tools/shielded_table.py --write README.md
+	tools/shielded_table.py --write docs/src/deepsafempc.md
+	cargo run --release -- cli-reference > docs/src/cli-reference.md
+
 fidelity:       ## Rapier vs MuJoCo tables, ensembles included
 	cargo run --release -- fidelity --ensemble
 

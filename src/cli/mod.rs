@@ -78,6 +78,10 @@ pub enum Command {
     /// Statistics over seeds of finished sweep jobs: mean, median, IQM with bootstrap intervals,
     /// probability of improvement, learning curves with bands.
     Report(sweep::ReportArgs),
+    /// Print this command-line reference as markdown, rendered from the clap definitions (the
+    /// book's `docs/src/cli-reference.md`).
+    #[command(hide = true)]
+    CliReference,
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -332,6 +336,10 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             _ => unreachable!("`run` parses as the run subcommand"),
         },
         Some(Command::Run(a)) => run::run(a),
+        Some(Command::CliReference) => {
+            print!("{}", clap_markdown::help_markdown::<Cli>());
+            Ok(())
+        }
         Some(Command::Demo(a)) => demo::run(a),
         Some(Command::Tasks(a)) => tasks::run(a),
         Some(Command::Rollout(a)) => rollout::run(a),

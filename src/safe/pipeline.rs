@@ -224,6 +224,7 @@ fn write_report(r: &PipelineReport, opts: &PipelineOptions) -> Result<()> {
         unit: "",
         start: 0.0,
         step: 1.0,
+        categorical: true,
     };
     write_panels_on(
         &dir.join("cost_return.svg"),
@@ -267,6 +268,7 @@ fn write_report(r: &PipelineReport, opts: &PipelineOptions) -> Result<()> {
         unit: "",
         start: 1.0,
         step: 1.0,
+        categorical: false,
     };
     let solve: Vec<Vec<f64>> = r
         .rows

@@ -116,6 +116,7 @@ pub fn write_learning_curves(dir: &Path) -> Result<PathBuf> {
         unit: "",
         start: metrics.first().map_or(per_iter, |m| m.env_steps as f64),
         step: per_iter,
+        categorical: false,
     };
     write_panels_on(
         &path,
@@ -200,6 +201,7 @@ pub fn write_learning_curve(
         unit: "",
         start: 1.0,
         step: 1.0,
+        categorical: false,
     };
     let svg = dir.join("predictor_curve.svg");
     write_panels_on(

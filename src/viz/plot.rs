@@ -1,149 +1,62 @@
-//! Small SVG line charts: stacked panels sharing a time axis, one polyline per series.
+//! SVG charts drawn with `plotters` (SVG backend only: no font or image library): stacked
+//! panels sharing an x axis, with ticks, gridlines, axis titles with units and a legend in a
+//! column of its own beside each panel, so that it never covers the data or an axis title.
+//!
+//! [`write_panels_on`] draws line panels (one line per run of finite values; a NaN is a gap),
+//! or markers where the x axis is categorical (evaluation episodes); [`write_band_chart`] draws
+//! curves with shaded interval bands (seeds).
 
+use std::ops::Range;
 use std::path::Path;
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
 
 use crate::error::{Error, Result};
 
 /// One curve of a panel.
 pub struct Series<'a> {
+    /// The legend entry.
     pub label: &'a str,
+    /// `#rrggbb` (or `#rgb`); anything else draws black.
     pub color: &'a str,
-    /// Dashed lines tell a second backend apart when colours repeat.
+    /// Dashed lines tell a second backend, a limit or a threshold apart when colours repeat.
     pub dashed: bool,
+    /// Sample `i` sits at the axis' `start + i·step`.
     pub values: &'a [f64],
 }
 
-/// One panel: a title and its curves, plotted against the sample index × `dt`.
+/// One panel: its title (what the y axis shows, with its unit) and its curves.
 pub struct Panel<'a> {
+    /// The panel's caption and y-axis title, e.g. `cost velocity (m/s)`.
     pub title: String,
+    /// Its curves.
     pub series: Vec<Series<'a>>,
 }
 
 /// The shared horizontal axis: sample `i` sits at `start + i·step` (in `unit`).
 pub struct XAxis<'a> {
+    /// The axis title, e.g. `t` or `env steps`.
     pub name: &'a str,
+    /// Its unit (empty for counts).
     pub unit: &'a str,
+    /// The x of sample 0.
     pub start: f64,
+    /// The x distance between samples.
     pub step: f64,
+    /// Samples are categories (evaluation episodes): drawn as markers on integer ticks, not
+    /// as lines; dashed series (a limit) stay lines.
+    pub categorical: bool,
 }
 
-/// Writes the panels stacked vertically against time (`t = i·dt` seconds).
-pub fn write_panels(path: &Path, title: &str, dt: f64, panels: &[Panel]) -> Result<()> {
-    let axis = XAxis {
-        name: "t",
-        unit: "s",
-        start: 0.0,
-        step: dt,
-    };
-    write_panels_on(path, title, &axis, panels)
-}
-
-/// Writes the panels stacked vertically, each 160 px high, 800 px wide.
-pub fn write_panels_on(path: &Path, title: &str, axis: &XAxis, panels: &[Panel]) -> Result<()> {
-    let (w, ph, left, top) = (800.0, 160.0, 60.0, 30.0);
-    let height = top + ph * panels.len() as f64 + 20.0;
-    let mut s = format!(
-        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{height}\" font-family=\"sans-serif\" font-size=\"11\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n<text x=\"{left}\" y=\"18\" font-size=\"14\">{title}</text>\n"
-    );
-    for (p, panel) in panels.iter().enumerate() {
-        let y0 = top + ph * p as f64;
-        let (plot_w, plot_h) = (w - left - 20.0, ph - 35.0);
-        let n = panel
-            .series
-            .iter()
-            .map(|s| s.values.len())
-            .max()
-            .unwrap_or(0)
-            .max(2);
-        let finite = panel
-            .series
-            .iter()
-            .flat_map(|s| s.values.iter())
-            .filter(|v| v.is_finite());
-        let (mut lo, mut hi) = finite.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
-            (a.min(*v), b.max(*v))
-        });
-        if !lo.is_finite() {
-            (lo, hi) = (-1.0, 1.0);
-        }
-        if hi - lo < 1e-9 {
-            (lo, hi) = (lo - 0.5, hi + 0.5);
-        }
-        let x = |i: usize| left + plot_w * i as f64 / (n - 1) as f64;
-        let y = |v: f64| y0 + 15.0 + plot_h * (1.0 - (v - lo) / (hi - lo));
-        s += &format!(
-            "<rect x=\"{left}\" y=\"{:.1}\" width=\"{plot_w}\" height=\"{plot_h}\" fill=\"none\" stroke=\"#bbb\"/>\n<text x=\"{left}\" y=\"{:.1}\">{}</text>\n",
-            y0 + 15.0,
-            y0 + 11.0,
-            panel.title
-        );
-        s += &format!(
-            "<text x=\"4\" y=\"{:.1}\">{hi:.3}</text><text x=\"4\" y=\"{:.1}\">{lo:.3}</text>\n",
-            y0 + 24.0,
-            y0 + 15.0 + plot_h
-        );
-        let x_end = axis.start + axis.step * (n - 1) as f64;
-        s += &format!(
-            "<text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"end\">{} = {} {}</text>\n",
-            left + plot_w,
-            y0 + 15.0 + plot_h + 12.0,
-            axis.name,
-            if x_end.abs() >= 1e5 {
-                format!("{x_end:.3e}")
-            } else {
-                format!("{x_end:.1}")
-            },
-            axis.unit
-        );
-        let (mut legend_x, mut legend_row) = (left + 200.0, 0.0);
-        for ser in &panel.series {
-            let dash = if ser.dashed {
-                " stroke-dasharray=\"5,3\""
-            } else {
-                ""
-            };
-            // One polyline per run of finite values: a NaN is a gap, not a point to join
-            // across. A lone finite value is a dot.
-            for run in finite_runs(ser.values) {
-                if run.len() == 1 {
-                    s += &format!(
-                        "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"1.5\" fill=\"{}\"/>\n",
-                        x(run.start),
-                        y(ser.values[run.start]),
-                        ser.color
-                    );
-                    continue;
-                }
-                let pts: Vec<String> = run
-                    .map(|i| format!("{:.1},{:.1}", x(i), y(ser.values[i])))
-                    .collect();
-                s += &format!(
-                    "<polyline fill=\"none\" stroke=\"{}\" stroke-width=\"1.3\"{dash} points=\"{}\"/>\n",
-                    ser.color,
-                    pts.join(" ")
-                );
-            }
-            // Legend entries follow each other by their text width (~6 px a character) and
-            // wrap to a second row before the right edge.
-            let width = 6.0 * ser.label.chars().count() as f64 + 20.0;
-            if legend_x + width > w - 10.0 && legend_x > left + 200.0 {
-                (legend_x, legend_row) = (left + 200.0, legend_row + 1.0);
-            }
-            s += &format!(
-                "<text x=\"{:.1}\" y=\"{:.1}\" fill=\"{}\">{}</text>\n",
-                legend_x,
-                y0 + 11.0 + 12.0 * legend_row,
-                ser.color,
-                ser.label
-            );
-            legend_x += width;
+impl XAxis<'_> {
+    fn title(&self) -> String {
+        if self.unit.is_empty() {
+            self.name.to_string()
+        } else {
+            format!("{} ({})", self.name, self.unit)
         }
     }
-    s += "</svg>\n";
-    std::fs::write(path, s).map_err(|source| Error::Io {
-        path: path.into(),
-        source,
-    })
 }
 
 /// Distinct line colours, in order.
@@ -154,11 +67,49 @@ pub const COLORS: [&str; 6] = [
 /// A curve with an interval band: `mean[i]` at `x[i]`, the band between `low[i]` and
 /// `high[i]`; non-finite entries are gaps.
 pub struct Band {
+    /// The legend entry.
     pub label: String,
+    /// The x of each point.
     pub x: Vec<f64>,
+    /// The curve.
     pub mean: Vec<f64>,
+    /// The band's lower edge.
     pub low: Vec<f64>,
+    /// The band's upper edge.
     pub high: Vec<f64>,
+}
+
+const WIDTH: u32 = 900;
+const LEGEND_WIDTH: u32 = 190;
+const TITLE_HEIGHT: u32 = 30;
+const FONT: &str = "sans-serif";
+
+/// Writes the panels stacked vertically against time (`t = i·dt` seconds).
+pub fn write_panels(path: &Path, title: &str, dt: f64, panels: &[Panel]) -> Result<()> {
+    let axis = XAxis {
+        name: "t",
+        unit: "s",
+        start: 0.0,
+        step: dt,
+        categorical: false,
+    };
+    write_panels_on(path, title, &axis, panels)
+}
+
+/// Writes the panels stacked vertically, each 220 px high, against a shared x axis.
+pub fn write_panels_on(path: &Path, title: &str, axis: &XAxis, panels: &[Panel]) -> Result<()> {
+    let mut svg = String::new();
+    {
+        let height = TITLE_HEIGHT + 220 * panels.len().max(1) as u32;
+        let root = SVGBackend::with_string(&mut svg, (WIDTH, height)).into_drawing_area();
+        let areas = page(&root, title)?;
+        let cells = areas.split_evenly((panels.len().max(1), 1));
+        for (cell, panel) in cells.iter().zip(panels) {
+            draw_panel(cell, axis, panel)?;
+        }
+        root.present().map_err(plot_error)?;
+    }
+    write_svg(path, &svg)
 }
 
 /// Stacked panels of curves with shaded interval bands against a shared numeric x axis.
@@ -168,116 +119,357 @@ pub fn write_band_chart(
     x_name: &str,
     panels: &[(&str, &[Band])],
 ) -> Result<()> {
-    let (w, ph, left, right) = (800.0, 180.0, 70.0, 20.0);
-    let plot_w = w - left - right;
-    let h = 30.0 + panels.len() as f64 * (ph + 30.0);
-    let mut s = format!(
-        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" font-family=\"sans-serif\" font-size=\"11\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n<text x=\"{left}\" y=\"16\" font-size=\"13\">{title}</text>\n"
-    );
-    let finite = |v: &[f64]| {
-        v.iter()
-            .copied()
-            .filter(|x| x.is_finite())
-            .collect::<Vec<_>>()
+    let mut svg = String::new();
+    {
+        let height = TITLE_HEIGHT + 240 * panels.len().max(1) as u32;
+        let root = SVGBackend::with_string(&mut svg, (WIDTH, height)).into_drawing_area();
+        let areas = page(&root, title)?;
+        let cells = areas.split_evenly((panels.len().max(1), 1));
+        for (cell, (name, bands)) in cells.iter().zip(panels) {
+            draw_band_panel(cell, x_name, name, bands)?;
+        }
+        root.present().map_err(plot_error)?;
+    }
+    write_svg(path, &svg)
+}
+
+type Area<'a> = DrawingArea<SVGBackend<'a>, Shift>;
+
+/// A white page with the title on top; returns the area below it.
+fn page<'a>(root: &Area<'a>, title: &str) -> Result<Area<'a>> {
+    root.fill(&WHITE).map_err(plot_error)?;
+    let (top, rest) = root.split_vertically(TITLE_HEIGHT);
+    top.draw_text(title, &(FONT, 20).into_font().color(&BLACK), (12, 8))
+        .map_err(plot_error)?;
+    Ok(rest)
+}
+
+fn draw_panel(cell: &Area, axis: &XAxis, panel: &Panel) -> Result<()> {
+    let (plot_area, legend_area) = cell.split_horizontally(WIDTH - LEGEND_WIDTH);
+    let n = panel
+        .series
+        .iter()
+        .map(|s| s.values.len())
+        .max()
+        .unwrap_or(0);
+    let x_at = |i: usize| axis.start + axis.step * i as f64;
+    let last = x_at(n.saturating_sub(1));
+    let x_range = if axis.categorical {
+        (axis.start.min(last) - 0.5)..(axis.start.max(last) + 0.5)
+    } else {
+        padded(axis.start.min(last), axis.start.max(last), 0.0)
     };
-    for (p, (name, bands)) in panels.iter().enumerate() {
-        let y0 = 30.0 + p as f64 * (ph + 30.0);
-        let xs: Vec<f64> = bands.iter().flat_map(|b| finite(&b.x)).collect();
-        let ys: Vec<f64> = bands
-            .iter()
-            .flat_map(|b| {
-                finite(&b.low)
-                    .into_iter()
-                    .chain(finite(&b.high))
-                    .chain(finite(&b.mean))
-            })
-            .collect();
-        let range = |v: &[f64]| {
-            let (lo, hi) = v
-                .iter()
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
-                    (a.min(*x), b.max(*x))
-                });
-            if !lo.is_finite() {
-                (0.0, 1.0)
-            } else if hi - lo < 1e-9 {
-                (lo - 0.5, hi + 0.5)
-            } else {
-                (lo, hi)
-            }
+    let ys: Vec<f64> = panel
+        .series
+        .iter()
+        .flat_map(|s| s.values.iter().copied())
+        .collect();
+    let (lo, hi) = finite_range(&ys);
+    let mut chart = ChartBuilder::on(&plot_area)
+        .caption(&panel.title, (FONT, 16))
+        .margin(8)
+        .x_label_area_size(38)
+        .y_label_area_size(70)
+        .build_cartesian_2d(x_range, padded(lo, hi, 0.05))
+        .map_err(plot_error)?;
+    let mut mesh = chart.configure_mesh();
+    // The caption above the axis names what y is and its unit; a rotated copy of a long title
+    // would run past the panel.
+    mesh.x_desc(axis.title())
+        .max_light_lines(2)
+        .x_label_formatter(&|v| tick(*v))
+        .y_label_formatter(&|v| tick(*v))
+        .label_style((FONT, 14))
+        .axis_desc_style((FONT, 15))
+        .light_line_style(RGBColor(235, 235, 235))
+        .bold_line_style(RGBColor(205, 205, 205));
+    if axis.categorical {
+        // One tick per episode, at most 20 of them.
+        mesh.x_labels(n.clamp(2, 20));
+    }
+    mesh.draw().map_err(plot_error)?;
+    for ser in &panel.series {
+        let color = parse_color(ser.color);
+        let points = |run: Range<usize>| {
+            run.map(|i| (x_at(i), ser.values[i]))
+                .collect::<Vec<(f64, f64)>>()
         };
-        let ((x_lo, x_hi), (y_lo, y_hi)) = (range(&xs), range(&ys));
-        let px = |x: f64| left + plot_w * (x - x_lo) / (x_hi - x_lo);
-        let py = |y: f64| y0 + 15.0 + ph * (1.0 - (y - y_lo) / (y_hi - y_lo));
-        s += &format!(
-            "<rect x=\"{left}\" y=\"{:.1}\" width=\"{plot_w}\" height=\"{ph}\" fill=\"none\" stroke=\"#bbb\"/>\n<text x=\"{left}\" y=\"{:.1}\">{name}</text>\n<text x=\"4\" y=\"{:.1}\">{y_hi:.1}</text><text x=\"4\" y=\"{:.1}\">{y_lo:.1}</text>\n<text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"end\">{x_name} = {x_hi:.3e}</text>\n",
-            y0 + 15.0,
-            y0 + 11.0,
-            y0 + 24.0,
-            y0 + 15.0 + ph,
-            left + plot_w,
-            y0 + 15.0 + ph + 12.0
-        );
-        for (k, b) in bands.iter().enumerate() {
-            let color = COLORS[k % COLORS.len()];
-            // The band: one closed polygon per run of points where both bounds are finite.
-            let both: Vec<f64> = (0..b.x.len())
-                .map(|i| {
-                    if b.low[i].is_finite() && b.high[i].is_finite() && b.x[i].is_finite() {
-                        0.0
-                    } else {
-                        f64::NAN
-                    }
-                })
-                .collect();
-            for run in finite_runs(&both) {
-                let upper = run
-                    .clone()
-                    .map(|i| format!("{:.1},{:.1}", px(b.x[i]), py(b.high[i])));
-                let lower = run
-                    .clone()
-                    .rev()
-                    .map(|i| format!("{:.1},{:.1}", px(b.x[i]), py(b.low[i])));
-                let pts: Vec<String> = upper.chain(lower).collect();
-                s += &format!(
-                    "<polygon fill=\"{color}\" fill-opacity=\"0.18\" stroke=\"none\" points=\"{}\"/>\n",
-                    pts.join(" ")
-                );
+        for run in finite_runs(ser.values) {
+            if axis.categorical && !ser.dashed {
+                chart
+                    .draw_series(
+                        points(run)
+                            .into_iter()
+                            .map(|p| Circle::new(p, 4, color.filled())),
+                    )
+                    .map_err(plot_error)?;
+            } else if run.len() == 1 {
+                let p = (x_at(run.start), ser.values[run.start]);
+                chart
+                    .draw_series(std::iter::once(Circle::new(p, 2, color.filled())))
+                    .map_err(plot_error)?;
+            } else if ser.dashed {
+                chart
+                    .draw_series(DashedLineSeries::new(
+                        points(run),
+                        6,
+                        4,
+                        color.stroke_width(1),
+                    ))
+                    .map_err(plot_error)?;
+            } else {
+                chart
+                    .draw_series(LineSeries::new(points(run), color.stroke_width(1)))
+                    .map_err(plot_error)?;
             }
-            for run in finite_runs(&b.mean) {
-                if run.len() == 1 {
-                    s += &format!(
-                        "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"1.5\" fill=\"{color}\"/>\n",
-                        px(b.x[run.start]),
-                        py(b.mean[run.start])
-                    );
-                    continue;
-                }
-                let pts: Vec<String> = run
-                    .map(|i| format!("{:.1},{:.1}", px(b.x[i]), py(b.mean[i])))
-                    .collect();
-                s += &format!(
-                    "<polyline fill=\"none\" stroke=\"{color}\" stroke-width=\"1.4\" points=\"{}\"/>\n",
-                    pts.join(" ")
-                );
-            }
-            s += &format!(
-                "<text x=\"{:.1}\" y=\"{:.1}\" fill=\"{color}\">{}</text>\n",
-                left + 150.0,
-                y0 + 11.0 + 12.0 * k as f64,
-                b.label
-            );
         }
     }
-    s += "</svg>\n";
-    std::fs::write(path, s).map_err(|source| Error::Io {
+    let entries: Vec<(&str, RGBColor, Marker)> = panel
+        .series
+        .iter()
+        .map(|s| {
+            let marker = match (axis.categorical, s.dashed) {
+                (_, true) => Marker::Dashed,
+                (true, false) => Marker::Dot,
+                (false, false) => Marker::Line,
+            };
+            (s.label, parse_color(s.color), marker)
+        })
+        .collect();
+    draw_legend(&legend_area, &entries)
+}
+
+fn draw_band_panel(cell: &Area, x_name: &str, name: &str, bands: &[Band]) -> Result<()> {
+    let (plot_area, legend_area) = cell.split_horizontally(WIDTH - LEGEND_WIDTH);
+    let xs: Vec<f64> = bands.iter().flat_map(|b| b.x.iter().copied()).collect();
+    let ys: Vec<f64> = bands
+        .iter()
+        .flat_map(|b| b.low.iter().chain(&b.high).chain(&b.mean).copied())
+        .collect();
+    let (x_lo, x_hi) = finite_range(&xs);
+    let (y_lo, y_hi) = finite_range(&ys);
+    let mut chart = ChartBuilder::on(&plot_area)
+        .caption(name, (FONT, 16))
+        .margin(8)
+        .x_label_area_size(38)
+        .y_label_area_size(70)
+        .build_cartesian_2d(padded(x_lo, x_hi, 0.0), padded(y_lo, y_hi, 0.05))
+        .map_err(plot_error)?;
+    chart
+        .configure_mesh()
+        .x_desc(x_name)
+        .max_light_lines(2)
+        .x_label_formatter(&|v| tick(*v))
+        .y_label_formatter(&|v| tick(*v))
+        .label_style((FONT, 14))
+        .axis_desc_style((FONT, 15))
+        .light_line_style(RGBColor(235, 235, 235))
+        .bold_line_style(RGBColor(205, 205, 205))
+        .draw()
+        .map_err(plot_error)?;
+    let mut entries = Vec::new();
+    for (k, b) in bands.iter().enumerate() {
+        let color = parse_color(COLORS[k % COLORS.len()]);
+        // The band: one closed polygon per run of points where x and both bounds are finite.
+        let both: Vec<f64> = (0..b.x.len())
+            .map(|i| {
+                let ok = [b.x[i], b.low[i], b.high[i]].iter().all(|v| v.is_finite());
+                if ok { 0.0 } else { f64::NAN }
+            })
+            .collect();
+        for run in finite_runs(&both) {
+            let upper = run.clone().map(|i| (b.x[i], b.high[i]));
+            let lower = run.clone().rev().map(|i| (b.x[i], b.low[i]));
+            let outline: Vec<(f64, f64)> = upper.chain(lower).collect();
+            chart
+                .draw_series(std::iter::once(Polygon::new(
+                    outline,
+                    color.mix(0.18).filled(),
+                )))
+                .map_err(plot_error)?;
+        }
+        let both_mean: Vec<f64> = (0..b.x.len())
+            .map(|i| {
+                if b.x[i].is_finite() {
+                    b.mean[i]
+                } else {
+                    f64::NAN
+                }
+            })
+            .collect();
+        for run in finite_runs(&both_mean) {
+            let points: Vec<(f64, f64)> = run.map(|i| (b.x[i], b.mean[i])).collect();
+            if points.len() == 1 {
+                chart
+                    .draw_series(std::iter::once(Circle::new(points[0], 2, color.filled())))
+                    .map_err(plot_error)?;
+            } else {
+                chart
+                    .draw_series(LineSeries::new(points, color.stroke_width(2)))
+                    .map_err(plot_error)?;
+            }
+        }
+        entries.push((b.label.as_str(), color, Marker::Band));
+    }
+    draw_legend(&legend_area, &entries)
+}
+
+/// How a legend entry shows its series.
+#[derive(Clone, Copy)]
+enum Marker {
+    Line,
+    Dashed,
+    Dot,
+    Band,
+}
+
+/// The legend as a column beside the plot: a sample of each series, then its label (long labels
+/// wrap onto a second line rather than running off the page).
+fn draw_legend(area: &Area, entries: &[(&str, RGBColor, Marker)]) -> Result<()> {
+    let mut y = 40;
+    for (label, color, marker) in entries {
+        let (x0, x1) = (4, 26);
+        match marker {
+            Marker::Line => area.draw(&PathElement::new(
+                vec![(x0, y), (x1, y)],
+                color.stroke_width(2),
+            )),
+            Marker::Dashed => area
+                .draw(&PathElement::new(
+                    vec![(x0, y), (x0 + 8, y)],
+                    color.stroke_width(2),
+                ))
+                .and_then(|_| {
+                    area.draw(&PathElement::new(
+                        vec![(x0 + 14, y), (x1, y)],
+                        color.stroke_width(2),
+                    ))
+                }),
+            Marker::Dot => area.draw(&Circle::new((x0 + 11, y), 4, color.filled())),
+            Marker::Band => area
+                .draw(&Rectangle::new(
+                    [(x0, y - 5), (x1, y + 5)],
+                    color.mix(0.18).filled(),
+                ))
+                .and_then(|_| {
+                    area.draw(&PathElement::new(
+                        vec![(x0, y), (x1, y)],
+                        color.stroke_width(2),
+                    ))
+                }),
+        }
+        .map_err(plot_error)?;
+        let style = (FONT, 14).into_font().color(&BLACK);
+        for (k, line) in wrap(label, 26).iter().enumerate() {
+            area.draw_text(line, &style, (x1 + 6, y - 5 + 13 * k as i32))
+                .map_err(plot_error)?;
+        }
+        y += 14 + 13 * wrap(label, 26).len() as i32;
+    }
+    Ok(())
+}
+
+/// Splits a label at spaces into lines of at most `width` characters (a longer word stays whole).
+fn wrap(label: &str, width: usize) -> Vec<String> {
+    let mut lines: Vec<String> = Vec::new();
+    for word in label.split_whitespace() {
+        match lines.last_mut() {
+            Some(line) if line.chars().count() + 1 + word.chars().count() <= width => {
+                line.push(' ');
+                line.push_str(word);
+            }
+            _ => lines.push(word.to_string()),
+        }
+    }
+    if lines.is_empty() {
+        lines.push(String::new());
+    }
+    lines
+}
+
+/// A tick label: integers without decimals, large or tiny numbers in scientific notation,
+/// otherwise at most three significant decimals with trailing zeros dropped.
+fn tick(v: f64) -> String {
+    let a = v.abs();
+    if a == 0.0 {
+        "0".into()
+    } else if !(1e-3..1e5).contains(&a) {
+        let s = format!("{v:.2e}");
+        // 2.00e6 -> 2e6, 2.50e6 -> 2.5e6
+        match s.split_once('e') {
+            Some((m, e)) => {
+                let m = m.trim_end_matches('0').trim_end_matches('.');
+                format!("{m}e{e}")
+            }
+            None => s,
+        }
+    } else if (v - v.round()).abs() < 1e-9 * a.max(1.0) {
+        format!("{}", v.round() as i64)
+    } else {
+        let s = format!("{v:.3}");
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    }
+}
+
+/// The min and max of the finite values; (-1, 1) if there are none.
+fn finite_range(values: &[f64]) -> (f64, f64) {
+    let (lo, hi) = values
+        .iter()
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(*v), b.max(*v))
+        });
+    if lo.is_finite() {
+        (lo, hi)
+    } else {
+        (-1.0, 1.0)
+    }
+}
+
+/// `lo..hi` widened by `fraction` of its span on each side; a degenerate span becomes ±0.5.
+fn padded(lo: f64, hi: f64, fraction: f64) -> Range<f64> {
+    if hi - lo < 1e-9 * lo.abs().max(1.0) {
+        (lo - 0.5)..(hi + 0.5)
+    } else {
+        let pad = (hi - lo) * fraction;
+        (lo - pad)..(hi + pad)
+    }
+}
+
+fn parse_color(hex: &str) -> RGBColor {
+    let h = hex.trim_start_matches('#');
+    let digits: Option<Vec<u8>> = match h.len() {
+        6 => (0..3)
+            .map(|i| u8::from_str_radix(&h[2 * i..2 * i + 2], 16).ok())
+            .collect(),
+        3 => h
+            .chars()
+            .map(|c| c.to_digit(16).map(|d| (d * 17) as u8))
+            .collect(),
+        _ => None,
+    };
+    match digits.as_deref() {
+        Some([r, g, b]) => RGBColor(*r, *g, *b),
+        _ => BLACK,
+    }
+}
+
+fn plot_error<E: std::fmt::Debug>(e: E) -> Error {
+    Error::Io {
+        path: "<svg plot>".into(),
+        source: std::io::Error::other(format!("plotting failed: {e:?}")),
+    }
+}
+
+fn write_svg(path: &Path, svg: &str) -> Result<()> {
+    std::fs::write(path, svg).map_err(|source| Error::Io {
         path: path.into(),
         source,
     })
 }
 
 /// Index ranges of the maximal runs of finite values.
-fn finite_runs(values: &[f64]) -> Vec<std::ops::Range<usize>> {
+fn finite_runs(values: &[f64]) -> Vec<Range<usize>> {
     let mut runs = Vec::new();
     let mut start = None;
     for (i, v) in values.iter().enumerate() {
@@ -300,42 +492,130 @@ fn finite_runs(values: &[f64]) -> Vec<std::ops::Range<usize>> {
 mod tests {
     use super::*;
 
-    fn svg_of(values: &[f64]) -> String {
+    const INK: &str = "#123456";
+
+    fn svg_of(values: &[f64], categorical: bool) -> String {
         let tmp = tempfile::tempdir().unwrap();
         let path = tmp.path().join("plot.svg");
         let panel = Panel {
-            title: "t".into(),
+            title: "speed (m/s)".into(),
             series: vec![Series {
                 label: "s",
-                color: "#000",
+                color: INK,
                 dashed: false,
                 values,
             }],
         };
-        write_panels(&path, "title", 1.0, &[panel]).unwrap();
+        let axis = XAxis {
+            name: "episode",
+            unit: "",
+            start: 0.0,
+            step: 1.0,
+            categorical,
+        };
+        write_panels_on(&path, "title", &axis, &[panel]).unwrap();
         std::fs::read_to_string(&path).unwrap()
+    }
+
+    /// Data polylines and dots in the series' colour, the legend's sample excluded (it is the
+    /// one of width 2; data lines are width 1).
+    fn data_lines(svg: &str) -> Vec<usize> {
+        svg.split("<polyline")
+            .skip(1)
+            .filter(|p| {
+                let tag = p.split("/>").next().unwrap();
+                tag.contains(&format!("stroke=\"{INK}\"")) && tag.contains("stroke-width=\"1\"")
+            })
+            .map(|p| {
+                let pts = p.split("points=\"").nth(1).unwrap();
+                pts.split('"').next().unwrap().split_whitespace().count()
+            })
+            .collect()
+    }
+
+    /// Dots in the series' colour inside the plotting area (the legend's sample is right of it).
+    fn dots(svg: &str) -> usize {
+        svg.split("<circle")
+            .skip(1)
+            .map(|c| c.split("/>").next().unwrap())
+            .filter(|c| c.contains(&format!("fill=\"{INK}\"")))
+            .filter(|c| {
+                let cx: f64 = c
+                    .split("cx=\"")
+                    .nth(1)
+                    .unwrap()
+                    .split('"')
+                    .next()
+                    .unwrap()
+                    .parse()
+                    .unwrap();
+                cx < (WIDTH - LEGEND_WIDTH) as f64
+            })
+            .count()
+    }
+
+    /// Every text element's x and content.
+    fn texts(svg: &str) -> Vec<(i64, String)> {
+        svg.split("<text")
+            .skip(1)
+            .map(|t| {
+                let x = t.split("x=\"").nth(1).unwrap().split('"').next().unwrap();
+                let body = t
+                    .split_once('>')
+                    .unwrap()
+                    .1
+                    .split("</text>")
+                    .next()
+                    .unwrap();
+                (x.parse().unwrap(), body.trim().to_string())
+            })
+            .collect()
     }
 
     #[test]
     fn a_nan_gap_splits_the_line_and_empty_series_draw_nothing() {
         let nan = f64::NAN;
-        let svg = svg_of(&[1.0, 2.0, nan, nan, 3.0, 4.0, 5.0, nan, 6.0]);
-        let lines: Vec<&str> = svg.matches("<polyline").collect();
-        assert_eq!(lines.len(), 2, "{svg}");
-        assert_eq!(
-            svg.matches("<circle").count(),
-            1,
-            "the lone last value is a dot"
-        );
-        // The first line has 2 points, the second 3.
-        let points: Vec<usize> = svg
-            .split("points=\"")
-            .skip(1)
-            .map(|p| p.split('"').next().unwrap().split(' ').count())
-            .collect();
-        assert_eq!(points, vec![2, 3]);
-        let empty = svg_of(&[nan; 7]);
-        assert!(!empty.contains("<polyline") && !empty.contains("<circle"));
+        let svg = svg_of(&[1.0, 2.0, nan, nan, 3.0, 4.0, 5.0, nan, 6.0], false);
+        assert_eq!(data_lines(&svg), vec![2, 3], "{svg}");
+        assert_eq!(dots(&svg), 1, "the lone last value is a dot");
+        let empty = svg_of(&[nan; 7], false);
+        assert!(data_lines(&empty).is_empty());
+        assert_eq!(dots(&empty), 0);
         assert!(finite_runs(&[]).is_empty());
+    }
+
+    #[test]
+    fn axes_have_ticks_titles_and_the_legend_sits_beside_the_plot() {
+        let svg = svg_of(&[3.0, 1.0, 4.0, 1.0, 5.0], true);
+        // Categories are markers, one per episode, not a line.
+        assert_eq!(dots(&svg), 5, "{svg}");
+        assert!(data_lines(&svg).is_empty());
+        let texts = texts(&svg);
+        let has = |t: &str| texts.iter().any(|(_, s)| s == t);
+        assert!(has("episode") && has("speed (m/s)"), "{texts:?}");
+        assert!(has("title"), "{texts:?}");
+        // Integer episode ticks, and more than the min and max on the y axis.
+        for t in ["0", "1", "2", "3", "4"] {
+            assert!(has(t), "tick {t} missing: {texts:?}");
+        }
+        assert!(has("2.5") && has("3.5"), "{texts:?}");
+        // The legend's text starts right of the plotting area.
+        let legend_x = texts.iter().find(|(_, s)| s == "s").unwrap().0;
+        assert!(legend_x > (WIDTH - LEGEND_WIDTH) as i64, "{legend_x}");
+    }
+
+    #[test]
+    fn ticks_read_as_numbers_people_write() {
+        assert_eq!(tick(2_000_000.0), "2e6");
+        assert_eq!(tick(2_500_000.0), "2.5e6");
+        assert_eq!(tick(3.0), "3");
+        assert_eq!(tick(0.25), "0.25");
+        assert_eq!(tick(0.0), "0");
+        assert_eq!(
+            wrap("validation one-step RMSE, velocity (m/s)", 26).len(),
+            2
+        );
+        assert_eq!(parse_color("#1f77b4"), RGBColor(0x1f, 0x77, 0xb4));
+        assert_eq!(parse_color("nonsense"), BLACK);
     }
 }
