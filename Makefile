@@ -1,6 +1,6 @@
 # deepsafempc — common tasks. Everything is plain cargo underneath.
 
-.PHONY: help slurm-test k8s-validate sweep-headline report-headline run run-all demo test bench bench-cli bench-train bench-mpc mpc-table predictors fidelity lint fmt assets render clean mujoco train policies shielded-policies sweep-safe-return docs
+.PHONY: help slurm-test k8s-validate sweep-headline report-headline run run-all demo test bench bench-cli bench-train bench-mpc mpc-table predictors fidelity lint fmt assets render clean mujoco train policies shielded-policies sweep-safe-return docs python python-test python-bench tables
 
 help:           ## this list
 	@grep -E '^[a-z-]+:.*##' Makefile | sed 's/:[^#]*##/ —/'
@@ -87,14 +87,27 @@ sweep-headline: ## the book's multi-seed headline table: 22 jobs (HalfCheetah 5 
 	target/release/deepsafempc report out/sweeps/headline --out docs/src/results/sweep-headline
 
 docs:           ## check the tables against their JSON and the links, then build the book into docs/book (needs cargo install mdbook)
-	tools/shielded_table.py --check README.md
-	tools/shielded_table.py --check docs/src/deepsafempc.md
+	tools/tables.py --check README.md docs/src/*.md
 	tools/check_links.py
 	mdbook build docs
 
+python:         ## build the Python wheel (maturin) into target/wheels and install it into .venv with its test tools
+	test -x .venv/bin/python || python3 -m venv .venv
+	.venv/bin/pip install -q "maturin>=1.16,<2" "pytest>=7" "pettingzoo>=1.24" "gymnasium>=0.28" numpy
+	rm -rf python/pysrc/deepsafempc/policies && mkdir -p python/pysrc/deepsafempc/policies
+	cp -r assets/policies/*-shielded python/pysrc/deepsafempc/policies/
+	.venv/bin/maturin build -m python/Cargo.toml --out target/wheels
+	.venv/bin/pip install -q --force-reinstall --no-deps target/wheels/deepsafempc-*.whl
+
+python-test: python ## the Python package's tests: PettingZoo's and Gymnasium's own API checks, seeding, the shield
+	cd python/tests && ../../.venv/bin/python -m pytest -q
+
+python-bench:   ## Python throughput against Gymnasium-Robotics' MaMuJoCo (installs gymnasium-robotics 1.4.2)
+	.venv/bin/pip install -q "gymnasium-robotics==1.4.2"
+	.venv/bin/python python/bench.py --task ant-2x4 --json docs/results/python-bench.json
+
 tables:         ## re-render every generated table and the CLI reference from committed data and the clap definitions
-	tools/shielded_table.py --write README.md
-	tools/shielded_table.py --write docs/src/deepsafempc.md
+	tools/tables.py --write README.md docs/src/*.md
 	cargo run --release -- cli-reference > docs/src/cli-reference.md
 
 fidelity:       ## Rapier vs MuJoCo tables, ensembles included

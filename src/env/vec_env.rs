@@ -26,7 +26,7 @@ pub struct VecStep {
 ///
 /// let config = EnvConfig::new(TaskId::HalfCheetah2x3);
 /// let mut venv = VecEnv::new(&config, 4)?;
-/// let resets = venv.reset(100); // env i resets with seed 100 + i
+/// let resets = venv.reset(100); // env i resets with seed 100 + 1000·i
 /// assert_eq!(resets.len(), 4);
 /// // Per env, per agent: a zero action of the agent's size.
 /// let actions: Vec<Vec<Vec<f64>>> = (0..4)

@@ -1,0 +1,79 @@
+#!/usr/bin/env python3
+"""Throughput from Python: deepsafempc's `vector_env` and `parallel_env` against Gymnasium-
+Robotics' MaMuJoCo `parallel_env` (if installed), in the same run, random actions drawn in bulk
+beforehand (gymnasium's Box.sample() costs more than a physics step).
+
+    .venv/bin/python python/bench.py --task ant-2x4 [--steps 20000] [--num-envs 64] [--json OUT]
+"""
+import argparse
+import json
+import os
+import platform
+import time
+
+import numpy as np
+
+import deepsafempc as d
+
+MAMUJOCO = {"halfcheetah-2x3": ("HalfCheetah", "2x3"), "ant-2x4": ("Ant", "2x4"),
+            "swimmer-2x1": ("Swimmer", "2x1")}
+
+
+def bench_parallel(env, steps, rng):
+    agents = list(env.possible_agents)
+    dims = [env.action_space(a).shape[0] for a in agents]
+    actions = [rng.uniform(-1, 1, (steps, n)).astype(np.float32) for n in dims]
+    env.reset(seed=0)
+    t = time.perf_counter()
+    for i in range(steps):
+        _, _, term, trunc, _ = env.step({a: actions[k][i] for k, a in enumerate(agents)})
+        if not env.agents:
+            env.reset()
+    return steps / (time.perf_counter() - t)
+
+
+def bench_vector(task, num_envs, steps, rng):
+    venv = d.vector_env(task, num_envs)
+    venv.reset(seed=0)
+    batches = max(1, steps // num_envs)
+    actions = rng.uniform(-1, 1, (batches, num_envs, len(venv.agents), venv.action_dim)).astype(np.float32)
+    t = time.perf_counter()
+    for i in range(batches):
+        venv.step(actions[i])
+    return batches * num_envs / (time.perf_counter() - t)
+
+
+def main():
+    p = argparse.ArgumentParser()
+    p.add_argument("--task", default="ant-2x4", choices=list(MAMUJOCO))
+    p.add_argument("--steps", type=int, default=20000)
+    p.add_argument("--num-envs", type=int, default=64)
+    p.add_argument("--json")
+    a = p.parse_args()
+    rng = np.random.default_rng(0)
+    out = {"task": a.task, "steps": a.steps, "num_envs": a.num_envs,
+           "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} logical CPUs",
+           "python": platform.python_version()}
+    out["deepsafempc_vector_env"] = bench_vector(a.task, a.num_envs, a.steps, rng)
+    out["deepsafempc_parallel_env"] = bench_parallel(d.parallel_env(a.task), a.steps, rng)
+    try:
+        from gymnasium_robotics import mamujoco_v1
+        import gymnasium_robotics, mujoco
+        name, conf = MAMUJOCO[a.task]
+        env = mamujoco_v1.parallel_env(name, conf)
+        out["mamujoco_parallel_env"] = bench_parallel(env, a.steps, rng)
+        out["mamujoco_versions"] = f"gymnasium-robotics {gymnasium_robotics.__version__}, mujoco {mujoco.__version__}"
+        out["vector_speedup"] = out["deepsafempc_vector_env"] / out["mamujoco_parallel_env"]
+        out["parallel_speedup"] = out["deepsafempc_parallel_env"] / out["mamujoco_parallel_env"]
+    except ImportError as e:
+        out["mamujoco_parallel_env"] = None
+        out["mamujoco_missing"] = str(e)
+    for k, v in out.items():
+        print(f"{k:>26}: {v:,.0f}" if isinstance(v, float) and v > 100 else f"{k:>26}: {v}")
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump(out, f, indent=2)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,390 @@
+"""deepsafempc from Python: the Safety-Gymnasium multi-agent velocity tasks (HalfCheetah 2x3,
+Swimmer 2x1, Ant 2x4) on deepsafempc's Rust physics, as PettingZoo and Gymnasium environments,
+a batched vector env stepped in parallel in Rust, the shipped MAPPO policies and the DeepSafeMPC
+safety filter.
+
+    import deepsafempc
+    env = deepsafempc.parallel_env("halfcheetah-2x3")        # pettingzoo.ParallelEnv
+    joint = deepsafempc.joint_env("ant-2x4")                   # gymnasium.Env, joint action
+    venv = deepsafempc.vector_env("ant-2x4", num_envs=64)      # numpy in and out, autoreset
+    policy = deepsafempc.load_policy(deepsafempc.shipped("halfcheetah-2x3-shielded"))
+    shielded = deepsafempc.ShieldedParallelEnv(env, deepsafempc.Shield.from_folder(...))
+
+Errors of the library are raised as :class:`DeepSafeMpcError` (a ``ValueError``) with its message.
+"""
+from __future__ import annotations
+
+import os
+from typing import Any, Dict, List, Optional, Sequence
+
+import numpy as np
+import gymnasium
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+from . import _core
+from ._core import DeepSafeMpcError
+
+__all__ = [
+    "DeepSafeMpcError",
+    "TASKS",
+    "parallel_env",
+    "joint_env",
+    "vector_env",
+    "load_policy",
+    "shipped",
+    "Shield",
+    "ShieldedParallelEnv",
+    "DeepSafeParallelEnv",
+    "DeepSafeJointEnv",
+    "DeepSafeVectorEnv",
+]
+
+TASKS: List[str] = list(_core.tasks())
+
+_POLICIES = os.path.join(os.path.dirname(os.path.abspath(__file__)), "policies")
+
+
+def shipped(name: str) -> str:
+    """The folder of a policy shipped in the wheel, e.g. ``"halfcheetah-2x3-shielded"``."""
+    path = os.path.join(_POLICIES, name)
+    if not os.path.isdir(path):
+        have = sorted(os.listdir(_POLICIES)) if os.path.isdir(_POLICIES) else []
+        raise DeepSafeMpcError(f"no shipped policy {name!r}; this wheel has {have}")
+    return path
+
+
+def _obs_space(dim: int) -> spaces.Box:
+    return spaces.Box(-np.inf, np.inf, shape=(dim,), dtype=np.float32)
+
+
+def _as_action(x: Any, dim: int, who: str) -> List[float]:
+    a = np.asarray(x, dtype=np.float64)
+    if a.shape != (dim,):
+        raise DeepSafeMpcError(f"the action of {who} has shape {a.shape}; expected ({dim},)")
+    return a.tolist()
+
+
+class DeepSafeParallelEnv(ParallelEnv):
+    """A task as a PettingZoo ``ParallelEnv``: the Safety-Gymnasium agents, float32 Box spaces,
+    a shared reward, the cost and the velocities in ``infos``; ``state()`` is the global state."""
+
+    metadata = {"name": "deepsafempc_v0", "render_modes": [], "is_parallelizable": True}
+
+    def __init__(
+        self,
+        task: str,
+        backend: str = "rapier",
+        contacts: str = "mujoco",
+        obs: str = "safepo",
+        max_steps: int = 1000,
+        render_mode: Optional[str] = None,
+    ):
+        if render_mode is not None:
+            raise DeepSafeMpcError(
+                f"render_mode={render_mode!r}: frames are not rendered from Python yet "
+                "(the CLI's `render` draws GIF/SVG); use render_mode=None"
+            )
+        self.render_mode = render_mode
+        self._env = _core.Env(task, backend, contacts, obs, max_steps)
+        d = self._env.describe()
+        self.task = d["task"]
+        self.possible_agents = list(d["agents"])
+        self.agents: List[str] = []
+        self.max_steps = d["max_steps"]
+        self.dt = d["dt"]
+        self.cost_limit = d["cost_limit"]
+        self._action_dims = dict(zip(self.possible_agents, d["action_dims"]))
+        self.observation_spaces = {
+            a: _obs_space(n) for a, n in zip(self.possible_agents, d["obs_dims"])
+        }
+        self.action_spaces = {
+            a: spaces.Box(np.array(lo, np.float32), np.array(hi, np.float32), dtype=np.float32)
+            for a, (lo, hi) in zip(self.possible_agents, d["action_bounds"])
+        }
+        self.state_space = _obs_space(d["state_dim"])
+        self._state = np.zeros(d["state_dim"])
+        self._nq, self._nv = d["nq"], d["nv"]
+
+    def observation_space(self, agent: str) -> spaces.Box:
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: str) -> spaces.Box:
+        return self.action_spaces[agent]
+
+    def _obs_dict(self, obs: Sequence[np.ndarray]) -> Dict[str, np.ndarray]:
+        return {a: o.astype(np.float32) for a, o in zip(self.possible_agents, obs)}
+
+    def reset(self, seed: Optional[int] = None, options: Optional[dict] = None):
+        if seed is not None and not 0 <= int(seed) < 2**64:
+            raise DeepSafeMpcError(f"seed {seed} is not in 0 .. 2**64")
+        obs, state = self._env.reset(None if seed is None else int(seed))
+        self._state = state
+        self.agents = list(self.possible_agents)
+        return self._obs_dict(obs), {a: {} for a in self.agents}
+
+    def step(self, actions: Dict[str, Any]):
+        if not self.agents:
+            raise DeepSafeMpcError("the episode has ended: call reset() before stepping again")
+        missing = [a for a in self.possible_agents if a not in actions]
+        if missing:
+            raise DeepSafeMpcError(f"no action for {missing}")
+        joint = [_as_action(actions[a], self._action_dims[a], a) for a in self.possible_agents]
+        obs, state, reward, cost, terminated, truncated, info = self._env.step(joint)
+        self._state = state
+        agents = self.agents
+        if terminated or truncated:
+            self.agents = []
+        return (
+            self._obs_dict(obs),
+            {a: reward for a in agents},
+            {a: terminated for a in agents},
+            {a: truncated for a in agents},
+            {a: dict(info) for a in agents},
+        )
+
+    def state(self) -> np.ndarray:
+        """The global state (float32), what the centralised critic and the filter see."""
+        return self._state.astype(np.float32)
+
+    def global_state(self) -> np.ndarray:
+        """The global state in full float64 precision."""
+        return self._state.copy()
+
+    def get_state(self):
+        """MuJoCo's ``(qpos, qvel)``."""
+        return self._env.get_state()
+
+    def set_state(self, qpos, qvel) -> Dict[str, np.ndarray]:
+        """Sets MuJoCo's ``(qpos, qvel)``; returns the observations there."""
+        obs, state = self._env.set_state(
+            np.asarray(qpos, np.float64).tolist(), np.asarray(qvel, np.float64).tolist()
+        )
+        self._state = state
+        return self._obs_dict(obs)
+
+    def render(self):
+        return None
+
+    def close(self):
+        pass
+
+
+def parallel_env(task: str, **kwargs) -> DeepSafeParallelEnv:
+    """``task`` (``"halfcheetah-2x3"``, ``"swimmer-2x1"``, ``"ant-2x4"``) as a PettingZoo
+    ``ParallelEnv``; ``obs="safepo"`` (global state + agent id, what DeepSafeMPC trains on) or
+    ``"local"`` (MaMuJoCo's obsk=1 observation)."""
+    return DeepSafeParallelEnv(task, **kwargs)
+
+
+class DeepSafeJointEnv(gymnasium.Env):
+    """A task as one Gymnasium env over the joint action (agent 0's actions, then agent 1's):
+    the observation is the global state, ``info["cost"]`` the step's cost."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, task: str, backend: str = "rapier", contacts: str = "mujoco",
+                 max_steps: int = 1000, render_mode: Optional[str] = None):
+        self._par = DeepSafeParallelEnv(task, backend, contacts, "safepo", max_steps, render_mode)
+        self.render_mode = render_mode
+        self.task = self._par.task
+        lows = [self._par.action_spaces[a].low for a in self._par.possible_agents]
+        highs = [self._par.action_spaces[a].high for a in self._par.possible_agents]
+        self.action_space = spaces.Box(np.concatenate(lows), np.concatenate(highs), dtype=np.float32)
+        self.observation_space = self._par.state_space
+        self._splits = np.cumsum([len(l) for l in lows])[:-1]
+
+    def reset(self, *, seed: Optional[int] = None, options: Optional[dict] = None):
+        super().reset(seed=seed)
+        if seed is None:
+            # Gymnasium semantics: an unseeded reset after a seeded one continues that stream.
+            seed = int(self.np_random.integers(0, 2**63))
+        self._par.reset(seed=seed)
+        return self._par.state(), {}
+
+    def step(self, action):
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != self.action_space.shape:
+            raise DeepSafeMpcError(
+                f"the joint action has shape {a.shape}; expected {self.action_space.shape}"
+            )
+        parts = np.split(a, self._splits)
+        acts = dict(zip(self._par.possible_agents, parts))
+        _, rewards, terms, truncs, infos = self._par.step(acts)
+        a0 = self._par.possible_agents[0]
+        return self._par.state(), float(rewards[a0]), bool(terms[a0]), bool(truncs[a0]), infos[a0]
+
+    def global_state(self) -> np.ndarray:
+        return self._par.global_state()
+
+    def set_state(self, qpos, qvel) -> np.ndarray:
+        self._par.set_state(qpos, qvel)
+        return self._par.state()
+
+    def get_state(self):
+        return self._par.get_state()
+
+
+def joint_env(task: str, **kwargs) -> DeepSafeJointEnv:
+    """``task`` as a single-agent ``gymnasium.Env`` over the joint action."""
+    return DeepSafeJointEnv(task, **kwargs)
+
+
+class DeepSafeVectorEnv:
+    """``num_envs`` copies of a task stepped in parallel in Rust with autoreset; numpy in and
+    out. ``step(actions)`` takes ``(num_envs, agents, action_dim)`` float32 and returns
+    ``(obs, rewards, costs, terminations, truncations, infos)`` with ``obs`` of shape
+    ``(num_envs, agents, obs_dim)``; where an episode ended, ``obs`` is the next episode's first
+    observation and ``infos["final_obs"]`` the ended one's last (Gymnasium's same-step reset)."""
+
+    def __init__(self, task: str, num_envs: int, backend: str = "rapier",
+                 contacts: str = "mujoco", obs: str = "safepo", max_steps: int = 1000):
+        self._venv = _core.VectorEnv(task, int(num_envs), backend, contacts, obs, max_steps)
+        d = self._venv.describe()
+        self.task = d["task"]
+        self.num_envs = int(num_envs)
+        self.agents = list(d["agents"])
+        self.obs_dim = d["obs_dims"][0]
+        self.action_dim = d["action_dims"][0]
+        self.state_dim = d["state_dim"]
+        lo, hi = d["action_bounds"][0]
+        self.action_low = np.array(lo, np.float32)
+        self.action_high = np.array(hi, np.float32)
+        self.state: Optional[np.ndarray] = None
+
+    def reset(self, seed: int = 0):
+        """Resets env ``i`` with ``seed + 1000·i``; returns ``(obs, infos)``."""
+        if not 0 <= int(seed) < 2**64:
+            raise DeepSafeMpcError(f"seed {seed} is not in 0 .. 2**64")
+        obs, self.state = self._venv.reset(int(seed))
+        return obs, {"state": self.state}
+
+    def step(self, actions):
+        a = np.asarray(actions)
+        if not np.issubdtype(a.dtype, np.floating):
+            raise DeepSafeMpcError(f"actions have dtype {a.dtype}; expected floating point")
+        a = np.ascontiguousarray(a, dtype=np.float32)
+        obs, self.state, rew, cost, term, trunc, final_obs = self._venv.step(a)
+        return obs, rew, cost, term, trunc, {"state": self.state, "final_obs": final_obs}
+
+    def close(self):
+        pass
+
+
+def vector_env(task: str, num_envs: int, **kwargs) -> DeepSafeVectorEnv:
+    """A batched env of ``num_envs`` copies of ``task``, stepped in parallel in Rust."""
+    return DeepSafeVectorEnv(task, num_envs, **kwargs)
+
+
+class _Policy:
+    """A trained MAPPO policy (deterministic mean actions)."""
+
+    def __init__(self, folder: str):
+        self._p = _core.load_policy_folder(os.fspath(folder))
+        self.task = self._p.task
+
+    def __call__(self, observations: Dict[str, Any]) -> Dict[str, np.ndarray]:
+        """Actions (float32) from a ParallelEnv's observation dict."""
+        agents = sorted(observations)
+        obs = [np.asarray(observations[a], np.float64).tolist() for a in agents]
+        return {a: act.astype(np.float32) for a, act in zip(agents, self._p.act(obs))}
+
+    def act_state(self, state) -> np.ndarray:
+        """The joint action from the float64 global state, exactly as the Rust evaluation."""
+        return self._p.act_state(np.asarray(state, np.float64).tolist())
+
+
+def load_policy(folder: str) -> _Policy:
+    """The policy of a folder holding ``policy.safetensors`` (see :func:`shipped`)."""
+    return _Policy(folder)
+
+
+class Shield:
+    """The DeepSafeMPC safety filter of a policy folder: its predictor as the model, its
+    ``mpc_settings.json``, its policy continuing the plan over the horizon, and the episode's
+    cost budget (25 by default)."""
+
+    def __init__(self, folder: str, cost_limit: float = 25.0, max_steps: int = 1000):
+        self._s = _core.Shield(os.fspath(folder), float(cost_limit), int(max_steps))
+        self.task = self._s.task
+
+    @classmethod
+    def from_folder(cls, folder: str, **kwargs) -> "Shield":
+        return cls(folder, **kwargs)
+
+    def reset(self) -> None:
+        self._s.reset()
+
+    @property
+    def budget_left(self) -> float:
+        return self._s.budget_left
+
+    def filter(self, state, proposed_action):
+        """``(applied_action, info)`` for the joint ``proposed_action`` in the global ``state``."""
+        return self._s.filter(
+            np.asarray(state, np.float64).tolist(), np.asarray(proposed_action, np.float64).tolist()
+        )
+
+    def record_cost(self, cost: float) -> None:
+        self._s.record_cost(float(cost))
+
+
+class ShieldedParallelEnv(ParallelEnv):
+    """Any of this package's ParallelEnvs wearing a :class:`Shield`: a step takes the policy's
+    proposed actions, executes the filtered ones, and reports in each agent's info ``proposed``,
+    ``applied``, ``intervention``, ``mpc_status``, ``budget_left`` (before the step), the
+    predicted violation and the solve time."""
+
+    def __init__(self, env: DeepSafeParallelEnv, shield: Shield):
+        if env.task != shield.task:
+            raise DeepSafeMpcError(f"the shield is for {shield.task}, the env is {env.task}")
+        self.env = env
+        self.shield = shield
+        self.metadata = env.metadata
+        self.possible_agents = env.possible_agents
+        self.observation_spaces = env.observation_spaces
+        self.action_spaces = env.action_spaces
+        self.render_mode = env.render_mode
+
+    @property
+    def agents(self):
+        return self.env.agents
+
+    def observation_space(self, agent):
+        return self.env.observation_space(agent)
+
+    def action_space(self, agent):
+        return self.env.action_space(agent)
+
+    def reset(self, seed=None, options=None):
+        self.shield.reset()
+        return self.env.reset(seed=seed, options=options)
+
+    def step(self, actions):
+        if not self.env.agents:
+            raise DeepSafeMpcError("the episode has ended: call reset() before stepping again")
+        proposed = np.concatenate(
+            [np.asarray(actions[a], np.float64).reshape(-1) for a in self.possible_agents]
+        )
+        applied, finfo = self.shield.filter(self.env.global_state(), proposed)
+        dims = [self.action_spaces[a].shape[0] for a in self.possible_agents]
+        parts = np.split(applied, np.cumsum(dims)[:-1])
+        out = self.env.step(dict(zip(self.possible_agents, parts)))
+        agent0 = next(iter(out[4]))
+        self.shield.record_cost(out[4][agent0]["cost"])
+        for info in out[4].values():
+            info.update(finfo)
+            info["applied"] = applied
+        return out
+
+    def state(self):
+        return self.env.state()
+
+    def global_state(self):
+        return self.env.global_state()
+
+    def render(self):
+        return None
+
+    def close(self):
+        self.env.close()

@@ -1,0 +1,75 @@
+#!/usr/bin/env python3
+"""Every generated table in the README and the book, rendered from committed JSON that the
+measuring command wrote. A table sits between `<!-- NAME:begin -->` and `<!-- NAME:end -->`;
+NAME picks its renderer:
+
+    shielded-table   assets/policies/<task>-shielded/eval{,_filter}.json   (tools/ship_shielded.sh)
+    python-bench     docs/results/python-bench*.json                      (make python-bench)
+
+    tools/tables.py --write FILE...   re-render every marked table in the files
+    tools/tables.py --check FILE...   exit 1 if a marked table differs from its JSON (CI)
+"""
+import glob
+import json
+import os
+import re
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import shielded_table  # noqa: E402
+
+ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
+
+
+def python_bench():
+    rows = [
+        "| task | deepsafempc `vector_env` (64 envs) | deepsafempc `parallel_env` | MaMuJoCo `parallel_env` | vector / MaMuJoCo | parallel / MaMuJoCo | MaMuJoCo stack | machine |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for path in sorted(glob.glob(os.path.join(ROOT, "docs", "results", "python-bench*.json"))):
+        with open(path) as f:
+            b = json.load(f)
+        mj = b.get("mamujoco_parallel_env")
+        rows.append(
+            f"| {b['task']} | {b['deepsafempc_vector_env']:,.0f} | {b['deepsafempc_parallel_env']:,.0f} | "
+            + (f"{mj:,.0f} | {b['vector_speedup']:.1f}× | {b['parallel_speedup']:.1f}× | {b['mamujoco_versions']} |"
+               if mj else "not installed | – | – | – |")
+            + f" {b['machine']}, Python {b['python']} |"
+        )
+    return "\n".join(rows)
+
+
+RENDERERS = {"shielded-table": shielded_table.table, "python-bench": python_bench}
+MARKED = re.compile(r"(<!-- ([a-z-]+):begin -->\n)(.*?)(<!-- \2:end -->)", re.S)
+
+
+def rendered(text):
+    def one(m):
+        name = m.group(2)
+        if name not in RENDERERS:
+            sys.exit(f"unknown table {name!r} (known: {', '.join(RENDERERS)})")
+        return f"{m.group(1)}{RENDERERS[name]()}\n{m.group(4)}"
+    return MARKED.sub(one, text)
+
+
+def main(argv):
+    if len(argv) < 3 or argv[1] not in ("--write", "--check"):
+        sys.exit(__doc__)
+    stale = []
+    for path in argv[2:]:
+        with open(path) as f:
+            text = f.read()
+        new = rendered(text)
+        if argv[1] == "--write" and new != text:
+            with open(path, "w") as f:
+                f.write(new)
+        elif new != text:
+            stale.append(path)
+    if stale:
+        sys.exit(f"tables differ from their JSON in {', '.join(stale)}: run tools/tables.py --write {' '.join(stale)}")
+    done = "rendered" if argv[1] == "--write" else "matches its JSON"
+    print(f"{len(argv) - 2} files: every generated table {done}")
+
+
+if __name__ == "__main__":
+    main(sys.argv)
