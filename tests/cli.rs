@@ -202,8 +202,9 @@ fn train_eval_and_plot_work_from_the_command_line() {
     }
     let out = bin().args(["plot", r]).output().unwrap();
     assert!(out.status.success());
-    // What is drawn is what the CSV holds: as many plotted points (line vertices and lone
-    // dots) as finite episode returns and costs, plus the Lagrangian cost limit's line.
+    // What is drawn is what the CSV holds: as many plotted points (line vertices and lone dots
+    // in the return and cost colours, inside the plotting area: the legend's samples sit right
+    // of x = 710) as finite episode returns and costs, and the Lagrangian cost limit's dashes.
     let svg = std::fs::read_to_string(run.join("learning_curves.svg")).unwrap();
     let csv = std::fs::read_to_string(run.join("learning_curves.csv")).unwrap();
     let finite_values: usize = csv
@@ -218,14 +219,38 @@ fn train_eval_and_plot_work_from_the_command_line() {
         })
         .sum();
     let rows = csv.lines().count() - 1;
-    let drawn: usize = svg
-        .split("points=\"")
-        .skip(1)
-        .map(|p| p.split('"').next().unwrap().split(' ').count())
-        .sum::<usize>()
-        + svg.matches("<circle").count();
+    let data_colour = |tag: &str| tag.contains("#1F77B4") || tag.contains("#D62728");
+    let x_of = |tag: &str, key: &str| -> f64 {
+        let v = tag.split(key).nth(1).unwrap_or("1e9");
+        v.split([',', '"']).next().unwrap().parse().unwrap_or(1e9)
+    };
+    let tags = |name: &str| -> Vec<String> {
+        svg.split(name)
+            .skip(1)
+            .map(|t| t.split("/>").next().unwrap().to_string())
+            .collect()
+    };
+    let vertices: usize = tags("<polyline")
+        .iter()
+        .filter(|t| data_colour(t) && x_of(t, "points=\"") < 710.0)
+        .map(|t| {
+            t.split("points=\"")
+                .nth(1)
+                .unwrap()
+                .split_whitespace()
+                .count()
+        })
+        .sum();
+    let dots = tags("<circle")
+        .iter()
+        .filter(|t| data_colour(t) && x_of(t, "cx=\"") < 710.0)
+        .count();
     assert_eq!(rows, 2);
-    assert_eq!(drawn, finite_values + rows, "{svg}");
+    assert_eq!(vertices + dots, finite_values, "{svg}");
+    assert!(
+        tags("<polyline").iter().any(|t| t.contains("#555555")),
+        "the cost limit is drawn: {svg}"
+    );
 
     // A policy of another task is refused with a message.
     let out = bin()

@@ -154,7 +154,24 @@ fn two_local_runs_agree_and_a_second_submission_does_nothing() {
     // No episode finishes within these 400-step runs: the curves exist and are empty (the
     // band drawing is tested on synthetic curves in the crate).
     let svg = std::fs::read_to_string(dir.join("report/curves_swimmer-2x1.svg")).unwrap();
-    assert!(!svg.contains("<polyline"), "nothing to draw");
+    // No band and no coloured line inside the plotting area (axes and ticks are black; the
+    // legend's samples sit right of x = 710).
+    assert!(!svg.contains("<polygon"), "no band to draw: {svg}");
+    let drawn = svg
+        .split("<polyline")
+        .skip(1)
+        .filter(|p| !p.contains("stroke=\"#000000\""))
+        .filter(|p| {
+            let pts = p.split("points=\"").nth(1).unwrap_or("");
+            pts.split(',')
+                .next()
+                .unwrap_or("1e9")
+                .parse::<f64>()
+                .unwrap_or(1e9)
+                < 710.0
+        })
+        .count();
+    assert_eq!(drawn, 0, "nothing to draw: {svg}");
 }
 
 #[test]

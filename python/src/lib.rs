@@ -150,6 +150,17 @@ fn describe<'py>(py: Python<'py>, env: &MultiAgentEnv) -> PyResult<Bound<'py, Py
             )
         })
         .collect();
+    let actuators: Vec<Vec<&str>> = env
+        .layout()
+        .agent_actuators
+        .iter()
+        .map(|acts| {
+            acts.iter()
+                .map(|&g| env.model().actuators[g].name.as_str())
+                .collect()
+        })
+        .collect();
+    d.set_item("agent_actuators", actuators)?;
     d.set_item("task", env.spec().id.to_string())?;
     d.set_item("agents", agents)?;
     d.set_item("obs_dims", env.obs_dims())?;

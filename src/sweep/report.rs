@@ -482,7 +482,24 @@ mod tests {
         let svg = std::fs::read_to_string(dir.join("curves_swimmer-2x1.svg")).unwrap();
         // Two methods × (return band + mean line) and the cost curve split by its gap.
         assert_eq!(svg.matches("<polygon").count(), 2 + 2 * 2, "{svg}");
-        assert_eq!(svg.matches("<polyline").count(), 2, "{svg}");
+        // Mean lines are the coloured polylines inside the plotting area (axes and ticks are
+        // black; the legend's samples sit right of x = 710).
+        let data_lines = svg
+            .split("<polyline")
+            .skip(1)
+            .filter(|p| !p.contains("stroke=\"#000000\""))
+            .filter(|p| {
+                let pts = p.split("points=\"").nth(1).unwrap_or("");
+                let x: f64 = pts
+                    .split(',')
+                    .next()
+                    .unwrap_or("1e9")
+                    .parse()
+                    .unwrap_or(1e9);
+                x < 710.0
+            })
+            .count();
+        assert_eq!(data_lines, 2, "{svg}");
         assert_eq!(svg.matches("<circle").count(), 2 * 2);
         std::fs::remove_dir_all(&dir).unwrap();
     }
