@@ -1,6 +1,6 @@
 # deepsafempc — common tasks. Everything is plain cargo underneath.
 
-.PHONY: help slurm-test k8s-validate sweep-headline report-headline run run-all demo test bench bench-cli bench-train bench-mpc mpc-table predictors fidelity lint fmt assets render clean mujoco train policies shielded-policies sweep-safe-return docs python python-test python-bench tables
+.PHONY: help slurm-test k8s-validate sweep-headline report-headline run run-all demo test bench bench-cli bench-train bench-mpc mpc-table predictors fidelity lint fmt assets render clean mujoco train policies shielded-policies sweep-safe-return docs python python-test python-bench python-side-by-side tables
 
 help:           ## this list
 	@grep -E '^[a-z-]+:.*##' Makefile | sed 's/:[^#]*##/ —/'
@@ -105,6 +105,19 @@ python-test: python ## the Python package's tests: PettingZoo's and Gymnasium's 
 python-bench:   ## Python throughput against Gymnasium-Robotics' MaMuJoCo (installs gymnasium-robotics 1.4.2)
 	.venv/bin/pip install -q "gymnasium-robotics==1.4.2"
 	.venv/bin/python python/bench.py --task ant-2x4 --json docs/results/python-bench.json
+
+python-side-by-side: python ## beside MaMuJoCo 1.2.2 / mujoco 2.3.3 and 1.4.2 / current mujoco, then a MuJoCo 3.17 replay (three venvs from PyPI)
+	.venv/bin/pip install -q "gymnasium-robotics==1.4.2"
+	test -x .venv-paper/bin/python || python3 -m venv .venv-paper
+	.venv-paper/bin/pip install -q "gymnasium-robotics==1.2.2" "mujoco==2.3.3" "gymnasium==0.28.1" "pettingzoo==1.24.3" "numpy==1.23.5"
+	.venv-paper/bin/pip install -q --force-reinstall --no-deps target/wheels/deepsafempc-*.whl
+	test -x .venv-mj317/bin/python || python3 -m venv .venv-mj317
+	.venv-mj317/bin/pip install -q "mujoco==3.17.0" numpy
+	.venv-paper/bin/python python/side_by_side.py --json docs/results/mamujoco-side-by-side-paper-stack.json --dump target/side-by-side-paper.json
+	.venv/bin/python python/side_by_side.py --json docs/results/mamujoco-side-by-side.json --dump target/side-by-side-current.json
+	.venv-mj317/bin/python python/replay_mujoco.py target/side-by-side-paper.json --json docs/results/mujoco317-replay-of-paper-stack.json
+	.venv-mj317/bin/python python/replay_mujoco.py target/side-by-side-current.json --json docs/results/mujoco317-replay-of-current-stack.json
+	tools/tables.py --write docs/src/python.md
 
 tables:         ## re-render every generated table and the CLI reference from committed data and the clap definitions
 	tools/tables.py --write README.md docs/src/*.md

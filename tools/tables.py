@@ -5,6 +5,8 @@ NAME picks its renderer:
 
     shielded-table   assets/policies/<task>-shielded/eval{,_filter}.json   (tools/ship_shielded.sh)
     python-bench     docs/results/python-bench*.json                      (make python-bench)
+    mamujoco-side-by-side  docs/results/mamujoco-side-by-side*.json,
+                     mujoco317-replay-of-*.json                           (make python-side-by-side)
 
     tools/tables.py --write FILE...   re-render every marked table in the files
     tools/tables.py --check FILE...   exit 1 if a marked table differs from its JSON (CI)
@@ -39,7 +41,31 @@ def python_bench():
     return "\n".join(rows)
 
 
-RENDERERS = {"shielded-table": shielded_table.table, "python-bench": python_bench}
+def side_by_side():
+    rows = [
+        "| MaMuJoCo stack | task (their env) | agents' actuators (ours / theirs, by joint) | local obs size | obs max abs diff (unit quaternion) | one step: qpos / qvel max abs diff | MuJoCo 3.17 on their XML: vs them / vs ours (qpos) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for stack, replay in (("mamujoco-side-by-side-paper-stack", "mujoco317-replay-of-paper-stack"),
+                          ("mamujoco-side-by-side", "mujoco317-replay-of-current-stack")):
+        with open(os.path.join(ROOT, "docs", "results", f"{stack}.json")) as f:
+            s = json.load(f)
+        with open(os.path.join(ROOT, "docs", "results", f"{replay}.json")) as f:
+            r = {t["task"]: t for t in json.load(f)["tasks"]}
+        for t in s["tasks"]:
+            parts = " / ".join(
+                f"{'+'.join(a)} ~ {'+'.join(b)}" for a, b in zip(t["partitions_ours"], t["partitions_mamujoco"]))
+            dims = f"{t['local_obs_dims_ours'][0]} / {t['local_obs_dims_mamujoco'][0]}"
+            obs = f"{t['obs_max_abs_diff']:.1e} ({t['obs_max_abs_diff_unit_quaternion']:.1e})"
+            step = f"{t['step_qpos_max_abs_diff']:.1e} / {t['step_qvel_max_abs_diff']:.1e}"
+            rr = r[t["task"]]
+            rep = f"{rr['qpos_vs_dumped_mamujoco']:.1e} / {rr['qpos_vs_ours']:.1e}"
+            rows.append(f"| {s['mamujoco_versions']} | {t['task']} ({t['mamujoco_env']}) | {parts} | {dims} | {obs} | {step} | {rep} |")
+    return "\n".join(rows)
+
+
+RENDERERS = {"shielded-table": shielded_table.table, "python-bench": python_bench,
+             "mamujoco-side-by-side": side_by_side}
 MARKED = re.compile(r"(<!-- ([a-z-]+):begin -->\n)(.*?)(<!-- \2:end -->)", re.S)
 
 
