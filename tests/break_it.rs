@@ -182,15 +182,39 @@ fn number_spans(text: &str) -> Vec<(usize, usize)> {
     out
 }
 
-proptest! {
-    #![proptest_config(config(96, 1))]
-    #[test]
-    fn mutated_urdfs_give_errors_not_panics(t in 0usize..3, op in 0usize..5, a in any::<usize>(), b in any::<usize>()) {
+/// Runs `cases` generated cases of `body` (which says whether its case loaded) from a fixed
+/// seed and returns (cases run, cases that loaded): the counts the Hardening chapter reports.
+fn run_counted<S: Strategy>(
+    cases: u32,
+    seed: u64,
+    strategy: S,
+    body: impl Fn(S::Value) -> bool,
+) -> (usize, usize) {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let (run, loaded) = (AtomicUsize::new(0), AtomicUsize::new(0));
+    proptest::test_runner::TestRunner::new(config(cases, seed))
+        .run(&strategy, |v| {
+            run.fetch_add(1, Ordering::Relaxed);
+            if body(v) {
+                loaded.fetch_add(1, Ordering::Relaxed);
+            }
+            Ok(())
+        })
+        .unwrap();
+    (run.into_inner(), loaded.into_inner())
+}
+
+#[test]
+fn mutated_urdfs_give_errors_not_panics() {
+    let strategy = (0usize..3, 0usize..5, any::<usize>(), any::<usize>());
+    let counts = run_counted(96, 1, strategy, |(t, op, a, b)| {
         let (task, stem, file) = TASKS[t];
         let text = std::fs::read_to_string(common::assets_dir().join(file)).unwrap();
         let dir = assets_with(file, &mutate_text(&text, op, a, b));
-        load_and_run(&dir, stem, task);
-    }
+        load_and_run(&dir, stem, task)
+    });
+    eprintln!("mutated URDFs: {counts:?} (cases, loaded)");
+    assert_eq!(counts, (96, URDFS_THAT_LOAD), "the book's Hardening chapter quotes these");
 }
 
 /// Every leaf of a JSON value, by path (object keys and array indices).
@@ -267,18 +291,36 @@ fn mutated(json_text: &str, pick: usize, how: usize) -> String {
     serde_json::to_string_pretty(&v).unwrap()
 }
 
-proptest! {
-    #![proptest_config(config(192, 2))]
-    #[test]
-    fn mutated_sidecars_give_errors_not_panics(t in 0usize..3, pick in any::<usize>(), how in 0usize..12, cut in any::<usize>(), truncate in any::<bool>()) {
+#[test]
+fn mutated_sidecars_give_errors_not_panics() {
+    let strategy = (
+        0usize..3,
+        any::<usize>(),
+        0usize..12,
+        any::<usize>(),
+        any::<bool>(),
+    );
+    let counts = run_counted(192, 2, strategy, |(t, pick, how, cut, truncate)| {
         let (task, stem, _) = TASKS[t];
         let file = format!("{stem}.sim.json");
         let text = std::fs::read_to_string(common::assets_dir().join(&file)).unwrap();
-        let text = if truncate { text[..cut % text.len()].to_string() } else { mutated(&text, pick, how) };
+        let text = if truncate {
+            text[..cut % text.len()].to_string()
+        } else {
+            mutated(&text, pick, how)
+        };
         let dir = assets_with(&file, &text);
-        load_and_run(&dir, stem, task);
-    }
+        load_and_run(&dir, stem, task)
+    });
+    eprintln!("mutated sidecars: {counts:?} (cases, loaded)");
+    assert_eq!(counts, (192, SIDECARS_THAT_LOAD), "the book's Hardening chapter quotes these");
 }
+
+/// Of the fixed-seed mutations, how many still load (measured; a change of the assets or of
+/// the loader's checks moves them, and the book's Hardening chapter with them).
+const URDFS_THAT_LOAD: usize = 19;
+const SIDECARS_THAT_LOAD: usize = 14;
+const POLICIES_THAT_LOAD: usize = 25;
 
 /// One trained-run folder (policy, checkpoint, transitions) and a shipped predictor, made once.
 fn artefacts() -> &'static PathBuf {
@@ -326,7 +368,10 @@ fn damage(bytes: &[u8], how: usize, a: usize, b: u64) -> Vec<u8> {
 }
 
 /// Loads a damaged copy of `file` from the run folder with `load`; what loads is then used.
-fn load_damaged(file: &str, how: usize, a: usize, b: u64) {
+/// Damages `file` of a trained run and uses what still loads; returns whether it loaded (the
+/// policy only; other files report `false`).
+fn load_damaged(file: &str, how: usize, a: usize, b: u64) -> bool {
+    let mut loaded = false;
     let src = artefacts();
     let dir = scratch("damaged");
     for f in std::fs::read_dir(src).unwrap() {
@@ -347,6 +392,7 @@ fn load_damaged(file: &str, how: usize, a: usize, b: u64) {
                 "policy refused"
             });
             if let Ok(p) = p {
+                loaded = true;
                 let obs: Vec<Vec<f64>> = env.obs_dims().iter().map(|&d| vec![0.5; d]).collect();
                 let _ = p.act(&obs);
             }
@@ -375,14 +421,20 @@ fn load_damaged(file: &str, how: usize, a: usize, b: u64) {
         }
     }
     let _ = std::fs::remove_dir_all(&dir);
+    loaded
+}
+
+#[test]
+fn damaged_policy_files_give_errors_not_panics() {
+    let counts = run_counted(64, 3, (0usize..3, any::<usize>(), any::<u64>()), |(how, a, b)| {
+        load_damaged("policy.safetensors", how, a, b)
+    });
+    eprintln!("damaged policies: {counts:?} (cases, loaded)");
+    assert_eq!(counts, (64, POLICIES_THAT_LOAD), "the book's Hardening chapter quotes these");
 }
 
 proptest! {
     #![proptest_config(config(64, 3))]
-    #[test]
-    fn damaged_policy_files_give_errors_not_panics(how in 0usize..3, a in any::<usize>(), b in any::<u64>()) {
-        load_damaged("policy.safetensors", how, a, b);
-    }
     #[test]
     fn damaged_checkpoints_give_errors_not_panics(how in 0usize..3, a in any::<usize>(), b in any::<u64>()) {
         load_damaged("checkpoint.safetensors", how, a, b);

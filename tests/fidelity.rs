@@ -1,5 +1,9 @@
 //! Rapier against the MuJoCo 3.17 reference data: the tolerances this backend reaches, so that a
 //! regression fails. The targets, and where they are missed, are in the book's Fidelity chapter.
+//!
+//! Bounds are the measured figures (`fidelity --json`, release and test builds alike) with the
+//! margin stated beside each; the files' own rounding (6 significant digits) is 5e-7–5e-6, so a
+//! figure at that floor gets 2× (a change of the last digit), larger ones about 2–10×.
 
 mod common;
 
@@ -27,34 +31,40 @@ fn check(ms: &[Metric], key: &str, bound: f64) {
 fn halfcheetah_trajectories() {
     let ms =
         trajectory_metrics(&EnvConfig::new(TaskId::HalfCheetah2x3), &common::refdata()).unwrap();
-    check(&ms, "rest torso z", 0.01);
-    check(&ms, "rest pitch", 0.01);
-    pointwise(&ms);
-    check(&ms, "sine: x after 1000", 0.01);
+    check(&ms, "rest torso z", 1e-6); // measured 8.3e-8
+    check(&ms, "rest pitch", 1e-6); // 2.1e-8
+    check(&ms, "zero: max |qpos err|, steps 1-100", 1e-6); // 5.0e-7 (rounding)
+    check(&ms, "sine: max |qpos err|, steps 1-20", 1e-6); // 5.0e-7
+    check(&ms, "sine: max |qpos err|, steps 1-100", 1e-5); // 5.4e-6
+    check(&ms, "random: max |qpos err|, steps 1-20", 1e-6); // 4.8e-7
+    // 2.4e-4, under the 1e-3 target; the figure moves with the last bits of the build (the book
+    // records one change that took it to 1.07e-3), so the bound is the target.
+    check(&ms, "random: max |qpos err|, steps 1-100", 1e-3);
+    check(&ms, "sine: x after 1000", 1e-5); // 1.7e-6 relative
 }
 
-/// The pointwise targets: ≤ 1e-4 over 20 control steps, ≤ 1e-3 over 100.
-fn pointwise(ms: &[Metric]) {
+/// The Ant's pointwise figures: all at the files' rounding (4.4e-6–5.0e-6), bound 1e-5 (2×).
+fn ant_pointwise(ms: &[Metric]) {
     for kind in ["zero", "sine", "random"] {
-        check(ms, &format!("{kind}: max |qpos err|, steps 1-20"), 1e-4);
-        check(ms, &format!("{kind}: max |qpos err|, steps 1-100"), 1e-3);
+        check(ms, &format!("{kind}: max |qpos err|, steps 1-20"), 1e-5);
+        check(ms, &format!("{kind}: max |qpos err|, steps 1-100"), 1e-5);
     }
 }
 
 #[test]
 fn swimmer_trajectories() {
     let ms = trajectory_metrics(&EnvConfig::new(TaskId::Swimmer2x1), &common::refdata()).unwrap();
-    check(&ms, "sine: max |qpos err|", 1e-5);
-    check(&ms, "random: max |qpos err|", 1e-5);
-    check(&ms, "zero: max |qpos err|", 1e-9);
-    check(&ms, "sine: x after 1000", 0.01);
+    check(&ms, "sine: max |qpos err|", 1e-5); // 4.6e-6 (rounding)
+    check(&ms, "random: max |qpos err|", 1e-5); // 4.9e-6 (rounding)
+    check(&ms, "zero: max |qpos err|", 1e-9); // 0
+    check(&ms, "sine: x after 1000", 3e-3); // 1.4e-3 relative
 }
 
 #[test]
 fn ant_trajectories() {
     let ms = trajectory_metrics(&EnvConfig::new(TaskId::Ant2x4), &common::refdata()).unwrap();
-    check(&ms, "rest torso z", 1e-4);
-    pointwise(&ms);
+    check(&ms, "rest torso z", 1e-6); // 1.3e-8
+    ant_pointwise(&ms);
     // Over 1000 steps single runs are chaotic (a debug and a release build already part after
     // ~100 steps: 0.30 against 0.06 here), so these bounds only catch gross regressions.
     // Measured-value regression bounds, not targets (the ensembles below are the yardstick).
