@@ -1,6 +1,6 @@
 # deepsafempc — common tasks. Everything is plain cargo underneath.
 
-.PHONY: help slurm-test k8s-validate sweep-headline report-headline run run-all demo test bench bench-cli bench-train bench-mpc mpc-table predictors fidelity lint fmt assets render clean mujoco train policies shielded-policies sweep-safe-return docs python python-test python-bench python-side-by-side tables
+.PHONY: help slurm-test k8s-validate sweep-headline report-headline run run-all demo test bench bench-cli bench-train bench-mpc mpc-table predictors fidelity lint fmt assets render clean mujoco train policies shielded-policies sweep-safe-return docs python python-test python-bench python-side-by-side tables results
 
 help:           ## this list
 	@grep -E '^[a-z-]+:.*##' Makefile | sed 's/:[^#]*##/ —/'
@@ -118,6 +118,11 @@ python-side-by-side: python ## beside MaMuJoCo 1.2.2 / mujoco 2.3.3 and 1.4.2 / 
 	.venv-mj317/bin/python python/replay_mujoco.py target/side-by-side-paper.json --json docs/results/mujoco317-replay-of-paper-stack.json
 	.venv-mj317/bin/python python/replay_mujoco.py target/side-by-side-current.json --json docs/results/mujoco317-replay-of-current-stack.json
 	tools/tables.py --write docs/src/python.md
+
+results:       ## re-measure the JSON the generated tables render (fidelity ~1 min; python-bench ~1 min; the side-by-side ~2 min), then render them
+	cargo run --release -- fidelity --json > docs/results/fidelity.json
+	$(MAKE) python-bench python-side-by-side
+	$(MAKE) tables
 
 tables:         ## re-render every generated table and the CLI reference from committed data and the clap definitions
 	tools/tables.py --write README.md docs/src/*.md

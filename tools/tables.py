@@ -5,6 +5,7 @@ NAME picks its renderer:
 
     shielded-table   assets/policies/<task>-shielded/eval{,_filter}.json   (tools/ship_shielded.sh)
     python-bench     docs/results/python-bench*.json                      (make python-bench)
+    fidelity-pointwise     docs/results/fidelity.json                     (deepsafempc fidelity --json)
     mamujoco-side-by-side  docs/results/mamujoco-side-by-side*.json,
                      mujoco317-replay-of-*.json                           (make python-side-by-side)
 
@@ -41,6 +42,25 @@ def python_bench():
     return "\n".join(rows)
 
 
+def fidelity_pointwise():
+    with open(os.path.join(ROOT, "docs", "results", "fidelity.json")) as f:
+        r = json.load(f)
+    rows = [
+        "| task | zero: 20 / 100 steps | sine: 20 / 100 | random: 20 / 100 | other figures: ours vs MuJoCo 3.17 (error) |",
+        "|---|---|---|---|---|",
+    ]
+    for t in r["tasks"]:
+        ms = {m["name"]: m for m in t["trajectories"]}
+        cells = []
+        for kind in ("zero", "sine", "random"):
+            pair = [ms.get(f"{kind}: max |qpos err|, steps 1-{n}") for n in (20, 100)]
+            cells.append(" / ".join(f"{m['error']:.1e}" if m else "–" for m in pair))
+        other = [m for n, m in ms.items() if "max |qpos err|" not in n]
+        text = "; ".join(f"{m['name']}: {m['ours']:.6g} vs {m['mujoco']:.6g} ({m['error']:.2g})" for m in other)
+        rows.append(f"| {t['task']} | {' | '.join(cells)} | {text} |")
+    return "\n".join(rows)
+
+
 def side_by_side():
     rows = [
         "| MaMuJoCo stack | task (their env) | agents' actuators (ours / theirs, by joint) | local obs size | obs max abs diff (unit quaternion) | one step: qpos / qvel max abs diff | MuJoCo 3.17 on their XML: vs them / vs ours (qpos) |",
@@ -65,7 +85,7 @@ def side_by_side():
 
 
 RENDERERS = {"shielded-table": shielded_table.table, "python-bench": python_bench,
-             "mamujoco-side-by-side": side_by_side}
+             "mamujoco-side-by-side": side_by_side, "fidelity-pointwise": fidelity_pointwise}
 MARKED = re.compile(r"(<!-- ([a-z-]+):begin -->\n)(.*?)(<!-- \2:end -->)", re.S)
 
 
