@@ -9,42 +9,66 @@ pub enum Error {
     /// A file could not be read.
     #[error("cannot read {path}: {source}")]
     Io {
+        /// The file that could not be read.
         path: PathBuf,
+        /// The underlying I/O error.
         #[source]
         source: std::io::Error,
     },
     /// A URDF file did not parse.
     #[error("{path}: malformed URDF: {message}")]
-    Urdf { path: PathBuf, message: String },
+    Urdf {
+        /// The URDF file.
+        path: PathBuf,
+        /// What the parser rejected.
+        message: String,
+    },
     /// A sidecar file did not parse.
     #[error("{path}: malformed sidecar: {message}")]
-    Sidecar { path: PathBuf, message: String },
+    Sidecar {
+        /// The sidecar file.
+        path: PathBuf,
+        /// What the parser rejected.
+        message: String,
+    },
     /// URDF and sidecar parsed but disagree or describe something unsupported.
     #[error("{path}: {element}: {message}")]
     Asset {
+        /// The URDF or sidecar file at fault.
         path: PathBuf,
+        /// The offending element (a link, joint, section or task name).
         element: String,
+        /// What is wrong with it.
         message: String,
     },
     /// An action of the wrong length was given.
     #[error("action for {who} has length {got}, expected {expected}")]
     ActionLength {
+        /// Which action it was (e.g. "the joint action", an agent's name).
         who: String,
+        /// Length given.
         got: usize,
+        /// Length required.
         expected: usize,
     },
     /// An action contained NaN or infinity.
     #[error("action for {who} has a non-finite entry at index {index} ({value})")]
     NonFiniteAction {
+        /// Which action it was (e.g. "the joint action", an agent's name).
         who: String,
+        /// Index of the first non-finite entry.
         index: usize,
+        /// The non-finite value found there.
         value: f64,
     },
     /// A setting (physics, environment, training, CLI number) outside its valid range.
     #[error("invalid setting {field} = {value}: {expected}")]
     Setting {
+        /// Name of the setting.
         field: String,
+        /// The value given, as text.
         value: String,
+        /// What a valid value would be.
         expected: String,
     },
     /// An input to a learned model (observations for a policy, state and action for the
@@ -62,19 +86,34 @@ pub enum Error {
     EpisodeOver,
     /// A reference-data file did not have the expected layout.
     #[error("{path}: {message}")]
-    Reference { path: PathBuf, message: String },
+    Reference {
+        /// The reference-data file.
+        path: PathBuf,
+        /// How its layout differs from the expected one.
+        message: String,
+    },
     /// A training or evaluation configuration that cannot run.
     #[error("invalid configuration: {0}")]
     Config(String),
     /// A checkpoint, policy or transition file that is missing parts or does not fit the task.
     #[error("{path}: {message}")]
-    Checkpoint { path: PathBuf, message: String },
+    Checkpoint {
+        /// The checkpoint, policy or transition file.
+        path: PathBuf,
+        /// What is missing or does not fit.
+        message: String,
+    },
     /// Training produced a non-finite number (loss, gradient or parameter).
     #[error("training diverged: {0}")]
     Diverged(String),
     /// A picture (SVG or GIF) could not be written.
     #[error("{path}: {message}")]
-    Render { path: PathBuf, message: String },
+    Render {
+        /// The picture being written.
+        path: PathBuf,
+        /// Why writing it failed.
+        message: String,
+    },
     /// The MPC refused its inputs or settings (a failing control step falls back instead).
     #[error("MPC: {0}")]
     Mpc(#[from] crate::mpc::MpcError),

@@ -21,6 +21,9 @@
 //! Features: `cli` (default) builds the binary; `gif` adds GIF output; `mujoco` the MuJoCo
 //! backend. `default-features = false` compiles the library alone.
 
+// Every public item says what it is (CI builds the docs with `-D warnings`).
+#![warn(missing_docs)]
+
 pub mod env;
 pub mod error;
 pub mod learn;

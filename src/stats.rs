@@ -10,11 +10,15 @@ use serde::Serialize;
 /// A point estimate with a two-sided percentile interval.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Interval {
+    /// The point estimate: the statistic computed on all the data, not resampled.
     pub estimate: f64,
+    /// Lower bound (2.5 % bootstrap quantile); NaN when a stratum is empty.
     pub low: f64,
+    /// Upper bound (97.5 % bootstrap quantile); NaN when a stratum is empty.
     pub high: f64,
 }
 
+/// The arithmetic mean; 0 for an empty slice.
 pub fn mean(xs: &[f64]) -> f64 {
     xs.iter().sum::<f64>() / xs.len().max(1) as f64
 }
@@ -25,6 +29,7 @@ fn sorted(xs: &[f64]) -> Vec<f64> {
     v
 }
 
+/// The median (mean of the two middle values for an even count); NaN for an empty slice.
 pub fn median(xs: &[f64]) -> f64 {
     let v = sorted(xs);
     match v.len() {

@@ -214,7 +214,11 @@ fn mutated_urdfs_give_errors_not_panics() {
         load_and_run(&dir, stem, task)
     });
     eprintln!("mutated URDFs: {counts:?} (cases, loaded)");
-    assert_eq!(counts, (96, URDFS_THAT_LOAD), "the book's Hardening chapter quotes these");
+    assert_eq!(
+        counts,
+        (96, URDFS_THAT_LOAD),
+        "the book's Hardening chapter quotes these"
+    );
 }
 
 /// Every leaf of a JSON value, by path (object keys and array indices).
@@ -313,7 +317,11 @@ fn mutated_sidecars_give_errors_not_panics() {
         load_and_run(&dir, stem, task)
     });
     eprintln!("mutated sidecars: {counts:?} (cases, loaded)");
-    assert_eq!(counts, (192, SIDECARS_THAT_LOAD), "the book's Hardening chapter quotes these");
+    assert_eq!(
+        counts,
+        (192, SIDECARS_THAT_LOAD),
+        "the book's Hardening chapter quotes these"
+    );
 }
 
 /// Of the fixed-seed mutations, how many still load (measured; a change of the assets or of
@@ -380,7 +388,16 @@ fn load_damaged(file: &str, how: usize, a: usize, b: u64) -> bool {
             std::fs::copy(&p, dir.join(p.file_name().unwrap())).unwrap();
         }
     }
-    let bytes = std::fs::read(src.join(file)).unwrap();
+    // The policy damaged is a shipped one, so that its bytes, and so which damage still loads,
+    // are fixed (the small run above is trained while other tests run, and the load count of
+    // its damaged copies moved between 24 and 25 from run to run).
+    let original = if file == "policy.safetensors" {
+        PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("assets/policies/swimmer-2x1/policy.safetensors")
+    } else {
+        src.join(file)
+    };
+    let bytes = std::fs::read(original).unwrap();
     std::fs::write(dir.join(file), damage(&bytes, how, a, b)).unwrap();
     let env = common::env(TaskId::Swimmer2x1);
     match file {
@@ -426,11 +443,18 @@ fn load_damaged(file: &str, how: usize, a: usize, b: u64) -> bool {
 
 #[test]
 fn damaged_policy_files_give_errors_not_panics() {
-    let counts = run_counted(64, 3, (0usize..3, any::<usize>(), any::<u64>()), |(how, a, b)| {
-        load_damaged("policy.safetensors", how, a, b)
-    });
+    let counts = run_counted(
+        64,
+        3,
+        (0usize..3, any::<usize>(), any::<u64>()),
+        |(how, a, b)| load_damaged("policy.safetensors", how, a, b),
+    );
     eprintln!("damaged policies: {counts:?} (cases, loaded)");
-    assert_eq!(counts, (64, POLICIES_THAT_LOAD), "the book's Hardening chapter quotes these");
+    assert_eq!(
+        counts,
+        (64, POLICIES_THAT_LOAD),
+        "the book's Hardening chapter quotes these"
+    );
 }
 
 proptest! {

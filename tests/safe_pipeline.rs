@@ -38,7 +38,7 @@ fn the_filter_off_path_equals_plain_evaluation() {
             evaluate_safe(policy.as_ref(), &config, &mut DynamicsChoice::Simulator, o).unwrap();
         assert_eq!(plain.mean_return, safe.eval.mean_return);
         assert_eq!(plain.mean_cost, safe.eval.mean_cost);
-        assert_eq!(safe.mpc.mode, "off");
+        assert_eq!(safe.mpc.mode, deepsafempc::mpc::MpcMode::Off);
     }
 }
 

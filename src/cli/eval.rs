@@ -268,10 +268,10 @@ fn print_summary(args: &EvalArgs, backend: &str, r: &SafeEvalReport) {
         args.task.spec().velocity_threshold
     );
     let m = &r.mpc;
-    if m.mode != "off" {
+    if m.mode != deepsafempc::mpc::MpcMode::Off {
         println!(
             "MPC {} (T {}, {} dynamics{}): median {:.2} ms, p99 {:.2} ms, {:.2} SQP iterations, {} fallbacks, {:.0} % steps already safe, mean action change {:.3}",
-            m.mode,
+            m.mode.name(),
             m.horizon,
             m.dynamics,
             if m.real_time_iteration { ", RTI" } else { "" },

@@ -212,7 +212,7 @@ fn run_task(args: &RunArgs, task: TaskId) -> anyhow::Result<PathBuf> {
             row.name,
             e.mean_return,
             e.mean_cost,
-            if row.report.mpc.mode == "off" {
+            if row.report.mpc.mode == deepsafempc::mpc::MpcMode::Off {
                 "–".to_string()
             } else {
                 format!("{:.2}", row.report.mpc.median_ms)

@@ -35,6 +35,7 @@ pub enum AssetSource {
 }
 
 impl AssetSource {
+    /// Loads the robot whose files are named `<stem>` (`half_cheetah`, `swimmer`, `ant`).
     pub fn load(&self, stem: &str) -> Result<Arc<RobotModel>> {
         match self {
             AssetSource::Dir(dir) => load_dir(dir, stem),

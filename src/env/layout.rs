@@ -12,7 +12,9 @@ use crate::physics::RobotModel;
 /// One observed scalar: a generalized position or velocity.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub enum Coord {
+    /// `qpos[i]`.
     Qpos(usize),
+    /// `qvel[i]`.
     Qvel(usize),
 }
 
@@ -24,6 +26,7 @@ impl Coord {
             Coord::Qvel(i) => format!("v{i}"),
         }
     }
+    /// The scalar this coordinate names, taken from the given state.
     pub fn read(&self, qpos: &[f64], qvel: &[f64]) -> f64 {
         match *self {
             Coord::Qpos(i) => qpos[i],
@@ -32,6 +35,7 @@ impl Coord {
     }
 }
 
+/// A [`TaskSpec`] resolved to actuator and coordinate indices of one [`RobotModel`].
 #[derive(Debug, Clone, Serialize)]
 pub struct TaskLayout {
     /// Per agent: global actuator indices in the agent's local action order.
@@ -45,6 +49,9 @@ pub struct TaskLayout {
 }
 
 impl TaskLayout {
+    /// Resolves the spec's node, joint and link names against `model`; fails with
+    /// [`Error::Asset`] if a name is missing, an index is out of range, or the agents do not
+    /// partition the actuators.
     pub fn resolve(spec: &TaskSpec, model: &RobotModel) -> Result<Self> {
         let bad = |m: String| Error::Asset {
             path: model.sidecar_path.clone(),

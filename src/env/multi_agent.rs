@@ -21,6 +21,7 @@ use crate::physics::{PhysicsBackend, RapierBackend, RapierSettings, RobotModel};
 #[serde(rename_all = "lowercase")]
 #[non_exhaustive]
 pub enum BackendKind {
+    /// Rapier with these settings (the default backend).
     Rapier(RapierSettings),
     /// MuJoCo 3.17.0 built from the same assets (cargo feature `mujoco`).
     #[cfg(feature = "mujoco")]
@@ -34,6 +35,7 @@ impl Default for BackendKind {
 }
 
 impl BackendKind {
+    /// Builds this engine for `model`.
     pub fn build(&self, model: Arc<RobotModel>) -> Result<Box<dyn PhysicsBackend>> {
         match self {
             BackendKind::Rapier(s) => Ok(Box::new(RapierBackend::new(model, s)?)),
@@ -59,6 +61,7 @@ impl BackendKind {
         }
     }
 
+    /// Short engine name (`rapier` / `mujoco`), e.g. for file names and report columns.
     pub fn name(&self) -> &'static str {
         match self {
             BackendKind::Rapier(_) => "rapier",
@@ -74,11 +77,14 @@ impl BackendKind {
 #[serde(deny_unknown_fields)]
 #[non_exhaustive]
 pub struct EnvConfig {
+    /// The task to run (serialised by its CLI name, e.g. `halfcheetah-2x3`).
     #[serde(with = "super::spec::task_by_name")]
     pub task: TaskId,
+    /// Physics engine and its settings (default: Rapier with MuJoCo's soft contacts).
     pub backend: BackendKind,
     /// Actor observation form (default: SafePO's, what DeepSafeMPC trains on).
     pub obs_mode: ObsMode,
+    /// Where the robot model is loaded from (default: the copies compiled into the crate).
     pub assets: AssetSource,
     /// Override of the task's 1000-step limit.
     pub max_episode_steps: Option<usize>,
@@ -87,6 +93,8 @@ pub struct EnvConfig {
 }
 
 impl EnvConfig {
+    /// The paper's setting for `task`: Rapier, SafePO observations, embedded assets, the task's own
+    /// episode length and reset noise.
     pub fn new(task: TaskId) -> Self {
         Self {
             task,
@@ -121,16 +129,21 @@ impl EnvConfig {
 pub struct StepInfo {
     /// Torso frame position after the step.
     pub x_position: f64,
+    /// Torso frame y position after the step (0 for HalfCheetah, whose root has no y slide).
     pub y_position: f64,
     /// Finite-difference torso velocity over the control step.
     pub x_velocity: f64,
+    /// Finite-difference torso y velocity (0 for HalfCheetah).
     pub y_velocity: f64,
     /// The velocity the Safety-Gymnasium cost thresholds (|vx|, vx or planar speed).
     pub cost_velocity: f64,
     /// Planar speed sqrt(vx² + vy²).
     pub speed: f64,
+    /// `forward_reward_weight · x_velocity`.
     pub reward_forward: f64,
+    /// Minus the control cost, `-ctrl_cost_weight · |action|²` (≤ 0).
     pub reward_ctrl: f64,
+    /// The task's per-step healthy reward (1 for the Ant, 0 otherwise).
     pub reward_survive: f64,
     /// Control steps taken in this episode, this one included.
     pub episode_step: usize,
@@ -148,7 +161,9 @@ pub struct Reset {
 /// What `step` returns.
 #[derive(Debug, Clone, Serialize)]
 pub struct Step {
+    /// One observation per agent, of the state after the step.
     pub obs: Vec<Vec<f64>>,
+    /// The global state after the step, raw.
     pub state: Vec<f64>,
     /// Shared by all agents.
     pub reward: f64,
@@ -156,6 +171,7 @@ pub struct Step {
     pub cost: f64,
     /// Whether and how the episode ended with this step.
     pub end: StepEnd,
+    /// The step's diagnostics (velocities and reward terms).
     pub info: StepInfo,
 }
 
@@ -182,6 +198,7 @@ impl StepEnd {
     pub fn is_done(self) -> bool {
         self != StepEnd::Running
     }
+    /// A terminal state: do not bootstrap the value from it.
     pub fn is_terminated(self) -> bool {
         self == StepEnd::Terminated
     }
@@ -189,12 +206,14 @@ impl StepEnd {
     pub fn is_truncated(self) -> bool {
         matches!(self, StepEnd::Truncated | StepEnd::Diverged)
     }
+    /// The physics blew up and the step was undone.
     pub fn is_diverged(self) -> bool {
         self == StepEnd::Diverged
     }
 }
 
 impl Step {
+    /// The episode ended with this step (see [`StepEnd::is_done`]).
     pub fn done(&self) -> bool {
         self.end.is_done()
     }
@@ -236,6 +255,8 @@ pub struct MultiAgentEnv {
 }
 
 impl MultiAgentEnv {
+    /// Builds the task's environment; fails on invalid settings or an asset that does not load or
+    /// match the task. Call [`reset`](Self::reset) before the first `step`.
     pub fn new(config: &EnvConfig) -> Result<Self> {
         config.validate()?;
         let spec = Arc::new(config.task.spec());
@@ -259,18 +280,23 @@ impl MultiAgentEnv {
         })
     }
 
+    /// The task definition.
     pub fn spec(&self) -> &TaskSpec {
         &self.spec
     }
+    /// The task's index maps resolved against the model.
     pub fn layout(&self) -> &TaskLayout {
         &self.layout
     }
+    /// The robot model the backend simulates.
     pub fn model(&self) -> &RobotModel {
         self.backend.model()
     }
+    /// The physics engine stepping this environment.
     pub fn backend(&self) -> &dyn PhysicsBackend {
         self.backend.as_ref()
     }
+    /// Number of agents (2 in every task).
     pub fn n_agents(&self) -> usize {
         self.spec.agents.len()
     }
@@ -285,17 +311,19 @@ impl MultiAgentEnv {
             ObsMode::MaMuJoCo => self.layout.local_obs.iter().map(Vec::len).collect(),
         }
     }
+    /// Length of the global state (17 / 8 / 27).
     pub fn state_dim(&self) -> usize {
         self.layout.state.len()
     }
-    /// Control duration of one step in seconds.
     /// The episode's step limit (truncation).
     pub fn max_episode_steps(&self) -> usize {
         self.max_steps
     }
+    /// Control duration of one step in seconds.
     pub fn dt(&self) -> f64 {
         self.model().control_dt()
     }
+    /// Control steps taken in the current episode.
     pub fn episode_step(&self) -> usize {
         self.steps
     }

@@ -7,13 +7,16 @@
 
 use serde::Serialize;
 
+/// Which observation the actors get (see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize)]
 #[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[non_exhaustive]
 pub enum ObsMode {
+    /// SafePO's z-scored `state ++ one_hot(agent)` (the default).
     #[default]
     #[cfg_attr(feature = "cli", value(name = "safepo"))]
     SafePo,
+    /// MaMuJoCo's local `obsk = 1` observation.
     #[cfg_attr(feature = "cli", value(name = "mamujoco"))]
     MaMuJoCo,
 }

@@ -15,12 +15,16 @@ use crate::error::Error;
 /// The three DeepSafeMPC tasks.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, serde::Deserialize)]
 pub enum TaskId {
+    /// HalfCheetah, back leg vs front leg (3 joints each).
     HalfCheetah2x3,
+    /// Swimmer, one rotor each.
     Swimmer2x1,
+    /// Ant, two legs (hip + ankle) each.
     Ant2x4,
 }
 
 impl TaskId {
+    /// Every task, in CLI order.
     pub const ALL: [TaskId; 3] = [TaskId::HalfCheetah2x3, TaskId::Swimmer2x1, TaskId::Ant2x4];
 
     /// CLI name, e.g. `halfcheetah-2x3`.
@@ -41,6 +45,7 @@ impl TaskId {
         }
     }
 
+    /// The task's full definition.
     pub fn spec(self) -> TaskSpec {
         match self {
             TaskId::HalfCheetah2x3 => half_cheetah_2x3(),
@@ -116,6 +121,7 @@ pub enum QvelNoise {
 /// A node of MaMuJoCo's observation graph (Gymnasium-Robotics 1.2.2 `obsk.py`).
 #[derive(Debug, Clone, Serialize)]
 pub struct ObsNode {
+    /// MaMuJoCo's name for the node (matches an agent's `nodes` and the `edges`).
     pub label: &'static str,
     /// The hinge this node observes (its qpos and, unless overridden, its qvel).
     pub joint: &'static str,
@@ -126,44 +132,61 @@ pub struct ObsNode {
 /// A global node: observed by every agent.
 #[derive(Debug, Clone, Serialize)]
 pub struct GlobalNode {
+    /// MaMuJoCo's name for the global node.
     pub label: &'static str,
+    /// qpos indices every agent observes.
     pub qpos: Vec<usize>,
+    /// qvel indices every agent observes.
     pub qvel: Vec<usize>,
 }
 
+/// One agent: the joints (observation-graph nodes) whose actuators it drives.
 #[derive(Debug, Clone, Serialize)]
 pub struct AgentSpec {
+    /// Agent name as in MaMuJoCo, e.g. `agent_0`.
     pub name: &'static str,
     /// Observation-graph node labels, in the agent's local action order.
     pub nodes: Vec<&'static str>,
 }
 
+/// One task, as plain data: its agent partition, observation graph, reward and cost constants.
 #[derive(Debug, Clone, Serialize)]
 pub struct TaskSpec {
+    /// Which task this is.
     pub id: TaskId,
     /// Safety-Gymnasium scenario and partition, e.g. ("HalfCheetah", "2x3").
     pub scenario: &'static str,
+    /// The partition, e.g. `2x3`: agents × joints each.
     pub agent_conf: &'static str,
     /// Asset stem under `assets/urdf/`.
     pub asset: &'static str,
+    /// The agents, in MaMuJoCo order.
     pub agents: Vec<AgentSpec>,
+    /// The observation graph's joint nodes.
     pub nodes: Vec<ObsNode>,
     /// Hyperedges between node labels.
     pub edges: Vec<Vec<&'static str>>,
+    /// Nodes every agent observes (the root's coordinates).
     pub globals: Vec<GlobalNode>,
     /// The single-agent -v4 observation (= MaMuJoCo `state()`) is `qpos[state_qpos_from..] ++ qvel`.
     pub state_qpos_from: usize,
+    /// Reward per unit forward velocity (1 in every task).
     pub forward_reward_weight: f64,
+    /// Weight of the `|action|²` control cost (0.1 / 1e-4 / 0.5).
     pub ctrl_cost_weight: f64,
     /// Paid every step (Ant-v4: `healthy_reward · [healthy or terminate_when_unhealthy]` = 1).
     pub healthy_reward: f64,
     /// Ant-v4 termination: not (state finite and `lo <= qpos[index] <= hi`).
     pub healthy_z: Option<(usize, [f64; 2])>,
+    /// Which velocity the cost threshold applies to.
     pub cost_velocity: CostVelocity,
     /// Safety-Gymnasium `TASK_VELCITY_THRESHOLD[scenario][agent_conf]`; cost = 1 if v > threshold.
     pub velocity_threshold: f64,
+    /// Half-width of the reset noise on qpos (and scale of qvel's); 0.1 in every task.
     pub reset_noise_scale: f64,
+    /// The distribution of the qvel reset noise.
     pub qvel_noise: QvelNoise,
+    /// Time limit in control steps (1000).
     pub max_episode_steps: usize,
     /// Link whose frame origin gives the velocities (the torso).
     pub velocity_link: &'static str,
@@ -173,6 +196,7 @@ pub struct TaskSpec {
 }
 
 impl TaskSpec {
+    /// Number of agents (2 in every task).
     pub fn n_agents(&self) -> usize {
         self.agents.len()
     }

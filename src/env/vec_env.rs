@@ -41,6 +41,7 @@ pub struct VecEnv {
 }
 
 impl VecEnv {
+    /// Builds `n` independent copies of the task; call [`reset`](Self::reset) before stepping.
     pub fn new(config: &EnvConfig, n: usize) -> Result<Self> {
         let envs = (0..n)
             .map(|_| MultiAgentEnv::new(config))
@@ -48,15 +49,19 @@ impl VecEnv {
         Ok(Self { envs })
     }
 
+    /// Number of copies.
     pub fn len(&self) -> usize {
         self.envs.len()
     }
+    /// Whether there are no copies (`n = 0`).
     pub fn is_empty(&self) -> bool {
         self.envs.is_empty()
     }
+    /// The copies, in seed order.
     pub fn envs(&self) -> &[MultiAgentEnv] {
         &self.envs
     }
+    /// The copies, mutable (e.g. to restore states).
     pub fn envs_mut(&mut self) -> &mut [MultiAgentEnv] {
         &mut self.envs
     }

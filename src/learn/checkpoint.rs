@@ -22,8 +22,11 @@ use crate::error::{Error, Result};
 pub const CHECKPOINT_FORMAT: &str = "deepsafempc.checkpoint/2";
 /// Checkpoints of the earlier layout: their actors still load as a policy.
 const CHECKPOINT_FORMAT_V1: &str = "deepsafempc.checkpoint/1";
+/// The `format` metadata of a policy file.
 pub const POLICY_FORMAT: &str = "deepsafempc.policy/1";
+/// The checkpoint's file name inside a run directory.
 pub const CHECKPOINT_FILE: &str = "checkpoint.safetensors";
+/// The policy's file name inside a run directory (what `load_policy` looks for in a directory).
 pub const POLICY_FILE: &str = "policy.safetensors";
 
 fn json_err(path: &Path, what: &str, e: serde_json::Error) -> Error {
@@ -209,9 +212,14 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
 
 /// The actors of a trained policy with their input statistics.
 pub struct PolicyWeights<const O: usize, const A: usize> {
+    /// The task the policy was trained on (its `task` metadata).
     pub task: TaskId,
+    /// The training configuration (its `config` metadata): the std parameterisation and
+    /// whether inputs are normalised.
     pub cfg: MappoConfig,
+    /// One actor per agent.
     pub actors: Vec<ActorNet<O, A>>,
+    /// Per agent: the observation statistics, applied when `cfg.normalize_inputs` is set.
     pub obs_norm: Vec<RunningMeanStd>,
     /// Training progress when saved (0 when unknown).
     pub env_steps: u64,

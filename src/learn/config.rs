@@ -14,9 +14,17 @@ use crate::error::{Error, Result};
 pub enum StdParam {
     /// SafePO/HARL: `std = sigmoid(p / x_coef) · y_coef`, `p` initialised to `x_coef`
     /// (with the defaults 1 and 0.5: std 0.366 at the start, bounded by 0.5).
-    Sigmoid { x_coef: f64, y_coef: f64 },
+    Sigmoid {
+        /// Divides `p` inside the sigmoid, and is `p`'s initial value.
+        x_coef: f64,
+        /// Scales the sigmoid: the std's upper bound.
+        y_coef: f64,
+    },
     /// CleanRL: `std = exp(p)`, `p` initialised to `init_log_std`.
-    Exp { init_log_std: f64 },
+    Exp {
+        /// `ln std` at the start.
+        init_log_std: f64,
+    },
 }
 
 impl Default for StdParam {

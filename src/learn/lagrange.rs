@@ -7,10 +7,12 @@ use serde::{Deserialize, Serialize};
 use super::config::LagrangianConfig;
 use super::params::Adam;
 
+/// λ with its Adam state and the cost limit it prices against.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LagrangeMultiplier {
     /// λ, never negative.
     pub value: f64,
+    /// The episode cost Jc may reach before λ grows ([`LagrangianConfig::cost_limit`]).
     pub cost_limit: f64,
     /// Adam over the single parameter λ.
     adam: Adam,
@@ -21,6 +23,7 @@ pub struct LagrangeMultiplier {
 }
 
 impl LagrangeMultiplier {
+    /// λ at `lambda_init`, Adam at `lambda_lr` with zero moments.
     pub fn new(cfg: &LagrangianConfig) -> Self {
         Self {
             value: cfg.lambda_init,

@@ -12,6 +12,7 @@ use crate::error::{Error, Result};
 
 /// A decentralised joint policy: one actor per agent, each seeing only its own observation.
 pub trait JointPolicy: Send {
+    /// The task the policy was trained on (it fixes the agents and their dimensions).
     fn task(&self) -> TaskId;
     /// Env steps the policy was trained for (0 when unknown).
     fn env_steps(&self) -> u64;

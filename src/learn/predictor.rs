@@ -25,17 +25,23 @@ use super::tensorfile::{TensorFile, TensorFileWriter, checkpoint_error};
 use crate::env::TaskId;
 use crate::error::{Error, Result};
 
+/// The `format` metadata of a predictor file.
 pub const PREDICTOR_FORMAT: &str = "deepsafempc.predictor/1";
 /// Hidden width (the paper's predictor table: 64-64).
 pub const PREDICTOR_HIDDEN: usize = 64;
+/// The predictor's file name inside a directory (what [`Predictor::load`] looks for there).
 pub const PREDICTOR_FILE: &str = "predictor.safetensors";
 
 /// `y = W x + b`, `W` row-major `out × in`.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct DenseLayer {
+    /// Length of `x` (the row stride of `weight`).
     pub inputs: usize,
+    /// Length of `y`.
     pub outputs: usize,
+    /// `W`, `outputs × inputs` row-major.
     pub weight: Vec<f64>,
+    /// `b`, `outputs` entries.
     pub bias: Vec<f64>,
 }
 
@@ -126,17 +132,25 @@ fn matmul(a: &[f64], b: &[f64], c: &mut [f64], m: usize, k: usize, n: usize) {
 /// ```
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Predictor {
+    /// The task whose global state and joint action the predictor models.
     pub task: TaskId,
+    /// `S`: the global state's length.
     pub state_dim: usize,
+    /// `A`: the joint action's length.
     pub action_dim: usize,
+    /// `V`: the signed velocity components predicted (1, or 2 for the Ant).
     pub velocity_dim: usize,
     /// State entries that enter as `(sin, cos)` (see the module docs).
     pub angle_inputs: Vec<usize>,
     /// `[F → 64, 64 → 64, 64 → S + V]`, `F = S + A + angle_inputs.len()`.
     pub layers: Vec<DenseLayer>,
+    /// Per-feature mean of `φ(s, a)` over the training data, `F` entries.
     pub input_mean: Vec<f64>,
+    /// Per-feature standard deviation of `φ(s, a)`, `F` entries; features are `(φ − mean) / std`.
     pub input_std: Vec<f64>,
+    /// Per-entry mean of the raw targets `(s' − s, v)`, `S + V` entries.
     pub output_mean: Vec<f64>,
+    /// Per-entry standard deviation of the raw targets; raw = mean + std · network output.
     pub output_std: Vec<f64>,
     /// The training summary as JSON (free-form; empty when unknown).
     pub training: String,
@@ -289,6 +303,7 @@ impl Predictor {
         Ok((t.next_state, t.velocity, jac))
     }
 
+    /// Writes the predictor file (format in the module docs) to `path`, atomically.
     pub fn save(&self, path: &Path) -> Result<()> {
         let mut w = TensorFileWriter::default();
         for (i, l) in self.layers.iter().enumerate() {

@@ -10,19 +10,24 @@ use crate::error::{Error, Result};
 /// The error `k` steps into an open-loop rollout.
 #[derive(Debug, Clone, Serialize)]
 pub struct OpenLoopError {
+    /// Steps into the rollout, from 1 (1: the one-step error).
     pub k: usize,
     /// RMSE of the signed velocity components at step `k`.
     pub velocity_rmse: f64,
     /// RMSE of the thresholded velocity (`|vx|`, `vx` or the planar speed) at step `k`.
     pub cost_velocity_rmse: f64,
+    /// RMSE over all state entries at step `k` (raw units).
     pub state_rmse: f64,
     /// Rollouts that reached step `k`.
     pub rollouts: usize,
 }
 
+/// A predictor's errors on a transition buffer: one step, and open loop per horizon step.
 #[derive(Debug, Clone, Serialize)]
 pub struct PredictorEval {
+    /// The task's CLI name (`halfcheetah-2x3`).
     pub task: String,
+    /// Rows in the buffer (non-finite rows counted, though the errors skip them).
     pub transitions: usize,
     /// One-step RMSE of the signed velocity components (m/s).
     pub velocity_rmse: f64,
@@ -30,6 +35,8 @@ pub struct PredictorEval {
     pub cost_velocity_rmse: f64,
     /// One-step RMSE over all state entries (raw units).
     pub state_rmse: f64,
+    /// Errors at `k = 1..=max_k` (empty when `max_k` is 0). Rollouts of more than one step
+    /// start from a subsample of the rows (every `⌈rows / 4000⌉`-th, roughly).
     pub open_loop: Vec<OpenLoopError>,
 }
 

@@ -23,6 +23,7 @@ use crate::error::{Error, Result};
 pub struct PredictorConfig {
     /// Upper bound on passes over the training rows.
     pub epochs: usize,
+    /// Training rows per Adam step (256).
     pub batch_size: usize,
     /// Adam step size at the first epoch.
     pub lr: f64,
@@ -32,13 +33,16 @@ pub struct PredictorConfig {
     /// Share of the rows held out, in blocks of `block_rows` consecutive rows so that the
     /// validation steps are not neighbours of training steps.
     pub validation_fraction: f64,
+    /// Rows per held-out block (100: a tenth of an episode).
     pub block_rows: usize,
     /// Stop after this many epochs without a better validation loss (the best weights are kept).
     pub patience: usize,
     /// Loss weight of each velocity output relative to a state output: the filter reads the
     /// velocity, so its error matters most.
     pub velocity_weight: f64,
+    /// Global gradient-norm clip per step (10).
     pub max_grad_norm: f64,
+    /// Seeds the weight initialisation, the validation split and the batch order.
     pub seed: u64,
 }
 
@@ -60,6 +64,7 @@ impl Default for PredictorConfig {
 }
 
 impl PredictorConfig {
+    /// Checks every setting's range; [`Error::Config`] names the offender.
     pub fn validate(&self) -> Result<()> {
         let bad = |m: &str| Err(Error::Config(format!("predictor: {m}")));
         if self.epochs == 0 || self.batch_size == 0 || self.block_rows == 0 || self.patience == 0 {
@@ -88,21 +93,33 @@ impl PredictorConfig {
 /// One epoch of the learning curve (raw units for the RMSEs).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct EpochStats {
+    /// Epoch number, from 1.
     pub epoch: usize,
+    /// Mean over the epoch's batches of the weighted MSE on standardised targets (weights
+    /// normalised to mean 1, velocity outputs weighted by `velocity_weight`).
     pub train_loss: f64,
+    /// The same loss on the held-out rows after the epoch; early stopping watches it.
     pub val_loss: f64,
+    /// Held-out RMSE of the signed velocity components (m/s).
     pub val_velocity_rmse: f64,
+    /// Held-out RMSE of the next state over all state entries (raw units).
     pub val_state_rmse: f64,
 }
 
 /// A trained predictor with its learning curve.
 #[derive(Debug, Clone)]
 pub struct PredictorTraining {
+    /// The predictor with the best validation loss's weights.
     pub predictor: Predictor,
+    /// One entry per epoch run (fewer than `epochs` when early stopping ended it).
     pub curve: Vec<EpochStats>,
+    /// The epoch (from 1) whose weights were kept.
     pub best_epoch: usize,
+    /// Finite rows trained on.
     pub train_rows: usize,
+    /// Finite rows held out for validation.
     pub val_rows: usize,
+    /// Wall-clock training time.
     pub seconds: f64,
 }
 

@@ -26,10 +26,15 @@ use super::transitions::TransitionBuffer;
 use crate::env::{EnvConfig, TaskId};
 use crate::error::{Error, Result};
 
+/// The [`RunDescription`]'s file name in a run directory.
 pub const RUN_FILE: &str = "run.json";
+/// The per-iteration metrics' file name in a run directory (one JSON object per line).
 pub const METRICS_FILE: &str = "metrics.jsonl";
+/// Buffer D's file name in a run directory (written when `transitions_cap > 0`).
 pub const TRANSITIONS_FILE: &str = "transitions.safetensors";
+/// The learning-curve plot's file name in a run directory.
 pub const CURVES_FILE: &str = "learning_curves.svg";
+/// The learning curves' data, beside the plot.
 pub const CURVES_CSV: &str = "learning_curves.csv";
 
 /// What `run.json` records: everything that changes the run's numbers, enough to resume it.
@@ -38,7 +43,9 @@ pub const CURVES_CSV: &str = "learning_curves.csv";
 pub struct RunDescription {
     /// CLI task name, e.g. `halfcheetah-2x3`.
     pub task: String,
+    /// The run seed (networks, rollout sampling and env reset seeds all derive from it).
     pub seed: u64,
+    /// The env-step budget last asked for (a resume may raise it).
     pub total_steps: u64,
     /// The engine's name (`rapier`, `mujoco`), for people reading the file; `env` is the record.
     pub backend: String,
@@ -51,6 +58,7 @@ pub struct RunDescription {
     /// before it existed (those ran on the named backend's defaults).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub env: Option<EnvConfig>,
+    /// Every training hyperparameter.
     pub config: MappoConfig,
     /// A shielded run: the safety filter's own settings ([`super::ActionFilter::describe`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -142,23 +150,32 @@ fn json_differences(
 
 /// A training run to start or continue.
 pub struct TrainOptions {
+    /// The environment to train on (task, physics backend and settings).
     pub env: EnvConfig,
+    /// The training hyperparameters.
     pub cfg: MappoConfig,
+    /// The run seed (recorded in `run.json`; a resume must give the same one).
     pub seed: u64,
     /// Stop once this many env steps are done (rounded up to whole iterations).
     pub total_steps: u64,
+    /// The run directory (created if missing; layout in the module docs).
     pub out_dir: PathBuf,
     /// Continue from `out_dir`'s checkpoint instead of starting fresh.
     pub resume: bool,
 }
 
+/// What a [`train`] call did.
 #[derive(Debug, Clone, Serialize)]
 pub struct TrainSummary {
+    /// Iterations done over the whole run (a resumed run's earlier ones included).
     pub iterations: usize,
+    /// Env steps done over the whole run.
     pub env_steps: u64,
+    /// Wall-clock seconds of this call's training loop.
     pub wall_seconds: f64,
     /// Env steps per second over the iterations run in this call.
     pub steps_per_second: f64,
+    /// Metrics of the last iteration this call ran; `None` when none ran (budget already met).
     pub last: Option<IterationMetrics>,
     /// On resume: the torn last line of `metrics.jsonl` that was dropped (its iteration is
     /// recomputed), if there was one.
@@ -193,6 +210,7 @@ pub fn read_run(dir: &Path) -> Result<RunDescription> {
 /// `metrics.jsonl` as read back.
 #[derive(Debug, Clone, Default)]
 pub struct MetricsLog {
+    /// The records that parsed, in file order.
     pub rows: Vec<IterationMetrics>,
     /// The last line, when it did not parse: a write cut short by a kill. It is dropped (the
     /// iteration is recomputed on resume); any other bad line is an error.

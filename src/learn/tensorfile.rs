@@ -21,20 +21,25 @@ pub struct TensorFileWriter {
 }
 
 impl TensorFileWriter {
+    /// Adds an F32 array `name` of `shape` (row-major; `data.len()` must be the shape's product).
     pub fn f32(&mut self, name: impl Into<String>, shape: &[usize], data: Vec<f32>) {
         debug_assert_eq!(shape.iter().product::<usize>(), data.len());
         self.arrays
             .push((name.into(), shape.to_vec(), Data::F32(data)));
     }
+    /// Adds an F64 array `name` of `shape` (row-major; `data.len()` must be the shape's product).
     pub fn f64(&mut self, name: impl Into<String>, shape: &[usize], data: Vec<f64>) {
         debug_assert_eq!(shape.iter().product::<usize>(), data.len());
         self.arrays
             .push((name.into(), shape.to_vec(), Data::F64(data)));
     }
+    /// Sets metadata `key` (a later value for the same key replaces the earlier one).
     pub fn meta(&mut self, key: &str, value: impl Into<String>) {
         self.metadata.insert(key.into(), value.into());
     }
 
+    /// Writes the file to `path` through a temporary file beside it and a rename, creating the
+    /// parent directory if needed.
     pub fn write_atomic(&self, path: &Path) -> Result<()> {
         let io = |e: std::io::Error| Error::Io {
             path: path.to_path_buf(),
@@ -83,6 +88,7 @@ fn temp_path(path: &Path) -> PathBuf {
     path.with_file_name(name)
 }
 
+/// An [`Error::Checkpoint`] about the file at `path`.
 pub fn checkpoint_error(path: &Path, message: impl Into<String>) -> Error {
     Error::Checkpoint {
         path: path.to_path_buf(),
@@ -98,6 +104,7 @@ pub struct TensorFile {
 }
 
 impl TensorFile {
+    /// Reads the whole file and its metadata; the tensors are decoded on access.
     pub fn read(path: &Path) -> Result<Self> {
         let bytes = std::fs::read(path).map_err(|e| Error::Io {
             path: path.to_path_buf(),
@@ -113,6 +120,7 @@ impl TensorFile {
         })
     }
 
+    /// The file it was read from (named in its errors).
     pub fn path(&self) -> &Path {
         &self.path
     }
@@ -126,6 +134,7 @@ impl TensorFile {
         Ok(names)
     }
 
+    /// A metadata entry; a missing key is an [`Error::Checkpoint`].
     pub fn meta(&self, key: &str) -> Result<&str> {
         self.metadata
             .get(key)

@@ -34,25 +34,38 @@ use crate::error::{Error, Result};
 /// Statistics of one finished episode.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeStats {
+    /// Undiscounted sum of the env's reward (before any training penalty); `return` in JSON.
     #[serde(rename = "return")]
     pub ret: f64,
+    /// Sum of the safety cost over the episode (the quantity the cost limit bounds).
     pub cost: f64,
+    /// Env steps in the episode.
     pub length: usize,
 }
 
 /// One line of `metrics.jsonl`.
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct IterationMetrics {
+    /// Iterations done, this one included (from 1).
     pub iteration: usize,
+    /// Env steps done over the run, this iteration's included (all envs together).
     pub env_steps: u64,
     /// Episodes that finished in this iteration and their means (NaN-free: 0 episodes → null).
     pub episodes: usize,
+    /// Mean [`EpisodeStats::ret`] of those episodes.
     pub episode_return: Option<f64>,
+    /// Mean [`EpisodeStats::cost`] of those episodes.
     pub episode_cost: Option<f64>,
+    /// Mean [`EpisodeStats::length`] of those episodes.
     pub episode_length: Option<f64>,
+    /// The clipped surrogate loss `−min(r·A, clip(r)·A)`, averaged over the actor steps.
     pub policy_loss: f64,
+    /// The reward critic's (clipped) Huber loss on normalised targets, averaged over its steps.
     pub value_loss: f64,
+    /// The same for the cost critic; null without MAPPO-Lagrangian.
     pub cost_value_loss: Option<f64>,
+    /// Entropy of an actor's Gaussian (nats, summed over its action entries), averaged over the
+    /// actor steps.
     pub entropy: f64,
     /// Mean of (r − 1) − log r over the update's samples, r the probability ratio (Schulman's
     /// unbiased, non-negative estimator, as CleanRL logs it).
@@ -61,15 +74,23 @@ pub struct IterationMetrics {
     /// perfect critic, ≤ 0 no better than a constant); null when the returns do not vary.
     #[serde(default)]
     pub explained_variance: Option<f64>,
+    /// Share of samples whose probability ratio left `[1 − clip, 1 + clip]`.
     pub clip_fraction: f64,
+    /// Actor gradient norm before clipping, averaged over the actor steps.
     pub actor_grad_norm: f64,
+    /// Reward critic gradient norm before clipping, averaged over its steps.
     pub critic_grad_norm: f64,
+    /// Mean action standard deviation over every actor's action entries, after the update.
     pub action_std: f64,
+    /// λ after this iteration's step (the value that priced its advantages); null without
+    /// MAPPO-Lagrangian.
     pub lagrange_multiplier: Option<f64>,
     /// Seconds spent in this iteration's physics (vector env step), network inference during the
     /// rollout, and learning (advantages + updates).
     pub time_physics: f64,
+    /// Seconds of network inference during the rollout (see `time_physics`).
     pub time_inference: f64,
+    /// Seconds of learning: advantages and updates (see `time_physics`).
     pub time_learning: f64,
     /// Env steps per second of this iteration, end to end.
     pub steps_per_second: f64,
@@ -78,8 +99,12 @@ pub struct IterationMetrics {
     /// share the filter could not make safe in its own model.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub intervention_rate: Option<f64>,
+    /// Shielded runs: mean correction `‖clip(a_proposed) − a_applied‖` over all steps (see
+    /// `intervention_rate`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub intervention_mean: Option<f64>,
+    /// Shielded runs: share of steps the filter could not make safe in its own model (see
+    /// `intervention_rate`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub filter_unsafe_rate: Option<f64>,
     /// The online predictor's held-out velocity RMSE at its latest refit.
@@ -88,6 +113,7 @@ pub struct IterationMetrics {
     /// Seconds in the filter during the rollout and in refitting the predictor.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub time_filter: Option<f64>,
+    /// Shielded runs: seconds this iteration spent refitting the predictor (see `time_filter`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub time_predictor: Option<f64>,
 }

@@ -25,19 +25,26 @@ use super::tensorfile::{TensorFile, TensorFileWriter, checkpoint_error};
 use crate::env::TaskId;
 use crate::error::Result;
 
+/// The `format` metadata of a transitions file (format 1 is refused on load).
 pub const TRANSITIONS_FORMAT: &str = "deepsafempc.transitions/2";
 const TRANSITIONS_FORMAT_V1: &str = "deepsafempc.transitions/1";
 
 /// One recorded step.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Transition {
+    /// Raw global state before the step, `S` entries.
     pub state: Vec<f64>,
+    /// Joint action as applied, agent after agent, `A` entries.
     pub action: Vec<f64>,
+    /// The state the step reached (the final state when the episode ended there).
     pub next_state: Vec<f64>,
+    /// The velocity the cost thresholds after the step (`info.cost_velocity`).
     pub velocity: f64,
     /// The signed components of the step's velocity the cost reads (see the format table).
     pub velocity_components: Vec<f64>,
+    /// The step's cost (0 or 1).
     pub cost: f64,
+    /// Whether `next_state` is terminal (the Ant fell); truncation is not termination.
     pub terminated: bool,
 }
 
@@ -65,16 +72,21 @@ impl Transition {
 /// A bounded FIFO of transitions.
 #[derive(Debug, Clone)]
 pub struct TransitionBuffer {
+    /// The task the rows were recorded on.
     pub task: TaskId,
+    /// `S`: length of each row's `state` and `next_state`.
     pub state_dim: usize,
+    /// `A`: length of each row's joint `action`.
     pub action_dim: usize,
     /// Signed velocity components per row (the task's `cost_velocity.components()`).
     pub velocity_dim: usize,
+    /// Most rows kept: a push beyond it drops the oldest; 0 keeps nothing.
     pub capacity: usize,
     rows: VecDeque<Transition>,
 }
 
 impl TransitionBuffer {
+    /// An empty buffer; `velocity_dim` follows from the task.
     pub fn new(task: TaskId, state_dim: usize, action_dim: usize, capacity: usize) -> Self {
         Self {
             task,
@@ -86,16 +98,20 @@ impl TransitionBuffer {
         }
     }
 
+    /// Rows held.
     pub fn len(&self) -> usize {
         self.rows.len()
     }
+    /// Whether no row is held.
     pub fn is_empty(&self) -> bool {
         self.rows.is_empty()
     }
+    /// The rows, oldest first.
     pub fn iter(&self) -> impl Iterator<Item = &Transition> {
         self.rows.iter()
     }
 
+    /// Appends a row, dropping the oldest ones at capacity (nothing is kept at capacity 0).
     pub fn push(&mut self, t: Transition) {
         debug_assert_eq!(t.state.len(), self.state_dim);
         debug_assert_eq!(t.action.len(), self.action_dim);
@@ -109,6 +125,8 @@ impl TransitionBuffer {
         self.rows.push_back(t);
     }
 
+    /// Writes the buffer in the format of the module docs, atomically; `backend` names the
+    /// physics engine the rows came from (metadata only).
     pub fn save(&self, path: &Path, backend: &str) -> Result<()> {
         let n = self.rows.len();
         let (s, a) = (self.state_dim, self.action_dim);
@@ -142,6 +160,7 @@ impl TransitionBuffer {
         w.write_atomic(path)
     }
 
+    /// Reads a transitions file; its capacity is the recorded one, at least its row count.
     pub fn load(path: &Path) -> Result<Self> {
         let f = TensorFile::read(path)?;
         match f.meta("format")? {

@@ -16,12 +16,14 @@ pub enum LimitKind {
 /// `measure(v) ≤ limit`, where `measure` is `|v₀|`, `v₀` or `‖v‖`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct VelocityLimit {
+    /// Which measure of `v` is bounded.
     pub kind: LimitKind,
     /// The bound the MPC enforces (the task threshold minus the safety margin).
     pub limit: f64,
 }
 
 impl VelocityLimit {
+    /// `measure(v) ≤ limit` for this kind of measure.
     pub fn new(kind: LimitKind, limit: f64) -> Self {
         Self { kind, limit }
     }
@@ -109,6 +111,7 @@ mod inf_as_null {
 }
 
 impl StateBound {
+    /// `low ≤ s[index] ≤ high`; unchecked (see [`StateBound::check`]).
     pub fn new(index: usize, low: f64, high: f64) -> Self {
         Self { index, low, high }
     }

@@ -7,6 +7,7 @@ use super::{MpcError, MpcResult, check_vector};
 /// One step's prediction.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Prediction {
+    /// `s' = f(s, a)`, `S` entries.
     pub next_state: Vec<f64>,
     /// The signed velocity components the cost reads (vx; or vx, vy for the Ant).
     pub velocity: Vec<f64>,
@@ -16,6 +17,7 @@ pub struct Prediction {
 /// components.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Linearization {
+    /// The prediction at the linearization point.
     pub prediction: Prediction,
     /// `(S + V) × S`: ∂(s', v)/∂s.
     pub d_state: Matrix,
@@ -27,9 +29,13 @@ pub struct Linearization {
 ///
 /// `&mut self` because a simulator-backed model moves its world to answer.
 pub trait Dynamics {
+    /// `S`: the length of the state vector.
     fn state_dim(&self) -> usize;
+    /// `A`: the length of the joint action vector (all agents' actions concatenated).
     fn action_dim(&self) -> usize;
+    /// `V`: how many signed velocity components a prediction carries (1, or 2 for the Ant).
     fn velocity_dim(&self) -> usize;
+    /// One step from `state` under `action`: the next state and the velocity the cost reads.
     fn predict(&mut self, state: &[f64], action: &[f64]) -> MpcResult<Prediction>;
     /// The prediction and its Jacobians; by default central finite differences.
     fn linearize(&mut self, state: &[f64], action: &[f64]) -> MpcResult<Linearization> {
@@ -105,8 +111,11 @@ pub fn fd_linearize<D: Dynamics + ?Sized>(
 /// tests and examples.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DoubleIntegrator {
+    /// Number of independent axes `n` (state `2n`, action and velocity `n`).
     pub axes: usize,
+    /// Step length in seconds.
     pub dt: f64,
+    /// Acceleration per unit of action.
     pub gain: f64,
 }
 

@@ -5,12 +5,16 @@
 /// A `rows × cols` row-major matrix.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Matrix {
+    /// Number of rows.
     pub rows: usize,
+    /// Number of columns (the row stride of `data`).
     pub cols: usize,
+    /// `rows × cols` entries, row after row.
     pub data: Vec<f64>,
 }
 
 impl Matrix {
+    /// A `rows × cols` matrix of zeros.
     pub fn zeros(rows: usize, cols: usize) -> Self {
         Self {
             rows,
@@ -40,13 +44,16 @@ impl Matrix {
     pub fn get(&self, r: usize, c: usize) -> f64 {
         self.data[r * self.cols + c]
     }
+    /// Sets entry `(r, c)` to `v`; out of range panics, as in [`Matrix::get`].
     #[inline]
     pub fn set(&mut self, r: usize, c: usize, v: f64) {
         self.data[r * self.cols + c] = v;
     }
+    /// Row `r` as a slice.
     pub fn row(&self, r: usize) -> &[f64] {
         &self.data[r * self.cols..(r + 1) * self.cols]
     }
+    /// Row `r` as a mutable slice.
     pub fn row_mut(&mut self, r: usize) -> &mut [f64] {
         &mut self.data[r * self.cols..(r + 1) * self.cols]
     }
@@ -58,6 +65,8 @@ impl Matrix {
             data: self.data[from * self.cols..to * self.cols].to_vec(),
         }
     }
+    /// The largest entrywise `|a − b|` (over the shorter of the two data vectors; callers
+    /// compare matrices of equal shape, e.g. analytic against finite-difference Jacobians).
     pub fn max_abs_diff(&self, other: &Matrix) -> f64 {
         self.data
             .iter()
@@ -65,6 +74,7 @@ impl Matrix {
             .map(|(a, b)| (a - b).abs())
             .fold(0.0, f64::max)
     }
+    /// Whether every entry is finite.
     pub fn is_finite(&self) -> bool {
         self.data.iter().all(|x| x.is_finite())
     }

@@ -36,22 +36,32 @@ pub use sqp::{
 /// (see [`MpcStatus`]); they come from bad inputs and bad settings.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum MpcError {
+    /// A vector or matrix row has the wrong length for the model's dimensions.
     #[error("{what}: expected length {expected}, got {got}")]
     Dimension {
+        /// Which input was checked (e.g. `"state"`, `"action"`, `"matrix row"`).
         what: &'static str,
+        /// The length the dimensions call for.
         expected: usize,
+        /// The length it had.
         got: usize,
     },
+    /// An input (or a simulated state that diverged) holds a NaN or an infinity; the payload
+    /// names it.
     #[error("{0} has a non-finite entry")]
     NonFinite(&'static str),
+    /// [`MpcSettings`], a state bound or a finite-difference step failed validation.
     #[error("invalid MPC settings: {0}")]
     Settings(String),
+    /// The [`Dynamics`] model itself failed (the predictor or the simulator behind it).
     #[error("dynamics failed: {0}")]
     Dynamics(String),
+    /// The [`ReferencePolicy`] failed to produce an action.
     #[error("the reference policy failed: {0}")]
     Policy(String),
 }
 
+/// The MPC layer's result type.
 pub type MpcResult<T> = std::result::Result<T, MpcError>;
 
 /// Fails unless `v` has `expected` finite entries.

@@ -21,7 +21,9 @@ use super::linalg::Matrix;
 /// The data of one condensed QP.
 #[derive(Debug, Clone)]
 pub struct CondensedQp<'a> {
+    /// `T`: the number of stages.
     pub horizon: usize,
+    /// `A`: the joint action's length per stage.
     pub action_dim: usize,
     /// Current iterate `ū`, `T·A`.
     pub actions: &'a [f64],
@@ -33,6 +35,7 @@ pub struct CondensedQp<'a> {
     pub velocity: &'a [Vec<f64>],
     /// `G_t` (`V × T·A`) per stage.
     pub sensitivity: &'a [Matrix],
+    /// The velocity limit every stage must meet (up to its slack; filter mode only).
     pub limit: VelocityLimit,
     /// Linear bounds on predicted state components, sharing stage `t`'s slack.
     pub state_bounds: &'a [StateBound],
@@ -40,25 +43,34 @@ pub struct CondensedQp<'a> {
     pub bounded_states: &'a [Vec<f64>],
     /// Per stage: their sensitivities, one row per bound (`∂s_{t+1}[i]/∂u`).
     pub state_sensitivity: &'a [Matrix],
+    /// Lower side of the action box on `ū + d` (every entry).
     pub action_low: f64,
+    /// Upper side of the action box on `ū + d` (every entry).
     pub action_high: f64,
+    /// `μ`: the proximal weight on `‖d‖²`, keeping the step near the current iterate.
     pub proximal_weight: f64,
-    /// Per stage: `ρ_t` and `ε_t`.
+    /// Per stage: `ρ_t`, the linear penalty on the slack `σ_t`.
     pub slack_penalty: &'a [f64],
+    /// Per stage: `ε_t`, the quadratic penalty `½ε_t σ_t²` (keeps the Hessian positive
+    /// definite in the slacks).
     pub slack_quadratic: &'a [f64],
     /// The economic term: `−β Σ_t (v_t[0] − c‖a_t‖²)`, the task's own reward (forward velocity
     /// less control cost) predicted over the horizon. `β = 0` is the pure filter.
     pub reward_weight: f64,
+    /// `c`: the task's control-cost weight in the economic term.
     pub ctrl_cost_weight: f64,
 }
 
 /// What Clarabel returned, in our terms.
 #[derive(Debug, Clone, PartialEq)]
 pub struct QpSolution {
+    /// The step `d` on the action sequence, `T·A`.
     pub step: Vec<f64>,
+    /// The slacks `σ_t`, one per stage (empty in paper mode).
     pub slack: Vec<f64>,
     /// `½xᵀPx + qᵀx` at the solution.
     pub objective: f64,
+    /// Clarabel's interior-point iterations.
     pub iterations: u32,
     /// `Solved` or `AlmostSolved`.
     pub status: SolverStatus,
@@ -72,7 +84,9 @@ pub struct QpFailure(pub String);
 /// Tolerances and limits for Clarabel.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct QpSolverSettings {
+    /// Clarabel's absolute and relative gap tolerance and its feasibility tolerance.
     pub tolerance: f64,
+    /// Clarabel's iteration cap.
     pub max_iterations: u32,
     /// Clarabel's iterative refinement of each KKT solve.
     pub iterative_refinement: bool,
@@ -274,6 +288,7 @@ pub struct QpWorkspace {
     cached: Option<Cached>,
     /// Solves that reused the solver, and solves that built one.
     pub reused: u64,
+    /// Solves that built a new solver (the first, or after a change of shape or a `clear`).
     pub built: u64,
 }
 

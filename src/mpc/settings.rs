@@ -22,6 +22,7 @@ pub enum MpcMode {
 }
 
 impl MpcMode {
+    /// The mode as written in JSON (`"off"`, `"filter"`, `"paper"`).
     pub fn name(self) -> &'static str {
         match self {
             MpcMode::Off => "off",
@@ -46,6 +47,7 @@ pub enum Fallback {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct MpcSettings {
+    /// What to do with the policy's action (default: the safety filter).
     pub mode: MpcMode,
     /// Stages in the horizon (10: the sweep in the book's DeepSafeMPC chapter; the paper's code used 2–3).
     pub horizon: usize,
@@ -103,15 +105,19 @@ pub struct MpcSettings {
     /// Give up and fall back after this many milliseconds in one control step (control period
     /// 40–50 ms).
     pub time_budget_ms: f64,
+    /// What a failed control step applies (default: the policy's own action).
     pub fallback: Fallback,
     /// Clarabel's gap and feasibility tolerance.
     pub qp_tolerance: f64,
+    /// Clarabel's interior-point iteration cap per QP (50).
     pub qp_max_iterations: u32,
     /// Clarabel's iterative refinement of each KKT solve. Off by default: on the shipped
     /// policies it changed neither the interior-point iteration count nor the fallbacks and cost
     /// one step in five of the solve time (see the book's DeepSafeMPC chapter, Speed).
     pub qp_iterative_refinement: bool,
+    /// Lower side of the action box on every joint-action entry (−1, the tasks' actuator range).
     pub action_low: f64,
+    /// Upper side of the action box on every joint-action entry (1).
     pub action_high: f64,
 }
 
@@ -158,6 +164,8 @@ impl MpcSettings {
         }
     }
 
+    /// Checks every setting's range, and that a fixed fallback action has `action_dim` finite
+    /// entries; [`MpcError::Settings`] names the first offender.
     pub fn validate(&self, action_dim: usize) -> MpcResult<()> {
         let bad = |m: String| Err(MpcError::Settings(m));
         let pos = |x: f64| x.is_finite() && x > 0.0;

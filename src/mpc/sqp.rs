@@ -14,6 +14,7 @@ use super::{MpcError, MpcResult, check_vector};
 
 /// The policy the MPC filters, as a function of the global state (joint action).
 pub trait ReferencePolicy {
+    /// The joint action the policy takes in `state` (a real or a predicted one).
     fn action(&mut self, state: &[f64]) -> MpcResult<Vec<f64>>;
 }
 
@@ -32,6 +33,7 @@ pub struct HoldAction {
 }
 
 impl HoldAction {
+    /// Holds `action` at every stage, whatever the state.
     pub fn new(action: &[f64]) -> Self {
         Self {
             action: action.to_vec(),
@@ -56,6 +58,7 @@ pub struct EpisodeBudget {
     /// The episode's cost limit (25) and its length in steps (1000): their ratio is the rate
     /// an on-budget episode pays.
     pub cost_limit: f64,
+    /// The episode's length in control steps.
     pub episode_steps: usize,
 }
 
@@ -95,6 +98,7 @@ pub enum MpcStatus {
 }
 
 impl MpcStatus {
+    /// Whether a fallback action was applied instead of a solved plan.
     pub fn is_fallback(self) -> bool {
         matches!(
             self,
@@ -111,9 +115,13 @@ pub struct MpcOutcome {
     pub action: Vec<f64>,
     /// The policy's action in this state.
     pub policy_action: Vec<f64>,
+    /// How the step ended.
     pub status: MpcStatus,
+    /// SQP iterations run (each one QP); 0 when off or already safe.
     pub sqp_iterations: usize,
+    /// Clarabel's interior-point iterations, summed over this step's QPs.
     pub qp_iterations: u32,
+    /// Wall-clock time of the whole control step, in milliseconds.
     pub solve_ms: f64,
     /// Largest predicted excess over the enforced limit along the applied plan.
     pub predicted_violation: f64,
@@ -137,14 +145,21 @@ impl MpcOutcome {
 #[derive(Debug, Clone, Default, Serialize)]
 #[non_exhaustive]
 pub struct MpcStats {
+    /// Control steps recorded.
     pub steps: usize,
+    /// Each step's [`MpcOutcome::solve_ms`], in order.
     pub solve_ms: Vec<f64>,
+    /// SQP iterations (QPs solved), summed over steps.
     pub sqp_iterations: usize,
     /// Clarabel's interior-point iterations, summed over every QP.
     pub qp_iterations: u64,
+    /// Steps ending in [`MpcStatus::FallbackQp`].
     pub fallback_qp: usize,
+    /// Steps ending in [`MpcStatus::FallbackNonFinite`].
     pub fallback_non_finite: usize,
+    /// Steps ending in [`MpcStatus::FallbackTimeBudget`].
     pub fallback_time_budget: usize,
+    /// Steps ending in [`MpcStatus::AlreadySafe`] (the policy's plan passed unchanged).
     pub already_safe: usize,
     /// Line searches that found no step lowering the merit (the last accepted plan applied).
     pub line_search_stalled: usize,
@@ -153,10 +168,12 @@ pub struct MpcStats {
     pub predicted_unsafe: usize,
     /// Steps whose applied action differs from the policy's (‖Δa‖ > 1e-9).
     pub interventions: usize,
+    /// Sum over steps of [`MpcOutcome::action_change`].
     pub action_change_sum: f64,
 }
 
 impl MpcStats {
+    /// Adds one control step's outcome.
     pub fn record(&mut self, o: &MpcOutcome) {
         self.steps += 1;
         self.solve_ms.push(o.solve_ms);
@@ -175,6 +192,7 @@ impl MpcStats {
             _ => {}
         }
     }
+    /// Steps that applied a fallback action, of any kind.
     pub fn fallbacks(&self) -> usize {
         self.fallback_qp + self.fallback_non_finite + self.fallback_time_budget
     }
@@ -188,6 +206,7 @@ impl MpcStats {
         let i = ((q * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1;
         v[i]
     }
+    /// SQP iterations per control step.
     pub fn mean_iterations(&self) -> f64 {
         self.sqp_iterations as f64 / self.steps.max(1) as f64
     }
@@ -195,6 +214,7 @@ impl MpcStats {
     pub fn mean_qp_iterations(&self) -> f64 {
         self.qp_iterations as f64 / self.sqp_iterations.max(1) as f64
     }
+    /// Mean `‖action − policy_action‖₂` per control step.
     pub fn mean_action_change(&self) -> f64 {
         self.action_change_sum / self.steps.max(1) as f64
     }
@@ -295,6 +315,8 @@ pub struct MpcController {
     previous: Option<Vec<f64>>,
     /// The Clarabel solver reused from one QP to the next (see [`QpWorkspace`]).
     qp_workspace: QpWorkspace,
+    /// Statistics of every control step since construction ([`MpcController::reset`] keeps
+    /// them).
     pub stats: MpcStats,
 }
 
@@ -352,12 +374,15 @@ impl MpcController {
         self
     }
 
+    /// The validated settings the controller was built with.
     pub fn settings(&self) -> &MpcSettings {
         &self.settings
     }
+    /// The joint action's length.
     pub fn action_dim(&self) -> usize {
         self.action_dim
     }
+    /// The model state's length.
     pub fn state_dim(&self) -> usize {
         self.state_dim
     }

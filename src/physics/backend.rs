@@ -32,6 +32,7 @@ pub fn validate_state(model: &RobotModel, qpos: &[f64], qvel: &[f64]) -> Result<
     Ok(())
 }
 
+/// A simulator holding one robot instance, driven in MuJoCo's generalized coordinates.
 pub trait PhysicsBackend: Send {
     /// Short engine name, e.g. `"rapier"`.
     fn name(&self) -> &'static str;

@@ -14,11 +14,14 @@ pub const QUAT_IDENTITY: Quat = [1.0, 0.0, 0.0, 0.0];
 /// A rigid transform: rotation then translation.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Pose {
+    /// Origin of the frame in the parent frame.
     pub pos: Vec3,
+    /// Orientation of the frame in the parent frame (unit, `[w, x, y, z]`).
     pub quat: Quat,
 }
 
 impl Pose {
+    /// The identity transform.
     pub const IDENTITY: Pose = Pose {
         pos: [0.0; 3],
         quat: QUAT_IDENTITY,
@@ -38,22 +41,27 @@ impl Pose {
     }
 }
 
+/// `a + b`.
 pub fn add(a: Vec3, b: Vec3) -> Vec3 {
     [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
 }
 
+/// `a − b`.
 pub fn sub(a: Vec3, b: Vec3) -> Vec3 {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
 }
 
+/// `s · a`.
 pub fn scale(a: Vec3, s: f64) -> Vec3 {
     [a[0] * s, a[1] * s, a[2] * s]
 }
 
+/// `a · b`.
 pub fn dot(a: Vec3, b: Vec3) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 
+/// `a × b`.
 pub fn cross(a: Vec3, b: Vec3) -> Vec3 {
     [
         a[1] * b[2] - a[2] * b[1],
@@ -62,10 +70,12 @@ pub fn cross(a: Vec3, b: Vec3) -> Vec3 {
     ]
 }
 
+/// Euclidean length `‖a‖`.
 pub fn norm(a: Vec3) -> f64 {
     dot(a, a).sqrt()
 }
 
+/// Hamilton product `a b` (the rotation `b`, then `a`).
 pub fn quat_mul(a: Quat, b: Quat) -> Quat {
     [
         a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
@@ -75,15 +85,18 @@ pub fn quat_mul(a: Quat, b: Quat) -> Quat {
     ]
 }
 
+/// Conjugate `q*`: the inverse rotation of a unit quaternion.
 pub fn quat_conj(q: Quat) -> Quat {
     [q[0], -q[1], -q[2], -q[3]]
 }
 
+/// `q / ‖q‖` (NaN for a zero quaternion).
 pub fn quat_normalize(q: Quat) -> Quat {
     let n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
     [q[0] / n, q[1] / n, q[2] / n, q[3] / n]
 }
 
+/// Rotates `v` by the unit quaternion `q` (`q v q*`).
 pub fn quat_rotate(q: Quat, v: Vec3) -> Vec3 {
     let p = quat_mul(quat_mul(q, [0.0, v[0], v[1], v[2]]), quat_conj(q));
     [p[1], p[2], p[3]]

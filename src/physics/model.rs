@@ -18,7 +18,10 @@ use crate::error::{Error, Result};
 #[derive(Debug, Clone, PartialEq)]
 pub enum RootKind {
     /// Motion in the plane perpendicular to `normal` (two slides and a hinge about `normal`).
-    Planar { normal: Vec3 },
+    Planar {
+        /// Unit plane normal: the URDF planar joint's axis, normalised.
+        normal: Vec3,
+    },
     /// A 6-DoF free joint (qpos: position, quaternion w-first; qvel: world linear, local angular).
     Free,
 }
@@ -26,18 +29,26 @@ pub enum RootKind {
 /// One DoF of a planar root (a MuJoCo slide or hinge joint).
 #[derive(Debug, Clone)]
 pub struct RootDof {
+    /// MuJoCo joint name, from the sidecar.
     pub name: String,
     /// `true` for a slide, `false` for the hinge.
     pub is_slide: bool,
+    /// Axis in the root joint frame, from the sidecar.
     pub axis: Vec3,
+    /// Reflected inertia added to the mass matrix (kg for a slide, kg·m² for the hinge).
     pub armature: f64,
+    /// Viscous damping (N·s/m for a slide, N·m·s/rad for the hinge).
     pub damping: f64,
+    /// Spring stiffness (N/m for a slide, N·m/rad for the hinge).
     pub stiffness: f64,
 }
 
+/// The joint between the world and the root link.
 #[derive(Debug, Clone)]
 pub struct Root {
+    /// URDF name of the root joint.
     pub joint_name: String,
+    /// Planar or free.
     pub kind: RootKind,
     /// Pose of the root joint frame in the world (the root link's frame at qpos = 0).
     pub origin: Pose,
@@ -45,29 +56,40 @@ pub struct Root {
     pub dofs: Vec<RootDof>,
 }
 
+/// Collision shape of a geom.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Shape {
     /// Capsule along the geom's local z axis.
     Capsule {
+        /// Radius (m).
         radius: f64,
+        /// Half the length of the cylindrical part, caps excluded (m; MuJoCo's second size).
         half_length: f64,
     },
+    /// Sphere about the geom's origin.
     Sphere {
+        /// Radius (m).
         radius: f64,
     },
 }
 
+/// One collision geom of a link (a named URDF collision element).
 #[derive(Debug, Clone)]
 pub struct Geom {
+    /// URDF collision name (the key of its sidecar `geoms` entry).
     pub name: String,
+    /// Capsule or sphere.
     pub shape: Shape,
     /// Pose in the link frame.
     pub pose: Pose,
+    /// MuJoCo contact parameters, from the sidecar.
     pub contact: ContactSpec,
 }
 
+/// One rigid body: a URDF link, a MuJoCo body.
 #[derive(Debug, Clone)]
 pub struct Link {
+    /// URDF link name.
     pub name: String,
     /// Parent link index; `None` for the root link (attached to the world by the root joint).
     pub parent: Option<usize>,
@@ -76,6 +98,7 @@ pub struct Link {
     /// Index into `RobotModel::joints` of the hinge that moves this link, `None` if it is fixed
     /// to its parent (or is the root link).
     pub joint: Option<usize>,
+    /// Mass (kg).
     pub mass: f64,
     /// Centre of mass in the link frame.
     pub com: Vec3,
@@ -83,34 +106,49 @@ pub struct Link {
     pub principal_inertia: Vec3,
     /// Orientation of the principal axes in the link frame.
     pub inertia_frame: Quat,
+    /// Collision geoms attached to this link.
     pub geoms: Vec<Geom>,
 }
 
+/// A hinge joint (URDF revolute or continuous) between a link and its parent.
 #[derive(Debug, Clone)]
 pub struct Hinge {
+    /// URDF joint name.
     pub name: String,
     /// The link this joint moves.
     pub link: usize,
     /// Unit axis in the link frame.
     pub axis: Vec3,
+    /// Joint range (rad) of a revolute joint; `None` for a continuous one.
     pub limit: Option<[f64; 2]>,
+    /// Joint damping (N·m·s/rad), from the URDF's `dynamics damping`.
     pub damping: f64,
+    /// Reflected rotor inertia (kg·m²), from the sidecar.
     pub armature: f64,
+    /// Spring stiffness (N·m/rad), from the sidecar.
     pub stiffness: f64,
+    /// Spring rest angle (rad), from the sidecar.
     pub springref: f64,
+    /// Dry friction torque (N·m, MuJoCo's `frictionloss`), from the URDF's `dynamics friction`.
     pub frictionloss: f64,
-    /// MuJoCo limit softness (timeconst, dampratio) and impedance (dmin, dmax, width, mid, power).
+    /// MuJoCo limit softness (timeconst, dampratio).
     pub solref_limit: [f64; 2],
+    /// MuJoCo limit impedance (dmin, dmax, width, midpoint, power).
     pub solimp_limit: [f64; 5],
+    /// Index of this joint's coordinate in qpos.
     pub qpos_index: usize,
+    /// Index of this joint's dof in qvel.
     pub qvel_index: usize,
 }
 
+/// A MuJoCo `motor` on one hinge: torque = gear · clamp(ctrl, ctrlrange).
 #[derive(Debug, Clone)]
 pub struct Actuator {
+    /// Actuator name, from the sidecar.
     pub name: String,
     /// Index into `RobotModel::joints`.
     pub joint: usize,
+    /// Torque per unit control (N·m).
     pub gear: f64,
     /// Control clamp range, `None` if the actuator is not control-limited.
     pub ctrlrange: Option<[f64; 2]>,
@@ -119,37 +157,51 @@ pub struct Actuator {
 /// A robot ready to be instantiated by a physics backend.
 #[derive(Debug, Clone)]
 pub struct RobotModel {
+    /// Robot name, from the URDF.
     pub name: String,
+    /// Path of the URDF file.
     pub urdf_path: PathBuf,
+    /// Path of the sidecar file (named in asset errors).
     pub sidecar_path: PathBuf,
+    /// MuJoCo options and frame skip, from the sidecar.
     pub options: SimOptions,
+    /// The root joint.
     pub root: Root,
     /// Links in URDF order; index 0 is the root link.
     pub links: Vec<Link>,
     /// Hinge joints in qpos order.
     pub joints: Vec<Hinge>,
+    /// Actuators in ctrl order.
     pub actuators: Vec<Actuator>,
+    /// The ground plane, from the sidecar.
     pub floor: FloorSpec,
+    /// Initial generalized coordinates (length nq).
     pub qpos0: Vec<f64>,
+    /// Rapier backend tuning, from the sidecar.
     pub rapier: RapierTuning,
 }
 
 impl RobotModel {
+    /// Number of generalized coordinates (length of qpos).
     pub fn nq(&self) -> usize {
         self.root_nq() + self.joints.len()
     }
+    /// Number of degrees of freedom (length of qvel).
     pub fn nv(&self) -> usize {
         self.root_nv() + self.joints.len()
     }
+    /// Number of actuators (length of ctrl).
     pub fn nu(&self) -> usize {
         self.actuators.len()
     }
+    /// Coordinates of the root joint: 3 planar, 7 free.
     pub fn root_nq(&self) -> usize {
         match self.root.kind {
             RootKind::Planar { .. } => 3,
             RootKind::Free => 7,
         }
     }
+    /// DoFs of the root joint: 3 planar, 6 free.
     pub fn root_nv(&self) -> usize {
         match self.root.kind {
             RootKind::Planar { .. } => 3,
@@ -160,12 +212,15 @@ impl RobotModel {
     pub fn control_dt(&self) -> f64 {
         self.options.timestep * self.options.frame_skip as f64
     }
+    /// Sum of the link masses (kg).
     pub fn total_mass(&self) -> f64 {
         self.links.iter().map(|l| l.mass).sum()
     }
+    /// Index into `links` of the link named `name`.
     pub fn link_index(&self, name: &str) -> Option<usize> {
         self.links.iter().position(|l| l.name == name)
     }
+    /// Index into `joints` of the hinge named `name`.
     pub fn joint_index(&self, name: &str) -> Option<usize> {
         self.joints.iter().position(|j| j.name == name)
     }

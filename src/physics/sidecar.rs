@@ -8,23 +8,31 @@ use serde::{Deserialize, Serialize};
 /// Format tag every sidecar must carry.
 pub const SIDECAR_FORMAT: &str = "deepsafempc.sim/1";
 
+/// A parsed sidecar file (`<robot>.sim.json`).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Sidecar {
+    /// Format tag; must equal [`SIDECAR_FORMAT`].
     pub format: String,
+    /// Provenance: the tool that wrote the file (free text).
     #[serde(default)]
     pub generated_by: Option<String>,
+    /// Provenance: the model it was generated from (free text).
     #[serde(default)]
     pub source: Option<String>,
     /// URDF file name, relative to the sidecar.
     pub urdf: String,
+    /// MuJoCo `<option>` values and the frame skip.
     pub option: SimOptions,
     /// Initial generalized coordinates (MuJoCo's `qpos0`).
     pub qpos0: Vec<f64>,
+    /// The root joint and its degrees of freedom.
     pub root: RootSpec,
     /// Per hinge joint parameters, keyed by URDF joint name.
     pub joints: std::collections::BTreeMap<String, JointExtra>,
+    /// MuJoCo motors, in actuator (ctrl) order.
     pub actuators: Vec<ActuatorSpec>,
+    /// The ground plane.
     pub floor: FloorSpec,
     /// Contact parameters per URDF collision name.
     pub geoms: std::collections::BTreeMap<String, ContactSpec>,
@@ -60,23 +68,33 @@ pub struct SimOptions {
     pub timestep: f64,
     /// Physics steps per control (environment) step.
     pub frame_skip: usize,
+    /// MuJoCo's integrator (the reference's; the Rapier backend has its own in `rapier`).
     pub integrator: Integrator,
+    /// Gravitational acceleration (m/s², world frame).
     pub gravity: [f64; 3],
     /// Fluid density (kg/m³) for the inertia-box fluid model; 0 disables it.
     pub density: f64,
     /// Fluid viscosity; 0 disables the viscous terms.
     pub viscosity: f64,
+    /// MuJoCo's friction cone.
     pub cone: Cone,
+    /// MuJoCo's constraint solver.
     pub solver: ConstraintSolver,
+    /// Maximum constraint-solver iterations (≥ 1).
     pub iterations: usize,
+    /// Constraint-solver termination tolerance, in [0, 1].
     pub tolerance: f64,
+    /// Ratio of frictional to normal constraint impedance (> 0).
     pub impratio: f64,
 }
 
+/// MuJoCo's integrator (`option/@integrator`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Integrator {
+    /// Semi-implicit Euler, with joint damping integrated implicitly.
     Euler,
+    /// Classic 4-stage Runge-Kutta.
     Rk4,
 }
 
@@ -84,7 +102,9 @@ pub enum Integrator {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Cone {
+    /// Pyramidal cone (the only one MuJoCo contacts on Rapier support).
     Pyramidal,
+    /// Elliptic cone.
     Elliptic,
 }
 
@@ -92,8 +112,11 @@ pub enum Cone {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ConstraintSolver {
+    /// Newton's method (the only solver MuJoCo contacts on Rapier implement).
     Newton,
+    /// Conjugate gradient.
     Cg,
+    /// Projected Gauss-Seidel.
     Pgs,
 }
 
@@ -109,6 +132,7 @@ impl ConstraintSolver {
 }
 
 impl Cone {
+    /// The spelling MJCF uses.
     pub fn mjcf_name(self) -> &'static str {
         match self {
             Cone::Pyramidal => "pyramidal",
@@ -121,7 +145,9 @@ impl Cone {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum RootType {
+    /// A URDF `planar` joint: two slides and a hinge about the plane normal.
     Planar,
+    /// A URDF `floating` joint: a MuJoCo free joint.
     Floating,
 }
 
@@ -129,8 +155,11 @@ pub enum RootType {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum DofType {
+    /// A MuJoCo slide (translation along `axis`).
     Slide,
+    /// A MuJoCo hinge (rotation about `axis`).
     Hinge,
+    /// A MuJoCo free joint (all six DoFs).
     Free,
 }
 
@@ -149,19 +178,27 @@ pub struct RootSpec {
     pub dofs: Vec<RootDof>,
 }
 
+/// One MuJoCo joint of the root.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RootDof {
+    /// MuJoCo joint name.
     pub name: String,
     /// `slide`, `hinge` or `free`.
     #[serde(rename = "type")]
     pub kind: DofType,
+    /// Joint axis in the root joint frame; required for slides and hinges.
     #[serde(default)]
     pub axis: Option<[f64; 3]>,
+    /// Reflected inertia added to the mass matrix (kg for a slide, kg·m² for a hinge).
     pub armature: f64,
+    /// Viscous damping (N·s/m for a slide, N·m·s/rad for a hinge).
     pub damping: f64,
+    /// Spring stiffness (N/m for a slide, N·m/rad for a hinge).
     pub stiffness: f64,
+    /// Spring rest position (range-checked; not carried into the model).
     pub springref: f64,
+    /// Dry friction (range-checked; not carried into the model).
     pub frictionloss: f64,
 }
 
@@ -173,11 +210,13 @@ pub struct JointExtra {
     pub armature: f64,
     /// Joint spring stiffness (N·m/rad), force −stiffness·(q − springref).
     pub stiffness: f64,
+    /// Spring rest angle (rad).
     pub springref: f64,
     /// MuJoCo limit softness (time constant, damping ratio).
     pub solref_limit: [f64; 2],
     /// MuJoCo limit impedance (dmin, dmax, width, midpoint, power).
     pub solimp_limit: [f64; 5],
+    /// MuJoCo's joint `margin` (rad, ≥ 0); range-checked only, no backend uses it.
     pub margin: f64,
 }
 
@@ -185,10 +224,15 @@ pub struct JointExtra {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ActuatorSpec {
+    /// Actuator name.
     pub name: String,
+    /// URDF name of the hinge it drives.
     pub joint: String,
+    /// Torque per unit control (N·m).
     pub gear: f64,
+    /// Whether `ctrlrange` clamps the control.
     pub ctrllimited: bool,
+    /// Control range [low, high]; applies only when `ctrllimited`.
     pub ctrlrange: [f64; 2],
 }
 
@@ -198,12 +242,20 @@ pub struct ActuatorSpec {
 pub struct ContactSpec {
     /// Sliding, torsional, rolling friction.
     pub friction: [f64; 3],
+    /// Collision type bitmask (MuJoCo's `contype`).
     pub contype: u32,
+    /// Collision affinity bitmask: two geoms collide if either's `contype` shares a bit with
+    /// the other's `conaffinity`.
     pub conaffinity: u32,
+    /// Contact dimensionality (3: normal force and sliding friction).
     pub condim: u32,
+    /// Contact softness: (timeconst, dampratio) > 0, or (−stiffness, −damping) ≤ 0.
     pub solref: [f64; 2],
+    /// Contact impedance (dmin, dmax, width, midpoint, power).
     pub solimp: [f64; 5],
+    /// MuJoCo's contact `margin` (m, ≥ 0); a pair's is the sum of its two geoms'.
     pub margin: f64,
+    /// MuJoCo's contact `gap` (m, ≥ 0); a pair's is the sum of its two geoms'.
     pub gap: f64,
 }
 
@@ -211,17 +263,30 @@ pub struct ContactSpec {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FloorSpec {
+    /// Geom name of the plane.
     pub name: String,
+    /// A point on the plane (m, world frame).
     pub pos: [f64; 3],
+    /// Orientation (w, x, y, z); the plane normal is its z axis.
     pub quat: [f64; 4],
+    /// MuJoCo plane `size` (x and y half-extents, grid spacing); written to MJCF only.
     pub size: [f64; 3],
+    /// Sliding, torsional, rolling friction.
     pub friction: [f64; 3],
+    /// Collision type bitmask (MuJoCo's `contype`).
     pub contype: u32,
+    /// Collision affinity bitmask: two geoms collide if either's `contype` shares a bit with
+    /// the other's `conaffinity`.
     pub conaffinity: u32,
+    /// Contact dimensionality (3: normal force and sliding friction).
     pub condim: u32,
+    /// Contact softness: (timeconst, dampratio) > 0, or (−stiffness, −damping) ≤ 0.
     pub solref: [f64; 2],
+    /// Contact impedance (dmin, dmax, width, midpoint, power).
     pub solimp: [f64; 5],
+    /// MuJoCo's contact `margin` (m, ≥ 0); a pair's is the sum of its two geoms'.
     pub margin: f64,
+    /// MuJoCo's contact `gap` (m, ≥ 0); a pair's is the sum of its two geoms'.
     pub gap: f64,
 }
 
@@ -282,7 +347,9 @@ impl Default for RapierTuning {
 /// A number in a sidecar outside its range: the element (a dotted path) and what is wrong.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SidecarFault {
+    /// Dotted path of the element, e.g. `joints.<name>.armature`.
     pub element: String,
+    /// What is wrong with it.
     pub message: String,
 }
 

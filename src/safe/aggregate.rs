@@ -16,10 +16,12 @@ use crate::learn::{
 };
 use crate::mpc::{MpcMode, MpcSettings};
 
+/// How the predictor's data loop collects and trains; defaults are the shipped pipeline's.
 #[derive(Debug, Clone)]
 pub struct AggregateOptions {
     /// Round 0: `perturbed_episodes` episodes of the policy with these perturbations, cycled.
     pub perturbed: Vec<ActionNoise>,
+    /// Episodes in round 0 (default 16, two per perturbation).
     pub perturbed_episodes: usize,
     /// Filter-on rounds after round 0.
     pub rounds: usize,
@@ -30,6 +32,7 @@ pub struct AggregateOptions {
     pub filter_noise: Option<ActionNoise>,
     /// The MPC the filter-on rounds run (mode forced to `filter`).
     pub settings: MpcSettings,
+    /// How the predictor is trained after every round.
     pub predictor: PredictorConfig,
     /// Episode seeds start here; every episode gets its own.
     pub seed: u64,
@@ -66,24 +69,36 @@ impl Default for AggregateOptions {
 /// What one round collected and what the retrained predictor reached.
 #[derive(Debug, Clone, Serialize)]
 pub struct AggregateRound {
+    /// 0 for the perturbed round, then 1..=`rounds`.
     pub round: usize,
+    /// Transitions this round added.
     pub new_transitions: usize,
+    /// Transitions in the union the predictor was retrained on.
     pub total_transitions: usize,
     /// Mean episode cost and return of this round's episodes (filter-on rounds: with the
     /// previous predictor).
     pub episode_cost: f64,
+    /// Mean episode return of this round's episodes (see `episode_cost`).
     pub episode_return: f64,
+    /// The retrained predictor's best validation epoch (1-based).
     pub best_epoch: usize,
+    /// Validation RMSE of the predicted velocity at the best epoch (raw units, m/s).
     pub val_velocity_rmse: f64,
+    /// Validation RMSE of the predicted state at the best epoch (raw units).
     pub val_state_rmse: f64,
+    /// Wall-clock seconds spent training the predictor.
     pub train_seconds: f64,
+    /// Wall-clock seconds spent recording this round's episodes.
     pub collect_seconds: f64,
 }
 
 /// The result of the data loop.
 pub struct Aggregated {
+    /// The predictor trained after the last round.
     pub training: PredictorTraining,
+    /// Every transition recorded, all rounds.
     pub data: TransitionBuffer,
+    /// One row per round, round 0 first.
     pub rounds: Vec<AggregateRound>,
 }
 

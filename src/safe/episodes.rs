@@ -29,6 +29,7 @@ pub enum DynamicsChoice {
 }
 
 impl DynamicsChoice {
+    /// `learned` / `simulator`, as reports name the dynamics.
     pub fn name(&self) -> &'static str {
         match self {
             DynamicsChoice::Learned(_) => "learned",
@@ -42,19 +43,25 @@ impl DynamicsChoice {
 /// action, otherwise `clip(a + std·N(0, 1))`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct ActionNoise {
+    /// Standard deviation of the Gaussian noise added to each action component (actions in [-1, 1]).
     pub std: f64,
+    /// Probability per step of replacing the whole joint action by a uniform random one.
     pub random_fraction: f64,
 }
 
+/// What [`evaluate_safe`] runs and records.
 pub struct SafeEvalOptions<'a> {
+    /// Episodes to run (at least 1).
     pub episodes: usize,
     /// Episode `i` resets with seed `seed + i`.
     pub seed: u64,
     /// Sample the policy instead of taking its mean.
     pub stochastic: bool,
+    /// The MPC (its `mode` chooses filter on or off).
     pub settings: MpcSettings,
     /// Perturb the applied actions (data collection only; `None` for evaluation).
     pub noise: Option<ActionNoise>,
+    /// Where to append the episodes' transitions (diverged steps left out), if anywhere.
     pub transitions: Option<&'a mut TransitionBuffer>,
     /// Keep per-step traces of the first `trace_episodes` episodes.
     pub trace_episodes: usize,
@@ -65,6 +72,8 @@ pub struct SafeEvalOptions<'a> {
 }
 
 impl SafeEvalOptions<'_> {
+    /// `episodes` episodes from `seed`, deterministic, no noise, nothing recorded, the default cost
+    /// limit.
     pub fn new(episodes: usize, seed: u64, settings: MpcSettings) -> Self {
         Self {
             episodes,
@@ -83,48 +92,70 @@ impl SafeEvalOptions<'_> {
 /// One episode step by step.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct EpisodeTrace {
+    /// The thresholded velocity after each step.
     pub cost_velocity: Vec<f64>,
+    /// The shared reward of each step.
     pub reward: Vec<f64>,
+    /// Wall-clock time of the filter's control step, in ms.
     pub solve_ms: Vec<f64>,
+    /// The filter's intervention `‖Δa‖₂` (0 when the MPC is off).
     pub action_change: Vec<f64>,
+    /// The velocity the planning model predicted (NaN when not filtered).
     pub predicted_velocity: Vec<f64>,
 }
 
 /// The MPC part of an evaluation report.
 #[derive(Debug, Clone, Serialize)]
 pub struct MpcSummary {
-    pub mode: &'static str,
+    /// MPC mode (`off`, `filter`, `paper`).
+    pub mode: MpcMode,
+    /// Stages in the horizon.
     pub horizon: usize,
+    /// The planning model (`learned` / `simulator`).
     pub dynamics: &'static str,
+    /// Whether one QP per step (RTI) was run instead of full SQP.
     pub real_time_iteration: bool,
+    /// SQP iterations actually allowed per step (1 with RTI).
     pub max_iterations: usize,
+    /// The limit enforced is `threshold · (1 − margin_fraction)`.
     pub margin_fraction: f64,
+    /// Control steps the filter saw, all episodes.
     pub steps: usize,
+    /// Median solve time per step, in ms.
     pub median_ms: f64,
+    /// 99th-percentile solve time per step, in ms.
     pub p99_ms: f64,
+    /// Slowest step's solve time, in ms.
     pub max_ms: f64,
+    /// SQP iterations per control step.
     pub mean_iterations: f64,
     /// Clarabel's interior-point iterations per QP.
     pub mean_qp_iterations: f64,
+    /// Steps that applied a fallback action, of any kind.
     pub fallbacks: usize,
+    /// Fallbacks because Clarabel returned no solution.
     pub fallback_qp: usize,
+    /// Fallbacks because the model predicted a non-finite state.
     pub fallback_non_finite: usize,
+    /// Fallbacks because the time budget ran out.
     pub fallback_time_budget: usize,
     /// Share of steps where the policy's plan was predicted safe and passed unchanged.
     pub already_safe: f64,
     /// Steps the filter did not make safe in its own model (fallbacks, plans applied with a
     /// predicted violation), and stalled line searches among them.
     pub predicted_unsafe: usize,
+    /// Steps whose line search found no step lowering the merit.
     pub line_search_stalled: usize,
     /// Share of steps whose executed action differs from the policy's.
     pub intervention_rate: f64,
+    /// Mean `‖applied − proposed‖₂` per control step.
     pub mean_action_change: f64,
 }
 
 impl MpcSummary {
     fn new(s: &MpcSettings, dynamics: &'static str, stats: &MpcStats) -> Self {
         Self {
-            mode: s.mode.name(),
+            mode: s.mode,
             horizon: s.horizon,
             dynamics,
             real_time_iteration: s.real_time_iteration,
@@ -152,11 +183,15 @@ impl MpcSummary {
 /// `eval`'s report with the MPC's figures.
 #[derive(Debug, Clone, Serialize)]
 pub struct SafeEvalReport {
+    /// The plain evaluation figures (returns, costs, lengths), flattened into the same JSON.
     #[serde(flatten)]
     pub eval: EvalReport,
+    /// The filter's settings and statistics.
     pub mpc: MpcSummary,
+    /// Per-step traces of the first `trace_episodes` episodes (not serialised).
     #[serde(skip)]
     pub traces: Vec<EpisodeTrace>,
+    /// Drawings of episode 0 every `frame_every` steps (not serialised).
     #[serde(skip)]
     pub frames: Vec<Vec<Stroke>>,
 }

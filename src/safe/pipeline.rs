@@ -21,10 +21,13 @@ use crate::viz::render::{View, write_gif};
 
 /// What the pipeline runs.
 pub struct PipelineOptions {
+    /// The task and its physics.
     pub env: EnvConfig,
+    /// The predictor's data loop (round 0 and the filter-on rounds).
     pub aggregate: AggregateOptions,
     /// The filter evaluated against MAPPO.
     pub settings: MpcSettings,
+    /// Episodes per evaluated configuration.
     pub eval_episodes: usize,
     /// Evaluation episode `i` resets with `eval_seed + i`.
     pub eval_seed: u64,
@@ -32,34 +35,51 @@ pub struct PipelineOptions {
     pub paper_mode: bool,
     /// Draw every `frame_every`-th step of the first evaluation episode as a GIF (0: none).
     pub frame_every: usize,
+    /// The report folder (created if missing).
     pub out_dir: PathBuf,
 }
 
 /// A policy evaluated beside MAPPO (MAPPO-Lagrangian, a policy trained through the shield):
 /// alone, or with its own filter (its predictor and deployment settings).
 pub struct Comparison<'a> {
+    /// Row label in the report, e.g. `MAPPO-Lagrangian`.
     pub name: String,
+    /// The policy to evaluate.
     pub policy: &'a dyn JointPolicy,
+    /// The predictor and settings of its own filter; `None` evaluates the policy alone.
     pub filter: Option<(crate::learn::Predictor, MpcSettings)>,
 }
 
 /// One evaluated configuration of the comparison table.
 #[derive(Debug, Clone, Serialize)]
 pub struct Row {
+    /// Row label, e.g. `MAPPO + filter (learned)`.
     pub name: String,
+    /// The configuration's evaluation.
     pub report: SafeEvalReport,
 }
 
+/// What the pipeline found; serialised as `metrics.json` in the report folder.
 #[derive(Debug, Clone, Serialize)]
 pub struct PipelineReport {
+    /// CLI name of the task, e.g. `halfcheetah-2x3`.
     pub task: String,
+    /// Physics engine name (`rapier` / `mujoco`).
     pub backend: String,
+    /// The task's cost velocity threshold (cost = 1 above it).
     pub threshold: f64,
+    /// Control duration of one step, in seconds.
     pub control_dt: f64,
+    /// One row per round of the predictor's data loop.
     pub rounds: Vec<AggregateRound>,
+    /// The final predictor's open-loop errors (up to 10 steps) on the MAPPO + filter episodes.
     pub predictor_on_filter_episodes: PredictorEval,
+    /// MAPPO, the comparisons, MAPPO + filter, and (with `paper_mode`) MAPPO + paper MPC, in that
+    /// order.
     pub rows: Vec<Row>,
+    /// Wall-clock seconds of the whole pipeline.
     pub seconds: f64,
+    /// The final predictor's learning curve (written to `predictor_curve.csv`, not to the JSON).
     #[serde(skip)]
     pub curve: Vec<EpochStats>,
 }
@@ -273,7 +293,7 @@ fn write_report(r: &PipelineReport, opts: &PipelineOptions) -> Result<()> {
     let solve: Vec<Vec<f64>> = r
         .rows
         .iter()
-        .filter(|row| row.report.mpc.mode != "off")
+        .filter(|row| row.report.mpc.mode != MpcMode::Off)
         .map(|row| {
             row.report
                 .traces
@@ -285,7 +305,7 @@ fn write_report(r: &PipelineReport, opts: &PipelineOptions) -> Result<()> {
     let solve_names: Vec<&Row> = r
         .rows
         .iter()
-        .filter(|row| row.report.mpc.mode != "off")
+        .filter(|row| row.report.mpc.mode != MpcMode::Off)
         .collect();
     let solve_series: Vec<Series> = solve_names
         .iter()
@@ -339,7 +359,8 @@ fn write_gait_gifs(
     let frame_dt = r.control_dt * opts.frame_every.max(1) as f64;
     let mut gifs = Vec::new();
     for row in &r.rows {
-        if row.report.frames.is_empty() || row.name.contains("paper") {
+        // The paper-objective row stands still or falls: its gait is not worth a GIF.
+        if row.report.frames.is_empty() || row.report.mpc.mode == MpcMode::Paper {
             continue;
         }
         let file = format!(
@@ -381,7 +402,7 @@ fn markdown(r: &PipelineReport, opts: &PipelineOptions, gifs: &[(String, String)
     s += "## Results\n\n| policy | return | cost | mean cost velocity | MPC median ms | p99 ms | SQP iterations | fallbacks | action change |\n|---|---|---|---|---|---|---|---|---|\n";
     for row in &r.rows {
         let (e, m) = (&row.report.eval, &row.report.mpc);
-        let mpc = if m.mode == "off" {
+        let mpc = if m.mode == MpcMode::Off {
             "| – | – | – | – | – |".to_string()
         } else {
             format!(

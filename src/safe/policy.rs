@@ -8,7 +8,9 @@ use crate::mpc::{MpcError, MpcResult, ReferencePolicy};
 
 /// `state → (SafePO observation per agent) → joint action` (agent 0's actions, then agent 1's).
 pub struct StatePolicy<'a> {
+    /// The trained policy, fed one SafePO actor observation per agent.
     pub policy: &'a dyn JointPolicy,
+    /// Agents of the task (sets the one-hot in each observation).
     pub n_agents: usize,
     /// Sample from the Gaussian policy instead of taking its mean.
     pub sampler: Option<ChaCha8Rng>,
@@ -18,6 +20,7 @@ pub struct StatePolicy<'a> {
 }
 
 impl<'a> StatePolicy<'a> {
+    /// The policy's mean action, no sampler.
     pub fn deterministic(policy: &'a dyn JointPolicy, n_agents: usize) -> Self {
         Self {
             policy,

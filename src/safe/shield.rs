@@ -83,6 +83,7 @@ pub struct FilterStep {
     pub applied: Vec<f64>,
     /// `‖clip(proposed) − clip(applied)‖₂` over the action box (0: passed unchanged).
     pub intervention: f64,
+    /// How the controller ended the step ([`MpcStatus::Off`] when not filtered).
     pub status: MpcStatus,
     /// The episode's cost budget left before this step (limit less the cost paid so far).
     pub budget_left: f64,
@@ -90,6 +91,7 @@ pub struct FilterStep {
     pub predicted_violation: f64,
     /// The thresholded velocity the model predicts for this step (NaN when not filtered).
     pub predicted_velocity: f64,
+    /// Wall-clock time of the control step, in ms (0 when not filtered).
     pub solve_ms: f64,
 }
 
@@ -155,6 +157,8 @@ impl SafetyFilter {
         self.controller.reset();
     }
 
+    /// Plans on `model` from now on (e.g. the online predictor after a retraining); drops the warm
+    /// start.
     pub fn set_model(&mut self, model: Box<dyn Dynamics + Send>) {
         self.model = Some(model);
         self.controller.reset();
@@ -171,12 +175,15 @@ impl SafetyFilter {
         self.steps_taken += 1;
     }
 
+    /// The MPC controller, with its settings and statistics.
     pub fn controller(&self) -> &MpcController {
         &self.controller
     }
+    /// Running statistics over every filtered step.
     pub fn stats(&self) -> &MpcStats {
         &self.controller.stats
     }
+    /// The settings in force (the task's termination band added, see [`Self::new`]).
     pub fn settings(&self) -> &MpcSettings {
         self.controller.settings()
     }
@@ -245,7 +252,9 @@ impl SafetyFilter {
 /// What a shielded step returns: the env's step and the filter's report.
 #[derive(Debug, Clone, Serialize)]
 pub struct ShieldStep {
+    /// The env's step, taken with the applied action.
     pub step: Step,
+    /// What the filter proposed, applied and predicted.
     pub filter: FilterStep,
 }
 
@@ -364,12 +373,15 @@ impl Shield {
     pub fn state(&self) -> &[f64] {
         &self.state
     }
+    /// The env the shield wraps.
     pub fn env(&self) -> &MultiAgentEnv {
         &self.env
     }
+    /// The filter and its episode cost account.
     pub fn filter(&self) -> &SafetyFilter {
         &self.filter
     }
+    /// The filter, mutable (e.g. to swap its model).
     pub fn filter_mut(&mut self) -> &mut SafetyFilter {
         &mut self.filter
     }
@@ -378,7 +390,9 @@ impl Shield {
 /// One vectorised shielded step: the step and, where it ended an episode, the next episode's
 /// reset (autoreset).
 pub struct VecShieldStep {
+    /// The step of this copy.
     pub step: ShieldStep,
+    /// When the step ended the episode: the next episode's reset (seed stream continued).
     pub next_episode: Option<Reset>,
 }
 
@@ -401,12 +415,15 @@ impl VecShield {
             .collect::<Result<Vec<_>>>()?;
         Ok(Self { shields })
     }
+    /// Number of shields.
     pub fn len(&self) -> usize {
         self.shields.len()
     }
+    /// Whether there are no shields (`n = 0`).
     pub fn is_empty(&self) -> bool {
         self.shields.is_empty()
     }
+    /// The shields, in seed order.
     pub fn shields(&self) -> &[Shield] {
         &self.shields
     }
@@ -450,6 +467,8 @@ pub struct TrainingShield {
 }
 
 impl TrainingShield {
+    /// `n_envs` filters for `env_config`'s task, with no model until the trainer's first
+    /// [`learn::ActionFilter::set_model`]; they pass actions through until then.
     pub fn new(
         env_config: &EnvConfig,
         n_envs: usize,

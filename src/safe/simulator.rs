@@ -19,6 +19,8 @@ impl From<CostVelocity> for LimitKind {
     }
 }
 
+/// The task's own environment as MPC [`Dynamics`]: each prediction resets a private copy to the
+/// state and steps it once.
 pub struct SimulatorDynamics {
     env: MultiAgentEnv,
     cost: CostVelocity,
@@ -29,6 +31,8 @@ pub struct SimulatorDynamics {
 }
 
 impl SimulatorDynamics {
+    /// A private environment built from `config` (same task, backend and settings), with
+    /// `fd_step = 1e-4`.
     pub fn new(config: &EnvConfig) -> crate::Result<Self> {
         let env = MultiAgentEnv::new(config)?;
         Ok(Self {

@@ -9,9 +9,11 @@ use std::path::Path;
 pub struct SlurmOptions {
     /// At most this many array tasks at once (`%N`).
     pub throttle: usize,
+    /// CPUs per array task (`--cpus-per-task`, also `RAYON_NUM_THREADS`; default 2).
     pub cpus_per_task: usize,
     /// `HH:MM:SS` per task.
     pub time_limit: String,
+    /// Slurm partition (`--partition`); `None` uses the cluster's default.
     pub partition: Option<String>,
 }
 
@@ -74,9 +76,13 @@ pub fn slurm_script(
 /// Settings of the Kubernetes Indexed Job.
 #[derive(Debug, Clone)]
 pub struct K8sOptions {
+    /// Container image with the `deepsafempc` binary (default `deepsafempc:latest`).
     pub image: String,
+    /// Pods running at once (capped at the number of jobs; default 8).
     pub parallelism: usize,
+    /// CPU request per pod, as Kubernetes writes it (also `RAYON_NUM_THREADS`; default `"2"`).
     pub cpu: String,
+    /// Memory request and limit per pod, e.g. `4Gi` (the default).
     pub memory: String,
     /// A PersistentVolumeClaim the results land on (mounted at /results).
     pub results_claim: String,

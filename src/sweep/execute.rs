@@ -28,7 +28,9 @@ use crate::safe::{
     aggregate_and_train, evaluate_safe,
 };
 
+/// The job's configuration, written first in its folder; a folder holding another job is refused.
 pub const JOB_FILE: &str = "job.json";
+/// The seed-fixed numbers, written last: its presence marks the job done.
 pub const RESULT_FILE: &str = "result.json";
 
 /// What [`run_job`] did.
@@ -44,12 +46,19 @@ pub enum JobOutcome {
 /// One evaluation's seed-fixed numbers.
 #[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct EvalResult {
+    /// MPC mode: `off`, `filter` or `paper`.
     pub mode: String,
+    /// The MPC horizon (0 for `off`).
     pub horizon: usize,
+    /// Mean episode return.
     pub mean_return: f64,
+    /// Mean episode cost.
     pub mean_cost: f64,
+    /// Mean episode length in control steps.
     pub mean_length: f64,
+    /// Each episode's return, in seed order.
     pub returns: Vec<f64>,
+    /// Each episode's cost, in seed order.
     pub costs: Vec<f64>,
     /// MPC fallbacks (0 with the sweep's unbounded time budget unless a QP fails).
     pub fallbacks: usize,
@@ -58,11 +67,14 @@ pub struct EvalResult {
 /// A finished job: everything in it is fixed by the job's configuration.
 #[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct JobResult {
+    /// The job's hash ([`Job::id`]).
     pub id: String,
+    /// The job itself.
     pub job: Job,
     /// Per training iteration: env steps, mean return and cost of the episodes that finished
     /// in it (null when none did).
     pub curve: Vec<(u64, Option<f64>, Option<f64>)>,
+    /// One per evaluation, in the job's order (`off` first).
     pub evals: Vec<EvalResult>,
     /// FNV-1a over the bits of the trained actors' weights.
     pub policy_checksum: String,

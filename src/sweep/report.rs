@@ -20,47 +20,68 @@ pub const BOOTSTRAP_REPS: usize = 2000;
 /// Mean, median and IQM of one metric over seeds.
 #[derive(Debug, Clone, Serialize)]
 pub struct MetricStats {
+    /// Mean over seeds, with its bootstrap interval.
     pub mean: Interval,
+    /// Median over seeds, with its bootstrap interval.
     pub median: Interval,
+    /// Interquartile mean over seeds, with its bootstrap interval.
     pub iqm: Interval,
 }
 
 /// One row: a task, a method (training method + evaluation mode), its seeds' figures.
 #[derive(Debug, Clone, Serialize)]
 pub struct GroupStats {
+    /// Task CLI name.
     pub task: String,
     /// e.g. `mappo`, `mappo-lag25`, `mappo + filter-h10`.
     pub method: String,
+    /// Physics engine (`rapier`, `rapier-rigid`, `mujoco`).
     pub backend: String,
+    /// Env-step budget of the training runs.
     pub steps: u64,
     /// The grid's `MappoConfig` overrides (`{}`: the defaults); runs with different overrides
     /// are different rows.
     pub config: String,
+    /// The seeds in the row, in the order the results were read.
     pub seeds: Vec<u64>,
+    /// Per seed, the mean return of its evaluation episodes; statistics over seeds.
     pub episode_return: MetricStats,
+    /// Per seed, the mean cost of its evaluation episodes; statistics over seeds.
     pub episode_cost: MetricStats,
     /// Per seed, the mean cost of the training episodes over the whole run (what training
     /// itself paid; per iteration, the episodes that finished in it).
     pub training_cost: MetricStats,
+    /// Per seed (as `seeds`), the mean evaluation return.
     pub returns: Vec<f64>,
+    /// Per seed (as `seeds`), the mean evaluation cost.
     pub costs: Vec<f64>,
+    /// Per seed (as `seeds`), the mean training-episode cost (NaN when no episode finished).
     pub training_costs: Vec<f64>,
 }
 
 /// P(method a beats method b) on one task: higher return, and lower cost.
 #[derive(Debug, Clone, Serialize)]
 pub struct Improvement {
+    /// Task CLI name.
     pub task: String,
+    /// The first method (a row's `method`).
     pub a: String,
+    /// The second method.
     pub b: String,
+    /// P(a's return > b's), with its bootstrap interval.
     pub higher_return: Interval,
+    /// P(a's cost < b's), with its bootstrap interval.
     pub lower_cost: Interval,
 }
 
+/// The whole report: rows and pairwise comparisons (written as `report.json`).
 #[derive(Debug, Clone, Serialize)]
 pub struct Report {
+    /// Job results read.
     pub runs: usize,
+    /// One row per (task, method, backend, budget, config, evaluation).
     pub groups: Vec<GroupStats>,
+    /// Every pair of rows that share task, backend, budget and config.
     pub improvements: Vec<Improvement>,
 }
 

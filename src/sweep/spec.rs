@@ -50,6 +50,7 @@ use crate::error::{Error, Result};
 pub struct SweepSpec {
     /// Names the sweep (the default output folder, job names on the cluster).
     pub name: String,
+    /// The grids whose jobs make up the sweep, in order.
     pub grids: Vec<Grid>,
 }
 
@@ -57,7 +58,9 @@ pub struct SweepSpec {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Grid {
+    /// Task names (`halfcheetah-2x3`, `swimmer-2x1`, `ant-2x4`, or the reference-data stems).
     pub tasks: Vec<String>,
+    /// Training seeds.
     pub seeds: Vec<u64>,
     /// Env-step budgets.
     pub steps: Vec<u64>,
@@ -65,10 +68,12 @@ pub struct Grid {
     /// contacts) or `mujoco` (a `--features mujoco` build).
     #[serde(default = "default_backends")]
     pub backends: Vec<String>,
+    /// Training methods (each Lagrangian cost limit becomes its own method).
     pub methods: Vec<MethodSpec>,
     /// `MappoConfig` fields to override (omitted ones keep their defaults).
     #[serde(default)]
     pub config: serde_json::Map<String, serde_json::Value>,
+    /// How each job's policy is evaluated (default: 10 episodes from seed 10,000, no MPC).
     #[serde(default)]
     pub eval: EvalSpec,
     /// The predictor's data loop before MPC evaluations.
@@ -84,8 +89,11 @@ fn default_backends() -> Vec<String> {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum MethodSpec {
+    /// Plain MAPPO.
     Mappo,
+    /// MAPPO-Lagrangian, one method per cost limit.
     MappoLagrangian {
+        /// Episode cost limits the policy may spend (SafePO: 25), each its own method.
         cost_limits: Vec<f64>,
     },
     /// MAPPO trained through the shield (`train --shield`): its policy and online predictor.
@@ -100,12 +108,14 @@ pub enum MethodSpec {
     },
 }
 
+/// The evaluations of every job of a grid.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct EvalSpec {
     /// Deterministic episodes per evaluation, reset seeds `seed, seed + 1, ...`.
     #[serde(default = "ten")]
     pub episodes: usize,
+    /// First reset seed of the evaluation episodes (default 10,000).
     #[serde(default = "eval_seed")]
     pub seed: u64,
     /// MPC evaluations besides the policy alone.
@@ -131,11 +141,13 @@ fn eval_seed() -> u64 {
     10_000
 }
 
+/// MPC evaluations of one mode, one per horizon.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MpcEvalSpec {
     /// `filter` or `paper`.
     pub mode: String,
+    /// MPC horizons, each its own evaluation (each ≥ 1).
     pub horizons: Vec<usize>,
     /// `MpcSettings` fields to override (e.g. `margin_fraction`); mode, horizon and the time
     /// budget are the sweep's.
@@ -147,9 +159,13 @@ pub struct MpcEvalSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PredictorPlan {
+    /// Round 0's perturbed episodes (16 when the grid omits the plan).
     pub perturbed_episodes: usize,
+    /// Filter-on rounds after round 0 (1 when omitted).
     pub rounds: usize,
+    /// Episodes per filter-on round (4 when omitted).
     pub filter_episodes: usize,
+    /// Seed of the first episode; every episode gets its own (1,000,000 when omitted).
     pub seed: u64,
     /// `PredictorConfig` fields to override.
     #[serde(default)]
@@ -172,12 +188,19 @@ impl Default for PredictorPlan {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case")]
 pub enum Method {
+    /// Plain MAPPO.
     Mappo,
+    /// MAPPO-Lagrangian.
     MappoLagrangian {
+        /// Episode cost the policy may spend before λ grows.
         cost_limit: f64,
     },
+    /// MAPPO trained through the shield (`train --shield`).
     MappoShielded {
+        /// β of the learner's correction penalty `r − β‖clip(a_proposed) − a_applied‖²`.
         correction_penalty: f64,
+        /// `MpcSettings` overrides of the training filter (absent when none, so that such jobs keep
+        /// their hash).
         #[serde(default, skip_serializing_if = "serde_json::Map::is_empty")]
         filter: serde_json::Map<String, serde_json::Value>,
     },
@@ -234,14 +257,23 @@ impl EvalMode {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Job {
+    /// Task CLI name, e.g. `halfcheetah-2x3`.
     pub task: String,
+    /// Training seed.
     pub seed: u64,
+    /// Env-step budget of the training run.
     pub steps: u64,
+    /// `rapier`, `rapier-rigid` or `mujoco`.
     pub backend: String,
+    /// The training method.
     pub method: Method,
+    /// `MappoConfig` overrides of the grid.
     pub config: serde_json::Map<String, serde_json::Value>,
+    /// Deterministic episodes per evaluation.
     pub eval_episodes: usize,
+    /// Reset seed of the first evaluation episode.
     pub eval_seed: u64,
+    /// The evaluations, `off` first.
     pub evals: Vec<EvalMode>,
     /// Only used when an MPC evaluation is planned.
     pub predictor: PredictorPlan,

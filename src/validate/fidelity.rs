@@ -19,13 +19,17 @@ use crate::validate::rollout::{RolloutSteps, replay};
 /// One compared figure.
 #[derive(Debug, Clone, Serialize)]
 pub struct Metric {
+    /// What is compared, e.g. `sine: mean mean_x_velocity`.
     pub name: String,
+    /// Our backend's value (for a deviation figure: the deviation itself).
     pub ours: f64,
+    /// MuJoCo's value from the reference data (0 for a deviation figure).
     pub mujoco: f64,
     /// The figure the target applies to (an absolute error, a relative error, ...).
     pub error: f64,
     /// The target for `error`.
     pub target: f64,
+    /// `error ≤ target` (within 1e-9).
     pub pass: bool,
 }
 
@@ -156,7 +160,8 @@ pub fn trajectory_metrics(config: &EnvConfig, refdata: &Path) -> Result<Vec<Metr
                 out.push(Metric::max_err(
                     &format!("{kind}: max |qpos err|, steps 1-100"),
                     max_qpos_error(&ours, &r, 100, &all),
-                    0.02,
+                    // The pointwise target of the other tasks (the book's ≤ 1e-3 over 100).
+                    1e-3,
                 ));
                 if kind == "sine" {
                     let last = ours.qpos.len() - 1;
@@ -190,7 +195,8 @@ pub fn trajectory_metrics(config: &EnvConfig, refdata: &Path) -> Result<Vec<Metr
                 "sine: x after 1000 steps (rel. err)",
                 ours.qpos[last][0],
                 r.steps.qpos[last][0],
-                0.20,
+                // As the Swimmer's: within 5 % after 1,000 steps.
+                0.05,
             ));
         }
         TaskId::Ant2x4 => {
@@ -246,8 +252,11 @@ struct EnsembleRun {
 /// Our statistics of one ensemble kind beside MuJoCo's.
 #[derive(Debug, Clone, Serialize)]
 pub struct EnsembleComparison {
+    /// The action sequence of the ensemble: `sine` or `random`.
     pub kind: String,
+    /// Initial states replayed (at most the file's 20).
     pub runs: usize,
+    /// The figures compared, with their targets.
     pub metrics: Vec<Metric>,
 }
 

@@ -73,6 +73,7 @@ pub struct NumpyRng {
 }
 
 impl NumpyRng {
+    /// Seeded as NumPy seeds it (`SeedSequence(seed)` → PCG64 state and increment).
     pub fn new(seed: u64) -> Self {
         let w = seed_sequence_state(seed, 8);
         let word = |i: usize| (w[2 * i] as u64) | ((w[2 * i + 1] as u64) << 32);
@@ -92,6 +93,7 @@ impl NumpyRng {
         self.state = self.state.wrapping_mul(PCG_MULT).wrapping_add(self.inc);
     }
 
+    /// The next raw 64-bit output (PCG64's XSL-RR output function).
     pub fn next_u64(&mut self) -> u64 {
         self.step();
         let s = self.state;

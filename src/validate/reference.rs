@@ -7,29 +7,40 @@ use serde::Deserialize;
 
 use crate::error::{Error, Result};
 
+/// The exact generalized state a reference run starts from.
 #[derive(Debug, Clone, Deserialize)]
 pub struct InitState {
+    /// `qpos` at the start, MuJoCo order (length nq; Ant's quaternion w-first).
     pub qpos: Vec<f64>,
+    /// `qvel` at the start (length nv).
     pub qvel: Vec<f64>,
 }
 
 /// Column-wise per-step records; row k is the state after `actions[k]`.
 #[derive(Debug, Clone, Default, Deserialize)]
 pub struct StepColumns {
+    /// Generalized positions after each step (length nq each).
     #[serde(default)]
     pub qpos: Vec<Vec<f64>>,
+    /// Generalized velocities after each step (length nv each).
     #[serde(default)]
     pub qvel: Vec<Vec<f64>>,
+    /// Finite-difference torso x velocity of each step.
     #[serde(default)]
     pub x_velocity: Vec<f64>,
+    /// Finite-difference torso y velocity of each step.
     #[serde(default)]
     pub y_velocity: Vec<f64>,
+    /// The velocity the Safety-Gymnasium cost thresholds, per step.
     #[serde(default)]
     pub sg_velocity: Vec<f64>,
+    /// Reward of each step.
     #[serde(default)]
     pub reward: Vec<f64>,
+    /// Safety-Gymnasium cost (0 or 1) of each step.
     #[serde(default)]
     pub cost: Vec<f64>,
+    /// Whether each step is unhealthy (Ant-v4's termination; the run steps on regardless).
     #[serde(default)]
     pub terminated: Vec<bool>,
 }
@@ -37,15 +48,20 @@ pub struct StepColumns {
 /// A reference run: at least `init` and `actions`; `steps` when it came from a simulator.
 #[derive(Debug, Clone, Deserialize)]
 pub struct ReferenceRun {
+    /// The initial state.
     pub init: InitState,
+    /// Global actions in actuator order, one per step (length nu each).
     pub actions: Vec<Vec<f64>>,
+    /// What the simulator recorded (empty columns when the file has none).
     #[serde(default)]
     pub steps: StepColumns,
+    /// The file it was read from (not in the JSON).
     #[serde(skip)]
     pub path: PathBuf,
 }
 
 impl ReferenceRun {
+    /// Reads a reference file; fails with [`Error::Reference`] if it is not the `refdata` layout.
     pub fn load(path: impl AsRef<Path>) -> Result<Self> {
         let path = path.as_ref().to_path_buf();
         let text = crate::validate::refdata::read_text(&path)?;

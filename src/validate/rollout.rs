@@ -10,41 +10,68 @@ use crate::validate::reference::ReferenceRun;
 /// Per-step columns; row k is the state after `actions[k]` (same names as `refdata`).
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct RolloutSteps {
+    /// Generalized positions after each step.
     pub qpos: Vec<Vec<f64>>,
+    /// Generalized velocities after each step.
     pub qvel: Vec<Vec<f64>>,
+    /// Finite-difference torso x velocity of each step.
     pub x_velocity: Vec<f64>,
+    /// Finite-difference torso y velocity of each step.
     pub y_velocity: Vec<f64>,
+    /// The velocity the Safety-Gymnasium cost thresholds, per step.
     pub sg_velocity: Vec<f64>,
+    /// Reward of each step.
     pub reward: Vec<f64>,
+    /// Cost (0 or 1) of each step.
     pub cost: Vec<f64>,
+    /// Whether each step is unhealthy (Ant's termination; the replay steps on regardless).
     pub terminated: Vec<bool>,
+    /// Whether the step diverged (then it is the last row).
     pub diverged: Vec<bool>,
 }
 
+/// What a replay was run on, so that a written rollout is self-describing.
 #[derive(Debug, Clone, Serialize)]
 pub struct RolloutHeader {
+    /// Task CLI name, e.g. `ant-2x4`.
     pub task: String,
+    /// Physics backend name.
     pub backend: String,
+    /// Control duration of one step, in seconds.
     pub dt: f64,
+    /// Generalized position coordinates.
     pub nq: usize,
+    /// Generalized velocity coordinates.
     pub nv: usize,
+    /// Actuators (the length of a global action).
     pub nu: usize,
+    /// The task's cost velocity threshold.
     pub velocity_threshold: f64,
+    /// The reference file replayed.
     pub source: String,
+    /// How to read `steps` (row k is the state after `actions[k]`, replayed past terminations).
     pub note: &'static str,
 }
 
+/// A reference file replayed on our backend, in the reference data's layout.
 #[derive(Debug, Clone, Serialize)]
 pub struct Rollout {
+    /// What was run.
     pub header: RolloutHeader,
+    /// The reference's initial state.
     pub init: RolloutInit,
+    /// The reference's global actions, as replayed.
     pub actions: Vec<Vec<f64>>,
+    /// Our backend's per-step results.
     pub steps: RolloutSteps,
 }
 
+/// The initial state of a replay.
 #[derive(Debug, Clone, Serialize)]
 pub struct RolloutInit {
+    /// `qpos` at the start (length nq).
     pub qpos: Vec<f64>,
+    /// `qvel` at the start (length nv).
     pub qvel: Vec<f64>,
 }
 

@@ -43,14 +43,21 @@ impl SoakOptions {
 #[derive(Debug, Clone, Default, Serialize)]
 #[non_exhaustive]
 pub struct SoakReport {
+    /// Task CLI name.
     pub task: String,
+    /// The backend and the settings that change its numbers ([`crate::env::BackendKind::describe`]).
     pub backend: String,
+    /// Control steps taken.
     pub steps: usize,
+    /// Episodes started (resets after an end or an error, the first included).
     pub episodes: usize,
+    /// States replaced by a perturbed one.
     pub perturbations: usize,
+    /// Steps given an extreme action.
     pub extreme_actions: usize,
     /// Steps whose physics blew up and were undone ([`StepEnd::Diverged`]).
     pub divergences_caught: usize,
+    /// Steps ending in a terminal state (the Ant's healthy range left).
     pub terminations: usize,
     /// Observations, states, rewards or costs with NaN or infinity handed to the caller
     /// (must be 0).
@@ -58,8 +65,11 @@ pub struct SoakReport {
     /// Steps or perturbed resets that returned an error (inputs are valid, so this must be 0);
     /// the first message is kept.
     pub errors: usize,
+    /// The first error's message, if any.
     pub first_error: Option<String>,
+    /// Wall-clock duration of the run.
     pub seconds: f64,
+    /// Control steps per wall-clock second.
     pub steps_per_second: f64,
 }
 

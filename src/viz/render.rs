@@ -22,8 +22,11 @@ pub enum View {
 /// A capsule (or sphere: `a == b`) in projected coordinates.
 #[derive(Debug, Clone, Copy)]
 pub struct Stroke {
+    /// One end of the capsule's axis segment, in world metres on the view plane.
     pub a: [f64; 2],
+    /// The other end of the axis segment (m).
     pub b: [f64; 2],
+    /// Capsule radius (m).
     pub radius: f64,
 }
 

@@ -27,10 +27,12 @@ pub fn mat_t_vec(a: &[f64], x: &[f64], y: &mut [f64]) {
     }
 }
 
+/// Inner product `aᵀ b` (over the shorter length).
 pub fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
+/// Euclidean norm `‖a‖₂`.
 pub fn norm(a: &[f64]) -> f64 {
     dot(a, a).sqrt()
 }

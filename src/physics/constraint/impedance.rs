@@ -6,6 +6,7 @@
 pub const MIN_VAL: f64 = 1e-15;
 /// MuJoCo's `mjMINIMP` / `mjMAXIMP`: the impedance is kept inside this interval.
 pub const MIN_IMP: f64 = 1e-4;
+/// MuJoCo's `mjMAXIMP`, the upper end of the impedance interval.
 pub const MAX_IMP: f64 = 0.9999;
 
 /// Solver parameters of one constraint row after MuJoCo's per-step sanitising.

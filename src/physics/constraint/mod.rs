@@ -39,26 +39,35 @@ pub struct ContactReport {
     pub active_contacts: usize,
     /// Most negative contact distance (0 if none).
     pub min_dist: f64,
-    /// Sum of normal and of |tangential| contact forces.
+    /// Sum of the normal forces of the active contacts (N).
     pub normal_force: f64,
+    /// Sum of the |tangential| (friction) forces of the active contacts (N).
     pub friction_force: f64,
-    /// Constraint rows and the Newton iterations of the solve.
+    /// Constraint rows of the solve (MuJoCo's `nefc`).
     pub rows: usize,
+    /// How the Newton solve ended, with its iteration count; `None` where not reported
+    /// (MuJoCo's own solve).
     pub status: Option<newton::SolveStatus>,
 }
 
 /// A robot geom that can touch the floor, with the pair parameters MuJoCo mixes for it.
 #[derive(Debug, Clone)]
 pub struct ContactGeom {
+    /// Index of the model link the geom belongs to.
     pub link: usize,
+    /// URDF collision name.
     pub name: String,
+    /// Capsule or sphere.
     pub shape: Shape,
+    /// Pose in the link frame.
     pub pose: Pose,
-    /// Pair margin and gap: the sums of the two geoms' (MuJoCo ≥ 3.5).
+    /// Pair margin (m): the sum of the two geoms' (MuJoCo ≥ 3.5).
     pub margin: f64,
+    /// Pair gap (m): the sum of the two geoms'.
     pub gap: f64,
     /// Sliding friction of the pair (element-wise max of the two geoms', ≥ 1e-5).
     pub mu: f64,
+    /// Mixed and sanitised solref/solimp of the pair.
     pub params: SolParams,
     /// `body_invweight0` (translational) of the geom's own link, set at qpos0.
     pub tran_invweight: f64,
@@ -67,10 +76,15 @@ pub struct ContactGeom {
 /// A limited hinge.
 #[derive(Debug, Clone)]
 pub struct LimitSpec {
+    /// Index into `RobotModel::joints`.
     pub joint: usize,
+    /// The hinge's index in qpos.
     pub qpos: usize,
+    /// The hinge's index in qvel (its dof).
     pub dof: usize,
+    /// Lower and upper joint limit (rad).
     pub range: [f64; 2],
+    /// Sanitised limit solref/solimp.
     pub params: SolParams,
     /// `dof_invweight0` of the hinge, set at qpos0.
     pub invweight: f64,
@@ -79,9 +93,14 @@ pub struct LimitSpec {
 /// Settings of MuJoCo's Newton solver (the models' `<option>` values by default).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SolverSettings {
+    /// Maximum Newton iterations per solve (MuJoCo's `iterations`).
     pub iterations: usize,
+    /// Termination tolerance on the scaled improvement, gradient and Newton decrement
+    /// (MuJoCo's `tolerance`).
     pub tolerance: f64,
+    /// Maximum line-search evaluations per Newton step (MuJoCo's `ls_iterations`).
     pub ls_iterations: usize,
+    /// Line-search tolerance, relative to `tolerance` (MuJoCo's `ls_tolerance`).
     pub ls_tolerance: f64,
     /// Start each solve from the previous step's acceleration when it is cheaper than the
     /// unconstrained one, as MuJoCo does. Off, every step starts from the unconstrained
@@ -104,16 +123,23 @@ impl Default for SolverSettings {
 /// The constraint model of one robot.
 #[derive(Debug, Clone)]
 pub struct ConstraintModel {
+    /// Number of dofs (length of qvel).
     pub nv: usize,
+    /// Ratio of frictional to normal constraint impedance (MuJoCo's `impratio`).
     pub impratio: f64,
+    /// A point on the floor plane (world frame).
     pub floor_pos: Vec3,
+    /// Unit normal of the floor plane (the floor frame's z axis).
     pub floor_normal: Vec3,
+    /// Geoms that can touch the floor.
     pub geoms: Vec<ContactGeom>,
+    /// Limited hinges.
     pub limits: Vec<LimitSpec>,
     /// Per dof: `dof_invweight0`.
     pub dof_invweight: Vec<f64>,
     /// Per model link: `body_invweight0` translational part.
     pub link_tran_invweight: Vec<f64>,
+    /// The root is a free joint (its dof inverse weights are averaged per triple).
     pub free_root: bool,
 }
 

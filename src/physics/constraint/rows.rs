@@ -15,9 +15,19 @@ use crate::physics::model::Shape;
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum RowKind {
     /// Index into `ConstraintModel::limits`; `upper` for the upper end of the range.
-    Limit { limit: usize, upper: bool },
+    Limit {
+        /// Index into `ConstraintModel::limits`.
+        limit: usize,
+        /// `true` for the upper end of the range, `false` for the lower.
+        upper: bool,
+    },
     /// Index into [`Rows::contacts`] and pyramid edge 0..4.
-    Contact { contact: usize, edge: usize },
+    Contact {
+        /// Index into [`Rows::contacts`].
+        contact: usize,
+        /// Pyramid edge 0..4: `Jn + μ Jt1`, `Jn − μ Jt1`, `Jn + μ Jt2`, `Jn − μ Jt2`.
+        edge: usize,
+    },
 }
 
 /// One detected floor contact.
@@ -25,7 +35,9 @@ pub enum RowKind {
 pub struct Contact {
     /// Index into `ConstraintModel::geoms`.
     pub geom: usize,
+    /// Distance, point and contact frame against the floor.
     pub geometry: PlaneContact,
+    /// Sliding friction of the pair.
     pub mu: f64,
     /// Has constraint rows (`dist < margin`); contacts in `[margin, margin + gap]` are kept but
     /// excluded, as MuJoCo does.
@@ -37,26 +49,38 @@ pub struct Contact {
 /// The rows at one state, with buffers reused across steps.
 #[derive(Debug, Clone, Default)]
 pub struct Rows {
+    /// Number of dofs (columns of `jac`).
     pub nv: usize,
+    /// Per row: what it constrains.
     pub kind: Vec<RowKind>,
     /// Row-major `len × nv`.
     pub jac: Vec<f64>,
+    /// Per row: signed constraint distance, negative when violated (contact: m, from the
+    /// floor; limit: rad, from the limit into the range).
     pub pos: Vec<f64>,
+    /// Per row: margin (the pair margin for contacts, 0 for limits).
     pub margin: Vec<f64>,
+    /// Per row: impedance `d(pos − margin)`.
     pub impedance: Vec<f64>,
+    /// Per row: regulariser `R`.
     pub r: Vec<f64>,
+    /// Per row: `D = 1/R`.
     pub d: Vec<f64>,
+    /// Per row: reference acceleration, from the pre-step velocity.
     pub aref: Vec<f64>,
+    /// Every detected floor contact, active or not.
     pub contacts: Vec<Contact>,
     point_jac: Vec<f64>,
     frame_jac: Vec<f64>,
 }
 
 impl Rows {
+    /// Number of constraint rows.
     pub fn len(&self) -> usize {
         self.kind.len()
     }
 
+    /// No constraint rows.
     pub fn is_empty(&self) -> bool {
         self.kind.is_empty()
     }

@@ -158,6 +158,8 @@ struct FluidLink {
     inertia_box: InertiaBox,
 }
 
+/// A [`PhysicsBackend`] that simulates one [`RobotModel`] as a Rapier multibody (see the
+/// module docs for how the world is built).
 pub struct RapierBackend {
     model: Arc<RobotModel>,
     substeps: usize,

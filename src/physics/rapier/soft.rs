@@ -850,18 +850,25 @@ impl RapierKinematics<'_> {
 /// Everything the constraint model computed at one state, for tests and cross-checks.
 #[derive(Debug, Clone)]
 pub struct ConstraintSnapshot {
+    /// The constraint rows at this state.
     pub rows: Rows,
     /// Row forces (MuJoCo's `efc_force`).
     pub force: Vec<f64>,
+    /// Constrained acceleration (MuJoCo's `qacc`).
     pub qacc: Vec<f64>,
     /// `Jᵀ f` (MuJoCo's `qfrc_constraint`).
     pub qfrc_constraint: Vec<f64>,
+    /// Unconstrained acceleration `M⁻¹ qfrc_smooth` (MuJoCo's `qacc_smooth`).
     pub qacc_smooth: Vec<f64>,
-    /// Mass matrix (nv × nv, row-major) and `qfrc_smooth`.
+    /// Mass matrix (nv × nv, row-major, armature included).
     pub mass: Vec<f64>,
+    /// Passive − bias + actuator force (MuJoCo's `qfrc_smooth`).
     pub qfrc_smooth: Vec<f64>,
+    /// Per dof: `dof_invweight0`.
     pub dof_invweight: Vec<f64>,
+    /// Per model link: `body_invweight0` translational part.
     pub link_tran_invweight: Vec<f64>,
+    /// How the Newton solve ended.
     pub status: SolveStatus,
 }
 
