@@ -121,6 +121,7 @@ python-side-by-side: python ## beside MaMuJoCo 1.2.2 / mujoco 2.3.3 and 1.4.2 / 
 
 results:       ## re-measure the JSON the generated tables render (fidelity ~1 min; python-bench ~1 min; the side-by-side ~2 min), then render them
 	cargo run --release -- fidelity --json > docs/results/fidelity.json
+	cargo run --release -- bench --repeat 3 --json > docs/results/bench.json
 	$(MAKE) python-bench python-side-by-side
 	$(MAKE) tables
 

@@ -6,6 +6,7 @@ NAME picks its renderer:
     shielded-table   assets/policies/<task>-shielded/eval{,_filter}.json   (tools/ship_shielded.sh)
     python-bench     docs/results/python-bench*.json                      (make python-bench)
     fidelity-pointwise     docs/results/fidelity.json                     (deepsafempc fidelity --json)
+    bench-rapier           docs/results/bench.json        (deepsafempc bench --repeat 3 --json)
     mamujoco-side-by-side  docs/results/mamujoco-side-by-side*.json,
                      mujoco317-replay-of-*.json                           (make python-side-by-side)
 
@@ -61,6 +62,21 @@ def fidelity_pointwise():
     return "\n".join(rows)
 
 
+def bench_rapier():
+    with open(os.path.join(ROOT, "docs", "results", "bench.json")) as f:
+        r = json.load(f)
+    rows = [
+        "| task | backend | 1 env: best (median) steps/s | vector env: best (median) steps/s | envs / threads | runs |",
+        "|---|---|---|---|---|---|",
+    ]
+    for t in r["tasks"]:
+        rows.append(
+            f"| {t['task']} | {t['backend']} | {t['single_env_steps_per_s']:,.0f} ({t['single_env_median']:,.0f}) | "
+            f"{t['vector_env_steps_per_s']:,.0f} ({t['vector_env_median']:,.0f}) | {t['envs']} / {t['threads']} | {t['repeats']} |"
+        )
+    return "\n".join(rows)
+
+
 def side_by_side():
     rows = [
         "| MaMuJoCo stack | task (their env) | agents' actuators (ours / theirs, by joint) | local obs size | obs max abs diff (unit quaternion) | one step: qpos / qvel max abs diff | MuJoCo 3.17 on their XML: vs them / vs ours (qpos) |",
@@ -85,7 +101,8 @@ def side_by_side():
 
 
 RENDERERS = {"shielded-table": shielded_table.table, "python-bench": python_bench,
-             "mamujoco-side-by-side": side_by_side, "fidelity-pointwise": fidelity_pointwise}
+             "mamujoco-side-by-side": side_by_side, "fidelity-pointwise": fidelity_pointwise,
+             "bench-rapier": bench_rapier}
 MARKED = re.compile(r"(<!-- ([a-z-]+):begin -->\n)(.*?)(<!-- \2:end -->)", re.S)
 
 

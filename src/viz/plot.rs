@@ -188,10 +188,21 @@ fn draw_panel(cell: &Area, axis: &XAxis, panel: &Panel) -> Result<()> {
         mesh.x_labels(n.clamp(2, 20));
     }
     mesh.draw().map_err(plot_error)?;
+    // Categorical markers of different series sit side by side around their category, so that
+    // equal values do not hide each other.
+    let markers = panel.series.iter().filter(|s| !s.dashed).count();
+    let mut marker_index = 0;
     for ser in &panel.series {
         let color = parse_color(ser.color);
+        let dodge = if axis.categorical && !ser.dashed && markers > 1 {
+            let k = marker_index as f64 - (markers - 1) as f64 / 2.0;
+            marker_index += 1;
+            0.5 * k / markers as f64
+        } else {
+            0.0
+        };
         let points = |run: Range<usize>| {
-            run.map(|i| (x_at(i), ser.values[i]))
+            run.map(|i| (x_at(i) + dodge, ser.values[i]))
                 .collect::<Vec<(f64, f64)>>()
         };
         for run in finite_runs(ser.values) {
