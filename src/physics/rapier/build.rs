@@ -35,6 +35,25 @@ fn can_collide(ct1: u32, ca1: u32, ct2: u32, ca2: u32) -> bool {
     (ct1 & ca2) != 0 || (ct2 & ca1) != 0
 }
 
+/// Links fused into bodies: for each link, its body and its pose in that body (links fixed to
+/// their parent join the parent's body); for each body, its links.
+struct Fusion {
+    link_body: Vec<(usize, Pose)>,
+    body_links: Vec<Vec<usize>>,
+}
+
+/// How the multibody's DoFs map onto the model's: the root link, each body's multibody link,
+/// the root coordinates' velocity indices and each hinge's.
+struct DofMaps {
+    root_link_id: MultibodyLinkId,
+    body_mb_link: Vec<usize>,
+    root_map: Vec<(usize, usize, f64)>,
+    root_dof_offset: usize,
+    hinge_vel: Vec<usize>,
+}
+
+/// A Rapier world for `model`: bodies, the root and hinge joints of one multibody, colliders
+/// and fluid sources, in that order (steps 1–7 below).
 pub(super) fn build(
     model: Arc<RobotModel>,
     substeps: usize,
@@ -42,6 +61,75 @@ pub(super) fn build(
     settings: &RapierSettings,
 ) -> Result<RapierBackend> {
     let mdl = &*model;
+    let mut world = new_world(mdl, substeps, settings);
+    let fusion = fuse_fixed_links(mdl);
+    let bodies = insert_bodies(&mut world, mdl, &fusion);
+    let ground = world.insert_body(RigidBodyBuilder::fixed().build());
+    let (root_joint, root_map_axes) = root_joint(mdl)?;
+    world
+        .insert_multibody_joint(ground, bodies[0], root_joint)
+        .ok_or_else(|| unsupported(mdl, "root", "Rapier refused the root joint"))?;
+    let mut hinges = insert_hinges(&mut world, mdl, &fusion, &bodies, integrator, settings)?;
+    let dofs = configure_dofs(&mut world, mdl, &bodies, &root_map_axes, &mut hinges)?;
+    let any_contact = insert_colliders(&mut world, mdl, &fusion, &bodies);
+    let fluid = fluid_links(mdl, &fusion);
+    if integrator == RapierIntegrator::Rk4 && (any_contact || mdl.root.kind == RootKind::Free) {
+        return Err(unsupported(
+            mdl,
+            "rapier.integrator",
+            "rk4 needs a contact-free robot with a planar root; use euler (with substeps) instead",
+        ));
+    }
+    // Inverse weights are measured at qpos0 once the world exists (`RapierBackend::new`).
+    let soft_limits = if integrator == RapierIntegrator::Rk4
+        || settings.limits.unwrap_or(mdl.rapier.limits) == RapierLimits::Soft
+    {
+        super::rk4::soft_limits(mdl)
+    } else {
+        Vec::new()
+    };
+
+    // Rapier finalises inserted bodies' mass properties only inside its first step; do it now,
+    // so that a freshly built world (after `set_state`) steps exactly like a running one.
+    for &b in &bodies {
+        let colliders = &world.colliders;
+        world.bodies[b].recompute_mass_properties_from_colliders(colliders);
+    }
+
+    let actuators = mdl
+        .actuators
+        .iter()
+        .map(|a| (a.joint, a.gear, a.ctrlrange))
+        .collect();
+    let n_hinges = hinges.len();
+    Ok(RapierBackend {
+        model: model.clone(),
+        substeps,
+        world,
+        bodies,
+        link_body: fusion.link_body,
+        root_mb_link: dofs.root_link_id.id,
+        body_mb_link: dofs.body_mb_link,
+        root_map: dofs.root_map,
+        root_dof_offset: dofs.root_dof_offset,
+        hinges,
+        hinge_vel: dofs.hinge_vel,
+        actuators,
+        fluid,
+        hinge_torque: vec![0.0; n_hinges],
+        scratch_angles: Vec::with_capacity(n_hinges),
+        scratch_limit: Vec::with_capacity(n_hinges),
+        scratch_twists: Vec::new(),
+        scratch_disp: Vec::new(),
+        integrator,
+        settings: settings.clone(),
+        soft_limits,
+        soft: None,
+    })
+}
+
+/// An empty world with the model's gravity and step, and the solver knobs of `settings`.
+fn new_world(mdl: &RobotModel, substeps: usize, settings: &RapierSettings) -> PhysicsWorld {
     let mut world = PhysicsWorld::new();
     world.gravity = to_vec(mdl.options.gravity);
     world.integration_parameters.dt = mdl.options.timestep / substeps as f64;
@@ -68,8 +156,11 @@ pub(super) fn build(
     if let Some((frequency, damping)) = settings.contact_softness {
         ip.static_contact_softness = SpringCoefficients::new(frequency, damping);
     }
+    world
+}
 
-    // 1. Fuse links that are fixed to their parent into one body each.
+/// 1. Fuses links that are fixed to their parent into one body each.
+fn fuse_fixed_links(mdl: &RobotModel) -> Fusion {
     let mut link_body: Vec<(usize, Pose)> = Vec::with_capacity(mdl.links.len());
     let mut body_links: Vec<Vec<usize>> = Vec::new();
     for (i, link) in mdl.links.iter().enumerate() {
@@ -83,7 +174,20 @@ pub(super) fn build(
             body_links[b].push(i);
         }
     }
+    Fusion {
+        link_body,
+        body_links,
+    }
+}
 
+/// 2. Bodies with the summed mass properties of their links (colliders have zero density), at
+/// their world pose for qpos = 0.
+fn insert_bodies(
+    world: &mut PhysicsWorld,
+    mdl: &RobotModel,
+    fusion: &Fusion,
+) -> Vec<RigidBodyHandle> {
+    let (link_body, body_links) = (&fusion.link_body, &fusion.body_links);
     // World pose of every body at qpos = 0 (the multibody will overwrite them, but starting
     // consistent avoids a spurious first-step correction).
     let mut link_world: Vec<m::Pose> = Vec::with_capacity(mdl.links.len());
@@ -98,9 +202,8 @@ pub(super) fn build(
         link_world.push(w);
     }
 
-    // 2. Bodies with the summed mass properties of their links; colliders have zero density.
     let mut bodies = Vec::with_capacity(body_links.len());
-    for links in &body_links {
+    for links in body_links {
         let mut mprops = MassProperties::default();
         for &l in links {
             let link = &mdl.links[l];
@@ -122,10 +225,13 @@ pub(super) fn build(
             .build();
         bodies.push(world.insert_body(rb));
     }
-    let ground = world.insert_body(RigidBodyBuilder::fixed().build());
+    bodies
+}
 
-    // 3. Root joint to the world.
-    let (root_joint, root_map_axes) = match mdl.root.kind {
+/// 3. The root joint to the world, and for each root coordinate (Rapier axis, rank among the
+/// free DoFs, sign).
+fn root_joint(mdl: &RobotModel) -> Result<(GenericJoint, Vec<(usize, usize, f64)>)> {
+    Ok(match mdl.root.kind {
         RootKind::Planar { normal } => {
             let (n, _) = coordinate_axis(normal).ok_or_else(|| {
                 unsupported(
@@ -194,12 +300,19 @@ pub(super) fn build(
                 .build();
             (joint, Vec::new())
         }
-    };
-    world
-        .insert_multibody_joint(ground, bodies[0], root_joint)
-        .ok_or_else(|| unsupported(mdl, "root", "Rapier refused the root joint"))?;
+    })
+}
 
-    // 4. One revolute multibody joint per hinge.
+/// 4. One revolute multibody joint per hinge.
+fn insert_hinges(
+    world: &mut PhysicsWorld,
+    mdl: &RobotModel,
+    fusion: &Fusion,
+    bodies: &[RigidBodyHandle],
+    integrator: RapierIntegrator,
+    settings: &RapierSettings,
+) -> Result<Vec<HingeDof>> {
+    let link_body = &fusion.link_body;
     let mut hinges = Vec::with_capacity(mdl.joints.len());
     for hinge in &mdl.joints {
         let link = &mdl.links[hinge.link];
@@ -238,9 +351,18 @@ pub(super) fn build(
             springref: hinge.springref,
         });
     }
+    Ok(hinges)
+}
 
-    // 5. Per-DoF damping, armature and friction on the multibody (overwriting Rapier's default
-    //    0.1 angular damping), and the DoF index maps.
+/// 5. Per-DoF damping, armature and friction on the multibody (overwriting Rapier's default 0.1
+/// angular damping), and the DoF index maps; sets each hinge's multibody link.
+fn configure_dofs(
+    world: &mut PhysicsWorld,
+    mdl: &RobotModel,
+    bodies: &[RigidBodyHandle],
+    root_map_axes: &[(usize, usize, f64)],
+    hinges: &mut [HingeDof],
+) -> Result<DofMaps> {
     let root_link_id = *world
         .multibody_joints
         .rigid_body_link(bodies[0])
@@ -302,8 +424,23 @@ pub(super) fn build(
     mb.armature_mut().copy_from_slice(&armature);
     mb.frictions_mut().copy_from_slice(&friction);
     mb.set_self_contacts_enabled(false);
+    Ok(DofMaps {
+        root_link_id,
+        body_mb_link,
+        root_map,
+        root_dof_offset,
+        hinge_vel,
+    })
+}
 
-    // 6. Colliders that can touch the floor, and the floor itself.
+/// 6. Colliders that can touch the floor, and the floor itself; whether there are any.
+fn insert_colliders(
+    world: &mut PhysicsWorld,
+    mdl: &RobotModel,
+    fusion: &Fusion,
+    bodies: &[RigidBodyHandle],
+) -> bool {
+    let link_body = &fusion.link_body;
     let floor = &mdl.floor;
     let mut any_contact = false;
     for (l, link) in mdl.links.iter().enumerate() {
@@ -358,8 +495,12 @@ pub(super) fn build(
         // contacts within one multibody.
         world.insert_collider(col, None);
     }
+    any_contact
+}
 
-    // 7. Fluid drag sources.
+/// 7. Fluid drag sources: every link with an equivalent inertia box.
+fn fluid_links(mdl: &RobotModel, fusion: &Fusion) -> Vec<FluidLink> {
+    let link_body = &fusion.link_body;
     let mut fluid = Vec::new();
     if mdl.options.density > 0.0 || mdl.options.viscosity > 0.0 {
         for (l, link) in mdl.links.iter().enumerate() {
@@ -374,58 +515,5 @@ pub(super) fn build(
             }
         }
     }
-
-    if integrator == RapierIntegrator::Rk4 && (any_contact || mdl.root.kind == RootKind::Free) {
-        return Err(unsupported(
-            mdl,
-            "rapier.integrator",
-            "rk4 needs a contact-free robot with a planar root; use euler (with substeps) instead",
-        ));
-    }
-    // Inverse weights are measured at qpos0 once the world exists (`RapierBackend::new`).
-    let soft_limits = if integrator == RapierIntegrator::Rk4
-        || settings.limits.unwrap_or(mdl.rapier.limits) == RapierLimits::Soft
-    {
-        super::rk4::soft_limits(mdl)
-    } else {
-        Vec::new()
-    };
-
-    // Rapier finalises inserted bodies' mass properties only inside its first step; do it now,
-    // so that a freshly built world (after `set_state`) steps exactly like a running one.
-    for &b in &bodies {
-        let colliders = &world.colliders;
-        world.bodies[b].recompute_mass_properties_from_colliders(colliders);
-    }
-
-    let actuators = mdl
-        .actuators
-        .iter()
-        .map(|a| (a.joint, a.gear, a.ctrlrange))
-        .collect();
-    let n_hinges = hinges.len();
-    Ok(RapierBackend {
-        model: model.clone(),
-        substeps,
-        world,
-        bodies,
-        link_body,
-        root_mb_link: root_link_id.id,
-        body_mb_link,
-        root_map,
-        root_dof_offset,
-        hinges,
-        hinge_vel,
-        actuators,
-        fluid,
-        hinge_torque: vec![0.0; n_hinges],
-        scratch_angles: Vec::with_capacity(n_hinges),
-        scratch_limit: Vec::with_capacity(n_hinges),
-        scratch_twists: Vec::new(),
-        scratch_disp: Vec::new(),
-        integrator,
-        settings: settings.clone(),
-        soft_limits,
-        soft: None,
-    })
+    fluid
 }
