@@ -309,50 +309,9 @@ impl Builder<'_> {
         side.check_numbers()
             .map_err(|f| self.side_err(f.element, f.message))?;
 
-        // The world link is the parent of the root joint and carries nothing.
-        let root_joint = robot
-            .joints
-            .iter()
-            .find(|j| j.name == side.root.joint)
-            .ok_or_else(|| {
-                self.urdf_err(
-                    format!("joint '{}'", side.root.joint),
-                    "root joint named by the sidecar is missing",
-                )
-            })?;
-        if root_joint.child.link != side.root.link {
-            return Err(self.side_err(
-                "root.link",
-                format!(
-                    "root joint '{}' moves link '{}', not '{}'",
-                    root_joint.name, root_joint.child.link, side.root.link
-                ),
-            ));
-        }
-        let world = root_joint.parent.link.clone();
-        if robot.joints.iter().any(|j| j.child.link == world) {
-            return Err(self.urdf_err(
-                format!("link '{world}'"),
-                "the root joint's parent must be the world link",
-            ));
-        }
+        let (root_joint, world) = self.root_joint(&robot, &side)?;
 
-        // Links in URDF order, world excluded; the root link must come first.
-        let mut index: HashMap<&str, usize> = HashMap::new();
-        let link_defs: Vec<&urdf_rs::Link> =
-            robot.links.iter().filter(|l| l.name != world).collect();
-        for (i, l) in link_defs.iter().enumerate() {
-            if index.insert(l.name.as_str(), i).is_some() {
-                return Err(self.urdf_err(format!("link '{}'", l.name), "duplicate link name"));
-            }
-        }
-        if link_defs.first().map(|l| l.name.as_str()) != Some(side.root.link.as_str()) {
-            return Err(self.urdf_err(
-                format!("link '{}'", side.root.link),
-                "the root link must be the first link after the world",
-            ));
-        }
-
+        let (link_defs, index) = self.link_order(&robot, &world, &side)?;
         let root = self.root(root_joint, &side)?;
         let mut links: Vec<Link> = Vec::with_capacity(link_defs.len());
         for l in &link_defs {
@@ -396,70 +355,11 @@ impl Builder<'_> {
             if !finite(&j.origin.xyz.0) || !finite(&j.origin.rpy.0) {
                 return Err(self.urdf_err(&el, "non-finite origin"));
             }
-            match &j.joint_type {
-                urdf_rs::JointType::Fixed => {}
-                urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => {
-                    let axis = j.axis.xyz.0;
-                    let n = norm(axis);
-                    if !(n.is_finite() && n > 1e-9) {
-                        return Err(self.urdf_err(&el, "axis must be a non-zero finite vector"));
-                    }
-                    let extra = side.joints.get(&j.name).ok_or_else(|| {
-                        self.side_err(
-                            format!("joints.{}", j.name),
-                            "missing parameters for this hinge",
-                        )
-                    })?;
-                    let limit = if j.joint_type == urdf_rs::JointType::Revolute {
-                        if !(j.limit.lower.is_finite()
-                            && j.limit.upper.is_finite()
-                            && j.limit.lower <= j.limit.upper)
-                        {
-                            return Err(self.urdf_err(
-                                &el,
-                                "revolute joint needs finite limits with lower <= upper",
-                            ));
-                        }
-                        Some([j.limit.lower, j.limit.upper])
-                    } else {
-                        None
-                    };
-                    let (damping, frictionloss) = j
-                        .dynamics
-                        .as_ref()
-                        .map(|d| (d.damping, d.friction))
-                        .unwrap_or((0.0, 0.0));
-                    if damping < 0.0 || extra.armature < 0.0 || extra.stiffness < 0.0 {
-                        return Err(self.side_err(
-                            format!("joints.{}", j.name),
-                            "damping, armature and stiffness must be >= 0",
-                        ));
-                    }
-                    links[child].joint = Some(joints.len());
-                    joints.push(Hinge {
-                        name: j.name.clone(),
-                        link: child,
-                        axis: [axis[0] / n, axis[1] / n, axis[2] / n],
-                        limit,
-                        damping,
-                        armature: extra.armature,
-                        stiffness: extra.stiffness,
-                        springref: extra.springref,
-                        frictionloss,
-                        solref_limit: extra.solref_limit,
-                        solimp_limit: extra.solimp_limit,
-                        qpos_index: qpos,
-                        qvel_index: qvel,
-                    });
-                    qpos += 1;
-                    qvel += 1;
-                }
-                other => {
-                    return Err(self.urdf_err(
-                        &el,
-                        format!("joint type {other:?} is only supported for the root joint"),
-                    ));
-                }
+            if let Some(hinge) = self.hinge(j, &el, &side, child, qpos, qvel)? {
+                links[child].joint = Some(joints.len());
+                joints.push(hinge);
+                qpos += 1;
+                qvel += 1;
             }
         }
         if let Some(orphan) = has_parent.iter().position(|p| !p) {
@@ -468,46 +368,8 @@ impl Builder<'_> {
                 "link is not connected to the tree",
             ));
         }
-        for name in side.joints.keys() {
-            if !joints.iter().any(|j| &j.name == name) {
-                return Err(
-                    self.side_err(format!("joints.{name}"), "no such hinge joint in the URDF")
-                );
-            }
-        }
-        for name in side.geoms.keys() {
-            if !links
-                .iter()
-                .any(|l| l.geoms.iter().any(|g| &g.name == name))
-            {
-                return Err(self.side_err(
-                    format!("geoms.{name}"),
-                    "no such collision element in the URDF",
-                ));
-            }
-        }
-
-        let mut actuators = Vec::with_capacity(side.actuators.len());
-        for (i, a) in side.actuators.iter().enumerate() {
-            let el = format!("actuators[{i}] ('{}')", a.name);
-            let joint = joints
-                .iter()
-                .position(|j| j.name == a.joint)
-                .ok_or_else(|| self.side_err(&el, format!("unknown joint '{}'", a.joint)))?;
-            if !a.gear.is_finite()
-                || (a.ctrllimited
-                    && a.ctrlrange[0].partial_cmp(&a.ctrlrange[1])
-                        == Some(std::cmp::Ordering::Greater))
-            {
-                return Err(self.side_err(&el, "gear must be finite and ctrlrange ordered"));
-            }
-            actuators.push(Actuator {
-                name: a.name.clone(),
-                joint,
-                gear: a.gear,
-                ctrlrange: a.ctrllimited.then_some(a.ctrlrange),
-            });
-        }
+        self.check_sidecar_names(&side, &links, &joints)?;
+        let actuators = self.actuators(&side, &joints)?;
 
         let nq = qpos;
         if side.qpos0.len() != nq || !finite(&side.qpos0) {
@@ -533,6 +395,189 @@ impl Builder<'_> {
             qpos0: side.qpos0,
             rapier: side.rapier,
         })
+    }
+
+    /// The root joint the sidecar names, and the world link it hangs from (which carries
+    /// nothing and is nobody's child).
+    fn root_joint<'r>(
+        &self,
+        robot: &'r urdf_rs::Robot,
+        side: &Sidecar,
+    ) -> Result<(&'r urdf_rs::Joint, String)> {
+        let root_joint = robot
+            .joints
+            .iter()
+            .find(|j| j.name == side.root.joint)
+            .ok_or_else(|| {
+                self.urdf_err(
+                    format!("joint '{}'", side.root.joint),
+                    "root joint named by the sidecar is missing",
+                )
+            })?;
+        if root_joint.child.link != side.root.link {
+            return Err(self.side_err(
+                "root.link",
+                format!(
+                    "root joint '{}' moves link '{}', not '{}'",
+                    root_joint.name, root_joint.child.link, side.root.link
+                ),
+            ));
+        }
+        let world = root_joint.parent.link.clone();
+        if robot.joints.iter().any(|j| j.child.link == world) {
+            return Err(self.urdf_err(
+                format!("link '{world}'"),
+                "the root joint's parent must be the world link",
+            ));
+        }
+        Ok((root_joint, world))
+    }
+
+    /// The links in URDF order, world excluded, with their indices; names are unique and the
+    /// root link comes first.
+    fn link_order<'r>(
+        &self,
+        robot: &'r urdf_rs::Robot,
+        world: &str,
+        side: &Sidecar,
+    ) -> Result<(Vec<&'r urdf_rs::Link>, HashMap<&'r str, usize>)> {
+        let mut index: HashMap<&str, usize> = HashMap::new();
+        let link_defs: Vec<&urdf_rs::Link> =
+            robot.links.iter().filter(|l| l.name != world).collect();
+        for (i, l) in link_defs.iter().enumerate() {
+            if index.insert(l.name.as_str(), i).is_some() {
+                return Err(self.urdf_err(format!("link '{}'", l.name), "duplicate link name"));
+            }
+        }
+        if link_defs.first().map(|l| l.name.as_str()) != Some(side.root.link.as_str()) {
+            return Err(self.urdf_err(
+                format!("link '{}'", side.root.link),
+                "the root link must be the first link after the world",
+            ));
+        }
+        Ok((link_defs, index))
+    }
+
+    /// The hinge a non-root URDF joint makes (`None` for a fixed joint), at the given qpos and
+    /// qvel indices; its child link is `child`.
+    fn hinge(
+        &self,
+        j: &urdf_rs::Joint,
+        el: &str,
+        side: &Sidecar,
+        child: usize,
+        qpos: usize,
+        qvel: usize,
+    ) -> Result<Option<Hinge>> {
+        match &j.joint_type {
+            urdf_rs::JointType::Fixed => Ok(None),
+            urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => {
+                let axis = j.axis.xyz.0;
+                let n = norm(axis);
+                if !(n.is_finite() && n > 1e-9) {
+                    return Err(self.urdf_err(el, "axis must be a non-zero finite vector"));
+                }
+                let extra = side.joints.get(&j.name).ok_or_else(|| {
+                    self.side_err(
+                        format!("joints.{}", j.name),
+                        "missing parameters for this hinge",
+                    )
+                })?;
+                let limit = if j.joint_type == urdf_rs::JointType::Revolute {
+                    if !(j.limit.lower.is_finite()
+                        && j.limit.upper.is_finite()
+                        && j.limit.lower <= j.limit.upper)
+                    {
+                        return Err(self.urdf_err(
+                            el,
+                            "revolute joint needs finite limits with lower <= upper",
+                        ));
+                    }
+                    Some([j.limit.lower, j.limit.upper])
+                } else {
+                    None
+                };
+                let (damping, frictionloss) = j
+                    .dynamics
+                    .as_ref()
+                    .map(|d| (d.damping, d.friction))
+                    .unwrap_or((0.0, 0.0));
+                if damping < 0.0 || extra.armature < 0.0 || extra.stiffness < 0.0 {
+                    return Err(self.side_err(
+                        format!("joints.{}", j.name),
+                        "damping, armature and stiffness must be >= 0",
+                    ));
+                }
+                Ok(Some(Hinge {
+                    name: j.name.clone(),
+                    link: child,
+                    axis: [axis[0] / n, axis[1] / n, axis[2] / n],
+                    limit,
+                    damping,
+                    armature: extra.armature,
+                    stiffness: extra.stiffness,
+                    springref: extra.springref,
+                    frictionloss,
+                    solref_limit: extra.solref_limit,
+                    solimp_limit: extra.solimp_limit,
+                    qpos_index: qpos,
+                    qvel_index: qvel,
+                }))
+            }
+            other => Err(self.urdf_err(
+                el,
+                format!("joint type {other:?} is only supported for the root joint"),
+            )),
+        }
+    }
+
+    /// Every hinge and geom the sidecar parametrises exists in the URDF.
+    fn check_sidecar_names(&self, side: &Sidecar, links: &[Link], joints: &[Hinge]) -> Result<()> {
+        for name in side.joints.keys() {
+            if !joints.iter().any(|j| &j.name == name) {
+                return Err(
+                    self.side_err(format!("joints.{name}"), "no such hinge joint in the URDF")
+                );
+            }
+        }
+        for name in side.geoms.keys() {
+            if !links
+                .iter()
+                .any(|l| l.geoms.iter().any(|g| &g.name == name))
+            {
+                return Err(self.side_err(
+                    format!("geoms.{name}"),
+                    "no such collision element in the URDF",
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// The sidecar's actuators on the model's hinges, with gear and control range checked.
+    fn actuators(&self, side: &Sidecar, joints: &[Hinge]) -> Result<Vec<Actuator>> {
+        let mut actuators = Vec::with_capacity(side.actuators.len());
+        for (i, a) in side.actuators.iter().enumerate() {
+            let el = format!("actuators[{i}] ('{}')", a.name);
+            let joint = joints
+                .iter()
+                .position(|j| j.name == a.joint)
+                .ok_or_else(|| self.side_err(&el, format!("unknown joint '{}'", a.joint)))?;
+            if !a.gear.is_finite()
+                || (a.ctrllimited
+                    && a.ctrlrange[0].partial_cmp(&a.ctrlrange[1])
+                        == Some(std::cmp::Ordering::Greater))
+            {
+                return Err(self.side_err(&el, "gear must be finite and ctrlrange ordered"));
+            }
+            actuators.push(Actuator {
+                name: a.name.clone(),
+                joint,
+                gear: a.gear,
+                ctrlrange: a.ctrllimited.then_some(a.ctrlrange),
+            });
+        }
+        Ok(actuators)
     }
 
     fn check_options(&self, o: &SimOptions) -> Result<()> {
