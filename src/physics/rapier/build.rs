@@ -159,7 +159,7 @@ fn new_world(mdl: &RobotModel, substeps: usize, settings: &RapierSettings) -> Ph
     world
 }
 
-/// 1. Fuses links that are fixed to their parent into one body each.
+/// Step 1: Fuses links that are fixed to their parent into one body each.
 fn fuse_fixed_links(mdl: &RobotModel) -> Fusion {
     let mut link_body: Vec<(usize, Pose)> = Vec::with_capacity(mdl.links.len());
     let mut body_links: Vec<Vec<usize>> = Vec::new();
@@ -180,7 +180,7 @@ fn fuse_fixed_links(mdl: &RobotModel) -> Fusion {
     }
 }
 
-/// 2. Bodies with the summed mass properties of their links (colliders have zero density), at
+/// Step 2: Bodies with the summed mass properties of their links (colliders have zero density), at
 /// their world pose for qpos = 0.
 fn insert_bodies(
     world: &mut PhysicsWorld,
@@ -228,7 +228,7 @@ fn insert_bodies(
     bodies
 }
 
-/// 3. The root joint to the world, and for each root coordinate (Rapier axis, rank among the
+/// Step 3: The root joint to the world, and for each root coordinate (Rapier axis, rank among the
 /// free DoFs, sign).
 fn root_joint(mdl: &RobotModel) -> Result<(GenericJoint, Vec<(usize, usize, f64)>)> {
     Ok(match mdl.root.kind {
@@ -303,7 +303,7 @@ fn root_joint(mdl: &RobotModel) -> Result<(GenericJoint, Vec<(usize, usize, f64)
     })
 }
 
-/// 4. One revolute multibody joint per hinge.
+/// Step 4: One revolute multibody joint per hinge.
 fn insert_hinges(
     world: &mut PhysicsWorld,
     mdl: &RobotModel,
@@ -354,7 +354,7 @@ fn insert_hinges(
     Ok(hinges)
 }
 
-/// 5. Per-DoF damping, armature and friction on the multibody (overwriting Rapier's default 0.1
+/// Step 5: Per-DoF damping, armature and friction on the multibody (overwriting Rapier's default 0.1
 /// angular damping), and the DoF index maps; sets each hinge's multibody link.
 fn configure_dofs(
     world: &mut PhysicsWorld,
@@ -433,7 +433,7 @@ fn configure_dofs(
     })
 }
 
-/// 6. Colliders that can touch the floor, and the floor itself; whether there are any.
+/// Step 6: Colliders that can touch the floor, and the floor itself; whether there are any.
 fn insert_colliders(
     world: &mut PhysicsWorld,
     mdl: &RobotModel,
@@ -498,7 +498,7 @@ fn insert_colliders(
     any_contact
 }
 
-/// 7. Fluid drag sources: every link with an equivalent inertia box.
+/// Step 7: Fluid drag sources: every link with an equivalent inertia box.
 fn fluid_links(mdl: &RobotModel, fusion: &Fusion) -> Vec<FluidLink> {
     let link_body = &fusion.link_body;
     let mut fluid = Vec::new();
