@@ -35,6 +35,9 @@ fn can_collide(ct1: u32, ca1: u32, ct2: u32, ca2: u32) -> bool {
     (ct1 & ca2) != 0 || (ct2 & ca1) != 0
 }
 
+/// A root coordinate's Rapier axis (0–5), its rank among the root's free DoFs, and its sign.
+type RootAxis = (usize, usize, f64);
+
 /// Links fused into bodies: for each link, its body and its pose in that body (links fixed to
 /// their parent join the parent's body); for each body, its links.
 struct Fusion {
@@ -230,7 +233,7 @@ fn insert_bodies(
 
 /// Step 3: The root joint to the world, and for each root coordinate (Rapier axis, rank among the
 /// free DoFs, sign).
-fn root_joint(mdl: &RobotModel) -> Result<(GenericJoint, Vec<(usize, usize, f64)>)> {
+fn root_joint(mdl: &RobotModel) -> Result<(GenericJoint, Vec<RootAxis>)> {
     Ok(match mdl.root.kind {
         RootKind::Planar { normal } => {
             let (n, _) = coordinate_axis(normal).ok_or_else(|| {
@@ -360,7 +363,7 @@ fn configure_dofs(
     world: &mut PhysicsWorld,
     mdl: &RobotModel,
     bodies: &[RigidBodyHandle],
-    root_map_axes: &[(usize, usize, f64)],
+    root_map_axes: &[RootAxis],
     hinges: &mut [HingeDof],
 ) -> Result<DofMaps> {
     let root_link_id = *world
