@@ -7,6 +7,7 @@ NAME picks its renderer:
     python-bench     docs/results/python-bench*.json                      (make python-bench)
     fidelity-pointwise     docs/results/fidelity.json                     (deepsafempc fidelity --json)
     bench-rapier           docs/results/bench.json        (deepsafempc bench --repeat 3 --json)
+    safe-return            docs/src/results/safe-return/report.json   (report docs/results/sweeps/safe-return)
     mamujoco-side-by-side  docs/results/mamujoco-side-by-side*.json,
                      mujoco317-replay-of-*.json                           (make python-side-by-side)
 
@@ -77,6 +78,43 @@ def bench_rapier():
     return "\n".join(rows)
 
 
+def _cell(i, digits=1):
+    if i["low"] == i["high"]:
+        return f"{i['estimate']:.{digits}f}"
+    return f"{i['estimate']:.{digits}f} [{i['low']:.{digits}f}, {i['high']:.{digits}f}]"
+
+
+def _method_name(m):
+    if m.startswith("mappo-lag"):
+        return f"MAPPO-Lagrangian (limit {m[len('mappo-lag'):]})"
+    if m.startswith("mappo-shielded"):
+        return "trained through the shield" + (" + deployment filter" if " + filter" in m else ", no filter")
+    return "MAPPO" + (" + deployment filter" if " + filter" in m else "")
+
+
+def safe_return():
+    """The safe-return sweep's report (`report docs/results/sweeps/safe-return --out
+    docs/src/results/safe-return`): finished jobs only."""
+    with open(os.path.join(ROOT, "docs", "src", "results", "safe-return", "report.json")) as f:
+        r = json.load(f)
+    rows = [
+        "| task | method | env steps | seeds | return: IQM [95 % CI] | cost: mean [95 % CI] | training-episode cost (run mean) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for g in r["groups"]:
+        rows.append(
+            f"| {g['task']} | {_method_name(g['method'])} | {g['steps']:.0e} | {len(g['seeds'])} | "
+            f"{_cell(g['episode_return']['iqm'])} | {_cell(g['episode_cost']['mean'])} | {_cell(g['training_cost']['mean'])} |"
+        )
+    rows += ["", "| task | A | B | P(return A > B) | P(cost A < B) |", "|---|---|---|---|---|"]
+    for p in r["improvements"]:
+        rows.append(
+            f"| {p['task']} | {_method_name(p['a'])} | {_method_name(p['b'])} | "
+            f"{_cell(p['higher_return'], 2)} | {_cell(p['lower_cost'], 2)} |"
+        )
+    return "\n".join(rows)
+
+
 def side_by_side():
     rows = [
         "| MaMuJoCo stack | task (their env) | agents' actuators (ours / theirs, by joint) | local obs size | obs max abs diff (unit quaternion) | one step: qpos / qvel max abs diff | MuJoCo 3.17 on their XML: vs them / vs ours (qpos) |",
@@ -102,7 +140,7 @@ def side_by_side():
 
 RENDERERS = {"shielded-table": shielded_table.table, "python-bench": python_bench,
              "mamujoco-side-by-side": side_by_side, "fidelity-pointwise": fidelity_pointwise,
-             "bench-rapier": bench_rapier}
+             "bench-rapier": bench_rapier, "safe-return": safe_return}
 MARKED = re.compile(r"(<!-- ([a-z-]+):begin -->\n)(.*?)(<!-- \2:end -->)", re.S)
 
 
