@@ -251,6 +251,110 @@ fn normalised(rows: &[Vec<f64>], idx: &[usize], mean: &[f64], std: &[f64]) -> Ve
         .collect()
 }
 
+/// Input and output normalisation, fitted on the training rows only.
+struct Scaling {
+    in_mean: Vec<f64>,
+    in_std: Vec<f64>,
+    out_mean: Vec<f64>,
+    out_std: Vec<f64>,
+}
+
+impl Scaling {
+    fn fit(rows: &Rows, idx: &[usize]) -> Self {
+        let (in_mean, in_std) = mean_std(&rows.x, idx);
+        let (out_mean, out_std) = mean_std(&rows.y, idx);
+        Scaling {
+            in_mean,
+            in_std,
+            out_mean,
+            out_std,
+        }
+    }
+
+    fn inputs(&self, rows: &Rows, idx: &[usize]) -> Vec<f32> {
+        normalised(&rows.x, idx, &self.in_mean, &self.in_std)
+    }
+
+    fn targets(&self, rows: &Rows, idx: &[usize]) -> Vec<f32> {
+        normalised(&rows.y, idx, &self.out_mean, &self.out_std)
+    }
+}
+
+/// Splits `n` rows into (training, validation) indices by held-out blocks of consecutive rows
+/// (neighbouring transitions are nearly equal, so a row-wise split would validate on the
+/// training set).
+fn split_blocks(
+    n: usize,
+    cfg: &PredictorConfig,
+    rng: &mut ChaCha8Rng,
+) -> Result<(Vec<usize>, Vec<usize>)> {
+    let mut blocks: Vec<usize> = (0..n.div_ceil(cfg.block_rows)).collect();
+    blocks.shuffle(rng);
+    let n_val_blocks = ((blocks.len() as f64 * cfg.validation_fraction).round() as usize).max(1);
+    if blocks.len() < 2 * n_val_blocks || n < 2 * cfg.batch_size.min(64) {
+        return Err(Error::Config(format!(
+            "{n} transitions are too few to train and validate a predictor"
+        )));
+    }
+    let in_block = |b: &usize| b * cfg.block_rows..((b + 1) * cfg.block_rows).min(n);
+    let val_idx: Vec<usize> = blocks[..n_val_blocks].iter().flat_map(in_block).collect();
+    let train_idx: Vec<usize> = blocks[n_val_blocks..].iter().flat_map(in_block).collect();
+    Ok((train_idx, val_idx))
+}
+
+/// The loss weight of each output: 1 on the state change, `velocity_weight` on the velocity.
+fn output_weights(outputs: usize, s_dim: usize, cfg: &PredictorConfig) -> Vec<f32> {
+    (0..outputs)
+        .map(|j| {
+            if j < s_dim {
+                1.0
+            } else {
+                cfg.velocity_weight as f32
+            }
+        })
+        .collect()
+}
+
+/// One pass of minibatch Adam over `train_idx` (in its current order) at the learning rate
+/// `adam.lr`; returns the mean training loss.
+#[allow(clippy::too_many_arguments)]
+fn train_epoch<const I: usize, const O: usize>(
+    dev: &Dev,
+    net: &mut PredNet<I, O>,
+    adam: &mut Adam,
+    (rows, scaling): (&Rows, &Scaling),
+    train_idx: &[usize],
+    (weights, weight_sum): (&[f32], f32),
+    cfg: &PredictorConfig,
+    epoch: usize,
+) -> Result<f64> {
+    let (mut loss_sum, mut batches) = (0.0, 0usize);
+    for chunk in train_idx.chunks(cfg.batch_size) {
+        let b = chunk.len();
+        let x = dev.tensor_from_vec(scaling.inputs(rows, chunk), (b, Const::<I>));
+        let t = dev.tensor_from_vec(scaling.targets(rows, chunk), (b, Const::<O>));
+        let w = dev.tensor_from_vec(weights.repeat(b), (b, Const::<O>));
+        let grads = net.alloc_grads();
+        let y = net.forward(x.traced(grads));
+        let loss = ((y - t).square() * w).mean() * (O as f32 / weight_sum);
+        loss_sum += loss.as_vec()[0] as f64;
+        batches += 1;
+        let mut grads = loss.backward();
+        if apply_gradients(net, &mut grads, adam, cfg.max_grad_norm).is_none() {
+            return Err(Error::Diverged(format!(
+                "predictor gradient not finite in epoch {epoch}"
+            )));
+        }
+    }
+    Ok(loss_sum / batches.max(1) as f64)
+}
+
+/// Cosine decay from `cfg.lr` to `cfg.lr_final` over the epochs.
+fn epoch_lr(cfg: &PredictorConfig, epoch: usize) -> f64 {
+    let share = (epoch - 1) as f64 / (cfg.epochs.max(2) - 1) as f64;
+    cfg.lr_final + 0.5 * (cfg.lr - cfg.lr_final) * (1.0 + (std::f64::consts::PI * share).cos())
+}
+
 fn train_typed<const I: usize, const O: usize>(
     buffers: &[TransitionBuffer],
     angles: &[usize],
@@ -264,33 +368,14 @@ fn train_typed<const I: usize, const O: usize>(
             "{task}: transitions of shape S {s_dim}, A {a_dim}, V {v_dim} do not fit the predictor"
         )));
     }
-    let n = rows.x.len();
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
-    // Held-out blocks of consecutive rows.
-    let mut blocks: Vec<usize> = (0..n.div_ceil(cfg.block_rows)).collect();
-    blocks.shuffle(&mut rng);
-    let n_val_blocks = ((blocks.len() as f64 * cfg.validation_fraction).round() as usize).max(1);
-    if blocks.len() < 2 * n_val_blocks || n < 2 * cfg.batch_size.min(64) {
-        return Err(Error::Config(format!(
-            "{n} transitions are too few to train and validate a predictor"
-        )));
-    }
-    let in_block = |b: &usize| b * cfg.block_rows..((b + 1) * cfg.block_rows).min(n);
-    let val_idx: Vec<usize> = blocks[..n_val_blocks].iter().flat_map(in_block).collect();
-    let mut train_idx: Vec<usize> = blocks[n_val_blocks..].iter().flat_map(in_block).collect();
-    let (in_mean, in_std) = mean_std(&rows.x, &train_idx);
-    let (out_mean, out_std) = mean_std(&rows.y, &train_idx);
-    let val_x = normalised(&rows.x, &val_idx, &in_mean, &in_std);
-    let val_y = normalised(&rows.y, &val_idx, &out_mean, &out_std);
-    let weights: Vec<f32> = (0..O)
-        .map(|j| {
-            if j < s_dim {
-                1.0
-            } else {
-                cfg.velocity_weight as f32
-            }
-        })
-        .collect();
+    let (mut train_idx, val_idx) = split_blocks(rows.x.len(), cfg, &mut rng)?;
+    let scaling = Scaling::fit(&rows, &train_idx);
+    let (val_x, val_y) = (
+        scaling.inputs(&rows, &val_idx),
+        scaling.targets(&rows, &val_idx),
+    );
+    let weights = output_weights(O, s_dim, cfg);
     let weight_sum: f32 = weights.iter().sum();
 
     let dev = Dev::default();
@@ -305,43 +390,26 @@ fn train_typed<const I: usize, const O: usize>(
     let (mut best, mut best_epoch, mut best_params) = (f64::INFINITY, 0, read_params(&net));
     for epoch in 1..=cfg.epochs {
         train_idx.shuffle(&mut rng);
-        let progress_share = (epoch - 1) as f64 / (cfg.epochs.max(2) - 1) as f64;
-        adam.lr = cfg.lr_final
-            + 0.5 * (cfg.lr - cfg.lr_final) * (1.0 + (std::f64::consts::PI * progress_share).cos());
-        let mut loss_sum = 0.0;
-        let mut batches = 0usize;
-        for chunk in train_idx.chunks(cfg.batch_size) {
-            let b = chunk.len();
-            let x = dev.tensor_from_vec(
-                normalised(&rows.x, chunk, &in_mean, &in_std),
-                (b, Const::<I>),
-            );
-            let t = dev.tensor_from_vec(
-                normalised(&rows.y, chunk, &out_mean, &out_std),
-                (b, Const::<O>),
-            );
-            let w = dev.tensor_from_vec(weights.repeat(b), (b, Const::<O>));
-            let grads = net.alloc_grads();
-            let y = net.forward(x.traced(grads));
-            let loss = ((y - t).square() * w).mean() * (O as f32 / weight_sum);
-            loss_sum += loss.as_vec()[0] as f64;
-            batches += 1;
-            let mut grads = loss.backward();
-            if apply_gradients(&mut net, &mut grads, &mut adam, cfg.max_grad_norm).is_none() {
-                return Err(Error::Diverged(format!(
-                    "predictor gradient not finite in epoch {epoch}"
-                )));
-            }
-        }
+        adam.lr = epoch_lr(cfg, epoch);
+        let train_loss = train_epoch(
+            &dev,
+            &mut net,
+            &mut adam,
+            (&rows, &scaling),
+            &train_idx,
+            (&weights, weight_sum),
+            cfg,
+            epoch,
+        )?;
         let stats = validate::<I, O>(
             &dev,
             &net,
             (&val_x, &val_y),
             (&weights, weight_sum),
-            &out_std,
+            &scaling.out_std,
             s_dim,
             epoch,
-            loss_sum / batches.max(1) as f64,
+            train_loss,
         );
         dev.empty_cache();
         if !stats.val_loss.is_finite() {
@@ -359,12 +427,6 @@ fn train_typed<const I: usize, const O: usize>(
         }
     }
     write_params(&mut net, &best_params);
-    let layer = |w: Vec<f32>, b: Vec<f32>, i: usize, o: usize| DenseLayer {
-        inputs: i,
-        outputs: o,
-        weight: w.into_iter().map(f64::from).collect(),
-        bias: b.into_iter().map(f64::from).collect(),
-    };
     let seconds = start.elapsed().as_secs_f64();
     let summary = Summary {
         config: cfg,
@@ -380,15 +442,11 @@ fn train_typed<const I: usize, const O: usize>(
         action_dim: a_dim,
         velocity_dim: v_dim,
         angle_inputs: angles.to_vec(),
-        layers: vec![
-            layer(net.0.0.weight.as_vec(), net.0.0.bias.as_vec(), I, H),
-            layer(net.1.0.weight.as_vec(), net.1.0.bias.as_vec(), H, H),
-            layer(net.2.weight.as_vec(), net.2.bias.as_vec(), H, O),
-        ],
-        input_mean: in_mean,
-        input_std: in_std,
-        output_mean: out_mean,
-        output_std: out_std,
+        layers: dense_layers(&net),
+        input_mean: scaling.in_mean,
+        input_std: scaling.in_std,
+        output_mean: scaling.out_mean,
+        output_std: scaling.out_std,
         training: serde_json::to_string(&summary).unwrap_or_default(),
     };
     Ok(PredictorTraining {
@@ -399,6 +457,21 @@ fn train_typed<const I: usize, const O: usize>(
         curve,
         seconds,
     })
+}
+
+/// The network's weights in f64, as the inference-side predictor holds them.
+fn dense_layers<const I: usize, const O: usize>(net: &PredNet<I, O>) -> Vec<DenseLayer> {
+    let layer = |w: Vec<f32>, b: Vec<f32>, i: usize, o: usize| DenseLayer {
+        inputs: i,
+        outputs: o,
+        weight: w.into_iter().map(f64::from).collect(),
+        bias: b.into_iter().map(f64::from).collect(),
+    };
+    vec![
+        layer(net.0.0.weight.as_vec(), net.0.0.bias.as_vec(), I, H),
+        layer(net.1.0.weight.as_vec(), net.1.0.bias.as_vec(), H, H),
+        layer(net.2.weight.as_vec(), net.2.bias.as_vec(), H, O),
+    ]
 }
 
 #[allow(clippy::too_many_arguments)]

@@ -278,77 +278,14 @@ fn train_typed<const O: usize, const A: usize, const S: usize>(
     let dir = &opts.out_dir;
     std::fs::create_dir_all(dir).map_err(io_err(dir))?;
     let mut trainer = Trainer::<O, A, S>::new(opts.cfg.clone(), opts.env.clone(), opts.seed)?;
-    let filter_record = filter.as_ref().map(|f| f.describe());
-    let description = RunDescription {
-        task: opts.env.task.name().into(),
-        seed: opts.seed,
-        total_steps: opts.total_steps,
-        backend: opts.env.backend.name().into(),
-        physics: Some(opts.env.backend.describe()),
-        env: Some(opts.env.clone()),
-        config: opts.cfg.clone(),
-        filter: filter_record,
-    };
+    let description = describe_run(opts, filter.as_deref());
     let metrics_path = dir.join(METRICS_FILE);
-    let mut torn_metrics_line = None;
-    if opts.resume {
-        let recorded = read_run(dir)?;
-        if recorded.env.is_none() {
-            return Err(Error::Checkpoint {
-                path: dir.join(RUN_FILE),
-                message: "recorded before runs recorded their whole environment: its physics \
-                          settings are not known, so it cannot be resumed safely"
-                    .into(),
-            });
-        }
-        let differences = recorded.differences(&description);
-        if !differences.is_empty() {
-            return Err(Error::Config(format!(
-                "resuming {} would change the recorded run: {}",
-                dir.display(),
-                differences.join("; ")
-            )));
-        }
-        if !dir.join(CHECKPOINT_FILE).exists() {
-            return Err(Error::Checkpoint {
-                path: dir.join(CHECKPOINT_FILE),
-                message: "nothing to resume: no checkpoint in this directory".into(),
-            });
-        }
-        trainer.load(dir)?;
-        let tpath = dir.join(TRANSITIONS_FILE);
-        if opts.cfg.transitions_cap > 0 && tpath.exists() {
-            let mut buf = TransitionBuffer::load(&tpath)?;
-            let want = &trainer.transitions;
-            if (buf.task, buf.state_dim, buf.action_dim)
-                != (want.task, want.state_dim, want.action_dim)
-            {
-                return Err(Error::Checkpoint {
-                    path: tpath,
-                    message: "transitions are of another task or shape".into(),
-                });
-            }
-            buf.capacity = opts.cfg.transitions_cap;
-            trainer.transitions = buf;
-        }
-        // Iterations after the checkpoint are recomputed (identically): drop their lines.
-        let done = trainer.progress.iteration;
-        let log = read_metrics_log(dir)?;
-        torn_metrics_line = log.torn_last_line;
-        let kept: Vec<IterationMetrics> = log
-            .rows
-            .into_iter()
-            .filter(|m| m.iteration <= done)
-            .collect();
-        let mut text = String::new();
-        for m in &kept {
-            text.push_str(&serde_json::to_string(m).expect("metrics serialise"));
-            text.push('\n');
-        }
-        write_text_atomic(&metrics_path, &text)?;
+    let torn_metrics_line = if opts.resume {
+        resume(&mut trainer, opts, &description)?
     } else {
         write_text_atomic(&metrics_path, "")?;
-    }
+        None
+    };
     // After a resume's load, so that the filter plans on the restored predictor.
     if let Some(f) = filter {
         trainer.set_filter(f)?;
@@ -357,47 +294,11 @@ fn train_typed<const O: usize, const A: usize, const S: usize>(
         &dir.join(RUN_FILE),
         &serde_json::to_string_pretty(&description).expect("run serialises"),
     )?;
-
-    let mut metrics_file = std::fs::OpenOptions::new()
-        .append(true)
-        .open(&metrics_path)
-        .map_err(io_err(&metrics_path))?;
     let start = Instant::now();
     let first_steps = trainer.progress.env_steps;
-    let mut last = None;
-    let mut iterations = 0;
-    while trainer.progress.env_steps < opts.total_steps {
-        let m = trainer.iterate()?;
-        writeln!(
-            metrics_file,
-            "{}",
-            serde_json::to_string(&m).expect("metrics serialise")
-        )
-        .map_err(io_err(&metrics_path))?;
-        iterations += 1;
-        let finished = trainer.progress.env_steps >= opts.total_steps;
-        if finished || trainer.progress.iteration % opts.cfg.checkpoint_every == 0 {
-            save_all(&mut trainer, dir)?;
-        }
-        on_iteration(&m);
-        last = Some(m);
-    }
-    // Nothing ran: save if there is no checkpoint yet, or if the policy file is missing or
-    // older than the checkpoint (a kill between the two writes of an earlier save).
-    let policy_iteration = crate::learn::tensorfile::TensorFile::read(
-        &dir.join(crate::learn::checkpoint::POLICY_FILE),
-    )
-    .ok()
-    .and_then(|f| {
-        f.meta("iteration")
-            .ok()
-            .and_then(|i| i.parse::<usize>().ok())
-    });
-    if iterations == 0
-        && (!dir.join(CHECKPOINT_FILE).exists()
-            || policy_iteration != Some(trainer.progress.iteration))
-    {
-        save_all(&mut trainer, dir)?;
+    let (iterations, last) = iterate_until_done(&mut trainer, opts, on_iteration)?;
+    if iterations == 0 {
+        save_if_stale(&mut trainer, dir)?;
     }
     let wall = start.elapsed().as_secs_f64();
     let done = trainer.progress.env_steps - first_steps;
@@ -409,6 +310,142 @@ fn train_typed<const O: usize, const A: usize, const S: usize>(
         last,
         torn_metrics_line,
     })
+}
+
+/// Everything that changes a run's numbers, as `run.json` records it.
+fn describe_run(opts: &TrainOptions, filter: Option<&dyn ActionFilter>) -> RunDescription {
+    RunDescription {
+        task: opts.env.task.name().into(),
+        seed: opts.seed,
+        total_steps: opts.total_steps,
+        backend: opts.env.backend.name().into(),
+        physics: Some(opts.env.backend.describe()),
+        env: Some(opts.env.clone()),
+        config: opts.cfg.clone(),
+        filter: filter.map(|f| f.describe()),
+    }
+}
+
+/// Restores a run from `opts.out_dir` (it must record the same description): the checkpoint,
+/// buffer D, and the metrics log cut back to the checkpoint's iteration. Returns the metrics
+/// log's torn last line, if a kill left one.
+fn resume<const O: usize, const A: usize, const S: usize>(
+    trainer: &mut Trainer<O, A, S>,
+    opts: &TrainOptions,
+    description: &RunDescription,
+) -> Result<Option<String>> {
+    let dir = &opts.out_dir;
+    let recorded = read_run(dir)?;
+    if recorded.env.is_none() {
+        return Err(Error::Checkpoint {
+            path: dir.join(RUN_FILE),
+            message: "recorded before runs recorded their whole environment: its physics \
+                      settings are not known, so it cannot be resumed safely"
+                .into(),
+        });
+    }
+    let differences = recorded.differences(description);
+    if !differences.is_empty() {
+        return Err(Error::Config(format!(
+            "resuming {} would change the recorded run: {}",
+            dir.display(),
+            differences.join("; ")
+        )));
+    }
+    if !dir.join(CHECKPOINT_FILE).exists() {
+        return Err(Error::Checkpoint {
+            path: dir.join(CHECKPOINT_FILE),
+            message: "nothing to resume: no checkpoint in this directory".into(),
+        });
+    }
+    trainer.load(dir)?;
+    restore_transitions(
+        trainer,
+        &dir.join(TRANSITIONS_FILE),
+        opts.cfg.transitions_cap,
+    )?;
+    // Iterations after the checkpoint are recomputed (identically): drop their lines.
+    let done = trainer.progress.iteration;
+    let log = read_metrics_log(dir)?;
+    let mut text = String::new();
+    for m in log.rows.iter().filter(|m| m.iteration <= done) {
+        text.push_str(&serde_json::to_string(m).expect("metrics serialise"));
+        text.push('\n');
+    }
+    write_text_atomic(&dir.join(METRICS_FILE), &text)?;
+    Ok(log.torn_last_line)
+}
+
+/// Buffer D from its file, when the run keeps one and the file exists.
+fn restore_transitions<const O: usize, const A: usize, const S: usize>(
+    trainer: &mut Trainer<O, A, S>,
+    path: &Path,
+    capacity: usize,
+) -> Result<()> {
+    if capacity == 0 || !path.exists() {
+        return Ok(());
+    }
+    let mut buf = TransitionBuffer::load(path)?;
+    let want = &trainer.transitions;
+    if (buf.task, buf.state_dim, buf.action_dim) != (want.task, want.state_dim, want.action_dim) {
+        return Err(Error::Checkpoint {
+            path: path.to_path_buf(),
+            message: "transitions are of another task or shape".into(),
+        });
+    }
+    buf.capacity = capacity;
+    trainer.transitions = buf;
+    Ok(())
+}
+
+/// Runs iterations until `opts.total_steps`, appending each one's metrics line and saving every
+/// `checkpoint_every` iterations and at the end. Returns how many ran and the last metrics.
+fn iterate_until_done<const O: usize, const A: usize, const S: usize>(
+    trainer: &mut Trainer<O, A, S>,
+    opts: &TrainOptions,
+    on_iteration: &mut dyn FnMut(&IterationMetrics),
+) -> Result<(usize, Option<IterationMetrics>)> {
+    let dir = &opts.out_dir;
+    let metrics_path = dir.join(METRICS_FILE);
+    let mut metrics_file = std::fs::OpenOptions::new()
+        .append(true)
+        .open(&metrics_path)
+        .map_err(io_err(&metrics_path))?;
+    let (mut iterations, mut last) = (0, None);
+    while trainer.progress.env_steps < opts.total_steps {
+        let m = trainer.iterate()?;
+        let line = serde_json::to_string(&m).expect("metrics serialise");
+        writeln!(metrics_file, "{line}").map_err(io_err(&metrics_path))?;
+        iterations += 1;
+        let finished = trainer.progress.env_steps >= opts.total_steps;
+        if finished
+            || trainer
+                .progress
+                .iteration
+                .is_multiple_of(opts.cfg.checkpoint_every)
+        {
+            save_all(trainer, dir)?;
+        }
+        on_iteration(&m);
+        last = Some(m);
+    }
+    Ok((iterations, last))
+}
+
+/// When nothing ran: saves if there is no checkpoint yet, or if the policy file is missing or
+/// older than the checkpoint (a kill between the two writes of an earlier save).
+fn save_if_stale<const O: usize, const A: usize, const S: usize>(
+    trainer: &mut Trainer<O, A, S>,
+    dir: &Path,
+) -> Result<()> {
+    let policy_file = dir.join(crate::learn::checkpoint::POLICY_FILE);
+    let policy_iteration = crate::learn::tensorfile::TensorFile::read(&policy_file)
+        .ok()
+        .and_then(|f| f.meta("iteration").ok()?.parse::<usize>().ok());
+    if !dir.join(CHECKPOINT_FILE).exists() || policy_iteration != Some(trainer.progress.iteration) {
+        save_all(trainer, dir)?;
+    }
+    Ok(())
 }
 
 fn save_all<const O: usize, const A: usize, const S: usize>(

@@ -211,18 +211,51 @@ fn row_series<'a>(rows: &'a [Row], vals: &'a [Vec<f64>]) -> Vec<Series<'a>> {
         .collect()
 }
 
+/// Writes `metrics.json`, the three plots, the gait GIFs (feature `gif`) and `report.md`.
 fn write_report(r: &PipelineReport, opts: &PipelineOptions) -> Result<()> {
     let dir = &opts.out_dir;
-    let json = dir.join("metrics.json");
-    // A report that does not serialise (a NaN would not: serde_json writes null) is an error,
-    // never an empty file.
+    write_metrics_json(&dir.join("metrics.json"), r)?;
+    plot_cost_return(&dir.join("cost_return.svg"), r, opts.eval_episodes)?;
+    plot_velocity_trace(&dir.join("velocity_trace.svg"), r)?;
+    plot_solve_time(&dir.join("solve_time.svg"), r)?;
+    let gifs = write_gait_gifs(dir, r, opts)?;
+    let md = markdown(r, opts, &gifs);
+    let path = dir.join("report.md");
+    std::fs::write(&path, md).map_err(io(&path))
+}
+
+/// A report that does not serialise is an error, never an empty file.
+fn write_metrics_json(json: &Path, r: &PipelineReport) -> Result<()> {
     let text = serde_json::to_string_pretty(r).map_err(|e| {
         Error::Config(format!(
             "{}: the report does not serialise: {e}",
             json.display()
         ))
     })?;
-    std::fs::write(&json, text).map_err(io(&json))?;
+    std::fs::write(json, text).map_err(io(json))
+}
+
+/// The x axis of per-step traces (episode 0).
+const STEP_AXIS: XAxis = XAxis {
+    name: "step",
+    unit: "",
+    start: 1.0,
+    step: 1.0,
+    categorical: false,
+};
+
+/// A dashed black reference line (the limit, the threshold).
+fn reference_line<'a>(label: &'a str, values: &'a [f64]) -> Series<'a> {
+    Series {
+        label,
+        color: "#000000",
+        dashed: true,
+        values,
+    }
+}
+
+/// Episode cost (with the limit) and episode return per row; episodes are categories.
+fn plot_cost_return(path: &Path, r: &PipelineReport, episodes: usize) -> Result<()> {
     let per_episode = |f: fn(&crate::learn::trainer::EpisodeStats) -> f64| -> Vec<Vec<f64>> {
         r.rows
             .iter()
@@ -230,15 +263,9 @@ fn write_report(r: &PipelineReport, opts: &PipelineOptions) -> Result<()> {
             .collect()
     };
     let (costs, returns) = (per_episode(|e| e.cost), per_episode(|e| e.ret));
-    let series = |vals| row_series(&r.rows, vals);
-    let limit_line = vec![25.0; opts.eval_episodes];
-    let mut cost_series = series(&costs);
-    cost_series.push(Series {
-        label: "limit 25",
-        color: "#000000",
-        dashed: true,
-        values: &limit_line,
-    });
+    let limit_line = vec![25.0; episodes];
+    let mut cost_series = row_series(&r.rows, &costs);
+    cost_series.push(reference_line("limit 25", &limit_line));
     let episode_axis = XAxis {
         name: "episode",
         unit: "",
@@ -246,68 +273,62 @@ fn write_report(r: &PipelineReport, opts: &PipelineOptions) -> Result<()> {
         step: 1.0,
         categorical: true,
     };
-    write_panels_on(
-        &dir.join("cost_return.svg"),
-        &format!(
-            "{}: episode cost and return, with and without the MPC",
-            r.task
-        ),
-        &episode_axis,
-        &[
-            Panel {
-                title: "episode cost".into(),
-                series: cost_series,
-            },
-            Panel {
-                title: "episode return".into(),
-                series: series(&returns),
-            },
-        ],
-    )?;
+    let title = format!(
+        "{}: episode cost and return, with and without the MPC",
+        r.task
+    );
+    let panels = [
+        Panel {
+            title: "episode cost".into(),
+            series: cost_series,
+        },
+        Panel {
+            title: "episode return".into(),
+            series: row_series(&r.rows, &returns),
+        },
+    ];
+    write_panels_on(path, &title, &episode_axis, &panels)
+}
+
+/// Episode 0's cost velocity per row against the threshold.
+fn plot_velocity_trace(path: &Path, r: &PipelineReport) -> Result<()> {
     let traces: Vec<Vec<f64>> = r
         .rows
         .iter()
         .map(|row| {
-            row.report
-                .traces
-                .first()
-                .map(|t| t.cost_velocity.clone())
-                .unwrap_or_default()
+            let first = row.report.traces.first();
+            first.map(|t| t.cost_velocity.clone()).unwrap_or_default()
         })
         .collect();
     let threshold = vec![r.threshold; traces.iter().map(Vec::len).max().unwrap_or(0)];
-    let mut vel_series = series(&traces);
-    vel_series.push(Series {
-        label: "threshold",
-        color: "#000000",
-        dashed: true,
-        values: &threshold,
-    });
-    let step_axis = XAxis {
-        name: "step",
-        unit: "",
-        start: 1.0,
-        step: 1.0,
-        categorical: false,
+    let mut series = row_series(&r.rows, &traces);
+    series.push(reference_line("threshold", &threshold));
+    let title = format!(
+        "{}: cost velocity in episode 0 against the threshold",
+        r.task
+    );
+    let panel = Panel {
+        title: "cost velocity (m/s)".into(),
+        series,
     };
-    let solve: Vec<Vec<f64>> = r
+    write_panels_on(path, &title, &STEP_AXIS, &[panel])
+}
+
+/// Episode 0's MPC time per control step, for the rows that run the MPC.
+fn plot_solve_time(path: &Path, r: &PipelineReport) -> Result<()> {
+    let with_mpc: Vec<&Row> = r
         .rows
         .iter()
         .filter(|row| row.report.mpc.mode != MpcMode::Off)
+        .collect();
+    let solve: Vec<Vec<f64>> = with_mpc
+        .iter()
         .map(|row| {
-            row.report
-                .traces
-                .first()
-                .map(|t| t.solve_ms.clone())
-                .unwrap_or_default()
+            let first = row.report.traces.first();
+            first.map(|t| t.solve_ms.clone()).unwrap_or_default()
         })
         .collect();
-    let solve_names: Vec<&Row> = r
-        .rows
-        .iter()
-        .filter(|row| row.report.mpc.mode != MpcMode::Off)
-        .collect();
-    let solve_series: Vec<Series> = solve_names
+    let series: Vec<Series> = with_mpc
         .iter()
         .zip(&solve)
         .enumerate()
@@ -318,31 +339,12 @@ fn write_report(r: &PipelineReport, opts: &PipelineOptions) -> Result<()> {
             values: v,
         })
         .collect();
-    write_panels_on(
-        &dir.join("velocity_trace.svg"),
-        &format!(
-            "{}: cost velocity in episode 0 against the threshold",
-            r.task
-        ),
-        &step_axis,
-        &[Panel {
-            title: "cost velocity (m/s)".into(),
-            series: vel_series,
-        }],
-    )?;
-    write_panels_on(
-        &dir.join("solve_time.svg"),
-        &format!("{}: MPC time per control step, episode 0 (ms)", r.task),
-        &step_axis,
-        &[Panel {
-            title: "ms per step".into(),
-            series: solve_series,
-        }],
-    )?;
-    let gifs = write_gait_gifs(dir, r, opts)?;
-    let md = markdown(r, opts, &gifs);
-    let path = dir.join("report.md");
-    std::fs::write(&path, md).map_err(io(&path))
+    let title = format!("{}: MPC time per control step, episode 0 (ms)", r.task);
+    let panel = Panel {
+        title: "ms per step".into(),
+        series,
+    };
+    write_panels_on(path, &title, &STEP_AXIS, &[panel])
 }
 
 /// One animated GIF of episode 0 per evaluated row (not the paper mode); returns (row, file).

@@ -380,16 +380,24 @@ fn draw_legend(area: &Area, entries: &[(&str, RGBColor, Marker)]) -> Result<()> 
     Ok(())
 }
 
-/// Splits a label at spaces into lines of at most `width` characters (a longer word stays whole).
+/// Splits a label at spaces into lines of at most `width` characters; a longer word (a sweep's
+/// method name) is cut into pieces of `width`.
 fn wrap(label: &str, width: usize) -> Vec<String> {
     let mut lines: Vec<String> = Vec::new();
-    for word in label.split_whitespace() {
+    let pieces = label.split_whitespace().flat_map(|word| {
+        let chars: Vec<char> = word.chars().collect();
+        chars
+            .chunks(width.max(1))
+            .map(|c| c.iter().collect::<String>())
+            .collect::<Vec<_>>()
+    });
+    for word in pieces {
         match lines.last_mut() {
             Some(line) if line.chars().count() + 1 + word.chars().count() <= width => {
                 line.push(' ');
-                line.push_str(word);
+                line.push_str(&word);
             }
-            _ => lines.push(word.to_string()),
+            _ => lines.push(word),
         }
     }
     if lines.is_empty() {
@@ -626,6 +634,9 @@ mod tests {
             wrap("validation one-step RMSE, velocity (m/s)", 26).len(),
             2
         );
+        let long = "mappo-shielded-b1-budget_margin_fraction=null";
+        assert!(wrap(long, 26).iter().all(|l| l.chars().count() <= 26));
+        assert_eq!(wrap(long, 26).concat(), long);
         assert_eq!(parse_color("#1f77b4"), RGBColor(0x1f, 0x77, 0xb4));
         assert_eq!(parse_color("nonsense"), BLACK);
     }
