@@ -119,9 +119,12 @@ python-side-by-side: python ## beside MaMuJoCo 1.2.2 / mujoco 2.3.3 and 1.4.2 / 
 	.venv-mj317/bin/python python/replay_mujoco.py target/side-by-side-current.json --json docs/results/mujoco317-replay-of-current-stack.json
 	tools/tables.py --write docs/src/python.md
 
-results:       ## re-measure the JSON the generated tables render (fidelity ~1 min; python-bench ~1 min; the side-by-side ~2 min), then render them
+results:       ## re-measure the JSON the generated tables render (fidelity ~1 min; bench, bench-mpc, bench-train ~1 min; python-bench ~1 min; the side-by-side ~2 min), then render them
 	cargo run --release -- fidelity --json > docs/results/fidelity.json
 	cargo run --release -- bench --repeat 3 --json > docs/results/bench.json
+	cargo run --release -- bench-mpc --train-rows 0 --json > docs/results/bench-mpc.json
+	cargo run --release -- bench-train --iterations 3 --json > docs/results/bench-train.json
+	cargo run --release -- bench-train --shield --iterations 3 --json > docs/results/bench-train-shield.json
 	$(MAKE) python-bench python-side-by-side
 	$(MAKE) tables
 

@@ -53,6 +53,15 @@ fn bench_json_has_the_documented_fields() {
     ] {
         assert!(t[k].as_f64().unwrap() > 0.0, "{k}");
     }
+    // The record a generated table names its machine and command from.
+    let m = &v["measured"];
+    assert_eq!(
+        m["command"],
+        "deepsafempc bench --task swimmer-2x1 --steps 200 --envs 2 --json"
+    );
+    assert!(m["logical_cpus"].as_u64().unwrap() >= 1);
+    assert!(!m["cpu"].as_str().unwrap().is_empty());
+    assert!(m["unix_time"].as_u64().unwrap() > 1_700_000_000);
 }
 
 #[test]

@@ -7,6 +7,8 @@ NAME picks its renderer:
     python-bench     docs/results/python-bench*.json                      (make python-bench)
     fidelity-pointwise     docs/results/fidelity.json                     (deepsafempc fidelity --json)
     bench-rapier           docs/results/bench.json        (deepsafempc bench --repeat 3 --json)
+    bench-mpc              docs/results/bench-mpc.json    (deepsafempc bench-mpc --train-rows 0 --json)
+    bench-train            docs/results/bench-train{,-shield}.json  (deepsafempc bench-train [--shield] --iterations 3 --json)
     safe-return            docs/src/results/safe-return/report.json   (report docs/results/sweeps/safe-return)
     mamujoco-side-by-side  docs/results/mamujoco-side-by-side*.json,
                      mujoco317-replay-of-*.json                           (make python-side-by-side)
@@ -75,7 +77,64 @@ def bench_rapier():
             f"| {t['task']} | {t['backend']} | {t['single_env_steps_per_s']:,.0f} ({t['single_env_median']:,.0f}) | "
             f"{t['vector_env_steps_per_s']:,.0f} ({t['vector_env_median']:,.0f}) | {t['envs']} / {t['threads']} | {t['repeats']} |"
         )
-    return "\n".join(rows)
+    return "\n".join(rows) + _measured(r)
+
+
+def _measured(r):
+    """The caption naming the command and machine that wrote a JSON (`measured`, written by the
+    timing commands since it was added; older files say so)."""
+    m = r.get("measured")
+    if m is None:
+        return "\n\n(The JSON predates the machine record: command and machine as the text says.)"
+    import datetime
+    day = datetime.datetime.fromtimestamp(m["unix_time"], datetime.timezone.utc).strftime("%Y-%m-%d")
+    return (f"\n\nMeasured by `{m['command']}` on {m['cpu']} ({m['logical_cpus']} logical CPUs, "
+            f"{m['platform']}), deepsafempc {m['version']}, {day}.")
+
+
+def bench_mpc():
+    with open(os.path.join(ROOT, "docs", "results", "bench-mpc.json")) as f:
+        r = json.load(f)
+    rows = [
+        "| task | T | solver | steps | median ms | p99 ms | max ms | SQP iterations | IP iterations per QP | fallbacks | episode cost |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for m in r["mpc"]:
+        rows.append(
+            f"| {m['task']} | {m['horizon']} | {m['solver']} | {m['steps']} | {m['median_ms']:.3f} | "
+            f"{m['p99_ms']:.3f} | {m['max_ms']:.3f} | {m['mean_iterations']:.2f} | {m['mean_qp_iterations']:.1f} | "
+            f"{m['fallbacks']} | {m['episode_cost']:.0f} |"
+        )
+    return "\n".join(rows) + _measured(r)
+
+
+def bench_train():
+    runs = []
+    for name in ("bench-train", "bench-train-shield"):
+        with open(os.path.join(ROOT, "docs", "results", f"{name}.json")) as f:
+            runs.append((name, json.load(f)))
+    rows = [
+        "| task | training | env steps/s (timed iterations) | with the warm-up fit amortised (1 per 10 iterations) | physics | inference | learning | shield | warm-up fit s (10k rows) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    by_task = {}
+    for name, r in runs:
+        for row in r["rows"]:
+            by_task.setdefault(row["task"], []).append((name, row))
+    pct = lambda x: f"{100 * x:.0f} %"
+    for task, entries in by_task.items():
+        for name, t in entries:
+            shielded = name.endswith("shield")
+            rows.append(
+                f"| {task} | {'`--shield`' if shielded else 'plain'} | {t['env_steps_per_s']:,.0f} | "
+                f"{t['env_steps_per_s_with_refits']:,.0f} | {pct(t['physics'])} | {pct(t['inference'])} | "
+                f"{pct(t['learning'])} | {pct(t['filter']) if shielded else '–'} | "
+                f"{t['refit_seconds']:.2f} |" if shielded else
+                f"| {task} | plain | {t['env_steps_per_s']:,.0f} | – | {pct(t['physics'])} | {pct(t['inference'])} | "
+                f"{pct(t['learning'])} | – | – |"
+            )
+    captions = "".join(_measured(r) for _, r in runs)
+    return "\n".join(rows) + captions
 
 
 def _cell(i, digits=1):
@@ -140,7 +199,7 @@ def side_by_side():
 
 RENDERERS = {"shielded-table": shielded_table.table, "python-bench": python_bench,
              "mamujoco-side-by-side": side_by_side, "fidelity-pointwise": fidelity_pointwise,
-             "bench-rapier": bench_rapier, "safe-return": safe_return}
+             "bench-rapier": bench_rapier, "bench-mpc": bench_mpc, "bench-train": bench_train, "safe-return": safe_return}
 MARKED = re.compile(r"(<!-- ([a-z-]+):begin -->\n)(.*?)(<!-- \2:end -->)", re.S)
 
 

@@ -152,7 +152,9 @@ pub fn run(args: BenchMpcArgs) -> anyhow::Result<()> {
     if args.json {
         println!(
             "{}",
-            serde_json::to_string_pretty(&serde_json::json!({"mpc": rows, "training": training}))?
+            serde_json::to_string_pretty(
+                &serde_json::json!({"mpc": rows, "training": training, "measured": super::machine::measured()})
+            )?
         );
         return Ok(());
     }

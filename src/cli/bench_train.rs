@@ -128,7 +128,9 @@ pub fn run(args: BenchTrainArgs) -> anyhow::Result<()> {
     if args.json {
         println!(
             "{}",
-            serde_json::to_string_pretty(&serde_json::json!({ "rows": rows }))?
+            serde_json::to_string_pretty(
+                &serde_json::json!({ "rows": rows, "measured": super::machine::measured() })
+            )?
         );
     } else {
         println!(

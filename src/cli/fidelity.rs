@@ -80,7 +80,9 @@ pub fn run(args: FidelityArgs) -> anyhow::Result<()> {
     if args.json {
         println!(
             "{}",
-            serde_json::to_string_pretty(&serde_json::json!({ "tasks": reports }))?
+            serde_json::to_string_pretty(
+                &serde_json::json!({ "tasks": reports, "measured": super::machine::measured() })
+            )?
         );
     }
     Ok(())

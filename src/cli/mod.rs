@@ -8,6 +8,7 @@ mod demo;
 mod eval;
 mod export;
 mod fidelity;
+mod machine;
 mod predictor;
 mod progress;
 mod render;
