@@ -65,19 +65,22 @@ def fidelity_pointwise():
     return "\n".join(rows)
 
 
-def bench_rapier():
-    with open(os.path.join(ROOT, "docs", "results", "bench.json")) as f:
+def _timing_table(name, key, columns, row):
+    """A table of one timing command's JSON (`docs/results/NAME.json`): one row per entry of
+    `key`, captioned with the machine and command that wrote it."""
+    with open(os.path.join(ROOT, "docs", "results", f"{name}.json")) as f:
         r = json.load(f)
-    rows = [
-        "| task | backend | 1 env: best (median) steps/s | vector env: best (median) steps/s | envs / threads | runs |",
-        "|---|---|---|---|---|---|",
-    ]
-    for t in r["tasks"]:
-        rows.append(
-            f"| {t['task']} | {t['backend']} | {t['single_env_steps_per_s']:,.0f} ({t['single_env_median']:,.0f}) | "
-            f"{t['vector_env_steps_per_s']:,.0f} ({t['vector_env_median']:,.0f}) | {t['envs']} / {t['threads']} | {t['repeats']} |"
-        )
+    rows = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    rows += [row(t) for t in r[key]]
     return "\n".join(rows) + _measured(r)
+
+
+def bench_rapier():
+    return _timing_table(
+        "bench", "tasks",
+        ["task", "backend", "1 env: best (median) steps/s", "vector env: best (median) steps/s", "envs / threads", "runs"],
+        lambda t: f"| {t['task']} | {t['backend']} | {t['single_env_steps_per_s']:,.0f} ({t['single_env_median']:,.0f}) | "
+        f"{t['vector_env_steps_per_s']:,.0f} ({t['vector_env_median']:,.0f}) | {t['envs']} / {t['threads']} | {t['repeats']} |")
 
 
 def _measured(r):
@@ -93,19 +96,13 @@ def _measured(r):
 
 
 def bench_mpc():
-    with open(os.path.join(ROOT, "docs", "results", "bench-mpc.json")) as f:
-        r = json.load(f)
-    rows = [
-        "| task | T | solver | steps | median ms | p99 ms | max ms | SQP iterations | IP iterations per QP | fallbacks | episode cost |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
-    for m in r["mpc"]:
-        rows.append(
-            f"| {m['task']} | {m['horizon']} | {m['solver']} | {m['steps']} | {m['median_ms']:.3f} | "
-            f"{m['p99_ms']:.3f} | {m['max_ms']:.3f} | {m['mean_iterations']:.2f} | {m['mean_qp_iterations']:.1f} | "
-            f"{m['fallbacks']} | {m['episode_cost']:.0f} |"
-        )
-    return "\n".join(rows) + _measured(r)
+    return _timing_table(
+        "bench-mpc", "mpc",
+        ["task", "T", "solver", "steps", "median ms", "p99 ms", "max ms", "SQP iterations", "IP iterations per QP",
+         "fallbacks", "episode cost"],
+        lambda m: f"| {m['task']} | {m['horizon']} | {m['solver']} | {m['steps']} | {m['median_ms']:.3f} | "
+        f"{m['p99_ms']:.3f} | {m['max_ms']:.3f} | {m['mean_iterations']:.2f} | {m['mean_qp_iterations']:.1f} | "
+        f"{m['fallbacks']} | {m['episode_cost']:.0f} |")
 
 
 def bench_train():
