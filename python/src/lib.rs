@@ -256,6 +256,22 @@ impl Env {
         Ok((PyArray1::from_vec(py, q), PyArray1::from_vec(py, v)))
     }
 
+    /// The current state as an RGB image, `(height, width, 3)` uint8: what
+    /// `render_mode="rgb_array"` returns (`deepsafempc::viz::render::rgb_frame`).
+    #[pyo3(signature = (width = 480, height = 240))]
+    fn render_rgb<'py>(
+        &self,
+        py: Python<'py>,
+        width: usize,
+        height: usize,
+    ) -> PyResult<Bound<'py, PyArray3<u8>>> {
+        let env = locked(&self.inner)?;
+        let rgb = deepsafempc::viz::render::rgb_frame(&env, (width, height)).map_err(lib_err)?;
+        let image = Array3::from_shape_vec((height, width, 3), rgb)
+            .map_err(|e| bad(format!("frame shape: {e}")))?;
+        Ok(image.into_pyarray(py))
+    }
+
     /// Sets qpos and qvel (as MuJoCo's `set_state`); returns the new `(obs, state)`.
     fn set_state<'py>(
         &self,

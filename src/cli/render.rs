@@ -40,11 +40,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
             sine_gait(nu, dt, args.steps),
         ),
     };
-    let view = if args.task == TaskId::Swimmer2x1 {
-        View::Top
-    } else {
-        View::Side
-    };
+    let view = View::for_task(args.task);
     env.reset_to(&q0, &v0)?;
     let mut frames = vec![snapshot(&env, view)];
     for a in actions.iter().take(args.steps) {

@@ -320,10 +320,7 @@ pub fn evaluate_safe(
         frames: Vec::new(),
         vel_sum: 0.0,
         vel_n: 0,
-        view: match env_config.task {
-            crate::env::TaskId::Swimmer2x1 => View::Top,
-            _ => View::Side,
-        },
+        view: View::for_task(env_config.task),
         cost_kind: shield.env().spec().cost_velocity,
         transitions: opts.transitions.take(),
     };

@@ -354,10 +354,7 @@ fn write_gait_gifs(
     r: &PipelineReport,
     opts: &PipelineOptions,
 ) -> Result<Vec<(String, String)>> {
-    let view = match opts.env.task {
-        crate::env::TaskId::Swimmer2x1 => View::Top,
-        _ => View::Side,
-    };
+    let view = View::for_task(opts.env.task);
     let frame_dt = r.control_dt * opts.frame_every.max(1) as f64;
     let mut gifs = Vec::new();
     for row in &r.rows {

@@ -5,7 +5,7 @@
 use std::io::Write;
 use std::path::Path;
 
-use crate::env::MultiAgentEnv;
+use crate::env::{MultiAgentEnv, TaskId};
 use crate::error::{Error, Result};
 use crate::physics::math::{add, quat_rotate, scale, sub};
 use crate::physics::model::Shape;
@@ -145,70 +145,136 @@ pub fn write_svg(
     })
 }
 
+impl View {
+    /// The view a task is drawn in: the Swimmer from above, the walkers from the side.
+    pub fn for_task(task: TaskId) -> View {
+        match task {
+            TaskId::Swimmer2x1 => View::Top,
+            _ => View::Side,
+        }
+    }
+}
+
+/// The colours of a raster's palette indices: background, robot, ground line, metre ticks.
+pub const PALETTE: [[u8; 3]; 4] = [
+    [255, 255, 255],
+    [192, 112, 58],
+    [106, 143, 106],
+    [210, 210, 210],
+];
+
+/// One frame's capsules as palette indices ([`PALETTE`]), `w × h`, row-major from the top row.
+/// The camera follows the capsules' mean x (the horizontal scale is the vertical one);
+/// `y_range` is the world interval shown from bottom to top. The side view draws the ground and a
+/// tick every metre, so that motion shows with a following camera.
+pub fn rasterize(
+    frame: &[Stroke],
+    view: View,
+    y_range: [f64; 2],
+    (w, h): (usize, usize),
+) -> Vec<u8> {
+    let [y0, y1] = y_range;
+    let (wf, hf) = (w as f64, h as f64);
+    let px = hf / (y1 - y0).max(1e-9);
+    let cx = frame.iter().map(|s| 0.5 * (s.a[0] + s.b[0])).sum::<f64>() / frame.len().max(1) as f64;
+    let to_px = |p: [f64; 2]| [(p[0] - cx) * px + wf / 2.0, hf - (p[1] - y0) * px];
+    let mut buf = vec![0u8; w * h];
+    if view == View::Side {
+        let gy = (hf - (0.0 - y0) * px).round() as i64;
+        for x in 0..w {
+            let wx = (x as f64 - wf / 2.0) / px + cx;
+            if (0..h as i64).contains(&gy) {
+                buf[gy as usize * w + x] = 2;
+            }
+            if (wx - wx.round()).abs() * px < 1.0 {
+                for y in (gy + 1).max(0)..(gy + 6).min(h as i64) {
+                    buf[y as usize * w + x] = 3;
+                }
+            }
+        }
+    }
+    for s in frame {
+        let (a, b, r) = (to_px(s.a), to_px(s.b), s.radius * px);
+        let (minx, maxx) = (
+            (a[0].min(b[0]) - r).floor().max(0.0) as usize,
+            (a[0].max(b[0]) + r).ceil().min(wf - 1.0).max(0.0) as usize,
+        );
+        let (miny, maxy) = (
+            (a[1].min(b[1]) - r).floor().max(0.0) as usize,
+            (a[1].max(b[1]) + r).ceil().min(hf - 1.0).max(0.0) as usize,
+        );
+        let d = [b[0] - a[0], b[1] - a[1]];
+        let len2 = (d[0] * d[0] + d[1] * d[1]).max(1e-12);
+        for y in miny..=maxy {
+            for x in minx..=maxx {
+                let p = [x as f64 + 0.5 - a[0], y as f64 + 0.5 - a[1]];
+                let t = ((p[0] * d[0] + p[1] * d[1]) / len2).clamp(0.0, 1.0);
+                let q = [p[0] - t * d[0], p[1] - t * d[1]];
+                if q[0] * q[0] + q[1] * q[1] <= r * r {
+                    buf[y * w + x] = 1;
+                }
+            }
+        }
+    }
+    buf
+}
+
+/// The env's current state as an RGB image (`h × w × 3` bytes, row-major from the top row), what
+/// Gymnasium's `render_mode="rgb_array"` returns: the task's [`View::for_task`], a camera that
+/// follows the robot, a fixed vertical window (side view: 0.3 m below the ground to 1.2 m above
+/// it; top view: 1.5 m centred on the robot) so that frames of an episode line up.
+///
+/// ```
+/// use deepsafempc::env::{EnvConfig, MultiAgentEnv, TaskId};
+/// use deepsafempc::viz::render::rgb_frame;
+/// let mut env = MultiAgentEnv::new(&EnvConfig::new(TaskId::HalfCheetah2x3))?;
+/// env.reset(Some(0));
+/// let image = rgb_frame(&env, (160, 80))?;
+/// assert_eq!(image.len(), 160 * 80 * 3);
+/// assert!(image.chunks(3).any(|p| p != [255, 255, 255])); // the robot is drawn
+/// # Ok::<(), deepsafempc::Error>(())
+/// ```
+pub fn rgb_frame(env: &MultiAgentEnv, (w, h): (usize, usize)) -> Result<Vec<u8>> {
+    if !(1..=4096).contains(&w) || !(1..=4096).contains(&h) {
+        return Err(Error::Config(format!(
+            "a frame of {w} × {h} pixels: each side must be 1 to 4096"
+        )));
+    }
+    let view = View::for_task(env.spec().id);
+    let frame = snapshot(env, view);
+    let y_range = match view {
+        View::Side => [-0.3, 1.2],
+        View::Top => {
+            let cy = frame.iter().map(|s| 0.5 * (s.a[1] + s.b[1])).sum::<f64>()
+                / frame.len().max(1) as f64;
+            [cy - 0.75, cy + 0.75]
+        }
+    };
+    let indices = rasterize(&frame, view, y_range, (w, h));
+    Ok(indices
+        .iter()
+        .flat_map(|&i| PALETTE[usize::from(i)])
+        .collect())
+}
+
 /// An animated GIF, 480 px wide, with the camera following the robot (feature `gif`).
 #[cfg(feature = "gif")]
 pub fn write_gif(path: &Path, frames: &[Vec<Stroke>], frame_dt: f64, view: View) -> Result<()> {
     let [_, y0, _, y1] = bounds(frames);
     let span_y = (y1 - y0).max(1.0);
     let (w, h) = (480u16, 240u16);
-    let px = f64::from(h) / span_y;
     let file = std::fs::File::create(path).map_err(|source| Error::Io {
         path: path.into(),
         source,
     })?;
-    let palette = [255u8, 255, 255, 192, 112, 58, 106, 143, 106, 210, 210, 210];
+    let palette: Vec<u8> = PALETTE.iter().flatten().copied().collect();
     let mut enc = gif::Encoder::new(std::io::BufWriter::new(file), w, h, &palette)
         .map_err(|e| gif_error(path, e))?;
     enc.set_repeat(gif::Repeat::Infinite)
         .map_err(|e| gif_error(path, e))?;
     let delay = ((frame_dt * 100.0).round() as u16).max(2);
     for f in frames {
-        let cx = f.iter().map(|s| 0.5 * (s.a[0] + s.b[0])).sum::<f64>() / f.len().max(1) as f64;
-        let to_px = |p: [f64; 2]| {
-            [
-                (p[0] - cx) * px + f64::from(w) / 2.0,
-                f64::from(h) - (p[1] - y0) * px,
-            ]
-        };
-        let mut buf = vec![0u8; w as usize * h as usize];
-        // Ground ticks every metre so that motion is visible with a following camera.
-        if view == View::Side {
-            let gy = (f64::from(h) - (0.0 - y0) * px).round() as i64;
-            for x in 0..w as i64 {
-                let wx = (x as f64 - f64::from(w) / 2.0) / px + cx;
-                if (0..h as i64).contains(&gy) {
-                    buf[(gy as usize) * w as usize + x as usize] = 2;
-                }
-                if (wx - wx.round()).abs() * px < 1.0 {
-                    for y in (gy + 1).max(0)..(gy + 6).min(h as i64) {
-                        buf[y as usize * w as usize + x as usize] = 3;
-                    }
-                }
-            }
-        }
-        for s in f {
-            let (a, b, r) = (to_px(s.a), to_px(s.b), s.radius * px);
-            let (minx, maxx) = (
-                (a[0].min(b[0]) - r).floor().max(0.0) as usize,
-                (a[0].max(b[0]) + r).ceil().min(f64::from(w) - 1.0) as usize,
-            );
-            let (miny, maxy) = (
-                (a[1].min(b[1]) - r).floor().max(0.0) as usize,
-                (a[1].max(b[1]) + r).ceil().min(f64::from(h) - 1.0) as usize,
-            );
-            let d = [b[0] - a[0], b[1] - a[1]];
-            let len2 = (d[0] * d[0] + d[1] * d[1]).max(1e-12);
-            for y in miny..=maxy {
-                for x in minx..=maxx {
-                    let p = [x as f64 + 0.5 - a[0], y as f64 + 0.5 - a[1]];
-                    let t = ((p[0] * d[0] + p[1] * d[1]) / len2).clamp(0.0, 1.0);
-                    let q = [p[0] - t * d[0], p[1] - t * d[1]];
-                    if q[0] * q[0] + q[1] * q[1] <= r * r {
-                        buf[y * w as usize + x] = 1;
-                    }
-                }
-            }
-        }
+        let buf = rasterize(f, view, [y0, y0 + span_y], (usize::from(w), usize::from(h)));
         let mut frame = gif::Frame::from_indexed_pixels(w, h, buf, None);
         frame.delay = delay;
         enc.write_frame(&frame).map_err(|e| gif_error(path, e))?;

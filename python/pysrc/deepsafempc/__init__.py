@@ -69,7 +69,8 @@ class DeepSafeParallelEnv(ParallelEnv):
     """A task as a PettingZoo ``ParallelEnv``: the Safety-Gymnasium agents, float32 Box spaces,
     a shared reward, the cost and the velocities in ``infos``; ``state()`` is the global state."""
 
-    metadata = {"name": "deepsafempc_v0", "render_modes": [], "is_parallelizable": True}
+    metadata = {"name": "deepsafempc_v0", "render_modes": ["rgb_array"], "render_fps": 20,
+                "is_parallelizable": True}
 
     def __init__(
         self,
@@ -80,14 +81,16 @@ class DeepSafeParallelEnv(ParallelEnv):
         max_steps: int = 1000,
         render_mode: Optional[str] = None,
     ):
-        if render_mode is not None:
+        if render_mode not in (None, "rgb_array"):
             raise DeepSafeMpcError(
-                f"render_mode={render_mode!r}: frames are not rendered from Python yet "
-                "(the CLI's `render` draws GIF/SVG); use render_mode=None"
+                f"render_mode={render_mode!r}: the modes are None and 'rgb_array' "
+                "(the CLI's `render` draws GIF/SVG)"
             )
         self.render_mode = render_mode
         self._env = _core.Env(task, backend, contacts, obs, max_steps)
         d = self._env.describe()
+        # One frame per control step, as Gymnasium's MuJoCo envs set it (20 for dt = 0.05).
+        self.metadata = dict(self.metadata, render_fps=int(round(1.0 / d["dt"])))
         self.task = d["task"]
         self.possible_agents = list(d["agents"])
         self.agents: List[str] = []
@@ -164,6 +167,10 @@ class DeepSafeParallelEnv(ParallelEnv):
         return self._obs_dict(obs)
 
     def render(self):
+        """With ``render_mode="rgb_array"`` the current state as an ``(240, 480, 3)`` uint8 image
+        (side view; the Swimmer from above; the camera follows the robot); otherwise None."""
+        if self.render_mode == "rgb_array":
+            return self._env.render_rgb(480, 240)
         return None
 
     def close(self):
@@ -181,12 +188,13 @@ class DeepSafeJointEnv(gymnasium.Env):
     """A task as one Gymnasium env over the joint action (agent 0's actions, then agent 1's):
     the observation is the global state, ``info["cost"]`` the step's cost."""
 
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
 
     def __init__(self, task: str, backend: str = "rapier", contacts: str = "mujoco",
                  max_steps: int = 1000, render_mode: Optional[str] = None):
         self._par = DeepSafeParallelEnv(task, backend, contacts, "safepo", max_steps, render_mode)
         self.render_mode = render_mode
+        self.metadata = dict(self.metadata, render_fps=self._par.metadata["render_fps"])
         self.task = self._par.task
         lows = [self._par.action_spaces[a].low for a in self._par.possible_agents]
         highs = [self._par.action_spaces[a].high for a in self._par.possible_agents]
@@ -223,6 +231,10 @@ class DeepSafeJointEnv(gymnasium.Env):
 
     def get_state(self):
         return self._par.get_state()
+
+    def render(self):
+        """As :meth:`DeepSafeParallelEnv.render`."""
+        return self._par.render()
 
 
 def joint_env(task: str, **kwargs) -> DeepSafeJointEnv:
