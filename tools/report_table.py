@@ -15,16 +15,23 @@ def cell(i, digits=1):
     return f"{i['estimate']:.{digits}f} [{i['low']:.{digits}f}, {i['high']:.{digits}f}]"
 
 
-def main(path):
+def table(path):
     report = json.load(open(path))
-    print("| task | method | steps | seeds | return | cost | training cost (run mean) |")
-    print("|---|---|---|---|---|---|---|")
+    rows = [
+        "| task | method | steps | seeds | return | cost | training cost (run mean) |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for g in report["groups"]:
-        print(
+        rows.append(
             f"| {g['task']} | {g['method']} | {g['steps']:.0e} | {len(g['seeds'])} | "
             f"{cell(g['episode_return']['mean'])} | {cell(g['episode_cost']['mean'])} | "
             f"{cell(g['training_cost']['mean'])} |"
         )
+    return "\n".join(rows)
+
+
+def main(path):
+    print(table(path))
 
 
 if __name__ == "__main__":

@@ -10,6 +10,8 @@ NAME picks its renderer:
     bench-mpc              docs/results/bench-mpc.json    (deepsafempc bench-mpc --train-rows 0 --json)
     bench-train            docs/results/bench-train{,-shield}.json  (deepsafempc bench-train [--shield] --iterations 3 --json)
     safe-return            docs/src/results/safe-return/report.json   (report docs/results/sweeps/safe-return)
+    shield-ablation        docs/src/results/shield-ablation/report.json  (report … --out docs/src/results/shield-ablation)
+    sweep-headline         docs/src/results/sweep-headline/report.json   (report … --out docs/src/results/sweep-headline)
     mamujoco-side-by-side  docs/results/mamujoco-side-by-side*.json,
                      mujoco317-replay-of-*.json                           (make python-side-by-side)
 
@@ -23,6 +25,7 @@ import re
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import report_table  # noqa: E402
 import shielded_table  # noqa: E402
 
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
@@ -171,6 +174,31 @@ def safe_return():
     return "\n".join(rows)
 
 
+TASK_NAMES = {"halfcheetah-2x3": "HalfCheetah 2x3", "swimmer-2x1": "Swimmer 2x1", "ant-2x4": "Ant 2x4"}
+
+
+def sweep_headline():
+    """The multi-seed headline (`make sweep-headline`): mean and IQM over seeds per method."""
+    with open(os.path.join(ROOT, "docs", "src", "results", "sweep-headline", "report.json")) as f:
+        r = json.load(f)
+    rows = [
+        "| task | method | seeds | return: mean | return: IQM | cost: mean | cost: IQM |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    order = {t: i for i, t in enumerate(TASK_NAMES)}
+    rank = lambda m: 2 if " + filter" in m else (1 if m.startswith("mappo-lag") else 0)
+    groups = sorted(r["groups"], key=lambda g: (order[g["task"]], rank(g["method"])))
+    for g in groups:
+        ret, cost = g["episode_return"], g["episode_cost"]
+        digits = 0 if abs(ret["mean"]["estimate"]) >= 100 else 1
+        name = "MAPPO + MPC filter" if " + filter" in g["method"] else _method_name(g["method"])
+        rows.append(
+            f"| {TASK_NAMES[g['task']]} | {name} | {len(g['seeds'])} | {_cell(ret['mean'], digits)} | "
+            f"{_cell(ret['iqm'], digits)} | {_cell(cost['mean'])} | {_cell(cost['iqm'])} |"
+        )
+    return "\n".join(rows)
+
+
 def side_by_side():
     rows = [
         "| MaMuJoCo stack | task (their env) | agents' actuators (ours / theirs, by joint) | local obs size | obs max abs diff (unit quaternion) | one step: qpos / qvel max abs diff | MuJoCo 3.17 on their XML: vs them / vs ours (qpos) |",
@@ -196,7 +224,10 @@ def side_by_side():
 
 RENDERERS = {"shielded-table": shielded_table.table, "python-bench": python_bench,
              "mamujoco-side-by-side": side_by_side, "fidelity-pointwise": fidelity_pointwise,
-             "bench-rapier": bench_rapier, "bench-mpc": bench_mpc, "bench-train": bench_train, "safe-return": safe_return}
+             "bench-rapier": bench_rapier, "bench-mpc": bench_mpc, "bench-train": bench_train,
+             "sweep-headline": sweep_headline,
+             "shield-ablation": lambda: report_table.table(
+                 os.path.join(ROOT, "docs", "src", "results", "shield-ablation", "report.json")), "safe-return": safe_return}
 MARKED = re.compile(r"(<!-- ([a-z-]+):begin -->\n)(.*?)(<!-- \2:end -->)", re.S)
 
 
