@@ -16,6 +16,9 @@ use super::mjcf::to_mjcf;
 use super::model::RobotModel;
 use crate::error::{Error, Result};
 
+/// MuJoCo 3.17 (feature `mujoco`) behind the same [`PhysicsBackend`] trait as Rapier: the
+/// robot's MJCF is generated from the shared URDF assets ([`to_mjcf`]), so both engines step
+/// the same model.
 pub struct MujocoBackend {
     model: Arc<RobotModel>,
     mj: Arc<MjModel>,
@@ -25,6 +28,7 @@ pub struct MujocoBackend {
 }
 
 impl MujocoBackend {
+    /// Compiles the model's MJCF with MuJoCo; an XML MuJoCo rejects is an asset error.
     pub fn new(model: Arc<RobotModel>) -> Result<Self> {
         let xml = to_mjcf(&model);
         let mj = MjModel::from_xml_string(&xml).map_err(|e| Error::Asset {

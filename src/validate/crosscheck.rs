@@ -17,6 +17,7 @@ use crate::physics::{PhysicsBackend, RapierBackend, RapierSettings};
 /// Worst per-step differences along one run.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct StepComparison {
+    /// Control steps compared.
     pub steps: usize,
     /// Control steps where the number of detected contacts (MuJoCo's `ncon`) or of active ones
     /// differs.
@@ -25,12 +26,14 @@ pub struct StepComparison {
     pub mean_active_contacts: f64,
     /// Max |Δ| of the deepest contact distance (m).
     pub max_penetration_err: f64,
-    /// Max |Δ| of the summed normal force and of the summed friction force magnitude, relative
-    /// to MuJoCo's summed normal force (floored at 1 N).
+    /// Max |Δ| of the summed normal force, relative to MuJoCo's summed normal force (floored at
+    /// 1 N).
     pub max_normal_force_rel_err: f64,
+    /// Max |Δ| of the summed friction force magnitude, relative as above.
     pub max_friction_force_rel_err: f64,
-    /// Max |Δ qpos| and |Δ qvel| after one control step from the same state.
+    /// Max |Δ qpos| after one control step from the same state.
     pub max_qpos_err: f64,
+    /// Max |Δ qvel| after one control step from the same state.
     pub max_qvel_err: f64,
 }
 
