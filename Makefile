@@ -76,7 +76,7 @@ k8s-validate:   ## the Kubernetes Indexed Job manifest against the API schema (k
 	target/release/deepsafempc sweep emit examples/sweeps/slurm-test.json --k8s --out out/k8s-validate
 	kubernetes-validate --strict out/k8s-validate/sweep-job.yaml
 
-sweep-safe-return: ## issue 16's comparison: 3 tasks x 5 seeds x {MAPPO-Lagrangian, MAPPO + filter, MAPPO through the shield + filter}, 45 jobs (many hours on 2 cores; resumes)
+sweep-safe-return: ## issue 16's comparison: 3 tasks x 5 seeds x {MAPPO-Lagrangian, MAPPO + filter, MAPPO through the shield + filter} + MAPPO-Lagrangian at its tuned limit on HalfCheetah, 50 jobs (many hours on 2 cores; resumes)
 	cargo build --release
 	target/release/deepsafempc sweep run examples/sweeps/safe-return.json --jobs 1
 	target/release/deepsafempc report out/sweeps/safe-return --out docs/src/results/safe-return

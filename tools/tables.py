@@ -10,6 +10,7 @@ NAME picks its renderer:
     bench-mpc              docs/results/bench-mpc.json    (deepsafempc bench-mpc --train-rows 0 --json)
     bench-train            docs/results/bench-train{,-shield}.json  (deepsafempc bench-train [--shield] --iterations 3 --json)
     safe-return            docs/src/results/safe-return/report.json   (report docs/results/sweeps/safe-return)
+    lag-tuning             docs/src/results/lag-tuning/report.json       (report … --out docs/src/results/lag-tuning)
     shield-ablation        docs/src/results/shield-ablation/report.json  (report … --out docs/src/results/shield-ablation)
     sweep-headline         docs/src/results/sweep-headline/report.json   (report … --out docs/src/results/sweep-headline)
     mamujoco-side-by-side  docs/results/mamujoco-side-by-side*.json,
@@ -226,6 +227,8 @@ RENDERERS = {"shielded-table": shielded_table.table, "python-bench": python_benc
              "mamujoco-side-by-side": side_by_side, "fidelity-pointwise": fidelity_pointwise,
              "bench-rapier": bench_rapier, "bench-mpc": bench_mpc, "bench-train": bench_train,
              "sweep-headline": sweep_headline,
+             "lag-tuning": lambda: report_table.table(
+                 os.path.join(ROOT, "docs", "src", "results", "lag-tuning", "report.json")),
              "shield-ablation": lambda: report_table.table(
                  os.path.join(ROOT, "docs", "src", "results", "shield-ablation", "report.json")), "safe-return": safe_return}
 MARKED = re.compile(r"(<!-- ([a-z-]+):begin -->\n)(.*?)(<!-- \2:end -->)", re.S)
