@@ -105,6 +105,7 @@ python-test: python ## the Python package's tests: PettingZoo's and Gymnasium's 
 python-bench:   ## Python throughput against Gymnasium-Robotics' MaMuJoCo (installs gymnasium-robotics 1.4.2)
 	.venv/bin/pip install -q "gymnasium-robotics==1.4.2"
 	.venv/bin/python python/bench.py --task ant-2x4 --json docs/results/python-bench.json
+	.venv/bin/python python/bench.py --task halfcheetah-2x3 --json docs/results/python-bench-halfcheetah.json
 
 python-side-by-side: python ## beside MaMuJoCo 1.2.2 / mujoco 2.3.3 and 1.4.2 / current mujoco, then a MuJoCo 3.17 replay (three venvs from PyPI)
 	.venv/bin/pip install -q "gymnasium-robotics==1.4.2"

@@ -19,6 +19,18 @@ MAMUJOCO = {"halfcheetah-2x3": ("HalfCheetah", "2x3"), "ant-2x4": ("Ant", "2x4")
             "swimmer-2x1": ("Swimmer", "2x1")}
 
 
+def _cpu_model():
+    """The CPU's model name (machines differ from session to session; the ratio depends on it)."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown CPU"
+
+
 def bench_parallel(env, steps, rng):
     agents = list(env.possible_agents)
     dims = [env.action_space(a).shape[0] for a in agents]
@@ -52,7 +64,7 @@ def main():
     a = p.parse_args()
     rng = np.random.default_rng(0)
     out = {"task": a.task, "steps": a.steps, "num_envs": a.num_envs,
-           "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} logical CPUs",
+           "machine": f"{_cpu_model()}, {platform.machine()}, {os.cpu_count()} logical CPUs",
            "python": platform.python_version()}
     out["deepsafempc_vector_env"] = bench_vector(a.task, a.num_envs, a.steps, rng)
     out["deepsafempc_parallel_env"] = bench_parallel(d.parallel_env(a.task), a.steps, rng)
