@@ -355,6 +355,74 @@ fn epoch_lr(cfg: &PredictorConfig, epoch: usize) -> f64 {
     cfg.lr_final + 0.5 * (cfg.lr - cfg.lr_final) * (1.0 + (std::f64::consts::PI * share).cos())
 }
 
+/// What the epochs train and validate on.
+struct FitData<'a> {
+    rows: &'a Rows,
+    scaling: &'a Scaling,
+    /// Validation inputs and targets, normalised.
+    val: (&'a [f32], &'a [f32]),
+    /// Output loss weights and their sum.
+    weights: (&'a [f32], f32),
+    s_dim: usize,
+}
+
+/// Epochs of Adam with a cosine learning rate until `cfg.epochs` or `cfg.patience` epochs
+/// without a better validation loss; leaves the best epoch's weights in `net`. Returns the
+/// curve and the best epoch (1-based).
+fn fit<const I: usize, const O: usize>(
+    dev: &Dev,
+    net: &mut PredNet<I, O>,
+    rng: &mut ChaCha8Rng,
+    train_idx: &mut [usize],
+    data: &FitData,
+    cfg: &PredictorConfig,
+    progress: &mut dyn FnMut(&EpochStats),
+) -> Result<(Vec<EpochStats>, usize)> {
+    let mut adam = Adam::new(read_params(net).len(), cfg.lr, 1e-8);
+    let mut curve = Vec::new();
+    let (mut best, mut best_epoch, mut best_params) = (f64::INFINITY, 0, read_params(net));
+    for epoch in 1..=cfg.epochs {
+        train_idx.shuffle(rng);
+        adam.lr = epoch_lr(cfg, epoch);
+        let train_loss = train_epoch(
+            dev,
+            net,
+            &mut adam,
+            (data.rows, data.scaling),
+            train_idx,
+            data.weights,
+            cfg,
+            epoch,
+        )?;
+        let stats = validate::<I, O>(
+            dev,
+            net,
+            data.val,
+            data.weights,
+            &data.scaling.out_std,
+            data.s_dim,
+            epoch,
+            train_loss,
+        );
+        dev.empty_cache();
+        if !stats.val_loss.is_finite() {
+            return Err(Error::Diverged(format!(
+                "predictor validation loss in epoch {epoch}"
+            )));
+        }
+        progress(&stats);
+        if stats.val_loss < best {
+            (best, best_epoch, best_params) = (stats.val_loss, epoch, read_params(net));
+        }
+        curve.push(stats);
+        if epoch - best_epoch >= cfg.patience {
+            break;
+        }
+    }
+    write_params(net, &best_params);
+    Ok((curve, best_epoch))
+}
+
 fn train_typed<const I: usize, const O: usize>(
     buffers: &[TransitionBuffer],
     angles: &[usize],
@@ -385,48 +453,22 @@ fn train_typed<const I: usize, const O: usize>(
         (linear(&dev, tanh_gain, &mut rng), Tanh),
         linear(&dev, 1.0, &mut rng),
     );
-    let mut adam = Adam::new(read_params(&net).len(), cfg.lr, 1e-8);
-    let mut curve = Vec::new();
-    let (mut best, mut best_epoch, mut best_params) = (f64::INFINITY, 0, read_params(&net));
-    for epoch in 1..=cfg.epochs {
-        train_idx.shuffle(&mut rng);
-        adam.lr = epoch_lr(cfg, epoch);
-        let train_loss = train_epoch(
-            &dev,
-            &mut net,
-            &mut adam,
-            (&rows, &scaling),
-            &train_idx,
-            (&weights, weight_sum),
-            cfg,
-            epoch,
-        )?;
-        let stats = validate::<I, O>(
-            &dev,
-            &net,
-            (&val_x, &val_y),
-            (&weights, weight_sum),
-            &scaling.out_std,
-            s_dim,
-            epoch,
-            train_loss,
-        );
-        dev.empty_cache();
-        if !stats.val_loss.is_finite() {
-            return Err(Error::Diverged(format!(
-                "predictor validation loss in epoch {epoch}"
-            )));
-        }
-        progress(&stats);
-        if stats.val_loss < best {
-            (best, best_epoch, best_params) = (stats.val_loss, epoch, read_params(&net));
-        }
-        curve.push(stats);
-        if epoch - best_epoch >= cfg.patience {
-            break;
-        }
-    }
-    write_params(&mut net, &best_params);
+    let data = FitData {
+        rows: &rows,
+        scaling: &scaling,
+        val: (&val_x, &val_y),
+        weights: (&weights, weight_sum),
+        s_dim,
+    };
+    let (curve, best_epoch) = fit(
+        &dev,
+        &mut net,
+        &mut rng,
+        &mut train_idx,
+        &data,
+        cfg,
+        progress,
+    )?;
     let seconds = start.elapsed().as_secs_f64();
     let summary = Summary {
         config: cfg,
