@@ -124,6 +124,7 @@ results:       ## re-measure the JSON the generated tables render (fidelity ~1 m
 	cargo run --release -- fidelity --json > docs/results/fidelity.json
 	cargo run --release -- bench --repeat 3 --json > docs/results/bench.json
 	cargo run --release -- bench-mpc --train-rows 0 --json > docs/results/bench-mpc.json
+	$(MAKE) mujoco && cargo run --release --features mujoco -- bench --compare-mujoco --repeat 5 --json > docs/results/bench-mujoco.json
 	cargo run --release -- bench-train --iterations 3 --json > docs/results/bench-train.json
 	cargo run --release -- bench-train --shield --iterations 3 --json > docs/results/bench-train-shield.json
 	$(MAKE) python-bench python-side-by-side

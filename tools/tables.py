@@ -7,6 +7,7 @@ NAME picks its renderer:
     python-bench     docs/results/python-bench*.json                      (make python-bench)
     fidelity-pointwise     docs/results/fidelity.json                     (deepsafempc fidelity --json)
     bench-rapier           docs/results/bench.json        (deepsafempc bench --repeat 3 --json)
+    bench-mujoco           docs/results/bench-mujoco.json (deepsafempc bench --compare-mujoco --repeat 5 --json, --features mujoco)
     bench-mpc              docs/results/bench-mpc.json    (deepsafempc bench-mpc --train-rows 0 --json)
     bench-train            docs/results/bench-train{,-shield}.json  (deepsafempc bench-train [--shield] --iterations 3 --json)
     safe-return            docs/src/results/safe-return/report.json   (report docs/results/sweeps/safe-return)
@@ -79,9 +80,9 @@ def _timing_table(name, key, columns, row):
     return "\n".join(rows) + _measured(r)
 
 
-def bench_rapier():
+def bench_rapier(name="bench"):
     return _timing_table(
-        "bench", "tasks",
+        name, "tasks",
         ["task", "backend", "1 env: best (median) steps/s", "vector env: best (median) steps/s", "envs / threads", "runs"],
         lambda t: f"| {t['task']} | {t['backend']} | {t['single_env_steps_per_s']:,.0f} ({t['single_env_median']:,.0f}) | "
         f"{t['vector_env_steps_per_s']:,.0f} ({t['vector_env_median']:,.0f}) | {t['envs']} / {t['threads']} | {t['repeats']} |")
@@ -225,7 +226,8 @@ def side_by_side():
 
 RENDERERS = {"shielded-table": shielded_table.table, "python-bench": python_bench,
              "mamujoco-side-by-side": side_by_side, "fidelity-pointwise": fidelity_pointwise,
-             "bench-rapier": bench_rapier, "bench-mpc": bench_mpc, "bench-train": bench_train,
+             "bench-rapier": bench_rapier,
+             "bench-mujoco": lambda: bench_rapier("bench-mujoco"), "bench-mpc": bench_mpc, "bench-train": bench_train,
              "sweep-headline": sweep_headline,
              "lag-tuning": lambda: report_table.table(
                  os.path.join(ROOT, "docs", "src", "results", "lag-tuning", "report.json")),
