@@ -11,6 +11,7 @@ NAME picks its renderer:
     bench-mpc              docs/results/bench-mpc.json    (deepsafempc bench-mpc --train-rows 0 --json)
     bench-train            docs/results/bench-train{,-shield}.json  (deepsafempc bench-train [--shield] --iterations 3 --json)
     safe-return            docs/src/results/safe-return/report.json   (report docs/results/sweeps/safe-return)
+    safe-return-summary    the same, with only the shielded method's pairs (the README)
     lag-tuning             docs/src/results/lag-tuning/report.json       (report … --out docs/src/results/lag-tuning)
     shield-ablation        docs/src/results/shield-ablation/report.json  (report … --out docs/src/results/shield-ablation)
     sweep-headline         docs/src/results/sweep-headline/report.json   (report … --out docs/src/results/sweep-headline)
@@ -153,7 +154,13 @@ def _method_name(m):
     return "MAPPO" + (" + deployment filter" if " + filter" in m else "")
 
 
-def safe_return():
+def safe_return_summary():
+    """The README's cut of the safe-return sweep: every group, and the probability of
+    improvement of the shielded method (with its filter) against each other method."""
+    return safe_return(only_shielded_pairs=True)
+
+
+def safe_return(only_shielded_pairs=False):
     """The safe-return sweep's report (`report docs/results/sweeps/safe-return --out
     docs/src/results/safe-return`): finished jobs only."""
     with open(os.path.join(ROOT, "docs", "src", "results", "safe-return", "report.json")) as f:
@@ -169,6 +176,11 @@ def safe_return():
         )
     rows += ["", "| task | A | B | P(return A > B) | P(cost A < B) |", "|---|---|---|---|---|"]
     for p in r["improvements"]:
+        if only_shielded_pairs:
+            shielded = [m for m in (p["a"], p["b"]) if m.startswith("mappo-shielded") and " + filter" in m]
+            others = [m for m in (p["a"], p["b"]) if not m.startswith("mappo-shielded")]
+            if not (shielded and others):
+                continue
         rows.append(
             f"| {p['task']} | {_method_name(p['a'])} | {_method_name(p['b'])} | "
             f"{_cell(p['higher_return'], 2)} | {_cell(p['lower_cost'], 2)} |"
@@ -232,7 +244,8 @@ RENDERERS = {"shielded-table": shielded_table.table, "python-bench": python_benc
              "lag-tuning": lambda: report_table.table(
                  os.path.join(ROOT, "docs", "src", "results", "lag-tuning", "report.json")),
              "shield-ablation": lambda: report_table.table(
-                 os.path.join(ROOT, "docs", "src", "results", "shield-ablation", "report.json")), "safe-return": safe_return}
+                 os.path.join(ROOT, "docs", "src", "results", "shield-ablation", "report.json")), "safe-return": safe_return,
+             "safe-return-summary": safe_return_summary}
 MARKED = re.compile(r"(<!-- ([a-z-]+):begin -->\n)(.*?)(<!-- \2:end -->)", re.S)
 
 
