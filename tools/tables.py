@@ -128,13 +128,13 @@ def bench_train():
     for task, entries in by_task.items():
         for name, t in entries:
             shielded = name.endswith("shield")
+            # Plain runs have no refit and no shield: their columns are dashes.
+            amortised, shield, fit = (
+                (f"{t['env_steps_per_s_with_refits']:,.0f}", pct(t["filter"]), f"{t['refit_seconds']:.2f}")
+                if shielded else ("–", "–", "–"))
             rows.append(
-                f"| {task} | {'`--shield`' if shielded else 'plain'} | {t['env_steps_per_s']:,.0f} | "
-                f"{t['env_steps_per_s_with_refits']:,.0f} | {pct(t['physics'])} | {pct(t['inference'])} | "
-                f"{pct(t['learning'])} | {pct(t['filter']) if shielded else '–'} | "
-                f"{t['refit_seconds']:.2f} |" if shielded else
-                f"| {task} | plain | {t['env_steps_per_s']:,.0f} | – | {pct(t['physics'])} | {pct(t['inference'])} | "
-                f"{pct(t['learning'])} | – | – |"
+                f"| {task} | {'`--shield`' if shielded else 'plain'} | {t['env_steps_per_s']:,.0f} | {amortised} | "
+                f"{pct(t['physics'])} | {pct(t['inference'])} | {pct(t['learning'])} | {shield} | {fit} |"
             )
     captions = "".join(_measured(r) for _, r in runs)
     return "\n".join(rows) + captions

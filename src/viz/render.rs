@@ -163,20 +163,25 @@ pub const PALETTE: [[u8; 3]; 4] = [
     [210, 210, 210],
 ];
 
-/// One frame's capsules as palette indices ([`PALETTE`]), `w × h`, row-major from the top row.
-/// The camera follows the capsules' mean x (the horizontal scale is the vertical one);
-/// `y_range` is the world interval shown from bottom to top. The side view draws the ground and a
-/// tick every metre, so that motion shows with a following camera.
-pub fn rasterize(
-    frame: &[Stroke],
-    view: View,
-    y_range: [f64; 2],
-    (w, h): (usize, usize),
-) -> Vec<u8> {
+/// The mean of the capsules' axis midpoints along view axis `axis` (0: horizontal, 1: vertical).
+fn centre(frame: &[Stroke], axis: usize) -> f64 {
+    frame
+        .iter()
+        .map(|s| 0.5 * (s.a[axis] + s.b[axis]))
+        .sum::<f64>()
+        / frame.len().max(1) as f64
+}
+
+/// One frame's capsules as palette indices ([`PALETTE`]), `w × h` (both ≥ 1, checked by the
+/// callers), row-major from the top row. The camera follows the capsules' mean x (the horizontal
+/// scale is the vertical one); `y_range` is the world interval shown from bottom to top. The
+/// side view draws the ground and a tick every metre, so that motion shows with a following
+/// camera.
+fn rasterize(frame: &[Stroke], view: View, y_range: [f64; 2], (w, h): (usize, usize)) -> Vec<u8> {
     let [y0, y1] = y_range;
     let (wf, hf) = (w as f64, h as f64);
     let px = hf / (y1 - y0).max(1e-9);
-    let cx = frame.iter().map(|s| 0.5 * (s.a[0] + s.b[0])).sum::<f64>() / frame.len().max(1) as f64;
+    let cx = centre(frame, 0);
     let to_px = |p: [f64; 2]| [(p[0] - cx) * px + wf / 2.0, hf - (p[1] - y0) * px];
     let mut buf = vec![0u8; w * h];
     if view == View::Side {
@@ -245,8 +250,7 @@ pub fn rgb_frame(env: &MultiAgentEnv, (w, h): (usize, usize)) -> Result<Vec<u8>>
     let y_range = match view {
         View::Side => [-0.3, 1.2],
         View::Top => {
-            let cy = frame.iter().map(|s| 0.5 * (s.a[1] + s.b[1])).sum::<f64>()
-                / frame.len().max(1) as f64;
+            let cy = centre(&frame, 1);
             [cy - 0.75, cy + 0.75]
         }
     };
