@@ -61,6 +61,8 @@ fn bench_json_has_the_documented_fields() {
     );
     assert!(m["logical_cpus"].as_u64().unwrap() >= 1);
     assert!(!m["cpu"].as_str().unwrap().is_empty());
+    assert!(m["cpu_mhz"].as_f64().unwrap() >= 0.0);
+    assert!(["avx512f", "avx2", "sse4_2", "other"].contains(&m["simd"].as_str().unwrap()));
     assert!(m["unix_time"].as_u64().unwrap() > 1_700_000_000);
 }
 

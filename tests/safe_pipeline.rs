@@ -168,6 +168,13 @@ fn run_writes_a_report_and_eval_reports_the_mpc() {
     for k in ["mean_return", "mean_cost", "episodes"] {
         assert!(v.get(k).is_some(), "{k}");
     }
+    // The command line travels with the figures (the book's tables name it).
+    let command = v["measured"]["command"].as_str().unwrap();
+    assert!(
+        command.starts_with("deepsafempc eval --task swimmer-2x1"),
+        "{command}"
+    );
+    assert!(command.contains("--seed 5"), "{command}");
     for k in [
         "mode",
         "horizon",

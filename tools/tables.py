@@ -5,16 +5,22 @@ NAME picks its renderer:
 
     shielded-table   assets/policies/<task>-shielded/eval{,_filter}.json   (tools/ship_shielded.sh)
     python-bench     docs/results/python-bench*.json                      (make python-bench)
-    fidelity-pointwise     docs/results/fidelity.json                     (deepsafempc fidelity --json)
+    fidelity-pointwise     docs/results/fidelity.json                     (deepsafempc fidelity --ensemble --json)
     bench-rapier           docs/results/bench.json        (deepsafempc bench --repeat 3 --json)
     bench-mujoco           docs/results/bench-mujoco.json (deepsafempc bench --compare-mujoco --repeat 5 --json, --features mujoco)
     bench-mpc              docs/results/bench-mpc.json    (deepsafempc bench-mpc --train-rows 0 --json)
     bench-train            docs/results/bench-train{,-shield}.json  (deepsafempc bench-train [--shield] --iterations 3 --json)
+    bench-train-backends   docs/results/bench-train-backends/{rapier,rapier-shield,mujoco}.json (the same, one sitting, + --backend mujoco)
     safe-return            docs/src/results/safe-return/report.json   (report docs/results/sweeps/safe-return)
     safe-return-summary    the same, with only the shielded method's pairs (the README)
     lag-tuning             docs/src/results/lag-tuning/report.json       (report … --out docs/src/results/lag-tuning)
     shield-ablation        docs/src/results/shield-ablation/report.json  (report … --out docs/src/results/shield-ablation)
     sweep-headline         docs/src/results/sweep-headline/report.json   (report … --out docs/src/results/sweep-headline)
+    tasks, mpc-table, mpc-table-mujoco, filter-comparison, mpc-targets, predictor-table,
+    shield-training        see tools/eval_tables.py
+    learning-results, transfer   see tools/learning_tables.py
+    fidelity-ensembles, crosscheck-live, crosscheck-states, crosscheck-runs, soak
+                           see tools/validation_tables.py
     mamujoco-side-by-side  docs/results/mamujoco-side-by-side*.json,
                      mujoco317-replay-of-*.json                           (make python-side-by-side)
 
@@ -28,8 +34,12 @@ import re
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import eval_tables  # noqa: E402
+import learning_tables  # noqa: E402
+import measured  # noqa: E402
 import report_table  # noqa: E402
 import shielded_table  # noqa: E402
+import validation_tables  # noqa: E402
 
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
 
@@ -90,15 +100,7 @@ def bench_rapier(name="bench"):
 
 
 def _measured(r):
-    """The caption naming the command and machine that wrote a JSON (`measured`, written by the
-    timing commands since it was added; older files say so)."""
-    m = r.get("measured")
-    if m is None:
-        return "\n\n(The JSON predates the machine record: command and machine as the text says.)"
-    import datetime
-    day = datetime.datetime.fromtimestamp(m["unix_time"], datetime.timezone.utc).strftime("%Y-%m-%d")
-    return (f"\n\nMeasured by `{m['command']}` on {m['cpu']} ({m['logical_cpus']} logical CPUs, "
-            f"{m['platform']}), deepsafempc {m['version']}, {day}.")
+    return measured.caption(r)
 
 
 def bench_mpc():
@@ -111,33 +113,40 @@ def bench_mpc():
         f"{m['fallbacks']} | {m['episode_cost']:.0f} |")
 
 
-def bench_train():
+def bench_train(files=(("bench-train.json", "plain"), ("bench-train-shield.json", "`--shield`"))):
+    """`bench-train --json` files (under docs/results), one row per task and file, labelled."""
     runs = []
-    for name in ("bench-train", "bench-train-shield"):
-        with open(os.path.join(ROOT, "docs", "results", f"{name}.json")) as f:
-            runs.append((name, json.load(f)))
+    for name, label in files:
+        with open(os.path.join(ROOT, "docs", "results", name)) as f:
+            runs.append((label, json.load(f)))
     rows = [
         "| task | training | env steps/s (timed iterations) | with the warm-up fit amortised (1 per 10 iterations) | physics | inference | learning | shield | warm-up fit s (10k rows) |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     by_task = {}
-    for name, r in runs:
+    for label, r in runs:
         for row in r["rows"]:
-            by_task.setdefault(row["task"], []).append((name, row))
+            by_task.setdefault(row["task"], []).append((label, row))
     pct = lambda x: f"{100 * x:.0f} %"
     for task, entries in by_task.items():
-        for name, t in entries:
-            shielded = name.endswith("shield")
+        for label, t in entries:
             # Plain runs have no refit and no shield: their columns are dashes.
             amortised, shield, fit = (
                 (f"{t['env_steps_per_s_with_refits']:,.0f}", pct(t["filter"]), f"{t['refit_seconds']:.2f}")
-                if shielded else ("–", "–", "–"))
+                if "shield" in label else ("–", "–", "–"))
             rows.append(
-                f"| {task} | {'`--shield`' if shielded else 'plain'} | {t['env_steps_per_s']:,.0f} | {amortised} | "
+                f"| {task} | {label} | {t['env_steps_per_s']:,.0f} | {amortised} | "
                 f"{pct(t['physics'])} | {pct(t['inference'])} | {pct(t['learning'])} | {shield} | {fit} |"
             )
-    captions = "".join(_measured(r) for _, r in runs)
-    return "\n".join(rows) + captions
+    return "\n".join(rows) + measured.captions([r for _, r in runs])
+
+
+def bench_train_backends():
+    """The same command on both backends, one machine and one sitting (the Speed chapter's table
+    may come from another machine)."""
+    return bench_train((("bench-train-backends/rapier.json", "plain, Rapier"),
+                        ("bench-train-backends/rapier-shield.json", "`--shield`, Rapier"),
+                        ("bench-train-backends/mujoco.json", "plain, MuJoCo backend")))
 
 
 def _cell(i, digits=1):
@@ -239,13 +248,23 @@ def side_by_side():
 RENDERERS = {"shielded-table": shielded_table.table, "python-bench": python_bench,
              "mamujoco-side-by-side": side_by_side, "fidelity-pointwise": fidelity_pointwise,
              "bench-rapier": bench_rapier,
-             "bench-mujoco": lambda: bench_rapier("bench-mujoco"), "bench-mpc": bench_mpc, "bench-train": bench_train,
+             "bench-mujoco": lambda: bench_rapier("bench-mujoco"), "bench-mpc": bench_mpc, "bench-train": bench_train, "bench-train-backends": bench_train_backends,
              "sweep-headline": sweep_headline,
              "lag-tuning": lambda: report_table.table(
                  os.path.join(ROOT, "docs", "src", "results", "lag-tuning", "report.json")),
              "shield-ablation": lambda: report_table.table(
                  os.path.join(ROOT, "docs", "src", "results", "shield-ablation", "report.json")), "safe-return": safe_return,
-             "safe-return-summary": safe_return_summary}
+             "safe-return-summary": safe_return_summary, "tasks": eval_tables.tasks,
+             "mpc-table": eval_tables.mpc_table,
+             "mpc-table-mujoco": lambda: eval_tables.mpc_table("mpc-table-mujoco"),
+             "filter-comparison": eval_tables.filter_comparison, "mpc-targets": eval_tables.mpc_targets,
+             "predictor-table": eval_tables.predictor_table, "shield-training": eval_tables.shield_training,
+             "predictor-fit": eval_tables.predictor_fit,
+             "learning-results": learning_tables.learning_results, "transfer": learning_tables.transfer,
+             "fidelity-ensembles": validation_tables.fidelity_ensembles,
+             "crosscheck-live": validation_tables.crosscheck_live,
+             "crosscheck-states": validation_tables.crosscheck_states,
+             "crosscheck-runs": validation_tables.crosscheck_runs, "soak": validation_tables.soak}
 MARKED = re.compile(r"(<!-- ([a-z-]+):begin -->\n)(.*?)(<!-- \2:end -->)", re.S)
 
 

@@ -158,6 +158,7 @@ mod imp {
                         .iter()
                         .map(|(t, r, c)| serde_json::json!({ "task": t, "run": r, "comparison": c }))
                         .collect::<Vec<_>>(),
+                    "measured": crate::cli::machine::measured(),
                 }))?
             );
             return Ok(());

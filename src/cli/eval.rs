@@ -240,7 +240,11 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         buf.save(path, config.backend.name())?;
     }
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        // The command line (policy, seed, backend, settings) travels with the figures, so a
+        // table rendered from this JSON can name what produced it.
+        let mut json = serde_json::to_value(&report)?;
+        json["measured"] = serde_json::to_value(super::machine::measured())?;
+        println!("{}", serde_json::to_string_pretty(&json)?);
     } else {
         print_summary(&args, config.backend.name(), &report);
     }

@@ -10,6 +10,11 @@ pub struct Measured {
     pub command: String,
     /// The CPU model (`model name` in `/proc/cpuinfo`; `unknown` elsewhere).
     pub cpu: String,
+    /// Its clock as the kernel reports it (`cpu MHz`; 0 where unknown). Lent machines with the
+    /// same model name differ in clock and vector units, and timings with them.
+    pub cpu_mhz: f64,
+    /// The widest x86 vector extension the CPU has (`avx512f`, `avx2`, `sse4_2`, or `other`).
+    pub simd: &'static str,
     /// Logical CPUs this process may use.
     pub logical_cpus: usize,
     /// `os-arch`, e.g. `linux-x86_64`.
@@ -30,7 +35,11 @@ pub fn measured() -> Measured {
         .join(" ");
     Measured {
         command,
-        cpu: cpu_model().unwrap_or_else(|| "unknown".into()),
+        cpu: cpu_field("model name").unwrap_or_else(|| "unknown".into()),
+        cpu_mhz: cpu_field("cpu MHz")
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(0.0),
+        simd: simd(),
         logical_cpus: std::thread::available_parallelism().map_or(1, |n| n.get()),
         platform: format!("{}-{}", std::env::consts::OS, std::env::consts::ARCH),
         version: env!("CARGO_PKG_VERSION"),
@@ -40,10 +49,27 @@ pub fn measured() -> Measured {
     }
 }
 
-fn cpu_model() -> Option<String> {
+/// The first value of `field` in `/proc/cpuinfo`.
+fn cpu_field(field: &str) -> Option<String> {
     let text = std::fs::read_to_string("/proc/cpuinfo").ok()?;
     text.lines()
-        .find(|l| l.starts_with("model name"))
+        .find(|l| l.starts_with(field))
         .and_then(|l| l.split_once(':'))
         .map(|(_, v)| v.trim().to_string())
+}
+
+fn simd() -> &'static str {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            return "avx512f";
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            return "avx2";
+        }
+        if std::arch::is_x86_feature_detected!("sse4.2") {
+            return "sse4_2";
+        }
+    }
+    "other"
 }

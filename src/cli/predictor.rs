@@ -172,7 +172,9 @@ fn eval(args: EvalArgs) -> anyhow::Result<()> {
     let buf = TransitionBuffer::load(&args.transitions)?;
     let e = evaluate_predictor(&p, &buf, args.k)?;
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&e)?);
+        let mut json = serde_json::to_value(&e)?;
+        json["measured"] = serde_json::to_value(super::machine::measured())?;
+        println!("{}", serde_json::to_string_pretty(&json)?);
     } else {
         println!(
             "{} on {} transitions: one-step velocity RMSE {:.4} m/s (cost velocity {:.4}), state RMSE {:.4}",

@@ -73,7 +73,12 @@ pub fn run(args: SoakArgs) -> anyhow::Result<()> {
         }
     }
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&reports)?);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(
+                &serde_json::json!({ "runs": reports, "measured": super::machine::measured() })
+            )?
+        );
         return Ok(());
     }
     println!(

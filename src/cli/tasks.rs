@@ -62,7 +62,9 @@ pub fn run(args: TasksArgs) -> anyhow::Result<()> {
     if args.json {
         println!(
             "{}",
-            serde_json::to_string_pretty(&serde_json::json!({ "tasks": rows }))?
+            serde_json::to_string_pretty(
+                &serde_json::json!({ "tasks": rows, "measured": super::machine::measured() })
+            )?
         );
         return Ok(());
     }
