@@ -1,6 +1,6 @@
 # deepsafempc — common tasks. Everything is plain cargo underneath.
 
-.PHONY: help slurm-test k8s-validate sweep-headline report-headline run run-all demo test bench bench-cli bench-train bench-mpc mpc-table predictor-table mujoco-results predictors fidelity lint fmt assets render clean mujoco train policies shielded-policies sweep-safe-return docs python python-test python-bench python-side-by-side tables results
+.PHONY: help slurm-test k8s-validate sweep-headline report-headline run run-all demo test bench bench-cli bench-train bench-mpc mpc-table predictor-table mujoco-results bench-train-backends predictors fidelity lint fmt assets render clean mujoco train policies shielded-policies sweep-safe-return docs python python-test python-bench python-side-by-side tables results
 
 help:           ## this list
 	@grep -E '^[a-z-]+:.*##' Makefile | sed 's/:[^#]*##/ —/'
@@ -27,28 +27,20 @@ bench-mpc:      ## MPC time per control step (T = 1, 3, 10 per task) and predict
 	cargo run --release -- bench-mpc
 	cargo bench --bench mpc_step
 
-mpc-table:      ## the JSON of the book's MPC comparison tables (every shipped policy, filter off/on/paper, learned/simulator; Rapier, then the MuJoCo backend)
-	cargo build --release
-	tools/mpc_table.sh 10 3 50000
+mpc-table:      ## the JSON of the book's MPC comparison tables (every shipped policy, filter off/on/paper, learned/simulator; Rapier, then the MuJoCo backend; ~10 min)
 	$(MAKE) mujoco && cargo build --release --features mujoco
+	tools/mpc_table.sh 10 3 50000
 	BACKEND=mujoco tools/mpc_table.sh 10 3 50000
+
+predictor-table: ## the JSON of the book's predictor table (each shipped predictor on 10 fresh filter-on episodes; ~3 min)
+	$(MAKE) mujoco && cargo build --release --features mujoco
+	tools/predictor_table.sh 10 60000
 
 mujoco-results: ## the JSON of the tables that compare with MuJoCo 3.17 live (--features mujoco): crosscheck seeds 0-2 (~1 min), backend transfer (~2 min), soak (~10 min)
 	$(MAKE) mujoco && cargo build --release --features mujoco
 	for s in 0 1 2; do target/release/deepsafempc crosscheck --seed $$s --json > docs/results/crosscheck-seed$$s.json; done
 	tools/transfer_evals.sh
 	target/release/deepsafempc soak --json > docs/results/soak.json
-
-predictor-table: ## the JSON of the book's predictor table (each shipped predictor on 10 fresh filter-on episodes)
-	cargo build --release
-	tools/predictor_table.sh 10 60000
-
-predictors:     ## re-fit and re-ship the predictor beside each Rapier policy (~10 min)
-	for p in halfcheetah-2x3:halfcheetah-2x3 halfcheetah-2x3:halfcheetah-2x3-lag swimmer-2x1:swimmer-2x1; do \
-	  cargo run --release -- predictor fit --task $${p%%:*} --policy assets/policies/$${p##*:} --out assets/policies/$${p##*:} \
-	    --perturbed-episodes 32 --rounds 2 --filter-episodes 4 --config assets/policies/predictor_config.json; done
-	cargo run --release -- predictor fit --task ant-2x4 --policy assets/policies/ant-2x4 --out assets/policies/ant-2x4 --rounds 1 \
-	  --perturbed-episodes 64 --filter-episodes 6 --config assets/policies/ant-2x4/predictor_config.json
 
 bench-train:    ## MAPPO training throughput end to end (env steps/s incl. learning), per task
 	cargo run --release -- bench-train
@@ -132,23 +124,25 @@ python-side-by-side: python ## beside MaMuJoCo 1.2.2 / mujoco 2.3.3 and 1.4.2 / 
 	.venv-mj317/bin/python python/replay_mujoco.py target/side-by-side-current.json --json docs/results/mujoco317-replay-of-current-stack.json
 	tools/tables.py --write docs/src/python.md
 
-results:       ## re-measure the JSON the generated tables render (fidelity with its ensembles ~3 min; bench, bench-mpc, bench-train ~1 min; the MPC and predictor tables ~15 min; python-bench ~1 min; the side-by-side ~2 min), then render them
+results:       ## re-measure the JSON the generated tables render, then render them (about 50 min on 2 cores: fidelity with ensembles ~3, benches ~5, MPC and predictor tables ~15, mujoco-results ~15, Python ~5)
 	cargo run --release -- tasks --json > docs/results/tasks.json
 	cargo run --release -- fidelity --ensemble --json > docs/results/fidelity.json
 	cargo run --release -- bench --repeat 3 --json > docs/results/bench.json
 	cargo run --release -- bench-mpc --train-rows 0 --json > docs/results/bench-mpc.json
 	cargo run --release -- bench-mpc --task halfcheetah-2x3 --horizons 1 --json > docs/results/bench-predictor-fit.json
-	$(MAKE) mujoco && cargo run --release --features mujoco -- bench --compare-mujoco --repeat 5 --json > docs/results/bench-mujoco.json
 	cargo run --release -- bench-train --iterations 3 --json > docs/results/bench-train.json
 	cargo run --release -- bench-train --shield --iterations 3 --json > docs/results/bench-train-shield.json
-	mkdir -p docs/results/bench-train-backends
-	cp docs/results/bench-train.json docs/results/bench-train-backends/rapier.json
-	cp docs/results/bench-train-shield.json docs/results/bench-train-backends/rapier-shield.json
-	cargo run --release --features mujoco -- bench-train --backend mujoco --iterations 3 --json > docs/results/bench-train-backends/mujoco.json
-	$(MAKE) mpc-table predictor-table
-	$(MAKE) mujoco-results
+	$(MAKE) mujoco && cargo run --release --features mujoco -- bench --compare-mujoco --repeat 5 --json > docs/results/bench-mujoco.json
+	$(MAKE) bench-train-backends mpc-table predictor-table mujoco-results
 	$(MAKE) python-bench python-side-by-side
 	$(MAKE) tables
+
+bench-train-backends: ## training speed on Rapier (plain, --shield) and the MuJoCo backend, one after the other on this machine (~5 min)
+	$(MAKE) mujoco && cargo build --release --features mujoco
+	mkdir -p docs/results/bench-train-backends
+	target/release/deepsafempc bench-train --iterations 3 --json > docs/results/bench-train-backends/rapier.json
+	target/release/deepsafempc bench-train --shield --iterations 3 --json > docs/results/bench-train-backends/rapier-shield.json
+	target/release/deepsafempc bench-train --backend mujoco --iterations 3 --json > docs/results/bench-train-backends/mujoco.json
 
 tables:         ## re-render every generated table and the CLI reference from committed data and the clap definitions
 	tools/tables.py --write README.md docs/src/*.md

@@ -12,13 +12,11 @@ a command wrote and that is committed, and names that command and machine under 
     predictor-fit       docs/results/bench-predictor-fit.json (bench-mpc --task halfcheetah-2x3 --horizons 1 --json)
 """
 import glob
-import json
 import os
 
 import measured
 
-ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
-RESULTS = os.path.join(ROOT, "docs", "results")
+RESULTS = "docs/results"
 TASK_ORDER = ["halfcheetah-2x3", "swimmer-2x1", "ant-2x4"]
 MPC_ROWS = [
     ("mappo", "MAPPO"), ("lag", "MAPPO-Lagrangian"),
@@ -30,31 +28,11 @@ MPC_ROWS = [
 ]
 
 
-def _load(path):
-    with open(path) as f:
-        return json.load(f)
-
-
-def caption(records, what="rows"):
-    """One line naming the commands' machine and dates, and the command of the first record
-    (the others differ in their arguments, listed in the JSON)."""
-    ms = [r["measured"] for r in records if "measured" in r]
-    if not ms:
-        return f"\n\n(The JSON of these {what} predates the machine record.)"
-    import datetime
-    days = sorted({datetime.datetime.fromtimestamp(m["unix_time"], datetime.timezone.utc).strftime("%Y-%m-%d")
-                   for m in ms})
-    cpus = sorted({measured.machine(m) for m in ms})
-    span = days[0] if len(days) == 1 else f"{days[0]} to {days[-1]}"
-    return (f"\n\n{len(ms)} {what}, measured on {', '.join(cpus)}, {span}, "
-            f"deepsafempc {ms[0]['version']}; e.g. `{ms[0]['command']}`.")
-
-
 COST_RULE = {"AbsX": "1[\\|vx\\| > thr]", "SignedX": "1[vx > thr] (signed)", "PlanarSpeed": "1[√(vx²+vy²) > thr]"}
 
 
 def tasks():
-    r = _load(os.path.join(RESULTS, "tasks.json"))
+    r = measured.load(f"{RESULTS}/tasks.json", "deepsafempc tasks --json")
     rows = ["| task | nq | nv | nu | actuators per agent | actor obs (SafePO) | local obs (MaMuJoCo obsk=1) | state "
             "| dt | frame skip | cost | threshold |", "|" + "---|" * 12]
     join = lambda xs: ", ".join(str(x) for x in xs)
@@ -64,14 +42,23 @@ def tasks():
                     f"{join(t['obs_dims_safepo'])} | {join(t['obs_dims_mamujoco'])} | {t['state_dim']} | {t['dt']:g} | "
                     f"{t['frame_skip']} | {COST_RULE.get(t['cost_velocity'], t['cost_velocity'])} | "
                     f"{t['velocity_threshold']:.4g} |")
-    return "\n".join(rows) + caption([r], "rows (one command)")
+    m = r["measured"]
+    return "\n".join(rows) + (f"\n\nWritten by `{m['command']}` (deepsafempc {m['version']}); the task definitions do "
+                               "not depend on the machine.")
 
 
 def _mpc_rows(folder):
-    out = {}
-    for path in glob.glob(os.path.join(RESULTS, folder, "*.json")):
-        out[os.path.basename(path)[:-5]] = _load(path)
-    return out
+    """Row name -> eval JSON of the MPC table in docs/results/FOLDER (tools/mpc_table.sh)."""
+    paths = glob.glob(os.path.join(measured.ROOT, RESULTS, folder, "*.json"))
+    if not paths:
+        raise SystemExit(f"{RESULTS}/{folder}/ holds no rows; they are written by tools/mpc_table.sh (make mpc-table)")
+    return {os.path.basename(p)[:-5]: measured.load(p, "tools/mpc_table.sh (make mpc-table)") for p in paths}
+
+
+def _row(data, key):
+    if key not in data:
+        raise SystemExit(f"the MPC table has no row {key!r}; tools/mpc_table.sh (make mpc-table) writes it")
+    return data[key]
 
 
 def _mpc_cells(r):
@@ -94,33 +81,39 @@ def mpc_table(folder="mpc-table"):
             if r is not None:
                 used.append(r)
                 rows.append(f"| {t} | {label} | {_mpc_cells(r)} |")
-    return "\n".join(rows) + caption(used)
+    return "\n".join(rows) + measured.rows_caption(used)
 
 
 def filter_comparison():
+    """The Lagrangian policy alone against MAPPO + its shipped filter, three rows of the MPC
+    table, each described from its policy folder and the eval's own MPC record."""
     data = _mpc_rows("mpc-table")
-    picks = [("halfcheetah-2x3-lag", "`halfcheetah-2x3-lag` (MAPPO-Lagrangian, 5e6 steps)", "off"),
-             ("halfcheetah-2x3-filter", "`halfcheetah-2x3` (MAPPO, 1e7)", "shipped filter (T = 10)"),
-             ("ant-2x4-filter", "`ant-2x4` (MAPPO, 1e7)", "shipped filter (T = 10, margin 0.1)")]
     rows = ["| policy | filter | return | cost | length |", "|---|---|---|---|---|"]
-    for key, policy, mode in picks:
-        r = data[key]
-        rows.append(f"| {policy} | {mode} | {r['mean_return']:.1f} | {r['mean_cost']:.1f} | {r['mean_length']:.0f} |")
-    return "\n".join(rows) + caption([data[k] for k, _, _ in picks])
+    picks = [("halfcheetah-2x3-lag", "halfcheetah-2x3-lag"), ("halfcheetah-2x3-filter", "halfcheetah-2x3"),
+             ("ant-2x4-filter", "ant-2x4")]
+    for key, policy in picks:
+        r = _row(data, key)
+        run = measured.load(f"assets/policies/{policy}/run.json", "tools/ship_policy.sh (make policies)")
+        algorithm = "MAPPO" if run["config"]["lagrangian"] is None else "MAPPO-Lagrangian"
+        m = r["mpc"]
+        mode = "off" if m["mode"] == "off" else f"shipped filter (T = {m['horizon']}, margin {m['margin_fraction']:g})"
+        rows.append(f"| `{policy}` ({algorithm}, {steps(run['total_steps'])} steps) | {mode} | {r['mean_return']:.1f} | "
+                    f"{r['mean_cost']:.1f} | {r['mean_length']:.0f} |")
+    return "\n".join(rows) + measured.rows_caption([data[k] for k, _ in picks])
 
 
 def mpc_targets():
     """The single-policy targets of the filter, from the MPC table's rows and the predictor
     evaluations: the return target is 85 % of what MAPPO or the limit allows."""
     data = _mpc_rows("mpc-table")
-    thr = {t["task"]: t["velocity_threshold"] for t in _load(os.path.join(RESULTS, "tasks.json"))["tasks"]}
-    pred = {t: _load(os.path.join(RESULTS, "predictors", f"{t}.json")) for t in TASK_ORDER}
+    thr = {t["task"]: t["velocity_threshold"] for t in measured.load(f"{RESULTS}/tasks.json", "deepsafempc tasks --json")["tasks"]}
+    pred = {t: measured.load(f"{RESULTS}/predictors/{t}.json", PREDICTOR_SCRIPT) for t in TASK_ORDER}
     order = ["halfcheetah-2x3", "ant-2x4", "swimmer-2x1"]
-    mappo = "/".join(f"{data[f'{t}-mappo']['mean_cost']:.0f}" for t in order)
+    mappo = "/".join(f"{_row(data, f'{t}-mappo')['mean_cost']:.0f}" for t in order)
     ok = lambda good: "ok" if good else "**miss**"
     cost, ret, rmse = [], [], []
     for t in order:
-        f, m = data[f"{t}-filter"], data[f"{t}-mappo"]
+        f, m = _row(data, f"{t}-filter"), _row(data, f"{t}-mappo")
         cost.append(f"**{f['mean_cost']:.1f}** {ok(f['mean_cost'] <= 25)}")
         allowed = min(m["mean_return"], thr[t] * 1000)
         fell = f" (mean length {f['mean_length']:.0f})" if f["mean_length"] < 1000 else ""
@@ -136,16 +129,18 @@ def mpc_targets():
 
 
 PREDICTORS = ["halfcheetah-2x3", "halfcheetah-2x3-lag", "swimmer-2x1", "ant-2x4"]
+PREDICTOR_SCRIPT = "tools/predictor_table.sh (make predictor-table)"
 
 
 def predictor_table():
-    rows = ["| policy | training transitions | held-out val velocity RMSE | filter-on transitions | one-step velocity RMSE "
-            "| cost-velocity RMSE | 3-step open loop | 10-step open loop | state RMSE | episode cost per round |",
+    rows = ["| policy | training transitions | held-out val velocity RMSE (m/s) | filter-on transitions "
+            "| one-step velocity RMSE | cost-velocity RMSE | 3-step open-loop velocity RMSE | 10-step open-loop velocity RMSE "
+            "| state RMSE | episode cost per round |",
             "|" + "---|" * 10]
     used = []
     for p in PREDICTORS:
-        fit = _load(os.path.join(ROOT, "assets", "policies", p, "predictor_training.json"))
-        e = _load(os.path.join(RESULTS, "predictors", f"{p}.json"))
+        fit = measured.load(f"assets/policies/{p}/predictor_training.json", "predictor fit (make predictors)")
+        e = measured.load(f"{RESULTS}/predictors/{p}.json", PREDICTOR_SCRIPT)
         used.append(e)
         last = fit["rounds"][-1]
         k = {o["k"]: o for o in e["open_loop"]}
@@ -153,10 +148,10 @@ def predictor_table():
         rows.append(f"| {p} | {last['total_transitions']} | {last['val_velocity_rmse']:.4f} | {e['transitions']} | "
                     f"{e['velocity_rmse']:.4f} | {e['cost_velocity_rmse']:.4f} | {k[3]['velocity_rmse']:.4f} | "
                     f"{k[10]['velocity_rmse']:.4f} | {e['state_rmse']:.3f} | {rounds} |")
-    return "\n".join(rows) + caption(used, "evaluations")
+    return "\n".join(rows) + measured.rows_caption(used, "evaluations")
 
 
-def _steps(n):
+def steps(n):
     """3600000 -> 3.6e6, as the text writes step counts."""
     mantissa, exponent = f"{n:.1e}".split("e")
     return f"{float(mantissa):g}e{int(exponent)}"
@@ -166,17 +161,16 @@ def shield_training():
     rows = ["| policy | correction penalty β | training filter | env steps (of the run's budget) | iterations "
             "| training-episode cost, run mean |", "|---|---|---|---|---|---|"]
     for t in ["halfcheetah-2x3", "ant-2x4", "swimmer-2x1"]:
-        folder = os.path.join(ROOT, "assets", "policies", f"{t}-shielded")
-        run = _load(os.path.join(folder, "run.json"))
-        with open(os.path.join(folder, "metrics.jsonl")) as f:
-            its = [json.loads(line) for line in f if line.strip()]
+        folder = f"assets/policies/{t}-shielded"
+        run = measured.load(f"{folder}/run.json", "tools/ship_shielded.sh (make shielded-policies)")
+        its = measured.load_jsonl(f"{folder}/metrics.jsonl", "tools/ship_shielded.sh (make shielded-policies)")
         s = run["filter"]["settings"]
         bounds = "".join(f", state[{b['index']}] in [{b['low']:g}, {b['high']:g}]" for b in s["state_bounds"])
         filt = (f"T = {s['horizon']}, margin {s['margin_fraction']:g}, budget margin {s['budget_margin_fraction']:g}"
                 f"{bounds}")
         cost = sum(i["episode_cost"] for i in its) / len(its)
         rows.append(f"| `{t}-shielded` | {run['config']['shield']['correction_penalty']:g} | {filt} | "
-                    f"{_steps(its[-1]['env_steps'])} ({_steps(run['total_steps'])}) | {len(its)} | {cost:.1f} |")
+                    f"{steps(its[-1]['env_steps'])} ({steps(run['total_steps'])}) | {len(its)} | {cost:.1f} |")
     return "\n".join(rows) + ("\n\n(From each policy folder's `run.json` and `metrics.jsonl`; `state[i] in [lo, hi]` is a "
                                "state bound of the filter: the Ant's state[0] is its torso height.)")
 
@@ -184,7 +178,7 @@ def shield_training():
 def predictor_fit():
     """One timed predictor training (`bench-mpc --train-rows N`: perturbed episodes of the
     shipped policy, the default PredictorConfig)."""
-    r = _load(os.path.join(RESULTS, "bench-predictor-fit.json"))
+    r = measured.load(f"{RESULTS}/bench-predictor-fit.json", "bench-mpc --task halfcheetah-2x3 --horizons 1 --json (make results)")
     t = r["training"]
     rows = ["| task | transitions | epochs | seconds | validation velocity RMSE (m/s) |", "|---|---|---|---|---|",
             f"| {t['task']} | {t['transitions']:,} | {t['epochs']} | {t['seconds']:.1f} | {t['val_velocity_rmse']:.3f} |"]

@@ -7,10 +7,10 @@ policy folders and committed JSON:
                        (tools/transfer_evals.sh: the same eval on the other backend)
 """
 import csv
-import json
 import os
 
 import eval_tables
+import measured
 
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
 POLICIES = ["halfcheetah-2x3", "halfcheetah-2x3-mujoco", "halfcheetah-2x3-lag", "ant-2x4", "ant-2x4-mujoco",
@@ -18,14 +18,24 @@ POLICIES = ["halfcheetah-2x3", "halfcheetah-2x3-mujoco", "halfcheetah-2x3-lag", 
 BACKEND = {"rapier": "Rapier", "mujoco": "MuJoCo"}
 
 
+SHIPPED_BY = "tools/ship_policy.sh (make policies)"
+
+
 def _load(*parts):
-    with open(os.path.join(ROOT, *parts)) as f:
-        return json.load(f)
+    return measured.load(os.path.join(*parts), SHIPPED_BY)
 
 
 def _curve(name):
-    with open(os.path.join(ROOT, "assets", "policies", name, "learning_curves.csv")) as f:
-        return [(int(r["env_steps"]), float(r["episode_return"]), float(r["episode_cost"])) for r in csv.DictReader(f)]
+    path = os.path.join("assets", "policies", name, "learning_curves.csv")
+    try:
+        with open(os.path.join(ROOT, path)) as f:
+            rows = [(int(r["env_steps"]), float(r["episode_return"]), float(r["episode_cost"]))
+                    for r in csv.DictReader(f)]
+    except (OSError, KeyError, ValueError) as e:
+        raise SystemExit(f"{path}: {e!r}; it is written by {SHIPPED_BY}")
+    if not rows:
+        raise SystemExit(f"{path} is empty; it is written by {SHIPPED_BY}")
+    return rows
 
 
 def _at(curve, steps):
@@ -33,13 +43,13 @@ def _at(curve, steps):
     return next(((r, c) for s, r, c in curve if s >= steps), None)
 
 
-def _num(x, scale):
-    """Small-reward tasks (the Swimmer) keep a decimal."""
-    return f"{x:.1f}" if abs(scale) < 200 else f"{x:.0f}"
+def _num(x, reward_size):
+    """Small-reward tasks (the Swimmer, returns below 200) keep a decimal."""
+    return f"{x:.1f}" if abs(reward_size) < 200 else f"{x:.0f}"
 
 
-def _pair(r, c, scale):
-    return f"{_num(r, scale)} / {c:.0f}"
+def _pair(r, c, reward_size):
+    return f"{_num(r, reward_size)} / {c:.0f}"
 
 
 def _eval(e):
@@ -53,40 +63,42 @@ def _algorithm(run):
 
 
 def learning_results():
-    authors = _load("docs", "results", "authors-mappo.json")
+    authors = measured.load("docs/results/authors-mappo.json", "hand, from the source it names (external figures)")
     rows = ["| policy | backend, algorithm | steps | training return / cost: last iteration; mean of the last 10 "
-            "| training at 1e6 / 2e6 / 5e6 | eval (deterministic) | eval (stochastic) | authors' MAPPO at 1e7 |",
+            "| training at 1e6 / 2e6 / 5e6 (those inside the run) | eval (deterministic) | eval (stochastic) "
+            "| authors' MAPPO at 1e7 |",
             "|" + "---|" * 8]
     for name in POLICIES:
         folder = os.path.join("assets", "policies", name)
         run, curve = _load(folder, "run.json"), _curve(name)
         last10 = curve[-10:]
         mean10 = (sum(r for _, r, _ in last10) / len(last10), sum(c for _, _, c in last10) / len(last10))
-        scale = curve[-1][1]
-        milestones = "; ".join(_pair(*p, scale) if p else "–" for p in
+        size = curve[-1][1]
+        milestones = "; ".join(_pair(*p, size) if p else "–" for p in
                                 (_at(curve, s) for s in (1_000_000, 2_000_000, 5_000_000) if s < run["total_steps"]))
         ref = authors["mappo_1e7"].get(run["task"]) if run["config"]["lagrangian"] is None else None
         rows.append(
-            f"| `{name}` | {BACKEND[run['backend']]}, {_algorithm(run)} | {run['total_steps']:.0e}".replace("e+0", "e")
-            + f" | {_pair(*curve[-1][1:], scale)}; {_pair(*mean10, scale)} | {milestones} | "
+            f"| `{name}` | {BACKEND[run['backend']]}, {_algorithm(run)} | {eval_tables.steps(run['total_steps'])} | "
+            f"{_pair(*curve[-1][1:], size)}; {_pair(*mean10, size)} | {milestones} | "
             f"{_eval(_load(folder, 'eval.json'))} | {_eval(_load(folder, 'eval_stochastic.json'))} | "
             + (f"{ref['return']:g} / {ref['cost']:g} |" if ref else "– |"))
     return "\n".join(rows) + f"\n\n(Authors' figures: {authors['source']})"
 
 
 def transfer():
-    rows = ["| policy (trained on) | on its own backend | on the other | return kept | episode lengths there (min) |",
+    rows = ["| policy (trained on) | on its own backend | on the other | return kept | shortest episode there |",
             "|---|---|---|---|---|"]
     used = []
     for name in POLICIES:
-        path = os.path.join(ROOT, "docs", "results", "transfer", f"{name}.json")
-        if not os.path.exists(path):
-            continue
+        path = os.path.join("docs", "results", "transfer", f"{name}.json")
+        if name.endswith("-lag"):
+            continue  # the Lagrangian policy is compared on its own backend only
         run = _load("assets", "policies", name, "run.json")
-        own, other = _load("assets", "policies", name, "eval.json"), _load(path)
+        own = _load("assets", "policies", name, "eval.json")
+        other = measured.load(path, "tools/transfer_evals.sh (make mujoco-results)")
         used.append(other)
         there = "MuJoCo" if run["backend"] == "rapier" else "Rapier"
-        lengths = min(e["length"] for e in other["episodes"])
+        shortest = min(e["length"] for e in other["episodes"])
         rows.append(f"| `{name}` ({BACKEND[run['backend']]}) | {_eval(own)} | {there}: {_eval(other)} | "
-                    f"{100 * other['mean_return'] / own['mean_return']:.1f} % | {lengths} |")
-    return "\n".join(rows) + eval_tables.caption(used, "evaluations on the other backend")
+                    f"{100 * other['mean_return'] / own['mean_return']:.1f} % | {shortest} |")
+    return "\n".join(rows) + measured.rows_caption(used, "evaluations on the other backend")

@@ -13,6 +13,8 @@ BIN=${BIN:-target/release/deepsafempc}
 BACKEND=${BACKEND:-rapier}
 if [ "$BACKEND" = rapier ]; then OUT=docs/results/mpc-table; SUFFIX=; else OUT=docs/results/mpc-table-$BACKEND; SUFFIX=-$BACKEND; fi
 mkdir -p "$OUT"
+# A full run replaces the table: rows of policies no longer shipped must not linger.
+[ -n "${TASKS:-}" ] || rm -f "$OUT"/*.json
 row() { # name task policy extra-args...
   local name=$1 task=$2 policy=$3; shift 3
   "$BIN" eval --task "$task" --backend "$BACKEND" --policy "assets/policies/$policy" --seed "$SEED" --json "$@" > "$OUT/$name.json"

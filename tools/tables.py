@@ -74,9 +74,11 @@ def fidelity_pointwise():
         cells = []
         for kind in ("zero", "sine", "random"):
             pair = [ms.get(f"{kind}: max |qpos err|, steps 1-{n}") for n in (20, 100)]
-            cells.append(" / ".join(f"{m['error']:.1e}" if m else "–" for m in pair))
+            cells.append(" / ".join(("–" if m is None else f"{m['error']:.1e}" if m["pass"] else f"**{m['error']:.1e}**")
+                                    for m in pair))
         other = [m for n, m in ms.items() if "max |qpos err|" not in n]
-        text = "; ".join(f"{m['name']}: {m['ours']:.6g} vs {m['mujoco']:.6g} ({m['error']:.2g})" for m in other)
+        miss = lambda m: "" if m["pass"] else f", **over its {m['target']:g} target**"
+        text = "; ".join(f"{m['name']}: {m['ours']:.6g} vs {m['mujoco']:.6g} ({m['error']:.2g}{miss(m)})" for m in other)
         rows.append(f"| {t['task']} | {' | '.join(cells)} | {text} |")
     return "\n".join(rows)
 
@@ -113,40 +115,40 @@ def bench_mpc():
         f"{m['fallbacks']} | {m['episode_cost']:.0f} |")
 
 
-def bench_train(files=(("bench-train.json", "plain"), ("bench-train-shield.json", "`--shield`"))):
-    """`bench-train --json` files (under docs/results), one row per task and file, labelled."""
+def bench_train(files=(("bench-train.json", "plain", False), ("bench-train-shield.json", "`--shield`", True))):
+    """`bench-train --json` files (under docs/results): (file, label, whether it is a `--shield`
+    run), one row per task and file."""
     runs = []
-    for name, label in files:
-        with open(os.path.join(ROOT, "docs", "results", name)) as f:
-            runs.append((label, json.load(f)))
+    for name, label, shielded in files:
+        runs.append((label, shielded, measured.load(f"docs/results/{name}", "deepsafempc bench-train --json (make results)")))
     rows = [
         "| task | training | env steps/s (timed iterations) | with the warm-up fit amortised (1 per 10 iterations) | physics | inference | learning | shield | warm-up fit s (10k rows) |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     by_task = {}
-    for label, r in runs:
+    for label, shielded, r in runs:
         for row in r["rows"]:
-            by_task.setdefault(row["task"], []).append((label, row))
+            by_task.setdefault(row["task"], []).append((label, shielded, row))
     pct = lambda x: f"{100 * x:.0f} %"
     for task, entries in by_task.items():
-        for label, t in entries:
+        for label, shielded, t in entries:
             # Plain runs have no refit and no shield: their columns are dashes.
             amortised, shield, fit = (
                 (f"{t['env_steps_per_s_with_refits']:,.0f}", pct(t["filter"]), f"{t['refit_seconds']:.2f}")
-                if "shield" in label else ("–", "–", "–"))
+                if shielded else ("–", "–", "–"))
             rows.append(
                 f"| {task} | {label} | {t['env_steps_per_s']:,.0f} | {amortised} | "
                 f"{pct(t['physics'])} | {pct(t['inference'])} | {pct(t['learning'])} | {shield} | {fit} |"
             )
-    return "\n".join(rows) + measured.captions([r for _, r in runs])
+    return "\n".join(rows) + measured.captions([r for _, _, r in runs])
 
 
 def bench_train_backends():
-    """The same command on both backends, one machine and one sitting (the Speed chapter's table
-    may come from another machine)."""
-    return bench_train((("bench-train-backends/rapier.json", "plain, Rapier"),
-                        ("bench-train-backends/rapier-shield.json", "`--shield`, Rapier"),
-                        ("bench-train-backends/mujoco.json", "plain, MuJoCo backend")))
+    """Rapier (plain and `--shield`) and the MuJoCo backend measured one after the other on one
+    machine (`make bench-train-backends`), so that the backends can be compared."""
+    return bench_train((("bench-train-backends/rapier.json", "plain, Rapier", False),
+                        ("bench-train-backends/rapier-shield.json", "`--shield`, Rapier", True),
+                        ("bench-train-backends/mujoco.json", "plain, MuJoCo backend", False)))
 
 
 def _cell(i, digits=1):

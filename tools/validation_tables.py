@@ -7,7 +7,6 @@
     soak                 docs/results/soak.json                (deepsafempc soak --json, --features mujoco)
 """
 import glob
-import json
 import os
 
 import measured
@@ -20,17 +19,16 @@ FIGURES = {"mean mean_x_velocity": "mean vx", "mean mean_sg_velocity": "mean cos
            "mean return_": "mean return"}
 
 
-def _load(name):
-    with open(os.path.join(RESULTS, name)) as f:
-        return json.load(f)
+def _load(name, written_by):
+    return measured.load(os.path.join("docs", "results", name), written_by)
 
 
-def _caption(records):
-    return measured.captions(records)
+_caption = measured.captions
+CROSSCHECK_BY = "deepsafempc crosscheck --seed S --json (make mujoco-results)"
 
 
 def fidelity_ensembles():
-    r = _load("fidelity.json")
+    r = _load("fidelity.json", "deepsafempc fidelity --ensemble --json (make results)")
     rows = ["| task, actions | runs | figure | ours | MuJoCo 3.17 | difference | tolerance | within |",
             "|" + "---|" * 8]
     for t in r["tasks"]:
@@ -46,8 +44,11 @@ def _crosschecks():
     """(seed, JSON) of each committed crosscheck run, by seed."""
     out = []
     for path in glob.glob(os.path.join(RESULTS, "crosscheck-seed*.json")):
-        seed = int(os.path.basename(path)[len("crosscheck-seed"):-len(".json")])
-        out.append((seed, _load(os.path.basename(path))))
+        seed = os.path.basename(path)[len("crosscheck-seed"):-len(".json")]
+        if seed.isdigit():  # crosscheck-seed<N>.json only
+            out.append((int(seed), _load(os.path.basename(path), CROSSCHECK_BY)))
+    if not out:
+        raise SystemExit(f"no docs/results/crosscheck-seed<N>.json; they are written by {CROSSCHECK_BY}")
     return sorted(out, key=lambda p: p[0])
 
 
@@ -95,7 +96,8 @@ def crosscheck_states():
 def crosscheck_runs():
     seed, data = _crosschecks()[0]
     rows = ["| task | run | steps | max \\|qpos err\\| @20 / @100 | x end Rapier / MuJoCo | mean speed R / M "
-            "| cost rate R / M | rest height R / M |", "|" + "---|" * 8]
+            "| cost rate R / M | root height at rest R / M (HalfCheetah qpos[1], an offset; Ant qpos[2]) |",
+            "|" + "---|" * 8]
     for r in data["runs"]:
         rest = ("" if r["rest_height_rapier"] is None
                 else f"{r['rest_height_rapier']:.4f} / {r['rest_height_mujoco']:.4f}")
@@ -107,7 +109,7 @@ def crosscheck_runs():
 
 
 def soak():
-    r = _load("soak.json")
+    r = _load("soak.json", "deepsafempc soak --json (make mujoco-results)")
     rows = ["| task | backend | steps | perturbations | extreme actions | divergences caught | terminations "
             "| non-finite outputs | errors |", "|" + "---|" * 9]
     for s in r["runs"]:
