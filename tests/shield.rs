@@ -9,7 +9,9 @@ use deepsafempc::env::{EnvConfig, MultiAgentEnv, TaskId};
 use deepsafempc::learn::checkpoint::CHECKPOINT_FILE;
 use deepsafempc::learn::run::read_metrics;
 use deepsafempc::learn::tensorfile::TensorFile;
-use deepsafempc::learn::{MappoConfig, ShieldConfig, TrainOptions, train_with_filter};
+use deepsafempc::learn::{
+    CreditedAction, MappoConfig, ShieldConfig, TrainOptions, train_with_filter,
+};
 use deepsafempc::mpc::{MpcMode, MpcSettings, MpcStatus};
 use deepsafempc::safe::{Shield, StatePolicy, TrainingShield, VecShield, task_state_bounds};
 use rand::{Rng, SeedableRng};
@@ -363,4 +365,44 @@ fn train_shield_from_the_cli_resumes_from_its_record() {
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("filter.settings.horizon"), "{err}");
+}
+
+#[test]
+fn crediting_the_applied_action_changes_the_update_where_the_filter_acted() {
+    // Iteration 1 runs before the first fit (pass-through, nothing corrected), so both runs
+    // collect the same iterations 1 and 2; from iteration 2's update on, the applied-action
+    // credit trains on other actions and the runs part.
+    let env = EnvConfig::new(TaskId::HalfCheetah2x3);
+    let run = |credited: CreditedAction| {
+        let dir = tempfile::tempdir().unwrap();
+        let mut cfg = shielded_cfg();
+        cfg.shield.as_mut().unwrap().credited_action = credited;
+        let opts = TrainOptions {
+            env: env.clone(),
+            cfg,
+            seed: 9,
+            total_steps: 600,
+            out_dir: dir.path().to_path_buf(),
+            resume: false,
+        };
+        let f = TrainingShield::new(&env, 2, strict_filter(), 25.0).unwrap();
+        train_with_filter(&opts, Some(Box::new(f)), &mut |_| {}).unwrap();
+        let run_json = std::fs::read_to_string(dir.path().join("run.json")).unwrap();
+        (read_metrics(dir.path()).unwrap(), run_json)
+    };
+    let (proposed, proposed_run) = run(CreditedAction::Proposed);
+    let (applied, applied_run) = run(CreditedAction::Applied);
+    // The default is not written, so earlier runs and sweep jobs keep their records and hashes.
+    assert!(!proposed_run.contains("credited_action"), "{proposed_run}");
+    assert!(
+        applied_run.contains(r#""credited_action": "applied""#),
+        "{applied_run}"
+    );
+    assert_eq!(proposed.len(), 3);
+    assert_eq!(proposed[0].policy_loss, applied[0].policy_loss);
+    assert_eq!(proposed[1].intervention_mean, applied[1].intervention_mean);
+    assert_eq!(proposed[1].value_loss, applied[1].value_loss);
+    assert!(proposed[1].intervention_rate.unwrap() > 0.5);
+    assert_ne!(proposed[1].policy_loss, applied[1].policy_loss);
+    assert_ne!(proposed[2].intervention_mean, applied[2].intervention_mean);
 }

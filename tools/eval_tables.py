@@ -148,7 +148,7 @@ def predictor_table():
         rows.append(f"| {p} | {last['total_transitions']} | {last['val_velocity_rmse']:.4f} | {e['transitions']} | "
                     f"{e['velocity_rmse']:.4f} | {e['cost_velocity_rmse']:.4f} | {k[3]['velocity_rmse']:.4f} | "
                     f"{k[10]['velocity_rmse']:.4f} | {e['state_rmse']:.3f} | {rounds} |")
-    return "\n".join(rows) + measured.rows_caption(used, "evaluations")
+    return "\n".join(rows) + measured.rows_caption(used, "evaluations", script="tools/predictor_table.sh")
 
 
 def steps(n):

@@ -66,9 +66,10 @@ def captions(records):
     return out
 
 
-def rows_caption(records, what="rows"):
+def rows_caption(records, what="rows", script=None):
     """One line for many files of one command with different arguments (a table's rows): how
-    many, the machines and dates, and the first command as an example."""
+    many, the machines and dates, and the first command as an example (with the script that
+    ran them, where one did)."""
     ms = [r["measured"] for r in records if "measured" in r]
     if not ms:
         return f"\n\n(The JSON of these {what} predates the machine record.)"
@@ -76,4 +77,6 @@ def rows_caption(records, what="rows"):
     span = days[0] if len(days) == 1 else f"{days[0]} to {days[-1]}"
     missing = f" ({len(records) - len(ms)} without a machine record)" if len(ms) < len(records) else ""
     return (f"\n\n{len(ms)} {what}{missing}, measured on {', '.join(sorted({machine(m) for m in ms}))}, {span}, "
-            f"deepsafempc {ms[0]['version']}; e.g. `{ms[0]['command']}`.")
+            f"deepsafempc {ms[0]['version']}; "
+            + (f"written by `{script}`, " if script else "")
+            + f"e.g. `{ms[0]['command']}`.")

@@ -11,9 +11,10 @@ EPISODES=${1:-10}
 SEED=${2:-60000}
 BIN=${BIN:-target/release/deepsafempc}
 OUT=docs/results/predictors
-TMP=$(mktemp -d)
-trap 'rm -rf "$TMP"' EXIT
-mkdir -p "$OUT"
+# The filter-on transitions stay in out/ (not in git), so the recorded command names a path
+# that exists after the run.
+TMP=out/predictor-table
+mkdir -p "$OUT" "$TMP"
 for p in halfcheetah-2x3:halfcheetah-2x3 halfcheetah-2x3:halfcheetah-2x3-lag swimmer-2x1:swimmer-2x1 ant-2x4:ant-2x4; do
   task=${p%%:*} policy=${p##*:}
   "$BIN" eval --task "$task" --policy "assets/policies/$policy" --mpc filter --episodes "$EPISODES" --seed "$SEED" \

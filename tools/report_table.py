@@ -22,8 +22,11 @@ def table(path):
         "|---|---|---|---|---|---|---|",
     ]
     for g in report["groups"]:
+        # A grid's MappoConfig overrides tell apart groups of one method (e.g. the credited
+        # action); the empty `{}` is left out.
+        config = f" `{g['config']}`" if g.get("config", "{}") != "{}" else ""
         rows.append(
-            f"| {g['task']} | {g['method']} | {g['steps']:.0e} | {len(g['seeds'])} | "
+            f"| {g['task']} | {g['method']}{config} | {g['steps']:.0e} | {len(g['seeds'])} | "
             f"{cell(g['episode_return']['mean'])} | {cell(g['episode_cost']['mean'])} | "
             f"{cell(g['training_cost']['mean'])} |"
         )

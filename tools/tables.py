@@ -15,6 +15,7 @@ NAME picks its renderer:
     safe-return-summary    the same, with only the shielded method's pairs (the README)
     lag-tuning             docs/src/results/lag-tuning/report.json       (report … --out docs/src/results/lag-tuning)
     shield-ablation        docs/src/results/shield-ablation/report.json  (report … --out docs/src/results/shield-ablation)
+    credited-action        docs/src/results/credited-action/report.json  (report … --out docs/src/results/credited-action)
     sweep-headline         docs/src/results/sweep-headline/report.json   (report … --out docs/src/results/sweep-headline)
     tasks, mpc-table, mpc-table-mujoco, filter-comparison, mpc-targets, predictor-table,
     shield-training        see tools/eval_tables.py
@@ -255,7 +256,10 @@ RENDERERS = {"shielded-table": shielded_table.table, "python-bench": python_benc
              "lag-tuning": lambda: report_table.table(
                  os.path.join(ROOT, "docs", "src", "results", "lag-tuning", "report.json")),
              "shield-ablation": lambda: report_table.table(
-                 os.path.join(ROOT, "docs", "src", "results", "shield-ablation", "report.json")), "safe-return": safe_return,
+                 os.path.join(ROOT, "docs", "src", "results", "shield-ablation", "report.json")),
+             "credited-action": lambda: report_table.table(
+                 os.path.join(ROOT, "docs", "src", "results", "credited-action", "report.json")),
+             "safe-return": safe_return,
              "safe-return-summary": safe_return_summary, "tasks": eval_tables.tasks,
              "mpc-table": eval_tables.mpc_table,
              "mpc-table-mujoco": lambda: eval_tables.mpc_table("mpc-table-mujoco"),

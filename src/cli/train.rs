@@ -70,6 +70,10 @@ pub struct TrainArgs {
     /// Refit the online predictor every K iterations [default: 10].
     #[arg(long, requires = "shield", value_parser = super::count)]
     pub refit_every: Option<usize>,
+    /// The action the policy gradient credits where the filter corrected the proposal
+    /// [default: proposed, the filter as part of the environment].
+    #[arg(long, requires = "shield", value_enum)]
+    pub credited_action: Option<deepsafempc::learn::CreditedAction>,
     /// Print one JSON summary instead of the progress bar's last line.
     #[arg(long)]
     pub json: bool,
@@ -111,6 +115,9 @@ fn configure(args: &TrainArgs, base: MappoConfig) -> anyhow::Result<MappoConfig>
         }
         if let Some(k) = args.refit_every {
             sh.refit_every = k;
+        }
+        if let Some(c) = args.credited_action {
+            sh.credited_action = c;
         }
         cfg.shield = Some(sh);
     }

@@ -137,6 +137,32 @@ pub struct ShieldConfig {
     /// Settings of each refit (from scratch on the buffer, seeded by the run seed and the
     /// iteration). Fewer epochs than an offline fit: refits are frequent and the data change.
     pub predictor: super::predictor_train::PredictorConfig,
+    /// Which action the policy gradient credits on a step the filter corrected. Omitted from
+    /// the JSON at its default, so earlier runs record (and sweeps hash) the same configuration.
+    #[serde(skip_serializing_if = "CreditedAction::is_proposed")]
+    pub credited_action: CreditedAction,
+}
+
+/// The action a shielded run stores (with its log-probability under the sampling policy) for
+/// the PPO ratio on a step where the filter changed the proposal.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
+#[serde(rename_all = "kebab-case")]
+pub enum CreditedAction {
+    /// The sampled (proposed) action: the filter is part of the environment, and the gradient
+    /// is the unbiased one of the filtered MDP (Markgraf et al. 2025's environment view).
+    #[default]
+    Proposed,
+    /// The executed action, where the filter changed it: the ratio `π(a_applied|o) /
+    /// π_old(a_applied|o)` pulls the policy toward what the filter accepts (projection-aware,
+    /// biased: `a_applied` was not drawn from `π_old`); uncorrected steps keep the proposal.
+    Applied,
+}
+
+impl CreditedAction {
+    fn is_proposed(&self) -> bool {
+        *self == CreditedAction::Proposed
+    }
 }
 
 impl Default for ShieldConfig {
@@ -149,6 +175,7 @@ impl Default for ShieldConfig {
                 patience: 4,
                 ..Default::default()
             },
+            credited_action: CreditedAction::Proposed,
         }
     }
 }

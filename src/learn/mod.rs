@@ -31,7 +31,7 @@ pub mod tensorfile;
 pub(crate) mod trainer;
 pub mod transitions;
 
-pub use config::{LagrangianConfig, MappoConfig, ShieldConfig, StdParam};
+pub use config::{CreditedAction, LagrangianConfig, MappoConfig, ShieldConfig, StdParam};
 pub use eval::EvalReport;
 pub use filter::{ActionFilter, FilterDecision};
 pub use policy::{JointPolicy, load_policy};

@@ -14,7 +14,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
-use super::config::MappoConfig;
+use super::config::{CreditedAction, MappoConfig};
 use super::critic::{ValueHead, ValueHeadState};
 use super::filter::{ActionFilter, FilterDecision};
 use super::gae::{gae, standardize};
@@ -166,6 +166,16 @@ pub struct Trainer<const O: usize, const A: usize, const S: usize> {
     pub transitions: TransitionBuffer,
     /// The safety filter the rollouts execute through (`cfg.shield`).
     filter: Option<Box<dyn ActionFilter>>,
+}
+
+/// A correction smaller than this is no intervention (the filter's pass-through rounding).
+const INTERVENED: f64 = 1e-9;
+
+/// One rollout step's draws from the actors, per agent (rows of `A`, of 1, of `A`).
+struct Sampled {
+    actions: Vec<Vec<f32>>,
+    log_probs: Vec<Vec<f32>>,
+    means: Vec<Vec<f32>>,
 }
 
 /// The rollout's running state besides the buffer: current inputs per env, the open episodes'
@@ -440,11 +450,13 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
         Ok(metrics)
     }
 
-    /// Samples from every actor: `(actions, log-probs)` per agent, rows of `A` and of 1.
-    fn act(&mut self, obs: &[Vec<f32>]) -> (Vec<Vec<f32>>, Vec<Vec<f32>>) {
+    /// Samples from every actor: per agent, rows of `A` actions, rows of 1 log-probability and
+    /// the rows of `A` means they were drawn around.
+    fn act(&mut self, obs: &[Vec<f32>]) -> Sampled {
         let n = obs[0].len() / O;
         let mut actions = Vec::with_capacity(self.n_agents);
         let mut log_probs = Vec::with_capacity(self.n_agents);
+        let mut means = Vec::with_capacity(self.n_agents);
         for (a, actor) in self.actors.iter().enumerate() {
             let mean = mlp_forward(&self.dev, &actor.0, obs[a].clone());
             let log_std = log_std_values(self.cfg.std, &actor.1.as_vec());
@@ -467,8 +479,46 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
             }
             actions.push(act);
             log_probs.push(lp);
+            means.push(mean);
         }
-        (actions, log_probs)
+        Sampled {
+            actions,
+            log_probs,
+            means,
+        }
+    }
+
+    /// With [`CreditedAction::Applied`]: on each env step the filter corrected, the stored
+    /// action becomes the applied one (rounded to f32, as the loss re-evaluates it) and its
+    /// log-probability the sampling policy's density there.
+    fn credit_applied(&self, sampled: &mut Sampled, decisions: &[FilterDecision]) {
+        let credited = self.cfg.shield.as_ref().map(|s| s.credited_action);
+        if credited != Some(CreditedAction::Applied) {
+            return;
+        }
+        for (e, d) in decisions.iter().enumerate() {
+            if d.intervention <= INTERVENED {
+                continue;
+            }
+            for a in 0..self.n_agents {
+                let actor = &self.actors[a];
+                let log_std = log_std_values(self.cfg.std, &actor.1.as_vec());
+                let rows = e * A..(e + 1) * A;
+                let m: Vec<f64> = sampled.means[a][rows.clone()]
+                    .iter()
+                    .map(|&x| x as f64)
+                    .collect();
+                let applied: Vec<f64> = d.applied[a * A..(a + 1) * A]
+                    .iter()
+                    .map(|&x| x as f32 as f64)
+                    .collect();
+                sampled.log_probs[a][e] = gaussian_log_prob(&applied, &m, &log_std) as f32;
+                sampled.actions[a][rows]
+                    .iter_mut()
+                    .zip(&applied)
+                    .for_each(|(s, &x)| *s = x as f32);
+            }
+        }
     }
 
     /// Collects `rollout_steps` joint steps on each env, resetting all envs first.
@@ -534,7 +584,7 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
             .collect();
         c.raw_critic_log.extend_from_slice(&crows);
         let critic_in = self.normalized_rows(&self.state_norm, &mut crows);
-        let (actions, log_probs) = self.act(&obs_in);
+        let mut sampled = self.act(&obs_in);
         let vn = self.cfg.value_norm;
         let record = |head: &ValueHead<S>, trace: &mut ValueTrace| {
             let (raw, den) = head.values(&self.dev, &critic_in, vn);
@@ -551,7 +601,7 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
             .map(|e| {
                 (0..self.n_agents)
                     .map(|a| {
-                        actions[a][e * A..(e + 1) * A]
+                        sampled.actions[a][e * A..(e + 1) * A]
                             .iter()
                             .map(|&x| x as f64)
                             .collect()
@@ -563,6 +613,9 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
         let phys = Instant::now();
         let steps = self.venv.step(&env_actions)?;
         c.buffer.time_physics += phys.elapsed().as_secs_f64();
+        if let Some(d) = &decisions {
+            self.credit_applied(&mut sampled, d);
+        }
         for (e, vs) in steps.iter().enumerate() {
             let penalty = match (&decisions, &self.cfg.shield) {
                 (Some(d), Some(sh)) => sh.correction_penalty * d[e].intervention.powi(2),
@@ -572,8 +625,8 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
         }
         for a in 0..self.n_agents {
             c.buffer.obs[a].extend_from_slice(&obs_in[a]);
-            c.buffer.actions[a].extend_from_slice(&actions[a]);
-            c.buffer.log_probs[a].extend_from_slice(&log_probs[a]);
+            c.buffer.actions[a].extend_from_slice(&sampled.actions[a]);
+            c.buffer.log_probs[a].extend_from_slice(&sampled.log_probs[a]);
         }
         c.buffer.critic_in.extend_from_slice(&critic_in);
         Ok(())
@@ -599,7 +652,7 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
         let tally = &mut c.filter;
         for d in &decisions {
             tally.steps += 1;
-            tally.interventions += usize::from(d.intervention > 1e-9);
+            tally.interventions += usize::from(d.intervention > INTERVENED);
             tally.correction_sum += d.intervention;
             tally.predicted_unsafe += usize::from(d.predicted_unsafe);
         }
