@@ -623,8 +623,8 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
             };
             self.record_env_step(t, e, vs, &env_actions[e], penalty, c)?;
         }
-        for a in 0..self.n_agents {
-            c.buffer.obs[a].extend_from_slice(&obs_in[a]);
+        for (a, obs) in obs_in.iter().enumerate() {
+            c.buffer.obs[a].extend_from_slice(obs);
             c.buffer.actions[a].extend_from_slice(&sampled.actions[a]);
             c.buffer.log_probs[a].extend_from_slice(&sampled.log_probs[a]);
         }
