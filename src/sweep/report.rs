@@ -64,7 +64,7 @@ pub struct GroupStats {
 pub struct Improvement {
     /// Task CLI name.
     pub task: String,
-    /// The first method (a row's `method`).
+    /// The first row: its `method`, followed by its config in backticks where it has one.
     pub a: String,
     /// The second method.
     pub b: String,
@@ -81,7 +81,8 @@ pub struct Report {
     pub runs: usize,
     /// One row per (task, method, backend, budget, config, evaluation).
     pub groups: Vec<GroupStats>,
-    /// Every pair of rows that share task, backend, budget and config.
+    /// Every pair of rows that share task, backend and budget (rows of different configs too:
+    /// their labels carry the config).
     pub improvements: Vec<Improvement>,
 }
 
@@ -229,30 +230,35 @@ pub fn build_report(results: &[JobResult]) -> Report {
         )
         .collect();
     let mut improvements = Vec::new();
+    // A row's name in a comparison: its method, and its config where it has one (a sweep that
+    // varies a `MappoConfig` field compares the variants of one method).
+    let label = |g: &GroupStats| match g.config.as_str() {
+        "{}" => g.method.clone(),
+        config => format!("{} `{config}`", g.method),
+    };
     for (i, a) in stats.iter().enumerate() {
         for b in stats.iter().skip(i + 1) {
-            if (&a.task, &a.backend, a.steps, &a.config)
-                != (&b.task, &b.backend, b.steps, &b.config)
-            {
+            if (&a.task, &a.backend, a.steps) != (&b.task, &b.backend, b.steps) {
                 continue;
             }
             let neg = |v: &[f64]| v.iter().map(|x| -x).collect::<Vec<_>>();
+            let (la, lb) = (label(a), label(b));
             improvements.push(Improvement {
                 task: a.task.clone(),
-                a: a.method.clone(),
-                b: b.method.clone(),
                 higher_return: probability_of_improvement_interval(
                     std::slice::from_ref(&a.returns),
                     std::slice::from_ref(&b.returns),
                     BOOTSTRAP_REPS,
-                    fnv(&format!("{}|{}|{}|return", a.task, a.method, b.method)),
+                    fnv(&format!("{}|{la}|{lb}|return", a.task)),
                 ),
                 lower_cost: probability_of_improvement_interval(
                     &[neg(&a.costs)],
                     &[neg(&b.costs)],
                     BOOTSTRAP_REPS,
-                    fnv(&format!("{}|{}|{}|cost", a.task, a.method, b.method)),
+                    fnv(&format!("{}|{la}|{lb}|cost", a.task)),
                 ),
+                a: la,
+                b: lb,
             });
         }
     }
@@ -462,6 +468,29 @@ mod tests {
             policy_checksum: String::new(),
             job,
         }
+    }
+
+    #[test]
+    fn variants_of_one_method_are_compared_under_their_configs() {
+        let with = |config: &str, seed: u64, ret: f64| {
+            let mut r = result(Method::Mappo, seed, ret, 1.0);
+            r.job.config = serde_json::from_str(config).unwrap();
+            r
+        };
+        let results: Vec<JobResult> = (0..3)
+            .map(|s| with("{}", s, 10.0 + s as f64))
+            .chain((0..3).map(|s| with(r#"{"gamma": 0.9}"#, s, 20.0 + s as f64)))
+            .collect();
+        let r = build_report(&results);
+        assert_eq!(r.groups.len(), 2);
+        assert_eq!(r.improvements.len(), 1, "{:?}", r.improvements);
+        let p = &r.improvements[0];
+        let labels = [p.a.as_str(), p.b.as_str()];
+        assert!(labels.contains(&"mappo"), "{labels:?}");
+        assert!(labels.contains(&r#"mappo `{"gamma":0.9}`"#), "{labels:?}");
+        let variant_first = p.a != "mappo";
+        let expected = if variant_first { 1.0 } else { 0.0 };
+        assert_eq!(p.higher_return.estimate, expected);
     }
 
     #[test]
