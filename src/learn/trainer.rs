@@ -171,11 +171,13 @@ pub struct Trainer<const O: usize, const A: usize, const S: usize> {
 /// A correction smaller than this is no intervention (the filter's pass-through rounding).
 const INTERVENED: f64 = 1e-9;
 
-/// One rollout step's draws from the actors, per agent (rows of `A`, of 1, of `A`).
+/// One rollout step's draws from the actors, per agent (rows of `A`, of 1, of `A`, and the
+/// actor's `A` log-standard deviations).
 struct Sampled {
     actions: Vec<Vec<f32>>,
     log_probs: Vec<Vec<f32>>,
     means: Vec<Vec<f32>>,
+    log_stds: Vec<Vec<f64>>,
 }
 
 /// The rollout's running state besides the buffer: current inputs per env, the open episodes'
@@ -451,12 +453,13 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
     }
 
     /// Samples from every actor: per agent, rows of `A` actions, rows of 1 log-probability and
-    /// the rows of `A` means they were drawn around.
+    /// the rows of `A` means they were drawn around, with the log-std they were drawn with.
     fn act(&mut self, obs: &[Vec<f32>]) -> Sampled {
         let n = obs[0].len() / O;
         let mut actions = Vec::with_capacity(self.n_agents);
         let mut log_probs = Vec::with_capacity(self.n_agents);
         let mut means = Vec::with_capacity(self.n_agents);
+        let mut log_stds = Vec::with_capacity(self.n_agents);
         for (a, actor) in self.actors.iter().enumerate() {
             let mean = mlp_forward(&self.dev, &actor.0, obs[a].clone());
             let log_std = log_std_values(self.cfg.std, &actor.1.as_vec());
@@ -480,11 +483,13 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
             actions.push(act);
             log_probs.push(lp);
             means.push(mean);
+            log_stds.push(log_std);
         }
         Sampled {
             actions,
             log_probs,
             means,
+            log_stds,
         }
     }
 
@@ -501,8 +506,6 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
                 continue;
             }
             for a in 0..self.n_agents {
-                let actor = &self.actors[a];
-                let log_std = log_std_values(self.cfg.std, &actor.1.as_vec());
                 let rows = e * A..(e + 1) * A;
                 let m: Vec<f64> = sampled.means[a][rows.clone()]
                     .iter()
@@ -512,7 +515,8 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
                     .iter()
                     .map(|&x| x as f32 as f64)
                     .collect();
-                sampled.log_probs[a][e] = gaussian_log_prob(&applied, &m, &log_std) as f32;
+                sampled.log_probs[a][e] =
+                    gaussian_log_prob(&applied, &m, &sampled.log_stds[a]) as f32;
                 sampled.actions[a][rows]
                     .iter_mut()
                     .zip(&applied)
