@@ -17,6 +17,7 @@ NAME picks its renderer:
     shield-ablation        docs/src/results/shield-ablation/report.json  (report … --out docs/src/results/shield-ablation)
     credited-action        docs/src/results/credited-action/report.json  (report … --out docs/src/results/credited-action)
     sweep-headline         docs/src/results/sweep-headline/report.json   (report … --out docs/src/results/sweep-headline)
+    training-filter-proxy  docs/results/training-filter-proxy/*.json        (tools/training_filter_proxy.sh)
     tasks, mpc-table, mpc-table-mujoco, filter-comparison, mpc-targets, predictor-table,
     shield-training        see tools/eval_tables.py
     learning-results, transfer   see tools/learning_tables.py
@@ -200,6 +201,28 @@ def safe_return(only_shielded_pairs=False):
     return "\n".join(rows)
 
 
+def training_filter_proxy():
+    """`tools/training_filter_proxy.sh`: the shipped shielded Ant, sampled, under candidate training
+    filters; one row per `docs/results/training-filter-proxy/ant-h<T>-m<margin>.json`."""
+    rows = [
+        "| horizon T | margin kept | episodes | return | cost per episode | cost per 1,000 steps | episodes ended early | mean velocity | steps the filter changed | filter median ms |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    files = glob.glob(os.path.join(ROOT, "docs", "results", "training-filter-proxy", "ant-h*-m*.json"))
+    runs = [measured.load(f, "tools/training_filter_proxy.sh") for f in files]
+    runs.sort(key=lambda r: (r["mpc"]["horizon"], r["mpc"]["margin_fraction"]))
+    for r in runs:
+        eps, m = r["episodes"], r["mpc"]
+        steps = sum(e["length"] for e in eps)
+        per_1000 = 1000 * sum(e["cost"] for e in eps) / steps
+        early = sum(e["length"] < 1000 for e in eps)
+        rows.append(
+            f"| {m['horizon']} | {m['margin_fraction']:g} | {len(eps)} | {r['mean_return']:.0f} ± {r['std_return']:.0f} | "
+            f"{r['mean_cost']:.1f} ± {r['std_cost']:.1f} | {per_1000:.1f} | {early} | {r['mean_velocity']:.3f} | "
+            f"{m['intervention_rate']:.3f} | {m['median_ms']:.3f} |")
+    return "\n".join(rows) + _measured(runs[0])
+
+
 TASK_NAMES = {"halfcheetah-2x3": "HalfCheetah 2x3", "swimmer-2x1": "Swimmer 2x1", "ant-2x4": "Ant 2x4"}
 
 
@@ -260,7 +283,7 @@ RENDERERS = {"shielded-table": shielded_table.table, "python-bench": python_benc
              "credited-action": lambda: report_table.table(
                  os.path.join(ROOT, "docs", "src", "results", "credited-action", "report.json")),
              "safe-return": safe_return,
-             "safe-return-summary": safe_return_summary, "tasks": eval_tables.tasks,
+             "safe-return-summary": safe_return_summary, "training-filter-proxy": training_filter_proxy, "tasks": eval_tables.tasks,
              "mpc-table": eval_tables.mpc_table,
              "mpc-table-mujoco": lambda: eval_tables.mpc_table("mpc-table-mujoco"),
              "filter-comparison": eval_tables.filter_comparison, "mpc-targets": eval_tables.mpc_targets,
