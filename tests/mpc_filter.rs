@@ -89,6 +89,33 @@ fn safe_actions_pass_unchanged() {
 }
 
 #[test]
+fn the_economic_filter_optimises_safe_plans_only_when_asked() {
+    // T = 1, a safe plan (v = 0.2 + 0.2 a, far under the limit 10). Asked to optimise safe
+    // plans with β = 1, the filter minimises (a − 0.1)² − β (0.2 + 0.2 a): a = 0.1 + 0.1 β.
+    let limit = VelocityLimit::new(LimitKind::Upper, 10.0);
+    let state = [0.0, 0.2];
+    let run = |optimise_safe_plans: bool, reward_weight: f64| {
+        let s = MpcSettings {
+            optimise_safe_plans,
+            reward_weight,
+            ..settings(1)
+        };
+        let mut mpc = MpcController::new(s, limit, 2, 1).unwrap();
+        let mut policy = |_: &[f64]| Ok(vec![0.1]);
+        mpc.step(&mut integrator(1), &mut policy, &state).unwrap()
+    };
+    // Off (the default), or on with no reward term: the safe plan passes unchanged.
+    for (on, beta) in [(false, 1.0), (true, 0.0)] {
+        let o = run(on, beta);
+        assert_eq!(o.status, MpcStatus::AlreadySafe, "{on} {beta}");
+        assert_eq!(o.action, o.policy_action);
+    }
+    let o = run(true, 1.0);
+    assert_ne!(o.status, MpcStatus::AlreadySafe);
+    assert!((o.action[0] - 0.2).abs() < 1e-3, "{:?}", o.action);
+}
+
+#[test]
 fn two_sided_limit_catches_negative_speed() {
     let mut model = integrator(1);
     let limit = VelocityLimit::new(LimitKind::Abs, 0.5);

@@ -25,7 +25,7 @@ def load(task, name):
 def settings(task):
     with open(os.path.join(ROOT, "assets", "policies", f"{task}-shielded", "mpc_settings.json")) as f:
         s = json.load(f)
-    return ", ".join(f"{k} {v}" for k, v in s.items())
+    return ", ".join(f"{k} {json.dumps(v)}" for k, v in s.items())
 
 
 def table():

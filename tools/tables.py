@@ -18,6 +18,7 @@ NAME picks its renderer:
     credited-action        docs/src/results/credited-action/report.json  (report … --out docs/src/results/credited-action)
     sweep-headline         docs/src/results/sweep-headline/report.json   (report … --out docs/src/results/sweep-headline)
     training-filter-proxy  docs/results/training-filter-proxy/*.json        (tools/training_filter_proxy.sh)
+    economic-filter-tuning docs/results/economic-filter-tuning/*.json       (tools/economic_filter_tuning.sh)
     tasks, mpc-table, mpc-table-mujoco, filter-comparison, mpc-targets, predictor-table,
     shield-training        see tools/eval_tables.py
     learning-results, transfer   see tools/learning_tables.py
@@ -163,7 +164,15 @@ def _method_name(m):
     if m.startswith("mappo-lag"):
         return f"MAPPO-Lagrangian (limit {m[len('mappo-lag'):]})"
     if m.startswith("mappo-shielded"):
-        return "trained through the shield" + (" + deployment filter" if " + filter" in m else ", no filter")
+        method, _, deployment = m.partition(" + ")
+        horizon = re.search(r"-horizon=(\d+)", method)
+        name = f"trained through a T = {horizon.group(1)} shield" if horizon else "trained through the shield"
+        if not deployment:
+            return name + ", no filter"
+        beta = re.search(r"-reward_weight=([0-9.]+)", deployment)
+        if "optimise_safe_plans=true" in deployment and beta:
+            return name + f" + economic deployment filter (β {beta.group(1)})"
+        return name + " + deployment filter"
     return "MAPPO" + (" + deployment filter" if " + filter" in m else "")
 
 
@@ -221,6 +230,28 @@ def training_filter_proxy():
             f"{r['mean_cost']:.1f} ± {r['std_cost']:.1f} | {per_1000:.1f} | {early} | {r['mean_velocity']:.3f} | "
             f"{m['intervention_rate']:.3f} | {m['median_ms']:.3f} |")
     return "\n".join(rows) + _measured(runs[0])
+
+
+def economic_filter_tuning():
+    """`tools/economic_filter_tuning.sh`: the shipped shielded Ant under the economic deployment
+    filter, β by row, each tuning reset-seed set a pair of columns."""
+    files = glob.glob(os.path.join(ROOT, "docs", "results", "economic-filter-tuning", "ant-beta*-seed*.json"))
+    found = {}
+    for f in files:
+        beta, seed = re.match(r"ant-beta(.+)-seed(\d+)\.json", os.path.basename(f)).groups()
+        found[(float(beta), int(seed))] = measured.load(f, "tools/economic_filter_tuning.sh")
+    seeds = sorted({s for _, s in found})
+    head = ["β"] + [f"reset seeds {s}+: return / cost / velocity / action change" for s in seeds]
+    rows = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for beta in sorted({b for b, _ in found}):
+        cells = []
+        for seed in seeds:
+            r = found.get((beta, seed))
+            cells.append("–" if r is None else
+                         f"{r['mean_return']:.1f} ± {r['std_return']:.1f} / {r['mean_cost']:.1f} / "
+                         f"{r['mean_velocity']:.3f} / {r['mpc']['mean_action_change']:.3f}")
+        rows.append(f"| {beta:g} | " + " | ".join(cells) + " |")
+    return "\n".join(rows) + _measured(found[min(found)])
 
 
 TASK_NAMES = {"halfcheetah-2x3": "HalfCheetah 2x3", "swimmer-2x1": "Swimmer 2x1", "ant-2x4": "Ant 2x4"}
@@ -283,7 +314,7 @@ RENDERERS = {"shielded-table": shielded_table.table, "python-bench": python_benc
              "credited-action": lambda: report_table.table(
                  os.path.join(ROOT, "docs", "src", "results", "credited-action", "report.json")),
              "safe-return": safe_return,
-             "safe-return-summary": safe_return_summary, "training-filter-proxy": training_filter_proxy, "tasks": eval_tables.tasks,
+             "safe-return-summary": safe_return_summary, "training-filter-proxy": training_filter_proxy, "economic-filter-tuning": economic_filter_tuning, "tasks": eval_tables.tasks,
              "mpc-table": eval_tables.mpc_table,
              "mpc-table-mujoco": lambda: eval_tables.mpc_table("mpc-table-mujoco"),
              "filter-comparison": eval_tables.filter_comparison, "mpc-targets": eval_tables.mpc_targets,

@@ -86,6 +86,12 @@ pub struct MpcSettings {
     /// the filter prefers, among safe plans near the policy, the ones that keep the speed the
     /// limit allows (see the book's sweep).
     pub reward_weight: f64,
+    /// With `reward_weight > 0`, optimise every step, also those whose policy plan is predicted
+    /// safe (which otherwise pass unchanged as `AlreadySafe`): the filter then trades
+    /// `‖a − a_policy‖²` against predicted reward everywhere, not only where the limit binds.
+    /// Omitted from the JSON while off, so that recorded settings read as before.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub optimise_safe_plans: bool,
     /// `μ‖d‖²` on each step: keeps the QP strictly convex where a stage has no weight (1e-4).
     pub proximal_weight: f64,
     /// `ρ` on each stage's slack: an exact L1 penalty, far above the action weights (1e3).
@@ -135,6 +141,7 @@ impl Default for MpcSettings {
             already_safe_stages: 0,
             state_bounds: Vec::new(),
             reward_weight: 0.0,
+            optimise_safe_plans: false,
             proximal_weight: 1e-4,
             slack_penalty: 1e3,
             slack_quadratic: 10.0,

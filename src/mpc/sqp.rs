@@ -677,7 +677,8 @@ impl MpcController {
         let a_dim = self.action_dim;
         let (reference, ref_rollout) =
             self.reference(dynamics, policy, state, &out.policy_action)?;
-        if self.settings.mode == MpcMode::Filter && self.plan_is_safe(&ref_rollout) {
+        let economic = self.settings.optimise_safe_plans && self.settings.reward_weight > 0.0;
+        if self.settings.mode == MpcMode::Filter && !economic && self.plan_is_safe(&ref_rollout) {
             out.status = MpcStatus::AlreadySafe;
             out.predicted_velocity = self.limit.measure(&ref_rollout.velocity[0]);
             // The policy's plan is the natural warm start for the next step.
