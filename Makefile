@@ -2,6 +2,11 @@
 
 .PHONY: help slurm-test k8s-validate sweep-headline report-headline run run-all demo test bench bench-cli bench-train bench-mpc mpc-table predictor-table mujoco-results bench-train-backends predictors fidelity lint fmt assets render clean mujoco train policies shielded-policies sweep-safe-return docs python python-test python-bench python-side-by-side tables results
 
+# The CLI profile of the Slurm and Kubernetes checks: `release` (fat LTO) by default; CI passes
+# `python` (release with thin LTO), whose optimised dependencies the Python wheel's build reuses.
+CLI_PROFILE ?= release
+CLI_BIN = target/$(CLI_PROFILE)/deepsafempc
+
 help:           ## this list
 	@grep -E '^[a-z-]+:.*##' Makefile | sed 's/:[^#]*##/ —/'
 
@@ -71,13 +76,13 @@ shielded-policies: ## retrain and re-ship the policies trained through the shiel
 	tools/ship_shielded.sh out/train/ant-2x4-shield-seed0 ant-2x4 '{"horizon": 1, "budget_margin_fraction": 0.02}'
 
 slurm-test:     ## a real single-node Slurm (Debian's slurm-wlm + munge): a small sweep there and locally, compared bit for bit (root; ~3 min)
-	cargo build --release
-	tools/slurm_test.sh examples/sweeps/slurm-test.json
+	cargo build --profile $(CLI_PROFILE) --bin deepsafempc
+	DEEPSAFEMPC_BIN=$(CLI_BIN) tools/slurm_test.sh examples/sweeps/slurm-test.json
 
 k8s-validate:   ## the Kubernetes Indexed Job manifest against the API schema (kubernetes-validate from PyPI, offline schemas)
-	cargo build --release
+	cargo build --profile $(CLI_PROFILE) --bin deepsafempc
 	python3 -m pip install -q kubernetes-validate==1.37.0
-	target/release/deepsafempc sweep emit examples/sweeps/slurm-test.json --k8s --out out/k8s-validate
+	$(CLI_BIN) sweep emit examples/sweeps/slurm-test.json --k8s --out out/k8s-validate
 	kubernetes-validate --strict out/k8s-validate/sweep-job.yaml
 
 sweep-safe-return: ## issue 16's comparison: 3 tasks x 5 seeds x {MAPPO-Lagrangian, MAPPO + filter, MAPPO through the shield + filter} + MAPPO-Lagrangian at its tuned limit on HalfCheetah, 50 jobs (many hours on 2 cores; resumes)

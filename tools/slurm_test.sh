@@ -3,10 +3,11 @@
 # a small sweep submitted to it as an sbatch array, the same sweep run by the local runner,
 # and the two result trees compared file by file. Needs root (apt, daemons); ~2-4 minutes.
 #   tools/slurm_test.sh [SPEC]   (default examples/sweeps/slurm-test.json)
+# The binary: $DEEPSAFEMPC_BIN if set, else target/release/deepsafempc (built if missing).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 spec="$(realpath "${1:-examples/sweeps/slurm-test.json}")"
-bin="$(realpath target/release/deepsafempc 2>/dev/null || true)"
+bin="$(realpath "${DEEPSAFEMPC_BIN:-target/release/deepsafempc}" 2>/dev/null || true)"
 if [ ! -x "$bin" ]; then cargo build --release; bin="$(realpath target/release/deepsafempc)"; fi
 
 if ! command -v slurmctld >/dev/null || ! command -v munged >/dev/null; then
