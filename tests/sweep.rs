@@ -328,3 +328,29 @@ fn a_shielded_job_trains_through_the_filter_and_uses_its_online_predictor() {
         "{md}"
     );
 }
+
+/// Every spec shipped under `examples/sweeps` parses and plans, and each shielded job's training
+/// filter overrides make valid MPC settings: an edit that breaks one fails here, not hours into a
+/// sweep.
+#[test]
+fn every_shipped_spec_plans() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/sweeps");
+    let mut specs = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_none_or(|e| e != "json") {
+            continue;
+        }
+        let text = std::fs::read_to_string(&path).unwrap();
+        let spec = deepsafempc::sweep::SweepSpec::from_json(&text)
+            .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let jobs = spec.plan().unwrap();
+        assert!(!jobs.is_empty(), "{}", path.display());
+        for job in &jobs {
+            deepsafempc::sweep::execute::training_filter(&job.method)
+                .unwrap_or_else(|e| panic!("{}: {}: {e}", path.display(), job.folder()));
+        }
+        specs += 1;
+    }
+    assert!(specs >= 5, "only {specs} specs in {}", dir.display());
+}
