@@ -73,7 +73,7 @@ shielded-policies: ## retrain and re-ship the policies trained through the shiel
 	cargo run --release -- train --task swimmer-2x1 --shield --shield-settings tools/shield/swimmer-training-filter.json --correction-penalty 0.05 --steps 5000000 --seed 0 --out out/train/swimmer-2x1-shield-seed0
 	tools/ship_shielded.sh out/train/swimmer-2x1-shield-seed0 swimmer-2x1 '{"horizon": 2, "margin_fraction": 0.4, "budget_margin_fraction": 0.15}'
 	cargo run --release -- train --task ant-2x4 --shield --steps 6300000 --seed 0 --out out/train/ant-2x4-shield-seed0
-	tools/ship_shielded.sh out/train/ant-2x4-shield-seed0 ant-2x4 '{"horizon": 1, "budget_margin_fraction": 0.02}'
+	tools/ship_shielded.sh out/train/ant-2x4-shield-seed0 ant-2x4 '{"horizon": 1, "budget_margin_fraction": 0.02, "optimise_safe_plans": true, "reward_weight": 0.5}'
 
 slurm-test:     ## a real single-node Slurm (Debian's slurm-wlm + munge): a small sweep there and locally, compared bit for bit (root; ~3 min)
 	cargo build --profile $(CLI_PROFILE) --bin deepsafempc
@@ -85,7 +85,7 @@ k8s-validate:   ## the Kubernetes Indexed Job manifest against the API schema (k
 	$(CLI_BIN) sweep emit examples/sweeps/slurm-test.json --k8s --out out/k8s-validate
 	kubernetes-validate --strict out/k8s-validate/sweep-job.yaml
 
-sweep-safe-return: ## issue 16's comparison: 3 tasks x 5 seeds x {MAPPO-Lagrangian, MAPPO + filter, MAPPO through the shield + filter} + MAPPO-Lagrangian at its tuned limit on HalfCheetah, 50 jobs (many hours on 2 cores; resumes)
+sweep-safe-return: ## issue 16's comparison: 3 tasks x 5 seeds x {MAPPO-Lagrangian, MAPPO + filter, MAPPO through the shield + filter} + MAPPO-Lagrangian at its tuned limit on HalfCheetah + the Ant through a T = 2 shield, 55 jobs (many hours on 2 cores; resumes)
 	cargo build --release
 	target/release/deepsafempc sweep run examples/sweeps/safe-return.json --jobs 1
 	target/release/deepsafempc report out/sweeps/safe-return --out docs/src/results/safe-return

@@ -229,7 +229,7 @@ def training_filter_proxy():
             f"| {m['horizon']} | {m['margin_fraction']:g} | {len(eps)} | {r['mean_return']:.0f} ± {r['std_return']:.0f} | "
             f"{r['mean_cost']:.1f} ± {r['std_cost']:.1f} | {per_1000:.1f} | {early} | {r['mean_velocity']:.3f} | "
             f"{m['intervention_rate']:.3f} | {m['median_ms']:.3f} |")
-    return "\n".join(rows) + _measured(runs[0])
+    return "\n".join(rows) + measured.rows_caption(runs, script="tools/training_filter_proxy.sh")
 
 
 def economic_filter_tuning():
@@ -251,7 +251,7 @@ def economic_filter_tuning():
                          f"{r['mean_return']:.1f} ± {r['std_return']:.1f} / {r['mean_cost']:.1f} / "
                          f"{r['mean_velocity']:.3f} / {r['mpc']['mean_action_change']:.3f}")
         rows.append(f"| {beta:g} | " + " | ".join(cells) + " |")
-    return "\n".join(rows) + _measured(found[min(found)])
+    return "\n".join(rows) + measured.rows_caption(list(found.values()), "evaluations", script="tools/economic_filter_tuning.sh")
 
 
 TASK_NAMES = {"halfcheetah-2x3": "HalfCheetah 2x3", "swimmer-2x1": "Swimmer 2x1", "ant-2x4": "Ant 2x4"}
