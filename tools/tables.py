@@ -166,7 +166,10 @@ def _method_name(m):
     if m.startswith("mappo-shielded"):
         method, _, deployment = m.partition(" + ")
         horizon = re.search(r"-horizon=(\d+)", method)
-        name = f"trained through a T = {horizon.group(1)} shield" if horizon else "trained through the shield"
+        margin = re.search(r"-margin_fraction=([0-9.]+)", method)
+        # The Ant's arms differ in the training filter's horizon and margin: name both.
+        name = (f"trained through a T = {horizon.group(1)} shield (margin {margin.group(1)})"
+                if horizon and margin else "trained through the shield")
         if not deployment:
             return name + ", no filter"
         beta = re.search(r"-reward_weight=([0-9.]+)", deployment)
@@ -232,25 +235,30 @@ def training_filter_proxy():
     return "\n".join(rows) + measured.rows_caption(runs, script="tools/training_filter_proxy.sh")
 
 
+# The robots as the tuning files name them (the task id's first word), in the book's order.
+ROBOT_ORDER = ["halfcheetah", "ant", "swimmer"]
+ROBOT_NAMES = {"halfcheetah": "HalfCheetah 2x3", "ant": "Ant 2x4", "swimmer": "Swimmer 2x1"}
+
+
 def economic_filter_tuning():
-    """`tools/economic_filter_tuning.sh`: the shipped shielded Ant under the economic deployment
-    filter, β by row, each tuning reset-seed set a pair of columns."""
-    files = glob.glob(os.path.join(ROOT, "docs", "results", "economic-filter-tuning", "ant-beta*-seed*.json"))
+    """`tools/economic_filter_tuning.sh`: the shipped shielded policies under the economic
+    deployment filter, a row per task and β, each tuning reset-seed set a pair of columns."""
+    files = glob.glob(os.path.join(ROOT, "docs", "results", "economic-filter-tuning", "*-beta*-seed*.json"))
     found = {}
     for f in files:
-        beta, seed = re.match(r"ant-beta(.+)-seed(\d+)\.json", os.path.basename(f)).groups()
-        found[(float(beta), int(seed))] = measured.load(f, "tools/economic_filter_tuning.sh")
-    seeds = sorted({s for _, s in found})
-    head = ["β"] + [f"reset seeds {s}+: return / cost / velocity / action change" for s in seeds]
+        robot, beta, seed = re.match(r"(\w+)-beta(.+)-seed(\d+)\.json", os.path.basename(f)).groups()
+        found[(robot, float(beta), int(seed))] = measured.load(f, "tools/economic_filter_tuning.sh")
+    seeds = sorted({s for _, _, s in found})
+    head = ["task", "β"] + [f"reset seeds {s}+: return / cost / velocity / action change" for s in seeds]
     rows = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for beta in sorted({b for b, _ in found}):
+    for robot, beta in sorted({(r, b) for r, b, _ in found}, key=lambda k: (ROBOT_ORDER.index(k[0]), k[1])):
         cells = []
         for seed in seeds:
-            r = found.get((beta, seed))
+            r = found.get((robot, beta, seed))
             cells.append("–" if r is None else
                          f"{r['mean_return']:.1f} ± {r['std_return']:.1f} / {r['mean_cost']:.1f} / "
                          f"{r['mean_velocity']:.3f} / {r['mpc']['mean_action_change']:.3f}")
-        rows.append(f"| {beta:g} | " + " | ".join(cells) + " |")
+        rows.append(f"| {ROBOT_NAMES[robot]} | {beta:g} | " + " | ".join(cells) + " |")
     return "\n".join(rows) + measured.rows_caption(list(found.values()), "evaluations", script="tools/economic_filter_tuning.sh")
 
 
