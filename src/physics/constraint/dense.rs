@@ -39,23 +39,32 @@ pub fn norm(a: &[f64]) -> f64 {
 
 /// In-place Cholesky `A = L Lᵀ` of a symmetric positive definite row-major `n × n` matrix; the
 /// lower triangle is overwritten with `L`. Returns `false` if a pivot is not positive.
+///
+/// Row slices instead of index arithmetic: the same operations in the same order as the
+/// textbook triple loop (so the same bits), without a bounds check per multiply-add; this is
+/// the inner loop of every physics substep (the mass matrix and each Newton Hessian).
 pub fn cholesky(a: &mut [f64], n: usize) -> bool {
+    let a = &mut a[..n * n];
     for j in 0..n {
-        let mut d = a[j * n + j];
-        for k in 0..j {
-            d -= a[j * n + k] * a[j * n + k];
+        let (upto_j, below) = a.split_at_mut((j + 1) * n);
+        let row_j = &mut upto_j[j * n..];
+        let mut d = row_j[j];
+        for &l in &row_j[..j] {
+            d -= l * l;
         }
         if d.is_nan() || d <= 0.0 {
             return false;
         }
         let d = d.sqrt();
-        a[j * n + j] = d;
-        for i in j + 1..n {
-            let mut s = a[i * n + j];
-            for k in 0..j {
-                s -= a[i * n + k] * a[j * n + k];
+        row_j[j] = d;
+        let l_j = &row_j[..j];
+        for row_i in below.chunks_exact_mut(n) {
+            let (l_i, rest) = row_i.split_at_mut(j);
+            let mut s = rest[0];
+            for (x, y) in l_i.iter().zip(l_j) {
+                s -= x * y;
             }
-            a[i * n + j] = s / d;
+            rest[0] = s / d;
         }
     }
     true
@@ -63,19 +72,24 @@ pub fn cholesky(a: &mut [f64], n: usize) -> bool {
 
 /// Solves `L Lᵀ x = b` in place, `l` from [`cholesky`].
 pub fn cholesky_solve(l: &[f64], n: usize, x: &mut [f64]) {
-    for i in 0..n {
-        let mut s = x[i];
-        for k in 0..i {
-            s -= l[i * n + k] * x[k];
+    let (l, x) = (&l[..n * n], &mut x[..n]);
+    for (i, row) in l.chunks_exact(n).enumerate() {
+        let (solved, rest) = x.split_at_mut(i);
+        let mut s = rest[0];
+        for (a, b) in row[..i].iter().zip(solved.iter()) {
+            s -= a * b;
         }
-        x[i] = s / l[i * n + i];
+        rest[0] = s / row[i];
     }
     for i in (0..n).rev() {
-        let mut s = x[i];
-        for k in i + 1..n {
-            s -= l[k * n + i] * x[k];
+        let (head, solved) = x.split_at_mut(i + 1);
+        let mut s = head[i];
+        // Column i of L below the diagonal: l[k n + i] for k > i.
+        let column = l.get((i + 1) * n + i..).unwrap_or(&[]);
+        for (a, b) in column.iter().step_by(n).zip(solved.iter()) {
+            s -= a * b;
         }
-        x[i] = s / l[i * n + i];
+        head[i] = s / l[i * n + i];
     }
 }
 

@@ -336,11 +336,11 @@ impl NewtonSolver {
             if self.jar[i] < 0.0 {
                 let row = &rows.jac[i * nv..(i + 1) * nv];
                 let d = rows.d[i];
-                for r in 0..nv {
-                    if row[r] != 0.0 {
-                        let s = d * row[r];
-                        for c in 0..=r {
-                            self.hess[r * nv + c] += s * row[c];
+                for (r, (h_row, &j_r)) in self.hess.chunks_exact_mut(nv).zip(row).enumerate() {
+                    if j_r != 0.0 {
+                        let s = d * j_r;
+                        for (h, &j_c) in h_row[..=r].iter_mut().zip(row) {
+                            *h += s * j_c;
                         }
                     }
                 }

@@ -88,6 +88,8 @@ pub(super) struct SoftEngine {
     // Per-evaluation buffers.
     mass: Vec<f64>,
     mass_chol: Vec<f64>,
+    /// One body's Jacobian columns, gathered per dof (`[v_x, v_y, v_z, ω_x, ω_y, ω_z]`).
+    body_columns: Vec<[f64; 6]>,
     f_smooth: Vec<f64>,
     a_smooth: Vec<f64>,
     qacc: Vec<f64>,
@@ -332,6 +334,7 @@ impl SoftEngine {
             kin_valid: false,
             mass: vec![0.0; nv * nv],
             mass_chol: vec![0.0; nv * nv],
+            body_columns: Vec::with_capacity(nv),
             f_smooth: vec![0.0; nv],
             a_smooth: vec![0.0; nv],
             qacc: vec![0.0; nv],
@@ -431,7 +434,8 @@ impl SoftEngine {
             // Move the linear rows from Rapier's COM to ours: v += ω × shift.
             let shift = mat3_vec(&k.rot, info.com_shift);
             if shift != [0.0; 3] {
-                for c in 0..nv {
+                // Only the dofs that move the body have non-zero angular columns.
+                for &c in &info.dofs {
                     let w = [k.jac[3 * nv + c], k.jac[4 * nv + c], k.jac[5 * nv + c]];
                     let d = m::cross(w, shift);
                     for i in 0..3 {
@@ -481,26 +485,39 @@ impl SoftEngine {
     }
 
     /// `M = Σ_b J_vᵀ m J_v + J_ωᵀ I J_ω + diag(armature)`.
+    ///
+    /// Each body's non-zero Jacobian columns are gathered first, so the inner loop reads two
+    /// small arrays instead of six strided rows (the same products and sums, in the same order).
     fn mass_matrix(&mut self) {
         let nv = self.nv;
         self.mass.iter_mut().for_each(|x| *x = 0.0);
+        let mut cols = std::mem::take(&mut self.body_columns);
         for (k, info) in self.kin.iter().zip(&self.info) {
             let inertia = &k.inertia;
-            let (jv, jw) = k.jac.split_at(3 * nv);
-            for (ir, &r) in info.dofs.iter().enumerate() {
+            let jac = &k.jac;
+            cols.clear();
+            for &d in &info.dofs {
+                cols.push([
+                    jac[d],
+                    jac[nv + d],
+                    jac[2 * nv + d],
+                    jac[3 * nv + d],
+                    jac[4 * nv + d],
+                    jac[5 * nv + d],
+                ]);
+            }
+            for (ir, (&r, jr)) in info.dofs.iter().zip(&cols).enumerate() {
                 // Column r of I·J_ω.
-                let w = [jw[r], jw[nv + r], jw[2 * nv + r]];
-                let iw = mat3_vec(inertia, w);
-                for &c in &info.dofs[..=ir] {
-                    let lin = info.mass
-                        * (jv[r] * jv[c]
-                            + jv[nv + r] * jv[nv + c]
-                            + jv[2 * nv + r] * jv[2 * nv + c]);
-                    let ang = iw[0] * jw[c] + iw[1] * jw[nv + c] + iw[2] * jw[2 * nv + c];
-                    self.mass[r * nv + c] += lin + ang;
+                let iw = mat3_vec(inertia, [jr[3], jr[4], jr[5]]);
+                let mass_row = &mut self.mass[r * nv..(r + 1) * nv];
+                for (&c, jc) in info.dofs[..=ir].iter().zip(&cols) {
+                    let lin = info.mass * (jr[0] * jc[0] + jr[1] * jc[1] + jr[2] * jc[2]);
+                    let ang = iw[0] * jc[3] + iw[1] * jc[4] + iw[2] * jc[5];
+                    mass_row[c] += lin + ang;
                 }
             }
         }
+        self.body_columns = cols;
         for r in 0..nv {
             self.mass[r * nv + r] += self.armature[r];
             for c in 0..r {
