@@ -263,6 +263,43 @@ fn train_eval_and_plot_work_from_the_command_line() {
         "the cost limit is drawn: {svg}"
     );
 
+    // Steps cut short by the filter's wall-clock budget are counted and named on stderr: they
+    // make an evaluation depend on the machine's load.
+    let shipped = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("assets/policies/halfcheetah-2x3-shielded");
+    let out = bin()
+        .args([
+            "eval",
+            "--task",
+            "halfcheetah-2x3",
+            "--policy",
+            shipped.to_str().unwrap(),
+            "--mpc",
+            "filter",
+            "--time-budget-ms",
+            "1e-9",
+            "--episodes",
+            "1",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let e: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let cut = e["mpc"]["fallback_time_budget"].as_u64().unwrap();
+    assert!(cut > 0, "{e}");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains(&format!(
+            "{cut} filter steps ran past the 0.000000001 ms time budget"
+        )),
+        "{stderr}"
+    );
+
     // A policy of another task is refused with a message.
     let out = bin()
         .args(["eval", "--task", "ant-2x4", "--policy", r])

@@ -232,10 +232,21 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         }
         None => None,
     };
+    let time_budget_ms = settings.time_budget_ms;
     let mut opts = SafeEvalOptions::new(args.episodes, args.seed, settings);
     opts.stochastic = args.stochastic;
     opts.transitions = buffer.as_mut();
     let report = evaluate_safe(policy.as_ref(), &config, &mut dynamics, opts)?;
+    if report.mpc.fallback_time_budget > 0 {
+        // A wall-clock budget is what a real-time controller needs, but the steps it cut short
+        // depend on the machine's load, not on the seed: say so where the figures are made.
+        eprintln!(
+            "note: {} filter steps ran past the {time_budget_ms} ms time budget and applied the \
+             fallback; that depends on how busy this machine is, not on the seed \
+             (--time-budget-ms 1e9 for figures that are reproducible)",
+            report.mpc.fallback_time_budget
+        );
+    }
     if let (Some(path), Some(buf)) = (&args.transitions, &buffer) {
         buf.save(path, config.backend.name())?;
     }
