@@ -295,7 +295,7 @@ fn train_eval_and_plot_work_from_the_command_line() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(
         stderr.contains(&format!(
-            "{cut} filter steps ran past the 0.000000001 ms time budget"
+            "{cut} filter step(s) ran past the 0.000000001 ms time budget"
         )),
         "{stderr}"
     );

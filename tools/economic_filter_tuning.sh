@@ -31,7 +31,8 @@ for task in "${tasks[@]}"; do
       file="$out/${task%%-*}-beta$beta-seed$seed.json"
       "$bin" eval --task "$task" --policy "assets/policies/$task-shielded" --mpc filter \
         --mpc-settings "$settings" --reward-weight "$beta" \
-        --time-budget-ms 1e9 --seed "$seed" --episodes 10 --json > "$file"
+        --time-budget-ms 1e9 --seed "$seed" --episodes 10 --json > "$file.tmp"
+      mv "$file.tmp" "$file"   # a failed run leaves no truncated JSON behind
       echo "$task, β = $beta, reset seed $seed: $file"
     done
   done

@@ -168,8 +168,9 @@ def _method_name(m):
         horizon = re.search(r"-horizon=(\d+)", method)
         margin = re.search(r"-margin_fraction=([0-9.]+)", method)
         # The Ant's arms differ in the training filter's horizon and margin: name both.
-        name = (f"trained through a T = {horizon.group(1)} shield (margin {margin.group(1)})"
-                if horizon and margin else "trained through the shield")
+        name = f"trained through a T = {horizon.group(1)} shield" if horizon else "trained through the shield"
+        if horizon and margin:
+            name += f" (margin {margin.group(1)})"
         if not deployment:
             return name + ", no filter"
         beta = re.search(r"-reward_weight=([0-9.]+)", deployment)
@@ -243,7 +244,7 @@ ROBOT_NAMES = {"halfcheetah": "HalfCheetah 2x3", "ant": "Ant 2x4", "swimmer": "S
 def economic_filter_tuning():
     """`tools/economic_filter_tuning.sh`: the shipped shielded policies under the economic
     deployment filter, a row per task and β, each tuning reset-seed set a pair of columns."""
-    files = glob.glob(os.path.join(ROOT, "docs", "results", "economic-filter-tuning", "*-beta*-seed*.json"))
+    files = sorted(glob.glob(os.path.join(ROOT, "docs", "results", "economic-filter-tuning", "*-beta*-seed*.json")))
     found = {}
     for f in files:
         robot, beta, seed = re.match(r"(\w+)-beta(.+)-seed(\d+)\.json", os.path.basename(f)).groups()

@@ -241,8 +241,8 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         // A wall-clock budget is what a real-time controller needs, but the steps it cut short
         // depend on the machine's load, not on the seed: say so where the figures are made.
         eprintln!(
-            "note: {} filter steps ran past the {time_budget_ms} ms time budget and applied the \
-             fallback; that depends on how busy this machine is, not on the seed \
+            "note: {} filter step(s) ran past the {time_budget_ms} ms time budget and applied \
+             the fallback; that depends on how busy this machine is, not on the seed \
              (--time-budget-ms 1e9 for figures that are reproducible)",
             report.mpc.fallback_time_budget
         );

@@ -72,6 +72,9 @@ pub fn cholesky(a: &mut [f64], n: usize) -> bool {
 
 /// Solves `L Lᵀ x = b` in place, `l` from [`cholesky`].
 pub fn cholesky_solve(l: &[f64], n: usize, x: &mut [f64]) {
+    if n == 0 {
+        return;
+    }
     let (l, x) = (&l[..n * n], &mut x[..n]);
     for (i, row) in l.chunks_exact(n).enumerate() {
         let (solved, rest) = x.split_at_mut(i);

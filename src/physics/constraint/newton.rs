@@ -336,7 +336,9 @@ impl NewtonSolver {
             if self.jar[i] < 0.0 {
                 let row = &rows.jac[i * nv..(i + 1) * nv];
                 let d = rows.d[i];
-                for (r, (h_row, &j_r)) in self.hess.chunks_exact_mut(nv).zip(row).enumerate() {
+                // `max(1)`: a model without dofs has empty rows (chunks of 0 would panic).
+                for (r, (h_row, &j_r)) in self.hess.chunks_exact_mut(nv.max(1)).zip(row).enumerate()
+                {
                     if j_r != 0.0 {
                         let s = d * j_r;
                         for (h, &j_c) in h_row[..=r].iter_mut().zip(row) {
