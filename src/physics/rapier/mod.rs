@@ -333,24 +333,39 @@ impl RapierBackend {
         out: &mut [f64],
         nv: usize,
     ) {
-        for r in 0..6 {
-            let row = &mut out[r * nv..(r + 1) * nv];
-            match root_rot {
-                Some(rot) => {
-                    let o = self.root_dof_offset;
+        // Rapier stores the Jacobian column-major: column c is the contiguous 6-vector
+        // `js[6 c .. 6 c + 6]`. Reading it as slices avoids a checked 2-D index per entry; the
+        // products and sums are the ones of the row-by-row formula, in its order.
+        let js = jr.as_slice();
+        let col = |c: usize| -> &[f64; 6] { js[6 * c..6 * c + 6].try_into().expect("6 rows") };
+        match root_rot {
+            Some(rot) => {
+                let o = self.root_dof_offset;
+                let (lin, ang) = (
+                    [col(o), col(o + 1), col(o + 2)],
+                    [col(o + 3), col(o + 4), col(o + 5)],
+                );
+                for r in 0..6 {
+                    let row = &mut out[r * nv..(r + 1) * nv];
                     for k in 0..3 {
-                        row[k] = jr[(r, o + k)];
-                        row[3 + k] = (0..3).map(|i| jr[(r, o + 3 + i)] * rot[i][k]).sum();
-                    }
-                }
-                None => {
-                    for (k, &(_, vidx, sign)) in self.root_map.iter().enumerate() {
-                        row[k] = sign * jr[(r, vidx)];
+                        row[k] = lin[k][r];
+                        row[3 + k] = (0..3).map(|i| ang[i][r] * rot[i][k]).sum();
                     }
                 }
             }
-            for (h, joint) in self.model.joints.iter().enumerate() {
-                row[joint.qvel_index] = jr[(r, self.hinge_vel[h])];
+            None => {
+                for (k, &(_, vidx, sign)) in self.root_map.iter().enumerate() {
+                    let c = col(vidx);
+                    for r in 0..6 {
+                        out[r * nv + k] = sign * c[r];
+                    }
+                }
+            }
+        }
+        for (h, joint) in self.model.joints.iter().enumerate() {
+            let c = col(self.hinge_vel[h]);
+            for r in 0..6 {
+                out[r * nv + joint.qvel_index] = c[r];
             }
         }
     }
