@@ -85,7 +85,7 @@ k8s-validate:   ## the Kubernetes Indexed Job manifest against the API schema (k
 	$(CLI_BIN) sweep emit examples/sweeps/slurm-test.json --k8s --out out/k8s-validate
 	kubernetes-validate --strict out/k8s-validate/sweep-job.yaml
 
-sweep-safe-return: ## issue 16's comparison: 3 tasks x 5 seeds x {MAPPO-Lagrangian, MAPPO + filter, MAPPO through the shield + filter} + MAPPO-Lagrangian at its tuned limit on HalfCheetah + the Ant through a T = 2 shield, 55 jobs (many hours on 2 cores; resumes)
+sweep-safe-return: ## issue 16's comparison: 3 tasks x 5 seeds x {MAPPO-Lagrangian, MAPPO + filter, MAPPO through the shield + filter} + MAPPO-Lagrangian at its tuned limit on HalfCheetah + the Ant through T = 2 shields at margins 0.1 and 0.15, 60 jobs (many hours on 2 cores; resumes)
 	cargo build --release
 	target/release/deepsafempc sweep run examples/sweeps/safe-return.json --jobs 1
 	target/release/deepsafempc report out/sweeps/safe-return --out docs/src/results/safe-return
