@@ -8,7 +8,7 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use deepsafempc::env::{EnvConfig, MultiAgentEnv, TaskId};
 use deepsafempc::learn::{Predictor, load_policy};
 use deepsafempc::mpc::{LimitKind, MpcController, MpcSettings, VelocityLimit};
-use deepsafempc::safe::StatePolicy;
+use deepsafempc::safe::{LearnedDynamics, StatePolicy};
 
 fn bench(c: &mut Criterion) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/policies");
@@ -44,7 +44,7 @@ fn bench(c: &mut Criterion) {
                 ..MpcSettings::default()
             };
             let mut mpc = MpcController::new(settings, limit, env.state_dim(), a_dim).unwrap();
-            let mut model = predictor.clone();
+            let mut model = LearnedDynamics::new(predictor.clone());
             let mut sp = StatePolicy::deterministic(policy.as_ref(), env.n_agents());
             let mut i = 0;
             c.bench_function(&format!("mpc_step/{}/{name}", task.name()), |b| {

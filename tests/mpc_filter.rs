@@ -156,7 +156,8 @@ fn one_qp_matches_the_hand_solved_case() {
         actions: &[0.5],
         reference: &[0.5],
         weights: &[1.0],
-        velocity: &[vec![1.2]],
+        velocity: &[1.2],
+        velocity_dim: 1,
         sensitivity: &[g],
         limit: VelocityLimit::new(LimitKind::Upper, 1.0),
         state_bounds: &[],
@@ -188,7 +189,7 @@ fn one_qp_matches_the_hand_solved_case() {
     // gives d = −1.5 and σ = 1.5 − 0.2·1.5 − 1 = 0.2.
     let g = Matrix::from_rows(&[vec![0.2]]).unwrap();
     let qp2 = CondensedQp {
-        velocity: &[vec![1.5]],
+        velocity: &[1.5],
         sensitivity: &[g],
         ..qp.clone()
     };
@@ -405,7 +406,8 @@ fn one_qp_with_a_state_bound_matches_the_hand_solved_case() {
         actions: &[0.5],
         reference: &[0.5],
         weights: &[1.0],
-        velocity: &[vec![0.0]],
+        velocity: &[0.0],
+        velocity_dim: 1,
         sensitivity: &[g],
         limit: VelocityLimit::new(LimitKind::Upper, 10.0),
         state_bounds: &bound,
@@ -539,9 +541,7 @@ fn reused_qp_solver_agrees_with_a_fresh_one() {
             let actions: Vec<f64> = (0..n).map(|_| u()).collect();
             let reference: Vec<f64> = (0..n).map(|_| u()).collect();
             let v_dim = if kind == LimitKind::Norm { 2 } else { 1 };
-            let velocity: Vec<Vec<f64>> = (0..t_len)
-                .map(|_| (0..v_dim).map(|_| 2.0 * u()).collect())
-                .collect();
+            let velocity: Vec<f64> = (0..t_len * v_dim).map(|_| 2.0 * u()).collect();
             // Stage t's sensitivity is non-zero on its own and earlier actions only.
             let sensitivity: Vec<Matrix> = (0..t_len)
                 .map(|t| {
@@ -568,6 +568,7 @@ fn reused_qp_solver_agrees_with_a_fresh_one() {
                 reference: &reference,
                 weights: &[1.0, 0.5, 0.25],
                 velocity: &velocity,
+                velocity_dim: v_dim,
                 sensitivity: &sensitivity,
                 limit: VelocityLimit::new(kind, 0.8),
                 state_bounds: &bound,
@@ -606,4 +607,194 @@ fn reused_qp_solver_agrees_with_a_fresh_one() {
     }
     // Two builds per cone kind (the first QP, the one after `clear`), every other QP reused.
     assert_eq!((reused.built, reused.reused), (6, 54));
+}
+
+mod allocations {
+    //! Allocation counts of this thread (the tests of this binary run on threads of their own).
+    use std::alloc::{GlobalAlloc, Layout, System};
+    use std::cell::Cell;
+
+    struct Counting;
+
+    thread_local! {
+        static COUNT: Cell<u64> = const { Cell::new(0) };
+    }
+
+    // SAFETY: every call is forwarded to the system allocator unchanged; the counter is a
+    // const-initialised thread-local, which allocates nothing.
+    unsafe impl GlobalAlloc for Counting {
+        unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+            COUNT.with(|c| c.set(c.get() + 1));
+            unsafe { System.alloc(layout) }
+        }
+        unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+            unsafe { System.dealloc(ptr, layout) }
+        }
+        unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+            COUNT.with(|c| c.set(c.get() + 1));
+            unsafe { System.realloc(ptr, layout, new_size) }
+        }
+    }
+
+    #[global_allocator]
+    static GLOBAL: Counting = Counting;
+
+    /// Allocations (and reallocations) this thread made while `f` ran.
+    pub fn count<R>(f: impl FnOnce() -> R) -> (R, u64) {
+        let before = COUNT.with(Cell::get);
+        let r = f();
+        (r, COUNT.with(Cell::get) - before)
+    }
+}
+
+/// A shipped policy's predictor and states of its own episode (seed 7), with its actions.
+fn shipped_episode(
+    task: deepsafempc::env::TaskId,
+    steps: usize,
+) -> (
+    deepsafempc::learn::Predictor,
+    Vec<Vec<f64>>,
+    Vec<Vec<f64>>,
+    VelocityLimit,
+) {
+    use deepsafempc::env::{EnvConfig, MultiAgentEnv};
+    use deepsafempc::learn::{Predictor, load_policy};
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("assets/policies")
+        .join(task.name());
+    let policy = load_policy(&dir).unwrap();
+    let predictor = Predictor::load(&dir).unwrap();
+    let mut env = MultiAgentEnv::new(&EnvConfig::new(task)).unwrap();
+    let (mut states, mut actions) = (vec![env.reset(Some(7)).state], vec![]);
+    for _ in 0..steps {
+        let a = policy.act(&env.observations()).unwrap();
+        actions.push(a.concat());
+        states.push(env.step(&a).unwrap().state);
+    }
+    let limit = VelocityLimit::new(
+        LimitKind::from(env.spec().cost_velocity),
+        env.spec().velocity_threshold,
+    );
+    (predictor, states, actions, limit)
+}
+
+#[test]
+fn the_learned_plan_linearisation_is_the_per_stage_one_bit_for_bit_and_allocates_nothing_per_stage()
+{
+    use deepsafempc::env::TaskId;
+    use deepsafempc::mpc::Linearization;
+    use deepsafempc::safe::LearnedDynamics;
+    use rand::{Rng, SeedableRng};
+    // HalfCheetah has a root angle among its inputs (sin/cos), the Ant two velocity outputs.
+    for task in [TaskId::HalfCheetah2x3, TaskId::Ant2x4] {
+        let (predictor, states, _, _) = shipped_episode(task, 20);
+        let mut model = LearnedDynamics::new(predictor.clone());
+        let a_dim = predictor.action_dim;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let plan = |rng: &mut rand_chacha::ChaCha8Rng| -> Vec<f64> {
+            (0..10 * a_dim).map(|_| rng.gen_range(-1.0..1.0)).collect()
+        };
+        let mut lins: Vec<Linearization> = Vec::new();
+        model
+            .linearize_plan(&states[5], &plan(&mut rng), &mut lins)
+            .unwrap();
+        let mut prediction = deepsafempc::mpc::Prediction::default();
+        model
+            .predict_into(&states[5], &plan(&mut rng)[..a_dim], &mut prediction)
+            .unwrap();
+        let mut lins3: Vec<Linearization> = Vec::new();
+        model
+            .linearize_plan(&states[6], &plan(&mut rng)[..3 * a_dim], &mut lins3)
+            .unwrap();
+        let u = plan(&mut rng);
+        let (r, short) =
+            allocations::count(|| model.linearize_plan(&states[8], &u[..3 * a_dim], &mut lins3));
+        r.unwrap();
+        let (r, n) = allocations::count(|| model.linearize_plan(&states[12], &u, &mut lins));
+        r.unwrap();
+        // What is left is matrixmultiply's packing buffer, one per product (it takes no
+        // caller's buffer): two per plan, whatever its length.
+        assert!(
+            n == short && n <= 2,
+            "{task}: a warm linearisation allocated {short} times for 3 stages, {n} for 10"
+        );
+        let (r, n) =
+            allocations::count(|| model.predict_into(&states[3], &u[..a_dim], &mut prediction));
+        r.unwrap();
+        assert_eq!(n, 0, "{task}: a warm prediction allocated {n} times");
+        // The stacked products give each stage's Jacobian exactly as a lone linearisation does.
+        let bits = |x: &[f64]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        for (t, lin) in lins.iter().enumerate() {
+            let at = if t == 0 {
+                &states[12]
+            } else {
+                &lins[t - 1].prediction.next_state
+            };
+            let (next, velocity, jac) = predictor
+                .predict_with_jacobian(at, &u[t * a_dim..(t + 1) * a_dim])
+                .unwrap();
+            assert_eq!(
+                bits(&lin.prediction.next_state),
+                bits(&next),
+                "{task} stage {t}"
+            );
+            assert_eq!(
+                bits(&lin.prediction.velocity),
+                bits(&velocity),
+                "{task} stage {t}"
+            );
+            let cols = predictor.state_dim + a_dim;
+            for (r, row) in jac.chunks_exact(cols).enumerate() {
+                let s = predictor.state_dim;
+                assert_eq!(
+                    bits(lin.d_state.row(r)),
+                    bits(&row[..s]),
+                    "{task} stage {t}"
+                );
+                assert_eq!(
+                    bits(lin.d_action.row(r)),
+                    bits(&row[s..]),
+                    "{task} stage {t}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn a_filter_step_allocates_no_more_at_a_longer_horizon() {
+    use deepsafempc::env::TaskId;
+    use deepsafempc::safe::LearnedDynamics;
+    // The shipped HalfCheetah's own states, above the limit: every step solves a QP.
+    let (predictor, states, actions, limit) = shipped_episode(TaskId::HalfCheetah2x3, 80);
+    let fewest = |horizon: usize| {
+        let settings = MpcSettings {
+            horizon,
+            ..MpcSettings::default()
+        };
+        let mut mpc = MpcController::new(settings, limit, states[0].len(), 6).unwrap();
+        let mut model = LearnedDynamics::new(predictor.clone());
+        let mut counts = Vec::new();
+        for (s, a) in states.iter().zip(&actions) {
+            let mut hold = deepsafempc::mpc::HoldAction::new(a);
+            let (out, n) = allocations::count(|| mpc.filter(&mut model, &mut hold, s, a));
+            if out.unwrap().sqp_iterations > 0 {
+                counts.push(n);
+            }
+        }
+        // Past the first steps (the buffers' growth): the count a QP step cannot go below.
+        assert!(
+            counts.len() > 40,
+            "T = {horizon}: {} QP steps",
+            counts.len()
+        );
+        counts[20..].iter().copied().min().unwrap()
+    };
+    let (short, long) = (fewest(3), fewest(30));
+    // One allocation per stage would add 27; the line search's tries (6 allocations each, a
+    // trial plan and its rollout) are not counted by the minimum.
+    assert!(
+        long <= short + 2,
+        "a filter step allocates {short} times at T = 3 and {long} at T = 30"
+    );
 }

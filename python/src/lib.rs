@@ -15,7 +15,7 @@ use deepsafempc::mpc::MpcMode;
 use deepsafempc::physics::RapierSettings;
 use deepsafempc::physics::rapier::Contacts;
 use deepsafempc::safe::shield::{DEFAULT_COST_LIMIT, SETTINGS_FILE, read_settings};
-use deepsafempc::safe::{SafetyFilter, StatePolicy};
+use deepsafempc::safe::{LearnedDynamics, SafetyFilter, StatePolicy};
 use numpy::ndarray::{Array2, Array3};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray3};
 use pyo3::create_exception;
@@ -546,8 +546,13 @@ impl Shield {
         let mut cfg = EnvConfig::new(policy.task());
         cfg.max_episode_steps = Some(max_steps);
         let env = MultiAgentEnv::new(&cfg).map_err(lib_err)?;
-        let filter = SafetyFilter::new(&env, Some(Box::new(predictor)), settings, cost_limit)
-            .map_err(lib_err)?;
+        let filter = SafetyFilter::new(
+            &env,
+            Some(Box::new(LearnedDynamics::new(predictor))),
+            settings,
+            cost_limit,
+        )
+        .map_err(lib_err)?;
         Ok(Self {
             filter: Mutex::new(filter),
             n_agents: env.n_agents(),

@@ -7,6 +7,7 @@ use rand_distr::{Distribution, StandardNormal};
 
 use super::checkpoint::{PolicyWeights, load_policy_weights, policy_task};
 use super::nets::{Dev, log_std_values, mlp_forward};
+use super::plain_mlp::PlainMlp;
 use crate::env::TaskId;
 use crate::error::{Error, Result};
 
@@ -25,6 +26,9 @@ pub trait JointPolicy: Send {
 struct Policy<const O: usize, const A: usize> {
     dev: Dev,
     w: PolicyWeights<O, A>,
+    /// The actors' mean networks on plain buffers (the same values as dfdx's forward, cheaper
+    /// for one observation); `None` where the CPU lacks what makes them equal.
+    plain: Option<Vec<PlainMlp>>,
 }
 
 impl<const O: usize, const A: usize> Policy<O, A> {
@@ -48,8 +52,11 @@ impl<const O: usize, const A: usize> Policy<O, A> {
                 if self.w.cfg.normalize_inputs {
                     self.w.obs_norm[a].normalize(&mut row);
                 }
-                let input = row.iter().map(|&x| x as f32).collect();
-                let out = mlp_forward(&self.dev, &self.w.actors[a].0, input);
+                let input: Vec<f32> = row.iter().map(|&x| x as f32).collect();
+                let out = match &self.plain {
+                    Some(nets) => nets[a].forward(&input),
+                    None => mlp_forward(&self.dev, &self.w.actors[a].0, input),
+                };
                 Ok(out.iter().map(|&x| x as f64).collect())
             })
             .collect()
@@ -90,7 +97,12 @@ fn load_typed<const O: usize, const A: usize, const S: usize>(
 ) -> Result<Box<dyn JointPolicy>> {
     let dev = Dev::default();
     let w = load_policy_weights::<O, A>(&dev, path)?;
-    Ok(Box::new(Policy { dev, w }))
+    let plain = w
+        .actors
+        .iter()
+        .map(|actor| PlainMlp::from_mlp(&actor.0))
+        .collect();
+    Ok(Box::new(Policy { dev, w, plain }))
 }
 
 /// Loads `policy.safetensors` (or a checkpoint) from a file or a run directory.

@@ -159,6 +159,13 @@ pub struct Predictor {
 /// `φ(s, a)` for the given angle entries (see the module docs).
 pub fn features(angles: &[usize], state: &[f64], action: &[f64]) -> Vec<f64> {
     let mut x = Vec::with_capacity(state.len() + action.len() + angles.len());
+    features_into(angles, state, action, &mut x);
+    x
+}
+
+/// [`features`] into `x` (cleared first; no allocation once `x` has the capacity).
+fn features_into(angles: &[usize], state: &[f64], action: &[f64], x: &mut Vec<f64>) {
+    x.clear();
     x.extend(
         state
             .iter()
@@ -171,15 +178,37 @@ pub fn features(angles: &[usize], state: &[f64], action: &[f64]) -> Vec<f64> {
         x.push(state[i].cos());
     }
     x.extend_from_slice(action);
-    x
 }
 
-/// Raw-unit output of one prediction with the hidden activations kept for the Jacobian.
-struct Trace {
+/// The buffers a prediction and its Jacobian work in. Kept between calls (as
+/// `safe::LearnedDynamics` keeps one for the MPC, which linearises `T` stages per QP), it makes
+/// [`Predictor::rollout_into`] allocation-free once it has grown to the plan's size; the values
+/// are the same with a fresh or a reused workspace.
+#[derive(Debug, Clone, Default)]
+pub struct PredictorWorkspace {
+    /// One stage's standardised features, hidden activations and network output.
+    x: Vec<f64>,
     h1: Vec<f64>,
     h2: Vec<f64>,
-    next_state: Vec<f64>,
-    velocity: Vec<f64>,
+    y: Vec<f64>,
+    /// Every stage's hidden activations, stage after stage (`T × hidden`), for the Jacobians.
+    h1s: Vec<f64>,
+    h2s: Vec<f64>,
+    /// The Jacobians' chain, the `T` stages' rows stacked: `diag(σ_y) W3 diag(1 − h2²)`, times
+    /// `W2 diag(1 − h1²)`, times `W1`.
+    m: Vec<f64>,
+    m2: Vec<f64>,
+    d_features: Vec<f64>,
+}
+
+fn check_output(what: &str, out: &[f64], want: usize) -> Result<()> {
+    if out.len() != want {
+        return Err(Error::Input(format!(
+            "predictor output buffer '{what}' has {} entries, want {want}",
+            out.len()
+        )));
+    }
+    Ok(())
 }
 
 impl Predictor {
@@ -206,42 +235,41 @@ impl Predictor {
         features(&self.angle_inputs, state, action)
     }
 
-    fn trace(&self, state: &[f64], action: &[f64]) -> Trace {
-        let x: Vec<f64> = self
-            .features(state, action)
-            .iter()
+    /// The network's forward pass from `(state, action)` into `ws` (activations kept for the
+    /// Jacobian), and the raw-unit outputs into `next_state` (`S`) and `velocity` (`V`).
+    fn forward(
+        &self,
+        state: &[f64],
+        action: &[f64],
+        ws: &mut PredictorWorkspace,
+        next_state: &mut [f64],
+        velocity: &mut [f64],
+    ) {
+        features_into(&self.angle_inputs, state, action, &mut ws.x);
+        ws.x.iter_mut()
             .zip(self.input_mean.iter().zip(&self.input_std))
-            .map(|(v, (m, s))| (v - m) / s)
-            .collect();
-        let (mut h1, mut h2, mut y) = (Vec::new(), Vec::new(), Vec::new());
-        self.layers[0].apply(&x, &mut h1);
-        h1.iter_mut().for_each(|v| *v = v.tanh());
-        self.layers[1].apply(&h1, &mut h2);
-        h2.iter_mut().for_each(|v| *v = v.tanh());
-        self.layers[2].apply(&h2, &mut y);
-        let raw: Vec<f64> = y
-            .iter()
-            .zip(self.output_mean.iter().zip(&self.output_std))
-            .map(|(v, (m, s))| m + s * v)
-            .collect();
+            .for_each(|(v, (m, s))| *v = (*v - m) / s);
+        self.layers[0].apply(&ws.x, &mut ws.h1);
+        ws.h1.iter_mut().for_each(|v| *v = v.tanh());
+        self.layers[1].apply(&ws.h1, &mut ws.h2);
+        ws.h2.iter_mut().for_each(|v| *v = v.tanh());
+        self.layers[2].apply(&ws.h2, &mut ws.y);
         let s_dim = self.state_dim;
-        Trace {
-            h1,
-            h2,
-            next_state: state
-                .iter()
-                .zip(&raw[..s_dim])
-                .map(|(s, d)| s + d)
-                .collect(),
-            velocity: raw[s_dim..].to_vec(),
+        let raw = |i: usize| self.output_mean[i] + self.output_std[i] * ws.y[i];
+        for (i, (n, s)) in next_state.iter_mut().zip(state).enumerate() {
+            *n = s + raw(i);
+        }
+        for (j, v) in velocity.iter_mut().enumerate() {
+            *v = raw(s_dim + j);
         }
     }
 
     /// `(next state, signed velocity components)`.
     pub fn predict(&self, state: &[f64], action: &[f64]) -> Result<(Vec<f64>, Vec<f64>)> {
-        self.check(state, action)?;
-        let t = self.trace(state, action);
-        Ok((t.next_state, t.velocity))
+        let (mut next, mut velocity) = (vec![0.0; self.state_dim], vec![0.0; self.velocity_dim]);
+        let ws = &mut PredictorWorkspace::default();
+        self.rollout_into(state, action, ws, &mut next, &mut velocity, None)?;
+        Ok((next, velocity))
     }
 
     /// The prediction and the exact Jacobian of `(s', v)` with respect to `(s, a)`, row-major
@@ -251,48 +279,127 @@ impl Predictor {
         state: &[f64],
         action: &[f64],
     ) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>)> {
-        self.check(state, action)?;
-        let t = self.trace(state, action);
+        let (s, v, a) = (self.state_dim, self.velocity_dim, self.action_dim);
+        let (mut next, mut velocity) = (vec![0.0; s], vec![0.0; v]);
+        let mut jac = vec![0.0; (s + v) * (s + a)];
+        let ws = &mut PredictorWorkspace::default();
+        self.rollout_into(state, action, ws, &mut next, &mut velocity, Some(&mut jac))?;
+        Ok((next, velocity, jac))
+    }
+
+    /// Rolls a plan out: from `state`, stage `t` takes `actions[t·A..(t+1)·A]` at the state
+    /// stage `t − 1` predicted, and writes its prediction into `next_states` (`T·S`) and
+    /// `velocities` (`T·V`) and, with `jacobians` (`T·(S + V)·(S + A)`), its Jacobian as
+    /// [`Predictor::predict_with_jacobian`] gives it, bit for bit: the `T` stages' chains are
+    /// stacked into two matrix products. Only `state` and `actions` are checked; a non-finite
+    /// prediction is carried on, for the caller to judge.
+    pub fn rollout_into(
+        &self,
+        state: &[f64],
+        actions: &[f64],
+        ws: &mut PredictorWorkspace,
+        next_states: &mut [f64],
+        velocities: &mut [f64],
+        jacobians: Option<&mut [f64]>,
+    ) -> Result<()> {
+        let (s_dim, a_dim, v_dim) = (self.state_dim, self.action_dim, self.velocity_dim);
+        if a_dim == 0 || actions.is_empty() || !actions.len().is_multiple_of(a_dim) {
+            return Err(Error::Input(format!(
+                "predictor plan: {} action entries is not a whole number of stages of {a_dim}",
+                actions.len()
+            )));
+        }
+        let stages = actions.len() / a_dim;
+        for a in actions.chunks_exact(a_dim) {
+            self.check(state, a)?;
+        }
+        check_output("next_states", next_states, stages * s_dim)?;
+        check_output("velocities", velocities, stages * v_dim)?;
+        let hid = self.layers[0].outputs;
+        ws.h1s.clear();
+        ws.h2s.clear();
+        for t in 0..stages {
+            let (done, rest) = next_states.split_at_mut(t * s_dim);
+            let s = if t == 0 {
+                state
+            } else {
+                &done[(t - 1) * s_dim..]
+            };
+            let a = &actions[t * a_dim..(t + 1) * a_dim];
+            let v = &mut velocities[t * v_dim..(t + 1) * v_dim];
+            self.forward(s, a, ws, &mut rest[..s_dim], v);
+            ws.h1s.extend_from_slice(&ws.h1[..hid]);
+            ws.h2s.extend_from_slice(&ws.h2[..hid]);
+        }
+        match jacobians {
+            Some(jac) => {
+                check_output("jacobians", jac, stages * (s_dim + v_dim) * (s_dim + a_dim))?;
+                self.stacked_jacobians(state, next_states, stages, ws, jac);
+                Ok(())
+            }
+            None => Ok(()),
+        }
+    }
+
+    /// The Jacobians of the `stages` stages whose activations `ws` holds; stage `t` was taken at
+    /// `state` (`t = 0`) or `next_states[t − 1]`.
+    fn stacked_jacobians(
+        &self,
+        state: &[f64],
+        next_states: &[f64],
+        stages: usize,
+        ws: &mut PredictorWorkspace,
+        jac: &mut [f64],
+    ) {
         let (l0, l1, l2) = (&self.layers[0], &self.layers[1], &self.layers[2]);
         let (n_in, hid, n_out) = (l0.inputs, l0.outputs, l2.outputs);
-        // M = diag(σ_y) · W3 · diag(1 − h2²)
-        let d2: Vec<f64> = t.h2.iter().map(|h| 1.0 - h * h).collect();
-        let d1: Vec<f64> = t.h1.iter().map(|h| 1.0 - h * h).collect();
-        let mut m = vec![0.0; n_out * hid];
-        for r in 0..n_out {
-            for k in 0..hid {
-                m[r * hid + k] = self.output_std[r] * l2.weight[r * hid + k] * d2[k];
+        let rows = stages * n_out;
+        // M = diag(σ_y) · W3 · diag(1 − h2²), each stage's n_out rows with its own h2.
+        ws.m.resize(rows * hid, 0.0);
+        for (t, m) in ws.m.chunks_exact_mut(n_out * hid).enumerate() {
+            let h2 = &ws.h2s[t * hid..(t + 1) * hid];
+            for r in 0..n_out {
+                for k in 0..hid {
+                    let d2 = 1.0 - h2[k] * h2[k];
+                    m[r * hid + k] = self.output_std[r] * l2.weight[r * hid + k] * d2;
+                }
             }
         }
         // M ← M · W2 · diag(1 − h1²)
-        let mut m2 = vec![0.0; n_out * hid];
-        matmul(&m, &l1.weight, &mut m2, n_out, hid, hid);
-        for row in m2.chunks_exact_mut(hid) {
-            row.iter_mut().zip(&d1).for_each(|(d, s)| *d *= s);
+        ws.m2.resize(rows * hid, 0.0);
+        matmul(&ws.m, &l1.weight, &mut ws.m2, rows, hid, hid);
+        for (i, row) in ws.m2.chunks_exact_mut(hid).enumerate() {
+            let h1 = &ws.h1s[(i / n_out) * hid..(i / n_out + 1) * hid];
+            row.iter_mut().zip(h1).for_each(|(d, h)| *d *= 1.0 - h * h);
         }
         // ∂y/∂φ = M · W1 · diag(1/σ_x); then the chain rule through φ, plus the identity of
         // s' = s + Δ.
+        ws.d_features.resize(rows * n_in, 0.0);
+        matmul(&ws.m2, &l0.weight, &mut ws.d_features, rows, hid, n_in);
         let (s_dim, a_dim) = (self.state_dim, self.action_dim);
         let n_raw = s_dim + a_dim;
-        let mut d_features = vec![0.0; n_out * n_in];
-        matmul(&m2, &l0.weight, &mut d_features, n_out, hid, n_in);
-        let mut jac = vec![0.0; n_out * n_raw];
-        for r in 0..n_out {
-            let feat = &mut d_features[r * n_in..(r + 1) * n_in];
+        for i in 0..rows {
+            let (t, r) = (i / n_out, i % n_out);
+            let at = if t == 0 {
+                state
+            } else {
+                &next_states[(t - 1) * s_dim..t * s_dim]
+            };
+            let feat = &mut ws.d_features[i * n_in..(i + 1) * n_in];
             feat.iter_mut()
                 .zip(&self.input_std)
                 .for_each(|(d, s)| *d /= s);
-            let dst = &mut jac[r * n_raw..(r + 1) * n_raw];
+            let dst = &mut jac[i * n_raw..(i + 1) * n_raw];
             let mut f = 0;
-            for (i, d) in dst.iter_mut().enumerate().take(s_dim) {
-                if !self.angle_inputs.contains(&i) {
+            for (j, d) in dst.iter_mut().enumerate().take(s_dim) {
+                if !self.angle_inputs.contains(&j) {
                     *d = feat[f];
                     f += 1;
                 }
             }
-            for &i in &self.angle_inputs {
-                let th = state[i];
-                dst[i] = feat[f] * th.cos() - feat[f + 1] * th.sin();
+            for &j in &self.angle_inputs {
+                let th = at[j];
+                dst[j] = feat[f] * th.cos() - feat[f + 1] * th.sin();
                 f += 2;
             }
             dst[s_dim..].copy_from_slice(&feat[f..]);
@@ -300,7 +407,6 @@ impl Predictor {
                 dst[r] += 1.0;
             }
         }
-        Ok((t.next_state, t.velocity, jac))
     }
 
     /// Writes the predictor file (format in the module docs) to `path`, atomically.

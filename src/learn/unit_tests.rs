@@ -360,3 +360,49 @@ fn the_plain_log_std_setting_is_exp_of_the_parameter() {
         "ratio 1 at the sampling parameters"
     );
 }
+
+/// The plain forward pass against dfdx's on one shipped policy's actors (trained weights and
+/// biases), for random inputs as wide as the normalised observations get.
+fn plain_forward_matches_dfdx<const O: usize, const A: usize, const S: usize>(
+    dir: &std::path::Path,
+) {
+    use crate::learn::plain_mlp::PlainMlp;
+    use rand::Rng;
+    let dev = Dev::default();
+    let w = crate::learn::checkpoint::load_policy_weights::<O, A>(
+        &dev,
+        &dir.join("policy.safetensors"),
+    )
+    .unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    for (a, actor) in w.actors.iter().enumerate() {
+        let Some(plain) = PlainMlp::from_mlp(&actor.0) else {
+            eprintln!("no FMA on this CPU: the plain pass is not used, nothing to compare");
+            return;
+        };
+        for i in 0..500 {
+            let scale = [0.1f32, 1.0, 5.0][i % 3];
+            let x: Vec<f32> = (0..O)
+                .map(|_| scale * rng.gen_range(-3.0f32..3.0))
+                .collect();
+            let want = mlp_forward(&dev, &actor.0, x.clone());
+            let got = plain.forward(&x);
+            let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+            assert_eq!(
+                bits(&got),
+                bits(&want),
+                "{} agent {a} input {i}",
+                dir.display()
+            );
+        }
+    }
+}
+
+#[test]
+fn the_plain_actor_forward_is_dfdx_s_bit_for_bit() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/policies");
+    for task in crate::env::TaskId::ALL {
+        let dir = root.join(task.name());
+        crate::learn::dispatch_task!(task, plain_forward_matches_dfdx(&dir));
+    }
+}

@@ -5,7 +5,7 @@ use super::linalg::Matrix;
 use super::{MpcError, MpcResult, check_vector};
 
 /// One step's prediction.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct Prediction {
     /// `s' = f(s, a)`, `S` entries.
     pub next_state: Vec<f64>,
@@ -15,7 +15,7 @@ pub struct Prediction {
 
 /// A prediction with its Jacobians. Rows: the `S` next-state entries, then the `V` velocity
 /// components.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct Linearization {
     /// The prediction at the linearization point.
     pub prediction: Prediction,
@@ -41,8 +41,79 @@ pub trait Dynamics {
     fn linearize(&mut self, state: &[f64], action: &[f64]) -> MpcResult<Linearization> {
         fd_linearize(self, state, action, 1e-5)
     }
+    /// [`Dynamics::predict`] into `out`, whose buffers a model may reuse. The default assigns
+    /// `predict`'s answer; a model that overrides it (as `safe::LearnedDynamics` does) lets the
+    /// MPC roll plans out without allocating per stage.
+    fn predict_into(
+        &mut self,
+        state: &[f64],
+        action: &[f64],
+        out: &mut Prediction,
+    ) -> MpcResult<()> {
+        *out = self.predict(state, action)?;
+        Ok(())
+    }
+    /// Linearises along the rollout of a plan: from `state`, stage `t` takes the action
+    /// `actions[t·A..(t+1)·A]` at the state stage `t − 1` predicted, and `out[t]` receives that
+    /// stage's [`Linearization`] (`out` is resized to the plan's `T` stages; its buffers may be
+    /// reused). A predicted state with a non-finite entry ends the plan with
+    /// [`MpcError::NonFinite`]. The default calls [`Dynamics::linearize`] stage by stage; a
+    /// model may linearise every stage at once (the learned predictor stacks the `T` Jacobian
+    /// products into two matrix products).
+    fn linearize_plan(
+        &mut self,
+        state: &[f64],
+        actions: &[f64],
+        out: &mut Vec<Linearization>,
+    ) -> MpcResult<()> {
+        let stages = plan_stages(self.action_dim(), actions)?;
+        out.resize_with(stages, Linearization::default);
+        for t in 0..stages {
+            let a = &actions[t * self.action_dim()..(t + 1) * self.action_dim()];
+            let lin = match t {
+                0 => self.linearize(state, a)?,
+                _ => self.linearize(&out[t - 1].prediction.next_state, a)?,
+            };
+            check_prediction(&lin.prediction, self.state_dim(), self.velocity_dim())?;
+            out[t] = lin;
+        }
+        Ok(())
+    }
 }
 
+/// How many stages of `action_dim` entries `actions` holds, or why it holds none or a ragged
+/// number.
+pub fn plan_stages(action_dim: usize, actions: &[f64]) -> MpcResult<usize> {
+    let a = action_dim.max(1);
+    if action_dim == 0 || actions.is_empty() || !actions.len().is_multiple_of(a) {
+        return Err(MpcError::Dimension {
+            what: "plan (whole stages of one joint action each)",
+            expected: a * (actions.len() / a).max(1),
+            got: actions.len(),
+        });
+    }
+    Ok(actions.len() / action_dim)
+}
+
+/// A prediction a plan can go on from: `S` next-state and `V` velocity entries, all finite
+/// ([`MpcError::Dimension`] or [`MpcError::NonFinite`] otherwise).
+pub fn check_prediction(p: &Prediction, state_dim: usize, velocity_dim: usize) -> MpcResult<()> {
+    if p.next_state.len() != state_dim || p.velocity.len() != velocity_dim {
+        return Err(MpcError::Dimension {
+            what: "prediction (next state + velocity)",
+            expected: state_dim + velocity_dim,
+            got: p.next_state.len() + p.velocity.len(),
+        });
+    }
+    if p.next_state
+        .iter()
+        .chain(&p.velocity)
+        .any(|x| !x.is_finite())
+    {
+        return Err(MpcError::NonFinite("predicted state"));
+    }
+    Ok(())
+}
 fn stack(p: &Prediction) -> Vec<f64> {
     p.next_state.iter().chain(&p.velocity).copied().collect()
 }

@@ -3,7 +3,7 @@
 //! `matrixmultiply`).
 
 /// A `rows × cols` row-major matrix.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct Matrix {
     /// Number of rows.
     pub rows: usize,
@@ -48,6 +48,14 @@ impl Matrix {
     #[inline]
     pub fn set(&mut self, r: usize, c: usize, v: f64) {
         self.data[r * self.cols + c] = v;
+    }
+    /// Makes this a `rows × cols` matrix of zeros, reusing the buffer (no allocation when it
+    /// already holds `rows × cols` entries or more).
+    pub fn reset(&mut self, rows: usize, cols: usize) {
+        self.rows = rows;
+        self.cols = cols;
+        self.data.clear();
+        self.data.resize(rows * cols, 0.0);
     }
     /// Row `r` as a slice.
     pub fn row(&self, r: usize) -> &[f64] {

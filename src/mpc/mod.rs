@@ -21,6 +21,7 @@ pub mod constraint;
 pub mod dynamics;
 pub mod linalg;
 pub mod qp;
+mod qp_solver;
 pub mod settings;
 pub mod sqp;
 

@@ -10,13 +10,12 @@
 //! Paper: `min Σ_t ‖v̄_t + G_t d‖² + μ‖d‖²` subject to the action box only (Gauss–Newton on the
 //! predicted squared speed); the Hessian is dense.
 
-use clarabel::algebra::CscMatrix;
-use clarabel::solver::{
-    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
-};
+use clarabel::solver::{SolverStatus, SupportedConeT};
 
 use super::constraint::{LimitKind, StateBound, VelocityLimit};
 use super::linalg::Matrix;
+pub use super::qp_solver::QpWorkspace;
+use super::qp_solver::Triplets;
 
 /// The data of one condensed QP.
 #[derive(Debug, Clone)]
@@ -31,8 +30,10 @@ pub struct CondensedQp<'a> {
     pub reference: &'a [f64],
     /// Stage weights `w_t`, `T`.
     pub weights: &'a [f64],
-    /// `v̄_t`, one vector of `V` per stage.
-    pub velocity: &'a [Vec<f64>],
+    /// `v̄_t`, `V` entries per stage, stage after stage (`T·V`).
+    pub velocity: &'a [f64],
+    /// `V`: the velocity components per stage.
+    pub velocity_dim: usize,
     /// `G_t` (`V × T·A`) per stage.
     pub sensitivity: &'a [Matrix],
     /// The velocity limit every stage must meet (up to its slack; filter mode only).
@@ -92,27 +93,14 @@ pub struct QpSolverSettings {
     pub iterative_refinement: bool,
 }
 
-#[derive(Default)]
-struct Triplets {
-    rows: Vec<usize>,
-    cols: Vec<usize>,
-    vals: Vec<f64>,
-}
-
-impl Triplets {
-    fn push(&mut self, r: usize, c: usize, v: f64) {
-        self.rows.push(r);
-        self.cols.push(c);
-        self.vals.push(v);
-    }
-    fn into_csc(self, m: usize, n: usize) -> CscMatrix<f64> {
-        CscMatrix::new_from_triplets(m, n, self.rows, self.cols, self.vals)
-    }
-}
-
 impl CondensedQp<'_> {
     fn n_actions(&self) -> usize {
         self.horizon * self.action_dim
+    }
+
+    /// Stage `t`'s `v̄_t`.
+    fn stage_velocity(&self, t: usize) -> &[f64] {
+        &self.velocity[t * self.velocity_dim..(t + 1) * self.velocity_dim]
     }
 
     /// Action box rows `d_i ≤ high − ū_i` and `−d_i ≤ ū_i − low`, appended to `a` and `b`.
@@ -155,7 +143,7 @@ impl CondensedQp<'_> {
     ) -> Result<QpSolution, QpFailure> {
         let (t_len, n) = (self.horizon, self.n_actions());
         let nx = n + t_len;
-        let mut p = Triplets::default();
+        let mut p = Triplets::with_capacity(nx);
         let mut q = vec![0.0; nx];
         let (beta, c) = (self.reward_weight, self.ctrl_cost_weight);
         for (i, qi) in q.iter_mut().enumerate().take(n) {
@@ -173,7 +161,8 @@ impl CondensedQp<'_> {
             p.push(n + t, n + t, self.slack_quadratic[t]);
             q[n + t] = self.slack_penalty[t];
         }
-        let (mut a, mut b) = (Triplets::default(), Vec::new());
+        let hint = workspace.sizes();
+        let (mut a, mut b) = (Triplets::with_capacity(hint.0), Vec::with_capacity(hint.1));
         self.box_rows(&mut a, &mut b);
         for t in 0..t_len {
             a.push(b.len(), n + t, -1.0);
@@ -193,18 +182,19 @@ impl CondensedQp<'_> {
                     a.push(b.len(), j, sign * gj);
                 }
                 a.push(b.len(), n + t, -1.0);
-                b.push(self.limit.limit - sign * self.velocity[t][0]);
+                b.push(self.limit.limit - sign * self.stage_velocity(t)[0]);
             }
         }
         self.state_bound_rows(&mut a, &mut b);
         let nonneg = b.len();
-        let mut cones = vec![SupportedConeT::NonnegativeConeT(nonneg)];
+        let mut cones = Vec::with_capacity(1 + t_len);
+        cones.push(SupportedConeT::NonnegativeConeT(nonneg));
         if self.limit.kind == LimitKind::Norm {
             // (limit + σ_t, v̄_t + G_t d) ∈ SOC: s = b − A x.
             for t in 0..t_len {
                 a.push(b.len(), n + t, -1.0);
                 b.push(self.limit.limit);
-                for (k, vk) in self.velocity[t].iter().enumerate() {
+                for (k, vk) in self.stage_velocity(t).iter().enumerate() {
                     let g = self.sensitivity[t].row(k);
                     let row = b.len();
                     for (j, &gj) in g.iter().enumerate().take(cols(t)) {
@@ -212,11 +202,12 @@ impl CondensedQp<'_> {
                     }
                     b.push(*vk);
                 }
-                cones.push(SupportedConeT::SecondOrderConeT(1 + self.velocity[t].len()));
+                cones.push(SupportedConeT::SecondOrderConeT(1 + self.velocity_dim));
             }
         }
         let m = b.len();
-        let sol = workspace.solve(p.into_csc(nx, nx), q, a.into_csc(m, nx), b, &cones, solver)?;
+        workspace.set_sizes((a.len(), m));
+        let sol = workspace.solve(p, q, a, (m, nx), b, &cones, solver)?;
         Ok(QpSolution {
             step: sol.0[..n].to_vec(),
             slack: sol.0[n..].to_vec(),
@@ -235,7 +226,8 @@ impl CondensedQp<'_> {
         let n = self.n_actions();
         let mut hess = Matrix::zeros(n, n);
         let mut q = vec![0.0; n];
-        for (g, v) in self.sensitivity.iter().zip(self.velocity) {
+        let stages = self.velocity.chunks_exact(self.velocity_dim.max(1));
+        for (g, v) in self.sensitivity.iter().zip(stages) {
             for (k, vk) in v.iter().enumerate().take(g.rows) {
                 let row = g.row(k);
                 for (i, &ri) in row.iter().enumerate() {
@@ -249,7 +241,7 @@ impl CondensedQp<'_> {
                 }
             }
         }
-        let mut p = Triplets::default();
+        let mut p = Triplets::with_capacity(n * (n + 1) / 2);
         for j in 0..n {
             for i in 0..=j {
                 let mut v = hess.get(i, j);
@@ -259,11 +251,11 @@ impl CondensedQp<'_> {
                 p.push(i, j, v);
             }
         }
-        let (mut a, mut b) = (Triplets::default(), Vec::new());
+        let (mut a, mut b) = (Triplets::with_capacity(2 * n), Vec::with_capacity(2 * n));
         self.box_rows(&mut a, &mut b);
         let m = b.len();
         let cones = [SupportedConeT::NonnegativeConeT(m)];
-        let sol = workspace.solve(p.into_csc(n, n), q, a.into_csc(m, n), b, &cones, solver)?;
+        let sol = workspace.solve(p, q, a, (m, n), b, &cones, solver)?;
         Ok(QpSolution {
             step: sol.0,
             slack: Vec::new(),
@@ -272,176 +264,4 @@ impl CondensedQp<'_> {
             status: sol.3,
         })
     }
-}
-
-type RawSolution = (Vec<f64>, f64, u32, SolverStatus);
-
-/// One Clarabel solver kept across QPs of the same shape: a new QP whose sparsity pattern, cones
-/// and solver settings match the last one overwrites its data through Clarabel's data-update API
-/// (no setup, no symbolic factorisation, no allocation inside Clarabel); any other QP builds a
-/// new solver. A reused solver keeps the equilibration (row and column scaling) computed on the
-/// QP it was built for, so its answers agree with a fresh solver's to the solver's tolerance, not
-/// bit for bit: [`QpWorkspace::clear`] at each episode start keeps an episode's actions a function
-/// of that episode alone (and of the seed), whatever was solved before.
-#[derive(Default)]
-pub struct QpWorkspace {
-    cached: Option<Cached>,
-    /// Solves that reused the solver, and solves that built one.
-    pub reused: u64,
-    /// Solves that built a new solver (the first, or after a change of shape or a `clear`).
-    pub built: u64,
-}
-
-struct Cached {
-    key: Shape,
-    solver: DefaultSolver<f64>,
-}
-
-/// What a solver can be reused for: dimensions, sparsity, cones, settings.
-#[derive(PartialEq)]
-struct Shape {
-    p: (Vec<usize>, Vec<usize>),
-    a: (Vec<usize>, Vec<usize>),
-    m: usize,
-    cones: Vec<(u8, usize)>,
-    solver: (u64, u32, bool),
-}
-
-impl Shape {
-    fn of(
-        p: &CscMatrix<f64>,
-        a: &CscMatrix<f64>,
-        cones: &[SupportedConeT<f64>],
-        s: QpSolverSettings,
-    ) -> Self {
-        Shape {
-            p: (p.colptr.clone(), p.rowval.clone()),
-            a: (a.colptr.clone(), a.rowval.clone()),
-            m: a.m,
-            cones: cones.iter().map(cone_key).collect(),
-            solver: Self::settings_key(s),
-        }
-    }
-    fn settings_key(s: QpSolverSettings) -> (u64, u32, bool) {
-        (
-            s.tolerance.to_bits(),
-            s.max_iterations,
-            s.iterative_refinement,
-        )
-    }
-    fn matches(
-        &self,
-        p: &CscMatrix<f64>,
-        a: &CscMatrix<f64>,
-        cones: &[SupportedConeT<f64>],
-        s: QpSolverSettings,
-    ) -> bool {
-        self.m == a.m
-            && self.solver == Self::settings_key(s)
-            && self.p.0 == p.colptr
-            && self.p.1 == p.rowval
-            && self.a.0 == a.colptr
-            && self.a.1 == a.rowval
-            && self.cones.len() == cones.len()
-            && self.cones.iter().zip(cones).all(|(k, c)| *k == cone_key(c))
-    }
-}
-
-/// The cones this module builds (non-negative orthants and second-order cones) by kind and size.
-fn cone_key(c: &SupportedConeT<f64>) -> (u8, usize) {
-    match c {
-        SupportedConeT::NonnegativeConeT(n) => (0, *n),
-        SupportedConeT::SecondOrderConeT(n) => (1, *n),
-        SupportedConeT::ZeroConeT(n) => (2, *n),
-        // Never built here; a kind of its own, so a change of cones is still a new solver.
-        _ => (255, 0),
-    }
-}
-
-impl Clone for QpWorkspace {
-    /// A clone starts empty: the cache is an optimisation and never changes an answer.
-    fn clone(&self) -> Self {
-        QpWorkspace::default()
-    }
-}
-
-impl std::fmt::Debug for QpWorkspace {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("QpWorkspace")
-            .field("cached", &self.cached.is_some())
-            .field("reused", &self.reused)
-            .field("built", &self.built)
-            .finish()
-    }
-}
-
-impl QpWorkspace {
-    /// Drops the cached solver: the next QP is solved as by a fresh workspace.
-    pub fn clear(&mut self) {
-        self.cached = None;
-    }
-
-    fn solve(
-        &mut self,
-        p: CscMatrix<f64>,
-        q: Vec<f64>,
-        a: CscMatrix<f64>,
-        b: Vec<f64>,
-        cones: &[SupportedConeT<f64>],
-        settings: QpSolverSettings,
-    ) -> Result<RawSolution, QpFailure> {
-        let reusable = self
-            .cached
-            .as_ref()
-            .is_some_and(|c| c.key.matches(&p, &a, cones, settings));
-        if reusable {
-            let c = self.cached.as_mut().expect("checked above");
-            c.solver
-                .update_data(&p.nzval, &q, &a.nzval, &b)
-                .map_err(|e| QpFailure(format!("data update: {e}")))?;
-            self.reused += 1;
-        } else {
-            let solver = new_solver(&p, &q, &a, &b, cones, settings)?;
-            self.cached = Some(Cached {
-                key: Shape::of(&p, &a, cones, settings),
-                solver,
-            });
-            self.built += 1;
-        }
-        let s = &mut self.cached.as_mut().expect("set above").solver;
-        s.solve();
-        let sol = &s.solution;
-        match sol.status {
-            SolverStatus::Solved | SolverStatus::AlmostSolved
-                if sol.x.iter().all(|x| x.is_finite()) =>
-            {
-                Ok((sol.x.clone(), sol.obj_val, sol.iterations, sol.status))
-            }
-            other => Err(QpFailure(format!("{other:?}"))),
-        }
-    }
-}
-
-fn new_solver(
-    p: &CscMatrix<f64>,
-    q: &[f64],
-    a: &CscMatrix<f64>,
-    b: &[f64],
-    cones: &[SupportedConeT<f64>],
-    solver: QpSolverSettings,
-) -> Result<DefaultSolver<f64>, QpFailure> {
-    let settings = DefaultSettingsBuilder::default()
-        .verbose(false)
-        .max_iter(solver.max_iterations)
-        .tol_gap_abs(solver.tolerance)
-        .tol_gap_rel(solver.tolerance)
-        .tol_feas(solver.tolerance)
-        .max_threads(1)
-        // What the data-update API needs.
-        .presolve_enable(false)
-        .input_sparse_dropzeros(false)
-        .iterative_refinement_enable(solver.iterative_refinement)
-        .build()
-        .map_err(|e| QpFailure(format!("settings: {e:?}")))?;
-    DefaultSolver::new(p, q, a, b, cones, settings).map_err(|e| QpFailure(format!("setup: {e:?}")))
 }

@@ -6,7 +6,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use super::constraint::{StateBound, VelocityLimit};
-use super::dynamics::{Dynamics, Prediction};
+use super::dynamics::{Dynamics, Linearization, Prediction, check_prediction};
 use super::linalg::Matrix;
 use super::qp::{CondensedQp, QpSolverSettings, QpWorkspace};
 use super::settings::{Fallback, MpcMode, MpcSettings};
@@ -16,6 +16,12 @@ use super::{MpcError, MpcResult, check_vector};
 pub trait ReferencePolicy {
     /// The joint action the policy takes in `state` (a real or a predicted one).
     fn action(&mut self, state: &[f64]) -> MpcResult<Vec<f64>>;
+    /// [`ReferencePolicy::action`] into `out`, whose buffer a policy may reuse (the default
+    /// assigns `action`'s answer).
+    fn action_into(&mut self, state: &[f64], out: &mut Vec<f64>) -> MpcResult<()> {
+        *out = self.action(state)?;
+        Ok(())
+    }
 }
 
 impl<F: FnMut(&[f64]) -> MpcResult<Vec<f64>>> ReferencePolicy for F {
@@ -44,6 +50,11 @@ impl HoldAction {
 impl ReferencePolicy for HoldAction {
     fn action(&mut self, _state: &[f64]) -> MpcResult<Vec<f64>> {
         Ok(self.action.clone())
+    }
+    fn action_into(&mut self, _state: &[f64], out: &mut Vec<f64>) -> MpcResult<()> {
+        out.clear();
+        out.extend_from_slice(&self.action);
+        Ok(())
     }
 }
 
@@ -220,25 +231,89 @@ impl MpcStats {
     }
 }
 
-/// A rollout of an action sequence through the model.
+/// A rollout of an action sequence through the model, stage after stage in flat buffers (so
+/// that a rollout allocates a fixed number of times, whatever its length).
+#[derive(Debug, Clone, Default)]
 struct Rollout {
-    /// The signed velocity components per stage, `T` of them.
-    velocity: Vec<Vec<f64>>,
-    /// The predicted states after each stage, `T` of them (what the state bounds read).
-    states: Vec<Vec<f64>>,
+    /// `T × V`: the signed velocity components per stage.
+    velocity: Vec<f64>,
+    /// `T × S`: the predicted state after each stage (what the state bounds read).
+    states: Vec<f64>,
+    s_dim: usize,
+    v_dim: usize,
+    /// The model's answer for the stage being added.
+    scratch: Prediction,
 }
 
 impl Rollout {
-    fn with_capacity(t: usize) -> Self {
+    fn new(t: usize, s_dim: usize, v_dim: usize) -> Self {
         Self {
-            velocity: Vec::with_capacity(t),
-            states: Vec::with_capacity(t),
+            velocity: Vec::with_capacity(t * v_dim),
+            states: Vec::with_capacity(t * s_dim),
+            s_dim,
+            v_dim,
+            scratch: Prediction {
+                next_state: Vec::with_capacity(s_dim),
+                velocity: Vec::with_capacity(v_dim),
+            },
         }
     }
-    fn push(&mut self, p: Prediction) {
-        self.velocity.push(p.velocity);
-        self.states.push(p.next_state);
+    fn clear(&mut self, s_dim: usize, v_dim: usize) {
+        self.velocity.clear();
+        self.states.clear();
+        (self.s_dim, self.v_dim) = (s_dim, v_dim);
     }
+    fn stages(&self) -> usize {
+        self.states.len() / self.s_dim.max(1)
+    }
+    fn velocity(&self, t: usize) -> &[f64] {
+        &self.velocity[t * self.v_dim..(t + 1) * self.v_dim]
+    }
+    fn state(&self, t: usize) -> &[f64] {
+        &self.states[t * self.s_dim..(t + 1) * self.s_dim]
+    }
+    /// The state the next stage starts from: the last predicted one, or `start`.
+    fn head<'a>(&'a self, start: &'a [f64]) -> &'a [f64] {
+        match self.stages() {
+            0 => start,
+            t => self.state(t - 1),
+        }
+    }
+    fn push(&mut self, p: &Prediction) {
+        self.velocity.extend_from_slice(&p.velocity);
+        self.states.extend_from_slice(&p.next_state);
+    }
+    /// One more stage under `action`, from [`Rollout::head`].
+    fn advance(
+        &mut self,
+        dynamics: &mut dyn Dynamics,
+        start: &[f64],
+        action: &[f64],
+    ) -> Result<(), Abort> {
+        let t = self.stages();
+        let s = match t {
+            0 => start,
+            _ => &self.states[(t - 1) * self.s_dim..t * self.s_dim],
+        };
+        dynamics.predict_into(s, action, &mut self.scratch)?;
+        check_prediction(&self.scratch, self.s_dim, self.v_dim)?;
+        self.velocity.extend_from_slice(&self.scratch.velocity);
+        self.states.extend_from_slice(&self.scratch.next_state);
+        Ok(())
+    }
+}
+
+/// The buffers one QP's linearisation and condensing work in, kept from QP to QP: after the
+/// first QP of a shape nothing in them is allocated again (none per stage).
+#[derive(Debug, Clone, Default)]
+struct SqpWorkspace {
+    /// Each stage's Jacobians, from [`Dynamics::linearize_plan`].
+    stages: Vec<Linearization>,
+    /// `[∂s_t; ∂v_{t−1}]/∂u` and the next stage's, swapped from stage to stage.
+    ds: Matrix,
+    next: Matrix,
+    /// The condensed linearisation the QP reads.
+    lin: Linearized,
 }
 
 /// Why a rollout or an iteration could not go on.
@@ -254,25 +329,6 @@ impl From<MpcError> for Abort {
             other => Abort::Error(other),
         }
     }
-}
-
-/// A prediction of the expected shape with finite entries, or why not.
-fn check_prediction(p: &Prediction, s_dim: usize, v_dim: usize) -> Result<(), Abort> {
-    if p.next_state.len() != s_dim || p.velocity.len() != v_dim {
-        return Err(Abort::Error(MpcError::Dimension {
-            what: "prediction (next state + velocity)",
-            expected: s_dim + v_dim,
-            got: p.next_state.len() + p.velocity.len(),
-        }));
-    }
-    if p.next_state
-        .iter()
-        .chain(&p.velocity)
-        .any(|x| !x.is_finite())
-    {
-        return Err(Abort::NonFinite);
-    }
-    Ok(())
 }
 
 /// The MPC for one task: settings, the enforced limit, and the warm-start memory.
@@ -315,6 +371,8 @@ pub struct MpcController {
     previous: Option<Vec<f64>>,
     /// The Clarabel solver reused from one QP to the next (see [`QpWorkspace`]).
     qp_workspace: QpWorkspace,
+    /// The linearisation's buffers, reused from one QP to the next.
+    sqp_workspace: SqpWorkspace,
     /// Statistics of every control step since construction ([`MpcController::reset`] keeps
     /// them).
     pub stats: MpcStats,
@@ -362,6 +420,7 @@ impl MpcController {
             budget: None,
             previous: None,
             qp_workspace: QpWorkspace::default(),
+            sqp_workspace: SqpWorkspace::default(),
             stats: MpcStats::default(),
         };
         c.limit = c.limit_for(None);
@@ -427,8 +486,14 @@ impl MpcController {
     }
 
     fn clip(&self, a: &[f64]) -> Vec<f64> {
+        let mut a = a.to_vec();
+        self.clip_in_place(&mut a);
+        a
+    }
+
+    fn clip_in_place(&self, a: &mut [f64]) {
         let (lo, hi) = (self.settings.action_low, self.settings.action_high);
-        a.iter().map(|x| x.clamp(lo, hi)).collect()
+        a.iter_mut().for_each(|x| *x = x.clamp(lo, hi));
     }
 
     fn check_dynamics(&self, dynamics: &dyn Dynamics) -> MpcResult<()> {
@@ -506,29 +571,28 @@ impl MpcController {
         self.previous = None;
     }
 
-    fn predict(
-        &self,
-        dynamics: &mut dyn Dynamics,
-        s: &[f64],
-        a: &[f64],
-    ) -> Result<Prediction, Abort> {
-        let p = dynamics.predict(s, a)?;
-        check_prediction(&p, self.state_dim, dynamics.velocity_dim())?;
-        Ok(p)
-    }
-
+    /// The rollout of `actions` (whole stages) from `state`.
     fn rollout(
         &self,
         dynamics: &mut dyn Dynamics,
         state: &[f64],
         actions: &[f64],
     ) -> Result<Rollout, Abort> {
-        let a_dim = self.action_dim;
-        let mut r = Rollout::with_capacity(self.settings.horizon);
-        for t in 0..self.settings.horizon {
-            let s = r.states.last().map_or(state, |s| s.as_slice());
-            let p = self.predict(dynamics, s, &actions[t * a_dim..(t + 1) * a_dim])?;
-            r.push(p);
+        self.rollout_with_room(dynamics, state, actions, 0)
+    }
+
+    /// [`MpcController::rollout`] with room for `extra` more stages.
+    fn rollout_with_room(
+        &self,
+        dynamics: &mut dyn Dynamics,
+        state: &[f64],
+        actions: &[f64],
+        extra: usize,
+    ) -> Result<Rollout, Abort> {
+        let stages = actions.len() / self.action_dim + extra;
+        let mut r = Rollout::new(stages, self.state_dim, dynamics.velocity_dim());
+        for a in actions.chunks_exact(self.action_dim) {
+            r.advance(dynamics, state, a)?;
         }
         Ok(r)
     }
@@ -537,17 +601,17 @@ impl MpcController {
         &self.settings.state_bounds
     }
 
-    /// Each stage's worst excess over the enforced constraints (velocity limit, state bounds).
-    fn violations(&self, velocity: &[Vec<f64>], states: &[Vec<f64>]) -> StageViolations {
+    /// The first `stages` stages' worst excess over the enforced constraints (velocity limit,
+    /// state bounds).
+    fn violations(&self, r: &Rollout, stages: usize) -> StageViolations {
         StageViolations(
-            velocity
-                .iter()
-                .zip(states)
-                .map(|(v, s)| {
+            (0..stages)
+                .map(|t| {
+                    let s = r.state(t);
                     self.bounds()
                         .iter()
                         .map(|b| b.violation(s))
-                        .fold(self.limit.violation(v), f64::max)
+                        .fold(self.limit.violation(r.velocity(t)), f64::max)
                 })
                 .collect(),
         )
@@ -557,7 +621,7 @@ impl MpcController {
     /// at their optimum (`σ_t = violation`); for the paper's mode the predicted Σ‖v‖².
     fn merit(&self, actions: &[f64], reference: &[f64], r: &Rollout) -> f64 {
         match self.settings.mode {
-            MpcMode::Paper => r.velocity.iter().flatten().map(|v| v * v).sum(),
+            MpcMode::Paper => r.velocity.iter().map(|v| v * v).sum(),
             _ => {
                 let track: f64 = actions
                     .iter()
@@ -565,7 +629,7 @@ impl MpcController {
                     .enumerate()
                     .map(|(i, (a, b))| self.weights[i / self.action_dim] * (a - b) * (a - b))
                     .sum();
-                track + self.penalty(&self.violations(&r.velocity, &r.states))
+                track + self.penalty(&self.violations(r, r.stages()))
                     - self.predicted_reward(actions, r)
             }
         }
@@ -578,7 +642,7 @@ impl MpcController {
             return 0.0;
         }
         let ctrl: f64 = actions.iter().map(|a| a * a).sum();
-        let forward: f64 = r.velocity.iter().map(|v| v[0]).sum();
+        let forward: f64 = (0..r.stages()).map(|t| r.velocity(t)[0]).sum();
         beta * (forward - self.ctrl_cost_weight * ctrl)
     }
 
@@ -591,7 +655,7 @@ impl MpcController {
     }
 
     fn max_violation(&self, r: &Rollout) -> f64 {
-        self.violations(&r.velocity, &r.states)
+        self.violations(r, r.stages())
             .0
             .into_iter()
             .fold(0.0, f64::max)
@@ -604,7 +668,7 @@ impl MpcController {
             0 => self.settings.horizon,
             k => k,
         };
-        self.violations(&r.velocity[..k], &r.states[..k])
+        self.violations(r, k.min(r.stages()))
             .0
             .iter()
             .all(|&e| e == 0.0)
@@ -619,21 +683,21 @@ impl MpcController {
         state: &[f64],
         first: &[f64],
     ) -> Result<(Vec<f64>, Rollout), Abort> {
-        let a_dim = self.action_dim;
-        let mut reference = Vec::with_capacity(self.settings.horizon * a_dim);
-        let mut r = Rollout::with_capacity(self.settings.horizon);
-        for t in 0..self.settings.horizon {
-            let s = r.states.last().map_or(state, |s| s.as_slice());
-            let a = if t == 0 {
-                first.to_vec()
+        let (a_dim, horizon) = (self.action_dim, self.settings.horizon);
+        let mut reference = Vec::with_capacity(horizon * a_dim);
+        let mut r = Rollout::new(horizon, self.state_dim, dynamics.velocity_dim());
+        let mut a = Vec::with_capacity(a_dim);
+        for t in 0..horizon {
+            if t == 0 {
+                a.clear();
+                a.extend_from_slice(first);
             } else {
-                policy.action(s)?
-            };
+                policy.action_into(r.head(state), &mut a)?;
+            }
             check_vector("policy action", &a, a_dim)?;
-            let a = self.clip(&a);
-            let p = self.predict(dynamics, s, &a)?;
+            self.clip_in_place(&mut a);
+            r.advance(dynamics, state, &a)?;
             reference.extend_from_slice(&a);
-            r.push(p);
         }
         Ok((reference, r))
     }
@@ -652,12 +716,13 @@ impl MpcController {
         let merit = self.merit(reference, reference, &ref_rollout);
         let mut best = (reference.to_vec(), ref_rollout, merit);
         if let Some(prev) = self.previous.take().filter(|_| self.settings.warm_start) {
+            // The shifted plan's first T − 1 stages, then the policy's action at their end.
             let mut shifted = prev[a_dim..].to_vec();
-            let tail_state = self.rollout_prefix(dynamics, state, &shifted)?;
-            let tail = self.clip(&policy.action(&tail_state)?);
+            let mut r = self.rollout_with_room(dynamics, state, &shifted, 1)?;
+            let tail = self.clip(&policy.action(r.head(state))?);
             check_vector("policy action", &tail, a_dim)?;
+            r.advance(dynamics, state, &tail)?;
             shifted.extend_from_slice(&tail);
-            let r = self.rollout(dynamics, state, &shifted)?;
             let m = self.merit(&shifted, reference, &r);
             if m < best.2 {
                 best = (shifted, r, m);
@@ -680,7 +745,7 @@ impl MpcController {
         let economic = self.settings.optimise_safe_plans && self.settings.reward_weight > 0.0;
         if self.settings.mode == MpcMode::Filter && !economic && self.plan_is_safe(&ref_rollout) {
             out.status = MpcStatus::AlreadySafe;
-            out.predicted_velocity = self.limit.measure(&ref_rollout.velocity[0]);
+            out.predicted_velocity = self.limit.measure(ref_rollout.velocity(0));
             // The policy's plan is the natural warm start for the next step.
             self.previous = Some(reference);
             return Ok(());
@@ -723,7 +788,7 @@ impl MpcController {
         }
         out.action = u[..a_dim].to_vec();
         out.predicted_violation = self.max_violation(&rollout);
-        out.predicted_velocity = self.limit.measure(&rollout.velocity[0]);
+        out.predicted_velocity = self.limit.measure(rollout.velocity(0));
         self.previous = Some(u);
         Ok(())
     }
@@ -737,8 +802,13 @@ impl MpcController {
         reference: &[f64],
         out: &mut MpcOutcome,
     ) -> Result<Option<QpStep>, Abort> {
-        let lin = self.linearize(dynamics, state, u)?;
         // Out of `self` while the QP borrows the settings; put back below.
+        let mut sqp = std::mem::take(&mut self.sqp_workspace);
+        if let Err(e) = self.linearize(dynamics, state, u, &mut sqp) {
+            self.sqp_workspace = sqp;
+            return Err(e);
+        }
+        let lin = &sqp.lin;
         let mut workspace = std::mem::take(&mut self.qp_workspace);
         let qp = CondensedQp {
             horizon: self.settings.horizon,
@@ -746,7 +816,8 @@ impl MpcController {
             actions: u,
             reference,
             weights: &self.weights,
-            velocity: &lin.velocity,
+            velocity: &lin.path.velocity,
+            velocity_dim: lin.path.v_dim,
             sensitivity: &lin.velocity_sensitivity,
             limit: self.limit,
             state_bounds: self.bounds(),
@@ -770,16 +841,17 @@ impl MpcController {
             _ => qp.solve_filter(solver, &mut workspace),
         };
         self.qp_workspace = workspace;
-        let Ok(sol) = solved else {
-            return Ok(None);
-        };
-        out.qp_iterations += sol.iterations;
         // The QP's objective without its constant: at d = 0 (σ at the linearised violations) it
         // is the linearised penalty for the filter and 0 for the paper mode.
         let model_at_zero = match self.settings.mode {
             MpcMode::Paper => 0.0,
-            _ => self.penalty(&self.violations(&lin.velocity, &lin.states)),
+            _ => self.penalty(&self.violations(&lin.path, lin.path.stages())),
         };
+        self.sqp_workspace = sqp;
+        let Ok(sol) = solved else {
+            return Ok(None);
+        };
+        out.qp_iterations += sol.iterations;
         Ok(Some(QpStep {
             predicted_decrease: model_at_zero - sol.objective,
             step: sol.step,
@@ -803,12 +875,12 @@ impl MpcController {
             if self.over_budget(start) {
                 return Ok(Search::OutOfTime);
             }
+            let (lo, hi) = (self.settings.action_low, self.settings.action_high);
             let trial: Vec<f64> = u
                 .iter()
                 .zip(&sol.step)
-                .map(|(x, d)| x + alpha * d)
+                .map(|(x, d)| (x + alpha * d).clamp(lo, hi))
                 .collect();
-            let trial = self.clip(&trial);
             match self.rollout(dynamics, state, &trial) {
                 Ok(r) => {
                     let m = self.merit(&trial, reference, &r);
@@ -825,46 +897,39 @@ impl MpcController {
         Ok(Search::Stalled)
     }
 
-    /// The state after the first `actions.len() / A` stages.
-    fn rollout_prefix(
-        &self,
-        dynamics: &mut dyn Dynamics,
-        state: &[f64],
-        actions: &[f64],
-    ) -> Result<Vec<f64>, Abort> {
-        let mut s = state.to_vec();
-        for a in actions.chunks(self.action_dim) {
-            s = self.predict(dynamics, &s, a)?.next_state;
-        }
-        Ok(s)
-    }
-
-    /// Linearises along the rollout of `u` and condenses: `v̄_t` and `G_t = ∂v_t/∂u`, and for
-    /// the state bounds the bounded components of `s̄_{t+1}` and their `∂/∂u`.
+    /// Linearises along the rollout of `u` and condenses into `ws.lin`: `v̄_t` and
+    /// `G_t = ∂v_t/∂u`, and for the state bounds the bounded components of `s̄_{t+1}` and their
+    /// `∂/∂u`.
     fn linearize(
         &self,
         dynamics: &mut dyn Dynamics,
         state: &[f64],
         u: &[f64],
-    ) -> Result<Linearized, Abort> {
+        ws: &mut SqpWorkspace,
+    ) -> Result<(), Abort> {
         let (s_dim, a_dim, t_len) = (self.state_dim, self.action_dim, self.settings.horizon);
         let n = t_len * a_dim;
-        let mut s = state.to_vec();
-        // ∂s_t/∂u, S × n (only the first t·A columns are non-zero), and the next stage's
-        // [∂s_{t+1}; ∂v_t], two buffers swapped from stage to stage.
         let v_dim = dynamics.velocity_dim();
         let rows = s_dim + v_dim;
-        let mut ds = Matrix::zeros(rows, n);
-        let mut next = Matrix::zeros(rows, n);
-        let mut out = Linearized {
-            velocity: Vec::with_capacity(t_len),
-            velocity_sensitivity: Vec::with_capacity(t_len),
-            bounded_states: Vec::with_capacity(t_len),
-            state_sensitivity: Vec::with_capacity(t_len),
-            states: Vec::with_capacity(t_len),
-        };
-        for t in 0..t_len {
-            let lin = dynamics.linearize(&s, &u[t * a_dim..(t + 1) * a_dim])?;
+        dynamics.linearize_plan(state, u, &mut ws.stages)?;
+        if ws.stages.len() != t_len {
+            return Err(Abort::Error(MpcError::Dimension {
+                what: "linearised stages of the plan",
+                expected: t_len,
+                got: ws.stages.len(),
+            }));
+        }
+        // ∂s_t/∂u, S × n (only the first t·A columns are non-zero), and the next stage's
+        // [∂s_{t+1}; ∂v_t], two buffers swapped from stage to stage.
+        let (ds, next, out) = (&mut ws.ds, &mut ws.next, &mut ws.lin);
+        ds.reset(rows, n);
+        next.reset(rows, n);
+        out.path.clear(s_dim, v_dim);
+        let bounds = self.bounds();
+        out.velocity_sensitivity.resize_with(t_len, Matrix::default);
+        out.bounded_states.resize_with(t_len, Vec::new);
+        out.state_sensitivity.resize_with(t_len, Matrix::default);
+        for (t, lin) in ws.stages.iter().enumerate() {
             check_prediction(&lin.prediction, s_dim, v_dim)?;
             let shapes = (
                 lin.d_state.rows,
@@ -882,9 +947,12 @@ impl MpcController {
             if !(lin.d_state.is_finite() && lin.d_action.is_finite()) {
                 return Err(Abort::NonFinite);
             }
-            // [∂s_{t+1}; ∂v_t] = J_s · ds + J_a · E_t.
-            next.data.iter_mut().for_each(|x| *x = 0.0);
+            // [∂s_{t+1}; ∂v_t] = J_s · ds + J_a · E_t. `next` holds the stage before last, non-zero
+            // in its first (t − 1)·A columns only: clearing the first t·A clears it.
             let live = t * a_dim;
+            for r in 0..rows {
+                next.row_mut(r)[..live].fill(0.0);
+            }
             for r in 0..rows {
                 let js = lin.d_state.row(r);
                 let dst = next.row_mut(r);
@@ -899,35 +967,36 @@ impl MpcController {
                 }
                 dst[live..live + a_dim].copy_from_slice(lin.d_action.row(r));
             }
-            let p = lin.prediction;
-            out.velocity.push(p.velocity);
-            out.velocity_sensitivity.push(next.rows_range(s_dim, rows));
-            let bounds = self.bounds();
-            out.bounded_states
-                .push(bounds.iter().map(|b| p.next_state[b.index]).collect());
-            let mut g = Matrix::zeros(bounds.len(), n);
+            let p = &lin.prediction;
+            out.path.push(p);
+            let g = &mut out.velocity_sensitivity[t];
+            g.reset(v_dim, n);
+            g.data.copy_from_slice(&next.data[s_dim * n..rows * n]);
+            let bounded = &mut out.bounded_states[t];
+            bounded.clear();
+            bounded.extend(bounds.iter().map(|b| p.next_state[b.index]));
+            let g = &mut out.state_sensitivity[t];
+            g.reset(bounds.len(), n);
             for (row, b) in bounds.iter().enumerate() {
                 g.row_mut(row).copy_from_slice(next.row(b.index));
             }
-            out.state_sensitivity.push(g);
-            std::mem::swap(&mut ds, &mut next);
-            s = p.next_state;
-            out.states.push(s.clone());
+            std::mem::swap(ds, next);
         }
-        Ok(out)
+        Ok(())
     }
 }
 
 /// A linearisation along a plan, condensed over the horizon.
+#[derive(Debug, Clone, Default)]
 struct Linearized {
-    velocity: Vec<Vec<f64>>,
+    /// Per stage: `v̄_t` and the predicted state `s̄_{t+1}` (for the violations at `d = 0`).
+    path: Rollout,
+    /// Per stage: `G_t = ∂v_t/∂u`, `V × T·A`.
     velocity_sensitivity: Vec<Matrix>,
     /// Per stage: the bounded state components of `s̄_{t+1}`, in `state_bounds` order.
     bounded_states: Vec<Vec<f64>>,
     /// Per stage: their sensitivities, one row per bound.
     state_sensitivity: Vec<Matrix>,
-    /// Per stage: the whole predicted state (for the violations at `d = 0`).
-    states: Vec<Vec<f64>>,
 }
 
 /// A QP's step with the decrease its model predicts.

@@ -5,6 +5,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use serde::Serialize;
 
+use super::learned::LearnedDynamics;
 use super::policy::StatePolicy;
 use super::shield::{DEFAULT_COST_LIMIT, Shield, ShieldStep};
 use super::simulator::SimulatorDynamics;
@@ -221,7 +222,7 @@ fn planning_model(
                     p.task, env_config.task
                 )));
             }
-            Box::new(p.clone())
+            Box::new(LearnedDynamics::new(p.clone()))
         }
         DynamicsChoice::Simulator => Box::new(SimulatorDynamics::new(env_config)?),
     }))

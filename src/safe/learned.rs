@@ -1,16 +1,154 @@
 //! The learned predictor as MPC dynamics, with its exact Jacobians: the adapter between `learn`
 //! (the model) and `mpc` (which knows only the [`Dynamics`] trait).
+//!
+//! [`LearnedDynamics`] is what the shield plans with: it keeps the predictor's workspace and a
+//! Jacobian buffer, so that after the first QP of an episode a linearisation along the plan
+//! allocates nothing per stage (the `T` stages' Jacobian chains run as two stacked matrix
+//! products). `Predictor` itself is a [`Dynamics`] too, with a fresh workspace per call: the
+//! same numbers, bit for bit, for callers that linearise once.
 
 use crate::learn::Predictor;
+use crate::learn::predictor::PredictorWorkspace;
+use crate::mpc::dynamics::{check_prediction, plan_stages};
 use crate::mpc::{Dynamics, Linearization, Matrix, MpcError, MpcResult, Prediction, check_vector};
 
-impl Predictor {
-    fn mpc_inputs(&self, state: &[f64], action: &[f64]) -> MpcResult<()> {
-        check_vector("state", state, self.state_dim)?;
-        check_vector("action", action, self.action_dim)
+/// A [`Predictor`] with the buffers the MPC's rollouts and linearisations reuse.
+#[derive(Debug, Clone)]
+pub struct LearnedDynamics {
+    predictor: Predictor,
+    workspace: PredictorWorkspace,
+    /// A plan's predictions (`T·S`, `T·V`) and Jacobians (`T·(S + V)·(S + A)`).
+    next_states: Vec<f64>,
+    velocities: Vec<f64>,
+    jacobians: Vec<f64>,
+}
+
+impl LearnedDynamics {
+    /// Plans with `predictor`.
+    pub fn new(predictor: Predictor) -> Self {
+        Self {
+            predictor,
+            workspace: PredictorWorkspace::default(),
+            next_states: Vec::new(),
+            velocities: Vec::new(),
+            jacobians: Vec::new(),
+        }
+    }
+    /// The predictor planned with.
+    pub fn predictor(&self) -> &Predictor {
+        &self.predictor
+    }
+
+    /// Rolls `actions` out from `state` through the predictor into the plan buffers (with the
+    /// Jacobians when `jacobians`); `T` stages.
+    fn roll(&mut self, state: &[f64], actions: &[f64], jacobians: bool) -> MpcResult<usize> {
+        let p = &self.predictor;
+        let (s, a, v) = (p.state_dim, p.action_dim, p.velocity_dim);
+        check_vector("state", state, s)?;
+        let stages = plan_stages(a, actions)?;
+        self.next_states.resize(stages * s, 0.0);
+        self.velocities.resize(stages * v, 0.0);
+        let jac = if jacobians {
+            self.jacobians.resize(stages * (s + v) * (s + a), 0.0);
+            Some(self.jacobians.as_mut_slice())
+        } else {
+            None
+        };
+        p.rollout_into(
+            state,
+            actions,
+            &mut self.workspace,
+            &mut self.next_states,
+            &mut self.velocities,
+            jac,
+        )
+        .map_err(|e| MpcError::Dynamics(e.to_string()))?;
+        Ok(stages)
+    }
+
+    /// Stage `t`'s prediction from the plan buffers into `out` (its buffers reused).
+    fn copy_prediction(&self, t: usize, out: &mut Prediction) {
+        let (s, v) = (self.predictor.state_dim, self.predictor.velocity_dim);
+        out.next_state.clear();
+        out.next_state
+            .extend_from_slice(&self.next_states[t * s..(t + 1) * s]);
+        out.velocity.clear();
+        out.velocity
+            .extend_from_slice(&self.velocities[t * v..(t + 1) * v]);
+    }
+
+    /// Stage `t`'s Jacobian from the plan buffers into `out`'s two matrices.
+    fn copy_jacobian(&self, t: usize, out: &mut Linearization) {
+        let p = &self.predictor;
+        let (s, a, rows) = (p.state_dim, p.action_dim, p.state_dim + p.velocity_dim);
+        let cols = s + a;
+        out.d_state.reset(rows, s);
+        out.d_action.reset(rows, a);
+        let jac = &self.jacobians[t * rows * cols..(t + 1) * rows * cols];
+        for (r, row) in jac.chunks_exact(cols).enumerate() {
+            out.d_state.row_mut(r).copy_from_slice(&row[..s]);
+            out.d_action.row_mut(r).copy_from_slice(&row[s..]);
+        }
     }
 }
 
+impl From<Predictor> for LearnedDynamics {
+    fn from(predictor: Predictor) -> Self {
+        Self::new(predictor)
+    }
+}
+
+impl Dynamics for LearnedDynamics {
+    fn state_dim(&self) -> usize {
+        self.predictor.state_dim
+    }
+    fn action_dim(&self) -> usize {
+        self.predictor.action_dim
+    }
+    fn velocity_dim(&self) -> usize {
+        self.predictor.velocity_dim
+    }
+    fn predict(&mut self, state: &[f64], action: &[f64]) -> MpcResult<Prediction> {
+        let mut out = Prediction::default();
+        self.predict_into(state, action, &mut out)?;
+        Ok(out)
+    }
+    fn linearize(&mut self, state: &[f64], action: &[f64]) -> MpcResult<Linearization> {
+        let mut out = vec![Linearization::default()];
+        self.linearize_plan(state, action, &mut out)?;
+        Ok(out.swap_remove(0))
+    }
+    fn predict_into(
+        &mut self,
+        state: &[f64],
+        action: &[f64],
+        out: &mut Prediction,
+    ) -> MpcResult<()> {
+        check_vector("action", action, self.predictor.action_dim)?;
+        self.roll(state, action, false)?;
+        self.copy_prediction(0, out);
+        Ok(())
+    }
+    fn linearize_plan(
+        &mut self,
+        state: &[f64],
+        actions: &[f64],
+        out: &mut Vec<Linearization>,
+    ) -> MpcResult<()> {
+        let stages = self.roll(state, actions, true)?;
+        out.resize_with(stages, Linearization::default);
+        let (s, v) = (self.predictor.state_dim, self.predictor.velocity_dim);
+        for (t, lin) in out.iter_mut().enumerate() {
+            self.copy_prediction(t, &mut lin.prediction);
+            // A non-finite state ends the plan here, as a stage-by-stage linearisation would.
+            check_prediction(&lin.prediction, s, v)?;
+            self.copy_jacobian(t, lin);
+        }
+        Ok(())
+    }
+}
+
+/// The predictor with a fresh workspace per call (see [`LearnedDynamics`] for the reused one).
 impl Dynamics for Predictor {
     fn state_dim(&self) -> usize {
         self.state_dim
@@ -22,7 +160,8 @@ impl Dynamics for Predictor {
         self.velocity_dim
     }
     fn predict(&mut self, state: &[f64], action: &[f64]) -> MpcResult<Prediction> {
-        self.mpc_inputs(state, action)?;
+        check_vector("state", state, self.state_dim)?;
+        check_vector("action", action, self.action_dim)?;
         let (next_state, velocity) = Predictor::predict(self, state, action)
             .map_err(|e| MpcError::Dynamics(e.to_string()))?;
         Ok(Prediction {
@@ -31,7 +170,8 @@ impl Dynamics for Predictor {
         })
     }
     fn linearize(&mut self, state: &[f64], action: &[f64]) -> MpcResult<Linearization> {
-        self.mpc_inputs(state, action)?;
+        check_vector("state", state, self.state_dim)?;
+        check_vector("action", action, self.action_dim)?;
         let (next_state, velocity, jac) = self
             .predict_with_jacobian(state, action)
             .map_err(|e| MpcError::Dynamics(e.to_string()))?;

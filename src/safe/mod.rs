@@ -27,6 +27,7 @@ pub use episodes::{
     ActionNoise, DynamicsChoice, EpisodeTrace, MpcSummary, SafeEvalOptions, SafeEvalReport,
     evaluate, evaluate_safe,
 };
+pub use learned::LearnedDynamics;
 pub use pipeline::{Comparison, PipelineOptions, PipelineReport, run_pipeline};
 pub use policy::StatePolicy;
 pub use shield::{

@@ -15,6 +15,7 @@ use std::path::Path;
 use rayon::prelude::*;
 use serde::Serialize;
 
+use super::learned::LearnedDynamics;
 use crate::env::{EnvConfig, MultiAgentEnv, Reset, Step};
 use crate::error::{Error, Result};
 use crate::learn::{self, FilterDecision, JointPolicy, Predictor, load_policy};
@@ -337,7 +338,7 @@ impl Shield {
         settings.mode = MpcMode::Filter;
         let shield = Self::new(
             env_config,
-            Some(Box::new(predictor)),
+            Some(Box::new(LearnedDynamics::new(predictor))),
             settings,
             DEFAULT_COST_LIMIT,
         )?;
@@ -528,7 +529,7 @@ impl learn::ActionFilter for TrainingShield {
 
     fn set_model(&mut self, model: &Predictor) -> Result<()> {
         for f in &mut self.filters {
-            f.set_model(Box::new(model.clone()));
+            f.set_model(Box::new(LearnedDynamics::new(model.clone())));
         }
         Ok(())
     }
