@@ -44,6 +44,25 @@ def bench_parallel(env, steps, rng):
     return steps / (time.perf_counter() - t)
 
 
+def bench_mujoco_raw(env, steps, rng):
+    """MuJoCo's C step alone on MaMuJoCo's own model: `mj_step` × frame_skip per control step from
+    Python, no observation, reward or dict, a reset when the torso leaves the healthy height band
+    (the Ant). The floor under MaMuJoCo's `parallel_env`: what its physics costs without its env."""
+    import mujoco
+    base = env.single_agent_env.unwrapped
+    model, data, skip = base.model, base.data, base.frame_skip
+    band = getattr(base, "_healthy_z_range", None)
+    actions = rng.uniform(-1, 1, (steps, model.nu))
+    mujoco.mj_resetData(model, data)
+    t = time.perf_counter()
+    for i in range(steps):
+        data.ctrl[:] = actions[i]
+        mujoco.mj_step(model, data, nstep=skip)
+        if band is not None and not band[0] <= data.qpos[2] <= band[1]:
+            mujoco.mj_resetData(model, data)
+    return steps / (time.perf_counter() - t)
+
+
 def bench_vector(task, num_envs, steps, rng):
     venv = d.vector_env(task, num_envs)
     venv.reset(seed=0)
@@ -74,9 +93,16 @@ def main():
         name, conf = MAMUJOCO[a.task]
         env = mamujoco_v1.parallel_env(name, conf)
         out["mamujoco_parallel_env"] = bench_parallel(env, a.steps, rng)
+        out["mujoco_raw_step"] = bench_mujoco_raw(env, a.steps, rng)
         out["mamujoco_versions"] = f"gymnasium-robotics {gymnasium_robotics.__version__}, mujoco {mujoco.__version__}"
         out["vector_speedup"] = out["deepsafempc_vector_env"] / out["mamujoco_parallel_env"]
         out["parallel_speedup"] = out["deepsafempc_parallel_env"] / out["mamujoco_parallel_env"]
+        # What the targets ask of a physics step, in units of MuJoCo's own C step on this CPU:
+        # 10× MaMuJoCo from the vector env over every core, 3× from one parallel_env.
+        cores = os.cpu_count() or 1
+        out["vector_10x_in_mujoco_steps_per_core"] = (
+            10 * out["mamujoco_parallel_env"] / (cores * out["mujoco_raw_step"]))
+        out["parallel_3x_in_mujoco_steps"] = 3 * out["mamujoco_parallel_env"] / out["mujoco_raw_step"]
     except ImportError as e:
         out["mamujoco_parallel_env"] = None
         out["mamujoco_missing"] = str(e)

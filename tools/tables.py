@@ -49,17 +49,21 @@ ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
 
 def python_bench():
     rows = [
-        "| task | deepsafempc `vector_env` (64 envs) | deepsafempc `parallel_env` | MaMuJoCo `parallel_env` | vector / MaMuJoCo | parallel / MaMuJoCo | MaMuJoCo stack | machine |",
-        "|---|---|---|---|---|---|---|---|",
+        "| task | deepsafempc `vector_env` (64 envs) | deepsafempc `parallel_env` | MaMuJoCo `parallel_env` | vector / MaMuJoCo | parallel / MaMuJoCo | MuJoCo's `mj_step` alone, MaMuJoCo's model | 10× / 3× MaMuJoCo as multiples of `mj_step` (per core / one core) | MaMuJoCo stack | machine |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for path in sorted(glob.glob(os.path.join(ROOT, "docs", "results", "python-bench*.json"))):
         with open(path) as f:
             b = json.load(f)
         mj = b.get("mamujoco_parallel_env")
+        raw = b.get("mujoco_raw_step")
         rows.append(
             f"| {b['task']} | {b['deepsafempc_vector_env']:,.0f} | {b['deepsafempc_parallel_env']:,.0f} | "
-            + (f"{mj:,.0f} | {b['vector_speedup']:.1f}× | {b['parallel_speedup']:.1f}× | {b['mamujoco_versions']} |"
-               if mj else "not installed | – | – | – |")
+            + (f"{mj:,.0f} | {b['vector_speedup']:.1f}× | {b['parallel_speedup']:.1f}× | "
+               if mj else "not installed | – | – | ")
+            + (f"{raw:,.0f} | {b['vector_10x_in_mujoco_steps_per_core']:.2f} / {b['parallel_3x_in_mujoco_steps']:.2f} | "
+               if raw else "– | – | ")
+            + (f"{b['mamujoco_versions']} |" if mj else "– |")
             + f" {b['machine']}, Python {b['python']} |"
         )
     return "\n".join(rows)
