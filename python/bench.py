@@ -103,7 +103,7 @@ def main():
         out["vector_10x_in_mujoco_steps_per_core"] = (
             10 * out["mamujoco_parallel_env"] / (cores * out["mujoco_raw_step"]))
         out["parallel_3x_in_mujoco_steps"] = 3 * out["mamujoco_parallel_env"] / out["mujoco_raw_step"]
-    except ImportError as e:
+    except (ImportError, AttributeError) as e:
         out["mamujoco_parallel_env"] = None
         out["mamujoco_missing"] = str(e)
     for k, v in out.items():

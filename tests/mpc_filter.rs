@@ -722,6 +722,19 @@ fn the_learned_plan_linearisation_is_the_per_stage_one_bit_for_bit_and_allocates
             allocations::count(|| model.predict_into(&states[3], &u[..a_dim], &mut prediction));
         r.unwrap();
         assert_eq!(n, 0, "{task}: a warm prediction allocated {n} times");
+        // Bad plans are typed errors: a NaN action is non-finite (a fallback in the SQP, as with
+        // the predictor alone), two stages given to a one-stage call a wrong length.
+        let mut bad = u.clone();
+        bad[a_dim + 1] = f64::NAN;
+        assert!(matches!(
+            model.linearize_plan(&states[12], &bad, &mut lins),
+            Err(MpcError::NonFinite(_))
+        ));
+        assert!(matches!(
+            model.linearize(&states[12], &u[..2 * a_dim]),
+            Err(MpcError::Dimension { .. })
+        ));
+        model.linearize_plan(&states[12], &u, &mut lins).unwrap();
         // The stacked products give each stage's Jacobian exactly as a lone linearisation does.
         let bits = |x: &[f64]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
         for (t, lin) in lins.iter().enumerate() {

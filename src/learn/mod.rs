@@ -21,7 +21,7 @@ pub(crate) mod loss;
 pub(crate) mod nets;
 pub(crate) mod normalize;
 pub(crate) mod params;
-pub mod plain_mlp;
+pub(crate) mod plain_mlp;
 pub mod policy;
 pub mod predictor;
 pub mod predictor_eval;

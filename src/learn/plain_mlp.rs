@@ -2,25 +2,27 @@
 //! forward gives, without its per-call tensors and matmul dispatch.
 //!
 //! dfdx multiplies through the `gemm` crate, whose micro-kernel computes each output of
-//! `x · Wᵀ` as one fused multiply-add chain over the inputs in order, starting from zero (the
-//! inner dimension here, at most a few hundred, fits one of its `kc ≤ 512` blocks); then dfdx
-//! adds the bias and applies `max(x, 0)`. This module does the same operations in the same order,
-//! so the values are equal, not merely close (tested against dfdx on the shipped policies). For
-//! one observation (what the MPC asks of a policy on each predicted state) dfdx spends ~180 k
+//! `x · Wᵀ` as one fused multiply-add chain over the inputs in order, starting from zero (an inner
+//! dimension of at most 512 is never split into blocks; one of at most 2 takes `gemm`'s unfused
+//! outer-product path instead, so such a network keeps dfdx's pass); then dfdx adds the bias and
+//! applies `max(x, 0)`. This module does the same operations in the same order, so the values
+//! are equal, not merely close (tested against dfdx on the shipped policies). For one
+//! observation (what the MPC asks of a policy on each predicted state) dfdx spends ~180 k
 //! instructions on an actor's forward pass, this ~10 k.
 //!
-//! `gemm` fuses the multiply-add where the CPU has FMA (or AVX-512); elsewhere it multiplies and
-//! adds separately. [`PlainMlp::from_mlp`] therefore returns `None` without FMA, and callers keep
-//! dfdx's forward.
+//! The plain pass runs where the CPU has FMA and AVX2 (x86-64), where `gemm` runs its FMA
+//! kernel; [`PlainMlp::from_mlp`] returns `None` elsewhere (other architectures, older x86),
+//! and callers keep dfdx's forward: the same values, at dfdx's speed.
 
 use dfdx::nn::modules::Linear;
 use dfdx::prelude::*;
 
 use super::nets::{HIDDEN, Mlp};
 
-/// `gemm`'s `kc` bound: an inner dimension beyond it is split into blocks, summed in another
-/// order.
+/// The widest inner dimension `gemm` never splits into blocks (which would sum in another order).
 const MAX_INPUTS: usize = 512;
+/// The narrowest inner dimension `gemm` sends to its micro-kernel (at most 2: `gevv`, unfused).
+const MIN_INPUTS: usize = 3;
 
 /// One layer: `Wᵀ` (`inputs × outputs`, so that the outputs' chains advance together) and `b`.
 #[derive(Debug, Clone)]
@@ -52,7 +54,7 @@ impl PlainLinear {
     fn apply(&self, x: &[f32], out: &mut Vec<f32>, relu: bool) {
         out.clear();
         out.resize(self.outputs, 0.0);
-        // SAFETY: `PlainMlp` is only built where the CPU has FMA (`from_mlp` checks).
+        // SAFETY: `PlainMlp` is only built where the CPU has FMA and AVX2 (`from_mlp` checks).
         unsafe { fused_chains(&self.weight_t, x, out) };
         for (o, b) in out.iter_mut().zip(&self.bias) {
             *o += b;
@@ -88,7 +90,7 @@ unsafe fn fused_chains(weight_t: &[f32], x: &[f32], acc: &mut [f32]) {
     chains(weight_t, x, acc)
 }
 
-/// Whether `gemm` fuses its multiply-adds on this CPU (its FMA or AVX-512 kernels).
+/// Whether this CPU runs `gemm`'s FMA kernel and can run the plain pass's (FMA and AVX2).
 fn gemm_fuses() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
@@ -108,9 +110,14 @@ pub struct PlainMlp {
 
 impl PlainMlp {
     /// The network's weights, or `None` where the plain pass would not be dfdx's bit for bit
-    /// (no FMA, or an input wider than one `gemm` block).
+    /// (no FMA and AVX2, or an input width outside `3..=512`).
     pub fn from_mlp<const I: usize, const O: usize>(net: &Mlp<I, O>) -> Option<Self> {
-        if !gemm_fuses() || I > MAX_INPUTS || HIDDEN > MAX_INPUTS {
+        let widths = [I, HIDDEN];
+        if !gemm_fuses()
+            || widths
+                .iter()
+                .any(|w| !(MIN_INPUTS..=MAX_INPUTS).contains(w))
+        {
             return None;
         }
         Some(Self {
@@ -122,9 +129,10 @@ impl PlainMlp {
         })
     }
 
-    /// The outputs for one input row of the first layer's width.
+    /// The outputs for one input row of the first layer's width (callers pass a row of the
+    /// network's input width; another length panics, as a slice index out of range does).
     pub fn forward(&self, x: &[f32]) -> Vec<f32> {
-        debug_assert_eq!(x.len(), self.layers[0].inputs);
+        assert_eq!(x.len(), self.layers[0].inputs, "PlainMlp input width");
         let (mut h1, mut h2, mut y) = (Vec::new(), Vec::new(), Vec::new());
         self.layers[0].apply(x, &mut h1, true);
         self.layers[1].apply(&h1, &mut h2, true);

@@ -266,6 +266,7 @@ impl Predictor {
 
     /// `(next state, signed velocity components)`.
     pub fn predict(&self, state: &[f64], action: &[f64]) -> Result<(Vec<f64>, Vec<f64>)> {
+        self.check(state, action)?;
         let (mut next, mut velocity) = (vec![0.0; self.state_dim], vec![0.0; self.velocity_dim]);
         let ws = &mut PredictorWorkspace::default();
         self.rollout_into(state, action, ws, &mut next, &mut velocity, None)?;
@@ -279,6 +280,7 @@ impl Predictor {
         state: &[f64],
         action: &[f64],
     ) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>)> {
+        self.check(state, action)?;
         let (s, v, a) = (self.state_dim, self.velocity_dim, self.action_dim);
         let (mut next, mut velocity) = (vec![0.0; s], vec![0.0; v]);
         let mut jac = vec![0.0; (s + v) * (s + a)];
@@ -315,6 +317,9 @@ impl Predictor {
         }
         check_output("next_states", next_states, stages * s_dim)?;
         check_output("velocities", velocities, stages * v_dim)?;
+        if let Some(jac) = &jacobians {
+            check_output("jacobians", jac, stages * (s_dim + v_dim) * (s_dim + a_dim))?;
+        }
         let hid = self.layers[0].outputs;
         ws.h1s.clear();
         ws.h2s.clear();
@@ -333,7 +338,6 @@ impl Predictor {
         }
         match jacobians {
             Some(jac) => {
-                check_output("jacobians", jac, stages * (s_dim + v_dim) * (s_dim + a_dim))?;
                 self.stacked_jacobians(state, next_states, stages, ws, jac);
                 Ok(())
             }

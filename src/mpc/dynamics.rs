@@ -27,7 +27,10 @@ pub struct Linearization {
 
 /// A discrete-time model of the joint dynamics.
 ///
-/// `&mut self` because a simulator-backed model moves its world to answer.
+/// `&mut self` because a simulator-backed model moves its world to answer; the answers must
+/// still be functions of the arguments alone (the MPC calls a model as often as it needs, and
+/// a model whose answer depends on its call history plans differently with every change of
+/// that count).
 pub trait Dynamics {
     /// `S`: the length of the state vector.
     fn state_dim(&self) -> usize;
@@ -56,8 +59,8 @@ pub trait Dynamics {
     /// Linearises along the rollout of a plan: from `state`, stage `t` takes the action
     /// `actions[t·A..(t+1)·A]` at the state stage `t − 1` predicted, and `out[t]` receives that
     /// stage's [`Linearization`] (`out` is resized to the plan's `T` stages; its buffers may be
-    /// reused). A predicted state with a non-finite entry ends the plan with
-    /// [`MpcError::NonFinite`]. The default calls [`Dynamics::linearize`] stage by stage; a
+    /// reused). A prediction with a non-finite entry ends the plan with [`MpcError::NonFinite`],
+    /// one of the wrong length with [`MpcError::Dimension`]. The default calls [`Dynamics::linearize`] stage by stage; a
     /// model may linearise every stage at once (the learned predictor stacks the `T` Jacobian
     /// products into two matrix products).
     fn linearize_plan(
@@ -114,6 +117,7 @@ pub fn check_prediction(p: &Prediction, state_dim: usize, velocity_dim: usize) -
     }
     Ok(())
 }
+
 fn stack(p: &Prediction) -> Vec<f64> {
     p.next_state.iter().chain(&p.velocity).copied().collect()
 }

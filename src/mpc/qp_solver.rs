@@ -17,8 +17,8 @@ pub(super) struct Triplets {
 }
 
 impl Triplets {
-    /// Room for `n` entries: the last QP's count, so that one of the same shape allocates each
-    /// buffer once instead of growing it (a number of times that grows with the horizon).
+    /// Room for `n` entries (the QP's known count, or the last QP's), so that a list allocates
+    /// each buffer once instead of growing it a number of times that grows with the horizon.
     pub(super) fn with_capacity(n: usize) -> Self {
         Self {
             rows: Vec::with_capacity(n),
@@ -118,7 +118,8 @@ struct Cached {
 struct Shape {
     p: (Vec<usize>, Vec<usize>),
     a: (Vec<usize>, Vec<usize>),
-    m: usize,
+    /// `A`'s rows and columns.
+    dims: (usize, usize),
     cones: Vec<(u8, usize)>,
     solver: (u64, u32, bool),
 }
@@ -133,7 +134,7 @@ impl Shape {
         Shape {
             p: (p.colptr.clone(), p.rowval.clone()),
             a: (a.colptr.clone(), a.rowval.clone()),
-            m: a.m,
+            dims: (a.m, a.n),
             cones: cones.iter().map(cone_key).collect(),
             solver: Self::settings_key(s),
         }
@@ -152,15 +153,20 @@ impl Shape {
         cones: &[SupportedConeT<f64>],
         s: QpSolverSettings,
     ) -> bool {
-        self.same_problem(a.m, cones, s)
+        self.same_problem((a.m, a.n), cones, s)
             && self.p.0 == p.colptr
             && self.p.1 == p.rowval
             && self.a.0 == a.colptr
             && self.a.1 == a.rowval
     }
-    /// Rows, cones and solver settings as this shape's (the sparsity aside).
-    fn same_problem(&self, m: usize, cones: &[SupportedConeT<f64>], s: QpSolverSettings) -> bool {
-        self.m == m
+    /// Dimensions, cones and solver settings as this shape's (the sparsity aside).
+    fn same_problem(
+        &self,
+        dims: (usize, usize),
+        cones: &[SupportedConeT<f64>],
+        s: QpSolverSettings,
+    ) -> bool {
+        self.dims == dims
             && self.solver == Self::settings_key(s)
             && self.cones.len() == cones.len()
             && self.cones.iter().zip(cones).all(|(k, c)| *k == cone_key(c))
@@ -222,10 +228,10 @@ impl QpWorkspace {
         cones: &[SupportedConeT<f64>],
         settings: QpSolverSettings,
     ) -> Result<RawSolution, QpFailure> {
-        let m = dims.0;
-        // Same triplet patterns as the cached QP's: the values go straight into CSC order.
+        // Same dimensions and triplet patterns as the cached QP's: the values go straight into
+        // CSC order.
         let gathered = self.cached.as_mut().filter(|c| {
-            c.key.same_problem(m, cones, settings)
+            c.key.same_problem(dims, cones, settings)
                 && c.gathers
                     .as_ref()
                     .is_some_and(|(gp, ga)| gp.matches(&p) && ga.matches(&a))
@@ -253,9 +259,7 @@ impl QpWorkspace {
             other => Err(QpFailure(format!("{other:?}"))),
         }
     }
-}
 
-impl QpWorkspace {
     /// The path without a gather: builds the CSC matrices, then updates the cached solver if
     /// their sparsity matches, or builds a new one (and records the gathers for the next QP).
     #[allow(clippy::too_many_arguments)]

@@ -46,6 +46,9 @@ impl LearnedDynamics {
         let (s, a, v) = (p.state_dim, p.action_dim, p.velocity_dim);
         check_vector("state", state, s)?;
         let stages = plan_stages(a, actions)?;
+        for chunk in actions.chunks_exact(a) {
+            check_vector("action", chunk, a)?;
+        }
         self.next_states.resize(stages * s, 0.0);
         self.velocities.resize(stages * v, 0.0);
         let jac = if jacobians {
@@ -114,6 +117,7 @@ impl Dynamics for LearnedDynamics {
         Ok(out)
     }
     fn linearize(&mut self, state: &[f64], action: &[f64]) -> MpcResult<Linearization> {
+        check_vector("action", action, self.predictor.action_dim)?;
         let mut out = vec![Linearization::default()];
         self.linearize_plan(state, action, &mut out)?;
         Ok(out.swap_remove(0))
