@@ -184,13 +184,49 @@ def _method_name(m):
     return "MAPPO" + (" + deployment filter" if " + filter" in m else "")
 
 
+def _flipped(i):
+    """P(B better than A) from the report's P(A better than B): ties count one half, so the
+    estimate is the complement, and the percentile interval of the complements (the same
+    bootstrap resamples, linear-interpolation quantiles) is [1 − high, 1 − low]."""
+    return {"estimate": 1 - i["estimate"], "low": 1 - i["high"], "high": 1 - i["low"]}
+
+
 def safe_return_summary():
-    """The README's cut of the safe-return sweep: every group, and the probability of
-    improvement of the shielded method (with its filter) against each other method."""
-    return safe_return(only_shielded_pairs=True)
+    """The README's cut of the safe-return sweep: MAPPO-Lagrangian, the paper's recipe (MAPPO +
+    deployment filter) and each shielded arm with its deployment filter; then each such arm
+    against each MAPPO-Lagrangian, the shielded arm first (the book has every group and pair)."""
+    with open(os.path.join(ROOT, "docs", "src", "results", "safe-return", "report.json")) as f:
+        r = json.load(f)
+    shielded = lambda m: m.startswith("mappo-shielded") and " + filter" in m  # noqa: E731
+    kept = lambda m: m.startswith(("mappo-lag", "mappo + filter")) or shielded(m)  # noqa: E731
+    rows = [
+        "| task | method | env steps | seeds | return: IQM [95 % CI] | cost: mean [95 % CI] | training-episode cost (run mean) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for g in r["groups"]:
+        if kept(g["method"]):
+            rows.append(
+                f"| {g['task']} | {_method_name(g['method'])} | {g['steps']:.0e} | {len(g['seeds'])} | "
+                f"{_cell(g['episode_return']['iqm'])} | {_cell(g['episode_cost']['mean'])} | {_cell(g['training_cost']['mean'])} |"
+            )
+    rows += ["", "| task | trained through the shield, deployed with a filter | against | P(higher return) | P(lower cost) |",
+             "|---|---|---|---|---|"]
+    for p in r["improvements"]:
+        a, b = p["a"], p["b"]
+        if shielded(a) and b.startswith("mappo-lag"):
+            ret, cost = p["higher_return"], p["lower_cost"]
+        elif shielded(b) and a.startswith("mappo-lag"):
+            (a, b), ret, cost = (b, a), _flipped(p["higher_return"]), _flipped(p["lower_cost"])
+        else:
+            continue
+        rows.append(
+            f"| {p['task']} | {_method_name(a).replace('trained through ', '')} | {_method_name(b)} | "
+            f"{_cell(ret, 2)} | {_cell(cost, 2)} |"
+        )
+    return "\n".join(rows)
 
 
-def safe_return(only_shielded_pairs=False):
+def safe_return():
     """The safe-return sweep's report (`report docs/results/sweeps/safe-return --out
     docs/src/results/safe-return`): finished jobs only."""
     with open(os.path.join(ROOT, "docs", "src", "results", "safe-return", "report.json")) as f:
@@ -206,11 +242,6 @@ def safe_return(only_shielded_pairs=False):
         )
     rows += ["", "| task | A | B | P(return A > B) | P(cost A < B) |", "|---|---|---|---|---|"]
     for p in r["improvements"]:
-        if only_shielded_pairs:
-            shielded = [m for m in (p["a"], p["b"]) if m.startswith("mappo-shielded") and " + filter" in m]
-            others = [m for m in (p["a"], p["b"]) if not m.startswith("mappo-shielded")]
-            if not (shielded and others):
-                continue
         rows.append(
             f"| {p['task']} | {_method_name(p['a'])} | {_method_name(p['b'])} | "
             f"{_cell(p['higher_return'], 2)} | {_cell(p['lower_cost'], 2)} |"
