@@ -133,10 +133,26 @@ impl PlainMlp {
     /// network's input width; another length panics, as a slice index out of range does).
     pub fn forward(&self, x: &[f32]) -> Vec<f32> {
         assert_eq!(x.len(), self.layers[0].inputs, "PlainMlp input width");
+        self.forward_rows(x)
+    }
+
+    /// The outputs for rows of the first layer's width laid end to end, row after row: what
+    /// dfdx's forward on an `(n, I)` tensor gives (each output's chain is the same whatever the
+    /// number of rows). A length that is not a whole number of rows panics.
+    pub fn forward_rows(&self, x: &[f32]) -> Vec<f32> {
+        let width = self.layers[0].inputs;
+        assert!(
+            x.len().is_multiple_of(width),
+            "PlainMlp input: not whole rows of {width}"
+        );
+        let mut out = Vec::with_capacity(x.len() / width * self.layers[2].outputs);
         let (mut h1, mut h2, mut y) = (Vec::new(), Vec::new(), Vec::new());
-        self.layers[0].apply(x, &mut h1, true);
-        self.layers[1].apply(&h1, &mut h2, true);
-        self.layers[2].apply(&h2, &mut y, false);
-        y
+        for row in x.chunks_exact(width) {
+            self.layers[0].apply(row, &mut h1, true);
+            self.layers[1].apply(&h1, &mut h2, true);
+            self.layers[2].apply(&h2, &mut y, false);
+            out.extend_from_slice(&y);
+        }
+        out
     }
 }

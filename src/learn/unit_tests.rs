@@ -395,7 +395,39 @@ fn plain_forward_matches_dfdx<const O: usize, const A: usize, const S: usize>(
                 dir.display()
             );
         }
+        // Batches, as the trainer's rollouts evaluate them (one row per env).
+        for rows in [2, 10, 16] {
+            let x: Vec<f32> = (0..rows * O).map(|_| rng.gen_range(-3.0f32..3.0)).collect();
+            let want = mlp_forward(&dev, &actor.0, x.clone());
+            assert_eq!(
+                f32_bits(&plain.forward_rows(&x)),
+                f32_bits(&want),
+                "{rows} rows"
+            );
+        }
     }
+    // A critic of the task's state width (one output), with non-zero biases.
+    let mut critic = crate::learn::nets::build_critic::<S>(&dev, &mut rng);
+    let mut noise =
+        |n: usize| -> Vec<f32> { (0..n).map(|_| rng.gen_range(-0.5f32..0.5)).collect() };
+    use dfdx::tensor::TensorFromVec;
+    critic.0.0.bias = dev.tensor_from_vec(noise(128), (dfdx::shapes::Const::<128>,));
+    critic.1.0.bias = dev.tensor_from_vec(noise(128), (dfdx::shapes::Const::<128>,));
+    critic.2.bias = dev.tensor_from_vec(noise(1), (dfdx::shapes::Const::<1>,));
+    let plain = PlainMlp::from_mlp(&critic).expect("the actors' pass ran, so this one does");
+    for rows in [1, 3, 10] {
+        let x: Vec<f32> = (0..rows * S).map(|_| rng.gen_range(-3.0f32..3.0)).collect();
+        let want = mlp_forward(&dev, &critic, x.clone());
+        assert_eq!(
+            f32_bits(&plain.forward_rows(&x)),
+            f32_bits(&want),
+            "critic, {rows} rows"
+        );
+    }
+}
+
+fn f32_bits(v: &[f32]) -> Vec<u32> {
+    v.iter().map(|f| f.to_bits()).collect()
 }
 
 #[test]
