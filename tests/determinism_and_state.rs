@@ -202,3 +202,27 @@ fn vector_env_resets_finished_episodes() {
         assert_eq!(r[0].step.end.is_truncated(), k == 3);
     }
 }
+
+#[test]
+fn the_same_arrays_and_metadata_write_the_same_bytes() {
+    use deepsafempc::learn::tensorfile::{TensorFile, TensorFileWriter};
+    // Each writer's metadata map iterates in its own order; the files must not.
+    let dir = common::scratch_dir("tensorfile-bytes");
+    let write = |name: &str| {
+        let mut w = TensorFileWriter::default();
+        w.f64("weights", &[2, 3], vec![0.5, -1.0, 2.0, 1e-300, f64::MAX, 3.25]);
+        w.f32("bias", &[3], vec![1.0, -0.0, 7.5]);
+        for k in 0..12 {
+            w.meta(&format!("key{k}"), format!("{{\"value\": {k}, \"text\": \"é\\n\"}}"));
+        }
+        let path = dir.join(name);
+        w.write_atomic(&path).unwrap();
+        path
+    };
+    let (a, b) = (write("a.safetensors"), write("b.safetensors"));
+    assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+    let f = TensorFile::read(&a).unwrap();
+    assert_eq!(f.meta("key7").unwrap(), "{\"value\": 7, \"text\": \"é\\n\"}");
+    assert_eq!(f.f64("weights", 6).unwrap()[4], f64::MAX);
+    std::fs::remove_dir_all(&dir).ok();
+}

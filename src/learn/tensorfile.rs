@@ -73,6 +73,7 @@ impl TensorFileWriter {
             .collect::<Result<Vec<_>>>()?;
         let buf = safetensors::serialize(views, &Some(self.metadata.clone()))
             .map_err(|e| checkpoint_error(path, format!("{e:?}")))?;
+        let buf = sorted_header(buf);
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).map_err(io)?;
         }
@@ -80,6 +81,33 @@ impl TensorFileWriter {
         std::fs::write(&tmp, &buf).map_err(io)?;
         std::fs::rename(&tmp, path).map_err(io)
     }
+}
+
+/// The file with its JSON header's keys in sorted order. The safetensors crate writes the
+/// metadata in its `HashMap`'s order, which changes from one map to the next, so the same
+/// arrays and metadata gave files that differ byte for byte; sorted, a seed's files are the same
+/// bytes every time. The entries are the same, so the header keeps its length (and with it the
+/// data offsets and the padding); a header that would not is left as written.
+fn sorted_header(mut buf: Vec<u8>) -> Vec<u8> {
+    let Some(n) = buf
+        .get(..8)
+        .map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")) as usize)
+        .filter(|&n| buf.len() >= 8 + n)
+    else {
+        return buf;
+    };
+    let header = &buf[8..8 + n];
+    let content = header.len() - header.iter().rev().take_while(|&&c| c == b' ').count();
+    // serde_json's maps are ordered by key (no `preserve_order`): writing the parsed header
+    // back sorts every object's keys.
+    let sorted = serde_json::from_slice::<serde_json::Value>(header)
+        .and_then(|v| serde_json::to_vec(&v))
+        .ok()
+        .filter(|s| s.len() == content);
+    if let Some(sorted) = sorted {
+        buf[8..8 + content].copy_from_slice(&sorted);
+    }
+    buf
 }
 
 fn temp_path(path: &Path) -> PathBuf {
