@@ -210,10 +210,17 @@ fn the_same_arrays_and_metadata_write_the_same_bytes() {
     let dir = common::scratch_dir("tensorfile-bytes");
     let write = |name: &str| {
         let mut w = TensorFileWriter::default();
-        w.f64("weights", &[2, 3], vec![0.5, -1.0, 2.0, 1e-300, f64::MAX, 3.25]);
+        w.f64(
+            "weights",
+            &[2, 3],
+            vec![0.5, -1.0, 2.0, 1e-300, f64::MAX, 3.25],
+        );
         w.f32("bias", &[3], vec![1.0, -0.0, 7.5]);
         for k in 0..12 {
-            w.meta(&format!("key{k}"), format!("{{\"value\": {k}, \"text\": \"é\\n\"}}"));
+            w.meta(
+                &format!("key{k}"),
+                format!("{{\"value\": {k}, \"text\": \"é\\n\"}}"),
+            );
         }
         let path = dir.join(name);
         w.write_atomic(&path).unwrap();
@@ -222,7 +229,10 @@ fn the_same_arrays_and_metadata_write_the_same_bytes() {
     let (a, b) = (write("a.safetensors"), write("b.safetensors"));
     assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
     let f = TensorFile::read(&a).unwrap();
-    assert_eq!(f.meta("key7").unwrap(), "{\"value\": 7, \"text\": \"é\\n\"}");
+    assert_eq!(
+        f.meta("key7").unwrap(),
+        "{\"value\": 7, \"text\": \"é\\n\"}"
+    );
     assert_eq!(f.f64("weights", 6).unwrap()[4], f64::MAX);
     std::fs::remove_dir_all(&dir).ok();
 }
