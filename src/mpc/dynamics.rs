@@ -63,6 +63,19 @@ pub trait Dynamics {
     /// one of the wrong length with [`MpcError::Dimension`]. The default calls [`Dynamics::linearize`] stage by stage; a
     /// model may linearise every stage at once (the learned predictor stacks the `T` Jacobian
     /// products into two matrix products).
+    ///
+    /// ```
+    /// use deepsafempc::mpc::{DoubleIntegrator, Dynamics, Linearization};
+    ///
+    /// let mut model = DoubleIntegrator { axes: 1, dt: 0.1, gain: 1.0 };
+    /// let mut stages: Vec<Linearization> = Vec::new();
+    /// model.linearize_plan(&[0.0, 1.0], &[0.5, -0.5, 0.0], &mut stages)?; // T = 3, A = 1
+    /// let after_first = model.predict(&[0.0, 1.0], &[0.5])?.next_state;
+    /// assert_eq!(stages[0].prediction.next_state, after_first);
+    /// assert_eq!(stages[1].prediction, model.predict(&after_first, &[-0.5])?);
+    /// assert!(model.linearize_plan(&[0.0, 1.0], &[], &mut stages).is_err()); // no stage
+    /// # Ok::<(), deepsafempc::mpc::MpcError>(())
+    /// ```
     fn linearize_plan(
         &mut self,
         state: &[f64],

@@ -13,6 +13,30 @@ use crate::mpc::dynamics::{check_prediction, plan_stages};
 use crate::mpc::{Dynamics, Linearization, Matrix, MpcError, MpcResult, Prediction, check_vector};
 
 /// A [`Predictor`] with the buffers the MPC's rollouts and linearisations reuse.
+///
+/// A plan of three stages linearised at once, each stage from the state the one before
+/// predicted, with the numbers a lone linearisation gives:
+///
+/// ```
+/// use deepsafempc::env::{EnvConfig, MultiAgentEnv, TaskId};
+/// use deepsafempc::learn::Predictor;
+/// use deepsafempc::mpc::{Dynamics, Linearization};
+/// use deepsafempc::safe::LearnedDynamics;
+///
+/// let folder = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+///     .join("assets/policies/halfcheetah-2x3");
+/// let predictor = Predictor::load(&folder)?;
+/// let state = MultiAgentEnv::new(&EnvConfig::new(TaskId::HalfCheetah2x3))?.reset(Some(1)).state;
+/// let a = predictor.action_dim;
+/// let plan = vec![0.3; 3 * a]; // three stages of the joint action
+/// let mut model = LearnedDynamics::new(predictor.clone());
+/// let mut stages: Vec<Linearization> = Vec::new(); // reused from call to call
+/// model.linearize_plan(&state, &plan, &mut stages)?;
+/// assert_eq!(stages.len(), 3);
+/// let second = predictor.predict_with_jacobian(&stages[0].prediction.next_state, &plan[a..2 * a])?;
+/// assert_eq!(stages[1].prediction.next_state, second.0);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[derive(Debug, Clone)]
 pub struct LearnedDynamics {
     predictor: Predictor,
