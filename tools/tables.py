@@ -191,24 +191,33 @@ def _flipped(i):
     return {"estimate": 1 - i["estimate"], "low": 1 - i["high"], "high": 1 - i["low"]}
 
 
-def safe_return_summary():
-    """The README's cut of the safe-return sweep: MAPPO-Lagrangian, the paper's recipe (MAPPO +
-    deployment filter) and each shielded arm with its deployment filter; then each such arm
-    against each MAPPO-Lagrangian, the shielded arm first (the book has every group and pair)."""
+def _safe_return_report():
     with open(os.path.join(ROOT, "docs", "src", "results", "safe-return", "report.json")) as f:
-        r = json.load(f)
-    shielded = lambda m: m.startswith("mappo-shielded") and " + filter" in m  # noqa: E731
-    kept = lambda m: m.startswith(("mappo-lag", "mappo + filter")) or shielded(m)  # noqa: E731
+        return json.load(f)
+
+
+def _safe_return_groups(groups):
+    """The safe-return groups table: one row per (task, method)."""
     rows = [
         "| task | method | env steps | seeds | return: IQM [95 % CI] | cost: mean [95 % CI] | training-episode cost (run mean) |",
         "|---|---|---|---|---|---|---|",
     ]
-    for g in r["groups"]:
-        if kept(g["method"]):
-            rows.append(
-                f"| {g['task']} | {_method_name(g['method'])} | {g['steps']:.0e} | {len(g['seeds'])} | "
-                f"{_cell(g['episode_return']['iqm'])} | {_cell(g['episode_cost']['mean'])} | {_cell(g['training_cost']['mean'])} |"
-            )
+    for g in groups:
+        rows.append(
+            f"| {g['task']} | {_method_name(g['method'])} | {g['steps']:.0e} | {len(g['seeds'])} | "
+            f"{_cell(g['episode_return']['iqm'])} | {_cell(g['episode_cost']['mean'])} | {_cell(g['training_cost']['mean'])} |"
+        )
+    return rows
+
+
+def safe_return_summary():
+    """The README's cut of the safe-return sweep: MAPPO-Lagrangian, the paper's recipe (MAPPO +
+    deployment filter) and each shielded arm with its deployment filter; then each such arm
+    against each MAPPO-Lagrangian, the shielded arm first (the book has every group and pair)."""
+    r = _safe_return_report()
+    shielded = lambda m: m.startswith("mappo-shielded") and " + filter" in m  # noqa: E731
+    kept = lambda m: m.startswith(("mappo-lag", "mappo + filter")) or shielded(m)  # noqa: E731
+    rows = _safe_return_groups(g for g in r["groups"] if kept(g["method"]))
     rows += ["", "| task | trained through the shield, deployed with a filter | against | P(higher return) | P(lower cost) |",
              "|---|---|---|---|---|"]
     for p in r["improvements"]:
@@ -229,17 +238,8 @@ def safe_return_summary():
 def safe_return():
     """The safe-return sweep's report (`report docs/results/sweeps/safe-return --out
     docs/src/results/safe-return`): finished jobs only."""
-    with open(os.path.join(ROOT, "docs", "src", "results", "safe-return", "report.json")) as f:
-        r = json.load(f)
-    rows = [
-        "| task | method | env steps | seeds | return: IQM [95 % CI] | cost: mean [95 % CI] | training-episode cost (run mean) |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    for g in r["groups"]:
-        rows.append(
-            f"| {g['task']} | {_method_name(g['method'])} | {g['steps']:.0e} | {len(g['seeds'])} | "
-            f"{_cell(g['episode_return']['iqm'])} | {_cell(g['episode_cost']['mean'])} | {_cell(g['training_cost']['mean'])} |"
-        )
+    r = _safe_return_report()
+    rows = _safe_return_groups(r["groups"])
     rows += ["", "| task | A | B | P(return A > B) | P(cost A < B) |", "|---|---|---|---|---|"]
     for p in r["improvements"]:
         rows.append(

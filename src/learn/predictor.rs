@@ -321,6 +321,7 @@ impl Predictor {
             check_output("jacobians", jac, stages * (s_dim + v_dim) * (s_dim + a_dim))?;
         }
         let hid = self.layers[0].outputs;
+        let keep = jacobians.is_some();
         ws.h1s.clear();
         ws.h2s.clear();
         for t in 0..stages {
@@ -333,16 +334,15 @@ impl Predictor {
             let a = &actions[t * a_dim..(t + 1) * a_dim];
             let v = &mut velocities[t * v_dim..(t + 1) * v_dim];
             self.forward(s, a, ws, &mut rest[..s_dim], v);
-            ws.h1s.extend_from_slice(&ws.h1[..hid]);
-            ws.h2s.extend_from_slice(&ws.h2[..hid]);
-        }
-        match jacobians {
-            Some(jac) => {
-                self.stacked_jacobians(state, next_states, stages, ws, jac);
-                Ok(())
+            if keep {
+                ws.h1s.extend_from_slice(&ws.h1[..hid]);
+                ws.h2s.extend_from_slice(&ws.h2[..hid]);
             }
-            None => Ok(()),
         }
+        if let Some(jac) = jacobians {
+            self.stacked_jacobians(state, next_states, stages, ws, jac);
+        }
+        Ok(())
     }
 
     /// The Jacobians of the `stages` stages whose activations `ws` holds; stage `t` was taken at

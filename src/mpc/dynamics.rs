@@ -60,9 +60,9 @@ pub trait Dynamics {
     /// `actions[t·A..(t+1)·A]` at the state stage `t − 1` predicted, and `out[t]` receives that
     /// stage's [`Linearization`] (`out` is resized to the plan's `T` stages; its buffers may be
     /// reused). A prediction with a non-finite entry ends the plan with [`MpcError::NonFinite`],
-    /// one of the wrong length with [`MpcError::Dimension`]. The default calls [`Dynamics::linearize`] stage by stage; a
-    /// model may linearise every stage at once (the learned predictor stacks the `T` Jacobian
-    /// products into two matrix products).
+    /// one of the wrong length with [`MpcError::Dimension`]. The default calls
+    /// [`Dynamics::linearize`] stage by stage; a model may linearise every stage at once (the
+    /// learned predictor stacks the `T` Jacobian products into two matrix products).
     ///
     /// ```
     /// use deepsafempc::mpc::{DoubleIntegrator, Dynamics, Linearization};

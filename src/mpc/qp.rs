@@ -206,7 +206,6 @@ impl CondensedQp<'_> {
             }
         }
         let m = b.len();
-        workspace.set_sizes((a.len(), m));
         let sol = workspace.solve(p, q, a, (m, nx), b, &cones, solver)?;
         Ok(QpSolution {
             step: sol.0[..n].to_vec(),

@@ -94,8 +94,6 @@ pub(super) type RawSolution = (Vec<f64>, f64, u32, SolverStatus);
 #[derive(Default)]
 pub struct QpWorkspace {
     cached: Option<Cached>,
-    /// The last filter QP's constraint entries and rows: the capacity the next one reserves.
-    sizes: (usize, usize),
     /// Solves that reused the solver, and solves that built one.
     pub reused: u64,
     /// Solves that built a new solver (the first, or after a change of shape or a `clear`).
@@ -207,12 +205,13 @@ impl QpWorkspace {
         self.cached = None;
     }
 
-    /// The last filter QP's constraint entries and rows (see [`Triplets::with_capacity`]).
+    /// The cached QP's constraint entries and rows: the capacity the next QP's `A` and `b`
+    /// reserve (see [`Triplets::with_capacity`]); zero with no solver cached.
     pub(super) fn sizes(&self) -> (usize, usize) {
-        self.sizes
-    }
-    pub(super) fn set_sizes(&mut self, sizes: (usize, usize)) {
-        self.sizes = sizes;
+        self.cached.as_ref().map_or((0, 0), |c| {
+            let entries = c.gathers.as_ref().map_or(0, |(_, a)| a.rows.len());
+            (entries, c.key.dims.0)
+        })
     }
 
     /// Solves `min ½xᵀPx + qᵀx` s.t. `b − Ax ∈ cones`, `P` upper-triangular `n × n` and `A`

@@ -290,16 +290,17 @@ impl Rollout {
         start: &[f64],
         action: &[f64],
     ) -> Result<(), Abort> {
-        let t = self.stages();
-        let s = match t {
-            0 => start,
-            _ => &self.states[(t - 1) * self.s_dim..t * self.s_dim],
-        };
-        dynamics.predict_into(s, action, &mut self.scratch)?;
-        check_prediction(&self.scratch, self.s_dim, self.v_dim)?;
-        self.velocity.extend_from_slice(&self.scratch.velocity);
-        self.states.extend_from_slice(&self.scratch.next_state);
-        Ok(())
+        // Out of `self` while `head` borrows it (an empty `Prediction` allocates nothing).
+        let mut p = std::mem::take(&mut self.scratch);
+        let answered = dynamics
+            .predict_into(self.head(start), action, &mut p)
+            .map_err(Abort::from)
+            .and_then(|()| Ok(check_prediction(&p, self.s_dim, self.v_dim)?));
+        if answered.is_ok() {
+            self.push(&p);
+        }
+        self.scratch = p;
+        answered
     }
 }
 

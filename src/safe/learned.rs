@@ -10,7 +10,7 @@
 use crate::learn::Predictor;
 use crate::learn::predictor::PredictorWorkspace;
 use crate::mpc::dynamics::{check_prediction, plan_stages};
-use crate::mpc::{Dynamics, Linearization, Matrix, MpcError, MpcResult, Prediction, check_vector};
+use crate::mpc::{Dynamics, Linearization, MpcError, MpcResult, Prediction, check_vector};
 
 /// A [`Predictor`] with the buffers the MPC's rollouts and linearisations reuse.
 ///
@@ -33,7 +33,8 @@ use crate::mpc::{Dynamics, Linearization, Matrix, MpcError, MpcResult, Predictio
 /// let mut stages: Vec<Linearization> = Vec::new(); // reused from call to call
 /// model.linearize_plan(&state, &plan, &mut stages)?;
 /// assert_eq!(stages.len(), 3);
-/// let second = predictor.predict_with_jacobian(&stages[0].prediction.next_state, &plan[a..2 * a])?;
+/// let after_first = &stages[0].prediction.next_state;
+/// let second = predictor.predict_with_jacobian(after_first, &plan[a..2 * a])?;
 /// assert_eq!(stages[1].prediction.next_state, second.0);
 /// # Ok::<(), Box<dyn std::error::Error>>(())
 /// ```
@@ -107,15 +108,21 @@ impl LearnedDynamics {
     /// Stage `t`'s Jacobian from the plan buffers into `out`'s two matrices.
     fn copy_jacobian(&self, t: usize, out: &mut Linearization) {
         let p = &self.predictor;
-        let (s, a, rows) = (p.state_dim, p.action_dim, p.state_dim + p.velocity_dim);
-        let cols = s + a;
-        out.d_state.reset(rows, s);
-        out.d_action.reset(rows, a);
-        let jac = &self.jacobians[t * rows * cols..(t + 1) * rows * cols];
-        for (r, row) in jac.chunks_exact(cols).enumerate() {
-            out.d_state.row_mut(r).copy_from_slice(&row[..s]);
-            out.d_action.row_mut(r).copy_from_slice(&row[s..]);
-        }
+        let size = (p.state_dim + p.velocity_dim) * (p.state_dim + p.action_dim);
+        let jac = &self.jacobians[t * size..(t + 1) * size];
+        split_jacobian(jac, p.state_dim, p.action_dim, out);
+    }
+}
+
+/// A row-major `(S + V) × (S + A)` Jacobian of `(s', v)` by `(s, a)` into `out.d_state` (its
+/// first `S` columns) and `out.d_action` (the last `A`), reusing their buffers.
+fn split_jacobian(jac: &[f64], s: usize, a: usize, out: &mut Linearization) {
+    let rows = jac.len() / (s + a);
+    out.d_state.reset(rows, s);
+    out.d_action.reset(rows, a);
+    for (r, row) in jac.chunks_exact(s + a).enumerate() {
+        out.d_state.row_mut(r).copy_from_slice(&row[..s]);
+        out.d_action.row_mut(r).copy_from_slice(&row[s..]);
     }
 }
 
@@ -203,22 +210,14 @@ impl Dynamics for Predictor {
         let (next_state, velocity, jac) = self
             .predict_with_jacobian(state, action)
             .map_err(|e| MpcError::Dynamics(e.to_string()))?;
-        let (s, a) = (self.state_dim, self.action_dim);
-        let rows = s + self.velocity_dim;
-        let mut d_state = Matrix::zeros(rows, s);
-        let mut d_action = Matrix::zeros(rows, a);
-        for r in 0..rows {
-            let row = &jac[r * (s + a)..(r + 1) * (s + a)];
-            d_state.row_mut(r).copy_from_slice(&row[..s]);
-            d_action.row_mut(r).copy_from_slice(&row[s..]);
-        }
-        Ok(Linearization {
+        let mut out = Linearization {
             prediction: Prediction {
                 next_state,
                 velocity,
             },
-            d_state,
-            d_action,
-        })
+            ..Linearization::default()
+        };
+        split_jacobian(&jac, self.state_dim, self.action_dim, &mut out);
+        Ok(out)
     }
 }
