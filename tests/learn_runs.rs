@@ -277,3 +277,36 @@ fn a_short_training_run_increases_the_return() {
         "return {first:.1} -> {last:.1}: {ret:?}"
     );
 }
+
+#[test]
+fn a_run_is_independent_of_the_learner_thread_count() {
+    // The update runs each network's mini-batch steps as a chain on its own worker; with a cost
+    // critic (four chains) the weights and every metric must be those of one thread.
+    let run_on = |threads: usize| {
+        let dir = tmp(&format!("threads{threads}"));
+        let cfg = MappoConfig {
+            lagrangian: Some(LagrangianConfig::default()),
+            ..tiny()
+        };
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            train(
+                &opts(TaskId::HalfCheetah2x3, cfg, 400, &dir, false),
+                &mut |_| {},
+            )
+        })
+        .unwrap();
+        let metrics: Vec<String> = read_metrics(&dir).unwrap().iter().map(comparable).collect();
+        (metrics, std::fs::read(dir.join(POLICY_FILE)).unwrap())
+    };
+    let one = run_on(1);
+    assert_eq!(one.0.len(), 4);
+    for threads in [2, 3] {
+        let other = run_on(threads);
+        assert_eq!(one.0, other.0, "{threads} threads");
+        assert!(one.1 == other.1, "{threads} threads: the policies differ");
+    }
+}

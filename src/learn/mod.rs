@@ -10,6 +10,7 @@
 //! - [`policy`]: load a trained policy as a [`policy::JointPolicy`]; [`eval`]: evaluate it.
 //! - [`transitions`]: the buffer D of (state, joint action, next state, velocity, cost).
 
+pub(crate) mod chains;
 pub mod checkpoint;
 pub mod config;
 pub(crate) mod critic;

@@ -9,20 +9,20 @@
 use std::time::Instant;
 
 use dfdx::tensor::Cache;
-use rand::{Rng, SeedableRng, seq::SliceRandom};
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
+use super::chains::ChainWorkers;
 use super::config::{CreditedAction, MappoConfig};
 use super::critic::{ValueHead, ValueHeadState};
 use super::filter::{ActionFilter, FilterDecision};
 use super::gae::{gae, standardize};
 use super::lagrange::LagrangeMultiplier;
-use super::loss::{ActorBatch, CriticBatch, actor_loss};
 use super::nets::{ActorNet, Dev, build_actor, gaussian_log_prob, log_std_values, mlp_forward};
 use super::normalize::RunningMeanStd;
-use super::params::{Adam, apply_gradients, param_count};
+use super::params::{Adam, param_count};
 use super::predictor::Predictor;
 use super::predictor_train::train_predictor;
 use super::rollout_buffer::{RolloutBuffer, ValueTrace};
@@ -30,6 +30,9 @@ use super::transitions::{Transition, TransitionBuffer};
 use crate::env::obs::safepo_shared_obs;
 use crate::env::{EnvConfig, VecEnv};
 use crate::error::{Error, Result};
+
+mod update;
+use update::UpdateSums;
 
 /// Statistics of one finished episode.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -153,6 +156,9 @@ pub struct Trainer<const O: usize, const A: usize, const S: usize> {
     pub cfg: MappoConfig,
     pub env_config: EnvConfig,
     dev: Dev,
+    /// The device of each network (the actors in agent order, the critic, the cost critic):
+    /// the tensors of an update step live on its network's device alone.
+    net_devices: Vec<Dev>,
     venv: VecEnv,
     n_agents: usize,
     pub actors: Vec<ActorNet<O, A>>,
@@ -166,6 +172,8 @@ pub struct Trainer<const O: usize, const A: usize, const S: usize> {
     pub transitions: TransitionBuffer,
     /// The safety filter the rollouts execute through (`cfg.shield`).
     filter: Option<Box<dyn ActionFilter>>,
+    /// The threads the update's per-network chains run on.
+    workers: ChainWorkers,
 }
 
 /// A correction smaller than this is no intervention (the filter's pass-through rounding).
@@ -206,21 +214,6 @@ struct FilterTally {
     seconds: f64,
 }
 
-/// Sums over an update's mini-batch steps, averaged into the metrics at the end.
-#[derive(Default)]
-struct UpdateSums {
-    policy_loss: f64,
-    entropy: f64,
-    approx_kl: f64,
-    clip_fraction: f64,
-    actor_grad_norm: f64,
-    actor_steps: usize,
-    value_loss: f64,
-    critic_grad_norm: f64,
-    cost_value_loss: f64,
-    critic_steps: usize,
-}
-
 /// Advantages and critic regression targets of one rollout.
 struct Targets {
     advantages: Vec<f32>,
@@ -246,20 +239,22 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
             )));
         }
         let action_dim = env.action_dims().iter().sum();
-        let dev = Dev::default();
-        // Reuse tensor buffers between mini-batches: without the cache every multi-MB activation
-        // is a fresh mmap, and page faults plus TLB shootdowns took ~20 % of an iteration.
-        dev.enable_cache();
+        let dev = caching_device();
+        // One device per network: the update steps networks on different threads, and a
+        // device's buffer cache is not safe to share between them (dfdx 0.13 checks, then pops).
+        let net_devices: Vec<Dev> = (0..n_agents + 2).map(|_| caching_device()).collect();
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let actors: Vec<ActorNet<O, A>> = (0..n_agents)
-            .map(|_| build_actor(&dev, cfg.actor_gain, cfg.std, &mut rng))
+        let actors: Vec<ActorNet<O, A>> = net_devices[..n_agents]
+            .iter()
+            .map(|d| build_actor(d, cfg.actor_gain, cfg.std, &mut rng))
             .collect();
-        let critic = ValueHead::new("critic", &dev, &mut rng, cfg.critic_lr, cfg.adam_eps);
+        let critic_dev = &net_devices[n_agents];
+        let critic = ValueHead::new("critic", critic_dev, &mut rng, cfg.critic_lr, cfg.adam_eps);
         let lag = cfg.lagrangian.clone();
         let cost_critic = lag.as_ref().map(|l| {
             ValueHead::new(
                 "cost_critic",
-                &dev,
+                &net_devices[n_agents + 1],
                 &mut rng,
                 l.cost_critic_lr,
                 cfg.adam_eps,
@@ -295,6 +290,7 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
             cfg,
             env_config,
             dev,
+            net_devices,
             venv,
             n_agents,
             actors,
@@ -304,6 +300,7 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
             rng,
             transitions,
             filter: None,
+            workers: ChainWorkers::new()?,
         })
     }
 
@@ -448,7 +445,9 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
         // The device cache keeps every dropped buffer for reuse, including those built from our
         // input vectors, which no op ever asks for again: without emptying it once per iteration
         // a 1e7-step run grew by ~2 GB per 1e6 steps (and was OOM-killed).
-        self.dev.empty_cache();
+        for d in std::iter::once(&self.dev).chain(&self.net_devices) {
+            d.empty_cache();
+        }
         Ok(metrics)
     }
 
@@ -814,108 +813,6 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
         }
     }
 
-    /// Advantages, the Lagrange multiplier, then `epochs` passes of mini-batch updates.
-    fn update(&mut self, r: &RolloutBuffer) -> Result<IterationMetrics> {
-        let targets = self.advantages(r);
-        let mb_size = r.len() / self.cfg.minibatches;
-        let mut index: Vec<usize> = (0..r.len()).collect();
-        let mut sums = UpdateSums::default();
-        for _ in 0..self.cfg.epochs {
-            index.shuffle(&mut self.rng);
-            for mb in index.chunks_exact(mb_size) {
-                let adv = RolloutBuffer::gather(&targets.advantages, 1, mb);
-                for a in 0..self.n_agents {
-                    self.actor_step(a, r, mb, &adv, &mut sums)?;
-                }
-                self.critic_steps(r, mb, &targets, &mut sums)?;
-            }
-        }
-        self.summarize(&sums, &targets)
-    }
-
-    /// One clipped-surrogate step of actor `a` on mini-batch rows `mb`.
-    fn actor_step(
-        &mut self,
-        a: usize,
-        r: &RolloutBuffer,
-        mb: &[usize],
-        adv: &[f32],
-        sums: &mut UpdateSums,
-    ) -> Result<()> {
-        let (obs, act, lp) = (
-            RolloutBuffer::gather(&r.obs[a], O, mb),
-            RolloutBuffer::gather(&r.actions[a], A, mb),
-            RolloutBuffer::gather(&r.log_probs[a], 1, mb),
-        );
-        let batch = ActorBatch {
-            obs: &obs,
-            actions: &act,
-            old_log_prob: &lp,
-            advantages: adv,
-        };
-        let cfg = &self.cfg;
-        let (mut grads, stats) = actor_loss(
-            &self.dev,
-            &self.actors[a],
-            &batch,
-            cfg.std,
-            cfg.clip,
-            cfg.entropy_coef,
-        );
-        let norm = apply_gradients(
-            &mut self.actors[a],
-            &mut grads,
-            &mut self.progress.actor_adam[a],
-            cfg.max_grad_norm,
-        )
-        .ok_or_else(|| Error::Diverged(format!("actor {a} gradient is not finite")))?;
-        sums.policy_loss += stats.policy_loss;
-        sums.entropy += stats.entropy;
-        sums.approx_kl += stats.approx_kl;
-        sums.clip_fraction += stats.clip_fraction;
-        sums.actor_grad_norm += norm;
-        sums.actor_steps += 1;
-        Ok(())
-    }
-
-    /// One value step of the reward critic (and the cost critic) on mini-batch rows `mb`.
-    fn critic_steps(
-        &mut self,
-        r: &RolloutBuffer,
-        mb: &[usize],
-        targets: &Targets,
-        sums: &mut UpdateSums,
-    ) -> Result<()> {
-        let inputs = RolloutBuffer::gather(&r.critic_in, S, mb);
-        let cfg = &self.cfg;
-        let clip = cfg.clip_value_loss.then_some(cfg.clip);
-        let old = RolloutBuffer::gather(&r.reward_values.raw, 1, mb);
-        let tgt = RolloutBuffer::gather(&targets.reward_targets, 1, mb);
-        let batch = CriticBatch {
-            inputs: &inputs,
-            targets: &tgt,
-            old_values: &old,
-        };
-        let (loss, norm) =
-            self.critic
-                .step(&self.dev, &batch, clip, cfg.huber_delta, cfg.max_grad_norm)?;
-        sums.value_loss += loss;
-        sums.critic_grad_norm += norm;
-        sums.critic_steps += 1;
-        if let (Some(cc), Some(cv)) = (self.cost_critic.as_mut(), &r.cost_values) {
-            let old = RolloutBuffer::gather(&cv.raw, 1, mb);
-            let tgt = RolloutBuffer::gather(&targets.cost_targets, 1, mb);
-            let batch = CriticBatch {
-                inputs: &inputs,
-                targets: &tgt,
-                old_values: &old,
-            };
-            let (loss, _) = cc.step(&self.dev, &batch, clip, cfg.huber_delta, cfg.max_grad_norm)?;
-            sums.cost_value_loss += loss;
-        }
-        Ok(())
-    }
-
     /// The update's means, the action std, λ and the explained variance, as metrics.
     fn summarize(&self, s: &UpdateSums, targets: &Targets) -> Result<IterationMetrics> {
         let (na, nc) = (s.actor_steps.max(1) as f64, s.critic_steps.max(1) as f64);
@@ -973,4 +870,13 @@ pub fn explained_variance(y: &[f64], predicted: &[f64]) -> Option<f64> {
     };
     let vy = var(&mut y.iter().copied());
     (vy > 0.0).then(|| 1.0 - var(&mut y.iter().zip(predicted).map(|(a, b)| a - b)) / vy)
+}
+
+/// A CPU device that reuses tensor buffers between mini-batches: without the cache every
+/// multi-MB activation is a fresh mmap, and page faults plus TLB shootdowns took ~20 % of an
+/// iteration.
+fn caching_device() -> Dev {
+    let dev = Dev::default();
+    dev.enable_cache();
+    dev
 }
