@@ -200,7 +200,7 @@ fn the_vector_shield_steps_and_autoresets_like_the_vector_env() {
     assert!(v.step(&random_actions(2, 2, 0)).is_err());
 }
 
-fn shielded_cfg() -> MappoConfig {
+fn shielded_cfg(warm_refit_epochs: Option<usize>) -> MappoConfig {
     MappoConfig {
         n_envs: 2,
         rollout_steps: 100,
@@ -214,6 +214,7 @@ fn shielded_cfg() -> MappoConfig {
                 epochs: 2,
                 ..Default::default()
             },
+            warm_refit_epochs,
             ..Default::default()
         }),
         ..MappoConfig::default()
@@ -232,11 +233,18 @@ fn strict_filter() -> MpcSettings {
 
 #[test]
 fn training_through_the_shield_filters_and_resumes_bit_for_bit() {
+    // Refits from scratch, and warm-started from the checkpoint's predictor.
+    for warm in [None, Some(1)] {
+        shield_run_resumes_bit_for_bit(warm);
+    }
+}
+
+fn shield_run_resumes_bit_for_bit(warm_refit_epochs: Option<usize>) {
     let env = EnvConfig::new(TaskId::HalfCheetah2x3);
     let run = |dir: &Path, steps: u64, resume: bool| {
         let opts = TrainOptions {
             env: env.clone(),
-            cfg: shielded_cfg(),
+            cfg: shielded_cfg(warm_refit_epochs),
             seed: 4,
             total_steps: steps,
             out_dir: dir.to_path_buf(),
@@ -375,7 +383,7 @@ fn crediting_the_applied_action_changes_the_update_where_the_filter_acted() {
     let env = EnvConfig::new(TaskId::HalfCheetah2x3);
     let run = |credited: CreditedAction| {
         let dir = tempfile::tempdir().unwrap();
-        let mut cfg = shielded_cfg();
+        let mut cfg = shielded_cfg(None);
         cfg.shield.as_mut().unwrap().credited_action = credited;
         let opts = TrainOptions {
             env: env.clone(),

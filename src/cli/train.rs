@@ -70,6 +70,10 @@ pub struct TrainArgs {
     /// Refit the online predictor every K iterations [default: 10].
     #[arg(long, requires = "shield", value_parser = super::count)]
     pub refit_every: Option<usize>,
+    /// Warm-start each refit after the first from the last predictor and train it this many
+    /// epochs [default: off, every refit from scratch: faster, with a larger predictor error].
+    #[arg(long, requires = "shield", value_parser = super::count)]
+    pub warm_refit_epochs: Option<usize>,
     /// The action the policy gradient credits where the filter corrected the proposal
     /// [default: proposed, the filter as part of the environment].
     #[arg(long, requires = "shield", value_enum)]
@@ -115,6 +119,9 @@ fn configure(args: &TrainArgs, base: MappoConfig) -> anyhow::Result<MappoConfig>
         }
         if let Some(k) = args.refit_every {
             sh.refit_every = k;
+        }
+        if let Some(e) = args.warm_refit_epochs {
+            sh.warm_refit_epochs = Some(e);
         }
         if let Some(c) = args.credited_action {
             sh.credited_action = c;

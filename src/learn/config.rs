@@ -137,6 +137,15 @@ pub struct ShieldConfig {
     /// Settings of each refit (from scratch on the buffer, seeded by the run seed and the
     /// iteration). Fewer epochs than an offline fit: refits are frequent and the data change.
     pub predictor: super::predictor_train::PredictorConfig,
+    /// Epochs of each refit after the first, warm-started from the last predictor (its
+    /// function re-expressed in the new buffer's scaling, then `warm_refit_epochs` of Adam on
+    /// the whole buffer at `predictor`'s learning-rate schedule). `None`: every refit from
+    /// scratch with `predictor.epochs`, the default: on HalfCheetah warm refits of a few epochs
+    /// took a fifth of the time but left a larger validation velocity error than refits from
+    /// scratch reach (the fit is bound by the samples it sees, and a smaller step size did
+    /// worse), so they are an opt-in trade of the filter's accuracy for speed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub warm_refit_epochs: Option<usize>,
     /// Which action the policy gradient credits on a step the filter corrected. Omitted from
     /// the JSON at its default, so earlier runs record (and sweeps hash) the same configuration.
     #[serde(skip_serializing_if = "CreditedAction::is_proposed")]
@@ -175,6 +184,7 @@ impl Default for ShieldConfig {
                 patience: 4,
                 ..Default::default()
             },
+            warm_refit_epochs: None,
             credited_action: CreditedAction::Proposed,
         }
     }
@@ -288,6 +298,12 @@ impl MappoConfig {
         if let Some(sh) = &self.shield {
             if !(sh.correction_penalty.is_finite() && sh.correction_penalty >= 0.0) {
                 return bad("shield.correction_penalty", "must be finite and >= 0");
+            }
+            if sh.warm_refit_epochs == Some(0) {
+                return bad(
+                    "shield.warm_refit_epochs",
+                    "must be >= 1 (or null: from scratch)",
+                );
             }
             if sh.refit_every == 0 {
                 return bad("shield.refit_every", "must be >= 1");

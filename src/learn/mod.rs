@@ -26,6 +26,7 @@ pub(crate) mod plain_mlp;
 pub mod policy;
 pub mod predictor;
 pub mod predictor_eval;
+pub(crate) mod predictor_rescale;
 pub mod predictor_train;
 pub(crate) mod rollout_buffer;
 pub mod run;
@@ -39,7 +40,9 @@ pub use filter::{ActionFilter, FilterDecision};
 pub use policy::{JointPolicy, load_policy};
 pub use predictor::Predictor;
 pub use predictor_eval::{PredictorEval, evaluate_predictor};
-pub use predictor_train::{PredictorConfig, PredictorTraining, train_predictor};
+pub use predictor_train::{
+    PredictorConfig, PredictorTraining, train_predictor, train_predictor_from,
+};
 pub use run::{TrainOptions, TrainSummary, train, train_with_filter};
 pub use trainer::{EpisodeStats, IterationMetrics};
 pub use transitions::{Transition, TransitionBuffer};

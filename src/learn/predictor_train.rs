@@ -13,6 +13,7 @@ use serde::{Deserialize, Serialize};
 use super::nets::{Dev, orthogonal};
 use super::params::{Adam, apply_gradients, read_params, write_params};
 use super::predictor::{DenseLayer, PREDICTOR_HIDDEN as H, Predictor, features};
+use super::predictor_rescale::{Standardisation, rescaled_layers};
 use super::transitions::TransitionBuffer;
 use crate::env::{EnvConfig, MultiAgentEnv, TaskId};
 use crate::error::{Error, Result};
@@ -215,18 +216,52 @@ pub fn train_predictor(
     cfg: &PredictorConfig,
     progress: &mut dyn FnMut(&EpochStats),
 ) -> Result<PredictorTraining> {
+    train_predictor_from(buffers, cfg, None, progress)
+}
+
+/// [`train_predictor`], starting from `init`'s weights when given (a warm start: the same
+/// function re-expressed in the new data's scaling, then `cfg.epochs` of Adam) instead of an
+/// orthogonal initialisation. The validation split and batch order come from `cfg.seed` alike.
+pub fn train_predictor_from(
+    buffers: &[TransitionBuffer],
+    cfg: &PredictorConfig,
+    init: Option<&Predictor>,
+    progress: &mut dyn FnMut(&EpochStats),
+) -> Result<PredictorTraining> {
     cfg.validate()?;
     let task = buffers
         .first()
         .ok_or_else(|| Error::Config("train the predictor on at least one buffer".into()))?
         .task;
     let angles = MultiAgentEnv::new(&EnvConfig::new(task))?.root_angle_state_indices();
-    // Feature widths: S + A + (one extra per sin/cos-embedded angle).
-    match task {
-        TaskId::HalfCheetah2x3 => train_typed::<24, 18>(buffers, &angles, cfg, progress),
-        TaskId::Swimmer2x1 => train_typed::<11, 9>(buffers, &angles, cfg, progress),
-        TaskId::Ant2x4 => train_typed::<35, 29>(buffers, &angles, cfg, progress),
-    }
+    // One thread: a 256-row product of this 64-wide network is too small to split, and the
+    // split's hand-offs cost more than they gave (a HalfCheetah refit took 9.0 s on two threads,
+    // 7.3 s on one). gemm's serial path blocks alike, so the weights are the same bits.
+    let one_thread = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .map_err(|e| Error::Config(format!("the predictor's thread: {e}")))?;
+    // The fit runs on that pool's thread and sends each epoch back to `progress`, here.
+    let (tx, rx) = std::sync::mpsc::channel::<EpochStats>();
+    std::thread::scope(|s| {
+        let fit = s.spawn(|| {
+            let mut send = move |e: &EpochStats| {
+                // The receiver lives until the fit returns.
+                let _ = tx.send(e.clone());
+            };
+            // Feature widths: S + A + (one extra per sin/cos-embedded angle).
+            one_thread.install(|| match task {
+                TaskId::HalfCheetah2x3 => {
+                    train_typed::<24, 18>(buffers, &angles, cfg, init, &mut send)
+                }
+                TaskId::Swimmer2x1 => train_typed::<11, 9>(buffers, &angles, cfg, init, &mut send),
+                TaskId::Ant2x4 => train_typed::<35, 29>(buffers, &angles, cfg, init, &mut send),
+            })
+        });
+        rx.iter().for_each(|e| progress(&e));
+        fit.join()
+            .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
+    })
 }
 
 fn linear<const I: usize, const O: usize>(
@@ -322,7 +357,7 @@ fn train_epoch<const I: usize, const O: usize>(
     dev: &Dev,
     net: &mut PredNet<I, O>,
     adam: &mut Adam,
-    (rows, scaling): (&Rows, &Scaling),
+    scaled: (&[f32], &[f32]),
     train_idx: &[usize],
     (weights, weight_sum): (&[f32], f32),
     cfg: &PredictorConfig,
@@ -331,8 +366,8 @@ fn train_epoch<const I: usize, const O: usize>(
     let (mut loss_sum, mut batches) = (0.0, 0usize);
     for chunk in train_idx.chunks(cfg.batch_size) {
         let b = chunk.len();
-        let x = dev.tensor_from_vec(scaling.inputs(rows, chunk), (b, Const::<I>));
-        let t = dev.tensor_from_vec(scaling.targets(rows, chunk), (b, Const::<O>));
+        let x = dev.tensor_from_vec(gather_rows(scaled.0, I, chunk), (b, Const::<I>));
+        let t = dev.tensor_from_vec(gather_rows(scaled.1, O, chunk), (b, Const::<O>));
         let w = dev.tensor_from_vec(weights.repeat(b), (b, Const::<O>));
         let grads = net.alloc_grads();
         let y = net.forward(x.traced(grads));
@@ -349,6 +384,15 @@ fn train_epoch<const I: usize, const O: usize>(
     Ok(loss_sum / batches.max(1) as f64)
 }
 
+/// Rows `idx` of a row-major `width`-column table.
+fn gather_rows(table: &[f32], width: usize, idx: &[usize]) -> Vec<f32> {
+    let mut out = Vec::with_capacity(idx.len() * width);
+    for &i in idx {
+        out.extend_from_slice(&table[i * width..(i + 1) * width]);
+    }
+    out
+}
+
 /// Cosine decay from `cfg.lr` to `cfg.lr_final` over the epochs.
 fn epoch_lr(cfg: &PredictorConfig, epoch: usize) -> f64 {
     let share = (epoch - 1) as f64 / (cfg.epochs.max(2) - 1) as f64;
@@ -357,7 +401,9 @@ fn epoch_lr(cfg: &PredictorConfig, epoch: usize) -> f64 {
 
 /// What the epochs train and validate on.
 struct FitData<'a> {
-    rows: &'a Rows,
+    /// Every row's standardised inputs and targets, row after row (standardised once: the
+    /// epochs gather their mini-batches from them).
+    scaled: (&'a [f32], &'a [f32]),
     scaling: &'a Scaling,
     /// Validation inputs and targets, normalised.
     val: (&'a [f32], &'a [f32]),
@@ -388,7 +434,7 @@ fn fit<const I: usize, const O: usize>(
             dev,
             net,
             &mut adam,
-            (data.rows, data.scaling),
+            data.scaled,
             train_idx,
             data.weights,
             cfg,
@@ -427,6 +473,7 @@ fn train_typed<const I: usize, const O: usize>(
     buffers: &[TransitionBuffer],
     angles: &[usize],
     cfg: &PredictorConfig,
+    init: Option<&Predictor>,
     progress: &mut dyn FnMut(&EpochStats),
 ) -> Result<PredictorTraining> {
     let start = Instant::now();
@@ -447,14 +494,27 @@ fn train_typed<const I: usize, const O: usize>(
     let weight_sum: f32 = weights.iter().sum();
 
     let dev = Dev::default();
-    let tanh_gain = 5.0 / 3.0;
-    let mut net: PredNet<I, O> = (
-        (linear(&dev, tanh_gain, &mut rng), Tanh),
-        (linear(&dev, tanh_gain, &mut rng), Tanh),
-        linear(&dev, 1.0, &mut rng),
+    // Reuse the mini-batches' buffers (emptied once per epoch): a fresh allocation per op
+    // took most of an Adam step's time at this network's size.
+    dev.enable_cache();
+    let mut net: PredNet<I, O> = match init {
+        None => {
+            let tanh_gain = 5.0 / 3.0;
+            (
+                (linear(&dev, tanh_gain, &mut rng), Tanh),
+                (linear(&dev, tanh_gain, &mut rng), Tanh),
+                linear(&dev, 1.0, &mut rng),
+            )
+        }
+        Some(p) => warm_net(&dev, p, task, &scaling)?,
+    };
+    let all_rows: Vec<usize> = (0..rows.x.len()).collect();
+    let scaled = (
+        scaling.inputs(&rows, &all_rows),
+        scaling.targets(&rows, &all_rows),
     );
     let data = FitData {
-        rows: &rows,
+        scaled: (&scaled.0, &scaled.1),
         scaling: &scaling,
         val: (&val_x, &val_y),
         weights: (&weights, weight_sum),
@@ -499,6 +559,62 @@ fn train_typed<const I: usize, const O: usize>(
         curve,
         seconds,
     })
+}
+
+/// `p`'s network in the new data's `scaling`, as dfdx layers (see [`rescaled_layers`]).
+fn warm_net<const I: usize, const O: usize>(
+    dev: &Dev,
+    p: &Predictor,
+    task: TaskId,
+    scaling: &Scaling,
+) -> Result<PredNet<I, O>> {
+    if p.task != task {
+        return Err(Error::Config(format!(
+            "a warm start from a {} predictor on {task} data",
+            p.task
+        )));
+    }
+    let to = Standardisation {
+        input_mean: &scaling.in_mean,
+        input_std: &scaling.in_std,
+        output_mean: &scaling.out_mean,
+        output_std: &scaling.out_std,
+    };
+    let layers = rescaled_layers(p, &to)?;
+    let shapes = [(I, H), (H, H), (H, O)];
+    if layers.len() != 3
+        || layers
+            .iter()
+            .zip(shapes)
+            .any(|(l, (i, o))| l.inputs != i || l.outputs != o)
+    {
+        return Err(Error::Config(
+            "a warm start from a predictor of other layer shapes".into(),
+        ));
+    }
+    let f32s = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
+    let lin = |l: &DenseLayer| (f32s(&l.weight), f32s(&l.bias));
+    let ((w1, b1), (w2, b2), (w3, b3)) = (lin(&layers[0]), lin(&layers[1]), lin(&layers[2]));
+    Ok((
+        (
+            Linear {
+                weight: dev.tensor_from_vec(w1, (Const::<H>, Const::<I>)),
+                bias: dev.tensor_from_vec(b1, (Const::<H>,)),
+            },
+            Tanh,
+        ),
+        (
+            Linear {
+                weight: dev.tensor_from_vec(w2, (Const::<H>, Const::<H>)),
+                bias: dev.tensor_from_vec(b2, (Const::<H>,)),
+            },
+            Tanh,
+        ),
+        Linear {
+            weight: dev.tensor_from_vec(w3, (Const::<O>, Const::<H>)),
+            bias: dev.tensor_from_vec(b3, (Const::<O>,)),
+        },
+    ))
 }
 
 /// The network's weights in f64, as the inference-side predictor holds them.

@@ -24,7 +24,7 @@ use super::nets::{ActorNet, Dev, build_actor, gaussian_log_prob, log_std_values,
 use super::normalize::RunningMeanStd;
 use super::params::{Adam, param_count};
 use super::predictor::Predictor;
-use super::predictor_train::train_predictor;
+use super::predictor_train::train_predictor_from;
 use super::rollout_buffer::{RolloutBuffer, ValueTrace};
 use super::transitions::{Transition, TransitionBuffer};
 use crate::env::obs::safepo_shared_obs;
@@ -346,7 +346,21 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
             .seed
             .wrapping_mul(0x9e37_79b9)
             .wrapping_add(it as u64);
-        let fit = train_predictor(std::slice::from_ref(&self.transitions), &pcfg, &mut |_| {})?;
+        let last = self
+            .progress
+            .shield
+            .as_ref()
+            .and_then(|s| s.predictor.as_ref());
+        let warm = sh.warm_refit_epochs.zip(last);
+        if let Some((epochs, _)) = warm {
+            pcfg.epochs = epochs;
+        }
+        let fit = train_predictor_from(
+            std::slice::from_ref(&self.transitions),
+            &pcfg,
+            warm.map(|(_, p)| p),
+            &mut |_| {},
+        )?;
         let best = fit
             .curve
             .iter()
