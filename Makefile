@@ -1,6 +1,6 @@
 # deepsafempc — common tasks. Everything is plain cargo underneath.
 
-.PHONY: help slurm-test k8s-validate sweep-headline report-headline run run-all demo test bench bench-cli bench-train bench-mpc mpc-table predictor-table mujoco-results bench-train-backends predictors fidelity lint fmt assets render clean mujoco train policies shielded-policies sweep-safe-return docs python python-test python-bench python-side-by-side tables results
+.PHONY: help slurm-test k8s-validate sweep-headline report-headline run run-all demo test bench bench-cli bench-train speed-before-after bench-mpc mpc-table predictor-table mujoco-results bench-train-backends predictors fidelity lint fmt assets render clean mujoco train policies shielded-policies sweep-safe-return docs python python-test python-bench python-side-by-side tables results
 
 # The CLI profile of the Slurm and Kubernetes checks: `release` (fat LTO) by default; CI passes
 # `python` (release with thin LTO), whose optimised dependencies the Python wheel's build reuses.
@@ -49,6 +49,17 @@ mujoco-results: ## the JSON of the tables that compare with MuJoCo 3.17 live (--
 
 bench-train:    ## MAPPO training throughput end to end (env steps/s incl. learning), per task
 	cargo run --release -- bench-train
+
+BEFORE ?= HEAD~1
+speed-before-after: ## wall clock of real train runs at $(BEFORE) and at the checkout, alternating (about 15 min)
+	rm -rf target/before-worktree && git worktree add --detach target/before-worktree $(BEFORE)
+	cd target/before-worktree && CARGO_TARGET_DIR=$(CURDIR)/target/before cargo build --release
+	cargo build --release
+	python3 tools/speed_before_after.py --before target/before/release/deepsafempc \
+	  --before-rev $$(git rev-parse --short $(BEFORE)) --after target/release/deepsafempc \
+	  --after-rev $$(git rev-parse --short HEAD) --out docs/results/speed
+	git worktree remove --force target/before-worktree
+	python3 tools/tables.py --write README.md docs/src/speed.md
 
 train:          ## MAPPO on HalfCheetah 2x3, 1e7 steps (TASK=..., STEPS=..., SEED=...)
 	cargo run --release -- train --task $(or $(TASK),halfcheetah-2x3) --steps $(or $(STEPS),10000000) --seed $(or $(SEED),0)

@@ -11,6 +11,8 @@ NAME picks its renderer:
     bench-mpc              docs/results/bench-mpc.json    (deepsafempc bench-mpc --train-rows 0 --json)
     bench-train            docs/results/bench-train{,-shield}.json  (deepsafempc bench-train [--shield] --iterations 3 --json)
     bench-train-backends   docs/results/bench-train-backends/{rapier,rapier-shield,mujoco}.json (the same, one sitting, + --backend mujoco)
+    speed-before-after     docs/results/speed/train-wall-clock.json  (tools/speed_before_after.py)
+    speed-bench-train      docs/results/speed/bench-train{,-shield}-{before,after}.json (the same sitting)
     safe-return            docs/src/results/safe-return/report.json   (report docs/results/sweeps/safe-return)
     safe-return-summary    the same, with only the shielded method's pairs (the README)
     lag-tuning             docs/src/results/lag-tuning/report.json       (report … --out docs/src/results/lag-tuning)
@@ -156,6 +158,36 @@ def bench_train_backends():
     return bench_train((("bench-train-backends/rapier.json", "plain, Rapier", False),
                         ("bench-train-backends/rapier-shield.json", "`--shield`, Rapier", True),
                         ("bench-train-backends/mujoco.json", "plain, MuJoCo backend", False)))
+
+
+def speed_before_after():
+    """The wall clock of real `train` runs at two revisions, alternating on one machine
+    (`tools/speed_before_after.py`): env steps/s before and after, their ratio, and the shielded
+    run's share of the plain one at each revision."""
+    r = measured.load("docs/results/speed/train-wall-clock.json", "tools/speed_before_after.py")
+    plain = {(x["task"], x["env_steps"]): x for x in r["runs"] if not x["shield"]}
+    rows = [f"| task | training | env steps | env steps/s at {r['before_rev']} | env steps/s at {r['after_rev']} | after / before | shielded / plain at {r['before_rev']} | shielded / plain at {r['after_rev']} | same last-iteration return |",
+            "|---|---|---|---|---|---|---|---|---|"]
+    for x in r["runs"]:
+        b, a = x["before"]["env_steps_per_s"], x["after"]["env_steps_per_s"]
+        share = ("–", "–")
+        p = plain.get((x["task"], x["env_steps"]))
+        if x["shield"] and p:
+            share = (f"{b / p['before']['env_steps_per_s']:.2f}", f"{a / p['after']['env_steps_per_s']:.2f}")
+        label = "`--shield`" if x["shield"] else "plain"
+        same = "yes" if x["before"]["last_return"] == x["after"]["last_return"] else "no"
+        rows.append(f"| {x['task']} | {label} | {x['env_steps']:,} | {b:,.0f} | {a:,.0f} | {a / b:.2f} | {share[0]} | {share[1]} | {same} |")
+    return "\n".join(rows) + measured.caption(r)
+
+
+def speed_bench_train():
+    """`bench-train` (plain and `--shield`) of both revisions of the same sitting."""
+    r = measured.load("docs/results/speed/train-wall-clock.json", "tools/speed_before_after.py")
+    files = []
+    for label, rev in (("before", r["before_rev"]), ("after", r["after_rev"])):
+        files += [(f"speed/bench-train-{label}.json", f"plain, {rev}", False),
+                  (f"speed/bench-train-shield-{label}.json", f"`--shield`, {rev}", True)]
+    return bench_train(tuple(files))
 
 
 def _cell(i, digits=1):
@@ -350,6 +382,7 @@ RENDERERS = {"shielded-table": shielded_table.table, "python-bench": python_benc
              "mamujoco-side-by-side": side_by_side, "fidelity-pointwise": fidelity_pointwise,
              "bench-rapier": bench_rapier,
              "bench-mujoco": lambda: bench_rapier("bench-mujoco"), "bench-mpc": bench_mpc, "bench-train": bench_train, "bench-train-backends": bench_train_backends,
+             "speed-before-after": speed_before_after, "speed-bench-train": speed_bench_train,
              "sweep-headline": sweep_headline,
              "lag-tuning": lambda: report_table.table(
                  os.path.join(ROOT, "docs", "src", "results", "lag-tuning", "report.json")),
