@@ -13,6 +13,7 @@ NAME picks its renderer:
     bench-train-backends   docs/results/bench-train-backends/{rapier,rapier-shield,mujoco}.json (the same, one sitting, + --backend mujoco)
     speed-before-after     docs/results/speed/train-wall-clock.json  (tools/speed_before_after.py)
     speed-bench-train      docs/results/speed/bench-train{,-shield}-{before,after}.json (the same sitting)
+    warm-refits            docs/results/speed/warm-refits.json  (tools/warm_refits.py)
     safe-return            docs/src/results/safe-return/report.json   (report docs/results/sweeps/safe-return)
     safe-return-summary    the same, with only the shielded method's pairs (the README)
     lag-tuning             docs/src/results/lag-tuning/report.json       (report … --out docs/src/results/lag-tuning)
@@ -188,6 +189,22 @@ def speed_bench_train():
         files += [(f"speed/bench-train-{label}.json", f"plain, {rev}", False),
                   (f"speed/bench-train-shield-{label}.json", f"`--shield`, {rev}", True)]
     return bench_train(tuple(files))
+
+
+def warm_refits():
+    """Refits from scratch against warm-started ones (`tools/warm_refits.py`): the predictor's
+    validation velocity error after the refits, the last iteration's return and cost, and the
+    training episodes' summed cost."""
+    r = measured.load("docs/results/speed/warm-refits.json", "tools/warm_refits.py")
+    rows = ["| task | env steps | refits | validation velocity RMSE after refits 2–4 (m/s) | after the last three | last return | last cost | Σ training-episode cost |",
+            "|---|---|---|---|---|---|---|---|"]
+    for x in r["runs"]:
+        kind = f"warm, {x['warm_refit_epochs']} epochs" if x["warm_refit_epochs"] else f"from scratch, {x['refit_epochs']} epochs"
+        e = x["val_velocity_rmse_after_each_refit"]
+        fmt = lambda v: " / ".join(f"{y:.3f}" for y in v)
+        rows.append(f"| {x['task']} | {x['env_steps']:,} | {kind} | {fmt(e[1:4])} | {fmt(e[-3:])} | "
+                    f"{x['last_return']:,.1f} | {x['last_cost']:.1f} | {x['training_cost_sum']:,.0f} |")
+    return "\n".join(rows) + f"\n\nFrom the runs' `run.json` and `metrics.jsonl`, by `{r['command']}`."
 
 
 def _cell(i, digits=1):
@@ -382,7 +399,7 @@ RENDERERS = {"shielded-table": shielded_table.table, "python-bench": python_benc
              "mamujoco-side-by-side": side_by_side, "fidelity-pointwise": fidelity_pointwise,
              "bench-rapier": bench_rapier,
              "bench-mujoco": lambda: bench_rapier("bench-mujoco"), "bench-mpc": bench_mpc, "bench-train": bench_train, "bench-train-backends": bench_train_backends,
-             "speed-before-after": speed_before_after, "speed-bench-train": speed_bench_train,
+             "speed-before-after": speed_before_after, "warm-refits": warm_refits, "speed-bench-train": speed_bench_train,
              "sweep-headline": sweep_headline,
              "lag-tuning": lambda: report_table.table(
                  os.path.join(ROOT, "docs", "src", "results", "lag-tuning", "report.json")),
