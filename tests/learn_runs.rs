@@ -215,6 +215,13 @@ fn damaged_or_foreign_files_give_errors() {
 
 #[test]
 fn the_lagrange_multiplier_rises_while_the_cost_exceeds_the_limit() {
+    // The gradient-ascent multiplier and the PID controller alike.
+    for pid in [None, Some(deepsafempc::learn::PidGains::default())] {
+        multiplier_rises(pid);
+    }
+}
+
+fn multiplier_rises(pid: Option<deepsafempc::learn::PidGains>) {
     // A random Swimmer breaks its 0.049 m/s limit on some steps; with a limit of 0 the
     // multiplier can only grow.
     let dir = tmp("lagrange");
@@ -223,6 +230,7 @@ fn the_lagrange_multiplier_rises_while_the_cost_exceeds_the_limit() {
         transitions_cap: 0,
         lagrangian: Some(LagrangianConfig {
             cost_limit: 0.0,
+            pid,
             ..LagrangianConfig::default()
         }),
         ..tiny()

@@ -214,6 +214,8 @@ def _cell(i, digits=1):
 
 
 def _method_name(m):
+    if m.startswith("mappo-pidlag"):
+        return f"PID-Lagrangian MAPPO (limit {m[len('mappo-pidlag'):]})"
     if m.startswith("mappo-lag"):
         return f"MAPPO-Lagrangian (limit {m[len('mappo-lag'):]})"
     if m.startswith("mappo-shielded"):
@@ -265,15 +267,15 @@ def safe_return_summary():
     against each MAPPO-Lagrangian, the shielded arm first (the book has every group and pair)."""
     r = _safe_return_report()
     shielded = lambda m: m.startswith("mappo-shielded") and " + filter" in m  # noqa: E731
-    kept = lambda m: m.startswith(("mappo-lag", "mappo + filter")) or shielded(m)  # noqa: E731
+    kept = lambda m: m.startswith(("mappo-lag", "mappo-pidlag", "mappo + filter")) or shielded(m)  # noqa: E731
     rows = _safe_return_groups(g for g in r["groups"] if kept(g["method"]))
     rows += ["", "| task | trained through the shield, deployed with a filter | against | P(higher return) | P(lower cost) |",
              "|---|---|---|---|---|"]
     for p in r["improvements"]:
         a, b = p["a"], p["b"]
-        if shielded(a) and b.startswith("mappo-lag"):
+        if shielded(a) and b.startswith(("mappo-lag", "mappo-pidlag")):
             ret, cost = p["higher_return"], p["lower_cost"]
-        elif shielded(b) and a.startswith("mappo-lag"):
+        elif shielded(b) and a.startswith(("mappo-lag", "mappo-pidlag")):
             (a, b), ret, cost = (b, a), _flipped(p["higher_return"]), _flipped(p["lower_cost"])
         else:
             continue
@@ -359,7 +361,7 @@ def sweep_headline():
         "|---|---|---|---|---|---|---|",
     ]
     order = {t: i for i, t in enumerate(TASK_NAMES)}
-    rank = lambda m: 2 if " + filter" in m else (1 if m.startswith("mappo-lag") else 0)
+    rank = lambda m: 2 if " + filter" in m else (1 if m.startswith(("mappo-lag", "mappo-pidlag")) else 0)
     groups = sorted(r["groups"], key=lambda g: (order[g["task"]], rank(g["method"])))
     for g in groups:
         ret, cost = g["episode_return"], g["episode_cost"]

@@ -38,10 +38,15 @@ pub struct TrainArgs {
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Train MAPPO-Lagrangian (a cost critic and a multiplier against --cost-limit).
-    #[arg(long)]
+    #[arg(long, group = "lagrangian_method")]
     pub lagrangian: bool,
-    /// Episode cost limit for --lagrangian [default: 25].
-    #[arg(long, requires = "lagrangian", value_parser = super::non_negative)]
+    /// Train PID-Lagrangian MAPPO: MAPPO-Lagrangian with λ the output of a PID controller on
+    /// the episode cost (Stooke et al. 2020; gains OmniSafe's CPPO-PID defaults, K_p 0.1, K_i
+    /// 0.01, K_d 0.01; others through --config's `lagrangian.pid`).
+    #[arg(long, group = "lagrangian_method")]
+    pub pid_lagrangian: bool,
+    /// Episode cost limit for --lagrangian or --pid-lagrangian [default: 25].
+    #[arg(long, requires = "lagrangian_method", value_parser = super::non_negative)]
     pub cost_limit: Option<f64>,
     /// Parallel environments (overrides the configuration).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=4096))]
@@ -96,10 +101,13 @@ fn configure(args: &TrainArgs, base: MappoConfig) -> anyhow::Result<MappoConfig>
         }
         None => base,
     };
-    if args.lagrangian {
+    if args.lagrangian || args.pid_lagrangian {
         let mut lag = cfg.lagrangian.unwrap_or_default();
         if let Some(limit) = args.cost_limit {
             lag.cost_limit = limit;
+        }
+        if args.pid_lagrangian && lag.pid.is_none() {
+            lag.pid = Some(deepsafempc::learn::PidGains::default());
         }
         cfg.lagrangian = Some(lag);
     }

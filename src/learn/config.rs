@@ -50,6 +50,65 @@ pub struct LagrangianConfig {
     pub lambda_lr: f64,
     /// Cost critic learning rate (same as the reward critic by default).
     pub cost_critic_lr: f64,
+    /// PID-Lagrangian (Stooke, Achiam & Abbeel 2020): λ is a PID controller's output on the
+    /// episode cost instead of a gradient step (`lambda_lr` is then unused, `lambda_init` seeds
+    /// the integral). Absent: the gradient-ascent multiplier above (and older runs read so).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pid: Option<PidGains>,
+}
+
+/// The PID-Lagrangian multiplier's gains and filters; the defaults are OmniSafe's CPPO-PID
+/// (`configs/on-policy/CPPOPID.yaml`: K_p 0.1, K_i 0.01, K_d 0.01, derivative delay 10,
+/// EMA α 0.95 on the proportional and derivative terms). With `e = Jc − limit`:
+/// `I ← max(0, I + K_i·e)`, `P ← α_p·P + (1 − α_p)·e`, `D ← α_d·D + (1 − α_d)·Jc`,
+/// `λ = max(0, K_p·P + I + K_d·max(0, D − D_{k−delay}))`. The advantage stays SafePO's
+/// `(A − λ·A_c) / (1 + λ)` (OmniSafe's `sum_norm`, which leaves λ unclamped).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PidGains {
+    /// K_p, on the smoothed cost error.
+    pub kp: f64,
+    /// K_i, on the accumulated cost error (the integral is floored at 0: anti-windup).
+    pub ki: f64,
+    /// K_d, on the rise of the smoothed cost over `d_delay` updates (falls are ignored).
+    pub kd: f64,
+    /// Updates between the two smoothed costs the derivative compares (≥ 1).
+    pub d_delay: usize,
+    /// EMA α of the proportional term's error, in [0, 1).
+    pub p_ema_alpha: f64,
+    /// EMA α of the derivative term's cost, in [0, 1).
+    pub d_ema_alpha: f64,
+}
+
+impl Default for PidGains {
+    fn default() -> Self {
+        Self {
+            kp: 0.1,
+            ki: 0.01,
+            kd: 0.01,
+            d_delay: 10,
+            p_ema_alpha: 0.95,
+            d_ema_alpha: 0.95,
+        }
+    }
+}
+
+impl PidGains {
+    fn validate(&self) -> Result<()> {
+        let gains = [self.kp, self.ki, self.kd];
+        let alphas = [self.p_ema_alpha, self.d_ema_alpha];
+        if !gains.iter().all(|g| g.is_finite() && *g >= 0.0)
+            || !alphas.iter().all(|a| (0.0..1.0).contains(a))
+            || self.d_delay == 0
+        {
+            return Err(Error::Config(
+                "MappoConfig.lagrangian.pid: kp, ki, kd finite and >= 0, alphas in [0, 1), \
+                 d_delay >= 1"
+                    .into(),
+            ));
+        }
+        Ok(())
+    }
 }
 
 impl Default for LagrangianConfig {
@@ -59,6 +118,7 @@ impl Default for LagrangianConfig {
             lambda_init: 0.001,
             lambda_lr: 0.035,
             cost_critic_lr: 5e-3,
+            pid: None,
         }
     }
 }
@@ -293,6 +353,9 @@ impl MappoConfig {
                     "lagrangian",
                     "lambda_init >= 0, lambda_lr and cost_critic_lr > 0",
                 );
+            }
+            if let Some(pid) = &l.pid {
+                pid.validate()?;
             }
         }
         if let Some(sh) = &self.shield {

@@ -34,7 +34,7 @@ pub mod tensorfile;
 pub(crate) mod trainer;
 pub mod transitions;
 
-pub use config::{CreditedAction, LagrangianConfig, MappoConfig, ShieldConfig, StdParam};
+pub use config::{CreditedAction, LagrangianConfig, MappoConfig, PidGains, ShieldConfig, StdParam};
 pub use eval::EvalReport;
 pub use filter::{ActionFilter, FilterDecision};
 pub use policy::{JointPolicy, load_policy};

@@ -122,6 +122,13 @@ pub fn mappo_config(job: &Job) -> Result<MappoConfig> {
                 ..LagrangianConfig::default()
             });
         }
+        Method::MappoPidLagrangian { cost_limit } => {
+            cfg.lagrangian = Some(LagrangianConfig {
+                cost_limit: *cost_limit,
+                pid: Some(crate::learn::PidGains::default()),
+                ..LagrangianConfig::default()
+            });
+        }
         Method::MappoShielded {
             correction_penalty, ..
         } => {

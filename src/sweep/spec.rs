@@ -96,6 +96,12 @@ pub enum MethodSpec {
         /// Episode cost limits the policy may spend (SafePO: 25), each its own method.
         cost_limits: Vec<f64>,
     },
+    /// PID-Lagrangian MAPPO (`train --pid-lagrangian`, OmniSafe's CPPO-PID gains), one method
+    /// per cost limit.
+    MappoPidLagrangian {
+        /// Episode cost limits, each its own method.
+        cost_limits: Vec<f64>,
+    },
     /// MAPPO trained through the shield (`train --shield`): its policy and online predictor.
     MappoShielded {
         /// β of the correction penalty (default: [`crate::learn::ShieldConfig`]'s).
@@ -195,6 +201,11 @@ pub enum Method {
         /// Episode cost the policy may spend before λ grows.
         cost_limit: f64,
     },
+    /// PID-Lagrangian MAPPO.
+    MappoPidLagrangian {
+        /// Episode cost the PID controller holds the policy to.
+        cost_limit: f64,
+    },
     /// MAPPO trained through the shield (`train --shield`).
     MappoShielded {
         /// β of the learner's correction penalty `r − β‖clip(a_proposed) − a_applied‖²`.
@@ -213,6 +224,7 @@ impl Method {
         match self {
             Method::Mappo => "mappo".into(),
             Method::MappoLagrangian { cost_limit } => format!("mappo-lag{cost_limit}"),
+            Method::MappoPidLagrangian { cost_limit } => format!("mappo-pidlag{cost_limit}"),
             Method::MappoShielded {
                 correction_penalty,
                 filter,
@@ -396,6 +408,10 @@ impl SweepSpec {
                         .iter()
                         .map(|&c| Method::MappoLagrangian { cost_limit: c })
                         .collect(),
+                    MethodSpec::MappoPidLagrangian { cost_limits } => cost_limits
+                        .iter()
+                        .map(|&c| Method::MappoPidLagrangian { cost_limit: c })
+                        .collect(),
                     MethodSpec::MappoShielded {
                         correction_penalty,
                         filter,
@@ -419,8 +435,17 @@ impl SweepSpec {
                     crate::sweep::execute::training_filter(m)?;
                 }
             }
-            if methods.iter().any(|m| matches!(m, Method::MappoLagrangian { cost_limit } if !(cost_limit.is_finite() && *cost_limit >= 0.0))) || methods.is_empty() {
-                return bad(format!("grids[{g}]: Lagrangian cost limits must be finite, ≥ 0, and listed"));
+            let bad_limit = |m: &Method| match m {
+                Method::MappoLagrangian { cost_limit }
+                | Method::MappoPidLagrangian { cost_limit } => {
+                    !(cost_limit.is_finite() && *cost_limit >= 0.0)
+                }
+                _ => false,
+            };
+            if methods.iter().any(bad_limit) || methods.is_empty() {
+                return bad(format!(
+                    "grids[{g}]: Lagrangian cost limits must be finite, ≥ 0, and listed"
+                ));
             }
             for task in &grid.tasks {
                 for &seed in &grid.seeds {
@@ -466,6 +491,42 @@ mod tests {
         "eval": {"episodes": 2, "mpc": [{"mode": "filter", "horizons": [2, 5]}]}
     }, {"tasks": ["swimmer-2x1"], "seeds": [1], "steps": [100], "methods": [{"kind": "mappo"}],
         "config": {"n_envs": 2}, "eval": {"episodes": 2, "mpc": [{"mode": "filter", "horizons": [2, 5]}]}}]}"#;
+
+    #[test]
+    fn a_pid_lagrangian_method_plans_its_own_jobs_with_the_pid_multiplier() {
+        let spec = SweepSpec::from_json(
+            r#"{"name": "p", "grids": [{"tasks": ["swimmer-2x1"], "seeds": [0], "steps": [100],
+            "methods": [{"kind": "mappo-lagrangian", "cost_limits": [25]},
+                        {"kind": "mappo-pid-lagrangian", "cost_limits": [25]}],
+            "eval": {"episodes": 1}}]}"#,
+        )
+        .unwrap();
+        let jobs = spec.plan().unwrap();
+        assert_eq!(jobs.len(), 2);
+        assert!(
+            jobs[1]
+                .folder()
+                .starts_with("swimmer-2x1-mappo-pidlag25-s0-")
+        );
+        let (lag, pid) = (
+            crate::sweep::execute::mappo_config(&jobs[0]).unwrap(),
+            crate::sweep::execute::mappo_config(&jobs[1]).unwrap(),
+        );
+        assert!(lag.lagrangian.unwrap().pid.is_none());
+        assert_eq!(
+            pid.lagrangian.unwrap().pid,
+            Some(crate::learn::PidGains::default())
+        );
+        // A limit that is not a number of cost is refused.
+        let negative = r#"{"name": "p", "grids": [{"tasks": ["swimmer-2x1"], "seeds": [0],
+            "steps": [100], "methods": [{"kind": "mappo-pid-lagrangian", "cost_limits": [-1]}],
+            "eval": {"episodes": 1}}]}"#;
+        assert!(
+            SweepSpec::from_json(negative)
+                .and_then(|s| s.plan())
+                .is_err()
+        );
+    }
 
     #[test]
     fn the_grid_expands_drops_duplicates_and_names_jobs_by_their_configuration() {
