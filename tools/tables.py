@@ -131,8 +131,13 @@ def bench_train(files=(("bench-train.json", "plain", False), ("bench-train-shiel
     runs = []
     for name, label, shielded in files:
         runs.append((label, shielded, measured.load(f"docs/results/{name}", "deepsafempc bench-train --json (make results)")))
+    # bench-train records the rows of the refit it times since it times one on the full buffer
+    # D; earlier files timed the warm-up fit on the first iteration's 10k rows.
+    full = [row.get("refit_rows") for _, shielded, r in runs if shielded for row in r["rows"]]
+    what = (f"refit s ({full[0]:,} rows)", "with that refit amortised (1 per 10 iterations)") if full and all(full) else (
+        "warm-up fit s (10k rows)", "with the warm-up fit amortised (1 per 10 iterations)")
     rows = [
-        "| task | training | env steps/s (timed iterations) | with the warm-up fit amortised (1 per 10 iterations) | physics | inference | learning | shield | warm-up fit s (10k rows) |",
+        f"| task | training | env steps/s (timed iterations) | {what[1]} | physics | inference | learning | shield | {what[0]} |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     by_task = {}

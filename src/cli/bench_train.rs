@@ -21,10 +21,11 @@ pub struct BenchTrainArgs {
     /// untimed warm-up iteration.
     #[arg(long, default_value_t = 3, value_parser = super::count)]
     pub iterations: usize,
-    /// Train through the default training shield (`train --shield`). Two warm-up iterations:
-    /// the first collects buffer D, the second starts with the first predictor fit, whose time
-    /// (a refit happens once every `refit_every` iterations) is reported and amortised
-    /// separately.
+    /// Train through the default training shield (`train --shield`). `refit_every` warm-up
+    /// iterations fill buffer D, so that the first timed iteration starts with a refit on the
+    /// full buffer, as every refit of a long run is; that refit's time is reported and
+    /// amortised separately (one per `refit_every` iterations), not counted in the timed
+    /// iterations.
     #[arg(long)]
     pub shield: bool,
     #[arg(long)]
@@ -46,8 +47,10 @@ struct Row {
     /// The shield's share (0 without `--shield`).
     filter: f64,
     other: f64,
-    /// Seconds of the predictor refit (in the warm-up iteration; 0 without `--shield`).
+    /// Seconds of the predictor refit on the full buffer D (0 without `--shield`).
     refit_seconds: f64,
+    /// The transitions that refit trained on (0 without `--shield`).
+    refit_rows: usize,
     /// Env steps/s with one refit per `refit_every` iterations added to the timed wall time.
     env_steps_per_s_with_refits: f64,
     threads: usize,
@@ -67,7 +70,12 @@ pub fn run(args: BenchTrainArgs) -> anyhow::Result<()> {
             shield: args.shield.then(ShieldConfig::default),
             ..MappoConfig::default()
         };
-        let warm_up = if args.shield { 2 } else { 1 };
+        let warm_up = cfg.shield.as_ref().map_or(1, |s| s.refit_every);
+        let refit_rows = if args.shield {
+            cfg.transitions_cap.min(warm_up * cfg.steps_per_iteration())
+        } else {
+            0
+        };
         let steps = (cfg.steps_per_iteration() * (args.iterations + warm_up)) as u64;
         let env = args.physics.config(task)?;
         let backend = env.backend.name();
@@ -90,17 +98,18 @@ pub fn run(args: BenchTrainArgs) -> anyhow::Result<()> {
             resume: false,
         };
         let mut timed: Vec<IterationMetrics> = Vec::new();
-        let mut refit_seconds = 0.0;
         train_with_filter(&opts, filter, &mut |m| {
             if m.iteration > warm_up {
                 timed.push(m.clone());
-            } else {
-                refit_seconds += m.time_predictor.unwrap_or(0.0);
             }
         })?;
         let _ = std::fs::remove_dir_all(&dir);
         let sum = |f: &dyn Fn(&IterationMetrics) -> f64| timed.iter().map(f).sum::<f64>();
-        let wall = sum(&|m| opts.cfg.steps_per_iteration() as f64 / m.steps_per_second);
+        // The refit (the first timed iteration's) comes off the timed wall time and back in at
+        // its real rate.
+        let refit_seconds = sum(&|m| m.time_predictor.unwrap_or(0.0));
+        let wall =
+            sum(&|m| opts.cfg.steps_per_iteration() as f64 / m.steps_per_second) - refit_seconds;
         let (p, i, l, f) = (
             sum(&|m| m.time_physics),
             sum(&|m| m.time_inference),
@@ -121,6 +130,7 @@ pub fn run(args: BenchTrainArgs) -> anyhow::Result<()> {
             filter: f / wall,
             other: (wall - p - i - l - f).max(0.0) / wall,
             refit_seconds,
+            refit_rows,
             env_steps_per_s_with_refits: steps_timed / (wall + amortised),
             threads: rayon::current_num_threads(),
         });
@@ -153,9 +163,13 @@ pub fn run(args: BenchTrainArgs) -> anyhow::Result<()> {
             );
         }
         println!(
-            "({} timed iterations of 10 envs × 1000 steps each after {} warm-up, {} threads)",
+            "({} timed iterations of 10 envs × 1000 steps each after {}, {} threads)",
             args.iterations,
-            if args.shield { "two" } else { "one" },
+            if args.shield {
+                "the warm-up iterations that fill buffer D"
+            } else {
+                "one warm-up iteration"
+            },
             rayon::current_num_threads()
         );
     }
