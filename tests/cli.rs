@@ -308,3 +308,47 @@ fn train_eval_and_plot_work_from_the_command_line() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("swimmer-2x1"));
 }
+
+#[test]
+fn the_lagrangian_flags_pick_one_multiplier() {
+    // --lagrangian on a configuration that asks for the PID multiplier is refused by name, and
+    // the two flags together are refused by clap.
+    let dir = common::scratch_dir("lag-flags");
+    let cfg = dir.join("pid.json");
+    std::fs::write(&cfg, r#"{"lagrangian": {"pid": {}}}"#).unwrap();
+    let out = bin()
+        .args([
+            "train",
+            "--task",
+            "swimmer-2x1",
+            "--steps",
+            "10",
+            "--lagrangian",
+            "--config",
+        ])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(dir.join("run"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("--pid-lagrangian"),
+        "{err}"
+    );
+    let out = bin()
+        .args([
+            "train",
+            "--task",
+            "swimmer-2x1",
+            "--lagrangian",
+            "--pid-lagrangian",
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("cannot be used with"),
+        "{err}"
+    );
+}

@@ -47,7 +47,7 @@ struct Row {
     /// The shield's share (0 without `--shield`).
     filter: f64,
     other: f64,
-    /// Seconds of the predictor refit on the full buffer D (0 without `--shield`).
+    /// Mean seconds of the timed predictor refits, on the full buffer D (0 without `--shield`).
     refit_seconds: f64,
     /// The transitions that refit trained on (0 without `--shield`).
     refit_rows: usize,
@@ -105,11 +105,16 @@ pub fn run(args: BenchTrainArgs) -> anyhow::Result<()> {
         })?;
         let _ = std::fs::remove_dir_all(&dir);
         let sum = |f: &dyn Fn(&IterationMetrics) -> f64| timed.iter().map(f).sum::<f64>();
-        // The refit (the first timed iteration's) comes off the timed wall time and back in at
-        // its real rate.
-        let refit_seconds = sum(&|m| m.time_predictor.unwrap_or(0.0));
+        // The refits (the first timed iteration's, and every `refit_every`-th after it) come
+        // off the timed wall time and back in at their real rate, at their mean time.
+        let refit_total = sum(&|m| m.time_predictor.unwrap_or(0.0));
+        let refits = timed
+            .iter()
+            .filter(|m| m.time_predictor.unwrap_or(0.0) > 0.0)
+            .count();
+        let refit_seconds = refit_total / refits.max(1) as f64;
         let wall =
-            sum(&|m| opts.cfg.steps_per_iteration() as f64 / m.steps_per_second) - refit_seconds;
+            sum(&|m| opts.cfg.steps_per_iteration() as f64 / m.steps_per_second) - refit_total;
         let (p, i, l, f) = (
             sum(&|m| m.time_physics),
             sum(&|m| m.time_inference),

@@ -76,7 +76,8 @@ pub struct TrainArgs {
     #[arg(long, requires = "shield", value_parser = super::count)]
     pub refit_every: Option<usize>,
     /// Warm-start each refit after the first from the last predictor and train it this many
-    /// epochs [default: off, every refit from scratch: faster, with a larger predictor error].
+    /// epochs: faster refits, a larger predictor error [default: off, every refit from
+    /// scratch].
     #[arg(long, requires = "shield", value_parser = super::count)]
     pub warm_refit_epochs: Option<usize>,
     /// The action the policy gradient credits where the filter corrected the proposal
@@ -108,6 +109,12 @@ fn configure(args: &TrainArgs, base: MappoConfig) -> anyhow::Result<MappoConfig>
         }
         if args.pid_lagrangian && lag.pid.is_none() {
             lag.pid = Some(deepsafempc::learn::PidGains::default());
+        }
+        if args.lagrangian && lag.pid.is_some() {
+            anyhow::bail!(
+                "--lagrangian asks for the gradient-ascent multiplier, but the configuration sets \
+                 lagrangian.pid: use --pid-lagrangian for PID-Lagrangian MAPPO"
+            );
         }
         cfg.lagrangian = Some(lag);
     }

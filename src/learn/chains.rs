@@ -31,7 +31,8 @@ pub(crate) struct ChainWorkers {
 }
 
 impl ChainWorkers {
-    /// As many workers as the global rayon pool has threads (`RAYON_NUM_THREADS` included).
+    /// As many workers as the current rayon pool has threads: the global pool's
+    /// (`RAYON_NUM_THREADS` included), or that of a pool the trainer is built inside.
     pub(crate) fn new() -> Result<Self> {
         Self::with_workers(rayon::current_num_threads())
     }

@@ -199,7 +199,9 @@ pub struct ShieldConfig {
     pub predictor: super::predictor_train::PredictorConfig,
     /// Epochs of each refit after the first, warm-started from the last predictor (its
     /// function re-expressed in the new buffer's scaling, then `warm_refit_epochs` of Adam on
-    /// the whole buffer at `predictor`'s learning-rate schedule). `None`: every refit from
+    /// the buffer's training split at `predictor`'s learning-rate schedule; with the defaults
+    /// the buffer has turned over since the last refit, so its validation rows are new to the
+    /// warm-started network). `None`: every refit from
     /// scratch with `predictor.epochs`, the default: on HalfCheetah warm refits of a few epochs
     /// took a fifth of the time but left a larger validation velocity error than refits from
     /// scratch reach (the fit is bound by the samples it sees, and a smaller step size did

@@ -30,13 +30,16 @@ pub(crate) fn rescaled_layers(p: &Predictor, to: &Standardisation) -> Result<Vec
             "a warm start needs a predictor with layers".into(),
         ));
     };
+    let shaped =
+        |l: &DenseLayer| l.weight.len() == l.inputs * l.outputs && l.bias.len() == l.outputs;
     if p.layers.len() < 2
-        || to.input_mean.len() != first.inputs
-        || to.input_std.len() != first.inputs
-        || to.output_mean.len() != last.outputs
-        || to.output_std.len() != last.outputs
-        || p.input_mean.len() != first.inputs
-        || p.output_mean.len() != last.outputs
+        || !p.layers.iter().all(shaped)
+        || [to.input_mean, to.input_std, &p.input_mean, &p.input_std]
+            .iter()
+            .any(|v| v.len() != first.inputs)
+        || [to.output_mean, to.output_std, &p.output_mean, &p.output_std]
+            .iter()
+            .any(|v| v.len() != last.outputs)
     {
         return Err(Error::Config(format!(
             "a warm start from a predictor of {} features and {} outputs does not fit this data",
