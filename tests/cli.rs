@@ -316,39 +316,35 @@ fn the_lagrangian_flags_pick_one_multiplier() {
     let dir = common::scratch_dir("lag-flags");
     let cfg = dir.join("pid.json");
     std::fs::write(&cfg, r#"{"lagrangian": {"pid": {}}}"#).unwrap();
-    let out = bin()
-        .args([
-            "train",
-            "--task",
-            "swimmer-2x1",
-            "--steps",
-            "10",
-            "--lagrangian",
-            "--config",
-        ])
-        .arg(&cfg)
-        .arg("--out")
-        .arg(dir.join("run"))
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        !out.status.success() && err.contains("--pid-lagrangian"),
-        "{err}"
-    );
-    let out = bin()
-        .args([
-            "train",
-            "--task",
-            "swimmer-2x1",
-            "--lagrangian",
-            "--pid-lagrangian",
-        ])
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        !out.status.success() && err.contains("cannot be used with"),
-        "{err}"
-    );
+    let refused = |args: &[&std::ffi::OsStr], needle: &str| {
+        let out = bin().args(args).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && err.contains(needle), "{err}");
+    };
+    let run = dir.join("run");
+    let with_pid_config: Vec<&std::ffi::OsStr> = [
+        "train",
+        "--task",
+        "swimmer-2x1",
+        "--steps",
+        "10",
+        "--lagrangian",
+        "--config",
+    ]
+    .iter()
+    .map(std::ffi::OsStr::new)
+    .chain([cfg.as_os_str(), "--out".as_ref(), run.as_os_str()])
+    .collect();
+    refused(&with_pid_config, "--pid-lagrangian");
+    let both: Vec<&std::ffi::OsStr> = [
+        "train",
+        "--task",
+        "swimmer-2x1",
+        "--lagrangian",
+        "--pid-lagrangian",
+    ]
+    .iter()
+    .map(std::ffi::OsStr::new)
+    .collect();
+    refused(&both, "cannot be used with");
 }
