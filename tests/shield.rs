@@ -10,7 +10,7 @@ use deepsafempc::learn::checkpoint::CHECKPOINT_FILE;
 use deepsafempc::learn::run::read_metrics;
 use deepsafempc::learn::tensorfile::TensorFile;
 use deepsafempc::learn::{
-    CreditedAction, MappoConfig, ShieldConfig, TrainOptions, train_with_filter,
+    CreditedAction, IterationMetrics, MappoConfig, ShieldConfig, TrainOptions, train_with_filter,
 };
 use deepsafempc::mpc::{MpcMode, MpcSettings, MpcStatus};
 use deepsafempc::safe::{Shield, StatePolicy, TrainingShield, VecShield, task_state_bounds};
@@ -234,12 +234,24 @@ fn strict_filter() -> MpcSettings {
 #[test]
 fn training_through_the_shield_filters_and_resumes_bit_for_bit() {
     // Refits from scratch, and warm-started from the checkpoint's predictor.
-    for warm in [None, Some(1)] {
-        shield_run_resumes_bit_for_bit(warm);
-    }
+    let scratch = shield_run_resumes_bit_for_bit(None);
+    let warm = shield_run_resumes_bit_for_bit(Some(1));
+    // The warm refits were taken: from the second refit on, the predictor (and so its
+    // validation error and what the filter did) differs from the refits from scratch.
+    let rmse = |m: &[IterationMetrics]| -> Vec<Option<f64>> {
+        m.iter().map(|m| m.predictor_velocity_rmse).collect()
+    };
+    assert_eq!(
+        rmse(&scratch)[..2],
+        rmse(&warm)[..2],
+        "the first fit is from scratch in both"
+    );
+    assert_ne!(rmse(&scratch), rmse(&warm));
 }
 
-fn shield_run_resumes_bit_for_bit(warm_refit_epochs: Option<usize>) {
+/// Trains 800 steps whole and 400 + resumed 400, checks they are the same bits, and returns the
+/// whole run's metrics.
+fn shield_run_resumes_bit_for_bit(warm_refit_epochs: Option<usize>) -> Vec<IterationMetrics> {
     let env = EnvConfig::new(TaskId::HalfCheetah2x3);
     let run = |dir: &Path, steps: u64, resume: bool| {
         let opts = TrainOptions {
@@ -306,6 +318,7 @@ fn shield_run_resumes_bit_for_bit(warm_refit_epochs: Option<usize>) {
     };
     let f = TrainingShield::new(&env, 10, strict_filter(), 25.0).unwrap();
     assert!(train_with_filter(&plain, Some(Box::new(f)), &mut |_| {}).is_err());
+    metrics
 }
 
 #[test]

@@ -20,6 +20,16 @@ pub const HIDDEN: usize = 128;
 
 pub type Dev = Cpu;
 
+/// A CPU device that reuses tensor buffers between mini-batches: without the cache every
+/// activation is a fresh allocation (for the trainer's multi-MB ones a fresh mmap, whose page
+/// faults and TLB shootdowns took ~20 % of an iteration). Empty it once per iteration or epoch:
+/// it keeps every dropped buffer.
+pub fn caching_device() -> Dev {
+    let dev = Dev::default();
+    dev.enable_cache();
+    dev
+}
+
 /// `I → 128 → ReLU → 128 → ReLU → O`.
 pub type Mlp<const I: usize, const O: usize> = (
     (Linear<I, HIDDEN, f32, Dev>, ReLU),

@@ -10,7 +10,7 @@ use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::nets::{Dev, orthogonal};
+use super::nets::{Dev, caching_device, orthogonal};
 use super::params::{Adam, apply_gradients, read_params, write_params};
 use super::predictor::{DenseLayer, PREDICTOR_HIDDEN as H, Predictor, features};
 use super::predictor_rescale::{Standardisation, rescaled_layers};
@@ -486,17 +486,11 @@ fn train_typed<const I: usize, const O: usize>(
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     let (mut train_idx, val_idx) = split_blocks(rows.x.len(), cfg, &mut rng)?;
     let scaling = Scaling::fit(&rows, &train_idx);
-    let (val_x, val_y) = (
-        scaling.inputs(&rows, &val_idx),
-        scaling.targets(&rows, &val_idx),
-    );
     let weights = output_weights(O, s_dim, cfg);
     let weight_sum: f32 = weights.iter().sum();
 
-    let dev = Dev::default();
-    // Reuse the mini-batches' buffers (emptied once per epoch): a fresh allocation per op
-    // took most of an Adam step's time at this network's size.
-    dev.enable_cache();
+    // A fresh allocation per op took most of an Adam step's time at this network's size.
+    let dev = caching_device();
     let mut net: PredNet<I, O> = match init {
         None => {
             let tanh_gain = 5.0 / 3.0;
@@ -512,6 +506,10 @@ fn train_typed<const I: usize, const O: usize>(
     let scaled = (
         scaling.inputs(&rows, &all_rows),
         scaling.targets(&rows, &all_rows),
+    );
+    let (val_x, val_y) = (
+        gather_rows(&scaled.0, I, &val_idx),
+        gather_rows(&scaled.1, O, &val_idx),
     );
     let data = FitData {
         scaled: (&scaled.0, &scaled.1),
@@ -592,29 +590,23 @@ fn warm_net<const I: usize, const O: usize>(
             "a warm start from a predictor of other layer shapes".into(),
         ));
     }
-    let f32s = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
-    let lin = |l: &DenseLayer| (f32s(&l.weight), f32s(&l.bias));
-    let ((w1, b1), (w2, b2), (w3, b3)) = (lin(&layers[0]), lin(&layers[1]), lin(&layers[2]));
     Ok((
-        (
-            Linear {
-                weight: dev.tensor_from_vec(w1, (Const::<H>, Const::<I>)),
-                bias: dev.tensor_from_vec(b1, (Const::<H>,)),
-            },
-            Tanh,
-        ),
-        (
-            Linear {
-                weight: dev.tensor_from_vec(w2, (Const::<H>, Const::<H>)),
-                bias: dev.tensor_from_vec(b2, (Const::<H>,)),
-            },
-            Tanh,
-        ),
-        Linear {
-            weight: dev.tensor_from_vec(w3, (Const::<O>, Const::<H>)),
-            bias: dev.tensor_from_vec(b3, (Const::<O>,)),
-        },
+        (linear_from(dev, &layers[0]), Tanh),
+        (linear_from(dev, &layers[1]), Tanh),
+        linear_from(dev, &layers[2]),
     ))
+}
+
+/// A dfdx layer holding `l`'s weights (shape checked by the caller).
+fn linear_from<const I: usize, const O: usize>(
+    dev: &Dev,
+    l: &DenseLayer,
+) -> Linear<I, O, f32, Dev> {
+    let f32s = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
+    Linear {
+        weight: dev.tensor_from_vec(f32s(&l.weight), (Const::<O>, Const::<I>)),
+        bias: dev.tensor_from_vec(f32s(&l.bias), (Const::<O>,)),
+    }
 }
 
 /// The network's weights in f64, as the inference-side predictor holds them.

@@ -20,7 +20,9 @@ use super::critic::{ValueHead, ValueHeadState};
 use super::filter::{ActionFilter, FilterDecision};
 use super::gae::{gae, standardize};
 use super::lagrange::LagrangeMultiplier;
-use super::nets::{ActorNet, Dev, build_actor, gaussian_log_prob, log_std_values, mlp_forward};
+use super::nets::{
+    ActorNet, Dev, build_actor, caching_device, gaussian_log_prob, log_std_values, mlp_forward,
+};
 use super::normalize::RunningMeanStd;
 use super::params::{Adam, param_count};
 use super::predictor::Predictor;
@@ -884,13 +886,4 @@ pub fn explained_variance(y: &[f64], predicted: &[f64]) -> Option<f64> {
     };
     let vy = var(&mut y.iter().copied());
     (vy > 0.0).then(|| 1.0 - var(&mut y.iter().zip(predicted).map(|(a, b)| a - b)) / vy)
-}
-
-/// A CPU device that reuses tensor buffers between mini-batches: without the cache every
-/// multi-MB activation is a fresh mmap, and page faults plus TLB shootdowns took ~20 % of an
-/// iteration.
-fn caching_device() -> Dev {
-    let dev = Dev::default();
-    dev.enable_cache();
-    dev
 }

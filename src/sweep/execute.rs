@@ -116,16 +116,10 @@ pub fn mappo_config(job: &Job) -> Result<MappoConfig> {
     let mut cfg: MappoConfig =
         super::with_overrides(&MappoConfig::default(), &job.config, "job config")?;
     match &job.method {
-        Method::MappoLagrangian { cost_limit } => {
+        Method::MappoLagrangian { cost_limit, pid } => {
             cfg.lagrangian = Some(LagrangianConfig {
                 cost_limit: *cost_limit,
-                ..LagrangianConfig::default()
-            });
-        }
-        Method::MappoPidLagrangian { cost_limit } => {
-            cfg.lagrangian = Some(LagrangianConfig {
-                cost_limit: *cost_limit,
-                pid: Some(crate::learn::PidGains::default()),
+                pid: pid.then(crate::learn::PidGains::default),
                 ..LagrangianConfig::default()
             });
         }

@@ -495,7 +495,10 @@ mod tests {
 
     #[test]
     fn groups_seeds_compares_methods_and_draws_bands() {
-        let lag = Method::MappoLagrangian { cost_limit: 25.0 };
+        let lag = Method::MappoLagrangian {
+            cost_limit: 25.0,
+            pid: false,
+        };
         let results: Vec<JobResult> = (0..4)
             .map(|s| result(Method::Mappo, s, 10.0 + s as f64, 50.0))
             .chain((0..4).map(|s| result(lag.clone(), s, 5.0 + s as f64, 10.0)))

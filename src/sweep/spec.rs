@@ -196,15 +196,14 @@ impl Default for PredictorPlan {
 pub enum Method {
     /// Plain MAPPO.
     Mappo,
-    /// MAPPO-Lagrangian.
+    /// MAPPO-Lagrangian, or PID-Lagrangian MAPPO.
     MappoLagrangian {
         /// Episode cost the policy may spend before λ grows.
         cost_limit: f64,
-    },
-    /// PID-Lagrangian MAPPO.
-    MappoPidLagrangian {
-        /// Episode cost the PID controller holds the policy to.
-        cost_limit: f64,
+        /// λ from the PID controller ([`crate::learn::PidGains`]' defaults) instead of gradient
+        /// ascent. Absent when false, so that MAPPO-Lagrangian jobs keep their hash.
+        #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+        pid: bool,
     },
     /// MAPPO trained through the shield (`train --shield`).
     MappoShielded {
@@ -223,8 +222,14 @@ impl Method {
     pub fn label(&self) -> String {
         match self {
             Method::Mappo => "mappo".into(),
-            Method::MappoLagrangian { cost_limit } => format!("mappo-lag{cost_limit}"),
-            Method::MappoPidLagrangian { cost_limit } => format!("mappo-pidlag{cost_limit}"),
+            Method::MappoLagrangian {
+                cost_limit,
+                pid: false,
+            } => format!("mappo-lag{cost_limit}"),
+            Method::MappoLagrangian {
+                cost_limit,
+                pid: true,
+            } => format!("mappo-pidlag{cost_limit}"),
             Method::MappoShielded {
                 correction_penalty,
                 filter,
@@ -404,14 +409,8 @@ impl SweepSpec {
                 .iter()
                 .flat_map(|m| match m {
                     MethodSpec::Mappo => vec![Method::Mappo],
-                    MethodSpec::MappoLagrangian { cost_limits } => cost_limits
-                        .iter()
-                        .map(|&c| Method::MappoLagrangian { cost_limit: c })
-                        .collect(),
-                    MethodSpec::MappoPidLagrangian { cost_limits } => cost_limits
-                        .iter()
-                        .map(|&c| Method::MappoPidLagrangian { cost_limit: c })
-                        .collect(),
+                    MethodSpec::MappoLagrangian { cost_limits } => lagrangian(cost_limits, false),
+                    MethodSpec::MappoPidLagrangian { cost_limits } => lagrangian(cost_limits, true),
                     MethodSpec::MappoShielded {
                         correction_penalty,
                         filter,
@@ -435,13 +434,7 @@ impl SweepSpec {
                     crate::sweep::execute::training_filter(m)?;
                 }
             }
-            let bad_limit = |m: &Method| match m {
-                Method::MappoLagrangian { cost_limit }
-                | Method::MappoPidLagrangian { cost_limit } => {
-                    !(cost_limit.is_finite() && *cost_limit >= 0.0)
-                }
-                _ => false,
-            };
+            let bad_limit = |m: &Method| matches!(m, Method::MappoLagrangian { cost_limit, .. } if !(cost_limit.is_finite() && *cost_limit >= 0.0));
             if methods.iter().any(bad_limit) || methods.is_empty() {
                 return bad(format!(
                     "grids[{g}]: Lagrangian cost limits must be finite, ≥ 0, and listed"
@@ -478,6 +471,14 @@ impl SweepSpec {
         }
         Ok(jobs)
     }
+}
+
+/// One MAPPO-Lagrangian job method per cost limit (`pid`: PID-Lagrangian MAPPO).
+fn lagrangian(cost_limits: &[f64], pid: bool) -> Vec<Method> {
+    cost_limits
+        .iter()
+        .map(|&cost_limit| Method::MappoLagrangian { cost_limit, pid })
+        .collect()
 }
 
 #[cfg(test)]
