@@ -1,6 +1,6 @@
 # deepsafempc — common tasks. Everything is plain cargo underneath.
 
-.PHONY: help slurm-test k8s-validate sweep-headline report-headline run run-all demo test bench bench-cli bench-train speed-before-after bench-mpc mpc-table predictor-table mujoco-results bench-train-backends predictors fidelity lint fmt assets render clean mujoco train policies shielded-policies sweep-safe-return docs python python-test python-bench python-side-by-side tables results
+.PHONY: crosscheck-seeds help slurm-test k8s-validate sweep-headline report-headline run run-all demo test bench bench-cli bench-train speed-before-after bench-mpc mpc-table predictor-table mujoco-results bench-train-backends predictors fidelity lint fmt assets render clean mujoco train policies shielded-policies sweep-safe-return docs python python-test python-bench python-side-by-side tables results
 
 # The CLI profile of the Slurm and Kubernetes checks: `release` (fat LTO) by default; CI passes
 # `python` (release with thin LTO), whose optimised dependencies the Python wheel's build reuses.
@@ -41,11 +41,16 @@ predictor-table: ## the JSON of the book's predictor table (each shipped predict
 	$(MAKE) mujoco && cargo build --release --features mujoco
 	tools/predictor_table.sh 10 60000
 
-mujoco-results: ## the JSON of the tables that compare with MuJoCo 3.17 live (--features mujoco): crosscheck seeds 0-2 (~1 min), backend transfer (~2 min), soak (~10 min)
+mujoco-results: ## the JSON of the tables that compare with MuJoCo 3.17 live (--features mujoco): crosscheck seeds 0-2 (~1 min) and 0-29 (~3 min), backend transfer (~2 min), soak (~10 min)
 	$(MAKE) mujoco && cargo build --release --features mujoco
 	for s in 0 1 2; do target/release/deepsafempc crosscheck --seed $$s --json > docs/results/crosscheck-seed$$s.json; done
+	$(MAKE) crosscheck-seeds
 	tools/transfer_evals.sh
 	target/release/deepsafempc soak --json > docs/results/soak.json
+
+crosscheck-seeds: ## pointwise agreement with MuJoCo 3.17 live on 30 fresh seeds (noisy reset, random actions) of this build (~3 min; --features mujoco)
+	$(MAKE) mujoco && cargo build --release --features mujoco
+	tools/crosscheck_seeds.py --build "$$(git rev-parse --short HEAD)=target/release/deepsafempc" --seeds 0-29
 
 bench-train:    ## MAPPO training throughput end to end (env steps/s incl. learning), per task
 	cargo run --release -- bench-train

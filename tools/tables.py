@@ -25,7 +25,7 @@ NAME picks its renderer:
     tasks, mpc-table, mpc-table-mujoco, filter-comparison, mpc-targets, predictor-table,
     shield-training        see tools/eval_tables.py
     learning-results, transfer   see tools/learning_tables.py
-    fidelity-ensembles, crosscheck-live, crosscheck-states, crosscheck-runs, soak
+    fidelity-ensembles, crosscheck-live, crosscheck-states, crosscheck-runs, crosscheck-fresh, soak
                            see tools/validation_tables.py
     mamujoco-side-by-side  docs/results/mamujoco-side-by-side*.json,
                      mujoco317-replay-of-*.json                           (make python-side-by-side)
@@ -425,7 +425,8 @@ RENDERERS = {"shielded-table": shielded_table.table, "python-bench": python_benc
              "fidelity-ensembles": validation_tables.fidelity_ensembles,
              "crosscheck-live": validation_tables.crosscheck_live,
              "crosscheck-states": validation_tables.crosscheck_states,
-             "crosscheck-runs": validation_tables.crosscheck_runs, "soak": validation_tables.soak}
+             "crosscheck-runs": validation_tables.crosscheck_runs, "soak": validation_tables.soak,
+             "crosscheck-fresh": validation_tables.crosscheck_fresh}
 MARKED = re.compile(r"(<!-- ([a-z-]+):begin -->\n)(.*?)(<!-- \2:end -->)", re.S)
 
 

@@ -4,10 +4,12 @@
     crosscheck-live      docs/results/crosscheck-seed*.json    (deepsafempc crosscheck --seed S --json, --features mujoco)
     crosscheck-states    the same files, state by state along MuJoCo's trajectory
     crosscheck-runs      the same files, every figure of the seed-0 file (the MuJoCo chapter)
+    crosscheck-fresh     docs/results/crosscheck-fresh-seeds.json (tools/crosscheck_seeds.py, --features mujoco)
     soak                 docs/results/soak.json                (deepsafempc soak --json, --features mujoco)
 """
 import glob
 import os
+import statistics
 
 import measured
 
@@ -72,6 +74,28 @@ def crosscheck_live():
         rows.append(f"| fresh, seed {seed} (noisy reset, ChaCha8 actions) | "
                     + " | ".join(cell(data, t, f"fresh (seed {seed})") for t in tasks) + " |")
     return "\n".join(rows) + _caption([d for _, d in runs])
+
+
+def crosscheck_fresh():
+    """Per task and build: the fresh runs' max |qpos error| at 20 and 100 steps over all seeds
+    (median, max, and how many miss the target)."""
+    r = _load("crosscheck-fresh-seeds.json", "tools/crosscheck_seeds.py (make crosscheck-seeds)")
+    t20, t100 = r["targets"]["steps_20"], r["targets"]["steps_100"]
+    rows = [f"| build | task | seeds | 20 steps: median / max | over {t20:g} | 100 steps: median / max | over {t100:g} |",
+            "|" + "---|" * 7]
+    for task in NAMES:
+        for b in r["builds"]:
+            runs = [x for x in b["runs"] if x["task"] == task]
+            if not runs:
+                continue
+            e20 = [x["max_qpos_err_20"] for x in runs]
+            e100 = [x["max_qpos_err_100"] for x in runs]
+            seeds = sorted(x["seed"] for x in runs)
+            rows.append(f"| {b['label']} | {NAMES[task]} | {seeds[0]}–{seeds[-1]} | "
+                        f"{_err(statistics.median(e20))} / {_err(max(e20))} | {sum(e > t20 for e in e20)} | "
+                        f"{_err(statistics.median(e100))} / {_err(max(e100))} | {sum(e > t100 for e in e100)} |")
+    return ("\n".join(rows) + f"\n\nRows by `{r['command']}`."
+            + _caption([{"measured": b["measured"]} for b in r["builds"]]))
 
 
 def crosscheck_states():

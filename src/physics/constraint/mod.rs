@@ -15,6 +15,7 @@ pub mod dense;
 pub mod impedance;
 pub mod newton;
 pub mod rows;
+pub mod tree_ldl;
 
 use super::math::{Pose, Vec3, quat_z_axis};
 use super::model::{RobotModel, RootKind, Shape};

@@ -10,9 +10,10 @@
 #![allow(clippy::needless_range_loop)]
 
 use super::SolverSettings;
-use super::dense::{cholesky, cholesky_solve, dot, mat_t_vec, mat_vec, norm};
+use super::dense::{dot, mat_t_vec, mat_vec, norm};
 use super::impedance::MIN_VAL;
 use super::rows::Rows;
+use super::tree_ldl::{DofTree, TreeLdl};
 
 /// How a solve ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -53,6 +54,13 @@ pub struct NewtonSolver {
     mv: Vec<f64>,
     tmp: Vec<f64>,
     hess: Vec<f64>,
+    hess_ldl: TreeLdl,
+    /// The active rows `hess_ldl` was factored for, within the current solve: `H` depends on
+    /// `M` and the active set alone, so an iteration that keeps the set keeps the factor
+    /// (MuJoCo updates it incrementally for the rows that changed; none changed is the common
+    /// case near convergence).
+    hess_active: Vec<bool>,
+    hess_valid: bool,
 }
 
 /// The line search's view of one direction.
@@ -169,13 +177,17 @@ fn line_search(line: &mut Line, snorm: f64, scale: f64, tol: f64, max_evals: usi
 
 impl NewtonSolver {
     /// Solves for `qacc` (and the row forces, left in [`Self::force`]).
-    /// `m` is the mass matrix and `m_chol` its Cholesky factor (from [`super::dense::cholesky`]),
+    /// `m` is the mass matrix on the pattern of the dof tree `tree`, `m_ldl` its factor,
     /// `a_s = M⁻¹ f_s` the unconstrained acceleration, `warm` MuJoCo's `qacc_warmstart`.
+    /// Every row must touch the dofs of one chain of `tree` (a contact on one body, a limit on
+    /// one dof), so that the Hessian `M + Σ D_i J_iᵀ J_i` keeps the tree's pattern and its
+    /// factorisation stays sparse.
     #[allow(clippy::too_many_arguments)]
     pub fn solve(
         &mut self,
         m: &[f64],
-        m_chol: &[f64],
+        m_ldl: &TreeLdl,
+        tree: &DofTree,
         a_s: &[f64],
         f_s: &[f64],
         rows: &Rows,
@@ -203,6 +215,7 @@ impl NewtonSolver {
         self.jar.resize(n, 0.0);
         self.jv.resize(n, 0.0);
         self.hess.resize(nv * nv, 0.0);
+        self.hess_valid = false;
         let scale = 1.0 / (0..nv).map(|k| m[k * nv + k]).sum::<f64>();
         let tol = settings.tolerance;
 
@@ -216,12 +229,12 @@ impl NewtonSolver {
         }
         self.gradient(m, f_s, rows, qacc);
         self.mgrad.copy_from_slice(&self.grad);
-        cholesky_solve(m_chol, nv, &mut self.mgrad);
+        m_ldl.solve(tree, &mut self.mgrad);
         let gradient_small = scale * norm(&self.grad) < tol;
         if gradient_small && (0.5 * scale * dot(&self.grad, &self.mgrad)).max(0.0) < tol {
             return SolveStatus::Converged(0);
         }
-        if !self.hessian_step(m, rows) {
+        if !self.hessian_step(m, tree, rows) {
             qacc.copy_from_slice(a_s);
             return SolveStatus::Singular;
         }
@@ -263,7 +276,7 @@ impl NewtonSolver {
                 qacc[k] += alpha * self.search[k];
             }
             self.gradient(m, f_s, rows, qacc);
-            if !self.hessian_step(m, rows) {
+            if !self.hessian_step(m, tree, rows) {
                 qacc.copy_from_slice(a_s);
                 return SolveStatus::Singular;
             }
@@ -329,7 +342,24 @@ impl NewtonSolver {
     }
 
     /// `mgrad = H⁻¹ grad` with `H = M + Σ_active D_i J_iᵀ J_i`; `false` if `H` is not SPD.
-    fn hessian_step(&mut self, m: &[f64], rows: &Rows) -> bool {
+    fn hessian_step(&mut self, m: &[f64], tree: &DofTree, rows: &Rows) -> bool {
+        let same_active = self.hess_valid
+            && self.hess_active.len() == rows.len()
+            && self
+                .hess_active
+                .iter()
+                .zip(&self.jar)
+                .all(|(&a, &j)| a == (j < 0.0));
+        if !same_active && !self.factor_hessian(m, tree, rows) {
+            return false;
+        }
+        self.mgrad.copy_from_slice(&self.grad);
+        self.hess_ldl.solve(tree, &mut self.mgrad);
+        true
+    }
+
+    /// Builds and factors `H` for the rows active at `jar`.
+    fn factor_hessian(&mut self, m: &[f64], tree: &DofTree, rows: &Rows) -> bool {
         let nv = self.grad.len();
         self.hess.copy_from_slice(m);
         for i in 0..rows.len() {
@@ -349,11 +379,13 @@ impl NewtonSolver {
             }
         }
         // Only the lower triangle is read by the factorisation.
-        if !cholesky(&mut self.hess, nv) {
-            return false;
-        }
-        self.mgrad.copy_from_slice(&self.grad);
-        cholesky_solve(&self.hess, nv, &mut self.mgrad);
-        true
+        debug_assert!(
+            tree.holds_pattern_lower(&self.hess),
+            "a constraint row couples two branches of the dof tree"
+        );
+        self.hess_active.clear();
+        self.hess_active.extend(self.jar.iter().map(|&j| j < 0.0));
+        self.hess_valid = self.hess_ldl.factor(tree, &self.hess);
+        self.hess_valid
     }
 }

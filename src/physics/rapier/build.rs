@@ -123,7 +123,6 @@ pub(super) fn build(
         scratch_angles: Vec::with_capacity(n_hinges),
         scratch_limit: Vec::with_capacity(n_hinges),
         scratch_twists: Vec::new(),
-        scratch_disp: Vec::new(),
         integrator,
         settings: settings.clone(),
         soft_limits,

@@ -16,6 +16,7 @@
 mod build;
 mod rk4;
 mod soft;
+mod tree;
 
 pub use crate::physics::constraint::ContactReport;
 pub use soft::ConstraintSnapshot;
@@ -188,7 +189,6 @@ pub struct RapierBackend {
     scratch_angles: Vec<f64>,
     scratch_limit: Vec<f64>,
     scratch_twists: Vec<(Vector, Vector)>,
-    scratch_disp: Vec<f64>,
     integrator: RapierIntegrator,
     settings: RapierSettings,
     /// RK4 only: MuJoCo-style soft limits, one per limited hinge.
@@ -271,7 +271,7 @@ impl RapierBackend {
     pub fn constraint_snapshot(&mut self, ctrl: &[f64]) -> Option<ConstraintSnapshot> {
         let mut engine = self.soft.take()?;
         let model = self.model.clone();
-        let snap = engine.snapshot(&mut soft::RapierKinematics { backend: self }, &model, ctrl);
+        let snap = engine.snapshot(&model, ctrl);
         self.soft = Some(engine);
         snap
     }
@@ -280,94 +280,6 @@ impl RapierBackend {
     /// limits, inverse weights).
     pub fn constraint_model(&self) -> Option<&crate::physics::constraint::ConstraintModel> {
         self.soft.as_ref().map(|s| s.constraint_model())
-    }
-
-    /// Writes `qpos` (MuJoCo layout) into the multibody coordinates and runs Rapier's forward
-    /// kinematics (poses and body Jacobians); velocities and rigid bodies are left alone.
-    fn write_positions(&mut self, qpos: &[f64]) {
-        let root_off = self.root_dof_offset;
-        let free = self.model.root.kind == RootKind::Free;
-        let mb_index = self.multibody_index();
-        let mb = self
-            .world
-            .multibody_joints
-            .get_multibody_mut(mb_index)
-            .expect("multibody");
-        // Fresh joints, then absolute displacements: the coordinates are then a function of
-        // `qpos` alone, not of the multibody's history (bit for bit, as `set_state` promises).
-        for lid in 0..mb.num_links() {
-            let link = mb.link_mut(lid).expect("link");
-            link.joint = MultibodyJoint::new(link.joint.data, link.joint.kinematic);
-        }
-        let mut disp_buf = std::mem::take(&mut self.scratch_disp);
-        disp_buf.clear();
-        disp_buf.resize(mb.ndofs(), 0.0);
-        let disp = &mut disp_buf[..];
-        if free {
-            disp[root_off..root_off + 3].copy_from_slice(&qpos[..3]);
-            let target = to_rot(m::quat_normalize([qpos[3], qpos[4], qpos[5], qpos[6]]));
-            let ang = target.to_scaled_axis();
-            disp[root_off + 3] = ang.x;
-            disp[root_off + 4] = ang.y;
-            disp[root_off + 5] = ang.z;
-        } else {
-            for (k, &(_, vidx, sign)) in self.root_map.iter().enumerate() {
-                disp[vidx] = sign * qpos[k];
-            }
-        }
-        for (h, joint) in self.model.joints.iter().enumerate() {
-            disp[self.hinge_vel[h]] = qpos[joint.qpos_index];
-        }
-        mb.apply_displacements(disp);
-        mb.forward_kinematics(&self.world.bodies, false);
-        self.scratch_disp = disp_buf;
-    }
-
-    /// A Rapier body Jacobian (6 × ndofs, Rapier's velocity basis) as 6 × nv row-major in
-    /// MuJoCo's basis: planar root axes with their signs, a free root's angular velocity in
-    /// the body frame (`root_rot` maps it to the world), hinges in qvel order.
-    fn jacobian_to_mujoco(
-        &self,
-        jr: &rapier3d_f64::na::OMatrix<f64, rapier3d_f64::na::U6, rapier3d_f64::na::Dyn>,
-        root_rot: Option<&[[f64; 3]; 3]>,
-        out: &mut [f64],
-        nv: usize,
-    ) {
-        // Rapier stores the Jacobian column-major: column c is the contiguous 6-vector
-        // `js[6 c .. 6 c + 6]`. Reading it as slices avoids a checked 2-D index per entry; the
-        // products and sums are the ones of the row-by-row formula, in its order.
-        let js = jr.as_slice();
-        let col = |c: usize| -> &[f64; 6] { js[6 * c..6 * c + 6].try_into().expect("6 rows") };
-        match root_rot {
-            Some(rot) => {
-                let o = self.root_dof_offset;
-                let (lin, ang) = (
-                    [col(o), col(o + 1), col(o + 2)],
-                    [col(o + 3), col(o + 4), col(o + 5)],
-                );
-                for r in 0..6 {
-                    let row = &mut out[r * nv..(r + 1) * nv];
-                    for k in 0..3 {
-                        row[k] = lin[k][r];
-                        row[3 + k] = (0..3).map(|i| ang[i][r] * rot[i][k]).sum();
-                    }
-                }
-            }
-            None => {
-                for (k, &(_, vidx, sign)) in self.root_map.iter().enumerate() {
-                    let c = col(vidx);
-                    for r in 0..6 {
-                        out[r * nv + k] = sign * c[r];
-                    }
-                }
-            }
-        }
-        for (h, joint) in self.model.joints.iter().enumerate() {
-            let c = col(self.hinge_vel[h]);
-            for r in 0..6 {
-                out[r * nv + joint.qvel_index] = c[r];
-            }
-        }
     }
 
     /// The multibody holding the robot (all bodies share one, found through the root body).
@@ -563,7 +475,7 @@ impl PhysicsBackend for RapierBackend {
         crate::physics::backend::validate_state(&self.model, qpos, qvel)?;
         if let Some(mut engine) = self.soft.take() {
             engine.set_state(qpos, qvel);
-            engine.refresh(&mut soft::RapierKinematics { backend: self });
+            engine.refresh();
             self.soft = Some(engine);
             return Ok(());
         }
@@ -628,14 +540,13 @@ impl PhysicsBackend for RapierBackend {
         if let Some(mut engine) = self.soft.take() {
             engine.set_controls(&self.model, ctrl);
             let h = self.model.options.timestep;
-            let mut rb = soft::RapierKinematics { backend: self };
-            for _ in 0..rb.backend.model.options.frame_skip {
-                if !engine.timestep(&mut rb, h) {
+            for _ in 0..self.model.options.frame_skip {
+                if !engine.timestep(h) {
                     engine.mark_diverged();
                     break;
                 }
             }
-            engine.refresh(&mut rb);
+            engine.refresh();
             self.soft = Some(engine);
             return Ok(());
         }

@@ -1,13 +1,15 @@
 //! MuJoCo's soft-constraint dynamics on Rapier's multibody (`--contacts mujoco`).
 //!
-//! Rapier supplies the kinematics: forward kinematics of the multibody and every body's COM
-//! Jacobian, read once per dynamics evaluation through its public API. From those this module
-//! assembles MuJoCo's smooth quantities in MuJoCo's velocity basis (the mass matrix
-//! `M = Σ Jᵀ diag(m, I) J + armature`, the bias force by a recursive pass over the same links,
-//! springs, dampers and fluid forces), hands contacts and limits to [`crate::physics::constraint`],
-//! and integrates as MuJoCo does: semi-implicit Euler with implicit joint damping, or RK4 with
-//! every stage re-detecting contacts and re-solving. Rapier's own solver and step are not used;
-//! its augmented mass carries `dt·damping` and its Coriolis term is semi-implicit and private.
+//! Rapier supplies the robot: its multibody's bodies, joint frames and axes, read once into a
+//! [`KinematicTree`] that is evaluated as MuJoCo evaluates its own (one pass per dynamics
+//! evaluation, poses and dof axes in MuJoCo's velocity basis). From those this module
+//! assembles MuJoCo's smooth quantities (each body's COM Jacobian, the composite-rigid-body
+//! mass matrix with its tree-sparse `LᵀDL` factor, the bias force by a recursive pass over the
+//! bodies, springs, dampers and fluid forces), hands contacts and limits to
+//! [`crate::physics::constraint`], and integrates as MuJoCo does: semi-implicit Euler with
+//! implicit joint damping, or RK4 with every stage re-detecting contacts and re-solving.
+//! Rapier's own solver and step are not used; its augmented mass carries `dt·damping` and its
+//! Coriolis term is semi-implicit and private.
 //!
 //! The state is kept as MuJoCo's `(qpos, qvel)` and written into the multibody only for
 //! kinematics, so nothing but `(qpos, qvel, ctrl)` and the solver warm start carries over.
@@ -17,11 +19,13 @@
 
 use rapier3d_f64::prelude::*;
 
+use super::tree::{KinematicTree, TreePose, mat3_from_quat, mat3_vec};
 use super::{RapierBackend, from_rot, from_vec};
 use crate::error::{Error, Result};
-use crate::physics::constraint::dense::{cholesky, cholesky_solve, mat_t_vec};
+use crate::physics::constraint::dense::mat_t_vec;
 use crate::physics::constraint::newton::{NewtonSolver, SolveStatus};
 use crate::physics::constraint::rows::Rows;
+use crate::physics::constraint::tree_ldl::TreeLdl;
 use crate::physics::constraint::{
     ConstraintModel, ContactKinematics, ContactReport, SolverSettings,
 };
@@ -32,17 +36,12 @@ use crate::physics::sidecar::Integrator;
 /// A Rapier body's constant mass data and its place in the tree.
 #[derive(Debug, Clone)]
 struct BodyInfo {
-    mb_link: usize,
     /// Parent body index, `None` for the root body.
     parent: Option<usize>,
     mass: f64,
     local_com: Vec3,
-    /// Our COM minus Rapier's (body frame): Rapier's Jacobians refer to its own COM.
-    com_shift: Vec3,
     /// Inertia about the COM in the body frame.
     local_inertia: [[f64; 3]; 3],
-    /// Joint anchor in the body frame (where the joint to the parent acts).
-    anchor: Vec3,
     /// MuJoCo dofs that move this body (the root's and its ancestors' hinges), ascending: the
     /// only non-zero columns of its Jacobian.
     dofs: Vec<usize>,
@@ -51,6 +50,7 @@ struct BodyInfo {
 /// A body's kinematics at the current state, in world coordinates.
 #[derive(Debug, Clone, Default)]
 struct BodyKin {
+    quat: m::Quat,
     rot: [[f64; 3]; 3],
     /// Inertia about the COM in world axes.
     inertia: [[f64; 3]; 3],
@@ -70,12 +70,17 @@ pub(super) struct SoftEngine {
     solver: NewtonSolver,
     settings: SolverSettings,
     integrator: Integrator,
+    gravity: Vec3,
+    density: f64,
+    viscosity: f64,
     nv: usize,
     qpos: Vec<f64>,
     qvel: Vec<f64>,
     ctrl_force: Vec<f64>,
     warm: Vec<f64>,
     info: Vec<BodyInfo>,
+    tree: KinematicTree,
+    pose: TreePose,
     kin: Vec<BodyKin>,
     /// Model link → (body, link frame in body frame).
     link_body: Vec<(usize, MPose)>,
@@ -87,9 +92,14 @@ pub(super) struct SoftEngine {
     kin_valid: bool,
     // Per-evaluation buffers.
     mass: Vec<f64>,
-    mass_chol: Vec<f64>,
-    /// One body's Jacobian columns, gathered per dof (`[v_x, v_y, v_z, ω_x, ω_y, ω_z]`).
-    body_columns: Vec<[f64; 6]>,
+    /// `LᵀDL` of `mass` (after a forward pass), or of `M + h·D` (inside an Euler step).
+    mass_ldl: TreeLdl,
+    /// `M + h·D` for the Euler step's implicit damping.
+    mass_damped: Vec<f64>,
+    /// Per-dof motion subspace at the CRB reference point and the force `I_c S` it induces.
+    crb_motion: Vec<[f64; 6]>,
+    /// Composite inertias (mass, first moment, rotational inertia about the reference point).
+    composite: Vec<(f64, Vec3, [[f64; 3]; 3])>,
     f_smooth: Vec<f64>,
     a_smooth: Vec<f64>,
     qacc: Vec<f64>,
@@ -169,17 +179,7 @@ fn body_mass_properties(
     (mass, com, inertia)
 }
 
-fn mat3_from_quat(q: m::Quat) -> [[f64; 3]; 3] {
-    let c = |v: Vec3| m::quat_rotate(q, v);
-    let (x, y, z) = (c([1.0, 0.0, 0.0]), c([0.0, 1.0, 0.0]), c([0.0, 0.0, 1.0]));
-    [[x[0], y[0], z[0]], [x[1], y[1], z[1]], [x[2], y[2], z[2]]]
-}
-
-fn mat3_vec(a: &[[f64; 3]; 3], v: Vec3) -> Vec3 {
-    [0, 1, 2].map(|r| a[r][0] * v[0] + a[r][1] * v[1] + a[r][2] * v[2])
-}
-
-/// `R A Rᵀ`.
+/// `R A Rᵀ` of a symmetric `A` (the upper triangle computed, the lower mirrored).
 fn rotate_inertia(r: &[[f64; 3]; 3], a: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
     let mut ra = [[0.0; 3]; 3];
     for i in 0..3 {
@@ -189,8 +189,9 @@ fn rotate_inertia(r: &[[f64; 3]; 3], a: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
     }
     let mut out = [[0.0; 3]; 3];
     for i in 0..3 {
-        for j in 0..3 {
+        for j in i..3 {
             out[i][j] = (0..3).map(|k| ra[i][k] * r[j][k]).sum();
+            out[j][i] = out[i][j];
         }
     }
     out
@@ -203,8 +204,7 @@ impl SoftEngine {
         let nv = model.nv();
         let cm = ConstraintModel::new(model)?;
         let mut info = Vec::with_capacity(backend.bodies.len());
-        let mb = backend.multibody();
-        for (b, &handle) in backend.bodies.iter().enumerate() {
+        for b in 0..backend.bodies.len() {
             let first_link = backend
                 .link_body
                 .iter()
@@ -220,31 +220,16 @@ impl SoftEngine {
             // the inertia numerically, which costs ~1e-11 relative accuracy in M.
             let (mass, local_com, local_inertia) =
                 body_mass_properties(model, &backend.link_body, b);
-            let rapier_com = from_vec(
-                backend.world.bodies[handle]
-                    .mass_properties()
-                    .local_mprops
-                    .local_com,
-            );
-            let lid = backend.body_mb_link[b];
-            let anchor = mb
-                .link(lid)
-                .expect("link")
-                .joint()
-                .data
-                .local_frame2
-                .translation;
             info.push(BodyInfo {
-                mb_link: lid,
                 parent,
                 mass,
                 local_com,
-                com_shift: m::sub(local_com, rapier_com),
                 local_inertia,
-                anchor: from_vec(anchor),
                 dofs: Vec::new(),
             });
         }
+        let parents: Vec<Option<usize>> = info.iter().map(|i| i.parent).collect();
+        let tree = KinematicTree::new(backend, &parents)?;
         for b in 0..info.len() {
             let mut dofs: Vec<usize> = (0..model.root_nv()).collect();
             let mut cur = Some(b);
@@ -313,6 +298,9 @@ impl SoftEngine {
                 ..SolverSettings::default()
             },
             integrator: model.options.integrator,
+            gravity: model.options.gravity,
+            density: model.options.density,
+            viscosity: model.options.viscosity,
             nv,
             qpos: model.qpos0.clone(),
             qvel: vec![0.0; nv],
@@ -326,6 +314,8 @@ impl SoftEngine {
                 info.len()
             ],
             info,
+            tree,
+            pose: TreePose::default(),
             link_body,
             armature,
             damping,
@@ -333,8 +323,10 @@ impl SoftEngine {
             fluid,
             kin_valid: false,
             mass: vec![0.0; nv * nv],
-            mass_chol: vec![0.0; nv * nv],
-            body_columns: Vec::with_capacity(nv),
+            mass_ldl: TreeLdl::default(),
+            mass_damped: vec![0.0; nv * nv],
+            crb_motion: vec![[0.0; 6]; nv],
+            composite: Vec::new(),
             f_smooth: vec![0.0; nv],
             a_smooth: vec![0.0; nv],
             qacc: vec![0.0; nv],
@@ -348,7 +340,7 @@ impl SoftEngine {
         };
         // Compile-time inverse weights at qpos0 (MuJoCo's `mj_setConst`).
         let q0 = model.qpos0.clone();
-        engine.kinematics(&mut RapierKinematics { backend }, &q0, &vec![0.0; nv]);
+        engine.kinematics(&q0, &vec![0.0; nv]);
         engine.mass_matrix();
         let jacs: Vec<Vec<f64>> = (0..model.links.len())
             .map(|l| {
@@ -392,7 +384,7 @@ impl SoftEngine {
         let k = &self.kin[b];
         let body = MPose {
             pos: k.pos,
-            quat: quat_from_mat3(&k.rot),
+            quat: k.quat,
         };
         body.compose(&in_body)
     }
@@ -406,41 +398,25 @@ impl SoftEngine {
         out
     }
 
-    /// Writes `qpos` into the multibody, runs Rapier's forward kinematics and reads every
-    /// body's pose and COM Jacobian, converted to MuJoCo's velocity basis; then the body
-    /// velocities and velocity-product accelerations at `qvel`.
-    fn kinematics(&mut self, rb: &mut RapierKinematics<'_>, qpos: &[f64], qvel: &[f64]) {
-        rb.write_positions(qpos);
+    /// Evaluates the tree at `qpos`: every body's pose, COM, world inertia and COM Jacobian
+    /// (6 × nv, MuJoCo basis); then the body velocities and velocity-product accelerations at
+    /// `qvel`. Everything downstream in the same evaluation reads these.
+    fn kinematics(&mut self, qpos: &[f64], qvel: &[f64]) {
         let nv = self.nv;
-        let root_rot = if self.cm.free_root {
-            Some(mat3_from_quat(m::quat_normalize([
-                qpos[3], qpos[4], qpos[5], qpos[6],
-            ])))
-        } else {
-            None
-        };
-        let mb = rb.multibody();
+        self.tree.evaluate(qpos, &mut self.pose);
         for (b, info) in self.info.iter().enumerate() {
-            let link = mb.link(info.mb_link).expect("link");
-            let pose = link.local_to_world();
             let k = &mut self.kin[b];
-            k.pos = from_vec(pose.translation);
-            k.rot = mat3_from_quat(from_rot(pose.rotation));
+            k.pos = self.pose.pos[b];
+            k.quat = self.pose.quat[b];
+            k.rot = self.pose.rot[b];
             k.com = m::add(k.pos, mat3_vec(&k.rot, info.local_com));
             k.inertia = rotate_inertia(&k.rot, &info.local_inertia);
-            let jr = mb.body_jacobian(info.mb_link);
-            rb.backend
-                .jacobian_to_mujoco(jr, root_rot.as_ref(), &mut k.jac, nv);
-            // Move the linear rows from Rapier's COM to ours: v += ω × shift.
-            let shift = mat3_vec(&k.rot, info.com_shift);
-            if shift != [0.0; 3] {
-                // Only the dofs that move the body have non-zero angular columns.
-                for &c in &info.dofs {
-                    let w = [k.jac[3 * nv + c], k.jac[4 * nv + c], k.jac[5 * nv + c]];
-                    let d = m::cross(w, shift);
-                    for i in 0..3 {
-                        k.jac[i * nv + c] += d[i];
-                    }
+            // Only the dofs that move the body have non-zero columns; the others stay zero.
+            for &d in &info.dofs {
+                let (v, w) = self.pose.motion[d].at(k.com);
+                for i in 0..3 {
+                    k.jac[i * nv + d] = v[i];
+                    k.jac[(3 + i) * nv + d] = w[i];
                 }
             }
         }
@@ -450,18 +426,17 @@ impl SoftEngine {
 
     /// Body twists from the Jacobians and the recursive velocity-product accelerations
     /// `α_b = α_p + ω_p × ω_b`, `a_b = a_p + α_p × (j − c_p) + ω_p × (ω_p × (j − c_p)) +
-    /// α_b × (c_b − j) + ω_b × (ω_b × (c_b − j))` (j: the joint anchor; hinges and a root
-    /// joint to the fixed world only).
+    /// α_b × (c_b − j) + ω_b × (ω_b × (c_b − j))` (j: the joint anchor, the body origin;
+    /// hinges and a root joint to the fixed world only).
     fn velocities(&mut self, qvel: &[f64]) {
         let nv = self.nv;
         for b in 0..self.kin.len() {
             let k = &self.kin[b];
-            let row = |r: usize| {
-                crate::physics::constraint::dense::dot(&k.jac[r * nv..(r + 1) * nv], qvel)
-            };
+            let dofs = &self.info[b].dofs;
+            let row = |r: usize| -> f64 { dofs.iter().map(|&d| k.jac[r * nv + d] * qvel[d]).sum() };
             let vcom = [row(0), row(1), row(2)];
             let omega = [row(3), row(4), row(5)];
-            let anchor = m::add(k.pos, mat3_vec(&k.rot, self.info[b].anchor));
+            let anchor = k.pos;
             let (alpha_p, acc_p, omega_p, com_p) = match self.info[b].parent {
                 Some(p) => {
                     let kp = &self.kin[p];
@@ -484,58 +459,66 @@ impl SoftEngine {
         }
     }
 
-    /// `M = Σ_b J_vᵀ m J_v + J_ωᵀ I J_ω + diag(armature)`.
-    ///
-    /// Each body's non-zero Jacobian columns are gathered first, so the inner loop reads two
-    /// small arrays instead of six strided rows (the same products and sums, in the same order).
+    /// MuJoCo's composite-rigid-body mass matrix (`mj_crb`): every body's spatial inertia about
+    /// one point `o` (the root body's origin), summed over its subtree, gives
+    /// `M[i][j] = S_jᵀ I_c(body of i) S_i` for each dof `j` on dof `i`'s chain (`S`: the
+    /// dof's motion at `o`), plus the armature on the diagonal. Entries off the tree are zero.
     fn mass_matrix(&mut self) {
         let nv = self.nv;
-        self.mass.iter_mut().for_each(|x| *x = 0.0);
-        let mut cols = std::mem::take(&mut self.body_columns);
+        let o = self.kin[0].pos;
+        self.composite.clear();
         for (k, info) in self.kin.iter().zip(&self.info) {
-            let inertia = &k.inertia;
-            let jac = &k.jac;
-            cols.clear();
-            for &d in &info.dofs {
-                cols.push([
-                    jac[d],
-                    jac[nv + d],
-                    jac[2 * nv + d],
-                    jac[3 * nv + d],
-                    jac[4 * nv + d],
-                    jac[5 * nv + d],
-                ]);
+            let r = m::sub(k.com, o);
+            let rr = m::dot(r, r);
+            let mut inertia = k.inertia;
+            for a in 0..3 {
+                for b in 0..3 {
+                    let diag = if a == b { rr } else { 0.0 };
+                    inertia[a][b] += info.mass * (diag - r[a] * r[b]);
+                }
             }
-            for (ir, (&r, jr)) in info.dofs.iter().zip(&cols).enumerate() {
-                // Column r of I·J_ω.
-                let iw = mat3_vec(inertia, [jr[3], jr[4], jr[5]]);
-                let mass_row = &mut self.mass[r * nv..(r + 1) * nv];
-                for (&c, jc) in info.dofs[..=ir].iter().zip(&cols) {
-                    let lin = info.mass * (jr[0] * jc[0] + jr[1] * jc[1] + jr[2] * jc[2]);
-                    let ang = iw[0] * jc[3] + iw[1] * jc[4] + iw[2] * jc[5];
-                    mass_row[c] += lin + ang;
+            self.composite
+                .push((info.mass, m::scale(r, info.mass), inertia));
+        }
+        for b in (1..self.composite.len()).rev() {
+            let p = self.info[b].parent.expect("non-root bodies have a parent");
+            let (mass, first_moment, inertia) = self.composite[b];
+            let c = &mut self.composite[p];
+            c.0 += mass;
+            c.1 = m::add(c.1, first_moment);
+            for a in 0..3 {
+                for b in 0..3 {
+                    c.2[a][b] += inertia[a][b];
                 }
             }
         }
-        self.body_columns = cols;
-        for r in 0..nv {
-            self.mass[r * nv + r] += self.armature[r];
-            for c in 0..r {
-                self.mass[c * nv + r] = self.mass[r * nv + c];
+        for d in 0..nv {
+            let (v, w) = self.pose.motion[d].at(o);
+            self.crb_motion[d] = [v[0], v[1], v[2], w[0], w[1], w[2]];
+        }
+        self.mass.iter_mut().for_each(|x| *x = 0.0);
+        for i in 0..nv {
+            let (mass, h, inertia) = &self.composite[self.tree.dof_body[i]];
+            let s = self.crb_motion[i];
+            let (v, w) = ([s[0], s[1], s[2]], [s[3], s[4], s[5]]);
+            // The subtree's momentum moving with S_i: p = m v + ω × h, L_o = J_o ω + h × v.
+            let p = m::add(m::scale(v, *mass), m::cross(w, *h));
+            let l = m::add(mat3_vec(inertia, w), m::cross(*h, v));
+            let f = [p[0], p[1], p[2], l[0], l[1], l[2]];
+            let power = |sj: &[f64; 6]| -> f64 { (0..6).map(|x| sj[x] * f[x]).sum() };
+            self.mass[i * nv + i] = power(&s) + self.armature[i];
+            for &j in self.tree.dofs.ancestors(i) {
+                let mij = power(&self.crb_motion[j]);
+                self.mass[i * nv + j] = mij;
+                self.mass[j * nv + i] = mij;
             }
         }
     }
 
     /// `f_s = passive − bias + actuator` at the current kinematics.
-    fn smooth_force(
-        &mut self,
-        qpos: &[f64],
-        qvel: &[f64],
-        gravity: Vec3,
-        density: f64,
-        viscosity: f64,
-    ) {
+    fn smooth_force(&mut self, qpos: &[f64], qvel: &[f64]) {
         let nv = self.nv;
+        let (gravity, density, viscosity) = (self.gravity, self.density, self.viscosity);
         self.f_smooth.copy_from_slice(&self.ctrl_force);
         for k in 0..nv {
             self.f_smooth[k] -= self.damping[k] * qvel[k];
@@ -554,7 +537,7 @@ impl SoftEngine {
             let wrench = [
                 force[0], force[1], force[2], torque[0], torque[1], torque[2],
             ];
-            for c in 0..nv {
+            for &c in &info.dofs {
                 let s: f64 = (0..6).map(|r| k.jac[r * nv + c] * wrench[r]).sum();
                 self.f_smooth[c] -= s;
             }
@@ -581,7 +564,7 @@ impl SoftEngine {
                 let wrench = [
                     force[0], force[1], force[2], torque[0], torque[1], torque[2],
                 ];
-                for c in 0..nv {
+                for &c in &self.info[b].dofs {
                     self.f_smooth[c] += (0..6).map(|r| kb.jac[r * nv + c] * wrench[r]).sum::<f64>();
                 }
             }
@@ -590,27 +573,26 @@ impl SoftEngine {
     }
 
     /// Everything of MuJoCo's `mj_forward` up to the constrained acceleration, at `(qpos, qvel)`;
-    /// leaves `qacc`, `mass`, `mass_chol`, `f_smooth` and the row forces.
-    fn forward(&mut self, rb: &mut RapierKinematics<'_>, qpos: &[f64], qvel: &[f64]) -> bool {
-        let opts = &rb.backend.model.options;
-        let (gravity, density, viscosity) = (opts.gravity, opts.density, opts.viscosity);
+    /// leaves `qacc`, `mass`, `mass_ldl`, `f_smooth` and the row forces.
+    fn forward(&mut self, qpos: &[f64], qvel: &[f64]) -> bool {
         if !self.kin_valid {
-            self.kinematics(rb, qpos, qvel);
+            self.kinematics(qpos, qvel);
         }
         self.kin_valid = false;
         self.mass_matrix();
-        self.smooth_force(qpos, qvel, gravity, density, viscosity);
-        self.mass_chol.copy_from_slice(&self.mass);
-        if !cholesky(&mut self.mass_chol, self.nv) {
+        self.smooth_force(qpos, qvel);
+        if !self.mass_ldl.factor(&self.tree.dofs, &self.mass) {
             return false;
         }
         self.a_smooth.copy_from_slice(&self.f_smooth);
-        cholesky_solve(&self.mass_chol, self.nv, &mut self.a_smooth);
+        self.mass_ldl.solve(&self.tree.dofs, &mut self.a_smooth);
         let mut rows = std::mem::take(&mut self.rows);
         rows.build(&self.cm, &*self, qpos, qvel);
+        let (ldl, dofs) = (&self.mass_ldl, &self.tree.dofs);
         let status = self.solver.solve(
             &self.mass,
-            &self.mass_chol,
+            ldl,
+            dofs,
             &self.a_smooth,
             &self.f_smooth,
             &rows,
@@ -688,19 +670,19 @@ impl SoftEngine {
     }
 
     /// One MuJoCo timestep. Returns `false` (state unchanged) when the dynamics failed.
-    pub(super) fn timestep(&mut self, rb: &mut RapierKinematics<'_>, h: f64) -> bool {
+    pub(super) fn timestep(&mut self, h: f64) -> bool {
         match self.integrator {
-            Integrator::Euler => self.euler(rb, h),
-            Integrator::Rk4 => self.rk4(rb, h),
+            Integrator::Euler => self.euler(h),
+            Integrator::Rk4 => self.rk4(h),
         }
     }
 
-    fn euler(&mut self, rb: &mut RapierKinematics<'_>, h: f64) -> bool {
+    fn euler(&mut self, h: f64) -> bool {
         let (q, v) = (
             std::mem::take(&mut self.qpos),
             std::mem::take(&mut self.qvel),
         );
-        let ok = self.forward(rb, &q, &v);
+        let ok = self.forward(&q, &v);
         (self.qpos, self.qvel) = (q, v);
         if !ok {
             return false;
@@ -713,16 +695,16 @@ impl SoftEngine {
             for k in 0..nv {
                 a[k] += self.f_smooth[k];
             }
-            // `mass_chol` is free again: it becomes the factor of M + h·D.
-            self.mass_chol.copy_from_slice(&self.mass);
+            // `mass_ldl` is free again: it becomes the factor of M + h·D (same pattern).
+            self.mass_damped.copy_from_slice(&self.mass);
             for k in 0..nv {
-                self.mass_chol[k * nv + k] += h * self.damping[k];
+                self.mass_damped[k * nv + k] += h * self.damping[k];
             }
-            if !cholesky(&mut self.mass_chol, nv) {
+            if !self.mass_ldl.factor(&self.tree.dofs, &self.mass_damped) {
                 self.tmp = a;
                 return false;
             }
-            cholesky_solve(&self.mass_chol, nv, &mut a);
+            self.mass_ldl.solve(&self.tree.dofs, &mut a);
         } else {
             a.copy_from_slice(&self.qacc);
         }
@@ -738,7 +720,7 @@ impl SoftEngine {
         self.qpos.iter().chain(&self.qvel).all(|x| x.is_finite())
     }
 
-    fn rk4(&mut self, rb: &mut RapierKinematics<'_>, h: f64) -> bool {
+    fn rk4(&mut self, h: f64) -> bool {
         let nv = self.nv;
         let mut st = std::mem::take(&mut self.rk);
         st.q0.clone_from(&self.qpos);
@@ -754,7 +736,7 @@ impl SoftEngine {
                 }
                 self.kin_valid = false;
             }
-            if !self.forward(rb, &st.q, &st.v[stage]) {
+            if !self.forward(&st.q, &st.v[stage]) {
                 self.rk = st;
                 return false;
             }
@@ -777,10 +759,14 @@ impl SoftEngine {
     }
 
     /// Brings the body poses up to date with the state (for link poses after a step).
-    pub(super) fn refresh(&mut self, rb: &mut RapierKinematics<'_>) {
+    pub(super) fn refresh(&mut self) {
         if !self.kin_valid {
-            let (q, v) = (self.qpos.clone(), self.qvel.clone());
-            self.kinematics(rb, &q, &v);
+            let (q, v) = (
+                std::mem::take(&mut self.qpos),
+                std::mem::take(&mut self.qvel),
+            );
+            self.kinematics(&q, &v);
+            (self.qpos, self.qvel) = (q, v);
         }
     }
 
@@ -806,61 +792,6 @@ impl ContactKinematics for SoftEngine {
                 out[i * nv + c] = k.jac[i * nv + c] + wr[i];
             }
         }
-    }
-}
-
-fn quat_from_mat3(r: &[[f64; 3]; 3]) -> m::Quat {
-    // Shepperd's method.
-    let tr = r[0][0] + r[1][1] + r[2][2];
-    let q = if tr > 0.0 {
-        let s = (tr + 1.0).sqrt() * 2.0;
-        [
-            0.25 * s,
-            (r[2][1] - r[1][2]) / s,
-            (r[0][2] - r[2][0]) / s,
-            (r[1][0] - r[0][1]) / s,
-        ]
-    } else if r[0][0] > r[1][1] && r[0][0] > r[2][2] {
-        let s = (1.0 + r[0][0] - r[1][1] - r[2][2]).sqrt() * 2.0;
-        [
-            (r[2][1] - r[1][2]) / s,
-            0.25 * s,
-            (r[0][1] + r[1][0]) / s,
-            (r[0][2] + r[2][0]) / s,
-        ]
-    } else if r[1][1] > r[2][2] {
-        let s = (1.0 + r[1][1] - r[0][0] - r[2][2]).sqrt() * 2.0;
-        [
-            (r[0][2] - r[2][0]) / s,
-            (r[0][1] + r[1][0]) / s,
-            0.25 * s,
-            (r[1][2] + r[2][1]) / s,
-        ]
-    } else {
-        let s = (1.0 + r[2][2] - r[0][0] - r[1][1]).sqrt() * 2.0;
-        [
-            (r[1][0] - r[0][1]) / s,
-            (r[0][2] + r[2][0]) / s,
-            (r[1][2] + r[2][1]) / s,
-            0.25 * s,
-        ]
-    };
-    m::quat_normalize(q)
-}
-
-/// The multibody of a backend, borrowed for kinematics only.
-pub(super) struct RapierKinematics<'a> {
-    pub(super) backend: &'a mut RapierBackend,
-}
-
-impl RapierKinematics<'_> {
-    fn multibody(&self) -> &Multibody {
-        self.backend.multibody()
-    }
-
-    /// Writes `qpos` (MuJoCo layout) into the multibody and runs forward kinematics.
-    fn write_positions(&mut self, qpos: &[f64]) {
-        self.backend.write_positions(qpos);
     }
 }
 
@@ -893,14 +824,13 @@ impl SoftEngine {
     /// Runs MuJoCo's forward pass at the current state with `ctrl`, without stepping.
     pub(super) fn snapshot(
         &mut self,
-        rb: &mut RapierKinematics<'_>,
         model: &RobotModel,
         ctrl: &[f64],
     ) -> Option<ConstraintSnapshot> {
         self.set_controls(model, ctrl);
         let (q, v) = (self.qpos.clone(), self.qvel.clone());
         self.kin_valid = false;
-        if !self.forward(rb, &q, &v) {
+        if !self.forward(&q, &v) {
             return None;
         }
         let mut qfrc = vec![0.0; self.nv];
@@ -917,7 +847,7 @@ impl SoftEngine {
             link_tran_invweight: self.cm.link_tran_invweight.clone(),
             status: self.report.status.unwrap_or(SolveStatus::Unconstrained),
         };
-        self.refresh(rb);
+        self.refresh();
         Some(snap)
     }
 
