@@ -35,16 +35,16 @@ fn halfcheetah_trajectories() {
     check(&ms, "rest pitch", 1e-6); // 2.1e-8
     check(&ms, "zero: max |qpos err|, steps 1-100", 1e-6); // 5.0e-7 (rounding)
     check(&ms, "sine: max |qpos err|, steps 1-20", 1e-6); // 5.0e-7
-    check(&ms, "sine: max |qpos err|, steps 1-100", 1e-5); // 6.2e-6
+    check(&ms, "sine: max |qpos err|, steps 1-100", 1e-5); // 5.1e-6
     check(&ms, "random: max |qpos err|, steps 1-20", 1e-6); // 4.8e-7
     // Chaotic: its 20-step figure sits on the files' rounding (4.8e-7) and MuJoCo replayed live
     // agrees to 1e-14 after 20 steps, yet the 100-step figure is a lottery on the build's last
-    // bits (2.4e-4 with Rapier's kinematics, 1.4e-3 with the tree kinematics; over 30 fresh
+    // bits (2.4e-4 with Rapier's kinematics, 1.1e-3 with the tree kinematics; over 30 fresh
     // seeds both builds put about a third of the runs over the 1e-3 target:
     // docs/results/crosscheck-fresh-seeds.json). This bound catches a gross regression (Rapier's
     // own contacts: 1.45).
     check(&ms, "random: max |qpos err|, steps 1-100", 5e-3);
-    check(&ms, "sine: x after 1000", 1e-5); // 2.0e-6 relative
+    check(&ms, "sine: x after 1000", 1e-5); // 1.6e-6 relative
 }
 
 /// The Ant's pointwise figures: all at the files' rounding (4.4e-6–5.0e-6), bound 1e-5 (2×).
@@ -61,7 +61,7 @@ fn swimmer_trajectories() {
     check(&ms, "sine: max |qpos err|", 1e-5); // 4.6e-6 (rounding)
     check(&ms, "random: max |qpos err|", 1e-5); // 4.9e-6 (rounding)
     check(&ms, "zero: max |qpos err|", 1e-9); // 0
-    check(&ms, "sine: x after 1000", 3e-3); // 3.3e-4 relative (1.4e-3 with Rapier's kinematics)
+    check(&ms, "sine: x after 1000", 3e-3); // 2.0e-4 relative (1.4e-3 with Rapier's kinematics)
 }
 
 #[test]

@@ -27,7 +27,8 @@ def one_build(binary, seed_list):
             out = subprocess.run([binary, "crosscheck", "--seed", str(seed), "--json", "--out-dir", svg_dir],
                                  check=True, capture_output=True, text=True).stdout
             data = json.loads(out)
-            measured = measured or data["measured"]
+            if measured is None:
+                measured = dict(data["measured"], command="deepsafempc crosscheck --seed S --json")
             for r in data["runs"]:
                 if r["run"].startswith("fresh"):
                     runs.append({"task": r["task"], "seed": seed, "max_qpos_err_20": r["max_qpos_err_20"],

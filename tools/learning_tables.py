@@ -94,11 +94,11 @@ def transfer():
         if name.endswith("-lag"):
             continue  # the Lagrangian policy is compared on its own backend only
         run = _load("assets", "policies", name, "run.json")
-        own = _load("assets", "policies", name, "eval.json")
+        own = measured.load(path[:-len(".json")] + "-own.json", "tools/transfer_evals.sh (make mujoco-results)")
         other = measured.load(path, "tools/transfer_evals.sh (make mujoco-results)")
-        used.append(other)
+        used += [own, other]
         there = "MuJoCo" if run["backend"] == "rapier" else "Rapier"
         shortest = min(e["length"] for e in other["episodes"])
         rows.append(f"| `{name}` ({BACKEND[run['backend']]}) | {_eval(own)} | {there}: {_eval(other)} | "
                     f"{100 * other['mean_return'] / own['mean_return']:.1f} % | {shortest} |")
-    return "\n".join(rows) + measured.rows_caption(used, "evaluations on the other backend")
+    return "\n".join(rows) + measured.rows_caption(used, "evaluations, on each policy's own backend and on the other")

@@ -7,12 +7,14 @@
 BIN is a `deepsafempc` binary built with `cargo build --release` at revision REV (for the
 "before", a worktree of that commit: `git worktree add /tmp/base REV` and
 `CARGO_TARGET_DIR=/tmp/base-target cargo build --release` in it). The script runs, for each
-binary, `bench-train --iterations 3 --json` plain and `--shield`, then the wall clock of real
+binary, `bench --envs 1 --repeat 3 --json` (the physics step alone, three rounds alternating) and `bench-train
+--iterations 3 --json` plain and `--shield`, then the wall clock of real
 `train` runs as a user meets them (start-up, the shield's first predictor fit, refits and
 checkpoints included), the two binaries alternating run by run so that a drift of the machine
 lands on both. It writes:
 
-    OUT/bench-train-{before,after}.json, OUT/bench-train-shield-{before,after}.json
+    OUT/bench-{before,after}.json, OUT/bench-train-{before,after}.json,
+    OUT/bench-train-shield-{before,after}.json
     OUT/train-wall-clock.json   (rendered by tools/tables.py: speed-before-after)
 """
 import argparse
@@ -49,6 +51,21 @@ def train(binary, task, steps, shielded, scratch):
             "env_steps_per_s": s["steps_per_second"], "last_return": s["last"]["episode_return"]}
 
 
+def bench_step(bins, out, rounds=3):
+    """`bench --envs 1 --repeat 3` of each binary, alternating for `rounds` rounds so that a
+    drift of the machine lands on both; OUT/bench-{label}.json holds every round."""
+    runs = {label: [] for label in bins}
+    for _ in range(rounds):
+        for label, binary in bins.items():
+            cmd = [binary, "bench", "--envs", "1", "--repeat", "3", "--json"]
+            print(" ".join(cmd), file=sys.stderr)
+            runs[label].append(run_json(cmd))
+    for label, rs in runs.items():
+        with open(os.path.join(out, f"bench-{label}.json"), "w") as f:
+            json.dump({"measured": rs[0]["measured"], "rounds": rs}, f, indent=2)
+            f.write("\n")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--before", required=True)
@@ -56,9 +73,13 @@ def main():
     ap.add_argument("--after", required=True)
     ap.add_argument("--after-rev", required=True)
     ap.add_argument("--out", default="docs/results/speed")
+    ap.add_argument("--bench-only", action="store_true", help="only the alternating `bench` rounds")
     a = ap.parse_args()
     os.makedirs(a.out, exist_ok=True)
     bins = {"before": a.before, "after": a.after}
+    bench_step(bins, a.out)
+    if a.bench_only:
+        return
     for label, binary in bins.items():
         for shield in (False, True):
             cmd = [binary, "bench-train", "--iterations", "3", "--json"] + (["--shield"] if shield else [])

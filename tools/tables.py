@@ -8,11 +8,14 @@ NAME picks its renderer:
     fidelity-pointwise     docs/results/fidelity.json                     (deepsafempc fidelity --ensemble --json)
     bench-rapier           docs/results/bench.json        (deepsafempc bench --repeat 3 --json)
     bench-mujoco           docs/results/bench-mujoco.json (deepsafempc bench --compare-mujoco --repeat 5 --json, --features mujoco)
+    bench-mujoco-ratios    the same file: Rapier's steps/s over MuJoCo's per task
     bench-mpc              docs/results/bench-mpc.json    (deepsafempc bench-mpc --train-rows 0 --json)
     bench-train            docs/results/bench-train{,-shield}.json  (deepsafempc bench-train [--shield] --iterations 3 --json)
     bench-train-backends   docs/results/bench-train-backends/{rapier,rapier-shield,mujoco}.json (the same, one sitting, + --backend mujoco)
     speed-before-after     docs/results/speed/train-wall-clock.json  (tools/speed_before_after.py)
     speed-bench-train      docs/results/speed/bench-train{,-shield}-{before,after}.json (the same sitting)
+    speed-{before-after,bench-train,bench-step}-physics   the same under docs/results/speed/physics
+                           (the kinematics rewrite; bench-step: bench-{before,after}.json)
     warm-refits            docs/results/speed/warm-refits.json  (tools/warm_refits.py)
     safe-return            docs/src/results/safe-return/report.json   (report docs/results/sweeps/safe-return)
     safe-return-summary    the same, with only the shielded method's pairs (the README)
@@ -25,7 +28,8 @@ NAME picks its renderer:
     tasks, mpc-table, mpc-table-mujoco, filter-comparison, mpc-targets, predictor-table,
     shield-training        see tools/eval_tables.py
     learning-results, transfer   see tools/learning_tables.py
-    fidelity-ensembles, crosscheck-live, crosscheck-states, crosscheck-runs, crosscheck-fresh, soak
+    fidelity-ensembles, crosscheck-live, crosscheck-states, crosscheck-runs, crosscheck-fresh,
+    crosscheck-fresh-before-after, soak
                            see tools/validation_tables.py
     mamujoco-side-by-side  docs/results/mamujoco-side-by-side*.json,
                      mujoco317-replay-of-*.json                           (make python-side-by-side)
@@ -37,6 +41,7 @@ import glob
 import json
 import os
 import re
+import statistics
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -111,6 +116,20 @@ def bench_rapier(name="bench"):
         f"{t['vector_env_steps_per_s']:,.0f} ({t['vector_env_median']:,.0f}) | {t['envs']} / {t['threads']} | {t['repeats']} |")
 
 
+def bench_mujoco_ratios():
+    """Rapier's steps/s as a multiple of MuJoCo's, per task, from the same `--compare-mujoco` run."""
+    r = measured.load("docs/results/bench-mujoco.json", "deepsafempc bench --compare-mujoco --repeat 5 --json")
+    by = {(t["task"], t["backend"]): t for t in r["tasks"]}
+    rows = ["| task | 1 env: best / median | vector env: best / median |", "|---|---|---|"]
+    for task in dict.fromkeys(t["task"] for t in r["tasks"]):
+        ra, mj = by.get((task, "rapier")), by.get((task, "mujoco"))
+        if ra and mj:
+            q = lambda k: ra[k] / mj[k]
+            rows.append(f"| {task} | {q('single_env_steps_per_s'):.2f}× / {q('single_env_median'):.2f}× | "
+                        f"{q('vector_env_steps_per_s'):.2f}× / {q('vector_env_median'):.2f}× |")
+    return "\n".join(rows)
+
+
 def _measured(r):
     return measured.caption(r)
 
@@ -166,11 +185,11 @@ def bench_train_backends():
                         ("bench-train-backends/mujoco.json", "plain, MuJoCo backend", False)))
 
 
-def speed_before_after():
+def speed_before_after(folder="speed"):
     """The wall clock of real `train` runs at two revisions, alternating on one machine
     (`tools/speed_before_after.py`): env steps/s before and after, their ratio, and the shielded
     run's share of the plain one at each revision."""
-    r = measured.load("docs/results/speed/train-wall-clock.json", "tools/speed_before_after.py")
+    r = measured.load(f"docs/results/{folder}/train-wall-clock.json", "tools/speed_before_after.py")
     plain = {(x["task"], x["env_steps"]): x for x in r["runs"] if not x["shield"]}
     rows = [f"| task | training | env steps | env steps/s at {r['before_rev']} | env steps/s at {r['after_rev']} | after / before | shielded / plain at {r['before_rev']} | shielded / plain at {r['after_rev']} | same last-iteration return |",
             "|---|---|---|---|---|---|---|---|---|"]
@@ -186,14 +205,44 @@ def speed_before_after():
     return "\n".join(rows) + measured.caption(r)
 
 
-def speed_bench_train():
+def speed_bench_train(folder="speed"):
     """`bench-train` (plain and `--shield`) of both revisions of the same sitting."""
-    r = measured.load("docs/results/speed/train-wall-clock.json", "tools/speed_before_after.py")
+    r = measured.load(f"docs/results/{folder}/train-wall-clock.json", "tools/speed_before_after.py")
     files = []
     for label, rev in (("before", r["before_rev"]), ("after", r["after_rev"])):
-        files += [(f"speed/bench-train-{label}.json", f"plain, {rev}", False),
-                  (f"speed/bench-train-shield-{label}.json", f"`--shield`, {rev}", True)]
+        files += [(f"{folder}/bench-train-{label}.json", f"plain, {rev}", False),
+                  (f"{folder}/bench-train-shield-{label}.json", f"`--shield`, {rev}", True)]
     return bench_train(tuple(files))
+
+
+def speed_bench_step(folder):
+    """`bench --envs 1 --repeat 3` of both revisions, alternating rounds of one sitting: one
+    env's control steps/s (best and median over the rounds) and their ratio."""
+    r = measured.load(f"docs/results/{folder}/train-wall-clock.json", "tools/speed_before_after.py")
+    runs = {label: measured.load(f"docs/results/{folder}/bench-{label}.json", "tools/speed_before_after.py")
+            for label in ("before", "after")}
+    rows = [f"| task | 1 env at {r['before_rev']}: best (median) steps/s | at {r['after_rev']} | after / before (best, median) |",
+            "|---|---|---|---|"]
+
+    def merged(run):
+        """Per task over the alternating rounds: the best of the bests, the median of the medians."""
+        out = {}
+        for rnd in run["rounds"]:
+            for t in rnd["tasks"]:
+                out.setdefault(t["task"], []).append(t)
+        return {task: {"task": task, "single_env_steps_per_s": max(x["single_env_steps_per_s"] for x in ts),
+                       "single_env_median": statistics.median(x["single_env_median"] for x in ts)}
+                for task, ts in out.items()}
+    after = merged(runs["after"])
+    for b in merged(runs["before"]).values():
+        a = after.get(b["task"])
+        if a:
+            rows.append(f"| {b['task']} | {b['single_env_steps_per_s']:,.0f} ({b['single_env_median']:,.0f}) | "
+                        f"{a['single_env_steps_per_s']:,.0f} ({a['single_env_median']:,.0f}) | "
+                        f"{a['single_env_steps_per_s'] / b['single_env_steps_per_s']:.2f} / "
+                        f"{a['single_env_median'] / b['single_env_median']:.2f} |")
+    rounds = len(runs["after"]["rounds"])
+    return "\n".join(rows) + f"\n\n{rounds} rounds, the binaries alternating." + measured.caption(runs["after"])
 
 
 def warm_refits():
@@ -405,8 +454,11 @@ def side_by_side():
 RENDERERS = {"shielded-table": shielded_table.table, "python-bench": python_bench,
              "mamujoco-side-by-side": side_by_side, "fidelity-pointwise": fidelity_pointwise,
              "bench-rapier": bench_rapier,
-             "bench-mujoco": lambda: bench_rapier("bench-mujoco"), "bench-mpc": bench_mpc, "bench-train": bench_train, "bench-train-backends": bench_train_backends,
+             "bench-mujoco": lambda: bench_rapier("bench-mujoco"), "bench-mujoco-ratios": bench_mujoco_ratios, "bench-mpc": bench_mpc, "bench-train": bench_train, "bench-train-backends": bench_train_backends,
              "speed-before-after": speed_before_after, "warm-refits": warm_refits, "speed-bench-train": speed_bench_train,
+             "speed-before-after-physics": lambda: speed_before_after("speed/physics"),
+             "speed-bench-train-physics": lambda: speed_bench_train("speed/physics"),
+             "speed-bench-step-physics": lambda: speed_bench_step("speed/physics"),
              "sweep-headline": sweep_headline,
              "lag-tuning": lambda: report_table.table(
                  os.path.join(ROOT, "docs", "src", "results", "lag-tuning", "report.json")),
@@ -426,7 +478,9 @@ RENDERERS = {"shielded-table": shielded_table.table, "python-bench": python_benc
              "crosscheck-live": validation_tables.crosscheck_live,
              "crosscheck-states": validation_tables.crosscheck_states,
              "crosscheck-runs": validation_tables.crosscheck_runs, "soak": validation_tables.soak,
-             "crosscheck-fresh": validation_tables.crosscheck_fresh}
+             "crosscheck-fresh": validation_tables.crosscheck_fresh,
+             "crosscheck-fresh-before-after":
+                 lambda: validation_tables.crosscheck_fresh("speed/crosscheck-fresh-before-after.json")}
 MARKED = re.compile(r"(<!-- ([a-z-]+):begin -->\n)(.*?)(<!-- \2:end -->)", re.S)
 
 

@@ -5,6 +5,7 @@
     crosscheck-states    the same files, state by state along MuJoCo's trajectory
     crosscheck-runs      the same files, every figure of the seed-0 file (the MuJoCo chapter)
     crosscheck-fresh     docs/results/crosscheck-fresh-seeds.json (tools/crosscheck_seeds.py, --features mujoco)
+    crosscheck-fresh-before-after  docs/results/speed/crosscheck-fresh-before-after.json (the same, two builds)
     soak                 docs/results/soak.json                (deepsafempc soak --json, --features mujoco)
 """
 import glob
@@ -76,10 +77,10 @@ def crosscheck_live():
     return "\n".join(rows) + _caption([d for _, d in runs])
 
 
-def crosscheck_fresh():
+def crosscheck_fresh(name="crosscheck-fresh-seeds.json"):
     """Per task and build: the fresh runs' max |qpos error| at 20 and 100 steps over all seeds
     (median, max, and how many miss the target)."""
-    r = _load("crosscheck-fresh-seeds.json", "tools/crosscheck_seeds.py (make crosscheck-seeds)")
+    r = _load(name, "tools/crosscheck_seeds.py (make crosscheck-seeds)")
     t20, t100 = r["targets"]["steps_20"], r["targets"]["steps_100"]
     rows = [f"| build | task | seeds | 20 steps: median / max | over {t20:g} | 100 steps: median / max | over {t100:g} |",
             "|" + "---|" * 7]

@@ -96,10 +96,21 @@ pub fn quat_normalize(q: Quat) -> Quat {
     [q[0] / n, q[1] / n, q[2] / n, q[3] / n]
 }
 
-/// Rotates `v` by the unit quaternion `q` (`q v q*`).
+/// Rotates `v` by the unit quaternion `q` (`q v q*`), as MuJoCo's `mju_rotVecQuat` evaluates
+/// it: `t = w v + u × v`, then `v + 2 u × t` (15 products instead of two quaternion products'
+/// 32; the same rotation for a unit `q`).
 pub fn quat_rotate(q: Quat, v: Vec3) -> Vec3 {
-    let p = quat_mul(quat_mul(q, [0.0, v[0], v[1], v[2]]), quat_conj(q));
-    [p[1], p[2], p[3]]
+    let [w, x, y, z] = q;
+    let t = [
+        w * v[0] + y * v[2] - z * v[1],
+        w * v[1] + z * v[0] - x * v[2],
+        w * v[2] + x * v[1] - y * v[0],
+    ];
+    [
+        v[0] + 2.0 * (y * t[2] - z * t[1]),
+        v[1] + 2.0 * (z * t[0] - x * t[2]),
+        v[2] + 2.0 * (x * t[1] - y * t[0]),
+    ]
 }
 
 /// URDF roll-pitch-yaw (fixed axes x, y, z: R = Rz(yaw) Ry(pitch) Rx(roll)) to a quaternion.

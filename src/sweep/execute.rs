@@ -124,11 +124,15 @@ pub fn mappo_config(job: &Job) -> Result<MappoConfig> {
             });
         }
         Method::MappoShielded {
-            correction_penalty, ..
+            correction_penalty,
+            warm_refit_epochs,
+            ..
         } => {
+            let base = cfg.shield.clone().unwrap_or_default();
             cfg.shield = Some(ShieldConfig {
                 correction_penalty: *correction_penalty,
-                ..cfg.shield.clone().unwrap_or_default()
+                warm_refit_epochs: warm_refit_epochs.or(base.warm_refit_epochs),
+                ..base
             });
         }
         Method::Mappo => {}

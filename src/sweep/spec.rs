@@ -111,6 +111,10 @@ pub enum MethodSpec {
         /// ([`crate::safe::shield::training_filter_settings`]).
         #[serde(default)]
         filter: serde_json::Map<String, serde_json::Value>,
+        /// Warm-started refits of this many epochs
+        /// ([`crate::learn::ShieldConfig::warm_refit_epochs`]; default: refits from scratch).
+        #[serde(default)]
+        warm_refit_epochs: Option<usize>,
     },
 }
 
@@ -213,12 +217,16 @@ pub enum Method {
         /// their hash).
         #[serde(default, skip_serializing_if = "serde_json::Map::is_empty")]
         filter: serde_json::Map<String, serde_json::Value>,
+        /// Warm-started refits of this many epochs (absent for refits from scratch, so that
+        /// such jobs keep their hash).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        warm_refit_epochs: Option<usize>,
     },
 }
 
 impl Method {
     /// `mappo`, `mappo-lag25`, `mappo-shielded-b1` (with filter overrides
-    /// `mappo-shielded-b1-horizon=3`).
+    /// `mappo-shielded-b1-horizon=3`, with warm refits `mappo-shielded-b1-warm2`).
     pub fn label(&self) -> String {
         match self {
             Method::Mappo => "mappo".into(),
@@ -233,10 +241,14 @@ impl Method {
             Method::MappoShielded {
                 correction_penalty,
                 filter,
+                warm_refit_epochs,
             } => {
                 let mut l = format!("mappo-shielded-b{correction_penalty}");
                 for (k, v) in filter {
                     l += &format!("-{k}={v}");
+                }
+                if let Some(k) = warm_refit_epochs {
+                    l += &format!("-warm{k}");
                 }
                 l
             }
@@ -414,21 +426,30 @@ impl SweepSpec {
                     MethodSpec::MappoShielded {
                         correction_penalty,
                         filter,
+                        warm_refit_epochs,
                     } => vec![Method::MappoShielded {
                         correction_penalty: correction_penalty
                             .unwrap_or(crate::learn::ShieldConfig::default().correction_penalty),
                         filter: filter.clone(),
+                        warm_refit_epochs: *warm_refit_epochs,
                     }],
                 })
                 .collect();
             for m in &methods {
                 if let Method::MappoShielded {
-                    correction_penalty, ..
+                    correction_penalty,
+                    warm_refit_epochs,
+                    ..
                 } = m
                 {
                     if !(correction_penalty.is_finite() && *correction_penalty >= 0.0) {
                         return bad(format!(
                             "grids[{g}]: correction_penalty {correction_penalty} must be finite and ≥ 0"
+                        ));
+                    }
+                    if *warm_refit_epochs == Some(0) {
+                        return bad(format!(
+                            "grids[{g}]: warm_refit_epochs must be ≥ 1 (leave it out for refits from scratch)"
                         ));
                     }
                     crate::sweep::execute::training_filter(m)?;
@@ -527,6 +548,39 @@ mod tests {
                 .and_then(|s| s.plan())
                 .is_err()
         );
+    }
+
+    #[test]
+    fn warm_refits_are_a_shielded_method_of_their_own() {
+        let spec = SweepSpec::from_json(
+            r#"{"name": "w", "grids": [{"tasks": ["swimmer-2x1"], "seeds": [0], "steps": [100],
+            "methods": [{"kind": "mappo-shielded"},
+                        {"kind": "mappo-shielded", "warm_refit_epochs": 2}],
+            "eval": {"episodes": 1}}]}"#,
+        )
+        .unwrap();
+        let jobs = spec.plan().unwrap();
+        assert_eq!(jobs.len(), 2);
+        // Refits from scratch keep the job name (and hash) they had before the field existed.
+        assert_eq!(jobs[0].method.label(), "mappo-shielded-b1");
+        assert!(
+            !serde_json::to_string(&jobs[0].method)
+                .unwrap()
+                .contains("warm")
+        );
+        assert_eq!(jobs[1].method.label(), "mappo-shielded-b1-warm2");
+        let (scratch, warm) = (
+            crate::sweep::execute::mappo_config(&jobs[0]).unwrap(),
+            crate::sweep::execute::mappo_config(&jobs[1]).unwrap(),
+        );
+        assert_eq!(scratch.shield.unwrap().warm_refit_epochs, None);
+        assert_eq!(warm.shield.unwrap().warm_refit_epochs, Some(2));
+        // Zero epochs would be no refit at all: refused when the sweep is planned.
+        let zero = r#"{"name": "w", "grids": [{"tasks": ["swimmer-2x1"], "seeds": [0],
+            "steps": [100], "methods": [{"kind": "mappo-shielded", "warm_refit_epochs": 0}],
+            "eval": {"episodes": 1}}]}"#;
+        let err = SweepSpec::from_json(zero).unwrap_err();
+        assert!(err.to_string().contains("warm_refit_epochs"), "{err}");
     }
 
     #[test]

@@ -109,18 +109,21 @@ impl TreeLdl {
             }
         }
         for k in (0..n).rev() {
+            let ancestors = &tree.ancestors[k];
             let (head, tail) = self.rows.split_at_mut(tree.start[k]);
-            let row_k = &mut tail[..=tree.ancestors[k].len()];
+            let row_k = &mut tail[..=ancestors.len()];
             let dk = row_k[0];
             if dk.is_nan() || dk <= 0.0 {
                 return false;
             }
-            for (t, &i) in tree.ancestors(k).iter().enumerate() {
-                let tmp = row_k[1 + t] / dk;
-                // M(i, ·) −= M(k, ·) · tmp over i and its ancestors: row i against the rest
-                // of row k from position 1 + t.
-                let row_i = &mut head[tree.start[i]..=tree.start[i] + tree.ancestors[i].len()];
-                for (x, y) in row_i.iter_mut().zip(&row_k[1 + t..]) {
+            // One division per row: the multipliers are `M(k, i) · (1 / D_k)`.
+            let inv_dk = 1.0 / dk;
+            for (t, &i) in ancestors.iter().enumerate() {
+                let tmp = row_k[1 + t] * inv_dk;
+                // M(i, ·) −= M(k, ·) · tmp over i and its ancestors, which are k's past
+                // position t: row i against the rest of row k from position 1 + t.
+                let (src, row_i) = (&row_k[1 + t..], &mut head[tree.start[i]..]);
+                for (x, y) in row_i[..src.len()].iter_mut().zip(src) {
                     *x -= y * tmp;
                 }
                 row_k[1 + t] = tmp;
