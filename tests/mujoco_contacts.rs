@@ -1,6 +1,6 @@
 //! MuJoCo's constraint model on Rapier, piece by piece, against one full contact state per
 //! model recorded from mujoco 3.17.0 (`tests/data/mujoco_vectors_3.17.0.txt`, from
-//! `research/mujoco-contacts-verify/vectors.py`): inverse weights, contact geometry and frames,
+//! `tools/mujoco-contacts-verify/vectors.py`): inverse weights, contact geometry and frames,
 //! impedance, K/B, R, aref, the solved forces and accelerations, and the optimality conditions.
 #![allow(clippy::needless_range_loop)]
 

@@ -59,7 +59,7 @@ def captions(records):
             unrecorded += 1
             continue
         groups.setdefault((machine(m), m["version"], _day(m)), []).append(m["command"])
-    out = "".join(f"\n\nMeasured by {', '.join(f'`{c}`' for c in commands)} on {where}, deepsafempc {version}, {day}."
+    out = "".join(f"\n\nMeasured by {', '.join(f'`{c}`' for c in dict.fromkeys(commands))} on {where}, deepsafempc {version}, {day}."
                   for (where, version, day), commands in groups.items())
     if unrecorded:
         out += f"\n\n({unrecorded} of these JSON files predate the machine record: command and machine as the text says.)"

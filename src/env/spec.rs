@@ -1,5 +1,5 @@
 //! Task definitions: the Safety-Gymnasium multi-agent velocity tasks on the Gymnasium -v4 envs
-//! (`research/envs.md` §2–§6), each defined once as plain data.
+//! (Safety-Gymnasium's `safe_mujoco_multi.py` over Gymnasium-Robotics' MaMuJoCo 1.2.2), each defined once as plain data.
 //!
 //! Agents, observation graphs and actuators refer to joints by name and to generalized
 //! coordinates by MuJoCo index; both are resolved against the robot model when an environment

@@ -1,7 +1,7 @@
 //! MuJoCo 3.17's constraint model for these robots, independent of any engine: floor contacts
 //! of spheres and capsules with pyramidal friction cones, joint limits, soft-constraint
 //! impedance, reference acceleration and regulariser, and the convex problem over the
-//! accelerations that MuJoCo's Newton solver minimises (`research/mujoco-contacts.md`).
+//! accelerations that MuJoCo's Newton solver minimises (`docs/src/mujoco-contacts-spec.md`, "the spec" below).
 //!
 //! An engine supplies the smooth quantities (mass matrix, bias force, link poses, point
 //! Jacobians) through [`ContactKinematics`]; this module turns them into constraint rows

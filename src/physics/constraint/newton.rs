@@ -1,4 +1,4 @@
-//! MuJoCo's primal Newton solver for the constrained acceleration (spec §5–6;
+//! MuJoCo's primal Newton solver for the constrained acceleration (`docs/src/mujoco-contacts-spec.md` §5–6;
 //! `mj_solNewton`, `PrimalSearch`, `updateBracket`), written to reproduce its iterates, not only
 //! its limit: the same warm-start choice, termination tests and bracketing line search.
 //!

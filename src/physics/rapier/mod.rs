@@ -1,6 +1,6 @@
 //! The Rapier backend: a [`RobotModel`] as one reduced-coordinate multibody.
 //!
-//! Construction (measured against MuJoCo in `research/rapier-spike.md` and this crate's tests):
+//! Construction (measured against MuJoCo in this crate's tests):
 //! - a fixed world body, and the root link attached to it by one `GenericJoint` (planar: the
 //!   normal's translation and the two other rotations locked; free: nothing locked), then one
 //!   revolute multibody joint per hinge. Links fixed to their parent are fused into it.
