@@ -130,6 +130,13 @@ fn inconsistent_assets_name_file_and_element() {
             "unknown variant `round`",
         ),
         (
+            // The floor's normal is its quaternion's z axis: a non-unit one is refused.
+            "ant",
+            "ant.sim.json",
+            Box::new(|t: String| t.replacen("\"quat\": [\n   1.0,", "\"quat\": [\n   2.0,", 1)),
+            "floor.quat",
+        ),
+        (
             "half_cheetah",
             "half_cheetah.sim.json",
             Box::new(|t: String| t.replacen("\"type\": \"slide\"", "\"type\": \"prismatic\"", 1)),
@@ -234,4 +241,70 @@ fn unknown_tasks_are_rejected() {
         "walker-2x3".parse::<TaskId>(),
         Err(Error::UnknownTask(_))
     ));
+}
+
+#[test]
+fn a_planar_root_with_its_hinge_before_a_slide_is_refused_by_the_rapier_backend() {
+    // rootx and rooty's roles swapped: Rapier's joint would translate along unrotated axes where
+    // MuJoCo's joint loop rotates them, so the Rapier backend refuses the model, naming the dof
+    // (the model itself is valid MuJoCo, and loads).
+    let dir = broken_assets("half_cheetah.sim.json", |t| {
+        let x =
+            "\"name\": \"rootx\",\n    \"type\": \"slide\",\n    \"axis\": [\n     1.0,\n     0.0,";
+        let y =
+            "\"name\": \"rooty\",\n    \"type\": \"hinge\",\n    \"axis\": [\n     0.0,\n     1.0,";
+        assert!(
+            t.contains(x) && t.contains(y),
+            "the sidecar's layout changed"
+        );
+        t.replacen(
+            x,
+            "\"name\": \"rootx\",\n    \"type\": \"hinge\",\n    \"axis\": [\n     0.0,\n     1.0,",
+            1,
+        )
+        .replacen(
+            y,
+            "\"name\": \"rooty\",\n    \"type\": \"slide\",\n    \"axis\": [\n     1.0,\n     0.0,",
+            1,
+        )
+    });
+    let model =
+        std::sync::Arc::new(RobotModel::load_sidecar(dir.join("half_cheetah.sim.json")).unwrap());
+    let e = deepsafempc::physics::RapierBackend::new(
+        model,
+        &deepsafempc::physics::RapierSettings::default(),
+    )
+    .err()
+    .expect("refused")
+    .to_string();
+    assert!(
+        e.contains("root.dofs[1]") && e.contains("before its hinge"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_planar_slide_along_the_planes_normal_is_an_error_not_a_panic() {
+    let dir = broken_assets("half_cheetah.sim.json", |t| {
+        let x =
+            "\"name\": \"rootx\",\n    \"type\": \"slide\",\n    \"axis\": [\n     1.0,\n     0.0,";
+        assert!(t.contains(x), "the sidecar's layout changed");
+        t.replacen(
+            x,
+            "\"name\": \"rootx\",\n    \"type\": \"slide\",\n    \"axis\": [\n     0.0,\n     1.0,",
+            1,
+        )
+    });
+    // Refused when the model loads, or else when the Rapier backend is built from it.
+    let e = match RobotModel::load_sidecar(dir.join("half_cheetah.sim.json")) {
+        Err(e) => e.to_string(),
+        Ok(model) => deepsafempc::physics::RapierBackend::new(
+            std::sync::Arc::new(model),
+            &deepsafempc::physics::RapierSettings::default(),
+        )
+        .err()
+        .expect("refused")
+        .to_string(),
+    };
+    assert!(e.contains("rootx"), "{e}");
 }

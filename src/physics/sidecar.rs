@@ -491,6 +491,14 @@ impl Sidecar {
         {
             return Err(fault("floor", "pos, quat and size must be finite"));
         }
+        // The floor's normal is the quaternion's z axis, rotated as a unit quaternion rotates.
+        let norm = f.quat.iter().map(|x| x * x).sum::<f64>().sqrt();
+        if (norm - 1.0).abs() > 1e-9 {
+            return Err(fault(
+                "floor.quat",
+                format!("must be a unit quaternion (w, x, y, z); its norm is {norm}"),
+            ));
+        }
         for (name, g) in &self.geoms {
             check_contact(
                 &format!("geoms.{name}"),

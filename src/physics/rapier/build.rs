@@ -258,6 +258,17 @@ fn root_joint(mdl: &RobotModel) -> Result<(GenericJoint, Vec<RootAxis>)> {
                     locked |= *a;
                 }
             }
+            // Rapier's generic joint translates along the root frame's axes before it rotates,
+            // which is MuJoCo's joint loop only when the slides come first (as in every -v4
+            // model); refuse the other order rather than simulate two different robots.
+            let dofs = &mdl.root.dofs;
+            if let Some(i) = (1..dofs.len()).find(|&i| dofs[i].is_slide && !dofs[i - 1].is_slide) {
+                return Err(unsupported(
+                    mdl,
+                    format!("root.dofs[{i}] ('{}')", dofs[i].name),
+                    "the planar root's slides must come before its hinge",
+                ));
+            }
             // Rapier orders free DoFs: linear axes ascending, then the angular one.
             let free_lin: Vec<usize> = (0..3).filter(|&k| k != n).collect();
             let mut map = Vec::new();
@@ -278,10 +289,9 @@ fn root_joint(mdl: &RobotModel) -> Result<(GenericJoint, Vec<RootAxis>)> {
                     ));
                 }
                 if d.is_slide {
-                    let rank = free_lin
-                        .iter()
-                        .position(|&f| f == k)
-                        .expect("slide lies in the plane");
+                    let rank = free_lin.iter().position(|&f| f == k).ok_or_else(|| {
+                        unsupported(mdl, &el, "a planar root's slide must lie in its plane")
+                    })?;
                     map.push((k, rank, sign));
                 } else {
                     map.push((3 + k, 2, sign));
