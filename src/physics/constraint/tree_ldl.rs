@@ -8,10 +8,9 @@
 //! `M = Lᵀ D L` with `L` unit lower triangular; the storage is the dense row-major `nv × nv`
 //! lower triangle, read only at ancestor positions.
 
-/// Each dof's parent dof (`None` at the root of the tree), parents before children.
+/// The dofs as a tree (each dof's parent before it), kept as what the factorisation reads.
 #[derive(Debug, Clone, Default)]
 pub struct DofTree {
-    parent: Vec<Option<usize>>,
     /// Per dof, its proper ancestors nearest first (the sparsity pattern of its row).
     ancestors: Vec<Vec<usize>>,
     /// Start of each dof's row in the compressed storage of [`TreeLdl`], and its total size.
@@ -21,7 +20,7 @@ pub struct DofTree {
 
 impl DofTree {
     /// The tree of `parent[i]` (each `< i`); `None` if a parent does not precede its child.
-    pub fn new(parent: Vec<Option<usize>>) -> Option<Self> {
+    pub fn new(parent: &[Option<usize>]) -> Option<Self> {
         if parent
             .iter()
             .enumerate()
@@ -47,7 +46,6 @@ impl DofTree {
             size += 1 + chain.len();
         }
         Some(Self {
-            parent,
             ancestors,
             start,
             size,
@@ -56,17 +54,18 @@ impl DofTree {
 
     /// A chain: every dof the parent of the next (the dense pattern).
     pub fn chain(nv: usize) -> Self {
-        Self::new((0..nv).map(|i| i.checked_sub(1)).collect()).expect("a chain is ordered")
+        Self::new(&(0..nv).map(|i| i.checked_sub(1)).collect::<Vec<_>>())
+            .expect("a chain is ordered")
     }
 
     /// Number of dofs.
     pub fn len(&self) -> usize {
-        self.parent.len()
+        self.ancestors.len()
     }
 
     /// `true` for a model without dofs.
     pub fn is_empty(&self) -> bool {
-        self.parent.is_empty()
+        self.ancestors.is_empty()
     }
 
     /// Proper ancestors of dof `i`, nearest first.
@@ -169,7 +168,7 @@ mod tests {
 
     /// The mass matrix pattern of a root with two dofs carrying two one-dof branches.
     fn branched() -> (DofTree, Vec<f64>) {
-        let tree = DofTree::new(vec![None, Some(0), Some(1), Some(1), Some(3)]).unwrap();
+        let tree = DofTree::new(&[None, Some(0), Some(1), Some(1), Some(3)]).unwrap();
         // A = Bᵀ B + I restricted to the pattern is not SPD in general; build SPD on the
         // pattern as Lᵀ D L from a chosen L instead.
         let n = 5;
@@ -234,6 +233,6 @@ mod tests {
         assert!(!TreeLdl::default().factor(&tree, &a));
         a[0] = f64::NAN;
         assert!(!TreeLdl::default().factor(&tree, &a));
-        assert!(DofTree::new(vec![Some(1), None]).is_none());
+        assert!(DofTree::new(&[Some(1), None]).is_none());
     }
 }

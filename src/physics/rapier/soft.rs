@@ -96,7 +96,7 @@ pub(super) struct SoftEngine {
     mass_ldl: TreeLdl,
     /// `M + h·D` for the Euler step's implicit damping.
     mass_damped: Vec<f64>,
-    /// Per-dof motion subspace at the CRB reference point and the force `I_c S` it induces.
+    /// Per dof, its motion `S = (v, ω)` at the CRB reference point (the mass matrix's inputs).
     crb_motion: Vec<[f64; 6]>,
     /// Composite inertias (mass, first moment, rotational inertia about the reference point).
     composite: Vec<(f64, Vec3, [[f64; 3]; 3])>,

@@ -161,7 +161,7 @@ impl KinematicTree {
             parent[body.qvel_index] = last_dof[body.parent];
             last_dof[i + 1] = Some(body.qvel_index);
         }
-        let dofs = DofTree::new(parent)
+        let dofs = DofTree::new(&parent)
             .ok_or_else(|| tree_error(model, "hinges are not in parent-first qvel order".into()))?;
         Ok(Self {
             root,
