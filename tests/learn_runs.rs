@@ -288,8 +288,9 @@ fn a_short_training_run_increases_the_return() {
 
 #[test]
 fn a_run_is_independent_of_the_learner_thread_count() {
-    // The update runs each network's mini-batch steps as a chain on its own worker; with a cost
-    // critic (four chains) the weights and every metric must be those of one thread.
+    // The rollout runs each env on a worker of its own and the update each network's mini-batch
+    // steps as a chain on its own; with a cost critic (four chains) the weights and every metric
+    // must be those of one thread.
     let run_on = |threads: usize| {
         let dir = tmp(&format!("threads{threads}"));
         let cfg = MappoConfig {

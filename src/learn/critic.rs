@@ -5,7 +5,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::loss::{CriticBatch, value_loss};
-use super::nets::{CriticNet, Dev, build_critic, mlp_forward};
+use super::nets::{CriticNet, Dev, build_critic};
 use super::normalize::ValueNorm;
 use super::params::{Adam, apply_gradients, param_count};
 use crate::error::{Error, Result};
@@ -38,22 +38,6 @@ impl<const S: usize> ValueHead<S> {
             },
             name,
         }
-    }
-
-    /// Raw outputs (the normalised space when `value_norm`) and denormalised values.
-    pub fn values(&self, dev: &Dev, input: &[f32], value_norm: bool) -> (Vec<f32>, Vec<f64>) {
-        let out = mlp_forward(dev, &self.net, input.to_vec());
-        let den = out
-            .iter()
-            .map(|&v| {
-                if value_norm {
-                    self.state.norm.denormalize(v as f64)
-                } else {
-                    v as f64
-                }
-            })
-            .collect();
-        (out, den)
     }
 
     /// Regression targets for the returns: normalised after updating the normaliser with them

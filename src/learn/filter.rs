@@ -23,17 +23,23 @@ pub struct FilterDecision {
     pub predicted_unsafe: bool,
 }
 
-/// A filter over `n` parallel environments.
+/// The filter of one environment: the trainer runs each env's rollout on a worker of its own
+/// and calls its filter from there.
+pub trait EnvFilter: Send {
+    /// The env starts a new episode (its budget and warm start reset).
+    fn reset(&mut self);
+    /// The decision for the env in state `state` proposing the joint action `proposed`.
+    /// Before a model is set the filter passes actions through.
+    fn decide(&mut self, state: &[f64], proposed: &[f64]) -> Result<FilterDecision>;
+    /// The env's last step cost `cost` (what the episode's budget pays).
+    fn record_cost(&mut self, cost: f64);
+}
+
+/// The filters of a run's `n` parallel environments.
 pub trait ActionFilter: Send {
-    /// Env `env` starts a new episode (its budget and warm start reset).
-    fn reset(&mut self, env: usize);
-    /// One decision per env, for env `e` in state `states[e]` proposing `proposed[e]` (solved in
-    /// parallel where the filter can). Before a model is set the filter passes actions through.
-    fn filter(&mut self, states: &[Vec<f64>], proposed: &[Vec<f64>])
-    -> Result<Vec<FilterDecision>>;
-    /// Env `env`'s last step cost `cost` (what the episode's budget pays).
-    fn record_cost(&mut self, env: usize, cost: f64);
-    /// The dynamics model to plan with from now on.
+    /// One filter per env, in env order (the trainer checks there are `n_envs`).
+    fn envs(&mut self) -> Vec<&mut dyn EnvFilter>;
+    /// The dynamics model every env's filter plans with from now on.
     fn set_model(&mut self, model: &Predictor) -> Result<()>;
     /// Everything about the filter that changes a run's numbers (recorded in `run.json`).
     fn describe(&self) -> serde_json::Value;

@@ -15,6 +15,7 @@ pub mod checkpoint;
 pub mod config;
 pub(crate) mod critic;
 pub mod eval;
+pub(crate) mod fast_tanh;
 pub mod filter;
 pub(crate) mod gae;
 pub mod lagrange;
@@ -36,7 +37,7 @@ pub mod transitions;
 
 pub use config::{CreditedAction, LagrangianConfig, MappoConfig, PidGains, ShieldConfig, StdParam};
 pub use eval::EvalReport;
-pub use filter::{ActionFilter, FilterDecision};
+pub use filter::{ActionFilter, EnvFilter, FilterDecision};
 pub use policy::{JointPolicy, load_policy};
 pub use predictor::Predictor;
 pub use predictor_eval::{PredictorEval, evaluate_predictor};

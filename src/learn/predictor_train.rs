@@ -3,13 +3,14 @@
 
 use std::time::Instant;
 
-use dfdx::nn::modules::{Linear, Tanh};
+use dfdx::nn::modules::Linear;
 use dfdx::prelude::*;
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use super::fast_tanh::FastTanh;
 use super::nets::{Dev, caching_device, orthogonal};
 use super::params::{Adam, apply_gradients, read_params, write_params};
 use super::predictor::{DenseLayer, PREDICTOR_HIDDEN as H, Predictor, features};
@@ -136,8 +137,8 @@ struct Summary<'a> {
 }
 
 type PredNet<const I: usize, const O: usize> = (
-    (Linear<I, H, f32, Dev>, Tanh),
-    (Linear<H, H, f32, Dev>, Tanh),
+    (Linear<I, H, f32, Dev>, FastTanh),
+    (Linear<H, H, f32, Dev>, FastTanh),
     Linear<H, O, f32, Dev>,
 );
 
@@ -495,8 +496,8 @@ fn train_typed<const I: usize, const O: usize>(
         None => {
             let tanh_gain = 5.0 / 3.0;
             (
-                (linear(&dev, tanh_gain, &mut rng), Tanh),
-                (linear(&dev, tanh_gain, &mut rng), Tanh),
+                (linear(&dev, tanh_gain, &mut rng), FastTanh),
+                (linear(&dev, tanh_gain, &mut rng), FastTanh),
                 linear(&dev, 1.0, &mut rng),
             )
         }
@@ -591,8 +592,8 @@ fn warm_net<const I: usize, const O: usize>(
         ));
     }
     Ok((
-        (linear_from(dev, &layers[0]), Tanh),
-        (linear_from(dev, &layers[1]), Tanh),
+        (linear_from(dev, &layers[0]), FastTanh),
+        (linear_from(dev, &layers[1]), FastTanh),
         linear_from(dev, &layers[2]),
     ))
 }

@@ -9,35 +9,32 @@
 use std::time::Instant;
 
 use dfdx::tensor::Cache;
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
 use super::chains::ChainWorkers;
-use super::config::{CreditedAction, MappoConfig};
+use super::config::MappoConfig;
 use super::critic::{ValueHead, ValueHeadState};
-use super::filter::{ActionFilter, FilterDecision};
+use super::filter::ActionFilter;
 use super::gae::{gae, standardize};
 use super::lagrange::LagrangeMultiplier;
-use super::nets::{
-    ActorNet, Dev, build_actor, caching_device, gaussian_log_prob, log_std_values, mlp_forward,
-};
+use super::nets::{ActorNet, Dev, build_actor, caching_device, log_std_values};
 use super::normalize::RunningMeanStd;
 use super::params::{Adam, param_count};
 use super::predictor::Predictor;
 use super::predictor_train::train_predictor_from;
-use super::rollout_buffer::{RolloutBuffer, ValueTrace};
-use super::transitions::{Transition, TransitionBuffer};
-use crate::env::obs::safepo_shared_obs;
+use super::rollout_buffer::RolloutBuffer;
+use super::transitions::TransitionBuffer;
 use crate::env::{EnvConfig, VecEnv};
 use crate::error::{Error, Result};
 
+mod collect;
 mod update;
 use update::UpdateSums;
 
 /// Statistics of one finished episode.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeStats {
     /// Undiscounted sum of the env's reward (before any training penalty); `return` in JSON.
     #[serde(rename = "return")]
@@ -178,44 +175,6 @@ pub struct Trainer<const O: usize, const A: usize, const S: usize> {
     workers: ChainWorkers,
 }
 
-/// A correction smaller than this is no intervention (the filter's pass-through rounding).
-const INTERVENED: f64 = 1e-9;
-
-/// One rollout step's draws from the actors, per agent (rows of `A`, of 1, of `A`, and the
-/// actor's `A` log-standard deviations).
-struct Sampled {
-    actions: Vec<Vec<f32>>,
-    log_probs: Vec<Vec<f32>>,
-    means: Vec<Vec<f32>>,
-    log_stds: Vec<Vec<f64>>,
-}
-
-/// The rollout's running state besides the buffer: current inputs per env, the open episodes'
-/// sums, raw inputs for the normalisers, and the cut steps to bootstrap.
-struct Collection {
-    raw_obs: Vec<Vec<Vec<f64>>>,
-    raw_state: Vec<Vec<f64>>,
-    open: Vec<EpisodeStats>,
-    raw_obs_log: Vec<Vec<f64>>,
-    raw_critic_log: Vec<f64>,
-    /// (row, normalised critic input) of steps cut by a time limit or the rollout's end.
-    bootstrap: Vec<(usize, Vec<f32>)>,
-    buffer: RolloutBuffer,
-    /// The velocity buffer D records (looked up once per rollout, not per step).
-    cost_kind: crate::env::spec::CostVelocity,
-    filter: FilterTally,
-}
-
-/// The filter's figures over a rollout.
-#[derive(Default)]
-struct FilterTally {
-    steps: usize,
-    interventions: usize,
-    correction_sum: f64,
-    predicted_unsafe: usize,
-    seconds: f64,
-}
-
 /// Advantages and critic regression targets of one rollout.
 struct Targets {
     advantages: Vec<f32>,
@@ -312,6 +271,14 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
             return Err(Error::Config(
                 "a training filter needs MappoConfig.shield".into(),
             ));
+        }
+        let mut filter = filter;
+        let envs = filter.envs().len();
+        if envs != self.cfg.n_envs {
+            return Err(Error::Config(format!(
+                "the training filter has {envs} env filters for {} envs",
+                self.cfg.n_envs
+            )));
         }
         self.filter = Some(filter);
         self.push_model_to_filter()
@@ -417,18 +384,13 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
         }
     }
 
-    fn normalized_rows(&self, norm: &RunningMeanStd, rows: &mut [f64]) -> Vec<f32> {
-        if self.cfg.normalize_inputs {
-            norm.normalize(rows);
-        }
-        rows.iter().map(|&x| x as f32).collect()
-    }
-
     /// Runs one iteration (rollout + update) and returns its metrics.
     pub fn iterate(&mut self) -> Result<IterationMetrics> {
         let start = Instant::now();
         let time_predictor = self.maybe_refit()?;
-        let (rollout, tally) = self.collect()?;
+        let collected = self.collect()?;
+        self.update_input_normalizers(&collected);
+        let (rollout, tally) = (collected.buffer, collected.filter);
         let learn_start = Instant::now();
         let mut metrics = self.update(&rollout)?;
         let n_steps = self.cfg.steps_per_iteration() as u64;
@@ -465,317 +427,6 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
             d.empty_cache();
         }
         Ok(metrics)
-    }
-
-    /// Samples from every actor: per agent, rows of `A` actions, rows of 1 log-probability and
-    /// the rows of `A` means they were drawn around, with the log-std they were drawn with.
-    fn act(&mut self, obs: &[Vec<f32>]) -> Sampled {
-        let n = obs[0].len() / O;
-        let mut actions = Vec::with_capacity(self.n_agents);
-        let mut log_probs = Vec::with_capacity(self.n_agents);
-        let mut means = Vec::with_capacity(self.n_agents);
-        let mut log_stds = Vec::with_capacity(self.n_agents);
-        for (a, actor) in self.actors.iter().enumerate() {
-            let mean = mlp_forward(&self.dev, &actor.0, obs[a].clone());
-            let log_std = log_std_values(self.cfg.std, &actor.1.as_vec());
-            let mut act = Vec::with_capacity(n * A);
-            let mut lp = Vec::with_capacity(n);
-            for row in mean.chunks_exact(A) {
-                let m: Vec<f64> = row.iter().map(|&x| x as f64).collect();
-                let s: Vec<f64> = m
-                    .iter()
-                    .zip(&log_std)
-                    .map(|(m, ls)| {
-                        let eps: f64 = self.rng.sample(StandardNormal);
-                        // Stored in f32 and re-evaluated in f32 by the loss: round first so the
-                        // first epoch's ratio is 1 up to f32 arithmetic.
-                        (m + ls.exp() * eps) as f32 as f64
-                    })
-                    .collect();
-                lp.push(gaussian_log_prob(&s, &m, &log_std) as f32);
-                act.extend(s.iter().map(|&x| x as f32));
-            }
-            actions.push(act);
-            log_probs.push(lp);
-            means.push(mean);
-            log_stds.push(log_std);
-        }
-        Sampled {
-            actions,
-            log_probs,
-            means,
-            log_stds,
-        }
-    }
-
-    /// With [`CreditedAction::Applied`]: on each env step the filter corrected, the stored
-    /// action becomes the applied one (rounded to f32, as the loss re-evaluates it) and its
-    /// log-probability the sampling policy's density there.
-    fn credit_applied(&self, sampled: &mut Sampled, decisions: &[FilterDecision]) {
-        let credited = self.cfg.shield.as_ref().map(|s| s.credited_action);
-        if credited != Some(CreditedAction::Applied) {
-            return;
-        }
-        for (e, d) in decisions.iter().enumerate() {
-            if d.intervention <= INTERVENED {
-                continue;
-            }
-            for a in 0..self.n_agents {
-                let rows = e * A..(e + 1) * A;
-                let m: Vec<f64> = sampled.means[a][rows.clone()]
-                    .iter()
-                    .map(|&x| x as f64)
-                    .collect();
-                let applied: Vec<f64> = d.applied[a * A..(a + 1) * A]
-                    .iter()
-                    .map(|&x| x as f32 as f64)
-                    .collect();
-                sampled.log_probs[a][e] =
-                    gaussian_log_prob(&applied, &m, &sampled.log_stds[a]) as f32;
-                sampled.actions[a][rows]
-                    .iter_mut()
-                    .zip(&applied)
-                    .for_each(|(s, &x)| *s = x as f32);
-            }
-        }
-    }
-
-    /// Collects `rollout_steps` joint steps on each env, resetting all envs first.
-    fn collect(&mut self) -> Result<(RolloutBuffer, FilterTally)> {
-        let (n, t_max) = (self.cfg.n_envs, self.cfg.rollout_steps);
-        let total = n * t_max;
-        // Iteration k uses env seeds seed·1e6 + k·n·1000 + 1000·i: distinct across iterations and
-        // envs, fixed by the run seed.
-        let iter_seed = self
-            .progress
-            .seed
-            .wrapping_mul(1_000_003)
-            .wrapping_add((self.progress.iteration * n * 1000) as u64);
-        let resets = self.venv.reset(iter_seed);
-        let mut c = Collection {
-            raw_obs: resets.iter().map(|r| r.obs.clone()).collect(),
-            raw_state: resets.iter().map(|r| r.state.clone()).collect(),
-            open: vec![
-                EpisodeStats {
-                    ret: 0.0,
-                    cost: 0.0,
-                    length: 0
-                };
-                n
-            ],
-            raw_obs_log: vec![Vec::with_capacity(total * O); self.n_agents],
-            raw_critic_log: Vec::with_capacity(total * S),
-            bootstrap: Vec::new(),
-            buffer: RolloutBuffer::new(self.n_agents, total, [O, A, S], self.cost_critic.is_some()),
-            cost_kind: self.env_config.task.spec().cost_velocity,
-            filter: FilterTally::default(),
-        };
-        if let Some(f) = self.filter.as_mut() {
-            (0..n).for_each(|e| f.reset(e));
-        }
-        for t in 0..t_max {
-            self.rollout_step(t, &mut c)?;
-        }
-        c.buffer.link_successors(n);
-        self.bootstrap_cut_episodes(&mut c);
-        self.update_input_normalizers(&c);
-        Ok((c.buffer, c.filter))
-    }
-
-    /// Step `t` on every env: inputs, actions, values, physics, bookkeeping.
-    fn rollout_step(&mut self, t: usize, c: &mut Collection) -> Result<()> {
-        let n = self.cfg.n_envs;
-        let inf = Instant::now();
-        let mut obs_in = Vec::with_capacity(self.n_agents);
-        for a in 0..self.n_agents {
-            let mut rows: Vec<f64> = c
-                .raw_obs
-                .iter()
-                .flat_map(|o| o[a].iter().copied())
-                .collect();
-            c.raw_obs_log[a].extend_from_slice(&rows);
-            obs_in.push(self.normalized_rows(&self.obs_norm[a], &mut rows));
-        }
-        let mut crows: Vec<f64> = c
-            .raw_state
-            .iter()
-            .flat_map(|s| safepo_shared_obs(s))
-            .collect();
-        c.raw_critic_log.extend_from_slice(&crows);
-        let critic_in = self.normalized_rows(&self.state_norm, &mut crows);
-        let mut sampled = self.act(&obs_in);
-        let vn = self.cfg.value_norm;
-        let record = |head: &ValueHead<S>, trace: &mut ValueTrace| {
-            let (raw, den) = head.values(&self.dev, &critic_in, vn);
-            trace.raw.extend(raw);
-            trace.values.extend(den);
-        };
-        record(&self.critic, &mut c.buffer.reward_values);
-        if let (Some(cc), Some(trace)) = (&self.cost_critic, c.buffer.cost_values.as_mut()) {
-            record(cc, trace);
-        }
-        c.buffer.time_inference += inf.elapsed().as_secs_f64();
-
-        let env_actions: Vec<Vec<Vec<f64>>> = (0..n)
-            .map(|e| {
-                (0..self.n_agents)
-                    .map(|a| {
-                        sampled.actions[a][e * A..(e + 1) * A]
-                            .iter()
-                            .map(|&x| x as f64)
-                            .collect()
-                    })
-                    .collect()
-            })
-            .collect();
-        let (env_actions, decisions) = self.apply_filter(env_actions, c)?;
-        let phys = Instant::now();
-        let steps = self.venv.step(&env_actions)?;
-        c.buffer.time_physics += phys.elapsed().as_secs_f64();
-        if let Some(d) = &decisions {
-            self.credit_applied(&mut sampled, d);
-        }
-        for (e, vs) in steps.iter().enumerate() {
-            let penalty = match (&decisions, &self.cfg.shield) {
-                (Some(d), Some(sh)) => sh.correction_penalty * d[e].intervention.powi(2),
-                _ => 0.0,
-            };
-            self.record_env_step(t, e, vs, &env_actions[e], penalty, c)?;
-        }
-        for (a, obs) in obs_in.iter().enumerate() {
-            c.buffer.obs[a].extend_from_slice(obs);
-            c.buffer.actions[a].extend_from_slice(&sampled.actions[a]);
-            c.buffer.log_probs[a].extend_from_slice(&sampled.log_probs[a]);
-        }
-        c.buffer.critic_in.extend_from_slice(&critic_in);
-        Ok(())
-    }
-
-    /// With a filter: the actions it executes in place of the sampled ones, and its decisions.
-    #[allow(clippy::type_complexity)]
-    fn apply_filter(
-        &mut self,
-        sampled: Vec<Vec<Vec<f64>>>,
-        c: &mut Collection,
-    ) -> Result<(Vec<Vec<Vec<f64>>>, Option<Vec<FilterDecision>>)> {
-        let Some(filter) = self.filter.as_mut() else {
-            return Ok((sampled, None));
-        };
-        let start = Instant::now();
-        let proposed: Vec<Vec<f64>> = sampled.iter().map(|a| a.concat()).collect();
-        let decisions = filter.filter(&c.raw_state, &proposed)?;
-        let applied = decisions
-            .iter()
-            .map(|d| d.applied.chunks(A).map(<[f64]>::to_vec).collect())
-            .collect();
-        let tally = &mut c.filter;
-        for d in &decisions {
-            tally.steps += 1;
-            tally.interventions += usize::from(d.intervention > INTERVENED);
-            tally.correction_sum += d.intervention;
-            tally.predicted_unsafe += usize::from(d.predicted_unsafe);
-        }
-        tally.seconds += start.elapsed().as_secs_f64();
-        Ok((applied, Some(decisions)))
-    }
-
-    /// Books env `e`'s step `t`: reward (less the filter's correction `penalty`, for the learner
-    /// only) and cost, episode sums, buffer D, episode ends and the next inputs.
-    fn record_env_step(
-        &mut self,
-        t: usize,
-        e: usize,
-        vs: &crate::env::vec_env::VecStep,
-        action: &[Vec<f64>],
-        penalty: f64,
-        c: &mut Collection,
-    ) -> Result<()> {
-        let s = &vs.step;
-        if !(s.reward.is_finite() && s.cost.is_finite()) {
-            return Err(Error::Diverged(format!(
-                "env {e} returned a non-finite reward or cost at step {t}"
-            )));
-        }
-        if let Some(f) = self.filter.as_mut() {
-            f.record_cost(e, s.cost);
-            if s.done() {
-                f.reset(e);
-            }
-        }
-        let b = &mut c.buffer;
-        b.rewards.push(s.reward - penalty);
-        b.costs.push(s.cost);
-        let ep = &mut c.open[e];
-        (ep.ret, ep.cost, ep.length) = (ep.ret + s.reward, ep.cost + s.cost, ep.length + 1);
-        // A diverged step was undone by the env: not a transition of the dynamics.
-        if self.transitions.capacity > 0 && !s.end.is_diverged() {
-            self.transitions.push(Transition::from_step(
-                &c.raw_state[e],
-                action.concat(),
-                s,
-                c.cost_kind,
-            ));
-        }
-        let end = s.done() || t + 1 == self.cfg.rollout_steps;
-        b.episode_end.push(end);
-        if end && !s.end.is_terminated() {
-            let mut row = safepo_shared_obs(&s.state);
-            let input = self.normalized_rows(&self.state_norm, &mut row);
-            c.bootstrap.push((t * self.cfg.n_envs + e, input));
-        }
-        if s.done() {
-            b.episodes.push(*ep);
-            *ep = EpisodeStats {
-                ret: 0.0,
-                cost: 0.0,
-                length: 0,
-            };
-        }
-        let next = vs.next_episode.as_ref();
-        c.raw_obs[e] = next.map_or(&s.obs, |r| &r.obs).clone();
-        c.raw_state[e] = next.map_or(&s.state, |r| &r.state).clone();
-        Ok(())
-    }
-
-    /// The critics' values of the states where episodes were cut (not terminated).
-    fn bootstrap_cut_episodes(&self, c: &mut Collection) {
-        if c.bootstrap.is_empty() {
-            return;
-        }
-        let inf = Instant::now();
-        let input: Vec<f32> = c
-            .bootstrap
-            .iter()
-            .flat_map(|(_, x)| x.iter().copied())
-            .collect();
-        let vn = self.cfg.value_norm;
-        let heads = std::iter::once((&self.critic, &mut c.buffer.reward_values));
-        let cost = self.cost_critic.as_ref().zip(c.buffer.cost_values.as_mut());
-        for (head, trace) in heads.chain(cost) {
-            let (_, v) = head.values(&self.dev, &input, vn);
-            for ((i, _), v) in c.bootstrap.iter().zip(v) {
-                trace.next_values[*i] = v;
-            }
-        }
-        c.buffer.time_inference += inf.elapsed().as_secs_f64();
-    }
-
-    /// The observation and critic-input normalisers learn from this rollout's raw inputs.
-    fn update_input_normalizers(&mut self, c: &Collection) {
-        if !self.cfg.normalize_inputs {
-            return;
-        }
-        for ((norm, log), count) in self
-            .obs_norm
-            .iter_mut()
-            .zip(&c.raw_obs_log)
-            .zip(&mut self.progress.obs_norm_count)
-        {
-            norm.update(log);
-            *count = norm.count;
-        }
-        self.state_norm.update(&c.raw_critic_log);
-        self.progress.state_norm_count = self.state_norm.count;
     }
 
     /// GAE advantages (standardised; penalised by λ for MAPPO-Lagrangian after λ's step) and

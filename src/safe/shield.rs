@@ -458,7 +458,7 @@ impl VecShield {
 }
 
 /// The filters of `train --shield`'s envs: a [`learn::ActionFilter`] planning on the run's
-/// online predictor, one [`SafetyFilter`] per env, solved in parallel. The plan is continued
+/// online predictor, one [`SafetyFilter`] per env (each called from its env's rollout worker). The plan is continued
 /// over the horizon by holding the proposed action (the trainer's actors are not called inside
 /// the MPC: that keeps the filter cheap enough to train through).
 pub struct TrainingShield {
@@ -488,43 +488,31 @@ impl TrainingShield {
     }
 }
 
+impl learn::EnvFilter for SafetyFilter {
+    fn reset(&mut self) {
+        SafetyFilter::reset(self);
+    }
+
+    fn decide(&mut self, state: &[f64], proposed: &[f64]) -> Result<FilterDecision> {
+        let d = SafetyFilter::decide(self, state, proposed, None)?;
+        Ok(FilterDecision {
+            predicted_unsafe: d.predicted_unsafe(),
+            applied: d.applied,
+            intervention: d.intervention,
+        })
+    }
+
+    fn record_cost(&mut self, cost: f64) {
+        SafetyFilter::record_cost(self, cost);
+    }
+}
+
 impl learn::ActionFilter for TrainingShield {
-    fn reset(&mut self, env: usize) {
-        if let Some(f) = self.filters.get_mut(env) {
-            f.reset();
-        }
-    }
-
-    fn filter(
-        &mut self,
-        states: &[Vec<f64>],
-        proposed: &[Vec<f64>],
-    ) -> Result<Vec<FilterDecision>> {
-        if states.len() != self.filters.len() || proposed.len() != self.filters.len() {
-            return Err(Error::ActionLength {
-                who: "the training shield".into(),
-                got: proposed.len().min(states.len()),
-                expected: self.filters.len(),
-            });
-        }
+    fn envs(&mut self) -> Vec<&mut dyn learn::EnvFilter> {
         self.filters
-            .par_iter_mut()
-            .zip(states.par_iter().zip(proposed.par_iter()))
-            .map(|(f, (s, a))| {
-                let d = f.decide(s, a, None)?;
-                Ok(FilterDecision {
-                    predicted_unsafe: d.predicted_unsafe(),
-                    applied: d.applied,
-                    intervention: d.intervention,
-                })
-            })
+            .iter_mut()
+            .map(|f| f as &mut dyn learn::EnvFilter)
             .collect()
-    }
-
-    fn record_cost(&mut self, env: usize, cost: f64) {
-        if let Some(f) = self.filters.get_mut(env) {
-            f.record_cost(cost);
-        }
     }
 
     fn set_model(&mut self, model: &Predictor) -> Result<()> {
