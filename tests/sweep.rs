@@ -354,3 +354,79 @@ fn every_shipped_spec_plans() {
     }
     assert!(specs >= 5, "only {specs} specs in {}", dir.display());
 }
+
+#[test]
+fn a_finished_job_whose_evaluations_change_keeps_its_training_and_evaluates_its_snapshots() {
+    let dir = scratch("evals");
+    let write = |name: &str, eval: &str| {
+        let p = dir.join(name);
+        std::fs::write(
+            &p,
+            format!(
+                r#"{{"name": "e", "grids": [{{"tasks": ["swimmer-2x1"], "seeds": [2], "steps": [600],
+                "methods": [{{"kind": "mappo"}}],
+                "config": {{"n_envs": 2, "rollout_steps": 100, "epochs": 1, "minibatches": 2,
+                            "transitions_cap": 0, "snapshot_every": 1}},
+                "eval": {eval}}}]}}"#
+            ),
+        )
+        .unwrap();
+        p
+    };
+    let first = write("first.json", r#"{"episodes": 1, "seed": 10000}"#);
+    let second = write(
+        "second.json",
+        r#"{"episodes": 1, "seed": 10000, "snapshots": true}"#,
+    );
+    let out = dir.join("out");
+    ok(bin()
+        .args(["sweep", "run"])
+        .arg(&first)
+        .arg("--out")
+        .arg(&out));
+    let plan = |spec: &Path| -> serde_json::Value {
+        serde_json::from_str(&ok(bin()
+            .args(["sweep", "plan", "--json"])
+            .arg(spec)
+            .arg("--out")
+            .arg(&out)))
+        .unwrap()
+    };
+    let (a, b) = (plan(&first), plan(&second));
+    assert_eq!(
+        a[0]["folder"], b[0]["folder"],
+        "evaluations do not name the folder"
+    );
+    assert_eq!(a[0]["state"], "done");
+    assert_eq!(b[0]["state"], "evaluations changed");
+    let job = out.join("jobs").join(b[0]["folder"].as_str().unwrap());
+    let read = |name: &str| std::fs::read(job.join(name)).unwrap();
+    let (checkpoint, result_a) = (read("train/checkpoint.safetensors"), read("result.json"));
+    ok(bin()
+        .args(["sweep", "run"])
+        .arg(&second)
+        .arg("--out")
+        .arg(&out));
+    assert_eq!(
+        read("train/checkpoint.safetensors"),
+        checkpoint,
+        "the training ran again"
+    );
+    let (ra, rb): (serde_json::Value, serde_json::Value) = (
+        serde_json::from_slice(&result_a).unwrap(),
+        serde_json::from_slice(&read("result.json")).unwrap(),
+    );
+    assert_eq!(ra["evals"], rb["evals"], "the evaluation it had is kept");
+    // One snapshot per iteration (3 × 200 env steps); the last is the final policy.
+    let snaps = rb["snapshot_evals"].as_array().unwrap();
+    let steps: Vec<u64> = snaps
+        .iter()
+        .map(|s| s["env_steps"].as_u64().unwrap())
+        .collect();
+    assert_eq!(steps, vec![200, 400, 600]);
+    assert_eq!(
+        snaps[2]["eval"], rb["evals"][0],
+        "the last snapshot is the trained policy"
+    );
+    assert_eq!(plan(&second)[0]["state"], "done");
+}

@@ -144,9 +144,19 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
     }
 }
 
-fn state(dir: &Path) -> &'static str {
-    if dir.join(RESULT_FILE).is_file() {
-        "done"
+/// `done` (its result holds this job's evaluations), `evaluations changed` (a result of
+/// other evaluations: `sweep run` keeps the training and runs the new ones), `started` or
+/// `pending`.
+fn state(dir: &Path, job: &deepsafempc::sweep::Job) -> &'static str {
+    let result = std::fs::read_to_string(dir.join(RESULT_FILE))
+        .ok()
+        .and_then(|t| serde_json::from_str::<deepsafempc::sweep::JobResult>(&t).ok());
+    if let Some(r) = result {
+        if r.job == *job {
+            "done"
+        } else {
+            "evaluations changed"
+        }
     } else if dir.join("train").is_dir() {
         "started"
     } else {
@@ -161,7 +171,7 @@ fn plan(a: PlanArgs) -> anyhow::Result<()> {
         let rows: Vec<serde_json::Value> = jobs
             .iter()
             .enumerate()
-            .map(|(i, j)| serde_json::json!({"index": i, "folder": j.folder(), "state": state(&job_dir(&out, j)), "job": j}))
+            .map(|(i, j)| serde_json::json!({"index": i, "folder": j.folder(), "state": state(&job_dir(&out, j), j), "job": j}))
             .collect();
         println!("{}", serde_json::to_string_pretty(&rows)?);
         return Ok(());
@@ -179,7 +189,7 @@ fn plan(a: PlanArgs) -> anyhow::Result<()> {
             j.steps,
             j.backend,
             evals.join(", "),
-            state(&job_dir(&out, j)),
+            state(&job_dir(&out, j), j),
             j.folder()
         );
     }
@@ -227,7 +237,7 @@ fn run_local(a: RunArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&logs)?;
     let exe = std::env::current_exe()?;
     let todo: Vec<usize> = (0..jobs.len())
-        .filter(|&i| state(&job_dir(&out, &jobs[i])) != "done")
+        .filter(|&i| state(&job_dir(&out, &jobs[i]), &jobs[i]) != "done")
         .collect();
     let bar = Progress::new(jobs.len() as u64, "jobs", false);
     let mut done = jobs.len() - todo.len();

@@ -99,6 +99,14 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
             "progress",
             serde_json::to_string(&self.progress).expect("progress serialises"),
         );
+        // The policy first: a kill between the two renames leaves a policy at least as new as
+        // the checkpoint, and resuming from that checkpoint rewrites both.
+        self.save_policy(dir)?;
+        w.write_atomic(&dir.join(CHECKPOINT_FILE))
+    }
+
+    /// Writes the policy file (the actors and their input normalisers) into `dir`.
+    pub fn save_policy(&self, dir: &Path) -> Result<()> {
         let mut p = TensorFileWriter::default();
         write_policy_part(
             &mut p,
@@ -110,10 +118,7 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
         p.meta("format", POLICY_FORMAT);
         p.meta("iteration", self.progress.iteration.to_string());
         p.meta("env_steps", self.progress.env_steps.to_string());
-        // The policy first: a kill between the two renames leaves a policy at least as new as
-        // the checkpoint, and resuming from that checkpoint rewrites both.
-        p.write_atomic(&dir.join(POLICY_FILE))?;
-        w.write_atomic(&dir.join(CHECKPOINT_FILE))
+        p.write_atomic(&dir.join(POLICY_FILE))
     }
 
     /// Restores everything `save` wrote. The trainer must have been built with the same task and

@@ -170,6 +170,12 @@ pub struct MappoConfig {
     pub value_norm: bool,
     /// Save a checkpoint every this many iterations (and always at the end).
     pub checkpoint_every: usize,
+    /// Also keep the policy (and a shielded run's online predictor) every this many iterations
+    /// in `snapshots/<env steps>/`, for learning curves evaluated after training; 0 keeps none.
+    /// Omitted from the JSON at 0, so earlier runs record (and sweeps hash) the same
+    /// configuration.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub snapshot_every: usize,
     /// Transitions kept for the dynamics predictor (the paper's buffer D; 0 keeps none).
     pub transitions_cap: usize,
     /// `Some` makes the run MAPPO-Lagrangian.
@@ -252,6 +258,10 @@ impl Default for ShieldConfig {
     }
 }
 
+fn is_zero(n: &usize) -> bool {
+    *n == 0
+}
+
 impl Default for MappoConfig {
     fn default() -> Self {
         Self {
@@ -274,6 +284,7 @@ impl Default for MappoConfig {
             normalize_inputs: true,
             value_norm: true,
             checkpoint_every: 10,
+            snapshot_every: 0,
             transitions_cap: 100_000,
             lagrangian: None,
             shield: None,

@@ -426,6 +426,10 @@ fn iterate_until_done<const O: usize, const A: usize, const S: usize>(
         {
             save_all(trainer, dir)?;
         }
+        let every = opts.cfg.snapshot_every;
+        if every > 0 && trainer.progress.iteration.is_multiple_of(every) {
+            save_snapshot(trainer, dir)?;
+        }
         on_iteration(&m);
         last = Some(m);
     }
@@ -448,6 +452,55 @@ fn save_if_stale<const O: usize, const A: usize, const S: usize>(
     Ok(())
 }
 
+/// The folder of `train`'s snapshots (`cfg.snapshot_every`), one `<env steps>/` per snapshot.
+pub const SNAPSHOTS_DIR: &str = "snapshots";
+
+/// The policy now (and a shielded run's online predictor) in `snapshots/<env steps>/`.
+fn save_snapshot<const O: usize, const A: usize, const S: usize>(
+    trainer: &Trainer<O, A, S>,
+    dir: &Path,
+) -> Result<()> {
+    let snap = dir
+        .join(SNAPSHOTS_DIR)
+        .join(trainer.progress.env_steps.to_string());
+    std::fs::create_dir_all(&snap).map_err(io_err(&snap))?;
+    if let Some(p) = online_predictor(trainer) {
+        p.save(&snap.join(super::predictor::PREDICTOR_FILE))?;
+    }
+    trainer.save_policy(&snap)
+}
+
+/// The snapshots a run kept, as (env steps, folder), in step order.
+pub fn snapshots(dir: &Path) -> Result<Vec<(u64, PathBuf)>> {
+    let root = dir.join(SNAPSHOTS_DIR);
+    if !root.is_dir() {
+        return Ok(Vec::new());
+    }
+    let mut v: Vec<(u64, PathBuf)> = std::fs::read_dir(&root)
+        .map_err(io_err(&root))?
+        .filter_map(|e| e.ok())
+        .filter_map(|e| {
+            let steps = e.file_name().to_str()?.parse().ok()?;
+            let path = e.path();
+            path.join(crate::learn::checkpoint::POLICY_FILE)
+                .is_file()
+                .then_some((steps, path))
+        })
+        .collect();
+    v.sort();
+    Ok(v)
+}
+
+fn online_predictor<const O: usize, const A: usize, const S: usize>(
+    trainer: &Trainer<O, A, S>,
+) -> Option<&super::predictor::Predictor> {
+    trainer
+        .progress
+        .shield
+        .as_ref()
+        .and_then(|s| s.predictor.as_ref())
+}
+
 fn save_all<const O: usize, const A: usize, const S: usize>(
     trainer: &mut Trainer<O, A, S>,
     dir: &Path,
@@ -460,12 +513,7 @@ fn save_all<const O: usize, const A: usize, const S: usize>(
     }
     // A shielded run's online predictor beside the policy, where `eval --mpc` and the shield's
     // `for_task` look for it (resume reads the copy inside the checkpoint).
-    if let Some(p) = trainer
-        .progress
-        .shield
-        .as_ref()
-        .and_then(|s| s.predictor.as_ref())
-    {
+    if let Some(p) = online_predictor(trainer) {
         p.save(&dir.join(super::predictor::PREDICTOR_FILE))?;
     }
     // The checkpoint goes last: a run killed in between resumes from the previous one, whose

@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
-use super::spec::{EvalMode, Job, Method};
+use super::spec::{EvalKind, EvalMode, Job, Method, SweepBackend};
 use crate::env::{BackendKind, EnvConfig, TaskId};
 use crate::error::{Error, Result};
 use crate::learn::run::read_metrics;
@@ -47,7 +47,7 @@ pub enum JobOutcome {
 #[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct EvalResult {
     /// MPC mode: `off`, `filter` or `paper`.
-    pub mode: String,
+    pub mode: EvalKind,
     /// The MPC horizon (0 for `off`).
     pub horizon: usize,
     /// Mean episode return.
@@ -78,6 +78,18 @@ pub struct JobResult {
     pub evals: Vec<EvalResult>,
     /// FNV-1a over the bits of the trained actors' weights.
     pub policy_checksum: String,
+    /// The policy alone at each training snapshot, in step order ([`Job::snapshot_evals`]).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub snapshot_evals: Vec<SnapshotEval>,
+}
+
+/// The policy alone at one training snapshot.
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
+pub struct SnapshotEval {
+    /// Env steps the snapshot's policy had trained for.
+    pub env_steps: u64,
+    /// Its evaluation on the job's episodes.
+    pub eval: EvalResult,
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
@@ -93,18 +105,19 @@ use crate::learn::run::write_text_atomic as write_atomic;
 pub fn env_config(job: &Job) -> Result<EnvConfig> {
     let task: TaskId = job.task.parse()?;
     let mut env = EnvConfig::new(task);
-    env.backend = match job.backend.as_str() {
-        "rapier" => BackendKind::default(),
-        "rapier-rigid" => {
+    env.backend = match job.backend {
+        SweepBackend::Rapier => BackendKind::default(),
+        SweepBackend::RapierRigid => {
             BackendKind::Rapier(RapierSettings::default().with_contacts(Contacts::Rapier))
         }
         #[cfg(feature = "mujoco")]
-        "mujoco" => BackendKind::Mujoco,
-        other => {
+        SweepBackend::Mujoco => BackendKind::Mujoco,
+        #[cfg(not(feature = "mujoco"))]
+        SweepBackend::Mujoco => {
             return Err(Error::setting(
                 "job.backend",
-                other,
-                "rapier, rapier-rigid, or mujoco in a build with --features mujoco",
+                "mujoco",
+                "rapier or rapier-rigid (mujoco needs a build with --features mujoco)",
             ));
         }
     };
@@ -159,26 +172,92 @@ pub fn training_filter(method: &Method) -> Result<Option<MpcSettings>> {
 
 /// Runs `job` in `dir`: trains (resuming from a checkpoint if one is there), evaluates the
 /// policy alone and under each MPC mode (fitting a predictor first), and writes `result.json`
-/// last. Each step whose output exists is skipped, so a killed job redoes only what is missing.
+/// last. Each step whose output exists is skipped, so a killed job redoes only what is missing;
+/// a finished job whose evaluations changed in the spec keeps its training and the evaluations
+/// it already has, and runs the others.
 pub fn run_job(job: &Job, dir: &Path, progress: &mut dyn FnMut(&str)) -> Result<JobOutcome> {
     std::fs::create_dir_all(dir).map_err(io(dir))?;
-    let job_path = dir.join(JOB_FILE);
-    let text = serde_json::to_string_pretty(job).expect("job serialises");
-    match std::fs::read_to_string(&job_path) {
-        Ok(existing) if existing != text => {
-            return Err(Error::Config(format!(
-                "{} holds another job; a job's folder is named by its configuration",
-                dir.display()
-            )));
-        }
-        Ok(_) => {}
-        Err(_) => write_atomic(&job_path, &text)?,
-    }
-    if dir.join(RESULT_FILE).is_file() {
+    let previous = claim_folder(job, dir)?;
+    if previous.as_ref().is_some_and(|r| r.job == *job) {
         return Ok(JobOutcome::AlreadyDone);
     }
     let env = env_config(job)?;
     let train_dir = dir.join("train");
+    train(job, &env, &train_dir, progress)?;
+    let policy = crate::learn::load_policy(&train_dir)?;
+    let predictor = if job.needs_predictor() {
+        Some(fitted_predictor(job, &env, policy.as_ref(), dir, progress)?)
+    } else {
+        None
+    };
+    let mut evals = Vec::new();
+    for mode in &job.evals {
+        if let Some(done) = previous.as_ref().and_then(|r| reusable_eval(r, job, mode)) {
+            evals.push(done);
+            continue;
+        }
+        progress(&format!("evaluating {}", mode.label()));
+        let path = dir.join(format!("eval_{}.json", mode.label()));
+        let p = predictor.as_ref().filter(|_| mode.mpc != EvalKind::Off);
+        evals.push(evaluate_mode(job, &env, policy.as_ref(), p, mode, &path)?);
+    }
+    let snapshot_evals = if job.snapshot_evals {
+        evaluate_snapshots(job, &env, &train_dir, previous.as_ref(), progress)?
+    } else {
+        Vec::new()
+    };
+    let result = JobResult {
+        id: job.id(),
+        job: job.clone(),
+        curve: read_metrics(&train_dir)?
+            .iter()
+            .map(|m| (m.env_steps, m.episode_return, m.episode_cost))
+            .collect(),
+        evals,
+        policy_checksum: policy_checksum(&train_dir)?,
+        snapshot_evals,
+    };
+    write_atomic(
+        &dir.join(RESULT_FILE),
+        &serde_json::to_string_pretty(&result).expect("result serialises"),
+    )?;
+    Ok(JobOutcome::Done)
+}
+
+/// Writes `job.json` (or checks the one there names the same training: a folder holds one
+/// training, whose evaluations may change) and returns the folder's earlier result, if any.
+fn claim_folder(job: &Job, dir: &Path) -> Result<Option<JobResult>> {
+    let job_path = dir.join(JOB_FILE);
+    let text = serde_json::to_string_pretty(job).expect("job serialises");
+    if let Ok(existing) = std::fs::read_to_string(&job_path) {
+        let same_training = serde_json::from_str::<Job>(&existing)
+            .map(|j| j.id() == job.id())
+            .unwrap_or(false);
+        if !same_training {
+            return Err(Error::Config(format!(
+                "{} holds another job; a job's folder is named by its training",
+                dir.display()
+            )));
+        }
+    }
+    let result_path = dir.join(RESULT_FILE);
+    let previous = match std::fs::read_to_string(&result_path) {
+        Ok(text) => Some(serde_json::from_str::<JobResult>(&text).map_err(|e| {
+            Error::Config(format!("{}: not a job result: {e}", result_path.display()))
+        })?),
+        Err(_) => None,
+    };
+    write_atomic(&job_path, &text)?;
+    Ok(previous)
+}
+
+/// Trains `job` into `train_dir`, resuming a checkpoint there (a finished run does nothing).
+fn train(
+    job: &Job,
+    env: &EnvConfig,
+    train_dir: &Path,
+    progress: &mut dyn FnMut(&str),
+) -> Result<()> {
     let resume = train_dir
         .join(crate::learn::checkpoint::CHECKPOINT_FILE)
         .is_file();
@@ -192,12 +271,12 @@ pub fn run_job(job: &Job, dir: &Path, progress: &mut dyn FnMut(&str)) -> Result<
         cfg: mappo_config(job)?,
         seed: job.seed,
         total_steps: job.steps,
-        out_dir: train_dir.clone(),
+        out_dir: train_dir.to_path_buf(),
         resume,
     };
     let filter: Option<Box<dyn crate::learn::ActionFilter>> = match training_filter(&job.method)? {
         Some(settings) => Some(Box::new(TrainingShield::new(
-            &env,
+            env,
             opts.cfg.n_envs,
             settings,
             DEFAULT_COST_LIMIT,
@@ -207,39 +286,54 @@ pub fn run_job(job: &Job, dir: &Path, progress: &mut dyn FnMut(&str)) -> Result<
     crate::learn::run::train_with_filter(&opts, filter, &mut |m| {
         progress(&format!("training: {} env steps", m.env_steps));
     })?;
-    let policy = crate::learn::load_policy(&train_dir)?;
-    let predictor = if job.needs_predictor() {
-        Some(fitted_predictor(job, &env, policy.as_ref(), dir, progress)?)
-    } else {
-        None
-    };
-    let mut evals = Vec::new();
-    for mode in &job.evals {
-        progress(&format!("evaluating {}", mode.label()));
-        evals.push(evaluate_mode(
-            job,
-            &env,
-            policy.as_ref(),
-            predictor.as_ref(),
-            mode,
-            dir,
-        )?);
+    Ok(())
+}
+
+/// An evaluation of the earlier result that `mode` would repeat bit for bit: the same mode on
+/// the same episodes, and for an MPC mode the same predictor (plan and fitting settings).
+fn reusable_eval(previous: &JobResult, job: &Job, mode: &EvalMode) -> Option<EvalResult> {
+    let was = &previous.job;
+    if (was.eval_episodes, was.eval_seed) != (job.eval_episodes, job.eval_seed) {
+        return None;
     }
-    let result = JobResult {
-        id: job.id(),
-        job: job.clone(),
-        curve: read_metrics(&train_dir)?
-            .iter()
-            .map(|m| (m.env_steps, m.episode_return, m.episode_cost))
-            .collect(),
-        evals,
-        policy_checksum: policy_checksum(&train_dir)?,
+    if mode.mpc != EvalKind::Off && predictor_key(was) != predictor_key(job) {
+        return None;
+    }
+    let i = was.evals.iter().position(|m| m == mode)?;
+    previous.evals.get(i).cloned()
+}
+
+/// The policy alone at every snapshot the training kept (reusing the earlier result's where
+/// the episodes are the same).
+fn evaluate_snapshots(
+    job: &Job,
+    env: &EnvConfig,
+    train_dir: &Path,
+    previous: Option<&JobResult>,
+    progress: &mut dyn FnMut(&str),
+) -> Result<Vec<SnapshotEval>> {
+    let same_episodes = |r: &&JobResult| {
+        (r.job.eval_episodes, r.job.eval_seed) == (job.eval_episodes, job.eval_seed)
     };
-    write_atomic(
-        &dir.join(RESULT_FILE),
-        &serde_json::to_string_pretty(&result).expect("result serialises"),
-    )?;
-    Ok(JobOutcome::Done)
+    let earlier = previous.filter(same_episodes).map(|r| &r.snapshot_evals);
+    let off = EvalMode {
+        mpc: EvalKind::Off,
+        horizon: 0,
+        settings: Default::default(),
+    };
+    let mut out = Vec::new();
+    for (env_steps, folder) in crate::learn::run::snapshots(train_dir)? {
+        if let Some(done) = earlier.and_then(|v| v.iter().find(|s| s.env_steps == env_steps)) {
+            out.push(done.clone());
+            continue;
+        }
+        progress(&format!("evaluating the snapshot at {env_steps} env steps"));
+        let policy = crate::learn::load_policy(&folder)?;
+        let path = folder.join("eval_off.json");
+        let eval = evaluate_mode(job, env, policy.as_ref(), None, &off, &path)?;
+        out.push(SnapshotEval { env_steps, eval });
+    }
+    Ok(out)
 }
 
 /// MPC settings of the sweep's evaluations: the mode and horizon asked for, and no time budget,
@@ -250,11 +344,7 @@ pub(crate) fn mpc_settings(mode: &EvalMode) -> Result<MpcSettings> {
         &mode.settings,
         "sweep MPC settings",
     )?;
-    s.mode = match mode.mpc.as_str() {
-        "filter" => MpcMode::Filter,
-        "paper" => MpcMode::Paper,
-        _ => MpcMode::Off,
-    };
+    s.mode = mode.mpc.mpc_mode();
     s.horizon = mode.horizon.max(1);
     s.time_budget_ms = 1e12;
     Ok(s)
@@ -277,7 +367,9 @@ fn fitted_predictor(
     let path = dir
         .join("predictor")
         .join(crate::learn::predictor::PREDICTOR_FILE);
-    if path.is_file() {
+    let key_path = dir.join("predictor").join("fitted_for.json");
+    let key = predictor_key(job);
+    if path.is_file() && std::fs::read_to_string(&key_path).is_ok_and(|k| k == key) {
         return Predictor::load(&path);
     }
     let plan = &job.predictor;
@@ -288,17 +380,7 @@ fn fitted_predictor(
     )?;
     // The filter-on rounds run the job's first MPC evaluation's settings, as `predictor fit`
     // runs a policy's shipped ones.
-    let first = job
-        .evals
-        .iter()
-        .find(|e| e.mpc != "off")
-        .cloned()
-        .unwrap_or(EvalMode {
-            mpc: "filter".into(),
-            horizon: MpcSettings::default().horizon,
-            settings: Default::default(),
-        });
-    let mut settings = mpc_settings(&first)?;
+    let mut settings = mpc_settings(&predictor_fitting_mode(job))?;
     settings.mode = MpcMode::Filter;
     let opts = AggregateOptions {
         settings,
@@ -314,30 +396,57 @@ fn fitted_predictor(
     })?;
     std::fs::create_dir_all(path.parent().expect("has a parent")).map_err(io(dir))?;
     agg.training.predictor.save(&path)?;
+    write_atomic(&key_path, &key)?;
     Ok(agg.training.predictor)
 }
 
+/// The evaluation whose settings the predictor's filter-on rounds run: the job's first MPC
+/// evaluation, as `predictor fit` runs a policy's shipped settings.
+fn predictor_fitting_mode(job: &Job) -> EvalMode {
+    job.evals
+        .iter()
+        .find(|e| e.mpc != EvalKind::Off)
+        .cloned()
+        .unwrap_or(EvalMode {
+            mpc: EvalKind::Filter,
+            horizon: MpcSettings::default().horizon,
+            settings: Default::default(),
+        })
+}
+
+/// What the fitted predictor of a job depends on besides its training: the data loop's plan
+/// and the settings of its filter-on rounds (a shielded job plans on its own online
+/// predictor, which only its training fixes).
+fn predictor_key(job: &Job) -> String {
+    if matches!(job.method, Method::MappoShielded { .. }) {
+        return "online".into();
+    }
+    serde_json::json!({"plan": job.predictor, "rounds": predictor_fitting_mode(job)}).to_string()
+}
+
+/// One evaluation of `policy` (on `predictor` for an MPC mode, else the simulator), its full
+/// report written to `report_path`.
 fn evaluate_mode(
     job: &Job,
     env: &EnvConfig,
     policy: &dyn crate::learn::JointPolicy,
     predictor: Option<&Predictor>,
     mode: &EvalMode,
-    dir: &Path,
+    report_path: &Path,
 ) -> Result<EvalResult> {
     let mut dynamics = match predictor {
-        Some(p) if mode.mpc != "off" => DynamicsChoice::Learned(p.clone()),
-        _ => DynamicsChoice::Simulator,
+        Some(p) => DynamicsChoice::Learned(p.clone()),
+        None => DynamicsChoice::Simulator,
     };
     let opts = SafeEvalOptions::new(job.eval_episodes, job.eval_seed, mpc_settings(mode)?);
     let report = evaluate_safe(policy, env, &mut dynamics, opts)?;
     write_atomic(
-        &dir.join(format!("eval_{}.json", mode.label())),
+        report_path,
         &serde_json::to_string_pretty(&report).expect("report serialises"),
     )?;
     let e = &report.eval;
     Ok(EvalResult {
-        mode: mode.mpc.clone(),
+        mode: mode.mpc,
         horizon: mode.horizon,
         mean_return: e.mean_return,
         mean_cost: e.mean_cost,

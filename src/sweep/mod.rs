@@ -16,8 +16,10 @@ pub mod execute;
 pub mod report;
 pub mod spec;
 
-pub use execute::{JobOutcome, RESULT_FILE, compare_results, run_job};
-pub use spec::{EvalMode, Job, Method, SweepSpec};
+pub use execute::{
+    EvalResult, JobOutcome, JobResult, RESULT_FILE, SnapshotEval, compare_results, run_job,
+};
+pub use spec::{EvalKind, EvalMode, Job, Method, SweepBackend, SweepSpec};
 
 /// 64-bit FNV-1a of a byte stream: job folder names, weight checksums, resampling seeds.
 pub(crate) fn fnv1a(bytes: impl IntoIterator<Item = u8>) -> u64 {

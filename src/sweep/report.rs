@@ -146,7 +146,9 @@ fn metric(values: &[f64], seed: u64) -> MetricStats {
 /// settings overrides when there is one.
 fn row_method(r: &JobResult, i: usize) -> String {
     match r.job.evals.get(i) {
-        Some(mode) if mode.mpc != "off" => format!("{} + {}", r.job.method.label(), mode.label()),
+        Some(mode) if mode.mpc != super::spec::EvalKind::Off => {
+            format!("{} + {}", r.job.method.label(), mode.label())
+        }
         _ => r.job.method.label(),
     }
 }
@@ -154,7 +156,11 @@ fn row_method(r: &JobResult, i: usize) -> String {
 /// What else must agree for two evaluations to share a row: the evaluation episodes and, for
 /// MPC rows, the predictor's data loop.
 fn eval_key(r: &JobResult, i: usize) -> String {
-    let mpc = r.job.evals.get(i).is_some_and(|m| m.mpc != "off");
+    let mpc = r
+        .job
+        .evals
+        .get(i)
+        .is_some_and(|m| m.mpc != super::spec::EvalKind::Off);
     let predictor = if mpc {
         serde_json::to_string(&r.job.predictor).expect("serialises")
     } else {
@@ -183,7 +189,7 @@ pub fn build_report(results: &[JobResult]) -> Report {
             let key = (
                 r.job.task.clone(),
                 row_method(r, i),
-                r.job.backend.clone(),
+                r.job.backend.name().to_string(),
                 r.job.steps,
                 config.clone(),
                 eval_key(r, i),
@@ -432,17 +438,18 @@ mod tests {
             task: "swimmer-2x1".into(),
             seed,
             steps: 300,
-            backend: "rapier".into(),
+            backend: crate::sweep::SweepBackend::Rapier,
             method,
             config: Default::default(),
             eval_episodes: 1,
             eval_seed: 0,
             evals: vec![EvalMode {
-                mpc: "off".into(),
+                mpc: crate::sweep::EvalKind::Off,
                 horizon: 0,
                 settings: Default::default(),
             }],
             predictor: PredictorPlan::default(),
+            snapshot_evals: false,
         };
         JobResult {
             id: job.id(),
@@ -456,7 +463,7 @@ mod tests {
                 })
                 .collect(),
             evals: vec![EvalResult {
-                mode: "off".into(),
+                mode: crate::sweep::EvalKind::Off,
                 horizon: 0,
                 mean_return: ret,
                 mean_cost: cost,
@@ -466,6 +473,7 @@ mod tests {
                 fallbacks: 0,
             }],
             policy_checksum: String::new(),
+            snapshot_evals: Vec::new(),
             job,
         }
     }

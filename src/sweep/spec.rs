@@ -67,7 +67,7 @@ pub struct Grid {
     /// `rapier` (MuJoCo's contacts on Rapier, the default), `rapier-rigid` (Rapier's own
     /// contacts) or `mujoco` (a `--features mujoco` build).
     #[serde(default = "default_backends")]
-    pub backends: Vec<String>,
+    pub backends: Vec<SweepBackend>,
     /// Training methods (each Lagrangian cost limit becomes its own method).
     pub methods: Vec<MethodSpec>,
     /// `MappoConfig` fields to override (omitted ones keep their defaults).
@@ -81,8 +81,76 @@ pub struct Grid {
     pub predictor: PredictorPlan,
 }
 
-fn default_backends() -> Vec<String> {
-    vec!["rapier".into()]
+fn default_backends() -> Vec<SweepBackend> {
+    vec![SweepBackend::Rapier]
+}
+
+/// The physics a job trains and evaluates on (its JSON names: `rapier`, `rapier-rigid`,
+/// `mujoco`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SweepBackend {
+    /// MuJoCo's contact model on Rapier (the default).
+    Rapier,
+    /// Rapier's own contacts.
+    RapierRigid,
+    /// MuJoCo 3.17 itself (a build with `--features mujoco`).
+    Mujoco,
+}
+
+impl SweepBackend {
+    /// The name in specs, folders and reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            SweepBackend::Rapier => "rapier",
+            SweepBackend::RapierRigid => "rapier-rigid",
+            SweepBackend::Mujoco => "mujoco",
+        }
+    }
+}
+
+impl std::fmt::Display for SweepBackend {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// How an evaluation runs the policy (its JSON names: `off`, `filter`, `paper`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum EvalKind {
+    /// The deterministic policy alone.
+    Off,
+    /// Through the MPC safety filter ([`crate::mpc::MpcMode::Filter`]).
+    Filter,
+    /// The paper's MPC objective ([`crate::mpc::MpcMode::Paper`]).
+    Paper,
+}
+
+impl EvalKind {
+    /// The name in specs, labels and reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            EvalKind::Off => "off",
+            EvalKind::Filter => "filter",
+            EvalKind::Paper => "paper",
+        }
+    }
+
+    /// The MPC mode the evaluation runs.
+    pub fn mpc_mode(self) -> crate::mpc::MpcMode {
+        match self {
+            EvalKind::Off => crate::mpc::MpcMode::Off,
+            EvalKind::Filter => crate::mpc::MpcMode::Filter,
+            EvalKind::Paper => crate::mpc::MpcMode::Paper,
+        }
+    }
+}
+
+impl std::fmt::Display for EvalKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
 }
 
 /// A method of the grid; a Lagrangian method lists its cost limits.
@@ -131,6 +199,10 @@ pub struct EvalSpec {
     /// MPC evaluations besides the policy alone.
     #[serde(default)]
     pub mpc: Vec<MpcEvalSpec>,
+    /// Also evaluate the policy alone at every snapshot the training kept
+    /// (`MappoConfig::snapshot_every`), on the same episodes: the evaluation learning curve.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub snapshots: bool,
 }
 
 impl Default for EvalSpec {
@@ -139,6 +211,7 @@ impl Default for EvalSpec {
             episodes: 10,
             seed: 10_000,
             mpc: Vec::new(),
+            snapshots: false,
         }
     }
 }
@@ -156,7 +229,7 @@ fn eval_seed() -> u64 {
 #[serde(deny_unknown_fields)]
 pub struct MpcEvalSpec {
     /// `filter` or `paper`.
-    pub mode: String,
+    pub mode: EvalKind,
     /// MPC horizons, each its own evaluation (each ≥ 1).
     pub horizons: Vec<usize>,
     /// `MpcSettings` fields to override (e.g. `margin_fraction`); mode, horizon and the time
@@ -260,7 +333,7 @@ impl Method {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EvalMode {
     /// `off`, `filter` or `paper`.
-    pub mpc: String,
+    pub mpc: EvalKind,
     /// The MPC horizon (0 for `off`).
     pub horizon: usize,
     /// `MpcSettings` overrides (absent when none, so that such jobs keep their hash).
@@ -271,7 +344,7 @@ pub struct EvalMode {
 impl EvalMode {
     /// `off`, `filter-h10`, or with settings overrides `filter-h10-margin_fraction=0.1`.
     pub fn label(&self) -> String {
-        if self.mpc == "off" {
+        if self.mpc == EvalKind::Off {
             return "off".into();
         }
         let mut l = format!("{}-h{}", self.mpc, self.horizon);
@@ -293,7 +366,7 @@ pub struct Job {
     /// Env-step budget of the training run.
     pub steps: u64,
     /// `rapier`, `rapier-rigid` or `mujoco`.
-    pub backend: String,
+    pub backend: SweepBackend,
     /// The training method.
     pub method: Method,
     /// `MappoConfig` overrides of the grid.
@@ -306,13 +379,37 @@ pub struct Job {
     pub evals: Vec<EvalMode>,
     /// Only used when an MPC evaluation is planned.
     pub predictor: PredictorPlan,
+    /// Evaluate the policy alone at every training snapshot ([`EvalSpec::snapshots`]).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub snapshot_evals: bool,
+}
+
+/// What a job's training run depends on: the job less its evaluations.
+#[derive(Serialize)]
+struct TrainingIdentity<'a> {
+    task: &'a str,
+    seed: u64,
+    steps: u64,
+    backend: SweepBackend,
+    method: &'a Method,
+    config: &'a serde_json::Map<String, serde_json::Value>,
 }
 
 impl Job {
-    /// 16 hex digits of FNV-1a over the job's canonical JSON (keys sorted, as serde_json's maps
-    /// are): the same configuration always gets the same folder, any change another.
+    /// 16 hex digits of FNV-1a over the canonical JSON (keys sorted, as serde_json's maps are)
+    /// of what the training depends on (task, seed, budget, backend, method, config): the same
+    /// training always gets the same folder, any change another. Evaluations are not in it: a
+    /// finished job whose spec gains or changes an evaluation runs only that evaluation.
     pub fn id(&self) -> String {
-        let text = serde_json::to_string(self).expect("job serialises");
+        let identity = TrainingIdentity {
+            task: &self.task,
+            seed: self.seed,
+            steps: self.steps,
+            backend: self.backend,
+            method: &self.method,
+            config: &self.config,
+        };
+        let text = serde_json::to_string(&identity).expect("job serialises");
         format!("{:016x}", super::fnv1a(text.bytes()))
     }
 
@@ -329,7 +426,7 @@ impl Job {
 
     /// Whether any evaluation needs the MPC (and so a fitted predictor).
     pub fn needs_predictor(&self) -> bool {
-        self.evals.iter().any(|e| e.mpc != "off")
+        self.evals.iter().any(|e| e.mpc != EvalKind::Off)
     }
 }
 
@@ -373,13 +470,6 @@ impl SweepSpec {
             for t in &grid.tasks {
                 t.parse::<TaskId>()?;
             }
-            for b in &grid.backends {
-                if !["rapier", "rapier-rigid", "mujoco"].contains(&b.as_str()) {
-                    return bad(format!(
-                        "grids[{g}]: unknown backend '{b}' (rapier, rapier-rigid, mujoco)"
-                    ));
-                }
-            }
             if grid.steps.contains(&0) || grid.eval.episodes == 0 {
                 return bad(format!(
                     "grids[{g}]: steps and eval.episodes must be at least 1"
@@ -392,15 +482,15 @@ impl SweepSpec {
             )?
             .validate()?;
             let mut evals = vec![EvalMode {
-                mpc: "off".into(),
+                mpc: EvalKind::Off,
                 horizon: 0,
                 settings: Default::default(),
             }];
             for m in &grid.eval.mpc {
-                if !["filter", "paper"].contains(&m.mode.as_str()) {
+                if m.mode == EvalKind::Off {
                     return bad(format!(
-                        "grids[{g}]: unknown MPC mode '{}' (filter, paper)",
-                        m.mode
+                        "grids[{g}]: eval.mpc lists MPC modes (filter, paper); the policy alone \
+                         is always evaluated"
                     ));
                 }
                 if m.horizons.is_empty() || m.horizons.contains(&0) {
@@ -408,7 +498,7 @@ impl SweepSpec {
                 }
                 for &h in &m.horizons {
                     let mode = EvalMode {
-                        mpc: m.mode.clone(),
+                        mpc: m.mode,
                         horizon: h,
                         settings: m.settings.clone(),
                     };
@@ -470,16 +560,25 @@ impl SweepSpec {
                                     task: task.parse::<TaskId>()?.name().into(),
                                     seed,
                                     steps,
-                                    backend: backend.clone(),
+                                    backend: *backend,
                                     method: method.clone(),
                                     config: grid.config.clone(),
                                     eval_episodes: grid.eval.episodes,
                                     eval_seed: grid.eval.seed,
                                     evals: evals.clone(),
                                     predictor: grid.predictor.clone(),
+                                    snapshot_evals: grid.eval.snapshots,
                                 };
-                                if !jobs.contains(&job) {
-                                    jobs.push(job);
+                                match jobs.iter().find(|j| j.id() == job.id()) {
+                                    None => jobs.push(job),
+                                    Some(j) if *j == job => {}
+                                    Some(_) => {
+                                        return bad(format!(
+                                            "grids[{g}]: {} is planned again with other \
+                                             evaluations (one training, one set of evaluations)",
+                                            job.folder()
+                                        ));
+                                    }
                                 }
                             }
                         }
@@ -621,18 +720,38 @@ mod tests {
             1,
         );
         assert!(SweepSpec::from_json(&bad_setting).is_err());
-        // An MPC override is part of the job (another folder); none keeps the old hash.
-        let with = SPEC.replacen(
+        // An MPC override is part of the job but not of its folder, which its training names:
+        // a finished job whose evaluations change keeps its training. None leaves the JSON as
+        // it was.
+        let with = SPEC.replace(
             r#""horizons": [2, 5]"#,
             r#""horizons": [2, 5], "settings": {"margin_fraction": 0.1}"#,
-            1,
         );
         let (a, b) = (
             SweepSpec::from_json(SPEC).unwrap().plan().unwrap(),
             SweepSpec::from_json(&with).unwrap().plan().unwrap(),
         );
-        assert_ne!(a[0].id(), b[0].id());
+        assert_ne!(a[0], b[0]);
+        assert_eq!(a[0].folder(), b[0].folder());
         assert!(!serde_json::to_string(&a[0]).unwrap().contains("settings"));
+        // One training planned by two grids with different evaluations is refused.
+        let clash = SPEC.replacen(
+            r#""horizons": [2, 5]"#,
+            r#""horizons": [2, 5], "settings": {"margin_fraction": 0.1}"#,
+            1,
+        );
+        let e = SweepSpec::from_json(&clash).unwrap_err().to_string();
+        assert!(e.contains("planned again with other evaluations"), "{e}");
+        // Modes and backends are types: an unknown name fails to parse, naming the choices.
+        for (from, to) in [
+            (r#""filter""#, r#""filtre""#),
+            (r#""tasks""#, r#""backends": ["bullet"], "tasks""#),
+        ] {
+            let e = SweepSpec::from_json(&SPEC.replacen(from, to, 1))
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("unknown variant"), "{e}");
+        }
         assert!(SweepSpec::from_json(r#"{"name": "x y", "grids": []}"#).is_err());
         assert!(SweepSpec::from_json(r#"{"name": "x", "grids": [], "extra": 1}"#).is_err());
     }
