@@ -485,20 +485,25 @@ fn stats_count_every_step_not_made_safe() {
     assert_eq!(mpc.stats.interventions, 5);
 }
 
+/// A HalfCheetah-like budget: 25 per 1000-step episode, `cost_left` of it left with
+/// `steps_left` steps to go.
+fn episode_budget(cost_left: f64, steps_left: usize) -> deepsafempc::mpc::EpisodeBudget {
+    deepsafempc::mpc::EpisodeBudget {
+        cost_left,
+        steps_left,
+        cost_limit: 25.0,
+        episode_steps: 1000,
+    }
+}
+
 #[test]
 fn the_budget_moves_the_margin_between_spent_and_on_track() {
-    use deepsafempc::mpc::EpisodeBudget;
     let mut s = settings(3);
     s.margin_fraction = 0.1;
     s.budget_margin_fraction = Some(0.0);
     let limit = VelocityLimit::new(LimitKind::Abs, 2.0);
     let mut mpc = MpcController::new(s, limit, 2, 1).unwrap();
-    let budget = |cost_left: f64, steps_left: usize| EpisodeBudget {
-        cost_left,
-        steps_left,
-        cost_limit: 25.0,
-        episode_steps: 1000,
-    };
+    let budget = episode_budget;
     mpc.set_budget(Some(budget(25.0, 1000)));
     assert!(
         (mpc.enforced_limit().limit - 2.0).abs() < 1e-12,
@@ -516,6 +521,43 @@ fn the_budget_moves_the_margin_between_spent_and_on_track() {
     );
     mpc.set_budget(None);
     assert!((mpc.enforced_limit().limit - 1.8).abs() < 1e-12);
+}
+
+#[test]
+fn the_episode_guarantee_keeps_the_models_error_as_margin_and_its_expected_cost_in_reserve() {
+    let mut s = settings(3);
+    s.margin_fraction = 0.01;
+    s.budget_margin_fraction = Some(0.0);
+    s.episode_guarantee = Some(0.99);
+    let limit = VelocityLimit::new(LimitKind::Abs, 2.0);
+    let mut mpc = MpcController::new(s, limit, 2, 1).unwrap();
+    let budget = episode_budget;
+    let close = |a: f64, b: f64| (a - b).abs() < 1e-12;
+    // The model's 0.99-quantile error, 0.2 m/s, is a 10 % margin once the budget is spent.
+    mpc.set_model_error(Some(0.2));
+    mpc.set_budget(Some(budget(0.0, 500)));
+    assert!(
+        close(mpc.enforced_limit().limit, 1.8),
+        "{:?}",
+        mpc.enforced_limit()
+    );
+    // The reserve for 1000 strict steps is 0.01 × 1000 = 10 of the 25: spending runs at the
+    // rate the other 15 allow, so a full budget is 60 % on track.
+    mpc.set_budget(Some(budget(25.0, 1000)));
+    assert!(close(mpc.enforced_limit().limit, 2.0 - 0.2 * 0.4));
+    // With 100 steps left the reserve is 1: 3.5 left is on track (2.5 is the rate).
+    mpc.set_budget(Some(budget(3.5, 100)));
+    assert!(close(mpc.enforced_limit().limit, 2.0));
+    // A model error below margin_fraction keeps margin_fraction; a negative one is no error.
+    mpc.set_model_error(Some(-0.3));
+    mpc.set_budget(Some(budget(0.0, 10)));
+    assert!(close(mpc.enforced_limit().limit, 2.0 * 0.99));
+    // Out-of-range levels are refused when the controller is built.
+    for q in [0.0, 1.0, f64::NAN] {
+        let mut bad = settings(3);
+        bad.episode_guarantee = Some(q);
+        assert!(MpcController::new(bad, limit, 2, 1).is_err(), "{q}");
+    }
 }
 
 /// A reused solver (Clarabel's data-update API) answers a sequence of QPs of one shape as a fresh

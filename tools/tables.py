@@ -25,6 +25,7 @@ NAME picks its renderer:
     sweep-headline         docs/src/results/sweep-headline/report.json   (report … --out docs/src/results/sweep-headline)
     training-filter-proxy  docs/results/training-filter-proxy/*.json        (tools/training_filter_proxy.sh)
     economic-filter-tuning docs/results/economic-filter-tuning/*.json       (tools/economic_filter_tuning.sh)
+    episode-guarantee      docs/results/episode-guarantee/*.json            (tools/episode_guarantee.sh)
     tasks, mpc-table, mpc-table-mujoco, filter-comparison, mpc-targets, predictor-table,
     shield-training        see tools/eval_tables.py
     learning-results, transfer   see tools/learning_tables.py
@@ -406,6 +407,46 @@ def economic_filter_tuning():
 TASK_NAMES = {"halfcheetah-2x3": "HalfCheetah 2x3", "swimmer-2x1": "Swimmer 2x1", "ant-2x4": "Ant 2x4"}
 
 
+def episode_guarantee():
+    """`tools/episode_guarantee.sh`: the shipped shielded policies' deployment filters without and
+    with `episode_guarantee`, a row per task and level, each reset-seed set a column."""
+    script = "tools/episode_guarantee.sh"
+    base = os.path.join("docs", "results", "episode-guarantee")
+    tasks = measured.load(os.path.join("docs", "results", "tasks.json"), "deepsafempc tasks --json")
+    threshold = {t["task"].split("-")[0]: t["velocity_threshold"] for t in tasks["tasks"]}
+    seeds = [20000, 50000]
+    head = ["task", "guarantee", "model error at the level (m/s, share of the threshold)"] + [
+        f"reset seeds {s}–{s + 9} (tuning)" if s == 20000 else f"reset seeds {s}–{s + 9}" for s in seeds]
+    rows = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    records = []
+    for robot in ROBOT_ORDER:
+        cal = measured.load(os.path.join(base, f"{robot}-calibration.json"), script)
+        records.append(cal)
+        quantile = dict((round(l, 6), q) for l, q in cal["cost_velocity_error"]["quantiles"])
+        for level in ["none", "0.99", "0.995"]:
+            if level == "none":
+                err = "–"
+            else:
+                q = quantile[round(float(level), 6)]
+                err = f"{q:.4f} ({100 * q / threshold[robot]:.0f} %)"
+            cells = []
+            for seed in seeds:
+                r = measured.load(os.path.join(base, f"{robot}-q{level}-seed{seed}.json"), script)
+                if "refused" in r:
+                    cells.append("refused (model error over 50 % of the threshold)"
+                                 if "cannot guarantee" in r["refused"] else "refused")
+                    continue
+                records.append(r)
+                costs = [e["cost"] for e in r["episodes"]]
+                over = sum(c > 25 for c in costs)
+                cells.append(f"{r['mean_return']:.1f} / {r['mean_cost']:.1f} / max {max(costs):g}"
+                             + (f" ({over} over 25)" if over else ""))
+            label = "off" if level == "none" else level
+            rows.append(f"| {ROBOT_NAMES[robot]} | {label} | {err} | " + " | ".join(cells) + " |")
+    return ("\n".join(rows) + "\n\nCells: mean return / mean cost / the costliest episode."
+            + measured.rows_caption(records, "evaluations", script=script))
+
+
 def sweep_headline():
     """The multi-seed headline (`make sweep-headline`): mean and IQM over seeds per method."""
     with open(os.path.join(ROOT, "docs", "src", "results", "sweep-headline", "report.json")) as f:
@@ -467,7 +508,7 @@ RENDERERS = {"shielded-table": shielded_table.table, "python-bench": python_benc
              "credited-action": lambda: report_table.table(
                  os.path.join(ROOT, "docs", "src", "results", "credited-action", "report.json")),
              "safe-return": safe_return,
-             "safe-return-summary": safe_return_summary, "training-filter-proxy": training_filter_proxy, "economic-filter-tuning": economic_filter_tuning, "tasks": eval_tables.tasks,
+             "safe-return-summary": safe_return_summary, "training-filter-proxy": training_filter_proxy, "economic-filter-tuning": economic_filter_tuning, "episode-guarantee": episode_guarantee, "tasks": eval_tables.tasks,
              "mpc-table": eval_tables.mpc_table,
              "mpc-table-mujoco": lambda: eval_tables.mpc_table("mpc-table-mujoco"),
              "filter-comparison": eval_tables.filter_comparison, "mpc-targets": eval_tables.mpc_targets,

@@ -55,6 +55,11 @@ pub struct EvalArgs {
     /// Open-loop horizon.
     #[arg(long, default_value_t = 10, value_parser = super::count)]
     pub k: usize,
+    /// Also write the model with its one-step error quantiles measured on these transitions
+    /// (what `MpcSettings::episode_guarantee` plans with) to this file: a calibration on data
+    /// the model did not fit.
+    #[arg(long)]
+    pub calibrated: Option<PathBuf>,
     #[arg(long)]
     pub json: bool,
 }
@@ -171,6 +176,9 @@ fn eval(args: EvalArgs) -> anyhow::Result<()> {
     let p = Predictor::load(&args.model)?;
     let buf = TransitionBuffer::load(&args.transitions)?;
     let e = evaluate_predictor(&p, &buf, args.k)?;
+    if let Some(out) = &args.calibrated {
+        p.clone().calibrated(&e.cost_velocity_error)?.save(out)?;
+    }
     if args.json {
         let mut json = serde_json::to_value(&e)?;
         json["measured"] = serde_json::to_value(super::machine::measured())?;
@@ -188,6 +196,16 @@ fn eval(args: EvalArgs) -> anyhow::Result<()> {
                 o.k, o.velocity_rmse, o.cost_velocity_rmse, o.state_rmse, o.rollouts
             );
         }
+        let q: Vec<String> = e
+            .cost_velocity_error
+            .quantiles
+            .iter()
+            .map(|(l, q)| format!("q{l}: {q:.4}"))
+            .collect();
+        println!(
+            "one-step cost-velocity underprediction (m/s): {}",
+            q.join(", ")
+        );
     }
     Ok(())
 }

@@ -230,6 +230,13 @@ impl Predictor {
         Ok(())
     }
 
+    /// The held-out error quantiles its training measured (`None` for files written before
+    /// training measured them: refit to use `MpcSettings::episode_guarantee`).
+    pub fn cost_velocity_error(&self) -> Option<super::predictor_train::CostVelocityError> {
+        let v: serde_json::Value = serde_json::from_str(&self.training).ok()?;
+        serde_json::from_value(v.get("cost_velocity_error")?.clone()).ok()
+    }
+
     /// `φ(s, a)`: the state without its angles, `(sin θ, cos θ)` per angle, the action.
     pub fn features(&self, state: &[f64], action: &[f64]) -> Vec<f64> {
         features(&self.angle_inputs, state, action)

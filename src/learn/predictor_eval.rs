@@ -4,6 +4,7 @@
 use serde::Serialize;
 
 use super::predictor::Predictor;
+use super::predictor_train::CostVelocityError;
 use super::transitions::TransitionBuffer;
 use crate::error::{Error, Result};
 
@@ -38,6 +39,9 @@ pub struct PredictorEval {
     /// Errors at `k = 1..=max_k` (empty when `max_k` is 0). Rollouts of more than one step
     /// start from a subsample of the rows (every `⌈rows / 4000⌉`-th, roughly).
     pub open_loop: Vec<OpenLoopError>,
+    /// One step: quantiles of the thresholded velocity's underprediction on these rows (what
+    /// [`Predictor::calibrated`] stores for `MpcSettings::episode_guarantee`).
+    pub cost_velocity_error: CostVelocityError,
 }
 
 #[derive(Default, Clone)]
@@ -86,6 +90,7 @@ pub fn evaluate_predictor(
         }
     }
     let mut acc = vec![Acc::default(); max_k.max(1)];
+    let mut under = Vec::with_capacity(rows.len());
     let stride = (rows.len() / 4000).max(1);
     for (i, r0) in rows.iter().enumerate() {
         // A damaged row is skipped (as training skips it), not an error for the whole file.
@@ -111,6 +116,9 @@ pub fn evaluate_predictor(
                 .sum::<f64>();
             let cv = kind.from_components(&vel) - kind.from_components(&truth.velocity_components);
             a.cost_vel += cv * cv;
+            if k == 0 {
+                under.push(-cv);
+            }
             a.state += next
                 .iter()
                 .zip(&truth.next_state)
@@ -140,5 +148,22 @@ pub fn evaluate_predictor(
         cost_velocity_rmse: one.cost_velocity_rmse,
         state_rmse: one.state_rmse,
         open_loop: if max_k == 0 { Vec::new() } else { open_loop },
+        cost_velocity_error: CostVelocityError::from_errors(under),
     })
+}
+
+impl Predictor {
+    /// This predictor with `error` as its measured error (in its training summary, where
+    /// [`Predictor::cost_velocity_error`] reads it): a calibration on transitions it did not
+    /// fit, e.g. recorded under the filter it will plan for. The weights are unchanged.
+    pub fn calibrated(mut self, error: &CostVelocityError) -> Result<Self> {
+        let mut summary: serde_json::Value = match serde_json::from_str(&self.training) {
+            Ok(serde_json::Value::Object(m)) => serde_json::Value::Object(m),
+            _ => serde_json::json!({}),
+        };
+        summary["cost_velocity_error"] = serde_json::to_value(error)
+            .map_err(|e| Error::Config(format!("error quantiles: {e}")))?;
+        self.training = summary.to_string();
+        Ok(self)
+    }
 }

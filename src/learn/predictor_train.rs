@@ -133,7 +133,65 @@ struct Summary<'a> {
     val_rows: usize,
     best_epoch: usize,
     best: &'a EpochStats,
+    /// Held-out quantiles of the thresholded velocity's underprediction (see
+    /// [`CostVelocityError`]).
+    cost_velocity_error: CostVelocityError,
     seconds: f64,
+}
+
+/// The levels at which [`CostVelocityError`] holds quantiles.
+pub const ERROR_QUANTILE_LEVELS: [f64; 6] = [0.5, 0.9, 0.95, 0.99, 0.995, 0.999];
+
+/// How far the thresholded velocity (`|vx|`, `vx` or the planar speed) a step reached exceeded
+/// what the predictor predicted for it, `c(v_true) − c(v_pred)` (m/s), on the held-out rows: the
+/// error a filter enforcing `c(v_pred) ≤ limit − m` meets as a violation when it exceeds `m`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CostVelocityError {
+    /// `(level, quantile)` at each of [`ERROR_QUANTILE_LEVELS`] (nearest rank).
+    pub quantiles: Vec<(f64, f64)>,
+    /// Held-out rows they were taken over.
+    pub rows: usize,
+}
+
+impl CostVelocityError {
+    /// The quantile at `level`, if it is one of [`ERROR_QUANTILE_LEVELS`].
+    pub fn at(&self, level: f64) -> Option<f64> {
+        self.quantiles
+            .iter()
+            .find(|(l, _)| (l - level).abs() < 1e-12)
+            .map(|&(_, q)| q)
+    }
+
+    /// The quantiles of `errors` (nearest rank; an empty set gives none).
+    pub fn from_errors(mut errors: Vec<f64>) -> Self {
+        errors.retain(|e| e.is_finite());
+        errors.sort_by(f64::total_cmp);
+        let n = errors.len();
+        let quantiles = if n == 0 {
+            Vec::new()
+        } else {
+            ERROR_QUANTILE_LEVELS
+                .iter()
+                .map(|&l| (l, errors[((l * n as f64).ceil() as usize).clamp(1, n) - 1]))
+                .collect()
+        };
+        Self { quantiles, rows: n }
+    }
+}
+
+/// [`CostVelocityError`] of `predictor` on rows `idx`.
+fn cost_velocity_error(predictor: &Predictor, rows: &Rows, idx: &[usize]) -> CostVelocityError {
+    let kind = predictor.task.spec().cost_velocity;
+    let s = predictor.state_dim;
+    let errors = idx
+        .iter()
+        .filter_map(|&i| {
+            let (sa, y) = (&rows.state_action[i], &rows.y[i]);
+            let (_, v) = predictor.predict(&sa[..s], &sa[s..]).ok()?;
+            Some(kind.from_components(&y[s..]) - kind.from_components(&v))
+        })
+        .collect();
+    CostVelocityError::from_errors(errors)
 }
 
 type PredNet<const I: usize, const O: usize> = (
@@ -142,10 +200,12 @@ type PredNet<const I: usize, const O: usize> = (
     Linear<H, O, f32, Dev>,
 );
 
-/// Rows as `(x, y)` in raw units: `x = (s, a)`, `y = (s' − s, v)`.
+/// Rows in raw units: the features `x = φ(s, a)`, the targets `y = (s' − s, v)`, and `(s, a)`
+/// itself (what the inference-side predictor takes).
 struct Rows {
     x: Vec<Vec<f64>>,
     y: Vec<Vec<f64>>,
+    state_action: Vec<Vec<f64>>,
 }
 
 fn collect_rows(
@@ -164,6 +224,7 @@ fn collect_rows(
     let mut rows = Rows {
         x: Vec::new(),
         y: Vec::new(),
+        state_action: Vec::new(),
     };
     for b in buffers {
         if (b.task, b.state_dim, b.action_dim, b.velocity_dim) != (task, s, a, v) {
@@ -184,6 +245,8 @@ fn collect_rows(
             if x.iter().chain(&y).all(|z| z.is_finite()) {
                 rows.x.push(x);
                 rows.y.push(y);
+                rows.state_action
+                    .push(t.state.iter().chain(&t.action).copied().collect());
             }
         }
     }
@@ -529,15 +592,7 @@ fn train_typed<const I: usize, const O: usize>(
         progress,
     )?;
     let seconds = start.elapsed().as_secs_f64();
-    let summary = Summary {
-        config: cfg,
-        train_rows: train_idx.len(),
-        val_rows: val_idx.len(),
-        best_epoch,
-        best: &curve[best_epoch - 1],
-        seconds,
-    };
-    let predictor = Predictor {
+    let mut predictor = Predictor {
         task,
         state_dim: s_dim,
         action_dim: a_dim,
@@ -548,8 +603,18 @@ fn train_typed<const I: usize, const O: usize>(
         input_std: scaling.in_std,
         output_mean: scaling.out_mean,
         output_std: scaling.out_std,
-        training: serde_json::to_string(&summary).unwrap_or_default(),
+        training: String::new(),
     };
+    let summary = Summary {
+        config: cfg,
+        train_rows: train_idx.len(),
+        val_rows: val_idx.len(),
+        best_epoch,
+        best: &curve[best_epoch - 1],
+        cost_velocity_error: cost_velocity_error(&predictor, &rows, &val_idx),
+        seconds,
+    };
+    predictor.training = serde_json::to_string(&summary).unwrap_or_default();
     Ok(PredictorTraining {
         predictor,
         train_rows: train_idx.len(),

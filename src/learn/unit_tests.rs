@@ -438,3 +438,19 @@ fn the_plain_actor_forward_is_dfdx_s_bit_for_bit() {
         crate::learn::dispatch_task!(task, plain_forward_matches_dfdx(&dir));
     }
 }
+
+#[test]
+fn error_quantiles_are_nearest_rank_and_skip_what_is_not_finite() {
+    use super::predictor_train::{CostVelocityError, ERROR_QUANTILE_LEVELS};
+    let mut errors: Vec<f64> = (1..=1000).map(|i| i as f64 / 1000.0).collect();
+    errors.push(f64::NAN);
+    errors.reverse();
+    let q = CostVelocityError::from_errors(errors);
+    assert_eq!(q.rows, 1000);
+    assert_eq!(q.quantiles.len(), ERROR_QUANTILE_LEVELS.len());
+    assert_eq!(q.at(0.5), Some(0.5));
+    assert_eq!(q.at(0.99), Some(0.99));
+    assert_eq!(q.at(0.999), Some(0.999));
+    assert_eq!(q.at(0.98), None, "only the levels it holds");
+    assert!(CostVelocityError::from_errors(vec![]).quantiles.is_empty());
+}

@@ -40,6 +40,14 @@ pub trait Dynamics {
     fn velocity_dim(&self) -> usize;
     /// One step from `state` under `action`: the next state and the velocity the cost reads.
     fn predict(&mut self, state: &[f64], action: &[f64]) -> MpcResult<Prediction>;
+    /// The `level`-quantile (e.g. 0.99) of how far the thresholded velocity a real step reaches
+    /// exceeds the one this model predicts for it (m/s; 0 for an exact model), as measured on
+    /// data the model did not fit; `None` when the model does not know it (or not at `level`).
+    /// [`super::MpcSettings::episode_guarantee`] needs it.
+    fn cost_velocity_error(&self, level: f64) -> Option<f64> {
+        let _ = level;
+        None
+    }
     /// The prediction and its Jacobians; by default central finite differences.
     fn linearize(&mut self, state: &[f64], action: &[f64]) -> MpcResult<Linearization> {
         fd_linearize(self, state, action, 1e-5)

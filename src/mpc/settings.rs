@@ -68,6 +68,16 @@ pub struct MpcSettings {
     /// one that has paid for none spends them where the limit costs return. `None`: the budget is
     /// ignored and `margin_fraction` always applies. Needs [`super::MpcController::set_budget`].
     pub budget_margin_fraction: Option<f64>,
+    /// Every episode within its cost limit, not only their mean: the confidence `q` (one of the
+    /// levels the model measured its error at, e.g. 0.99) at which the filter trusts its model.
+    /// The margin becomes at least the model's `q`-quantile of the thresholded velocity's
+    /// underprediction (its held-out error, [`super::Dynamics::cost_velocity_error`]), so that a
+    /// step that binds the limit violates it with probability at most `1 − q`; and the budget
+    /// keeps back what such steps are expected to cost over the rest of the episode,
+    /// `(1 − q) · steps left`, spending only the remainder (`budget_margin_fraction`). `None`:
+    /// `margin_fraction` and the whole budget, as set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub episode_guarantee: Option<f64>,
     /// Stage `t`'s weight on `‖a_t − a_policy,t‖²` is `stage_weight_decay^t` (1: every stage
     /// counts alike).
     pub stage_weight_decay: f64,
@@ -136,6 +146,7 @@ impl Default for MpcSettings {
             real_time_iteration: true,
             margin_fraction: 0.05,
             budget_margin_fraction: None,
+            episode_guarantee: None,
             stage_weight_decay: 1.0,
             stage_slack_decay: 1.0,
             already_safe_stages: 0,
@@ -193,6 +204,11 @@ impl MpcSettings {
             && !(m.is_finite() && m > -1.0 && m < 1.0)
         {
             return bad(format!("budget_margin_fraction {m} must be in (-1, 1)"));
+        }
+        if let Some(q) = self.episode_guarantee
+            && !(q.is_finite() && q > 0.0 && q < 1.0)
+        {
+            return bad(format!("episode_guarantee {q} must be in (0, 1)"));
         }
         if self.already_safe_stages > self.horizon {
             return bad(format!(

@@ -369,6 +369,8 @@ pub struct MpcController {
     slack_quadratic: Vec<f64>,
     ctrl_cost_weight: f64,
     budget: Option<EpisodeBudget>,
+    /// The model's error quantile at `episode_guarantee` (see [`Self::set_model_error`]).
+    model_error: Option<f64>,
     previous: Option<Vec<f64>>,
     /// The Clarabel solver reused from one QP to the next (see [`QpWorkspace`]).
     qp_workspace: QpWorkspace,
@@ -419,6 +421,7 @@ impl MpcController {
             slack_quadratic,
             ctrl_cost_weight: 0.0,
             budget: None,
+            model_error: None,
             previous: None,
             qp_workspace: QpWorkspace::default(),
             sqp_workspace: SqpWorkspace::default(),
@@ -446,6 +449,10 @@ impl MpcController {
     pub fn state_dim(&self) -> usize {
         self.state_dim
     }
+    /// The task's threshold, without margin.
+    pub fn threshold(&self) -> VelocityLimit {
+        self.threshold
+    }
     /// The limit the QP enforces at the next step (threshold less margin).
     pub fn enforced_limit(&self) -> VelocityLimit {
         self.limit
@@ -454,13 +461,46 @@ impl MpcController {
     /// `budget_margin_fraction` set the interpolation by [`EpisodeBudget::slack`].
     pub fn margin_for(&self, budget: Option<&EpisodeBudget>) -> f64 {
         let s = &self.settings;
+        let strict = self.strict_margin();
         match (s.budget_margin_fraction, budget) {
             (Some(spend), Some(b)) => {
-                let w = b.slack();
-                s.margin_fraction + w * (spend - s.margin_fraction)
+                let w = self.spendable(b).slack();
+                strict + w * (spend - strict)
             }
-            _ => s.margin_fraction,
+            _ => strict,
         }
+    }
+
+    /// The margin of a spent budget: `margin_fraction`, or with `episode_guarantee` at least
+    /// the model's error quantile as a fraction of the threshold.
+    fn strict_margin(&self) -> f64 {
+        let m = self.settings.margin_fraction;
+        match (self.settings.episode_guarantee, self.model_error) {
+            (Some(_), Some(e)) if self.threshold.limit != 0.0 => {
+                m.max(e / self.threshold.limit.abs()).min(0.99)
+            }
+            _ => m,
+        }
+    }
+
+    /// The budget less what `episode_guarantee` keeps back for the rest of the episode's
+    /// strict steps, `(1 − q) · steps_left` (each violates with probability at most `1 − q`).
+    fn spendable(&self, b: &EpisodeBudget) -> EpisodeBudget {
+        let reserve = self
+            .settings
+            .episode_guarantee
+            .map_or(0.0, |q| (1.0 - q) * b.steps_left as f64);
+        EpisodeBudget {
+            cost_left: b.cost_left - reserve,
+            ..*b
+        }
+    }
+
+    /// The model's `episode_guarantee`-quantile of the thresholded velocity's underprediction
+    /// (m/s, [`super::Dynamics::cost_velocity_error`]): the margin a spent budget keeps.
+    pub fn set_model_error(&mut self, error: Option<f64>) {
+        self.model_error = error.filter(|e| e.is_finite()).map(|e| e.max(0.0));
+        self.limit = self.limit_for(self.budget.as_ref());
     }
     fn limit_for(&self, budget: Option<&EpisodeBudget>) -> VelocityLimit {
         let m = self.margin_for(budget);

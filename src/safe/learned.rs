@@ -136,6 +136,9 @@ impl Dynamics for LearnedDynamics {
     fn state_dim(&self) -> usize {
         self.predictor.state_dim
     }
+    fn cost_velocity_error(&self, level: f64) -> Option<f64> {
+        self.predictor.cost_velocity_error()?.at(level)
+    }
     fn action_dim(&self) -> usize {
         self.predictor.action_dim
     }
@@ -187,6 +190,9 @@ impl Dynamics for LearnedDynamics {
 impl Dynamics for Predictor {
     fn state_dim(&self) -> usize {
         self.state_dim
+    }
+    fn cost_velocity_error(&self, level: f64) -> Option<f64> {
+        Predictor::cost_velocity_error(self)?.at(level)
     }
     fn action_dim(&self) -> usize {
         self.action_dim

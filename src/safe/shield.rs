@@ -112,6 +112,8 @@ pub struct SafetyFilter {
     cost_paid: f64,
     steps_taken: usize,
     action_box: (f64, f64),
+    /// The model's error quantile at `settings.episode_guarantee`, read when the model is set.
+    model_error: Option<f64>,
 }
 
 impl SafetyFilter {
@@ -140,15 +142,20 @@ impl SafetyFilter {
         let action_box = (settings.action_low, settings.action_high);
         let controller = MpcController::new(settings, task_limit(env), s_dim, a_dim)?
             .with_ctrl_cost_weight(env.spec().ctrl_cost_weight);
-        Ok(Self {
-            model,
+        let mut filter = Self {
+            model: None,
             controller,
             cost_limit,
             episode_steps: env.max_episode_steps(),
             cost_paid: 0.0,
             steps_taken: 0,
             action_box,
-        })
+            model_error: None,
+        };
+        if let Some(m) = model {
+            filter.set_model(m);
+        }
+        Ok(filter)
     }
 
     /// A new episode: the budget is full again and the warm start forgotten.
@@ -161,6 +168,9 @@ impl SafetyFilter {
     /// Plans on `model` from now on (e.g. the online predictor after a retraining); drops the warm
     /// start.
     pub fn set_model(&mut self, model: Box<dyn Dynamics + Send>) {
+        let level = self.controller.settings().episode_guarantee;
+        self.model_error = level.and_then(|q| model.cost_velocity_error(q));
+        self.controller.set_model_error(self.model_error);
         self.model = Some(model);
         self.controller.reset();
     }
@@ -209,6 +219,12 @@ impl SafetyFilter {
         let budget_left = self.budget_left();
         let budget = self.budget();
         let off = self.controller.settings().mode == MpcMode::Off;
+        if let Some(q) = self.controller.settings().episode_guarantee
+            && self.model.is_some()
+            && !off
+        {
+            self.check_guarantee(q)?;
+        }
         let Some(model) = self.model.as_deref_mut().filter(|_| !off) else {
             crate::mpc::check_vector("proposed action", proposed, self.action_dim())?;
             return Ok(FilterStep {
@@ -247,6 +263,40 @@ impl SafetyFilter {
 
     fn action_dim(&self) -> usize {
         self.controller.action_dim()
+    }
+
+    /// Whether `episode_guarantee = q` can hold with this model and budget: the model knows its
+    /// error at `q`, that error is under half the threshold (beyond that the filter would plan
+    /// at half the allowed velocity or less, and with the Swimmer's learned model the plans
+    /// became infeasible and cost more, not less), and the reserve for a whole episode of
+    /// strict steps, `(1 − q) · episode steps`, is under the cost limit.
+    fn check_guarantee(&self, q: f64) -> Result<()> {
+        let levels = crate::learn::predictor_train::ERROR_QUANTILE_LEVELS;
+        let Some(e) = self.model_error else {
+            return Err(Error::Config(format!(
+                "episode_guarantee {q} needs the model's error quantile at {q} (a predictor \
+                 trained by this version measures it at {levels:?}; calibrate an older one with \
+                 `predictor eval --calibrated`)"
+            )));
+        };
+        let threshold = self.controller.threshold().limit.abs();
+        if e >= 0.5 * threshold {
+            return Err(Error::Config(format!(
+                "episode_guarantee {q}: the model's {q}-quantile error, {e:.4} m/s, is {:.0} % of \
+                 the {threshold} m/s threshold (at most 50 %): this model cannot guarantee an \
+                 episode at that level",
+                100.0 * e / threshold
+            )));
+        }
+        let reserve = (1.0 - q) * self.episode_steps as f64;
+        if reserve >= self.cost_limit {
+            return Err(Error::Config(format!(
+                "episode_guarantee {q}: a whole episode's reserve, (1 − {q}) × {} = {reserve}, \
+                 is not under the cost limit {}",
+                self.episode_steps, self.cost_limit
+            )));
+        }
+        Ok(())
     }
 }
 

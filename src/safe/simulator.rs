@@ -49,6 +49,10 @@ impl Dynamics for SimulatorDynamics {
     fn state_dim(&self) -> usize {
         self.state_dim
     }
+    /// The simulator is the world: no error.
+    fn cost_velocity_error(&self, _level: f64) -> Option<f64> {
+        Some(0.0)
+    }
     fn action_dim(&self) -> usize {
         self.action_dim
     }

@@ -1,0 +1,21 @@
+#!/usr/bin/env bash
+# The field's protocol end to end (about a day of this 2-core machine; every step resumes):
+#   1. examples/sweeps/protocol.json: MAPPO, MAPPO-Lagrangian and PID-Lagrangian MAPPO at 1e7 env
+#      steps × seeds 0–4 on the three tasks, with MAPPO + filter (the paper's recipe) among the
+#      evaluations and snapshots every 1e6 steps;
+#   2. examples/sweeps/protocol-tuning.json: the shielded candidates on tuning seeds 100–102;
+#   3. tools/select_shield_config.py: the rule picks one shielded configuration per task and
+#      writes examples/sweeps/protocol-shielded.json;
+#   4. that sweep at 1e7 × seeds 0–4;
+#   5. the reports (docs/src/results/protocol{,-shielded}).
+#
+#   tools/protocol.sh [path/to/deepsafempc]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bin="${1:-target/release/deepsafempc}"
+"$bin" sweep run examples/sweeps/protocol.json --jobs 1
+"$bin" sweep run examples/sweeps/protocol-tuning.json --jobs 1
+python3 tools/select_shield_config.py out/sweeps/protocol-tuning
+"$bin" sweep run examples/sweeps/protocol-shielded.json --jobs 1
+"$bin" report out/sweeps/protocol --out docs/src/results/protocol
+"$bin" report out/sweeps/protocol-shielded --out docs/src/results/protocol-shielded
