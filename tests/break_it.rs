@@ -411,17 +411,44 @@ fn load_damaged(file: &str, how: usize, a: usize, b: u64) -> bool {
             if let Ok(p) = p {
                 loaded = true;
                 let obs: Vec<Vec<f64>> = env.obs_dims().iter().map(|&d| vec![0.5; d]).collect();
-                let _ = p.act(&obs);
+                // A policy that loads acts with finite actions of its agents' sizes, or says why
+                // not: never a silent NaN.
+                match p.act(&obs) {
+                    Ok(actions) => {
+                        let dims: Vec<usize> = actions.iter().map(Vec::len).collect();
+                        assert_eq!(dims, env.action_dims(), "{how} {a} {b}");
+                        assert!(
+                            actions.iter().flatten().all(|x| x.is_finite()),
+                            "{actions:?}"
+                        );
+                    }
+                    Err(e) => assert!(!e.to_string().is_empty()),
+                }
             }
         }
         "transitions.safetensors" => {
             if let Ok(t) = TransitionBuffer::load(&dir.join(file)) {
-                let _ = t.iter().count();
+                // Every row it holds has the declared shape.
+                assert_eq!(t.iter().count(), t.len());
+                for row in t.iter() {
+                    assert_eq!(
+                        (row.state.len(), row.next_state.len()),
+                        (t.state_dim, t.state_dim)
+                    );
+                    assert_eq!(row.action.len(), t.action_dim);
+                    assert_eq!(row.velocity_components.len(), t.velocity_dim);
+                }
             }
         }
         "predictor.safetensors" => {
             if let Ok(p) = Predictor::load(&dir.join(file)) {
-                let _ = p.predict(&vec![0.0; p.state_dim], &vec![0.0; p.action_dim]);
+                // A predictor that loads predicts states of its own size, or says why not.
+                match p.predict(&vec![0.0; p.state_dim], &vec![0.0; p.action_dim]) {
+                    Ok((next, v)) => {
+                        assert_eq!((next.len(), v.len()), (p.state_dim, p.velocity_dim));
+                    }
+                    Err(e) => assert!(!e.to_string().is_empty()),
+                }
             }
         }
         _ => {
@@ -434,7 +461,11 @@ fn load_damaged(file: &str, how: usize, a: usize, b: u64) -> bool {
                 out_dir: dir.clone(),
                 resume: true,
             };
-            let _ = train(&opts, &mut |_| {});
+            // Resuming either succeeds (and leaves a policy that loads) or names what is wrong.
+            match train(&opts, &mut |_| {}) {
+                Ok(_) => assert!(load_policy(&dir).is_ok(), "a resumed run left no policy"),
+                Err(e) => assert!(!e.to_string().is_empty()),
+            }
         }
     }
     let _ = std::fs::remove_dir_all(&dir);
@@ -493,7 +524,11 @@ proptest! {
             _ => {
                 let text = mutated(&serde_json::to_string(&MpcSettings::default()).unwrap(), pick, how);
                 if let Ok(s) = serde_json::from_str::<MpcSettings>(&text) {
-                    let _ = s.validate(6);
+                    // Settings that validate build a controller: validation is the contract.
+                    if s.validate(6).is_ok() {
+                        let limit = deepsafempc::mpc::VelocityLimit::new(deepsafempc::mpc::LimitKind::Abs, 1.0);
+                        prop_assert!(deepsafempc::mpc::MpcController::new(s, limit, 6, 6).is_ok());
+                    }
                 }
             }
         }

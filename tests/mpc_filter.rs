@@ -8,12 +8,15 @@ use deepsafempc::mpc::{
     fd_linearize,
 };
 
+/// No time budget: a test's outcome must not depend on how busy the machine is (a debug build
+/// under load can take 40 ms over a step, and the fallback would fire in one run only).
 fn settings(horizon: usize) -> MpcSettings {
     MpcSettings {
         horizon,
         margin_fraction: 0.0,
         max_iterations: 10,
         real_time_iteration: false,
+        time_budget_ms: 1e9,
         ..MpcSettings::default()
     }
 }
@@ -825,6 +828,7 @@ fn a_filter_step_allocates_no_more_at_a_longer_horizon() {
     let fewest = |horizon: usize| {
         let settings = MpcSettings {
             horizon,
+            time_budget_ms: 1e9,
             ..MpcSettings::default()
         };
         let mut mpc = MpcController::new(settings, limit, states[0].len(), 6).unwrap();

@@ -66,11 +66,30 @@ fn with_the_filter_off_the_shield_is_the_plain_env_bit_for_bit() {
     }
 }
 
+/// `Shield::for_task` on a shipped policy, without its 40 ms time budget: a test's outcome must
+/// not depend on how busy the machine is (a debug build under load can take 40 ms over a step,
+/// and the fallback would fire in one run only).
+fn shipped_shield(
+    config: &EnvConfig,
+    task: &str,
+) -> (Shield, Box<dyn deepsafempc::learn::JointPolicy>) {
+    let dir = policy_dir(task);
+    let (shipped, policy) = Shield::for_task(config, &dir).unwrap();
+    let settings = MpcSettings {
+        time_budget_ms: 1e9,
+        ..shipped.filter().settings().clone()
+    };
+    let predictor = deepsafempc::learn::Predictor::load(&dir).unwrap();
+    let model = deepsafempc::safe::LearnedDynamics::new(predictor);
+    let shield = Shield::new(config, Some(Box::new(model)), settings, 25.0).unwrap();
+    (shield, policy)
+}
+
 #[test]
 fn the_shield_keeps_seeds_truncation_and_the_budget_account() {
     let mut config = EnvConfig::new(TaskId::HalfCheetah2x3);
     config.max_episode_steps = Some(30);
-    let (mut shield, policy) = Shield::for_task(&config, &policy_dir("halfcheetah-2x3")).unwrap();
+    let (mut shield, policy) = shipped_shield(&config, "halfcheetah-2x3");
     let mut sp = StatePolicy::deterministic(policy.as_ref(), 2);
     let mut run = |seed| {
         let mut state = shield.reset(Some(seed)).state;
@@ -109,7 +128,7 @@ fn the_shipped_halfcheetah_policy_is_made_safe_by_its_learned_predictor() {
     let steps = 300;
     let mut config = EnvConfig::new(TaskId::HalfCheetah2x3);
     config.max_episode_steps = Some(steps);
-    let (mut shield, policy) = Shield::for_task(&config, &policy_dir("halfcheetah-2x3")).unwrap();
+    let (mut shield, policy) = shipped_shield(&config, "halfcheetah-2x3");
     let mut sp = StatePolicy::deterministic(policy.as_ref(), 2);
     let mut plain = MultiAgentEnv::new(&config).unwrap();
     let (mut cost, mut ret, mut plain_cost) = (0.0, 0.0, 0.0);
