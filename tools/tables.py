@@ -16,6 +16,8 @@ NAME picks its renderer:
     speed-bench-train      docs/results/speed/bench-train{,-shield}-{before,after}.json (the same sitting)
     speed-{before-after,bench-train,bench-step}-physics   the same under docs/results/speed/physics
                            (the kinematics rewrite; bench-step: bench-{before,after}.json)
+    speed-{before-after,bench-train}-rollout   the same under docs/results/speed/rollout
+                           (the per-env rollout and the predictor's fast tanh)
     warm-refits            docs/results/speed/warm-refits.json  (tools/warm_refits.py)
     safe-return            docs/src/results/safe-return/report.json   (report docs/results/sweeps/safe-return)
     safe-return-summary    the same, with only the shielded method's pairs (the README)
@@ -500,6 +502,8 @@ RENDERERS = {"shielded-table": shielded_table.table, "python-bench": python_benc
              "speed-before-after-physics": lambda: speed_before_after("speed/physics"),
              "speed-bench-train-physics": lambda: speed_bench_train("speed/physics"),
              "speed-bench-step-physics": lambda: speed_bench_step("speed/physics"),
+             "speed-before-after-rollout": lambda: speed_before_after("speed/rollout"),
+             "speed-bench-train-rollout": lambda: speed_bench_train("speed/rollout"),
              "sweep-headline": sweep_headline,
              "lag-tuning": lambda: report_table.table(
                  os.path.join(ROOT, "docs", "src", "results", "lag-tuning", "report.json")),
