@@ -129,7 +129,7 @@ def test_bad_actions_raise_instead_of_crashing():
     with pytest.raises(d.DeepSafeMpcError, match="no action"):
         env.step({})
     venv = d.vector_env("ant-2x4", 2)
-    venv.reset(0)
+    venv.reset(seed=0)
     with pytest.raises(d.DeepSafeMpcError, match="shape"):
         venv.step(np.zeros((2, 2, 3), np.float32))
     with pytest.raises(d.DeepSafeMpcError, match="dtype"):
@@ -156,3 +156,56 @@ def test_a_damaged_policy_folder_raises(tmp_path):
         d.load_policy(str(tmp_path))
     with pytest.raises(d.DeepSafeMpcError):
         d.Shield.from_folder(str(tmp_path))
+
+
+def test_the_package_is_typed_versioned_and_registered():
+    import gymnasium
+    import importlib.resources
+
+    assert d.__version__ and d.__version__ != "0.0.0+unknown"
+    files = importlib.resources.files("deepsafempc")
+    assert (files / "py.typed").is_file() and (files / "_core.pyi").is_file()
+    env = gymnasium.make("deepsafempc/HalfCheetah2x3-v0")
+    obs, _ = env.reset(seed=3)
+    assert obs.shape == env.observation_space.shape
+    assert isinstance(d.load_policy(d.shipped("ant-2x4-shielded")), d.Policy)
+
+
+def test_the_vector_env_is_a_gymnasium_vector_env_whose_unseeded_resets_are_new_episodes():
+    import gymnasium
+
+    venv = d.vector_env("swimmer-2x1", 3, max_steps=20)
+    assert isinstance(venv, gymnasium.vector.VectorEnv)
+    assert venv.single_observation_space.shape == (2, venv.obs_dim)
+    assert venv.single_action_space.shape == (2, venv.action_dim)
+    assert venv.observation_space.shape == (3, 2, venv.obs_dim)
+    assert venv.action_space.shape == (3, 2, venv.action_dim)
+    seeded = [venv.reset(seed=5)[0] for _ in range(2)]
+    assert np.array_equal(seeded[0], seeded[1]), "a seed fixes the episodes"
+    after_seed = venv.reset()[0]
+    assert not np.array_equal(after_seed, seeded[0]), "an unseeded reset is a new episode"
+    venv.reset(seed=5)
+    assert np.array_equal(venv.reset()[0], after_seed), "and continues the seeded stream"
+    obs, rew, cost, term, trunc, info = venv.step(venv.action_space.sample())
+    assert obs.shape == venv.observation_space.shape and rew.shape == (3,)
+
+
+def test_the_shielded_env_renders_the_wrapped_env():
+    env = d.parallel_env("halfcheetah-2x3", render_mode="rgb_array")
+    shielded = d.ShieldedParallelEnv(env, d.Shield.from_folder(d.shipped("halfcheetah-2x3-shielded")))
+    shielded.reset(seed=1)
+    frame = shielded.render()
+    assert frame is not None and frame.shape == (240, 480, 3)
+
+
+def test_the_stubs_match_the_native_module_and_the_package_type_checks():
+    # mypy's stubtest compares _core.pyi with the module pyo3 built; mypy then checks the
+    # package's own annotations against it (installed by `make python`).
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as scratch:  # not the source tree: the installed package
+        for args in (["-m", "mypy.stubtest", "deepsafempc._core"],
+                     ["-m", "mypy", "--ignore-missing-imports", "-p", "deepsafempc"]):
+            out = subprocess.run([sys.executable, *args], capture_output=True, text=True,
+                                 cwd=scratch)
+            assert out.returncode == 0, out.stdout + out.stderr

@@ -15,7 +15,8 @@ Errors of the library are raised as :class:`DeepSafeMpcError` (a ``ValueError``)
 from __future__ import annotations
 
 import os
-from typing import Any, Dict, List, Optional, Sequence
+from importlib import metadata as _metadata
+from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 import gymnasium
@@ -26,7 +27,9 @@ from . import _core
 from ._core import DeepSafeMpcError
 
 __all__ = [
+    "__version__",
     "DeepSafeMpcError",
+    "Policy",
     "TASKS",
     "parallel_env",
     "joint_env",
@@ -40,7 +43,15 @@ __all__ = [
     "DeepSafeVectorEnv",
 ]
 
+try:
+    __version__: str = _metadata.version("deepsafempc")
+except _metadata.PackageNotFoundError:  # imported from a source tree without installing
+    __version__ = "0.0.0+unknown"
+
 TASKS: List[str] = list(_core.tasks())
+
+Obs = Dict[str, np.ndarray]
+Infos = Dict[str, Dict[str, Any]]
 
 _POLICIES = os.path.join(os.path.dirname(os.path.abspath(__file__)), "policies")
 
@@ -118,7 +129,8 @@ class DeepSafeParallelEnv(ParallelEnv):
     def _obs_dict(self, obs: Sequence[np.ndarray]) -> Dict[str, np.ndarray]:
         return {a: o.astype(np.float32) for a, o in zip(self.possible_agents, obs)}
 
-    def reset(self, seed: Optional[int] = None, options: Optional[dict] = None):
+    def reset(self, seed: Optional[int] = None,
+              options: Optional[dict] = None) -> Tuple[Obs, Infos]:
         if seed is not None and not 0 <= int(seed) < 2**64:
             raise DeepSafeMpcError(f"seed {seed} is not in 0 .. 2**64")
         obs, state = self._env.reset(None if seed is None else int(seed))
@@ -126,7 +138,8 @@ class DeepSafeParallelEnv(ParallelEnv):
         self.agents = list(self.possible_agents)
         return self._obs_dict(obs), {a: {} for a in self.agents}
 
-    def step(self, actions: Dict[str, Any]):
+    def step(self, actions: Dict[str, Any]) -> Tuple[
+            Obs, Dict[str, float], Dict[str, bool], Dict[str, bool], Infos]:
         if not self.agents:
             raise DeepSafeMpcError("the episode has ended: call reset() before stepping again")
         missing = [a for a in self.possible_agents if a not in actions]
@@ -154,11 +167,11 @@ class DeepSafeParallelEnv(ParallelEnv):
         """The global state in full float64 precision."""
         return self._state.copy()
 
-    def get_state(self):
+    def get_state(self) -> Tuple[np.ndarray, np.ndarray]:
         """MuJoCo's ``(qpos, qvel)``."""
         return self._env.get_state()
 
-    def set_state(self, qpos, qvel) -> Dict[str, np.ndarray]:
+    def set_state(self, qpos: Any, qvel: Any) -> Obs:
         """Sets MuJoCo's ``(qpos, qvel)``; returns the observations there."""
         obs, state = self._env.set_state(
             np.asarray(qpos, np.float64).tolist(), np.asarray(qvel, np.float64).tolist()
@@ -166,7 +179,7 @@ class DeepSafeParallelEnv(ParallelEnv):
         self._state = state
         return self._obs_dict(obs)
 
-    def render(self):
+    def render(self) -> Optional[np.ndarray]:
         """With ``render_mode="rgb_array"`` the current state as an ``(240, 480, 3)`` uint8 image
         (side view; the Swimmer from above; the camera follows the robot); otherwise None."""
         if self.render_mode == "rgb_array":
@@ -202,7 +215,8 @@ class DeepSafeJointEnv(gymnasium.Env):
         self.observation_space = self._par.state_space
         self._splits = np.cumsum([len(l) for l in lows])[:-1]
 
-    def reset(self, *, seed: Optional[int] = None, options: Optional[dict] = None):
+    def reset(self, *, seed: Optional[int] = None,
+              options: Optional[dict] = None) -> Tuple[np.ndarray, Dict[str, Any]]:
         super().reset(seed=seed)
         if seed is None:
             # Gymnasium semantics: an unseeded reset after a seeded one continues that stream.
@@ -210,7 +224,7 @@ class DeepSafeJointEnv(gymnasium.Env):
         self._par.reset(seed=seed)
         return self._par.state(), {}
 
-    def step(self, action):
+    def step(self, action: Any) -> Tuple[np.ndarray, float, bool, bool, Dict[str, Any]]:
         a = np.asarray(action, dtype=np.float64)
         if a.shape != self.action_space.shape:
             raise DeepSafeMpcError(
@@ -225,14 +239,14 @@ class DeepSafeJointEnv(gymnasium.Env):
     def global_state(self) -> np.ndarray:
         return self._par.global_state()
 
-    def set_state(self, qpos, qvel) -> np.ndarray:
+    def set_state(self, qpos: Any, qvel: Any) -> np.ndarray:
         self._par.set_state(qpos, qvel)
         return self._par.state()
 
-    def get_state(self):
+    def get_state(self) -> Tuple[np.ndarray, np.ndarray]:
         return self._par.get_state()
 
-    def render(self):
+    def render(self) -> Optional[np.ndarray]:  # type: ignore[override]
         """As :meth:`DeepSafeParallelEnv.render`."""
         return self._par.render()
 
@@ -242,12 +256,16 @@ def joint_env(task: str, **kwargs) -> DeepSafeJointEnv:
     return DeepSafeJointEnv(task, **kwargs)
 
 
-class DeepSafeVectorEnv:
+class DeepSafeVectorEnv(gymnasium.vector.VectorEnv):
     """``num_envs`` copies of a task stepped in parallel in Rust with autoreset; numpy in and
-    out. ``step(actions)`` takes ``(num_envs, agents, action_dim)`` float32 and returns
+    out, a ``gymnasium.vector.VectorEnv`` with Safety-Gymnasium's step (the cost beside the
+    reward). ``step(actions)`` takes ``(num_envs, agents, action_dim)`` float32 and returns
     ``(obs, rewards, costs, terminations, truncations, infos)`` with ``obs`` of shape
     ``(num_envs, agents, obs_dim)``; where an episode ended, ``obs`` is the next episode's first
-    observation and ``infos["final_obs"]`` the ended one's last (Gymnasium's same-step reset)."""
+    observation and ``infos["final_obs"]`` the ended one's last (Gymnasium's same-step reset).
+    ``single_observation_space`` and ``single_action_space`` are one env's (agents × dim)."""
+
+    metadata = {"autoreset_mode": "SameStep", "render_modes": []}
 
     def __init__(self, task: str, num_envs: int, backend: str = "rapier",
                  contacts: str = "mujoco", obs: str = "safepo", max_steps: int = 1000):
@@ -262,16 +280,35 @@ class DeepSafeVectorEnv:
         lo, hi = d["action_bounds"][0]
         self.action_low = np.array(lo, np.float32)
         self.action_high = np.array(hi, np.float32)
+        n_agents = len(self.agents)
+        self.single_observation_space = spaces.Box(
+            -np.inf, np.inf, shape=(n_agents, self.obs_dim), dtype=np.float32)
+        self.single_action_space = spaces.Box(
+            np.tile(self.action_low, (n_agents, 1)), np.tile(self.action_high, (n_agents, 1)),
+            dtype=np.float32)
+        self.observation_space = gymnasium.vector.utils.batch_space(
+            self.single_observation_space, self.num_envs)
+        self.action_space = gymnasium.vector.utils.batch_space(
+            self.single_action_space, self.num_envs)
         self.state: Optional[np.ndarray] = None
+        self._seeds = np.random.default_rng()
 
-    def reset(self, seed: int = 0):
-        """Resets env ``i`` with ``seed + 1000·i``; returns ``(obs, infos)``."""
-        if not 0 <= int(seed) < 2**64:
+    def reset(self, *, seed: Optional[int] = None,
+              options: Optional[dict] = None) -> Tuple[np.ndarray, Dict[str, Any]]:
+        """Resets env ``i`` with ``seed + 1000·i``; returns ``(obs, infos)``. Without a seed
+        the episodes are new ones: the base seed comes from a generator that the last seeded
+        reset seeded (from the OS before any), as Gymnasium's unseeded resets continue."""
+        if seed is None:
+            seed = int(self._seeds.integers(0, 2**63))
+        elif not 0 <= int(seed) < 2**64:
             raise DeepSafeMpcError(f"seed {seed} is not in 0 .. 2**64")
+        else:
+            self._seeds = np.random.default_rng(int(seed))
         obs, self.state = self._venv.reset(int(seed))
         return obs, {"state": self.state}
 
-    def step(self, actions):
+    def step(self, actions: Any) -> Tuple[  # type: ignore[override]
+            np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, Dict[str, Any]]:
         a = np.asarray(actions)
         if not np.issubdtype(a.dtype, np.floating):
             raise DeepSafeMpcError(f"actions have dtype {a.dtype}; expected floating point")
@@ -279,7 +316,7 @@ class DeepSafeVectorEnv:
         obs, self.state, rew, cost, term, trunc, final_obs = self._venv.step(a)
         return obs, rew, cost, term, trunc, {"state": self.state, "final_obs": final_obs}
 
-    def close(self):
+    def close(self, **kwargs: Any) -> None:
         pass
 
 
@@ -288,7 +325,7 @@ def vector_env(task: str, num_envs: int, **kwargs) -> DeepSafeVectorEnv:
     return DeepSafeVectorEnv(task, num_envs, **kwargs)
 
 
-class _Policy:
+class Policy:
     """A trained MAPPO policy (deterministic mean actions)."""
 
     def __init__(self, folder: str):
@@ -301,14 +338,14 @@ class _Policy:
         obs = [np.asarray(observations[a], np.float64).tolist() for a in agents]
         return {a: act.astype(np.float32) for a, act in zip(agents, self._p.act(obs))}
 
-    def act_state(self, state) -> np.ndarray:
+    def act_state(self, state: Any) -> np.ndarray:
         """The joint action from the float64 global state, exactly as the Rust evaluation."""
         return self._p.act_state(np.asarray(state, np.float64).tolist())
 
 
-def load_policy(folder: str) -> _Policy:
+def load_policy(folder: str) -> Policy:
     """The policy of a folder holding ``policy.safetensors`` (see :func:`shipped`)."""
-    return _Policy(folder)
+    return Policy(folder)
 
 
 class Shield:
@@ -331,7 +368,7 @@ class Shield:
     def budget_left(self) -> float:
         return self._s.budget_left
 
-    def filter(self, state, proposed_action):
+    def filter(self, state: Any, proposed_action: Any) -> Tuple[np.ndarray, Dict[str, Any]]:
         """``(applied_action, info)`` for the joint ``proposed_action`` in the global ``state``."""
         return self._s.filter(
             np.asarray(state, np.float64).tolist(), np.asarray(proposed_action, np.float64).tolist()
@@ -368,11 +405,13 @@ class ShieldedParallelEnv(ParallelEnv):
     def action_space(self, agent):
         return self.env.action_space(agent)
 
-    def reset(self, seed=None, options=None):
+    def reset(self, seed: Optional[int] = None,
+              options: Optional[dict] = None) -> Tuple[Obs, Infos]:
         self.shield.reset()
         return self.env.reset(seed=seed, options=options)
 
-    def step(self, actions):
+    def step(self, actions: Dict[str, Any]) -> Tuple[
+            Obs, Dict[str, float], Dict[str, bool], Dict[str, bool], Infos]:
         if not self.env.agents:
             raise DeepSafeMpcError("the episode has ended: call reset() before stepping again")
         proposed = np.concatenate(
@@ -395,8 +434,18 @@ class ShieldedParallelEnv(ParallelEnv):
     def global_state(self):
         return self.env.global_state()
 
-    def render(self):
-        return None
+    def render(self) -> Optional[np.ndarray]:
+        """The wrapped env's frame (the filter draws nothing of its own)."""
+        return self.env.render()
 
-    def close(self):
+    def close(self) -> None:
         self.env.close()
+
+
+# Gymnasium ids for the single-agent joint envs: gymnasium.make("deepsafempc/HalfCheetah2x3-v0").
+_IDS = {"halfcheetah-2x3": "HalfCheetah2x3", "swimmer-2x1": "Swimmer2x1", "ant-2x4": "Ant2x4"}
+for _task, _name in _IDS.items():
+    if _task in TASKS and f"deepsafempc/{_name}-v0" not in gymnasium.registry:
+        gymnasium.register(id=f"deepsafempc/{_name}-v0",
+                           entry_point="deepsafempc:DeepSafeJointEnv",
+                           kwargs={"task": _task}, max_episode_steps=None)
