@@ -37,6 +37,9 @@ NAME picks its renderer:
     mamujoco-side-by-side  docs/results/mamujoco-side-by-side*.json,
                      mujoco317-replay-of-*.json                           (make python-side-by-side)
 
+    A figure in a sentence is `<!--v FILE#POINTER FORMAT-->1.22<!--/v-->`: the value at the JSON
+    pointer in FILE, formatted (`.2f`, `,.0f`; a list joined by ", "; `#P÷Q` a ratio in percent).
+
     tools/tables.py --write FILE...   re-render every marked table in the files
     tools/tables.py --check FILE...   exit 1 if a marked table differs from its JSON (CI)
 """
@@ -529,13 +532,43 @@ RENDERERS = {"shielded-table": shielded_table.table, "python-bench": python_benc
 MARKED = re.compile(r"(<!-- ([a-z-]+):begin -->\n)(.*?)(<!-- \2:end -->)", re.S)
 
 
+# A figure inside a sentence: `<!--v FILE#POINTER FORMAT-->text<!--/v-->`, the text being the
+# value at the JSON pointer (RFC 6901) in the committed FILE, formatted by the Python format spec
+# FORMAT (a list's values joined by ", "); `#P÷Q` is the ratio of two values of FILE in percent.
+VALUE = re.compile(r"(<!--v (\S+?)#(\S+?) (\S+?)-->)(.*?)(<!--/v-->)", re.S)
+
+
+def pointed(doc, pointer, where):
+    node = doc
+    for part in pointer.lstrip("/").split("/"):
+        part = part.replace("~1", "/").replace("~0", "~")
+        try:
+            node = node[int(part)] if isinstance(node, list) else node[part]
+        except (KeyError, IndexError, ValueError):
+            sys.exit(f"{where}: no {pointer!r} in the JSON")
+    return node
+
+
+def value_text(path, pointer, fmt):
+    doc = measured.load(path, "the command that wrote it")
+    where = f"{path}#{pointer}"
+    if "÷" in pointer:
+        num, den = (pointed(doc, p, where) for p in pointer.split("÷"))
+        return format(100.0 * num / den, fmt)
+    v = pointed(doc, pointer, where)
+    return ", ".join(format(x, fmt) for x in v) if isinstance(v, list) else format(v, fmt)
+
+
 def rendered(text):
     def one(m):
         name = m.group(2)
         if name not in RENDERERS:
             sys.exit(f"unknown table {name!r} (known: {', '.join(RENDERERS)})")
         return f"{m.group(1)}{RENDERERS[name]()}\n{m.group(4)}"
-    return MARKED.sub(one, text)
+
+    def figure(m):
+        return f"{m.group(1)}{value_text(m.group(2), m.group(3), m.group(4))}{m.group(6)}"
+    return VALUE.sub(figure, MARKED.sub(one, text))
 
 
 def main(argv):
