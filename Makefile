@@ -1,6 +1,6 @@
 # deepsafempc — common tasks. Everything is plain cargo underneath.
 
-.PHONY: crosscheck-seeds help slurm-test k8s-validate sweep-headline report-headline run run-all demo test bench bench-cli bench-train speed-before-after bench-mpc mpc-table predictor-table mujoco-results bench-train-backends predictors fidelity lint fmt assets render clean mujoco train policies shielded-policies sweep-safe-return docs python python-test python-bench python-side-by-side tables results
+.PHONY: publish-check crosscheck-seeds help slurm-test k8s-validate sweep-headline report-headline run run-all demo test bench bench-cli bench-train speed-before-after bench-mpc mpc-table predictor-table mujoco-results bench-train-backends predictors fidelity lint fmt assets render clean mujoco train policies shielded-policies sweep-safe-return docs python python-test python-bench python-side-by-side tables results
 
 # The CLI profile of the Slurm and Kubernetes checks: `release` (fat LTO) by default; CI passes
 # `python` (release with thin LTO), whose optimised dependencies the Python wheel's build reuses.
@@ -123,6 +123,9 @@ python:         ## build the Python wheel (maturin) into target/wheels and insta
 	cp -r assets/policies/*-shielded python/pysrc/deepsafempc/policies/
 	.venv/bin/maturin build -m python/Cargo.toml --out target/wheels
 	.venv/bin/pip install -q --force-reinstall --no-deps target/wheels/deepsafempc-*.whl
+
+publish-check:  ## the crate as crates.io would take it: package (what `include` lists) and build it alone
+	cargo publish --dry-run --allow-dirty
 
 python-test: python ## the Python package's tests: PettingZoo's and Gymnasium's own API checks, seeding, the shield
 	cd python/tests && ../../.venv/bin/python -m pytest -q
