@@ -119,6 +119,14 @@ pub enum Error {
     Mpc(#[from] crate::mpc::MpcError),
 }
 
+/// For `map_err` on a file operation: the I/O error with the file it happened on.
+pub(crate) fn io_at(path: &std::path::Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
+    move |source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
 impl Error {
     /// An [`Error::Setting`] naming the field, the value given and what was expected.
     pub fn setting(field: &str, value: impl std::fmt::Display, expected: &str) -> Self {

@@ -147,12 +147,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         }
     }
     if args.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(
-                &serde_json::json!({ "tasks": rows, "measured": super::machine::measured() })
-            )?
-        );
+        super::machine::print_measured(serde_json::json!({ "tasks": rows }))?;
     } else {
         println!(
             "{:<16} {:>8} {:>22} {:>22}",

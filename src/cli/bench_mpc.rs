@@ -150,12 +150,7 @@ pub fn run(args: BenchMpcArgs) -> anyhow::Result<()> {
         None
     };
     if args.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(
-                &serde_json::json!({"mpc": rows, "training": training, "measured": super::machine::measured()})
-            )?
-        );
+        super::machine::print_measured(serde_json::json!({"mpc": rows, "training": training}))?;
         return Ok(());
     }
     println!(

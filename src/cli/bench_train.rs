@@ -141,12 +141,7 @@ pub fn run(args: BenchTrainArgs) -> anyhow::Result<()> {
         });
     }
     if args.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(
-                &serde_json::json!({ "rows": rows, "measured": super::machine::measured() })
-            )?
-        );
+        super::machine::print_measured(serde_json::json!({ "rows": rows }))?;
     } else {
         println!(
             "| task | backend | env steps/s (training, end to end) | with refits | physics | inference | learning | shield | other | refit s |"

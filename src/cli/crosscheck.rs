@@ -150,17 +150,13 @@ mod imp {
             }
         }
         if args.json {
-            println!(
-                "{}",
-                serde_json::to_string_pretty(&serde_json::json!({
-                    "runs": rows,
-                    "same_state_steps": step_rows
-                        .iter()
-                        .map(|(t, r, c)| serde_json::json!({ "task": t, "run": r, "comparison": c }))
-                        .collect::<Vec<_>>(),
-                    "measured": crate::cli::machine::measured(),
-                }))?
-            );
+            crate::cli::machine::print_measured(serde_json::json!({
+                "runs": rows,
+                "same_state_steps": step_rows
+                    .iter()
+                    .map(|(t, r, c)| serde_json::json!({ "task": t, "run": r, "comparison": c }))
+                    .collect::<Vec<_>>(),
+            }))?;
             return Ok(());
         }
         println!(

@@ -253,9 +253,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     if args.json {
         // The command line (policy, seed, backend, settings) travels with the figures, so a
         // table rendered from this JSON can name what produced it.
-        let mut json = serde_json::to_value(&report)?;
-        json["measured"] = serde_json::to_value(super::machine::measured())?;
-        println!("{}", serde_json::to_string_pretty(&json)?);
+        super::machine::print_measured(serde_json::to_value(&report)?)?;
     } else {
         print_summary(&args, config.backend.name(), &report);
     }

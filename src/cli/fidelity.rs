@@ -78,12 +78,7 @@ pub fn run(args: FidelityArgs) -> anyhow::Result<()> {
         });
     }
     if args.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(
-                &serde_json::json!({ "tasks": reports, "measured": super::machine::measured() })
-            )?
-        );
+        super::machine::print_measured(serde_json::json!({ "tasks": reports }))?;
     }
     Ok(())
 }

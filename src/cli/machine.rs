@@ -25,6 +25,17 @@ pub struct Measured {
     pub unix_time: u64,
 }
 
+/// Prints a measuring command's `--json`: `value` (an object) with the [`measured`] record
+/// added under `"measured"`, pretty-printed (keys sorted, as every other JSON of the crate).
+pub fn print_measured(mut value: serde_json::Value) -> anyhow::Result<()> {
+    let Some(object) = value.as_object_mut() else {
+        anyhow::bail!("a measurement's JSON must be an object");
+    };
+    object.insert("measured".into(), serde_json::to_value(measured())?);
+    println!("{}", serde_json::to_string_pretty(&value)?);
+    Ok(())
+}
+
 /// The record for this process, now.
 pub fn measured() -> Measured {
     let mut args = std::env::args();

@@ -180,9 +180,7 @@ fn eval(args: EvalArgs) -> anyhow::Result<()> {
         p.clone().calibrated(&e.cost_velocity_error)?.save(out)?;
     }
     if args.json {
-        let mut json = serde_json::to_value(&e)?;
-        json["measured"] = serde_json::to_value(super::machine::measured())?;
-        println!("{}", serde_json::to_string_pretty(&json)?);
+        super::machine::print_measured(serde_json::to_value(&e)?)?;
     } else {
         println!(
             "{} on {} transitions: one-step velocity RMSE {:.4} m/s (cost velocity {:.4}), state RMSE {:.4}",

@@ -73,12 +73,7 @@ pub fn run(args: SoakArgs) -> anyhow::Result<()> {
         }
     }
     if args.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(
-                &serde_json::json!({ "runs": reports, "measured": super::machine::measured() })
-            )?
-        );
+        super::machine::print_measured(serde_json::json!({ "runs": reports }))?;
         return Ok(());
     }
     println!(

@@ -60,12 +60,7 @@ pub fn run(args: TasksArgs) -> anyhow::Result<()> {
         });
     }
     if args.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(
-                &serde_json::json!({ "tasks": rows, "measured": super::machine::measured() })
-            )?
-        );
+        super::machine::print_measured(serde_json::json!({ "tasks": rows }))?;
         return Ok(());
     }
     println!(

@@ -182,12 +182,7 @@ pub struct TrainSummary {
     pub torn_metrics_line: Option<String>,
 }
 
-pub(crate) fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
-    move |e| Error::Io {
-        path: path.to_path_buf(),
-        source: e,
-    }
-}
+pub(crate) use crate::error::io_at as io_err;
 
 /// Writes a text file through a temporary file in the same folder and a rename, so that a kill
 /// leaves the old file or the new one, never a torn one.

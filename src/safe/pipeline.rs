@@ -84,12 +84,7 @@ pub struct PipelineReport {
     pub curve: Vec<EpochStats>,
 }
 
-fn io(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
-    move |source| Error::Io {
-        path: path.to_path_buf(),
-        source,
-    }
-}
+use crate::error::io_at as io;
 
 /// Runs the pipeline for `policy` (and optionally a constrained baseline to compare with).
 pub fn run_pipeline(

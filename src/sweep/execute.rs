@@ -92,12 +92,7 @@ pub struct SnapshotEval {
     pub eval: EvalResult,
 }
 
-fn io(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
-    move |source| Error::Io {
-        path: path.to_path_buf(),
-        source,
-    }
-}
+use crate::error::io_at as io;
 
 use crate::learn::run::write_text_atomic as write_atomic;
 
