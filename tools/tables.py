@@ -38,7 +38,8 @@ NAME picks its renderer:
                      mujoco317-replay-of-*.json                           (make python-side-by-side)
 
     A figure in a sentence is `<!--v FILE#POINTER FORMAT-->1.22<!--/v-->`: the value at the JSON
-    pointer in FILE, formatted (`.2f`, `,.0f`; a list joined by ", "; `#P÷Q` a ratio in percent).
+    pointer in FILE, formatted (`.2f`, `,.0f`; a list joined by ", "; `#P÷Q` a ratio in percent;
+    `#1−P` one minus the value).
 
     tools/tables.py --write FILE...   re-render every marked table in the files
     tools/tables.py --check FILE...   exit 1 if a marked table differs from its JSON (CI)
@@ -534,7 +535,8 @@ MARKED = re.compile(r"(<!-- ([a-z-]+):begin -->\n)(.*?)(<!-- \2:end -->)", re.S)
 
 # A figure inside a sentence: `<!--v FILE#POINTER FORMAT-->text<!--/v-->`, the text being the
 # value at the JSON pointer (RFC 6901) in the committed FILE, formatted by the Python format spec
-# FORMAT (a list's values joined by ", "); `#P÷Q` is the ratio of two values of FILE in percent.
+# FORMAT (a list's values joined by ", "); `#P÷Q` is the ratio of two values of FILE in percent,
+# `#1−P` one minus the value (a probability of the reverse comparison).
 VALUE = re.compile(r"(<!--v (\S+?)#(\S+?) (\S+?)-->)(.*?)(<!--/v-->)", re.S)
 
 
@@ -555,6 +557,8 @@ def value_text(path, pointer, fmt):
     if "÷" in pointer:
         num, den = (pointed(doc, p, where) for p in pointer.split("÷"))
         return format(100.0 * num / den, fmt)
+    if pointer.startswith("1−"):  # a probability's complement: P(B better) from P(A better)
+        return format(1.0 - pointed(doc, pointer[len("1−"):], where), fmt)
     v = pointed(doc, pointer, where)
     return ", ".join(format(x, fmt) for x in v) if isinstance(v, list) else format(v, fmt)
 
