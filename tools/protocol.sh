@@ -13,9 +13,13 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bin="${1:-target/release/deepsafempc}"
-"$bin" sweep run examples/sweeps/protocol.json --jobs 1
-"$bin" sweep run examples/sweeps/protocol-tuning.json --jobs 1
+# A failed job does not stop the sweeps after it (they are independent); the script fails at
+# the end if any did, and rerunning it redoes only what is missing.
+failed=0
+"$bin" sweep run examples/sweeps/protocol.json --jobs 1 || failed=1
+"$bin" sweep run examples/sweeps/protocol-tuning.json --jobs 1 || failed=1
 python3 tools/select_shield_config.py out/sweeps/protocol-tuning
-"$bin" sweep run examples/sweeps/protocol-shielded.json --jobs 1
+"$bin" sweep run examples/sweeps/protocol-shielded.json --jobs 1 || failed=1
 "$bin" report out/sweeps/protocol --out docs/src/results/protocol
 "$bin" report out/sweeps/protocol-shielded --out docs/src/results/protocol-shielded
+exit "$failed"
