@@ -555,6 +555,16 @@ fn the_episode_guarantee_keeps_the_models_error_as_margin_and_its_expected_cost_
     mpc.set_model_error(Some(-0.3));
     mpc.set_budget(Some(budget(0.0, 10)));
     assert!(close(mpc.enforced_limit().limit, 2.0 * 0.99));
+    // Without the model's error the controller refuses to plan, rather than quietly planning
+    // at margin_fraction with the reserve taken.
+    let mut bare_settings = settings(3);
+    bare_settings.episode_guarantee = Some(0.99);
+    let mut bare = MpcController::new(bare_settings, limit, 2, 1).unwrap();
+    let mut policy = |_: &[f64]| Ok(vec![0.0]);
+    let e = bare
+        .step(&mut integrator(1), &mut policy, &[0.0, 0.0])
+        .unwrap_err();
+    assert!(e.to_string().contains("set_model_error"), "{e}");
     // Out-of-range levels are refused when the controller is built.
     for q in [0.0, 1.0, f64::NAN] {
         let mut bad = settings(3);

@@ -413,6 +413,12 @@ fn iterate_until_done<const O: usize, const A: usize, const S: usize>(
         writeln!(metrics_file, "{line}").map_err(io_err(&metrics_path))?;
         iterations += 1;
         let finished = trainer.progress.env_steps >= opts.total_steps;
+        // The snapshot before the checkpoint: a kill between the two resumes at the previous
+        // checkpoint and writes the snapshot again, where the other order would lose it.
+        let every = opts.cfg.snapshot_every;
+        if every > 0 && trainer.progress.iteration.is_multiple_of(every) {
+            save_snapshot(trainer, dir)?;
+        }
         if finished
             || trainer
                 .progress
@@ -420,10 +426,6 @@ fn iterate_until_done<const O: usize, const A: usize, const S: usize>(
                 .is_multiple_of(opts.cfg.checkpoint_every)
         {
             save_all(trainer, dir)?;
-        }
-        let every = opts.cfg.snapshot_every;
-        if every > 0 && trainer.progress.iteration.is_multiple_of(every) {
-            save_snapshot(trainer, dir)?;
         }
         on_iteration(&m);
         last = Some(m);

@@ -74,8 +74,11 @@ pub struct MpcSettings {
     /// underprediction (its held-out error, [`super::Dynamics::cost_velocity_error`]), so that a
     /// step that binds the limit violates it with probability at most `1 − q`; and the budget
     /// keeps back what such steps are expected to cost over the rest of the episode,
-    /// `(1 − q) · steps left`, spending only the remainder (`budget_margin_fraction`). `None`:
-    /// `margin_fraction` and the whole budget, as set.
+    /// `(1 − q) · steps left`, spending only the remainder (`budget_margin_fraction`). `q` must be
+    /// a level the model measured (a learned predictor: 0.5, 0.9, 0.95, 0.99, 0.995, 0.999); the
+    /// controller takes the error through [`super::MpcController::set_model_error`]
+    /// (`safe::SafetyFilter` sets it) and refuses to plan without it. `None`: `margin_fraction`
+    /// and the whole budget, as set.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub episode_guarantee: Option<f64>,
     /// Stage `t`'s weight on `‖a_t − a_policy,t‖²` is `stage_weight_decay^t` (1: every stage

@@ -538,6 +538,12 @@ impl MpcController {
     }
 
     fn check_dynamics(&self, dynamics: &dyn Dynamics) -> MpcResult<()> {
+        if let (Some(q), None) = (self.settings.episode_guarantee, self.model_error) {
+            return Err(MpcError::Settings(format!(
+                "episode_guarantee {q}: the controller has no model error; call set_model_error \
+                 with the model's {q}-quantile (Dynamics::cost_velocity_error) first"
+            )));
+        }
         if dynamics.state_dim() != self.state_dim
             || dynamics.action_dim() != self.action_dim
             || dynamics.velocity_dim() < self.limit.components()

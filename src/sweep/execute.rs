@@ -390,6 +390,12 @@ fn fitted_predictor(
         progress(&format!("predictor: {msg}"))
     })?;
     std::fs::create_dir_all(path.parent().expect("has a parent")).map_err(io(dir))?;
+    // The old key goes first: a kill between the two writes must not leave a new predictor
+    // under the key of the one it replaced.
+    match std::fs::remove_file(&key_path) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(io(&key_path)(e)),
+        _ => {}
+    }
     agg.training.predictor.save(&path)?;
     write_atomic(&key_path, &key)?;
     Ok(agg.training.predictor)

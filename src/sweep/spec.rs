@@ -278,7 +278,7 @@ pub enum Method {
         /// Episode cost the policy may spend before λ grows.
         cost_limit: f64,
         /// λ from the PID controller ([`crate::learn::PidGains`]' defaults) instead of gradient
-        /// ascent. Absent when false, so that MAPPO-Lagrangian jobs keep their hash.
+        /// ascent. Absent when false, so that MAPPO-Lagrangian jobs keep their JSON (and folder).
         #[serde(default, skip_serializing_if = "std::ops::Not::not")]
         pid: bool,
     },
@@ -291,7 +291,7 @@ pub enum Method {
         #[serde(default, skip_serializing_if = "serde_json::Map::is_empty")]
         filter: serde_json::Map<String, serde_json::Value>,
         /// Warm-started refits of this many epochs (absent for refits from scratch, so that
-        /// such jobs keep their hash).
+        /// such jobs keep their JSON (and folder)).
         #[serde(default, skip_serializing_if = "Option::is_none")]
         warm_refit_epochs: Option<usize>,
     },
@@ -336,7 +336,7 @@ pub struct EvalMode {
     pub mpc: EvalKind,
     /// The MPC horizon (0 for `off`).
     pub horizon: usize,
-    /// `MpcSettings` overrides (absent when none, so that such jobs keep their hash).
+    /// `MpcSettings` overrides (absent when none, so that such jobs keep their JSON (and folder)).
     #[serde(default, skip_serializing_if = "serde_json::Map::is_empty")]
     pub settings: serde_json::Map<String, serde_json::Value>,
 }
