@@ -3,7 +3,9 @@
 # fresh checkout: `save` copies each finished job's small files (job.json, result.json, eval_*.json;
 # not the training folder) from out/sweeps/NAME/jobs into docs/results/sweeps/NAME/jobs;
 # `restore` copies them back, and `sweep run` then skips those jobs (a job with a result.json is
-# done). `report docs/results/sweeps/NAME` reads the saved copy directly.
+# done). `report docs/results/sweeps/NAME` reads the saved copy directly. The training folder is
+# not kept: a restored job whose spec later changes its evaluations trains again (to the same
+# bits) before it runs them.
 #
 #   tools/sweep_results.sh save safe-return
 #   tools/sweep_results.sh restore safe-return

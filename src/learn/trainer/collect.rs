@@ -197,6 +197,31 @@ impl<const O: usize, const A: usize, const S: usize> RolloutNets<'_, O, A, S> {
         }
     }
 
+    /// The filter's action for the proposal (per agent) and the learner's penalty on the
+    /// correction, `β‖clip(a_proposed) − a_applied‖²`; books the decision in `log` and, with
+    /// [`CreditedAction::Applied`], credits the applied action in `draw`.
+    fn filtered(
+        &self,
+        filter: &mut dyn EnvFilter,
+        state: &[f64],
+        proposed: Vec<Vec<f64>>,
+        draw: &mut Draw<A>,
+        log: &mut EnvLog,
+    ) -> Result<(Vec<Vec<f64>>, f64)> {
+        let clock = Instant::now();
+        let d = filter.decide(state, &proposed.concat())?;
+        log.filter += clock.elapsed().as_secs_f64();
+        log.decisions.push((d.intervention, d.predicted_unsafe));
+        let applied: Vec<Vec<f64>> = d.applied.chunks(A).map(<[f64]>::to_vec).collect();
+        let Some(shield) = self.cfg.shield.as_ref() else {
+            return Ok((applied, 0.0));
+        };
+        if d.intervention > INTERVENED && shield.credited_action == CreditedAction::Applied {
+            self.credit_applied(draw, &applied);
+        }
+        Ok((applied, shield.correction_penalty * d.intervention.powi(2)))
+    }
+
     /// Env `e`'s rollout from `first`: `rollout_steps` steps, resetting when an episode ends.
     fn run_env(
         &self,
@@ -241,22 +266,9 @@ impl<const O: usize, const A: usize, const S: usize> RolloutNets<'_, O, A, S> {
                 .collect();
             let (applied, penalty) = match filter.as_deref_mut() {
                 None => (proposed, 0.0),
-                Some(f) => {
-                    let clock = Instant::now();
-                    let d = f
-                        .decide(&state, &proposed.concat())
-                        .map_err(|err| (t, err))?;
-                    log.filter += clock.elapsed().as_secs_f64();
-                    log.decisions.push((d.intervention, d.predicted_unsafe));
-                    let applied: Vec<Vec<f64>> = d.applied.chunks(A).map(<[f64]>::to_vec).collect();
-                    let shield = self.cfg.shield.as_ref().expect("a filter needs cfg.shield");
-                    if d.intervention > INTERVENED
-                        && shield.credited_action == CreditedAction::Applied
-                    {
-                        self.credit_applied(&mut draw, &applied);
-                    }
-                    (applied, shield.correction_penalty * d.intervention.powi(2))
-                }
+                Some(f) => self
+                    .filtered(f, &state, proposed, &mut draw, &mut log)
+                    .map_err(|err| (t, err))?,
             };
             let phys = Instant::now();
             let step = env.step(&applied).map_err(|err| (t, err))?;
@@ -409,7 +421,8 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
         let mut raw_obs = vec![Vec::with_capacity(n * t_max * O); n_agents];
         let mut raw_critic = Vec::with_capacity(n * t_max * S);
         let mut tally = FilterTally::default();
-        let mut cursor = vec![(0usize, 0usize, 0usize); n];
+        // Per env: its next finished episode and its next row of buffer D.
+        let mut cursor = vec![(0usize, 0usize); n];
         for t in 0..t_max {
             for (e, log) in logs.iter().enumerate() {
                 for (a, raw) in raw_obs.iter_mut().enumerate() {
@@ -436,7 +449,7 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
                     tally.correction_sum += c;
                     tally.predicted_unsafe += usize::from(u);
                 }
-                let (ep, tr, _) = &mut cursor[e];
+                let (ep, tr) = &mut cursor[e];
                 if log.episodes.get(*ep).is_some_and(|(s, _)| *s == t) {
                     b.episodes.push(log.episodes[*ep].1);
                     *ep += 1;
