@@ -101,7 +101,15 @@ k8s-validate:   ## the Kubernetes Indexed Job manifest against the API schema (k
 	$(CLI_BIN) sweep emit examples/sweeps/slurm-test.json --k8s --out out/k8s-validate
 	kubernetes-validate --strict out/k8s-validate/sweep-job.yaml
 
-sweep-safe-return: ## issue 16's comparison: 3 tasks x 5 seeds x {MAPPO-Lagrangian, MAPPO + filter, MAPPO through the shield + filter} + MAPPO-Lagrangian at its tuned limit on HalfCheetah + the Ant through T = 2 shields at margins 0.1 and 0.15, 60 jobs (many hours on 2 cores; resumes)
+predictors: ## refit the shipped Rapier MAPPO policies' predictors by their recipes (minutes each; writes into assets/policies/)
+	cargo build --release
+	for t in halfcheetah-2x3 swimmer-2x1; do \
+	  target/release/deepsafempc predictor fit --task $$t --policy assets/policies/$$t --perturbed-episodes 32 \
+	    --config assets/policies/predictor_config.json --out assets/policies/$$t || exit 1; done
+	target/release/deepsafempc predictor fit --task ant-2x4 --policy assets/policies/ant-2x4 --perturbed-episodes 64 \
+	  --rounds 1 --filter-episodes 6 --config assets/policies/ant-2x4/predictor_config.json --out assets/policies/ant-2x4
+
+sweep-safe-return: ## the safe-return comparison: 3 tasks x 5 seeds x {MAPPO-Lagrangian, MAPPO + filter, MAPPO through the shield + filter} + MAPPO-Lagrangian at its tuned limit on HalfCheetah + the Ant through T = 2 shields at margins 0.1 and 0.15, 60 jobs (many hours on 2 cores; resumes)
 	cargo build --release
 	target/release/deepsafempc sweep run examples/sweeps/safe-return.json --jobs 1
 	target/release/deepsafempc report out/sweeps/safe-return --out docs/src/results/safe-return

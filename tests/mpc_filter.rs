@@ -148,24 +148,36 @@ fn the_ant_cone_bounds_the_planar_speed_and_keeps_the_direction() {
     assert!(last[0] > 0.0 && last[1] > 0.0);
 }
 
-#[test]
-fn one_qp_matches_the_hand_solved_case() {
-    // T = 1, A = 1: v = v̄ + G d with v̄ = 1.2, G = 0.2; min (ū + d − r)² + μd² s.t. v ≤ 1.
-    // With the slack penalty far above the multiplier, σ = 0 and d = (1 − 1.2) / 0.2 = −1.
-    let g = Matrix::from_rows(&[vec![0.2]]).unwrap();
-    let qp = CondensedQp {
+/// Clarabel at a tolerance the hand-solved cases can be checked to.
+const TIGHT: QpSolverSettings = QpSolverSettings {
+    tolerance: 1e-9,
+    max_iterations: 100,
+    iterative_refinement: true,
+};
+
+/// A one-stage, one-action filter QP at `ū = r = 0.5` with weight 1, no proximal term and the
+/// default slack prices: `v = v̄ + G d`, the state bounds on `s̄ + G_s d`.
+fn one_stage_qp<'a>(
+    velocity: &'a [f64],
+    sensitivity: &'a [Matrix],
+    limit: VelocityLimit,
+    state_bounds: &'a [StateBound],
+    bounded_states: &'a [Vec<f64>],
+    state_sensitivity: &'a [Matrix],
+) -> CondensedQp<'a> {
+    CondensedQp {
         horizon: 1,
         action_dim: 1,
         actions: &[0.5],
         reference: &[0.5],
         weights: &[1.0],
-        velocity: &[1.2],
+        velocity,
         velocity_dim: 1,
-        sensitivity: &[g],
-        limit: VelocityLimit::new(LimitKind::Upper, 1.0),
-        state_bounds: &[],
-        bounded_states: &[vec![]],
-        state_sensitivity: &[Matrix::zeros(0, 1)],
+        sensitivity,
+        limit,
+        state_bounds,
+        bounded_states,
+        state_sensitivity,
         action_low: -1.0,
         action_high: 1.0,
         proximal_weight: 0.0,
@@ -173,12 +185,19 @@ fn one_qp_matches_the_hand_solved_case() {
         slack_quadratic: &[10.0],
         reward_weight: 0.0,
         ctrl_cost_weight: 0.0,
-    };
-    let tight = QpSolverSettings {
-        tolerance: 1e-9,
-        max_iterations: 100,
-        iterative_refinement: true,
-    };
+    }
+}
+
+#[test]
+fn one_qp_matches_the_hand_solved_case() {
+    // T = 1, A = 1: v = v̄ + G d with v̄ = 1.2, G = 0.2; min (ū + d − r)² + μd² s.t. v ≤ 1.
+    // With the slack penalty far above the multiplier, σ = 0 and d = (1 − 1.2) / 0.2 = −1.
+    let g = [Matrix::from_rows(&[vec![0.2]]).unwrap()];
+    let no_state = [Matrix::zeros(0, 1)];
+    let limit = VelocityLimit::new(LimitKind::Upper, 1.0);
+    let none = [vec![]];
+    let qp = one_stage_qp(&[1.2], &g, limit, &[], &none, &no_state);
+    let tight = TIGHT;
     let mut ws = QpWorkspace::default();
     let sol = qp.solve_filter(tight, &mut ws).unwrap();
     assert!((sol.step[0] + 1.0).abs() < 1e-6, "{:?}", sol.step);
@@ -190,10 +209,8 @@ fn one_qp_matches_the_hand_solved_case() {
     );
     // The action box binds when the limit asks for more: v̄ = 1.5 needs d = −2.5, ū + d ≥ −1
     // gives d = −1.5 and σ = 1.5 − 0.2·1.5 − 1 = 0.2.
-    let g = Matrix::from_rows(&[vec![0.2]]).unwrap();
     let qp2 = CondensedQp {
         velocity: &[1.5],
-        sensitivity: &[g],
         ..qp.clone()
     };
     // Same shape: the workspace's solver is reused through the data-update API.
@@ -400,38 +417,73 @@ fn a_misshapen_model_is_an_error_not_a_panic() {
 fn one_qp_with_a_state_bound_matches_the_hand_solved_case() {
     // T = 1, A = 1, no active velocity limit; the bounded state s = s̄ + G_s d with s̄ = 1.3,
     // G_s = 0.5 and s ≤ 1: d = (1 − 1.3) / 0.5 = −0.6, the nearest feasible step.
-    let g = Matrix::from_rows(&[vec![0.0]]).unwrap();
-    let gs = Matrix::from_rows(&[vec![0.5]]).unwrap();
+    let g = [Matrix::from_rows(&[vec![0.0]]).unwrap()];
+    let gs = [Matrix::from_rows(&[vec![0.5]]).unwrap()];
     let bound = [StateBound::new(0, f64::NEG_INFINITY, 1.0)];
-    let qp = CondensedQp {
-        horizon: 1,
-        action_dim: 1,
-        actions: &[0.5],
-        reference: &[0.5],
-        weights: &[1.0],
-        velocity: &[0.0],
-        velocity_dim: 1,
-        sensitivity: &[g],
-        limit: VelocityLimit::new(LimitKind::Upper, 10.0),
-        state_bounds: &bound,
-        bounded_states: &[vec![1.3]],
-        state_sensitivity: &[gs],
-        action_low: -1.0,
-        action_high: 1.0,
-        proximal_weight: 0.0,
-        slack_penalty: &[1e3],
-        slack_quadratic: &[10.0],
-        reward_weight: 0.0,
-        ctrl_cost_weight: 0.0,
-    };
-    let tight = QpSolverSettings {
-        tolerance: 1e-9,
-        max_iterations: 100,
-        iterative_refinement: true,
-    };
+    let limit = VelocityLimit::new(LimitKind::Upper, 10.0);
+    let bounded = [vec![1.3]];
+    let qp = one_stage_qp(&[0.0], &g, limit, &bound, &bounded, &gs);
+    let tight = TIGHT;
     let sol = qp.solve_filter(tight, &mut QpWorkspace::default()).unwrap();
     assert!((sol.step[0] + 0.6).abs() < 1e-6, "{:?}", sol.step);
     assert!(sol.slack[0].abs() < 1e-6);
+}
+
+#[test]
+fn the_lower_sides_of_an_abs_limit_and_a_two_sided_bound_match_the_hand_solved_cases() {
+    // Both sides of |v| ≤ 1 and of a two-sided state bound share one dense row each (a lifted
+    // variable y = G d with two sparse rows on it): the side that binds must be the right one.
+    // T = 1, A = 1, ū = r = 0: v = v̄ + 0.2 d with v̄ = −1.1 needs v ≥ −1, so d = 0.5.
+    let g = [Matrix::from_rows(&[vec![0.2]]).unwrap()];
+    let gs = [Matrix::from_rows(&[vec![0.5]]).unwrap()];
+    let loose = [StateBound::new(0, -10.0, 10.0)];
+    let at_zero = [vec![0.0]];
+    let limit = VelocityLimit::new(LimitKind::Abs, 1.0);
+    let qp = CondensedQp {
+        actions: &[0.0],
+        reference: &[0.0],
+        ..one_stage_qp(&[-1.1], &g, limit, &loose, &at_zero, &gs)
+    };
+    let tight = TIGHT;
+    let mut ws = QpWorkspace::default();
+    let sol = qp.solve_filter(tight, &mut ws).unwrap();
+    assert!((sol.step[0] - 0.5).abs() < 1e-6, "{:?}", sol.step);
+    assert!(sol.slack[0].abs() < 1e-6, "{:?}", sol.slack);
+    assert!(
+        (sol.objective - 0.25).abs() < 1e-5,
+        "d² = 0.25: {}",
+        sol.objective
+    );
+    // The upper side: v̄ = 1.1 gives d = −0.5.
+    let sol = CondensedQp {
+        velocity: &[1.1],
+        ..qp.clone()
+    }
+    .solve_filter(tight, &mut ws)
+    .unwrap();
+    assert!((sol.step[0] + 0.5).abs() < 1e-6, "{:?}", sol.step);
+    // The state bound's lower side, the limit out of reach: s = −0.3 + 0.5 d ≥ −0.2 → d = 0.2.
+    let bound = [StateBound::new(0, -0.2, 1.0)];
+    let sol = CondensedQp {
+        velocity: &[0.0],
+        state_bounds: &bound,
+        bounded_states: &[vec![-0.3]],
+        ..qp.clone()
+    }
+    .solve_filter(tight, &mut ws)
+    .unwrap();
+    assert!((sol.step[0] - 0.2).abs() < 1e-6, "{:?}", sol.step);
+    assert!(sol.slack[0].abs() < 1e-6, "{:?}", sol.slack);
+    // Its upper side: s = 1.3 + 0.5 d ≤ 1 → d = −0.6.
+    let sol = CondensedQp {
+        velocity: &[0.0],
+        state_bounds: &bound,
+        bounded_states: &[vec![1.3]],
+        ..qp
+    }
+    .solve_filter(tight, &mut ws)
+    .unwrap();
+    assert!((sol.step[0] + 0.6).abs() < 1e-6, "{:?}", sol.step);
 }
 
 #[test]

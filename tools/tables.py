@@ -20,6 +20,7 @@ NAME picks its renderer:
                            (the per-env rollout and the predictor's fast tanh)
     warm-refits            docs/results/speed/warm-refits.json  (tools/warm_refits.py)
     safe-return            docs/src/results/safe-return/report.json   (report docs/results/sweeps/safe-return)
+    safe-return-pairs      the same: every pair's probabilities of improvement
     safe-return-summary    the same, with only the shielded method's pairs (the README)
     lag-tuning             docs/src/results/lag-tuning/report.json       (report … --out docs/src/results/lag-tuning)
     shield-ablation        docs/src/results/shield-ablation/report.json  (report … --out docs/src/results/shield-ablation)
@@ -349,10 +350,15 @@ def safe_return_summary():
 
 def safe_return():
     """The safe-return sweep's report (`report docs/results/sweeps/safe-return --out
-    docs/src/results/safe-return`): finished jobs only."""
+    docs/src/results/safe-return`): one row per (task, method), finished jobs only."""
+    return "\n".join(_safe_return_groups(_safe_return_report()["groups"]))
+
+
+def safe_return_pairs():
+    """The same report's probabilities of improvement, every pair of methods of a task (the
+    book's appendix)."""
     r = _safe_return_report()
-    rows = _safe_return_groups(r["groups"])
-    rows += ["", "| task | A | B | P(return A > B) | P(cost A < B) |", "|---|---|---|---|---|"]
+    rows = ["| task | A | B | P(return A > B) | P(cost A < B) |", "|---|---|---|---|---|"]
     for p in r["improvements"]:
         rows.append(
             f"| {p['task']} | {_method_name(p['a'])} | {_method_name(p['b'])} | "
@@ -515,7 +521,7 @@ RENDERERS = {"shielded-table": shielded_table.table, "python-bench": python_benc
                  os.path.join(ROOT, "docs", "src", "results", "shield-ablation", "report.json")),
              "credited-action": lambda: report_table.table(
                  os.path.join(ROOT, "docs", "src", "results", "credited-action", "report.json")),
-             "safe-return": safe_return,
+             "safe-return": safe_return, "safe-return-pairs": safe_return_pairs,
              "safe-return-summary": safe_return_summary, "training-filter-proxy": training_filter_proxy, "economic-filter-tuning": economic_filter_tuning, "episode-guarantee": episode_guarantee, "tasks": eval_tables.tasks,
              "mpc-table": eval_tables.mpc_table,
              "mpc-table-mujoco": lambda: eval_tables.mpc_table("mpc-table-mujoco"),

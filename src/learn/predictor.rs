@@ -48,12 +48,22 @@ pub struct DenseLayer {
 impl DenseLayer {
     fn apply(&self, x: &[f64], out: &mut Vec<f64>) {
         out.clear();
-        out.extend(
-            self.bias
-                .iter()
-                .enumerate()
-                .map(|(r, b)| b + dot(&self.weight[r * self.inputs..(r + 1) * self.inputs], x)),
-        );
+        out.resize(self.outputs, 0.0);
+        let n = self.inputs;
+        // Four rows at a time: their four chains of partial sums are independent, so they hide
+        // each other's add latency; each row's sums are taken in `dot`'s order, so the result
+        // is `dot`'s bit for bit.
+        let mut blocks = out.chunks_exact_mut(4);
+        let mut rows = self.weight.chunks_exact(4 * n);
+        for (y, w) in (&mut blocks).zip(&mut rows) {
+            let d = dot4([&w[..n], &w[n..2 * n], &w[2 * n..3 * n], &w[3 * n..]], x);
+            y.copy_from_slice(&d);
+        }
+        let done = self.outputs - blocks.into_remainder().len();
+        for (r, y) in out.iter_mut().enumerate().skip(done) {
+            *y = dot(&self.weight[r * n..(r + 1) * n], x);
+        }
+        out.iter_mut().zip(&self.bias).for_each(|(y, b)| *y += b);
     }
 }
 
@@ -74,6 +84,31 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
             .for_each(|(s, (x, y))| *s += x * y);
     }
     (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
+/// [`dot`] of four rows with one `b`, each row's arithmetic exactly `dot`'s.
+fn dot4(rows: [&[f64]; 4], b: &[f64]) -> [f64; 4] {
+    let mut acc = [[0.0f64; 4]; 4];
+    let chunks = b.len() / 4;
+    for c in 0..chunks {
+        let y = &b[4 * c..4 * c + 4];
+        for (acc, row) in acc.iter_mut().zip(&rows) {
+            let x = &row[4 * c..4 * c + 4];
+            for k in 0..4 {
+                acc[k] += x[k] * y[k];
+            }
+        }
+    }
+    let mut out = [0.0; 4];
+    for ((o, acc), row) in out.iter_mut().zip(&acc).zip(&rows) {
+        let tail: f64 = row[4 * chunks..]
+            .iter()
+            .zip(&b[4 * chunks..])
+            .map(|(x, y)| x * y)
+            .sum();
+        *o = (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail;
+    }
+    out
 }
 
 /// `C = A · B` for row-major `A` (`m × k`), `B` (`k × n`) and `C` (`m × n`), by matrixmultiply's

@@ -77,6 +77,15 @@ pub struct QpSolution {
     pub status: SolverStatus,
 }
 
+/// A dense linear form `g·d` of stage `stage` that two rows bound: `±(value + g·d) − σ ≤ side`.
+struct Lifted<'a> {
+    stage: usize,
+    gradient: &'a [f64],
+    value: f64,
+    /// The right-hand sides of the `+` and the `−` row.
+    sides: [f64; 2],
+}
+
 /// Clarabel's status when it produced no usable solution.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("Clarabel: {0:?}")]
@@ -113,12 +122,45 @@ impl CondensedQp<'_> {
         }
     }
 
-    /// State-bound rows `±(s̄ + G_s d) − σ_t ≤ ±bound` for each finite side.
-    fn state_bound_rows(&self, a: &mut Triplets, b: &mut Vec<f64>) {
+    /// The dense linear forms `g·d` that two rows share (the two sides of `|v_t| ≤ limit`, both
+    /// sides of a two-sided state bound): each gets a variable `y = g·d` of its own, defined by
+    /// one equality row, so the dense gradient enters the KKT matrix once instead of twice and
+    /// the two inequalities are sparse rows on `y`. Same QP, about half the dense rows.
+    fn lifted_forms(&self) -> Vec<Lifted<'_>> {
+        let mut forms = Vec::with_capacity(self.horizon * (1 + self.state_bounds.len()));
+        for t in 0..self.horizon {
+            if self.limit.kind == LimitKind::Abs {
+                forms.push(Lifted {
+                    stage: t,
+                    gradient: self.sensitivity[t].row(0),
+                    value: self.stage_velocity(t)[0],
+                    sides: [self.limit.limit, self.limit.limit],
+                });
+            }
+            for (k, bound) in self.state_bounds.iter().enumerate() {
+                if bound.high.is_finite() && bound.low.is_finite() {
+                    forms.push(Lifted {
+                        stage: t,
+                        gradient: self.state_sensitivity[t].row(k),
+                        value: self.bounded_states[t][k],
+                        sides: [bound.high, -bound.low],
+                    });
+                }
+            }
+        }
+        forms
+    }
+
+    /// State-bound rows `±(s̄ + G_s d) − σ_t ≤ ±bound` for a bound with one finite side (a
+    /// two-sided bound is a [`Lifted`] form).
+    fn one_sided_state_bound_rows(&self, a: &mut Triplets, b: &mut Vec<f64>) {
         let n = self.n_actions();
         let cols = |t: usize| (t + 1) * self.action_dim;
         for t in 0..self.horizon {
             for (k, bound) in self.state_bounds.iter().enumerate() {
+                if bound.high.is_finite() && bound.low.is_finite() {
+                    continue;
+                }
                 let s = self.bounded_states[t][k];
                 let g = self.state_sensitivity[t].row(k);
                 for (sign, side) in [(1.0, bound.high), (-1.0, -bound.low)] {
@@ -142,7 +184,9 @@ impl CondensedQp<'_> {
         workspace: &mut QpWorkspace,
     ) -> Result<QpSolution, QpFailure> {
         let (t_len, n) = (self.horizon, self.n_actions());
-        let nx = n + t_len;
+        let lifted = self.lifted_forms();
+        // x = (d, σ, y): the step, the stage slacks, the lifted forms.
+        let nx = n + t_len + lifted.len();
         let mut p = Triplets::with_capacity(nx);
         let mut q = vec![0.0; nx];
         let (beta, c) = (self.reward_weight, self.ctrl_cost_weight);
@@ -163,31 +207,48 @@ impl CondensedQp<'_> {
         }
         let hint = workspace.sizes();
         let (mut a, mut b) = (Triplets::with_capacity(hint.0), Vec::with_capacity(hint.1));
+        let cols = |t: usize| (t + 1) * self.action_dim;
+        let y = |f: usize| n + t_len + f;
+        // Equality rows: g·d − y = 0.
+        for (f, form) in lifted.iter().enumerate() {
+            let row = b.len();
+            for (j, &gj) in form.gradient.iter().enumerate().take(cols(form.stage)) {
+                a.push(row, j, gj);
+            }
+            a.push(row, y(f), -1.0);
+            b.push(0.0);
+        }
+        let zero = b.len();
         self.box_rows(&mut a, &mut b);
         for t in 0..t_len {
             a.push(b.len(), n + t, -1.0);
             b.push(0.0);
         }
-        let cols = |t: usize| (t + 1) * self.action_dim;
-        // Half-space rows: s·(v̄ + G d) − σ ≤ limit for each sign s the kind needs.
-        let signs: &[f64] = match self.limit.kind {
-            LimitKind::Abs => &[1.0, -1.0],
-            LimitKind::Upper => &[1.0],
-            LimitKind::Norm => &[],
-        };
-        for t in 0..t_len {
-            for &sign in signs {
-                let g = self.sensitivity[t].row(0);
-                for (j, &gj) in g.iter().enumerate().take(cols(t)) {
-                    a.push(b.len(), j, sign * gj);
-                }
-                a.push(b.len(), n + t, -1.0);
-                b.push(self.limit.limit - sign * self.stage_velocity(t)[0]);
+        // The lifted forms' two sides: ±(value + y) − σ ≤ side.
+        for (f, form) in lifted.iter().enumerate() {
+            for (sign, side) in [1.0, -1.0].into_iter().zip(form.sides) {
+                a.push(b.len(), y(f), sign);
+                a.push(b.len(), n + form.stage, -1.0);
+                b.push(side - sign * form.value);
             }
         }
-        self.state_bound_rows(&mut a, &mut b);
-        let nonneg = b.len();
-        let mut cones = Vec::with_capacity(1 + t_len);
+        // The one-sided limit: v̄ + G d − σ ≤ limit.
+        if self.limit.kind == LimitKind::Upper {
+            for t in 0..t_len {
+                let g = self.sensitivity[t].row(0);
+                for (j, &gj) in g.iter().enumerate().take(cols(t)) {
+                    a.push(b.len(), j, gj);
+                }
+                a.push(b.len(), n + t, -1.0);
+                b.push(self.limit.limit - self.stage_velocity(t)[0]);
+            }
+        }
+        self.one_sided_state_bound_rows(&mut a, &mut b);
+        let nonneg = b.len() - zero;
+        let mut cones = Vec::with_capacity(2 + t_len);
+        if zero > 0 {
+            cones.push(SupportedConeT::ZeroConeT(zero));
+        }
         cones.push(SupportedConeT::NonnegativeConeT(nonneg));
         if self.limit.kind == LimitKind::Norm {
             // (limit + σ_t, v̄_t + G_t d) ∈ SOC: s = b − A x.
@@ -209,7 +270,7 @@ impl CondensedQp<'_> {
         let sol = workspace.solve(p, q, a, (m, nx), b, &cones, solver)?;
         Ok(QpSolution {
             step: sol.0[..n].to_vec(),
-            slack: sol.0[n..].to_vec(),
+            slack: sol.0[n..n + t_len].to_vec(),
             objective: sol.1,
             iterations: sol.2,
             status: sol.3,
