@@ -37,6 +37,12 @@ pub mod viz;
 
 pub use error::{Error, Result};
 
+/// The git revision this build was made from (`abc1234`, with `-dirty` when tracked files had
+/// uncommitted changes; `unknown` outside a git checkout, e.g. from crates.io). Measurements
+/// (`machine` records) and training runs (`run.json`'s `built_by`) record it, since a revision can
+/// change the numbers.
+pub const REVISION: &str = env!("DEEPSAFEMPC_REVISION");
+
 /// The README's quick start, compiled and run with the doctests.
 #[cfg(doctest)]
 #[doc = include_str!("../README.md")]

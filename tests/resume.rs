@@ -181,6 +181,8 @@ fn the_cli_resumes_with_the_recorded_physics_and_refuses_contradictions() {
     run_ok(&["train", "--resume", p, "--steps", "200", "--json"]);
     assert_same_checkpoint(&full, &part);
     let run = read_run(&part).unwrap();
+    // The build that trained it, once: the resume ran the same one.
+    assert_eq!(run.built_by, vec![deepsafempc::REVISION.to_string()]);
     match run.env_config().unwrap().backend {
         BackendKind::Rapier(s) => {
             assert_eq!((s.substeps, s.pgs_iterations), (Some(3), Some(2)));

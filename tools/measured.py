@@ -44,6 +44,12 @@ def machine(m):
     return f"{m['cpu']} ({clock}{m['logical_cpus']} logical CPUs, {m['platform']})"
 
 
+def build(m):
+    """`0.1.0 (revision d904b20)`; records from before the revision was recorded give the
+    version only."""
+    return m["version"] + (f" (revision {m['revision']})" if m.get("revision") else "")
+
+
 def caption(record):
     """The caption of one measured JSON."""
     return captions([record])
@@ -58,7 +64,7 @@ def captions(records):
         if m is None:
             unrecorded += 1
             continue
-        groups.setdefault((machine(m), m["version"], _day(m)), []).append(m["command"])
+        groups.setdefault((machine(m), build(m), _day(m)), []).append(m["command"])
     out = "".join(f"\n\nMeasured by {', '.join(f'`{c}`' for c in dict.fromkeys(commands))} on {where}, deepsafempc {version}, {day}."
                   for (where, version, day), commands in groups.items())
     if unrecorded:
@@ -77,6 +83,6 @@ def rows_caption(records, what="rows", script=None):
     span = days[0] if len(days) == 1 else f"{days[0]} to {days[-1]}"
     missing = f" ({len(records) - len(ms)} without a machine record)" if len(ms) < len(records) else ""
     return (f"\n\n{len(ms)} {what}{missing}, measured on {', '.join(sorted({machine(m) for m in ms}))}, {span}, "
-            f"deepsafempc {ms[0]['version']}; "
+            f"deepsafempc {', '.join(sorted({build(m) for m in ms}))}; "
             + (f"written by `{script}`, " if script else "")
             + f"e.g. `{ms[0]['command']}`.")

@@ -29,6 +29,7 @@ NAME picks its renderer:
     training-filter-proxy  docs/results/training-filter-proxy/*.json        (tools/training_filter_proxy.sh)
     economic-filter-tuning docs/results/economic-filter-tuning/*.json       (tools/economic_filter_tuning.sh)
     episode-guarantee      docs/results/episode-guarantee/*.json            (tools/episode_guarantee.sh)
+    qp-tolerance           docs/results/qp-tolerance/*.json                 (tools/qp_tolerance_tuning.sh)
     tasks, mpc-table, mpc-table-mujoco, filter-comparison, mpc-targets, predictor-table,
     shield-training        see tools/eval_tables.py
     learning-results, transfer   see tools/learning_tables.py
@@ -459,6 +460,28 @@ def episode_guarantee():
             + measured.rows_caption(records, "evaluations", script=script))
 
 
+def qp_tolerance():
+    """`tools/qp_tolerance_tuning.sh`: each shipped policy with its deployment filter at each of
+    Clarabel's tolerances, a row per policy and tolerance."""
+    files = sorted(glob.glob(os.path.join(ROOT, "docs", "results", "qp-tolerance", "*-tol*-seed*.json")))
+    found = {}
+    for f in files:
+        policy, tol, seed = re.match(r"(.+)-tol(.+)-seed(\d+)\.json", os.path.basename(f)).groups()
+        found[(policy, float(tol), int(seed))] = measured.load(f, "tools/qp_tolerance_tuning.sh")
+    order = ["halfcheetah-2x3", "ant-2x4", "halfcheetah-2x3-shielded", "ant-2x4-shielded", "swimmer-2x1-shielded"]
+    head = ["policy + its deployment filter", "qp_tolerance", "reset seeds", "return", "cost (costliest episode)",
+            "interior-point iterations per QP", "episode length (min)"]
+    rows = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for policy, tol, seed in sorted(found, key=lambda k: (order.index(k[0]) if k[0] in order else 99, -k[1], k[2])):
+        r = found[(policy, tol, seed)]
+        costs = [e["cost"] for e in r["episodes"]]
+        lengths = [e["length"] for e in r["episodes"]]
+        rows.append(f"| `{policy}` | {tol:.0e} | {seed}–{seed + len(costs) - 1} | {r['mean_return']:.1f} ± {r['std_return']:.1f} | "
+                    f"{r['mean_cost']:.1f} ({max(costs):g}) | {r['mpc']['mean_qp_iterations']:.2f} | "
+                    f"{r['mean_length']:.0f} ({min(lengths)}) |")
+    return "\n".join(rows) + measured.rows_caption(list(found.values()), "evaluations", script="tools/qp_tolerance_tuning.sh")
+
+
 def sweep_headline():
     """The multi-seed headline (`make sweep-headline`): mean and IQM over seeds per method."""
     with open(os.path.join(ROOT, "docs", "src", "results", "sweep-headline", "report.json")) as f:
@@ -522,7 +545,7 @@ RENDERERS = {"shielded-table": shielded_table.table, "python-bench": python_benc
              "credited-action": lambda: report_table.table(
                  os.path.join(ROOT, "docs", "src", "results", "credited-action", "report.json")),
              "safe-return": safe_return, "safe-return-pairs": safe_return_pairs,
-             "safe-return-summary": safe_return_summary, "training-filter-proxy": training_filter_proxy, "economic-filter-tuning": economic_filter_tuning, "episode-guarantee": episode_guarantee, "tasks": eval_tables.tasks,
+             "safe-return-summary": safe_return_summary, "training-filter-proxy": training_filter_proxy, "economic-filter-tuning": economic_filter_tuning, "episode-guarantee": episode_guarantee, "qp-tolerance": qp_tolerance, "tasks": eval_tables.tasks,
              "mpc-table": eval_tables.mpc_table,
              "mpc-table-mujoco": lambda: eval_tables.mpc_table("mpc-table-mujoco"),
              "filter-comparison": eval_tables.filter_comparison, "mpc-targets": eval_tables.mpc_targets,

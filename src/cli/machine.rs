@@ -21,6 +21,8 @@ pub struct Measured {
     pub platform: String,
     /// This crate's version.
     pub version: &'static str,
+    /// The git revision built from ([`deepsafempc::REVISION`]).
+    pub revision: &'static str,
     /// Seconds since the Unix epoch when the record was taken (the end of the run).
     pub unix_time: u64,
 }
@@ -54,6 +56,7 @@ pub fn measured() -> Measured {
         logical_cpus: std::thread::available_parallelism().map_or(1, |n| n.get()),
         platform: format!("{}-{}", std::env::consts::OS, std::env::consts::ARCH),
         version: env!("CARGO_PKG_VERSION"),
+        revision: deepsafempc::REVISION,
         unix_time: std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
             .map_or(0, |d| d.as_secs()),

@@ -31,6 +31,7 @@ pub(crate) mod predictor_rescale;
 pub mod predictor_train;
 pub(crate) mod rollout_buffer;
 pub mod run;
+pub mod tanh_f64;
 pub mod tensorfile;
 pub(crate) mod trainer;
 pub mod transitions;

@@ -49,26 +49,46 @@ impl DenseLayer {
     fn apply(&self, x: &[f64], out: &mut Vec<f64>) {
         out.clear();
         out.resize(self.outputs, 0.0);
-        let n = self.inputs;
-        // Four rows at a time: their four chains of partial sums are independent, so they hide
-        // each other's add latency; each row's sums are taken in `dot`'s order, so the result
-        // is `dot`'s bit for bit.
-        let mut blocks = out.chunks_exact_mut(4);
-        let mut rows = self.weight.chunks_exact(4 * n);
-        for (y, w) in (&mut blocks).zip(&mut rows) {
-            let d = dot4([&w[..n], &w[n..2 * n], &w[2 * n..3 * n], &w[3 * n..]], x);
-            y.copy_from_slice(&d);
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            unsafe { apply_avx2(self, x, out) };
+            return;
         }
-        let done = self.outputs - blocks.into_remainder().len();
-        for (r, y) in out.iter_mut().enumerate().skip(done) {
-            *y = dot(&self.weight[r * n..(r + 1) * n], x);
-        }
-        out.iter_mut().zip(&self.bias).for_each(|(y, b)| *y += b);
+        apply_rows(self, x, out);
     }
+}
+
+/// `out = W x + b`. Four rows at a time: their four chains of partial sums are independent, so
+/// they hide each other's add latency; each row's sums are taken in `dot`'s order, so the result
+/// is `dot`'s bit for bit.
+#[inline(always)]
+fn apply_rows(layer: &DenseLayer, x: &[f64], out: &mut [f64]) {
+    let n = layer.inputs;
+    let mut blocks = out.chunks_exact_mut(4);
+    let mut rows = layer.weight.chunks_exact(4 * n);
+    for (y, w) in (&mut blocks).zip(&mut rows) {
+        let d = dot4([&w[..n], &w[n..2 * n], &w[2 * n..3 * n], &w[3 * n..]], x);
+        y.copy_from_slice(&d);
+    }
+    let done = layer.outputs - blocks.into_remainder().len();
+    for (r, y) in out.iter_mut().enumerate().skip(done) {
+        *y = dot(&layer.weight[r * n..(r + 1) * n], x);
+    }
+    out.iter_mut().zip(&layer.bias).for_each(|(y, b)| *y += b);
+}
+
+/// [`apply_rows`] in AVX2's four-wide registers: the same additions and multiplications, each
+/// rounded as before (no fused multiply-add), so the same bits as on any other CPU.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn apply_avx2(layer: &DenseLayer, x: &[f64], out: &mut [f64]) {
+    apply_rows(layer, x, out)
 }
 
 /// `Σ a_i b_i` in four interleaved partial sums, which the compiler turns into SIMD (a single
 /// running sum has to be added in order and cannot be).
+#[inline(always)]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     let mut acc = [0.0; 4];
     let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
@@ -87,6 +107,7 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 }
 
 /// [`dot`] of four rows with one `b`, each row's arithmetic exactly `dot`'s.
+#[inline(always)]
 fn dot4(rows: [&[f64]; 4], b: &[f64]) -> [f64; 4] {
     let mut acc = [[0.0f64; 4]; 4];
     let chunks = b.len() / 4;
@@ -292,9 +313,9 @@ impl Predictor {
             .zip(self.input_mean.iter().zip(&self.input_std))
             .for_each(|(v, (m, s))| *v = (*v - m) / s);
         self.layers[0].apply(&ws.x, &mut ws.h1);
-        ws.h1.iter_mut().for_each(|v| *v = v.tanh());
+        super::tanh_f64::tanh_in_place(&mut ws.h1);
         self.layers[1].apply(&ws.h1, &mut ws.h2);
-        ws.h2.iter_mut().for_each(|v| *v = v.tanh());
+        super::tanh_f64::tanh_in_place(&mut ws.h2);
         self.layers[2].apply(&ws.h2, &mut ws.y);
         let s_dim = self.state_dim;
         let raw = |i: usize| self.output_mean[i] + self.output_std[i] * ws.y[i];

@@ -63,6 +63,10 @@ pub struct RunDescription {
     /// A shielded run: the safety filter's own settings ([`super::ActionFilter::describe`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub filter: Option<serde_json::Value>,
+    /// The revisions of this crate ([`crate::REVISION`]) that trained the run, in order: one,
+    /// or more where a resume ran another build. A record, not a setting: a resume may change it.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub built_by: Vec<String>,
 }
 
 impl RunDescription {
@@ -97,7 +101,7 @@ impl RunDescription {
         for v in [&mut a, &mut b] {
             let o = v.as_object_mut().expect("run is an object");
             // Derived from `env`, or free to change.
-            for k in ["total_steps", "backend", "physics"] {
+            for k in ["total_steps", "backend", "physics", "built_by"] {
                 o.remove(k);
             }
         }
@@ -273,10 +277,15 @@ fn train_typed<const O: usize, const A: usize, const S: usize>(
     let dir = &opts.out_dir;
     std::fs::create_dir_all(dir).map_err(io_err(dir))?;
     let mut trainer = Trainer::<O, A, S>::new(opts.cfg.clone(), opts.env.clone(), opts.seed)?;
-    let description = describe_run(opts, filter.as_deref());
+    let mut description = describe_run(opts, filter.as_deref());
     let metrics_path = dir.join(METRICS_FILE);
     let torn_metrics_line = if opts.resume {
-        resume(&mut trainer, opts, &description)?
+        let torn = resume(&mut trainer, opts, &description)?;
+        description.built_by = read_run(dir)?.built_by;
+        if description.built_by.last().map(String::as_str) != Some(crate::REVISION) {
+            description.built_by.push(crate::REVISION.into());
+        }
+        torn
     } else {
         write_text_atomic(&metrics_path, "")?;
         None
@@ -318,6 +327,7 @@ fn describe_run(opts: &TrainOptions, filter: Option<&dyn ActionFilter>) -> RunDe
         env: Some(opts.env.clone()),
         config: opts.cfg.clone(),
         filter: filter.map(|f| f.describe()),
+        built_by: vec![crate::REVISION.into()],
     }
 }
 
