@@ -19,6 +19,8 @@ NAME picks its renderer:
     speed-{before-after,bench-train}-rollout   the same under docs/results/speed/rollout
                            (the per-env rollout and the predictor's fast tanh)
     warm-refits            docs/results/speed/warm-refits.json  (tools/warm_refits.py)
+    speed-mpc-before-after docs/results/speed/mpc/<task>-{before,after}-<i>.json (bench-mpc --task T
+                           --horizons 10 --train-rows 0 --json, the two builds in turn, i = 1…5)
     safe-return            docs/src/results/safe-return/report.json   (report docs/results/sweeps/safe-return)
     safe-return-pairs      the same: every pair's probabilities of improvement
     safe-return-summary    the same, with only the shielded method's pairs (the README)
@@ -482,6 +484,36 @@ def qp_tolerance():
     return "\n".join(rows) + measured.rows_caption(list(found.values()), "evaluations", script="tools/qp_tolerance_tuning.sh")
 
 
+def speed_mpc_before_after():
+    """The T = 10 RTI filter step of two builds run in turn (`bench-mpc --horizons 10`): per task
+    the per-step medians of each run and the ratio after / before pair by pair."""
+    import statistics
+    found = {}
+    for f in glob.glob(os.path.join(ROOT, "docs", "results", "speed", "mpc", "*-*-*.json")):
+        task, role, i = re.match(r"(.+)-(before|after)-(\d+)\.json", os.path.basename(f)).groups()
+        r = measured.load(f, "bench-mpc")
+        found[(task, role, int(i))] = (r, [x for x in r["mpc"] if x["solver"] == "rti"][0])
+    head = ["task", "pairs", "median ms per step, before (each run)", "after (each run)",
+            "after / before, pair by pair: median [min, max]", "p99 ms, median run: before → after",
+            "IP iterations per QP", "steps per run (the episode's, before / after)"]
+    rows = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    records = []
+    for task in ["halfcheetah-2x3", "ant-2x4", "swimmer-2x1"]:
+        pairs = sorted(i for (t, role, i) in found if t == task and role == "before" and (t, "after", i) in found)
+        if not pairs:
+            continue
+        b = [found[(task, "before", i)][1] for i in pairs]
+        a = [found[(task, "after", i)][1] for i in pairs]
+        records += [found[(task, role, i)][0] for i in pairs for role in ("before", "after")]
+        ratios = [y["median_ms"] / x["median_ms"] for x, y in zip(b, a)]
+        ms = lambda rs: ", ".join(f"{r['median_ms']:.3f}" for r in rs)
+        med = lambda rs, k: statistics.median(r[k] for r in rs)
+        rows.append(f"| {task} | {len(pairs)} | {ms(b)} | {ms(a)} | {statistics.median(ratios):.2f} [{min(ratios):.2f}, {max(ratios):.2f}] | "
+                    f"{med(b, 'p99_ms'):.3f} → {med(a, 'p99_ms'):.3f} | {med(b, 'mean_qp_iterations'):.1f} / {med(a, 'mean_qp_iterations'):.1f} | "
+                    f"{b[0]['steps']} / {a[0]['steps']} |")
+    return "\n".join(rows) + measured.rows_caption(records, "runs")
+
+
 def sweep_headline():
     """The multi-seed headline (`make sweep-headline`): mean and IQM over seeds per method."""
     with open(os.path.join(ROOT, "docs", "src", "results", "sweep-headline", "report.json")) as f:
@@ -531,7 +563,7 @@ RENDERERS = {"shielded-table": shielded_table.table, "python-bench": python_benc
              "mamujoco-side-by-side": side_by_side, "fidelity-pointwise": fidelity_pointwise,
              "bench-rapier": bench_rapier,
              "bench-mujoco": lambda: bench_rapier("bench-mujoco"), "bench-mujoco-ratios": bench_mujoco_ratios, "bench-mpc": bench_mpc, "bench-train": bench_train, "bench-train-backends": bench_train_backends,
-             "speed-before-after": speed_before_after, "warm-refits": warm_refits, "speed-bench-train": speed_bench_train,
+             "speed-before-after": speed_before_after, "warm-refits": warm_refits, "speed-mpc-before-after": speed_mpc_before_after, "speed-bench-train": speed_bench_train,
              "speed-before-after-physics": lambda: speed_before_after("speed/physics"),
              "speed-bench-train-physics": lambda: speed_bench_train("speed/physics"),
              "speed-bench-step-physics": lambda: speed_bench_step("speed/physics"),
