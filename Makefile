@@ -127,8 +127,7 @@ docs:           ## check the tables against their JSON and the links, then build
 python:         ## build the Python wheel (maturin) into target/wheels and install it into .venv with its test tools
 	test -x .venv/bin/python || python3 -m venv .venv
 	.venv/bin/pip install -q "maturin>=1.16,<2" "pytest>=7" "pettingzoo>=1.24" "gymnasium>=0.28" numpy "mypy>=1.18"
-	rm -rf python/pysrc/deepsafempc/policies && mkdir -p python/pysrc/deepsafempc/policies
-	cp -r assets/policies/*-shielded python/pysrc/deepsafempc/policies/
+	rm -rf python/pysrc/deepsafempc/policies
 	.venv/bin/maturin build -m python/Cargo.toml --out target/wheels
 	.venv/bin/pip install -q --force-reinstall --no-deps target/wheels/deepsafempc-*.whl
 

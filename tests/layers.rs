@@ -7,8 +7,9 @@ use std::collections::BTreeSet;
 use std::path::Path;
 
 /// What every layer may name: the crate's error type (`crate::error`, re-exported as
-/// `crate::Error` and `crate::Result`).
-const SHARED: &[&str] = &["error", "Error", "Result"];
+/// `crate::Error` and `crate::Result`) and the build's revision (`crate::REVISION`, a fact of
+/// the build that records carry, not a layer).
+const SHARED: &[&str] = &["error", "Error", "Result", "REVISION"];
 
 /// What each layer may name besides itself and [`SHARED`].
 const ALLOWED: &[(&str, &[&str])] = &[

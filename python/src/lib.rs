@@ -21,7 +21,7 @@ use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray3};
 use pyo3::create_exception;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyBytes, PyDict};
 
 create_exception!(
     _core,
@@ -629,6 +629,74 @@ fn tasks() -> Vec<String> {
     TaskId::ALL.iter().map(|t| t.to_string()).collect()
 }
 
+/// The files of each shipped shielded policy that loading it reads, embedded at build time so
+/// that every wheel carries them, `pip install ./python` as well as `make python`.
+macro_rules! shipped_policy {
+    ($name:literal) => {
+        (
+            $name,
+            &[
+                (
+                    "policy.safetensors",
+                    include_bytes!(concat!(
+                        "../../assets/policies/",
+                        $name,
+                        "/policy.safetensors"
+                    )) as &[u8],
+                ),
+                (
+                    "predictor.safetensors",
+                    include_bytes!(concat!(
+                        "../../assets/policies/",
+                        $name,
+                        "/predictor.safetensors"
+                    )),
+                ),
+                (
+                    "mpc_settings.json",
+                    include_bytes!(concat!(
+                        "../../assets/policies/",
+                        $name,
+                        "/mpc_settings.json"
+                    )),
+                ),
+            ],
+        )
+    };
+}
+
+type PolicyFiles = (&'static str, &'static [(&'static str, &'static [u8])]);
+
+const SHIPPED: [PolicyFiles; 3] = [
+    shipped_policy!("halfcheetah-2x3-shielded"),
+    shipped_policy!("ant-2x4-shielded"),
+    shipped_policy!("swimmer-2x1-shielded"),
+];
+
+/// The names of the policies this build embeds.
+#[pyfunction]
+fn shipped_policies() -> Vec<&'static str> {
+    SHIPPED.iter().map(|(name, _)| *name).collect()
+}
+
+/// A shipped policy's files as `(file name, bytes)`, for the package to write into a folder.
+#[pyfunction]
+fn shipped_policy_files<'py>(
+    py: Python<'py>,
+    name: &str,
+) -> PyResult<Vec<(&'static str, Bound<'py, PyBytes>)>> {
+    let Some((_, files)) = SHIPPED.iter().find(|(n, _)| *n == name) else {
+        return Err(DeepSafeMpcError::new_err(format!(
+            "no shipped policy {name:?}; this build has {:?}",
+            shipped_policies()
+        )));
+    };
+    Ok(files
+        .iter()
+        .map(|(file, bytes)| (*file, PyBytes::new(py, bytes)))
+        .collect())
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("DeepSafeMpcError", m.py().get_type::<DeepSafeMpcError>())?;
@@ -638,5 +706,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Shield>()?;
     m.add_function(wrap_pyfunction!(load_policy_folder, m)?)?;
     m.add_function(wrap_pyfunction!(tasks, m)?)?;
+    m.add_function(wrap_pyfunction!(shipped_policies, m)?)?;
+    m.add_function(wrap_pyfunction!(shipped_policy_files, m)?)?;
     Ok(())
 }

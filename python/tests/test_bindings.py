@@ -145,6 +145,18 @@ def test_bad_actions_raise_instead_of_crashing():
         shield.filter([0.0] * 3, [0.0] * 8)
 
 
+def test_the_shipped_policies_come_with_any_build():
+    """Embedded in the native module: `pip install ./python` has them as `make python` does."""
+    assert d.shipped_policies() == ["halfcheetah-2x3-shielded", "ant-2x4-shielded", "swimmer-2x1-shielded"]
+    for name in d.shipped_policies():
+        folder = d.shipped(name)
+        assert sorted(os.listdir(folder)) == ["mpc_settings.json", "policy.safetensors", "predictor.safetensors"]
+        with open(os.path.join(ROOT, "assets/policies", name, "policy.safetensors"), "rb") as f:
+            assert open(os.path.join(folder, "policy.safetensors"), "rb").read() == f.read()
+    with pytest.raises(d.DeepSafeMpcError, match="no shipped policy"):
+        d.shipped("walker-2x3-shielded")
+
+
 def test_a_damaged_policy_folder_raises(tmp_path):
     src = d.shipped("swimmer-2x1-shielded")
     for name in os.listdir(src):

@@ -5,17 +5,19 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 pub struct Progress {
     bar: ProgressBar,
     plain: bool,
+    /// What the bar counts (`steps`, `epochs`); `None` for a spinner.
+    unit: Option<String>,
 }
 
 impl Progress {
     pub fn new(len: u64, unit: &str, quiet: bool) -> Self {
         let bar = ProgressBar::new(len);
         if let Ok(style) = ProgressStyle::with_template(&format!(
-            "{{elapsed_precise}} [{{bar:30}}] {{pos}}/{{len}} {unit}  {{msg}}"
+            "{{elapsed_precise}} [{{bar:30}}] {{human_pos}}/{{human_len}} {unit}  {{msg}}"
         )) {
             bar.set_style(style.progress_chars("=> "));
         }
-        Self::wrap(bar, quiet)
+        Self::wrap(bar, quiet, Some(unit.to_string()))
     }
     pub fn spinner(quiet: bool) -> Self {
         let bar = ProgressBar::new_spinner();
@@ -23,18 +25,27 @@ impl Progress {
             bar.set_style(style);
         }
         bar.enable_steady_tick(std::time::Duration::from_millis(200));
-        Self::wrap(bar, quiet)
+        Self::wrap(bar, quiet, None)
     }
-    fn wrap(bar: ProgressBar, quiet: bool) -> Self {
+    /// Without a terminal (logs, CI) the bar is invisible: it prints one line per update
+    /// instead, unless `quiet` (`--json`) silences it.
+    fn wrap(bar: ProgressBar, quiet: bool, unit: Option<String>) -> Self {
         if quiet {
             bar.set_draw_target(ProgressDrawTarget::hidden());
         }
         let plain = bar.is_hidden() && !quiet;
-        Self { bar, plain }
+        Self { bar, plain, unit }
     }
+    /// Moves the bar to `pos` with `msg`; a plain line reads `pos unit | msg`.
     pub fn update(&self, pos: u64, msg: &str) {
         self.bar.set_position(pos);
-        self.message(msg);
+        match (&self.unit, self.plain) {
+            (Some(unit), true) => {
+                eprintln!("{pos} {unit} | {msg}");
+                self.bar.set_message(msg.to_string());
+            }
+            _ => self.message(msg),
+        }
     }
     pub fn message(&self, msg: &str) {
         if self.plain {
@@ -44,5 +55,9 @@ impl Progress {
     }
     pub fn finish(&self) {
         self.bar.finish_and_clear();
+    }
+    /// Ends the bar and leaves its last line on the terminal.
+    pub fn finish_visible(&self) {
+        self.bar.finish();
     }
 }

@@ -1,5 +1,6 @@
 use std::path::PathBuf;
 
+use super::progress::Progress;
 use anyhow::{Context, bail};
 use clap::Args;
 use deepsafempc::env::TaskId;
@@ -10,7 +11,6 @@ use deepsafempc::learn::{
 use deepsafempc::mpc::MpcMode;
 use deepsafempc::safe::{DEFAULT_COST_LIMIT, TrainingShield};
 use deepsafempc::viz::curves::write_learning_curves;
-use indicatif::{ProgressBar, ProgressStyle};
 
 use super::{PhysicsArgs, parse_task};
 
@@ -221,20 +221,8 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         out_dir: out.clone(),
         resume: args.resume.is_some(),
     };
-    let bar = ProgressBar::new(steps);
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{elapsed_precise} [{bar:30}] {human_pos}/{human_len} steps  {msg}",
-        )?
-        .progress_chars("=> "),
-    );
-    if args.json {
-        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
-    }
-    // Without a terminal (logs, CI) the bar is invisible: print one line per iteration instead.
-    let plain_log = bar.is_hidden() && !args.json;
+    let bar = Progress::new(steps, "steps", args.json);
     let summary = train_with_filter(&opts, filter, &mut |m| {
-        bar.set_position(m.env_steps);
         let f = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.1}"));
         let line = format!(
             "it {} | {:.0} steps/s | return {} | cost {} | std {:.3}{}",
@@ -253,12 +241,9 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
                         .map_or("-".into(), |e| format!("{e:.3}"))
                 ))
         );
-        if plain_log {
-            eprintln!("{} steps | {line}", m.env_steps);
-        }
-        bar.set_message(line);
+        bar.update(m.env_steps, &line);
     })?;
-    bar.finish();
+    bar.finish_visible();
     // The learner records numbers; the curves are drawn here, by the layer that reports.
     write_learning_curves(&out)?;
     if let Some(line) = &summary.torn_metrics_line {

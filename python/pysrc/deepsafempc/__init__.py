@@ -14,7 +14,10 @@ Errors of the library are raised as :class:`DeepSafeMpcError` (a ``ValueError``)
 """
 from __future__ import annotations
 
+import atexit
 import os
+import shutil
+import tempfile
 from importlib import metadata as _metadata
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
@@ -36,6 +39,7 @@ __all__ = [
     "vector_env",
     "load_policy",
     "shipped",
+    "shipped_policies",
     "Shield",
     "ShieldedParallelEnv",
     "DeepSafeParallelEnv",
@@ -53,16 +57,33 @@ TASKS: List[str] = list(_core.tasks())
 Obs = Dict[str, np.ndarray]
 Infos = Dict[str, Dict[str, Any]]
 
-_POLICIES = os.path.join(os.path.dirname(os.path.abspath(__file__)), "policies")
+_extracted: Dict[str, str] = {}
 
 
 def shipped(name: str) -> str:
-    """The folder of a policy shipped in the wheel, e.g. ``"halfcheetah-2x3-shielded"``."""
-    path = os.path.join(_POLICIES, name)
-    if not os.path.isdir(path):
-        have = sorted(os.listdir(_POLICIES)) if os.path.isdir(_POLICIES) else []
-        raise DeepSafeMpcError(f"no shipped policy {name!r}; this wheel has {have}")
-    return path
+    """The folder of a policy shipped in the package, e.g. ``"halfcheetah-2x3-shielded"``.
+
+    The policies are embedded in the native module (every wheel has them, however it was
+    built); the first call writes the named one into a temporary folder, removed at exit."""
+    if name not in _extracted:
+        files = _core.shipped_policy_files(name)  # raises DeepSafeMpcError for an unknown name
+        root = _extracted.get("", "")
+        if not root:
+            root = tempfile.mkdtemp(prefix="deepsafempc-policies-")
+            atexit.register(shutil.rmtree, root, True)
+            _extracted[""] = root
+        folder = os.path.join(root, name)
+        os.makedirs(folder, exist_ok=True)
+        for file, data in files:
+            with open(os.path.join(folder, file), "wb") as f:
+                f.write(data)
+        _extracted[name] = folder
+    return _extracted[name]
+
+
+def shipped_policies() -> List[str]:
+    """The names :func:`shipped` knows."""
+    return list(_core.shipped_policies())
 
 
 def _obs_space(dim: int) -> spaces.Box:

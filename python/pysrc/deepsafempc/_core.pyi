@@ -5,7 +5,8 @@ import numpy as np
 import numpy.typing as npt
 from typing_extensions import TypeAlias
 
-__all__ = ["DeepSafeMpcError", "Env", "VectorEnv", "Policy", "Shield", "load_policy_folder", "tasks"]
+__all__ = ["DeepSafeMpcError", "Env", "VectorEnv", "Policy", "Shield", "load_policy_folder", "tasks",
+           "shipped_policies", "shipped_policy_files"]
 
 _F64: TypeAlias = npt.NDArray[np.float64]
 _F32: TypeAlias = npt.NDArray[np.float32]
@@ -54,3 +55,5 @@ class Shield:
 
 def load_policy_folder(folder: str) -> Policy: ...
 def tasks() -> List[str]: ...
+def shipped_policies() -> List[str]: ...
+def shipped_policy_files(name: str) -> List[Tuple[str, bytes]]: ...
