@@ -27,6 +27,7 @@ NAME picks its renderer:
     lag-tuning             docs/src/results/lag-tuning/report.json       (report … --out docs/src/results/lag-tuning)
     shield-ablation        docs/src/results/shield-ablation/report.json  (report … --out docs/src/results/shield-ablation)
     credited-action        docs/src/results/credited-action/report.json  (report … --out docs/src/results/credited-action)
+    protocol               docs/src/results/protocol/report.json         (report docs/results/sweeps/protocol --out docs/src/results/protocol)
     sweep-headline         docs/src/results/sweep-headline/report.json   (report … --out docs/src/results/sweep-headline)
     training-filter-proxy  docs/results/training-filter-proxy/*.json        (tools/training_filter_proxy.sh)
     economic-filter-tuning docs/results/economic-filter-tuning/*.json       (tools/economic_filter_tuning.sh)
@@ -574,6 +575,8 @@ RENDERERS = {"shielded-table": shielded_table.table, "python-bench": python_benc
                  os.path.join(ROOT, "docs", "src", "results", "lag-tuning", "report.json")),
              "shield-ablation": lambda: report_table.table(
                  os.path.join(ROOT, "docs", "src", "results", "shield-ablation", "report.json")),
+             "protocol": lambda: report_table.table(
+                 os.path.join(ROOT, "docs", "src", "results", "protocol", "report.json")),
              "credited-action": lambda: report_table.table(
                  os.path.join(ROOT, "docs", "src", "results", "credited-action", "report.json")),
              "safe-return": safe_return, "safe-return-pairs": safe_return_pairs,

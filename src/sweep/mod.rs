@@ -12,6 +12,7 @@
 //! runners' trees can be compared file by file ([`compare_results`]).
 
 pub mod emit;
+pub mod eval_curves;
 pub mod execute;
 pub mod report;
 pub mod spec;

@@ -84,6 +84,10 @@ pub struct Report {
     /// Every pair of rows that share task, backend and budget (rows of different configs too:
     /// their labels carry the config).
     pub improvements: Vec<Improvement>,
+    /// The evaluated policy at each training snapshot, per training method (where the jobs
+    /// evaluated their snapshots).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub eval_curves: Vec<super::eval_curves::EvalCurve>,
 }
 
 /// Every `result.json` under the given folders: a job folder, a sweep output (`jobs/*`), or any
@@ -272,6 +276,7 @@ pub fn build_report(results: &[JobResult]) -> Report {
         runs: results.len(),
         groups: stats,
         improvements,
+        eval_curves: super::eval_curves::eval_curves(results),
     }
 }
 
@@ -325,35 +330,7 @@ pub fn markdown(r: &Report) -> String {
 /// iteration over seeds, with a 95 % bootstrap band (one SVG per task).
 pub fn write_curves(results: &[JobResult], dir: &Path) -> Result<Vec<PathBuf>> {
     use crate::viz::plot::{Band, write_band_chart};
-    let mut by_task: BTreeMap<String, BTreeMap<String, Vec<&JobResult>>> = BTreeMap::new();
-    for r in results {
-        by_task
-            .entry(r.job.task.clone())
-            .or_default()
-            .entry(format!(
-                "{} ({}, {:.0e} steps{})",
-                r.job.method.label(),
-                r.job.backend,
-                r.job.steps as f64,
-                if r.job.config.is_empty() {
-                    String::new()
-                } else {
-                    format!(
-                        ", {}",
-                        serde_json::to_string(&r.job.config).expect("serialises")
-                    )
-                }
-            ))
-            .or_default()
-            .push(r);
-    }
-    // One training run per seed: jobs that differ only in their evaluations share it.
-    for methods in by_task.values_mut() {
-        for runs in methods.values_mut() {
-            let mut seen = std::collections::BTreeSet::new();
-            runs.retain(|r| seen.insert(r.job.seed));
-        }
-    }
+    let by_task = super::eval_curves::trainings(results);
     let mut files = Vec::new();
     for (task, methods) in by_task {
         let mut bands: [Vec<Band>; 2] = [Vec::new(), Vec::new()];
@@ -403,7 +380,11 @@ pub fn write_report(results: &[JobResult], dir: &Path) -> Result<PathBuf> {
         source,
     })?;
     let report = build_report(results);
-    let curves = write_curves(results, dir)?;
+    let mut curves = write_curves(results, dir)?;
+    curves.extend(super::eval_curves::write_eval_curves(
+        &report.eval_curves,
+        dir,
+    )?);
     let mut md = markdown(&report);
     for c in &curves {
         if let Some(name) = c.file_name() {
@@ -476,6 +457,47 @@ mod tests {
             snapshot_evals: Vec::new(),
             job,
         }
+    }
+
+    #[test]
+    fn snapshot_evaluations_make_curves_at_the_snapshots_every_seed_has() {
+        use crate::sweep::execute::SnapshotEval;
+        let snap = |steps: u64, ret: f64, costs: Vec<f64>| SnapshotEval {
+            env_steps: steps,
+            eval: EvalResult {
+                mean_return: ret,
+                mean_cost: costs.iter().sum::<f64>() / costs.len() as f64,
+                costs,
+                ..result(Method::Mappo, 0, 0.0, 0.0).evals[0].clone()
+            },
+        };
+        let mut a = result(Method::Mappo, 0, 10.0, 1.0);
+        a.snapshot_evals = vec![
+            snap(100, 1.0, vec![0.0, 2.0]),
+            snap(200, 3.0, vec![30.0, 0.0]),
+        ];
+        let mut b = result(Method::Mappo, 1, 10.0, 1.0);
+        // Seed 1 has only the first snapshot, so the curve keeps that one; seed 2 has none and
+        // is left out of it.
+        b.snapshot_evals = vec![snap(100, 3.0, vec![4.0, 0.0])];
+        let c = result(Method::Mappo, 2, 10.0, 1.0);
+        let dir = std::env::temp_dir().join(format!("dsm-eval-curves-{}", std::process::id()));
+        let r = build_report(&[a, b, c.clone()]);
+        assert_eq!(r.eval_curves.len(), 1);
+        let curve = &r.eval_curves[0];
+        assert_eq!(
+            (curve.seeds.clone(), curve.env_steps.clone()),
+            (vec![0, 1], vec![100])
+        );
+        assert_eq!(curve.episode_return[0].estimate, 2.0);
+        assert_eq!(curve.episode_cost[0].estimate, 1.5);
+        assert_eq!(curve.max_episode_cost, vec![4.0]);
+        write_report(&[c], &dir).unwrap();
+        assert!(
+            !dir.join("eval_curves_swimmer-2x1.svg").exists(),
+            "no snapshots, no evaluation curves"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
