@@ -52,16 +52,21 @@ fn tanh_all(x: &[f32]) -> Vec<f32> {
 /// `y = tanh(x)` entrywise, with `∂x += ∂y · (1 − y²)` on the tape.
 pub fn fast_tanh<S: Shape, T: Tape<f32, Cpu>>(x: Tensor<S, f32, Cpu, T>) -> Tensor<S, f32, Cpu, T> {
     let (x, mut tape) = x.split_tape();
-    let y = x
-        .device()
-        .tensor_from_vec(tanh_all(&x.as_vec()), *x.shape());
+    // The input is a layer's fresh output, stored in its logical order: its physical data (one
+    // memcpy) is what `as_vec` gives element by element through dfdx's index iterator, which took
+    // a tenth of a predictor refit (checked in debug builds).
+    let mut xs = vec![0.0; x.shape().num_elements()];
+    x.copy_into(&mut xs);
+    debug_assert!(xs == x.as_vec(), "fast_tanh needs a contiguous input");
+    let values = tanh_all(&xs);
+    let y = x.device().tensor_from_vec(values.clone(), *x.shape());
     if T::OWNS_TAPE {
         let (x_id, y_id) = (x.clone(), y.clone());
+        // The backward pass reads the outputs kept here rather than the tensor back.
         tape.add_backward_op(move |grads| {
             let grad_y = grads.get_or_alloc_mut(&y_id)?.to_vec();
-            let y = y_id.as_vec();
             let grad_x = grads.get_or_alloc_mut(&x_id)?;
-            for ((gx, gy), y) in grad_x.iter_mut().zip(grad_y).zip(y) {
+            for ((gx, gy), y) in grad_x.iter_mut().zip(grad_y).zip(&values) {
                 *gx += gy * (1.0 - y * y);
             }
             Ok(())

@@ -25,7 +25,12 @@ impl TensorVisitor<f32, Dev> for Reader<'_> {
         _: TensorOptions<S, f32, Dev>,
         t: &Tensor<S, f32, Dev>,
     ) -> Result<Option<Tensor<S, f32, Dev>>, Self::Err> {
-        self.0.extend(t.as_vec());
+        // A parameter's storage is contiguous in its logical order, so its physical data (one
+        // memcpy) is what `as_vec` would give element by element through dfdx's index iterator
+        // (which took a tenth of a predictor refit).
+        let start = self.0.len();
+        self.0.resize(start + t.shape().num_elements(), 0.0);
+        t.copy_into(&mut self.0[start..]);
         Ok(None)
     }
 }
@@ -196,4 +201,35 @@ pub fn apply_gradients<M: TensorCollection<f32, Dev>>(
     adam.step(&mut p, &g);
     write_params(model, &p);
     Some(norm)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn params_read_by_memcpy_are_the_logical_values_and_round_trip() {
+        let dev = Dev::default();
+        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(7);
+        let mut net = super::super::nets::build_mlp::<17, 3>(&dev, 0.01, &mut rng);
+        let fast = read_params(&net);
+        // dfdx's element-by-element reading, each layer's weight then its bias.
+        let slow: Vec<f32> = [
+            net.0.0.weight.as_vec(),
+            net.0.0.bias.as_vec(),
+            net.1.0.weight.as_vec(),
+            net.1.0.bias.as_vec(),
+            net.2.weight.as_vec(),
+            net.2.bias.as_vec(),
+        ]
+        .concat();
+        assert_eq!(fast.len(), param_count(&net));
+        assert_eq!(
+            fast.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+            slow.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+        );
+        let shifted: Vec<f32> = fast.iter().map(|v| v + 1.0).collect();
+        write_params(&mut net, &shifted);
+        assert_eq!(read_params(&net), shifted);
+    }
 }
