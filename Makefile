@@ -128,6 +128,7 @@ python:         ## build the Python wheel (maturin) into target/wheels and insta
 	test -x .venv/bin/python || python3 -m venv .venv
 	.venv/bin/pip install -q "maturin>=1.16,<2" "pytest>=7" "pettingzoo>=1.24" "gymnasium>=0.28" numpy "mypy>=1.18"
 	rm -rf python/pysrc/deepsafempc/policies
+	rm -f target/wheels/deepsafempc-*.whl   # one wheel to install, whatever built wheels before (pip install ./python leaves its own)
 	.venv/bin/maturin build -m python/Cargo.toml --out target/wheels
 	.venv/bin/pip install -q --force-reinstall --no-deps target/wheels/deepsafempc-*.whl
 

@@ -3,15 +3,15 @@
 //! as a build's rounding does, and the Ant's filtered episode falls within a few dozen steps).
 //!
 //! The shipped MAPPO policy of the task runs unfiltered from reset seed 7 until the episode ends
-//! or 300 steps; then the filter (T = 10, the policy folder's `mpc_settings.json`, and for the Ant
-//! the torso-height band the shield adds) plans from each recorded state, three times over.
+//! or 300 steps; then the filter (T = 10, the policy folder's `mpc_settings.json`, and the task's
+//! termination band as the shield adds it: the Ant's torso height) plans from each recorded state, three times over.
 //!
 //! `cargo run --release --example mpc_recorded_states -- [task]` (default `ant-2x4`)
 
 use deepsafempc::env::{EnvConfig, MultiAgentEnv, StepEnd, TaskId};
 use deepsafempc::learn::{Predictor, load_policy};
-use deepsafempc::mpc::{LimitKind, MpcController, MpcSettings, StateBound, VelocityLimit};
-use deepsafempc::safe::{LearnedDynamics, StatePolicy};
+use deepsafempc::mpc::{MpcController, MpcSettings};
+use deepsafempc::safe::{LearnedDynamics, StatePolicy, task_limit, task_state_bounds};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let task: TaskId = std::env::args()
@@ -40,11 +40,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     settings.horizon = 10;
     settings.time_budget_ms = 1e9;
-    if task == TaskId::Ant2x4 {
-        settings.state_bounds = vec![StateBound::new(0, 0.2, 1.0)];
-    }
-    let spec = env.spec();
-    let limit = VelocityLimit::new(LimitKind::from(spec.cost_velocity), spec.velocity_threshold);
+    // The task's termination band, as the shield adds it (the Ant's torso height).
+    settings.state_bounds = task_state_bounds(&env);
+    let limit = task_limit(&env);
     let a_dim: usize = env.action_dims().iter().sum();
     for rep in 0..3 {
         let mut mpc = MpcController::new(settings.clone(), limit, env.state_dim(), a_dim)?;

@@ -39,13 +39,13 @@ impl Progress {
     /// Moves the bar to `pos` with `msg`; a plain line reads `pos unit | msg`.
     pub fn update(&self, pos: u64, msg: &str) {
         self.bar.set_position(pos);
-        match (&self.unit, self.plain) {
-            (Some(unit), true) => {
-                eprintln!("{pos} {unit} | {msg}");
-                self.bar.set_message(msg.to_string());
+        if self.plain {
+            match &self.unit {
+                Some(unit) => eprintln!("{pos} {unit} | {msg}"),
+                None => eprintln!("{msg}"),
             }
-            _ => self.message(msg),
         }
+        self.bar.set_message(msg.to_string());
     }
     pub fn message(&self, msg: &str) {
         if self.plain {

@@ -280,12 +280,7 @@ fn train_typed<const O: usize, const A: usize, const S: usize>(
     let mut description = describe_run(opts, filter.as_deref());
     let metrics_path = dir.join(METRICS_FILE);
     let torn_metrics_line = if opts.resume {
-        let torn = resume(&mut trainer, opts, &description)?;
-        description.built_by = read_run(dir)?.built_by;
-        if description.built_by.last().map(String::as_str) != Some(crate::REVISION) {
-            description.built_by.push(crate::REVISION.into());
-        }
-        torn
+        resume(&mut trainer, opts, &mut description)?
     } else {
         write_text_atomic(&metrics_path, "")?;
         None
@@ -337,10 +332,15 @@ fn describe_run(opts: &TrainOptions, filter: Option<&dyn ActionFilter>) -> RunDe
 fn resume<const O: usize, const A: usize, const S: usize>(
     trainer: &mut Trainer<O, A, S>,
     opts: &TrainOptions,
-    description: &RunDescription,
+    description: &mut RunDescription,
 ) -> Result<Option<String>> {
     let dir = &opts.out_dir;
     let recorded = read_run(dir)?;
+    // The builds that trained it so far, then this one if it is another.
+    description.built_by = recorded.built_by.clone();
+    if description.built_by.last().map(String::as_str) != Some(crate::REVISION) {
+        description.built_by.push(crate::REVISION.into());
+    }
     if recorded.env.is_none() {
         return Err(Error::Checkpoint {
             path: dir.join(RUN_FILE),

@@ -15,6 +15,7 @@ Errors of the library are raised as :class:`DeepSafeMpcError` (a ``ValueError``)
 from __future__ import annotations
 
 import atexit
+import functools
 import os
 import shutil
 import tempfile
@@ -60,6 +61,14 @@ Infos = Dict[str, Dict[str, Any]]
 _extracted: Dict[str, str] = {}
 
 
+@functools.lru_cache(maxsize=None)
+def _policies_root() -> str:
+    """One temporary folder per process for the extracted policies, removed at exit."""
+    root = tempfile.mkdtemp(prefix="deepsafempc-policies-")
+    atexit.register(shutil.rmtree, root, True)
+    return root
+
+
 def shipped(name: str) -> str:
     """The folder of a policy shipped in the package, e.g. ``"halfcheetah-2x3-shielded"``.
 
@@ -67,12 +76,7 @@ def shipped(name: str) -> str:
     built); the first call writes the named one into a temporary folder, removed at exit."""
     if name not in _extracted:
         files = _core.shipped_policy_files(name)  # raises DeepSafeMpcError for an unknown name
-        root = _extracted.get("", "")
-        if not root:
-            root = tempfile.mkdtemp(prefix="deepsafempc-policies-")
-            atexit.register(shutil.rmtree, root, True)
-            _extracted[""] = root
-        folder = os.path.join(root, name)
+        folder = os.path.join(_policies_root(), name)
         os.makedirs(folder, exist_ok=True)
         for file, data in files:
             with open(os.path.join(folder, file), "wb") as f:
