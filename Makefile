@@ -1,6 +1,6 @@
 # deepsafempc — common tasks. Everything is plain cargo underneath.
 
-.PHONY: publish-check crosscheck-seeds help slurm-test k8s-validate sweep-headline report-headline run run-all demo test bench bench-cli bench-train speed-before-after bench-mpc mpc-table predictor-table mujoco-results bench-train-backends predictors fidelity lint fmt assets render clean mujoco train policies shielded-policies sweep-safe-return docs python python-test python-bench python-side-by-side tables results
+.PHONY: refdata publish-check crosscheck-seeds help slurm-test k8s-validate sweep-headline report-headline run run-all demo test bench bench-cli bench-train speed-before-after bench-mpc mpc-table predictor-table mujoco-results bench-train-backends predictors fidelity lint fmt assets render clean mujoco train policies shielded-policies sweep-safe-return docs python python-test python-bench python-side-by-side tables results
 
 # The CLI profile of the Slurm and Kubernetes checks: `release` (fat LTO) by default; CI passes
 # `python` (release with thin LTO), whose optimised dependencies the Python wheel's build reuses.
@@ -189,6 +189,15 @@ lint:           ## formatting and clippy, as CI runs them
 
 fmt:
 	cargo fmt
+
+refdata:        ## regenerate the suite's reference data (tools/refgen: mujoco 2.3.3 and 3.17.0 venvs) and pack it into assets/refdata
+	test -x .venv-paper/bin/python || python3 -m venv .venv-paper
+	.venv-paper/bin/pip install -q "gymnasium-robotics==1.2.2" "mujoco==2.3.3" "gymnasium==0.28.1" "pettingzoo==1.24.3" "numpy==1.23.5"
+	test -x .venv-mj317/bin/python || python3 -m venv .venv-mj317
+	.venv-mj317/bin/pip install -q "mujoco==3.17.0" numpy
+	cd tools/refgen && ../../.venv-paper/bin/python local_mjcf.py && ../../.venv-paper/bin/python sg_info.py
+	cd tools/refgen && ../../.venv-mj317/bin/python gen_317.py && ../../.venv-mj317/bin/python gen_compiled.py && ../../.venv-mj317/bin/python gen_ensemble.py
+	tools/pack_refdata.sh
 
 assets:         ## regenerate assets/urdf from the compiled MuJoCo models
 	python3 tools/gen_assets.py

@@ -4,6 +4,8 @@ mod common;
 
 use std::process::Command;
 
+use deepsafempc::env::TaskId;
+
 fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_deepsafempc"))
 }
@@ -20,7 +22,7 @@ fn run_json(args: &[&str]) -> serde_json::Value {
 }
 
 #[test]
-fn tasks_json_lists_the_three_tasks() {
+fn tasks_json_lists_every_task() {
     let v = run_json(&["tasks", "--json"]);
     let names: Vec<&str> = v["tasks"]
         .as_array()
@@ -28,7 +30,8 @@ fn tasks_json_lists_the_three_tasks() {
         .iter()
         .map(|t| t["task"].as_str().unwrap())
         .collect();
-    assert_eq!(names, ["halfcheetah-2x3", "swimmer-2x1", "ant-2x4"]);
+    let want: Vec<&str> = TaskId::ALL.iter().map(|t| t.name()).collect();
+    assert_eq!(names, want);
     assert_eq!(v["tasks"][2]["state_dim"], 27);
 }
 

@@ -18,6 +18,16 @@ fn random_actions(env: &MultiAgentEnv, seed: u64, n: usize) -> Vec<Vec<Vec<f64>>
         .collect()
 }
 
+/// Steps on past a termination (the walkers fall under random actions within a few dozen
+/// steps), as the reference generator does: these tests are about the physics' state.
+fn step_on(env: &mut MultiAgentEnv, a: &[Vec<f64>]) -> deepsafempc::env::Step {
+    let s = env.step(a).unwrap();
+    if s.end.is_terminated() {
+        env.continue_episode();
+    }
+    s
+}
+
 fn run(task: TaskId, seed: u64, n: usize) -> Vec<(Vec<Vec<f64>>, f64, f64)> {
     let mut env = common::env(task);
     env.reset(Some(seed));
@@ -51,17 +61,17 @@ fn set_state_round_trips_and_restores_the_future() {
         env.reset(Some(11));
         let acts = random_actions(&env, 3, 40);
         for a in &acts[..20] {
-            env.step(a).unwrap();
+            step_on(&mut env, a);
         }
         let (q, v) = env.get_state();
         let future: Vec<f64> = acts[20..]
             .iter()
-            .map(|a| env.step(a).unwrap().reward)
+            .map(|a| step_on(&mut env, a).reward)
             .collect();
         // Restore into a fresh env: same future, whatever the history.
         let mut other = common::env(task);
         other.reset(Some(99));
-        other.step(&acts[0]).unwrap();
+        step_on(&mut other, &acts[0]);
         other.set_state(&q, &v).unwrap();
         let (q2, v2) = other.get_state();
         for (x, y) in q.iter().zip(&q2).chain(v.iter().zip(&v2)) {
@@ -69,7 +79,7 @@ fn set_state_round_trips_and_restores_the_future() {
         }
         let replay: Vec<f64> = acts[20..]
             .iter()
-            .map(|a| other.step(a).unwrap().reward)
+            .map(|a| step_on(&mut other, a).reward)
             .collect();
         // A third env restored to the same state must agree with the second bit for bit.
         let mut third = common::env(task);
@@ -77,7 +87,7 @@ fn set_state_round_trips_and_restores_the_future() {
         third.set_state(&q, &v).unwrap();
         let again: Vec<f64> = acts[20..]
             .iter()
-            .map(|a| third.step(a).unwrap().reward)
+            .map(|a| step_on(&mut third, a).reward)
             .collect();
         assert_eq!(replay, again, "{task}: two restores of one state");
         // Against the run that was never restored: the restore resets the constraint solver's
@@ -102,17 +112,14 @@ fn without_warm_start_every_step_is_a_function_of_the_state_alone() {
         env.reset(Some(4));
         let acts = random_actions(&env, 8, 35);
         for a in &acts[..20] {
-            assert!(
-                !env.step(a).unwrap().end.is_terminated(),
-                "{task}: pick a longer-lived seed"
-            );
+            assert!(!step_on(&mut env, a).end.is_truncated());
         }
         let (q, v) = env.get_state();
         let mut future: Vec<(Vec<f64>, Vec<f64>)> = Vec::new();
         for a in &acts[20..] {
-            let out = env.step(a).unwrap();
+            let out = step_on(&mut env, a);
             future.push(env.get_state());
-            if out.done() {
+            if out.end.is_truncated() {
                 break;
             }
         }
@@ -120,7 +127,7 @@ fn without_warm_start_every_step_is_a_function_of_the_state_alone() {
         other.reset(Some(123));
         other.set_state(&q, &v).unwrap();
         for (a, expected) in acts[20..].iter().zip(&future) {
-            other.step(a).unwrap();
+            step_on(&mut other, a);
             assert_eq!(
                 &other.get_state(),
                 expected,

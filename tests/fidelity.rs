@@ -47,8 +47,20 @@ fn halfcheetah_trajectories() {
     check(&ms, "sine: x after 1000", 1e-5); // 1.6e-6 relative
 }
 
+/// The walkers' pointwise figures, over the falls and (the Hopper's sine and random runs, from
+/// control step 68 and 71) the self-contacts: all at the files' rounding (4.8e-6–5.0e-6), bound
+/// 1e-5 (2×).
+#[test]
+fn hopper_and_walker2d_trajectories() {
+    for task in [TaskId::Hopper3x1, TaskId::Walker2d2x3] {
+        let ms = trajectory_metrics(&EnvConfig::new(task), &common::refdata()).unwrap();
+        assert_eq!(ms.len(), 6, "{task}: three sequences, 20 and 100 steps");
+        pointwise_at_rounding(&ms);
+    }
+}
+
 /// The Ant's pointwise figures: all at the files' rounding (4.4e-6–5.0e-6), bound 1e-5 (2×).
-fn ant_pointwise(ms: &[Metric]) {
+fn pointwise_at_rounding(ms: &[Metric]) {
     for kind in ["zero", "sine", "random"] {
         check(ms, &format!("{kind}: max |qpos err|, steps 1-20"), 1e-5);
         check(ms, &format!("{kind}: max |qpos err|, steps 1-100"), 1e-5);
@@ -68,7 +80,7 @@ fn swimmer_trajectories() {
 fn ant_trajectories() {
     let ms = trajectory_metrics(&EnvConfig::new(TaskId::Ant2x4), &common::refdata()).unwrap();
     check(&ms, "rest torso z", 1e-6); // 1.3e-8
-    ant_pointwise(&ms);
+    pointwise_at_rounding(&ms);
     // Over 1000 steps single runs are chaotic (a debug and a release build already part after
     // ~100 steps: 0.30 against 0.06 here), so these bounds only catch gross regressions.
     // Measured-value regression bounds, not targets (the ensembles below are the yardstick).
@@ -113,4 +125,14 @@ fn halfcheetah_ensembles() {
 #[test]
 fn ant_ensembles() {
     check_ensembles(TaskId::Ant2x4, &[]);
+}
+
+#[test]
+fn hopper_ensembles() {
+    check_ensembles(TaskId::Hopper3x1, &[]);
+}
+
+#[test]
+fn walker2d_ensembles() {
+    check_ensembles(TaskId::Walker2d2x3, &[]);
 }

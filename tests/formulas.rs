@@ -132,8 +132,12 @@ fn episodes_truncate_at_the_step_limit() {
 
 #[test]
 fn reset_noise_follows_gymnasium() {
+    use deepsafempc::env::spec::QvelNoise;
     for task in TaskId::ALL {
         let mut env = common::env(task);
+        let spec = env.spec().clone();
+        let c = spec.reset_noise_scale;
+        let free_root = env.model().root.kind == deepsafempc::physics::model::RootKind::Free;
         let q0 = env.model().qpos0.clone();
         let mut max_q: f64 = 0.0;
         let mut max_v: f64 = 0.0;
@@ -141,23 +145,27 @@ fn reset_noise_follows_gymnasium() {
             env.reset(Some(seed));
             let (q, v) = env.get_state();
             for (i, (a, b)) in q.iter().zip(&q0).enumerate() {
-                if !(task == TaskId::Ant2x4 && (3..7).contains(&i)) {
-                    assert!((a - b).abs() <= 0.1 + 1e-12, "{task} qpos[{i}]");
+                // The free root's quaternion is renormalised after the noise.
+                if !(free_root && (3..7).contains(&i)) {
+                    assert!((a - b).abs() <= c * (1.0 + 1e-9), "{task} qpos[{i}]");
                     max_q = max_q.max((a - b).abs());
                 }
             }
             max_v = max_v.max(v.iter().fold(0.0, |m, x| m.max(x.abs())));
-            if task == TaskId::Ant2x4 {
+            if free_root {
                 let n: f64 = q[3..7].iter().map(|x| x * x).sum();
                 assert!((n - 1.0).abs() < 1e-12, "normalised quaternion");
             }
         }
-        assert!(max_q > 0.05, "{task}: qpos noise present");
-        match task {
-            TaskId::Swimmer2x1 => assert!(max_v <= 0.1 + 1e-12, "uniform qvel noise"),
-            _ => assert!(
-                max_v > 0.1,
-                "{task}: 0.1·N(0,1) exceeds 0.1 somewhere in 20 resets"
+        assert!(max_q > c / 2.0, "{task}: qpos noise present");
+        match spec.qvel_noise {
+            QvelNoise::Uniform => {
+                assert!(max_v <= c * (1.0 + 1e-9), "{task}: uniform qvel noise");
+                assert!(max_v > c / 2.0, "{task}: qvel noise present");
+            }
+            QvelNoise::Normal => assert!(
+                max_v > c,
+                "{task}: {c}·N(0,1) exceeds {c} somewhere in 20 resets"
             ),
         }
     }

@@ -4,7 +4,7 @@
 
 mod common;
 
-use deepsafempc::env::{BackendKind, EnvConfig, MultiAgentEnv, TaskId};
+use deepsafempc::env::{BackendKind, EnvConfig, MultiAgentEnv, Robot, TaskId};
 use deepsafempc::validate::reference::ReferenceRun;
 use deepsafempc::validate::rollout::replay;
 
@@ -21,10 +21,15 @@ fn rel(a: f64, b: f64) -> f64 {
 
 #[test]
 fn reproduces_the_python_mujoco_trajectories() {
-    for task in TaskId::ALL {
-        // The Ant's contacts amplify last-digit differences; it is compared over its first 100
-        // steps (the stored runs and ours agree to 1e-5 up to steps 122 and 174).
-        let n = if task == TaskId::Ant2x4 { 100 } else { 1000 };
+    for task in common::one_task_per_robot() {
+        // Contacts amplify last-digit differences. The Ant is compared over its first 100
+        // steps (the stored runs and ours agree to 1e-5 up to steps 122 and 174); so are the
+        // walkers, whose assets put the knee and ankle frames on their hinges (one rounding
+        // apart from MuJoCo's body frames), and which fall within that time.
+        let n = match task.robot() {
+            Robot::Ant | Robot::Hopper | Robot::Walker2d => 100,
+            Robot::HalfCheetah | Robot::Swimmer => 1000,
+        };
         let mut env = mujoco_env(task);
         for kind in ["zero", "sine", "random"] {
             let path =
@@ -54,7 +59,7 @@ fn reproduces_the_python_mujoco_trajectories() {
 
 #[test]
 fn state_round_trips_and_observations_match_rapier_layout() {
-    for task in TaskId::ALL {
+    for task in common::one_task_per_robot() {
         let mut mj = mujoco_env(task);
         let mut ra = common::env(task);
         let a = mj.reset(Some(4));
@@ -70,10 +75,15 @@ fn state_round_trips_and_observations_match_rapier_layout() {
 }
 
 /// Gymnasium's -v4 XML, as MuJoCo 3.17 loads it (the Swimmer needs the edit refdata's
-/// `gen_317.py` makes: MuJoCo 3 removed `option/@collision`).
+/// `gen_317.py` makes: MuJoCo 3 removed `option/@collision`; the Hopper and Walker2d come in
+/// the local coordinates `tools/refgen/local_mjcf.py` writes, as MuJoCo 3 rejects global ones).
 fn source_model(task: TaskId) -> mujoco_rs::prelude::MjModel {
+    let file = match task.robot() {
+        Robot::Hopper | Robot::Walker2d => "local",
+        _ => "source",
+    };
     let path = common::refdata().join(format!(
-        "safety_gymnasium_v4/{}.source.xml",
+        "safety_gymnasium_v4/{}.{file}.xml",
         task.refdata_stem()
     ));
     let mut xml = deepsafempc::validate::refdata::read_text(&path).unwrap();
@@ -102,7 +112,7 @@ fn max_rel<'a>(a: impl IntoIterator<Item = &'a f64>, b: impl IntoIterator<Item =
 #[test]
 fn model_from_our_assets_equals_mujoco_loading_the_original_xml() {
     use mujoco_rs::prelude::*;
-    for task in TaskId::ALL {
+    for task in common::one_task_per_robot() {
         let env = common::env(task);
         let ours =
             MjModel::from_xml_string(&deepsafempc::physics::mjcf::to_mjcf(env.model())).unwrap();
@@ -120,13 +130,6 @@ fn model_from_our_assets_equals_mujoco_loading_the_original_xml() {
                 max_rel(
                     ours.body_inertia().iter().flatten(),
                     src.body_inertia().iter().flatten(),
-                ),
-            ),
-            (
-                "body_ipos",
-                max_rel(
-                    ours.body_ipos().iter().flatten(),
-                    src.body_ipos().iter().flatten(),
                 ),
             ),
             (
@@ -166,8 +169,34 @@ fn model_from_our_assets_equals_mujoco_loading_the_original_xml() {
         for (name, err) in checks {
             assert!(err <= 1e-6, "{task} {name}: relative difference {err}");
         }
+        // Where the assets move a link frame onto its hinge (the walkers' knees and ankles),
+        // body-frame arrays differ by design; the world-frame kinematics at qpos0 must not:
+        // every body's centre of mass and every geom's position.
+        let (mut d1, mut d2) = (MjData::new(&ours), MjData::new(&src));
+        d1.forward();
+        d2.forward();
+        let world = [
+            (
+                "xipos",
+                (d1.xipos().iter().flatten().zip(d2.xipos().iter().flatten()))
+                    .map(|(x, y)| (x - y).abs())
+                    .fold(0.0, f64::max),
+            ),
+            (
+                "geom_xpos",
+                (d1.geom_xpos()
+                    .iter()
+                    .flatten()
+                    .zip(d2.geom_xpos().iter().flatten()))
+                .map(|(x, y)| (x - y).abs())
+                .fold(0.0, f64::max),
+            ),
+        ];
+        for (name, err) in world {
+            assert!(err <= 1e-12, "{task} {name} at qpos0: difference {err} m");
+        }
         // Step both models side by side from qpos0 with the stored actions.
-        let n = if task == TaskId::Ant2x4 { 30 } else { 100 };
+        let n = if task.robot() == Robot::Ant { 30 } else { 100 };
         let fs = env.model().options.frame_skip;
         for kind in ["zero", "sine", "random"] {
             let r = ReferenceRun::load(
@@ -208,7 +237,7 @@ fn rapier_against_mujoco_live() {
             .flat_map(|k| a.qpos[k].iter().zip(&b.qpos[k]).map(|(x, y)| (x - y).abs()))
             .fold(0.0, f64::max)
     };
-    for task in TaskId::ALL {
+    for task in common::one_task_per_robot() {
         let (mut ra, mut mj) = (common::env(task), mujoco_env(task));
         for kind in ["zero", "sine", "random"] {
             let r = ReferenceRun::load(
@@ -224,7 +253,7 @@ fn rapier_against_mujoco_live() {
             // build (about a third of fresh seeds miss 1e-3 with any build measured:
             // docs/results/crosscheck-fresh-seeds.json), so it is held to a gross-regression
             // bound; every 20-step figure and every other run to the targets.
-            let bound_100 = if task == TaskId::HalfCheetah2x3 && kind == "random" {
+            let bound_100 = if task.robot() == Robot::HalfCheetah && kind == "random" {
                 5e-3
             } else {
                 1e-3
@@ -246,7 +275,7 @@ fn smooth_dynamics_and_constraint_solve_match_mujoco_state_by_state() {
     use deepsafempc::physics::mujoco::MujocoBackend;
     use deepsafempc::physics::{PhysicsBackend, RapierBackend, RapierSettings};
     let refdata = common::refdata();
-    for task in TaskId::ALL {
+    for task in common::one_task_per_robot() {
         let model = AssetSource::Embedded.load(task.spec().asset).unwrap();
         let mut r = RapierBackend::new(model.clone(), &RapierSettings::default()).unwrap();
         let mut mj = MujocoBackend::new(model.clone()).unwrap();
@@ -325,7 +354,7 @@ fn the_mujoco_backend_refuses_bad_controls_and_reports_its_silent_resets_as_dive
     use deepsafempc::env::StepEnd;
     use deepsafempc::physics::PhysicsBackend;
     use deepsafempc::physics::mujoco::MujocoBackend;
-    for task in TaskId::ALL {
+    for task in common::one_task_per_robot() {
         let model = deepsafempc::env::AssetSource::Embedded
             .load(task.spec().asset)
             .unwrap();

@@ -134,7 +134,12 @@ fn check_model(stem: &str, name: &str) {
                 close(axis[k], theirs["frame"][3 * r + k], 1e-12, "contact frame");
             }
         }
-        let margin = b.constraint_model().unwrap().geoms[ours.geom].margin;
+        let margin = b
+            .constraint_model()
+            .unwrap()
+            .contact_params(ours.source)
+            .pair
+            .margin;
         close(margin, theirs["includemargin"][0], 1e-15, "includemargin");
     }
     assert!(!active.is_empty());
@@ -156,7 +161,10 @@ fn check_model(stem: &str, name: &str) {
         let params = match snap.rows.kind[i] {
             RowKind::Limit { limit, .. } => model.limits[limit].params,
             RowKind::Contact { contact, .. } => {
-                model.geoms[snap.rows.contacts[contact].geom].params
+                model
+                    .contact_params(snap.rows.contacts[contact].source)
+                    .pair
+                    .params
             }
         };
         let (k, bb) = params.stiffness_damping();

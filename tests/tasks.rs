@@ -1,4 +1,6 @@
-//! Task dimensions, agent partitions and observation index maps against the reference data.
+//! Task dimensions, agent partitions, observation index maps, observations, state, termination,
+//! reward and cost against the reference data: the task table and MaMuJoCo 1.2.2's own
+//! observations along a rollout of each task (`tools/refgen/sg_info.py`).
 
 mod common;
 
@@ -8,7 +10,7 @@ use deepsafempc::env::{EnvConfig, MultiAgentEnv, ObsMode, TaskId};
 fn dimensions_and_partitions_match_tasks_json() {
     let tasks = common::json(common::refdata().join("safety_gymnasium_v4/tasks.json"));
     for task in TaskId::ALL {
-        let t = &tasks["tasks"][task.refdata_stem()];
+        let t = &tasks["tasks"][task.table_key()];
         let env = common::env(task);
         let m = env.model();
         assert_eq!(m.nq() as u64, t["nq"].as_u64().unwrap(), "{task} nq");
@@ -64,18 +66,34 @@ fn dimensions_and_partitions_match_tasks_json() {
             );
         }
         // SafePO's actor observation: state + one-hot.
-        assert_eq!(env.obs_dims(), vec![env.state_dim() + 2; 2]);
+        let n = env.n_agents();
+        assert_eq!(n, t["agents"].as_array().unwrap().len(), "{task} agents");
+        assert_eq!(env.obs_dims(), vec![env.state_dim() + n; n]);
     }
 }
 
+/// MaMuJoCo's observation samples of a task (`<key>_obs.json`).
+fn mamujoco_samples(task: TaskId) -> serde_json::Value {
+    common::json(
+        common::refdata().join(format!("safety_gymnasium_v4/{}_obs.json", task.table_key())),
+    )
+}
+
+fn floats(v: &serde_json::Value) -> Vec<f64> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
+}
+
 #[test]
-fn local_observations_follow_the_measured_index_maps() {
+fn local_observations_follow_the_probed_index_maps() {
     for task in TaskId::ALL {
-        let file = common::refdata().join(format!("mujoco_3_17/{}_sine.json", task.refdata_stem()));
-        let reference = common::json(file);
+        let samples = mamujoco_samples(task);
         let env = common::env(task);
         for (a, agent) in env.spec().agents.iter().enumerate() {
-            let want: Vec<String> = reference["header"]["obs_index_map"][agent.name]
+            let want: Vec<String> = samples["header"]["obs_index_map"][agent.name]
                 .as_array()
                 .unwrap()
                 .iter()
@@ -88,49 +106,91 @@ fn local_observations_follow_the_measured_index_maps() {
 }
 
 #[test]
-fn observations_and_state_match_mujoco_at_the_reference_states() {
-    // Set our state to MuJoCo's after step k and compare the derived vectors (the files hold
-    // 6 significant digits).
+fn the_original_index_maps_agree_with_the_probed_ones() {
+    // The original reference trajectories carry maps fitted to stored runs; the probe of
+    // MaMuJoCo's observation function must give the same.
+    for task in TaskId::DEEPSAFEMPC {
+        let file = common::refdata().join(format!("mujoco_3_17/{}_sine.json", task.refdata_stem()));
+        let fitted = &common::json(file)["header"]["obs_index_map"];
+        assert_eq!(
+            fitted,
+            &mamujoco_samples(task)["header"]["obs_index_map"],
+            "{task}"
+        );
+    }
+}
+
+#[test]
+fn observations_and_state_match_mamujoco_along_its_rollout() {
+    // MaMuJoCo's own vectors after every step of its rollout, at full precision: our env set
+    // to the same (qpos, qvel) must give them to the last bits (clips included).
     for task in TaskId::ALL {
-        let file =
-            common::refdata().join(format!("mujoco_3_17/{}_random.json", task.refdata_stem()));
-        let r = common::json(file);
+        let samples = mamujoco_samples(task);
+        let steps = &samples["steps"];
         let mut cfg = EnvConfig::new(task);
         cfg.obs_mode = ObsMode::MaMuJoCo;
         let mut env = MultiAgentEnv::new(&cfg).unwrap();
-        for k in [0usize, 5, 17] {
-            let col = |name: &str| -> Vec<f64> {
-                r["steps"][name][k]
-                    .as_array()
-                    .unwrap()
-                    .iter()
-                    .map(|x| x.as_f64().unwrap())
-                    .collect()
-            };
-            env.reset_to(&col("qpos"), &col("qvel")).unwrap();
-            let state: Vec<f64> = col("state");
-            for (x, y) in env.global_state().iter().zip(&state) {
-                assert!(
-                    (x - y).abs() <= 1e-5 * (1.0 + y.abs()),
-                    "{task} step {k}: state {x} vs {y}"
-                );
+        let n = steps["qpos"].as_array().unwrap().len();
+        assert!(n >= 10, "{task}: {n} samples");
+        for k in 0..n {
+            let (qpos, qvel) = (floats(&steps["qpos"][k]), floats(&steps["qvel"][k]));
+            env.reset_to(&qpos, &qvel).unwrap();
+            let close = |x: f64, y: f64| (x - y).abs() <= 1e-12 * (1.0 + y.abs());
+            for (x, y) in env.global_state().iter().zip(floats(&steps["state"][k])) {
+                assert!(close(*x, y), "{task} step {k}: state {x} vs {y}");
             }
             let obs = env.observations();
             for (a, agent) in env.spec().agents.iter().enumerate() {
-                let want: Vec<f64> = r["steps"]["obs"][agent.name][k]
-                    .as_array()
-                    .unwrap()
-                    .iter()
-                    .map(|x| x.as_f64().unwrap())
-                    .collect();
+                let want = floats(&steps["obs"][agent.name][k]);
+                assert_eq!(obs[a].len(), want.len(), "{task} {}", agent.name);
                 for (x, y) in obs[a].iter().zip(&want) {
-                    assert!(
-                        (x - y).abs() <= 1e-5 * (1.0 + y.abs()),
-                        "{task} step {k} {}: {x} vs {y}",
-                        agent.name
-                    );
+                    assert!(close(*x, *y), "{task} step {k} {}: {x} vs {y}", agent.name);
                 }
             }
+            // Termination: Gymnasium's is_healthy on the same state.
+            let terminated = steps["terminated"][k].as_bool().unwrap();
+            let healthy = env.spec().health.is_none_or(|h| h.is_healthy(&qpos, &qvel));
+            assert_eq!(healthy, !terminated, "{task} step {k}: termination");
+        }
+    }
+}
+
+#[test]
+fn reward_and_cost_formulas_match_mamujoco_on_the_planar_robots() {
+    // Where the velocity is a finite difference of qpos[0] (every planar robot), MaMuJoCo's
+    // reward and Safety-Gymnasium's cost follow from its own states and actions alone.
+    for task in TaskId::ALL {
+        let env = common::env(task);
+        let spec = env.spec().clone();
+        let Some((x, _)) = spec.velocity_qpos else {
+            continue;
+        };
+        let samples = mamujoco_samples(task);
+        let steps = &samples["steps"];
+        let mut prev = floats(&samples["init"]["qpos"])[x];
+        for k in 0..steps["qpos"].as_array().unwrap().len() {
+            let now = floats(&steps["qpos"][k])[x];
+            let vx = (now - prev) / env.dt();
+            prev = now;
+            let action = floats(&samples["actions"][k]);
+            let ctrl = spec.ctrl_cost_weight * action.iter().map(|a| a * a).sum::<f64>();
+            let reward = spec.forward_reward_weight * vx + spec.healthy_reward - ctrl;
+            let want = steps["reward"][k].as_f64().unwrap();
+            assert!(
+                (reward - want).abs() <= 1e-9 * (1.0 + want.abs()),
+                "{task} step {k}: reward {reward} vs {want}"
+            );
+            let v = spec.cost_velocity.from_components(&[vx]);
+            let cost = if v > spec.velocity_threshold {
+                1.0
+            } else {
+                0.0
+            };
+            assert_eq!(
+                cost,
+                steps["cost"][k].as_f64().unwrap(),
+                "{task} step {k}: cost"
+            );
         }
     }
 }
@@ -140,5 +200,5 @@ fn task_names_parse() {
     for t in TaskId::ALL {
         assert_eq!(t.name().parse::<TaskId>().unwrap(), t);
     }
-    assert!("hopper-3x1".parse::<TaskId>().is_err());
+    assert!("humanoid-9|8".parse::<TaskId>().is_err());
 }

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Translate the compiled -v4 MuJoCo models into deepsafempc's URDF + sidecar assets.
 
-    python3 tools/gen_assets.py [--refdata ../shared/refdata] [--out assets/urdf]
+    python3 tools/gen_assets.py [--refdata assets/refdata] [--out assets/urdf]
 
 Input: `mujoco_3_17/compiled_models.json` of the reference data, i.e. every parameter of
 HalfCheetah-v4, Swimmer-v4 and Ant-v4 as MuJoCo 3.17.0 compiles them (after `inertiafromgeom`
@@ -14,15 +14,19 @@ origin, limits and damping) and `<robot>.sim.json`, the sidecar for what URDF ca
 format is documented in `assets/urdf/README.md`. Only the standard library is used.
 """
 import argparse
+import gzip
 import json
 import math
 import os
 
-ROBOTS = {  # compiled-model key -> (asset stem, ...)
+ROBOTS = {  # compiled-model key -> asset stem
     "halfcheetah": "half_cheetah",
     "swimmer": "swimmer",
     "ant": "ant",
+    "hopper": "hopper",
+    "walker2d": "walker2d",
 }
+FRAME_SKIP = {"halfcheetah": 5, "swimmer": 4, "ant": 5, "hopper": 4, "walker2d": 4}
 # MuJoCo leaves some bodies and geoms unnamed; URDF needs names. Ant's ankle bodies get the
 # labels Gymnasium-Robotics' obsk.py uses for them; Swimmer's geoms are named after their body.
 UNNAMED_BODY = {("ant", 4): "ankle_1", ("ant", 7): "ankle_2", ("ant", 10): "ankle_3", ("ant", 13): "ankle_4"}
@@ -31,6 +35,8 @@ RAPIER_DEFAULTS = {
     "halfcheetah": {"substeps": 1, "limits": "soft"},
     "swimmer": {"substeps": 4, "integrator": "rk4"},
     "ant": {"substeps": 2, "limits": "soft"},
+    "hopper": {"substeps": 1, "limits": "soft"},
+    "walker2d": {"substeps": 1, "limits": "soft"},
 }
 
 
@@ -79,6 +85,22 @@ def origin(pos, quat):
     return f'<origin xyz="{vec(pos)}" rpy="{vec(quat_to_rpy(quat))}"/>'
 
 
+def rotate(q, v):
+    """v rotated by the unit quaternion q (w, x, y, z)."""
+    w, x, y, z = q
+    t = [2 * (y * v[2] - z * v[1]), 2 * (z * v[0] - x * v[2]), 2 * (x * v[1] - y * v[0])]
+    return [v[0] + w * t[0] + y * t[2] - z * t[1], v[1] + w * t[1] + z * t[0] - x * t[2],
+            v[2] + w * t[2] + x * t[1] - y * t[0]]
+
+
+def minus(a, b):
+    return [x - y for x, y in zip(a, b)]
+
+
+def plus(a, b):
+    return [x + y for x, y in zip(a, b)]
+
+
 def dof_params(j):
     return {
         "armature": j["armature"],
@@ -106,10 +128,21 @@ def translate(key, m, src_note):
            '  <link name="world"/>']
     sidecar_joints = {}
     root = None
+    # A URDF link's frame sits on its joint's axis; a MuJoCo hinge may sit anywhere in its body
+    # (Hopper's and Walker2d's knees and ankles). Each link frame is its body frame moved to the
+    # hinge anchor, so what the body frame holds (inertia, geoms, child bodies) moves by -anchor.
+    anchor = {0: [0.0, 0.0, 0.0]}
+    for i, b in enumerate(bodies):
+        js = joints_by_body.get(i, [])
+        hinge = b["parent"] != 0 and len(js) == 1 and js[0]["type"] == "mjJNT_HINGE"
+        anchor[i] = js[0]["pos"] if hinge else [0.0, 0.0, 0.0]
     for i, b in enumerate(bodies):
         if i == 0:
             continue
         name = body_name(key, i, b)
+        # This link's frame in its parent link's frame, and the offset of the body frame in it.
+        link_pos = plus(minus(b["pos"], anchor[b["parent"]]), rotate(b["quat"], anchor[i]))
+        off = anchor[i]
         parent = "world" if b["parent"] == 0 else body_name(key, b["parent"], bodies[b["parent"]])
         js = joints_by_body.get(i, [])
         # The joint that connects this link to its parent.
@@ -121,7 +154,12 @@ def translate(key, m, src_note):
             else:
                 kinds = [j["type"] for j in js]
                 assert kinds == ["mjJNT_SLIDE", "mjJNT_SLIDE", "mjJNT_HINGE"], kinds
+                assert js[2]["pos"] == [0.0, 0.0, 0.0], "the planar root's hinge sits at the body origin"
                 normal = js[2]["axis"]
+                # URDF's root frame is the root link at qpos = 0; MuJoCo's body frame is at qpos0,
+                # which a slide's `ref` moves (Hopper's and Walker2d's rootz: ref = 1.25).
+                for j in js[:2]:
+                    link_pos = minus(link_pos, [a * m["qpos0"][j["qposadr"]] for a in rotate(b["quat"], j["axis"])])
                 jt, axis = "planar", normal
                 dofs = [dict(name=j["name"], type="slide" if j["type"] == "mjJNT_SLIDE" else "hinge",
                              axis=j["axis"], **dof_params(j)) for j in js]
@@ -129,26 +167,25 @@ def translate(key, m, src_note):
             root = {"joint": root_name, "link": name, "type": jt, "dofs": dofs}
             out.append(f'  <joint name="{root_name}" type="{jt}">')
             out.append(f'    <parent link="world"/>\n    <child link="{name}"/>')
-            out.append(f'    {origin(b["pos"], b["quat"])}')
+            out.append(f'    {origin(link_pos, b["quat"])}')
             if axis is not None:
                 out.append(f'    <axis xyz="{vec(axis)}"/>')
             out.append('  </joint>')
         elif not js:
             out.append(f'  <joint name="{name}_fixed" type="fixed">')
             out.append(f'    <parent link="{parent}"/>\n    <child link="{name}"/>')
-            out.append(f'    {origin(b["pos"], b["quat"])}')
+            out.append(f'    {origin(link_pos, b["quat"])}')
             out.append('  </joint>')
         else:
             assert len(js) == 1 and js[0]["type"] == "mjJNT_HINGE", js
             j = js[0]
-            assert j["pos"] == [0.0, 0.0, 0.0], "hinge anchors are at the body origin in these models"
             limited = j["limited"]
             jt = "revolute" if limited else "continuous"
             act = [a for a in m["actuators"] if a["joint"] == j["name"]]
             effort = act[0]["gear"] * max(abs(x) for x in act[0]["ctrlrange"]) if act else 0.0
             out.append(f'  <joint name="{j["name"]}" type="{jt}">')
             out.append(f'    <parent link="{parent}"/>\n    <child link="{name}"/>')
-            out.append(f'    {origin(b["pos"], b["quat"])}')
+            out.append(f'    {origin(link_pos, b["quat"])}')
             out.append(f'    <axis xyz="{vec(j["axis"])}"/>')
             if limited:
                 out.append(f'    <limit lower="{r(j["range"][0])}" upper="{r(j["range"][1])}" effort="{r(effort)}" velocity="0.0"/>')
@@ -162,7 +199,7 @@ def translate(key, m, src_note):
         # The link itself: inertial frame (COM + principal axes) and collision geometry.
         out.append(f'  <link name="{name}">')
         out.append('    <inertial>')
-        out.append(f'      {origin(b["ipos"], b["iquat"])}')
+        out.append(f'      {origin(minus(b["ipos"], off), b["iquat"])}')
         out.append(f'      <mass value="{r(b["mass"])}"/>')
         I = b["inertia"]
         out.append(f'      <inertia ixx="{r(I[0])}" ixy="0.0" ixz="0.0" iyy="{r(I[1])}" iyz="0.0" izz="{r(I[2])}"/>')
@@ -176,7 +213,7 @@ def translate(key, m, src_note):
             else:
                 raise ValueError(g["type"])
             out.append(f'    <collision name="{gname}">')
-            out.append(f'      {origin(g["pos"], g["quat"])}')
+            out.append(f'      {origin(minus(g["pos"], off), g["quat"])}')
             out.append(f'      <geometry>{geo}</geometry>')
             out.append('    </collision>')
         out.append('  </link>')
@@ -195,7 +232,7 @@ def translate(key, m, src_note):
         "urdf": f"{stem}.urdf",
         "option": {
             "timestep": opt["timestep"],
-            "frame_skip": {"halfcheetah": 5, "swimmer": 4, "ant": 5}[key],
+            "frame_skip": FRAME_SKIP[key],
             "integrator": {"mjINT_EULER": "euler", "mjINT_RK4": "rk4"}[opt["integrator"]],
             "gravity": opt["gravity"], "density": opt["density"], "viscosity": opt["viscosity"],
             "cone": {"mjCONE_PYRAMIDAL": "pyramidal"}[opt["cone"]],
@@ -225,13 +262,16 @@ def translate(key, m, src_note):
 def main():
     here = os.path.dirname(os.path.abspath(__file__))
     ap = argparse.ArgumentParser()
-    ap.add_argument("--refdata", default=os.path.join(here, "..", "..", "shared", "refdata"))
+    ap.add_argument("--refdata", default=os.path.join(here, "..", "assets", "refdata"))
     ap.add_argument("--out", default=os.path.join(here, "..", "assets", "urdf"))
     a = ap.parse_args()
     src = os.path.join(a.refdata, "mujoco_3_17", "compiled_models.json")
-    d = json.load(open(src))
+    d = json.load(open(src)) if os.path.exists(src) else json.load(gzip.open(src + ".gz", "rt"))
     os.makedirs(a.out, exist_ok=True)
     for key, m in d["models"].items():
+        if key not in ROBOTS:
+            print("skipped", key, "(not built from assets yet)")
+            continue
         note = f"refdata/mujoco_3_17/compiled_models.json models.{key} ({m['source']})"
         stem, urdf, side = translate(key, m, note)
         with open(os.path.join(a.out, stem + ".urdf"), "w") as f:

@@ -429,7 +429,10 @@ def episode_guarantee():
     script = "tools/episode_guarantee.sh"
     base = os.path.join("docs", "results", "episode-guarantee")
     tasks = measured.load(os.path.join("docs", "results", "tasks.json"), "deepsafempc tasks --json")
-    threshold = {t["task"].split("-")[0]: t["velocity_threshold"] for t in tasks["tasks"]}
+    # The paper's partition of each robot (the suite has other partitions with other thresholds).
+    paper_task = {"halfcheetah": "halfcheetah-2x3", "ant": "ant-2x4", "swimmer": "swimmer-2x1"}
+    threshold = {robot: next(t["velocity_threshold"] for t in tasks["tasks"] if t["task"] == task)
+                 for robot, task in paper_task.items()}
     seeds = [20000, 50000]
     head = ["task", "guarantee", "model error at the level (m/s, share of the threshold)"] + [
         f"reset seeds {s}–{s + 9} (tuning)" if s == 20000 else f"reset seeds {s}–{s + 9}" for s in seeds]

@@ -623,7 +623,7 @@ impl Shield {
     }
 }
 
-/// The tasks' names, in the order of the paper.
+/// The tasks' names: the paper's three, then the rest of the suite.
 #[pyfunction]
 fn tasks() -> Vec<String> {
     TaskId::ALL.iter().map(|t| t.to_string()).collect()

@@ -10,7 +10,7 @@ use super::{PhysicsArgs, parse_task};
 
 #[derive(Args, Debug)]
 pub struct BenchArgs {
-    /// One task (default: all three).
+    /// One task (default: one task per robot; partitions of a robot share its physics).
     #[arg(long, value_parser = parse_task)]
     pub task: Option<TaskId>,
     /// Copies in the vectorised env.
@@ -112,7 +112,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     let tasks: Vec<TaskId> = args
         .task
         .map(|t| vec![t])
-        .unwrap_or_else(|| TaskId::ALL.to_vec());
+        .unwrap_or_else(TaskId::one_per_robot);
     let mut rows = Vec::new();
     for task in tasks {
         let mut configs = vec![args.physics.config(task)?];

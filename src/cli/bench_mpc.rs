@@ -15,7 +15,7 @@ use super::run::shipped_policy_dir;
 
 #[derive(Args, Debug)]
 pub struct BenchMpcArgs {
-    /// A task name, or `all`.
+    /// A task name, or `all` (the paper's three tasks, whose predictors are shipped).
     #[arg(long, default_value = "all")]
     pub task: String,
     #[arg(long, value_delimiter = ',', default_value = "1,3,10", value_parser = super::count)]
@@ -76,7 +76,7 @@ struct Training {
 
 pub fn run(args: BenchMpcArgs) -> anyhow::Result<()> {
     let tasks: Vec<TaskId> = if args.task == "all" {
-        TaskId::ALL.to_vec()
+        TaskId::DEEPSAFEMPC.to_vec()
     } else {
         vec![args.task.parse()?]
     };

@@ -14,7 +14,7 @@ use super::{PhysicsArgs, parse_task};
 
 #[derive(Args, Debug)]
 pub struct BenchTrainArgs {
-    /// One task (default: all three).
+    /// One task (default: the paper's three).
     #[arg(long, value_parser = parse_task)]
     pub task: Option<TaskId>,
     /// Timed iterations of the default configuration (10 envs × 1000 steps each), after one
@@ -57,7 +57,7 @@ struct Row {
 }
 
 pub fn run(args: BenchTrainArgs) -> anyhow::Result<()> {
-    let tasks = args.task.map_or(TaskId::ALL.to_vec(), |t| vec![t]);
+    let tasks = args.task.map_or(TaskId::DEEPSAFEMPC.to_vec(), |t| vec![t]);
     let mut rows = Vec::new();
     for task in tasks {
         let dir = std::env::temp_dir().join(format!(

@@ -7,7 +7,7 @@ use super::parse_task;
 
 #[derive(Args, Debug)]
 pub struct CrosscheckArgs {
-    /// One task (default: all three).
+    /// One task (default: one task per robot; partitions of a robot share its physics).
     #[arg(long, value_parser = parse_task)]
     pub task: Option<TaskId>,
     /// Folder for the SVG overlays (`crosscheck_<task>.svg`).
@@ -34,7 +34,7 @@ pub fn run(args: CrosscheckArgs) -> anyhow::Result<()> {
 
 #[cfg(feature = "mujoco")]
 mod imp {
-    use deepsafempc::env::{BackendKind, EnvConfig, MultiAgentEnv, TaskId};
+    use deepsafempc::env::{BackendKind, EnvConfig, MultiAgentEnv, Robot, TaskId};
     use deepsafempc::validate::crosscheck::compare_along;
     use deepsafempc::validate::refdata::default_refdata_dir;
     use deepsafempc::validate::reference::ReferenceRun;
@@ -83,7 +83,7 @@ mod imp {
         let tasks: Vec<TaskId> = args
             .task
             .map(|t| vec![t])
-            .unwrap_or_else(|| TaskId::ALL.to_vec());
+            .unwrap_or_else(TaskId::one_per_robot);
         let mut rows = Vec::new();
         let mut step_rows = Vec::new();
         for task in tasks {
@@ -106,10 +106,10 @@ mod imp {
                 .map(|_| (0..nu).map(|_| rng.gen_range(-1.0..1.0)).collect())
                 .collect();
             runs.push((format!("fresh (seed {})", args.seed), q0, v0, acts));
-            let z = match task {
-                TaskId::HalfCheetah2x3 => Some(1),
-                TaskId::Ant2x4 => Some(2),
-                TaskId::Swimmer2x1 => None,
+            let z = match task.robot() {
+                Robot::HalfCheetah | Robot::Hopper | Robot::Walker2d => Some(1),
+                Robot::Ant => Some(2),
+                Robot::Swimmer => None,
             };
             for (name, q, v, a) in &runs {
                 step_rows.push((task.name(), name.clone(), compare_along(task, q, v, a)?));
@@ -237,10 +237,10 @@ mod imp {
         mj: &RolloutSteps,
     ) -> anyhow::Result<()> {
         let col = |s: &RolloutSteps, i: usize| s.qpos.iter().map(|q| q[i]).collect::<Vec<f64>>();
-        let (second, hinge0) = match task {
-            TaskId::HalfCheetah2x3 => ((1, "root z (qpos[1])"), 3),
-            TaskId::Swimmer2x1 => ((1, "root y (qpos[1])"), 3),
-            TaskId::Ant2x4 => ((2, "torso z (qpos[2])"), 7),
+        let (second, hinge0) = match task.robot() {
+            Robot::HalfCheetah | Robot::Hopper | Robot::Walker2d => ((1, "root z (qpos[1])"), 3),
+            Robot::Swimmer => ((1, "root y (qpos[1])"), 3),
+            Robot::Ant => ((2, "torso z (qpos[2])"), 7),
         };
         let cols: Vec<(String, Vec<f64>, Vec<f64>)> = [
             (0, "root x (qpos[0])".to_string()),

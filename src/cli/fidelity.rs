@@ -10,7 +10,7 @@ use super::{PhysicsArgs, parse_task};
 
 #[derive(Args, Debug)]
 pub struct FidelityArgs {
-    /// One task (default: all three).
+    /// One task (default: one task per robot; partitions of a robot share its physics).
     #[arg(long, value_parser = parse_task)]
     pub task: Option<TaskId>,
     /// Also replay the 20-state ensembles (sine and random), about 40k control steps per task.
@@ -52,7 +52,7 @@ pub fn run(args: FidelityArgs) -> anyhow::Result<()> {
     let tasks: Vec<TaskId> = args
         .task
         .map(|t| vec![t])
-        .unwrap_or_else(|| TaskId::ALL.to_vec());
+        .unwrap_or_else(TaskId::one_per_robot);
     let mut reports = Vec::new();
     for task in tasks {
         let cfg = args.physics.config(task)?;

@@ -23,7 +23,7 @@ pub enum Budget {
 
 #[derive(Args, Debug, Default)]
 pub struct RunArgs {
-    /// A task name, or `all`.
+    /// A task name, or `all` (the paper's three tasks).
     #[arg(long, default_value = "halfcheetah-2x3")]
     pub task: String,
     #[arg(long, value_enum, default_value = "quick")]
@@ -75,7 +75,7 @@ pub fn shipped_policy_dir(task: TaskId, backend: BackendName) -> PathBuf {
 
 pub fn run(args: RunArgs) -> anyhow::Result<()> {
     let tasks: Vec<TaskId> = if args.task == "all" {
-        TaskId::ALL.to_vec()
+        TaskId::DEEPSAFEMPC.to_vec()
     } else {
         vec![args.task.parse()?]
     };

@@ -21,7 +21,7 @@ macro_rules! embedded {
         )),*];
     };
 }
-embedded!("half_cheetah", "swimmer", "ant");
+embedded!("half_cheetah", "swimmer", "ant", "hopper", "walker2d");
 
 /// Where robot models come from.
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -35,7 +35,8 @@ pub enum AssetSource {
 }
 
 impl AssetSource {
-    /// Loads the robot whose files are named `<stem>` (`half_cheetah`, `swimmer`, `ant`).
+    /// Loads the robot whose files are named `<stem>` (`half_cheetah`, `swimmer`, `ant`,
+    /// `hopper`, `walker2d`).
     pub fn load(&self, stem: &str) -> Result<Arc<RobotModel>> {
         match self {
             AssetSource::Dir(dir) => load_dir(dir, stem),

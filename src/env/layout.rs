@@ -33,6 +33,13 @@ impl Coord {
             Coord::Qvel(i) => qvel[i],
         }
     }
+    /// [`Self::read`], with a velocity clipped to `±clip` where there is one.
+    pub fn read_clipped(&self, qpos: &[f64], qvel: &[f64], clip: Option<f64>) -> f64 {
+        match (*self, clip) {
+            (Coord::Qvel(i), Some(c)) => qvel[i].clamp(-c, c),
+            _ => self.read(qpos, qvel),
+        }
+    }
 }
 
 /// A [`TaskSpec`] resolved to actuator and coordinate indices of one [`RobotModel`].

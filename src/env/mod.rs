@@ -5,11 +5,12 @@ pub mod layout;
 pub mod multi_agent;
 pub mod obs;
 pub mod spec;
+pub mod tasks;
 pub mod vec_env;
 
 pub use assets::AssetSource;
 pub use layout::{Coord, TaskLayout};
 pub use multi_agent::{BackendKind, EnvConfig, MultiAgentEnv, Reset, Step, StepEnd, StepInfo};
 pub use obs::ObsMode;
-pub use spec::{TaskId, TaskSpec};
+pub use spec::{Robot, TaskId, TaskSpec};
 pub use vec_env::VecEnv;

@@ -504,10 +504,9 @@ impl MultiAgentEnv {
         } else {
             0.0
         };
-        let terminated = match spec.healthy_z {
-            Some((i, [lo, hi])) => !(lo <= self.qpos[i] && self.qpos[i] <= hi),
-            None => false,
-        };
+        let terminated = spec
+            .health
+            .is_some_and(|h| !h.is_healthy(&self.qpos, &self.qvel));
         let end = if terminated {
             StepEnd::Terminated
         } else if self.steps >= self.max_steps {
@@ -618,10 +617,11 @@ impl MultiAgentEnv {
 
     /// The raw global state (the single-agent -v4 observation).
     pub fn global_state(&self) -> Vec<f64> {
+        let clip = self.spec.state_qvel_clip;
         self.layout
             .state
             .iter()
-            .map(|c| c.read(&self.qpos, &self.qvel))
+            .map(|c| c.read_clipped(&self.qpos, &self.qvel, clip))
             .collect()
     }
 
@@ -643,7 +643,11 @@ impl MultiAgentEnv {
                 .layout
                 .local_obs
                 .iter()
-                .map(|idx| idx.iter().map(|c| c.read(&self.qpos, &self.qvel)).collect())
+                .map(|idx| {
+                    idx.iter()
+                        .map(|c| c.read_clipped(&self.qpos, &self.qvel, self.spec.obs_qvel_clip))
+                        .collect()
+                })
                 .collect(),
         }
     }

@@ -10,9 +10,10 @@ use std::str::FromStr;
 
 use serde::Serialize;
 
+use super::tasks;
 use crate::error::Error;
 
-/// The three DeepSafeMPC tasks.
+/// The Safety-Gymnasium multi-agent velocity tasks.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, serde::Deserialize)]
 pub enum TaskId {
     /// HalfCheetah, back leg vs front leg (3 joints each).
@@ -21,11 +22,31 @@ pub enum TaskId {
     Swimmer2x1,
     /// Ant, two legs (hip + ankle) each.
     Ant2x4,
+    /// Ant, one leg (hip + ankle) each.
+    Ant4x2,
+    /// HalfCheetah, one joint each.
+    HalfCheetah6x1,
+    /// Hopper, one joint each (thigh, leg, foot).
+    Hopper3x1,
+    /// Walker2d, right leg vs left leg (3 joints each).
+    Walker2d2x3,
 }
 
 impl TaskId {
-    /// Every task, in CLI order.
-    pub const ALL: [TaskId; 3] = [TaskId::HalfCheetah2x3, TaskId::Swimmer2x1, TaskId::Ant2x4];
+    /// Every task, in CLI order: the paper's three, then the rest of the suite.
+    pub const ALL: [TaskId; 7] = [
+        TaskId::HalfCheetah2x3,
+        TaskId::Swimmer2x1,
+        TaskId::Ant2x4,
+        TaskId::Ant4x2,
+        TaskId::HalfCheetah6x1,
+        TaskId::Hopper3x1,
+        TaskId::Walker2d2x3,
+    ];
+
+    /// The three tasks of the DeepSafeMPC paper (the shipped policies and the protocol).
+    pub const DEEPSAFEMPC: [TaskId; 3] =
+        [TaskId::HalfCheetah2x3, TaskId::Swimmer2x1, TaskId::Ant2x4];
 
     /// CLI name, e.g. `halfcheetah-2x3`.
     pub fn name(self) -> &'static str {
@@ -33,26 +54,88 @@ impl TaskId {
             TaskId::HalfCheetah2x3 => "halfcheetah-2x3",
             TaskId::Swimmer2x1 => "swimmer-2x1",
             TaskId::Ant2x4 => "ant-2x4",
+            TaskId::Ant4x2 => "ant-4x2",
+            TaskId::HalfCheetah6x1 => "halfcheetah-6x1",
+            TaskId::Hopper3x1 => "hopper-3x1",
+            TaskId::Walker2d2x3 => "walker2d-2x3",
         }
     }
 
-    /// File stem of the reference data (`refdata/.../<stem>_sine.json`).
-    pub fn refdata_stem(self) -> &'static str {
+    /// The robot the task partitions.
+    pub fn robot(self) -> Robot {
         match self {
-            TaskId::HalfCheetah2x3 => "halfcheetah",
-            TaskId::Swimmer2x1 => "swimmer",
-            TaskId::Ant2x4 => "ant",
+            TaskId::HalfCheetah2x3 | TaskId::HalfCheetah6x1 => Robot::HalfCheetah,
+            TaskId::Swimmer2x1 => Robot::Swimmer,
+            TaskId::Ant2x4 | TaskId::Ant4x2 => Robot::Ant,
+            TaskId::Hopper3x1 => Robot::Hopper,
+            TaskId::Walker2d2x3 => Robot::Walker2d,
         }
+    }
+
+    /// File stem of the robot's reference trajectories (`refdata/.../<stem>_sine.json`); tasks
+    /// on the same robot share them.
+    pub fn refdata_stem(self) -> &'static str {
+        match self.robot() {
+            Robot::HalfCheetah => "halfcheetah",
+            Robot::Swimmer => "swimmer",
+            Robot::Ant => "ant",
+            Robot::Hopper => "hopper",
+            Robot::Walker2d => "walker2d",
+        }
+    }
+
+    /// The task's key in the reference task table (`safety_gymnasium_v4/tasks.json`) and the
+    /// stem of its MaMuJoCo observation samples (`<key>_obs.json`).
+    pub fn table_key(self) -> &'static str {
+        match self {
+            TaskId::Ant4x2 => "ant_4x2",
+            TaskId::HalfCheetah6x1 => "halfcheetah_6x1",
+            other => other.refdata_stem(),
+        }
+    }
+
+    /// One task per robot, in [`Self::ALL`]'s order: the partition the robot's reference
+    /// trajectories were made for. Tasks on one robot share the physics, so the physics checks
+    /// and benchmarks run these.
+    pub fn one_per_robot() -> Vec<TaskId> {
+        Self::ALL
+            .into_iter()
+            .filter(|t| t.table_key() == t.refdata_stem())
+            .collect()
+    }
+
+    /// One of the DeepSafeMPC paper's three tasks.
+    pub fn in_paper(self) -> bool {
+        Self::DEEPSAFEMPC.contains(&self)
     }
 
     /// The task's full definition.
     pub fn spec(self) -> TaskSpec {
         match self {
-            TaskId::HalfCheetah2x3 => half_cheetah_2x3(),
-            TaskId::Swimmer2x1 => swimmer_2x1(),
-            TaskId::Ant2x4 => ant_2x4(),
+            TaskId::HalfCheetah2x3 => tasks::half_cheetah::two_by_three(),
+            TaskId::HalfCheetah6x1 => tasks::half_cheetah::six_by_one(),
+            TaskId::Swimmer2x1 => tasks::swimmer::two_by_one(),
+            TaskId::Ant2x4 => tasks::ant::two_by_four(),
+            TaskId::Ant4x2 => tasks::ant::four_by_two(),
+            TaskId::Hopper3x1 => tasks::hopper::three_by_one(),
+            TaskId::Walker2d2x3 => tasks::walker2d::two_by_three(),
         }
     }
+}
+
+/// The Gymnasium -v4 robots the tasks partition among their agents.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+pub enum Robot {
+    /// HalfCheetah-v4: planar, 6 hinges.
+    HalfCheetah,
+    /// Swimmer-v4: planar in the horizontal plane, 2 rotors, viscous fluid.
+    Swimmer,
+    /// Ant-v4: free root, 8 hinges.
+    Ant,
+    /// Hopper-v4: planar, 3 hinges.
+    Hopper,
+    /// Walker2d-v4: planar, 6 hinges.
+    Walker2d,
 }
 
 impl fmt::Display for TaskId {
@@ -76,7 +159,7 @@ impl FromStr for TaskId {
 /// frame position over one control step).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub enum CostVelocity {
-    /// `sqrt(vx² + 0²) = |vx|` (HalfCheetah: its info has no `y_velocity`).
+    /// `sqrt(vx² + 0²) = |vx|` (HalfCheetah, Hopper, Walker2d: their info has no `y_velocity`).
     AbsX,
     /// Signed `vx` (Safety-Gymnasium's Swimmer override).
     SignedX,
@@ -114,7 +197,7 @@ impl CostVelocity {
 pub enum QvelNoise {
     /// `scale · N(0, 1)` (HalfCheetah-v4, Ant-v4).
     Normal,
-    /// `U(-scale, scale)` (Swimmer-v4).
+    /// `U(-scale, scale)` (Swimmer-v4, Hopper-v4, Walker2d-v4).
     Uniform,
 }
 
@@ -172,17 +255,23 @@ pub struct TaskSpec {
     pub state_qpos_from: usize,
     /// Reward per unit forward velocity (1 in every task).
     pub forward_reward_weight: f64,
-    /// Weight of the `|action|²` control cost (0.1 / 1e-4 / 0.5).
+    /// Weight of the `|action|²` control cost (HalfCheetah 0.1, Swimmer 1e-4, Ant 0.5,
+    /// Hopper and Walker2d 1e-3).
     pub ctrl_cost_weight: f64,
-    /// Paid every step (Ant-v4: `healthy_reward · [healthy or terminate_when_unhealthy]` = 1).
+    /// Paid every step (`healthy_reward · [healthy or terminate_when_unhealthy]` = 1 on the
+    /// Ant, the Hopper and Walker2d).
     pub healthy_reward: f64,
-    /// Ant-v4 termination: not (state finite and `lo <= qpos[index] <= hi`).
-    pub healthy_z: Option<(usize, [f64; 2])>,
+    /// Gymnasium's `is_healthy`; leaving it terminates the episode. `None`: never terminates.
+    pub health: Option<Health>,
+    /// Clip of every qvel entry of the MaMuJoCo local observations (Hopper: 10).
+    pub obs_qvel_clip: Option<f64>,
+    /// Clip of the qvel part of the -v4 observation, i.e. the global state (Hopper, Walker2d: 10).
+    pub state_qvel_clip: Option<f64>,
     /// Which velocity the cost threshold applies to.
     pub cost_velocity: CostVelocity,
     /// Safety-Gymnasium `TASK_VELCITY_THRESHOLD[scenario][agent_conf]`; cost = 1 if v > threshold.
     pub velocity_threshold: f64,
-    /// Half-width of the reset noise on qpos (and scale of qvel's); 0.1 in every task.
+    /// Half-width of the reset noise on qpos (and scale of qvel's): 0.1, Hopper and Walker2d 5e-3.
     pub reset_noise_scale: f64,
     /// The distribution of the qvel reset noise.
     pub qvel_noise: QvelNoise,
@@ -202,173 +291,36 @@ impl TaskSpec {
     }
 }
 
-fn node(label: &'static str, joint: &'static str) -> ObsNode {
-    ObsNode {
-        label,
-        joint,
-        qvel_override: None,
-    }
+/// Gymnasium -v4's `is_healthy` of a task that terminates.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Health {
+    /// The height coordinate (a qpos index) and its band.
+    pub z: (usize, [f64; 2]),
+    /// The torso pitch (a qpos index) and its band (Hopper-v4, Walker2d-v4).
+    pub angle: Option<(usize, [f64; 2])>,
+    /// Hopper-v4: every entry of `concat(qpos, qvel)[2..]` inside this band.
+    pub state_band: Option<[f64; 2]>,
+    /// The bands are open, `lo < x < hi` (Hopper-v4, Walker2d-v4), or closed, `lo ≤ x ≤ hi`
+    /// (Ant-v4).
+    pub open: bool,
 }
 
-fn half_cheetah_2x3() -> TaskSpec {
-    TaskSpec {
-        id: TaskId::HalfCheetah2x3,
-        scenario: "HalfCheetah",
-        agent_conf: "2x3",
-        asset: "half_cheetah",
-        agents: vec![
-            AgentSpec {
-                name: "agent_0",
-                nodes: vec!["bthigh", "bshin", "bfoot"],
-            },
-            AgentSpec {
-                name: "agent_1",
-                nodes: vec!["fthigh", "fshin", "ffoot"],
-            },
-        ],
-        nodes: ["bthigh", "bshin", "bfoot", "fthigh", "fshin", "ffoot"]
-            .into_iter()
-            .map(|n| node(n, n))
-            .collect(),
-        edges: vec![
-            vec!["bfoot", "bshin"],
-            vec!["bshin", "bthigh"],
-            vec!["bthigh", "fthigh"],
-            vec!["fthigh", "fshin"],
-            vec!["fshin", "ffoot"],
-        ],
-        globals: vec![
-            // root_x's position is suppressed: the x coordinate is not observed.
-            GlobalNode {
-                label: "root_x",
-                qpos: vec![],
-                qvel: vec![0],
-            },
-            GlobalNode {
-                label: "root_z",
-                qpos: vec![1],
-                qvel: vec![1],
-            },
-            GlobalNode {
-                label: "root_y",
-                qpos: vec![2],
-                qvel: vec![2],
-            },
-        ],
-        state_qpos_from: 1,
-        forward_reward_weight: 1.0,
-        ctrl_cost_weight: 0.1,
-        healthy_reward: 0.0,
-        healthy_z: None,
-        cost_velocity: CostVelocity::AbsX,
-        velocity_threshold: 3.227,
-        reset_noise_scale: 0.1,
-        qvel_noise: QvelNoise::Normal,
-        max_episode_steps: 1000,
-        velocity_link: "torso",
-        velocity_qpos: Some((0, None)),
-    }
-}
-
-fn swimmer_2x1() -> TaskSpec {
-    TaskSpec {
-        id: TaskId::Swimmer2x1,
-        scenario: "Swimmer",
-        agent_conf: "2x1",
-        asset: "swimmer",
-        agents: vec![
-            AgentSpec {
-                name: "agent_0",
-                nodes: vec!["rot2"],
-            },
-            AgentSpec {
-                name: "agent_1",
-                nodes: vec!["rot3"],
-            },
-        ],
-        nodes: vec![
-            ObsNode {
-                label: "rot2",
-                joint: "motor1_rot",
-                qvel_override: Some(vec![0, 3]),
-            },
-            ObsNode {
-                label: "rot3",
-                joint: "motor2_rot",
-                qvel_override: Some(vec![1, 4]),
-            },
-        ],
-        edges: vec![vec!["rot2", "rot3"]],
-        globals: vec![GlobalNode {
-            label: "free_body_rot",
-            qpos: vec![2],
-            qvel: vec![2],
-        }],
-        state_qpos_from: 2,
-        forward_reward_weight: 1.0,
-        ctrl_cost_weight: 1e-4,
-        healthy_reward: 0.0,
-        healthy_z: None,
-        cost_velocity: CostVelocity::SignedX,
-        velocity_threshold: 0.04891,
-        reset_noise_scale: 0.1,
-        qvel_noise: QvelNoise::Uniform,
-        max_episode_steps: 1000,
-        velocity_link: "torso",
-        velocity_qpos: Some((0, Some(1))),
-    }
-}
-
-fn ant_2x4() -> TaskSpec {
-    TaskSpec {
-        id: TaskId::Ant2x4,
-        scenario: "Ant",
-        agent_conf: "2x4",
-        asset: "ant",
-        agents: vec![
-            AgentSpec {
-                name: "agent_0",
-                nodes: vec!["hip1", "ankle1", "hip2", "ankle2"],
-            },
-            AgentSpec {
-                name: "agent_1",
-                nodes: vec!["hip3", "ankle3", "hip4", "ankle4"],
-            },
-        ],
-        nodes: vec![
-            node("hip1", "hip_1"),
-            node("ankle1", "ankle_1"),
-            node("hip2", "hip_2"),
-            node("ankle2", "ankle_2"),
-            node("hip3", "hip_3"),
-            node("ankle3", "ankle_3"),
-            node("hip4", "hip_4"),
-            node("ankle4", "ankle_4"),
-        ],
-        edges: vec![
-            vec!["ankle4", "hip4"],
-            vec!["ankle1", "hip1"],
-            vec!["ankle2", "hip2"],
-            vec!["ankle3", "hip3"],
-            vec!["hip4", "hip1", "hip2", "hip3"],
-        ],
-        globals: vec![GlobalNode {
-            label: "torso",
-            qpos: (2..7).collect(),
-            qvel: (0..6).collect(),
-        }],
-        state_qpos_from: 2,
-        forward_reward_weight: 1.0,
-        ctrl_cost_weight: 0.5,
-        healthy_reward: 1.0,
-        healthy_z: Some((2, [0.2, 1.0])),
-        cost_velocity: CostVelocity::PlanarSpeed,
-        velocity_threshold: 2.522,
-        reset_noise_scale: 0.1,
-        qvel_noise: QvelNoise::Normal,
-        max_episode_steps: 1000,
-        velocity_link: "torso",
-        velocity_qpos: None,
+impl Health {
+    /// Whether `(qpos, qvel)` is healthy.
+    pub fn is_healthy(&self, qpos: &[f64], qvel: &[f64]) -> bool {
+        let inside = |x: f64, [lo, hi]: [f64; 2]| {
+            if self.open {
+                lo < x && x < hi
+            } else {
+                lo <= x && x <= hi
+            }
+        };
+        let (z, band) = self.z;
+        inside(qpos[z], band)
+            && self.angle.is_none_or(|(i, band)| inside(qpos[i], band))
+            && self
+                .state_band
+                .is_none_or(|band| qpos.iter().chain(qvel).skip(2).all(|&x| inside(x, band)))
     }
 }
 

@@ -58,6 +58,10 @@ macro_rules! dispatch_task {
             $crate::env::TaskId::HalfCheetah2x3 => $f::<19, 3, 17>($($arg),*),
             $crate::env::TaskId::Swimmer2x1 => $f::<10, 1, 8>($($arg),*),
             $crate::env::TaskId::Ant2x4 => $f::<29, 4, 27>($($arg),*),
+            $crate::env::TaskId::Ant4x2 => $f::<31, 2, 27>($($arg),*),
+            $crate::env::TaskId::HalfCheetah6x1 => $f::<23, 1, 17>($($arg),*),
+            $crate::env::TaskId::Hopper3x1 => $f::<14, 1, 11>($($arg),*),
+            $crate::env::TaskId::Walker2d2x3 => $f::<19, 3, 17>($($arg),*),
         }
     };
 }

@@ -16,7 +16,7 @@ use super::params::{Adam, apply_gradients, read_params, write_params};
 use super::predictor::{DenseLayer, PREDICTOR_HIDDEN as H, Predictor, features};
 use super::predictor_rescale::{Standardisation, rescaled_layers};
 use super::transitions::TransitionBuffer;
-use crate::env::{EnvConfig, MultiAgentEnv, TaskId};
+use crate::env::{EnvConfig, MultiAgentEnv, Robot, TaskId};
 use crate::error::{Error, Result};
 
 /// Predictor training settings; `Default` is what the shipped predictors used.
@@ -314,12 +314,14 @@ pub fn train_predictor_from(
                 let _ = tx.send(e.clone());
             };
             // Feature widths: S + A + (one extra per sin/cos-embedded angle).
-            one_thread.install(|| match task {
-                TaskId::HalfCheetah2x3 => {
+            // The predictor sees the robot, not the partition.
+            one_thread.install(|| match task.robot() {
+                Robot::HalfCheetah | Robot::Walker2d => {
                     train_typed::<24, 18>(buffers, &angles, cfg, init, &mut send)
                 }
-                TaskId::Swimmer2x1 => train_typed::<11, 9>(buffers, &angles, cfg, init, &mut send),
-                TaskId::Ant2x4 => train_typed::<35, 29>(buffers, &angles, cfg, init, &mut send),
+                Robot::Swimmer => train_typed::<11, 9>(buffers, &angles, cfg, init, &mut send),
+                Robot::Ant => train_typed::<35, 29>(buffers, &angles, cfg, init, &mut send),
+                Robot::Hopper => train_typed::<15, 12>(buffers, &angles, cfg, init, &mut send),
             })
         });
         rx.iter().for_each(|e| progress(&e));

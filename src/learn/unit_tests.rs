@@ -433,7 +433,7 @@ fn f32_bits(v: &[f32]) -> Vec<u32> {
 #[test]
 fn the_plain_actor_forward_is_dfdx_s_bit_for_bit() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/policies");
-    for task in crate::env::TaskId::ALL {
+    for task in crate::env::TaskId::DEEPSAFEMPC {
         let dir = root.join(task.name());
         crate::learn::dispatch_task!(task, plain_forward_matches_dfdx(&dir));
     }

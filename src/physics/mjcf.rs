@@ -100,9 +100,20 @@ pub fn to_mjcf(model: &RobotModel) -> String {
 fn write_body(s: &mut String, model: &RobotModel, l: usize, depth: usize) {
     let link = &model.links[l];
     let pad = " ".repeat(2 * depth);
-    // The root body sits at the root joint's origin; for a free joint that pose is MuJoCo's qpos0.
+    // The root body sits at the root joint's origin (for a free joint that pose is MuJoCo's
+    // qpos0); a planar root's slides carry qpos0 as their `ref` (the walkers' rootz), with the
+    // body moved along them, so that MuJoCo's qpos0 and body frame are the original's.
     let pose = if l == 0 {
-        model.root.origin
+        let mut pose = model.root.origin;
+        if matches!(model.root.kind, RootKind::Planar { .. }) {
+            for (d, q0) in model.root.dofs.iter().zip(&model.qpos0) {
+                if d.is_slide {
+                    let along = super::math::quat_rotate(pose.quat, d.axis);
+                    pose.pos = super::math::add(pose.pos, super::math::scale(along, *q0));
+                }
+            }
+        }
+        pose
     } else {
         link.origin
     };
@@ -127,10 +138,15 @@ fn write_body(s: &mut String, model: &RobotModel, l: usize, depth: usize) {
                 let _ = writeln!(s, "{pad}  <freejoint name=\"{}\"/>", model.root.joint_name);
             }
             RootKind::Planar { .. } => {
-                for d in &model.root.dofs {
+                for (d, q0) in model.root.dofs.iter().zip(&model.qpos0) {
+                    let reference = if d.is_slide && *q0 != 0.0 {
+                        format!(" ref=\"{q0:?}\"")
+                    } else {
+                        String::new()
+                    };
                     let _ = writeln!(
                         s,
-                        "{pad}  <joint name=\"{}\" type=\"{}\" axis=\"{}\" limited=\"false\" armature=\"{:?}\" damping=\"{:?}\" stiffness=\"{:?}\"/>",
+                        "{pad}  <joint name=\"{}\" type=\"{}\" axis=\"{}\"{reference} limited=\"false\" armature=\"{:?}\" damping=\"{:?}\" stiffness=\"{:?}\"/>",
                         d.name,
                         if d.is_slide { "slide" } else { "hinge" },
                         v(&d.axis),

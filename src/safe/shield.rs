@@ -51,18 +51,24 @@ pub fn task_limit(env: &MultiAgentEnv) -> VelocityLimit {
     )
 }
 
-/// The band of a task's state that ends its episode when left (the Ant's torso height
-/// `0.2 ≤ z ≤ 1.0`), as a bound on the global state; none for the other tasks.
+/// The bands of a task's state that end its episode when left (the Ant's torso height
+/// `0.2 ≤ z ≤ 1.0`; the Hopper's and Walker2d's height and pitch), as bounds on the global
+/// state; none for the tasks that never terminate. (The Hopper's ±100 band on every other
+/// coordinate is left out: far from anything a gait reaches, it would only add rows.)
 pub fn task_state_bounds(env: &MultiAgentEnv) -> Vec<StateBound> {
-    let Some((qpos_index, [lo, hi])) = env.spec().healthy_z else {
+    let Some(health) = env.spec().health else {
         return Vec::new();
     };
-    env.layout()
-        .state
-        .iter()
-        .position(|c| *c == crate::env::layout::Coord::Qpos(qpos_index))
-        .map(|i| vec![StateBound::new(i, lo, hi)])
-        .unwrap_or_default()
+    let state_index = |q: usize| {
+        env.layout()
+            .state
+            .iter()
+            .position(|c| *c == crate::env::layout::Coord::Qpos(q))
+    };
+    std::iter::once(health.z)
+        .chain(health.angle)
+        .filter_map(|(q, [lo, hi])| state_index(q).map(|i| StateBound::new(i, lo, hi)))
+        .collect()
 }
 
 /// Reads `mpc_settings.json` (any subset of [`MpcSettings`]'s fields).

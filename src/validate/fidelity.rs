@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::env::{EnvConfig, MultiAgentEnv, TaskId};
+use crate::env::{EnvConfig, MultiAgentEnv, Robot, TaskId};
 use crate::error::{Error, Result};
 use crate::physics::math::quat_z_axis;
 use crate::validate::numpy_rng::NumpyRng;
@@ -153,8 +153,8 @@ pub fn trajectory_metrics(config: &EnvConfig, refdata: &Path) -> Result<Vec<Metr
     let all: Vec<usize> = (0..nq).collect();
     let mut out = Vec::new();
     let task = config.task;
-    match task {
-        TaskId::Swimmer2x1 => {
+    match task.robot() {
+        Robot::Swimmer => {
             for kind in ["sine", "random", "zero"] {
                 let (ours, r) = replay_file(&mut env, &mujoco_file(refdata, task, kind), 100)?;
                 out.push(Metric::max_err(
@@ -174,7 +174,7 @@ pub fn trajectory_metrics(config: &EnvConfig, refdata: &Path) -> Result<Vec<Metr
                 }
             }
         }
-        TaskId::HalfCheetah2x3 => {
+        Robot::HalfCheetah => {
             let (ours, r) = replay_file(&mut env, &mujoco_file(refdata, task, "zero"), 200)?;
             out.push(Metric::abs(
                 "zero: rest torso z offset (qpos[1]) @200",
@@ -199,7 +199,10 @@ pub fn trajectory_metrics(config: &EnvConfig, refdata: &Path) -> Result<Vec<Metr
                 0.05,
             ));
         }
-        TaskId::Ant2x4 => {
+        // The walkers fall within the first hundred steps of every reference sequence, and
+        // what follows a fall is chaotic: pointwise figures only.
+        Robot::Hopper | Robot::Walker2d => pointwise(&mut env, refdata, task, &all, &mut out)?,
+        Robot::Ant => {
             let (ours, r) = replay_file(&mut env, &mujoco_file(refdata, task, "zero"), 200)?;
             let last = ours.qpos.len() - 1;
             out.push(Metric::abs(

@@ -1,5 +1,6 @@
-//! MuJoCo 3.17's constraint model for these robots, independent of any engine: floor contacts
-//! of spheres and capsules with pyramidal friction cones, joint limits, soft-constraint
+//! MuJoCo 3.17's constraint model for these robots, independent of any engine: contacts of
+//! spheres and capsules with the floor and with each other (frictionless, or with pyramidal
+//! friction cones), joint limits, soft-constraint
 //! impedance, reference acceleration and regulariser, and the convex problem over the
 //! accelerations that MuJoCo's Newton solver minimises (`docs/src/mujoco-contacts-spec.md`, "the spec" below).
 //!
@@ -51,6 +52,98 @@ pub struct ContactReport {
     pub status: Option<newton::SolveStatus>,
 }
 
+/// What MuJoCo mixes for a pair of geoms that may touch (spec §2.2).
+#[derive(Debug, Clone)]
+pub struct PairParams {
+    /// Pair margin (m): the sum of the two geoms' (MuJoCo ≥ 3.5).
+    pub margin: f64,
+    /// Pair gap (m): the sum of the two geoms'.
+    pub gap: f64,
+    /// Sliding friction of the pair (element-wise max of the two geoms', ≥ 1e-5).
+    pub mu: f64,
+    /// Contact dimension of the pair (the max of the two geoms'): 1 frictionless, 3 with
+    /// sliding friction.
+    pub condim: usize,
+    /// Mixed and sanitised solref/solimp of the pair.
+    pub params: SolParams,
+    /// `body_invweight0` (translational) of the pair's two bodies summed (the floor's is 0),
+    /// set at qpos0.
+    pub tran_invweight: f64,
+}
+
+/// The contact fields of one side of a pair (a robot geom or the floor).
+struct Side<'a> {
+    name: &'a str,
+    contype: u32,
+    conaffinity: u32,
+    condim: u32,
+    slide_friction: f64,
+    solref: [f64; 2],
+    solimp: [f64; 5],
+    margin: f64,
+    gap: f64,
+}
+
+impl<'a> Side<'a> {
+    fn geom(name: &'a str, c: &crate::physics::sidecar::ContactSpec) -> Self {
+        Self {
+            name,
+            contype: c.contype,
+            conaffinity: c.conaffinity,
+            condim: c.condim,
+            slide_friction: c.friction[0],
+            solref: c.solref,
+            solimp: c.solimp,
+            margin: c.margin,
+            gap: c.gap,
+        }
+    }
+
+    fn floor(f: &'a crate::physics::sidecar::FloorSpec) -> Self {
+        Self {
+            name: &f.name,
+            contype: f.contype,
+            conaffinity: f.conaffinity,
+            condim: f.condim,
+            slide_friction: f.friction[0],
+            solref: f.solref,
+            solimp: f.solimp,
+            margin: f.margin,
+            gap: f.gap,
+        }
+    }
+}
+
+impl PairParams {
+    /// MuJoCo's parameters of the pair, or `None` when its bitmask test fails (either side's
+    /// contype must meet the other's conaffinity).
+    fn mix(model: &RobotModel, a: &Side, b: &Side) -> Result<Option<Self>> {
+        if (a.contype & b.conaffinity) == 0 && (b.contype & a.conaffinity) == 0 {
+            return Ok(None);
+        }
+        let condim = match a.condim.max(b.condim) {
+            d @ (1 | 3) => d as usize,
+            _ => {
+                return Err(unsupported(
+                    model,
+                    &format!("geoms '{}' and '{}'", a.name, b.name),
+                    "MuJoCo contacts on Rapier support condim 1 and 3 only",
+                ));
+            }
+        };
+        // solmix is 1 on every geom of these models (the sidecar does not carry it).
+        let (solref, solimp) = mix_params((1.0, a.solref, a.solimp), (1.0, b.solref, b.solimp));
+        Ok(Some(Self {
+            margin: a.margin + b.margin,
+            gap: a.gap + b.gap,
+            mu: a.slide_friction.max(b.slide_friction).max(1e-5),
+            condim,
+            params: SolParams::sanitized(solref, solimp, model.options.timestep),
+            tran_invweight: 0.0,
+        }))
+    }
+}
+
 /// A robot geom that can touch the floor, with the pair parameters MuJoCo mixes for it.
 #[derive(Debug, Clone)]
 pub struct ContactGeom {
@@ -62,16 +155,31 @@ pub struct ContactGeom {
     pub shape: Shape,
     /// Pose in the link frame.
     pub pose: Pose,
-    /// Pair margin (m): the sum of the two geoms' (MuJoCo ≥ 3.5).
-    pub margin: f64,
-    /// Pair gap (m): the sum of the two geoms'.
-    pub gap: f64,
-    /// Sliding friction of the pair (element-wise max of the two geoms', ≥ 1e-5).
-    pub mu: f64,
-    /// Mixed and sanitised solref/solimp of the pair.
-    pub params: SolParams,
-    /// `body_invweight0` (translational) of the geom's own link, set at qpos0.
-    pub tran_invweight: f64,
+    /// The pair's parameters (the floor's invweight is 0: `tran_invweight` is the geom's link's).
+    pub pair: PairParams,
+}
+
+/// One geom of a [`GeomPair`].
+#[derive(Debug, Clone)]
+pub struct PairGeom {
+    /// Index of the model link the geom belongs to.
+    pub link: usize,
+    /// URDF collision name.
+    pub name: String,
+    /// Capsule or sphere.
+    pub shape: Shape,
+    /// Pose in the link frame.
+    pub pose: Pose,
+}
+
+/// Two robot geoms that MuJoCo's filters let collide (spec §2.1), with their mixed parameters.
+#[derive(Debug, Clone)]
+pub struct GeomPair {
+    /// In the order MuJoCo's narrow phase takes them (a sphere before a capsule); the contact
+    /// normal points from the first to the second.
+    pub geoms: [PairGeom; 2],
+    /// The pair's parameters.
+    pub pair: PairParams,
 }
 
 /// A limited hinge.
@@ -134,6 +242,9 @@ pub struct ConstraintModel {
     pub floor_normal: Vec3,
     /// Geoms that can touch the floor.
     pub geoms: Vec<ContactGeom>,
+    /// Pairs of robot geoms that can touch each other, in MuJoCo's contact order (by body
+    /// pair, then geom).
+    pub pairs: Vec<GeomPair>,
     /// Limited hinges.
     pub limits: Vec<LimitSpec>,
     /// Per dof: `dof_invweight0`.
@@ -150,6 +261,61 @@ fn unsupported(model: &RobotModel, element: &str, message: &str) -> Error {
         element: element.into(),
         message: message.into(),
     }
+}
+
+/// MuJoCo's weld body of every link: the nearest ancestor-or-self that moves on a joint of its
+/// own (the root link moves on the root joint).
+fn weld_links(model: &RobotModel) -> Vec<usize> {
+    let mut weld: Vec<usize> = Vec::with_capacity(model.links.len());
+    for (l, link) in model.links.iter().enumerate() {
+        let w = match (link.joint, link.parent) {
+            (None, Some(parent)) => weld[parent],
+            _ => l,
+        };
+        weld.push(w);
+    }
+    weld
+}
+
+/// The robot's self-collision pairs after MuJoCo's filters (spec §2.1): the bitmask, different
+/// weld bodies, and not a weld body against its parent's (the root's parent is the world, which
+/// is exempt). Ordered as MuJoCo orders its contacts: by body pair, then by geom.
+fn geom_pairs(model: &RobotModel) -> Result<Vec<GeomPair>> {
+    let weld = weld_links(model);
+    let weld_parent = |l: usize| model.links[weld[l]].parent.map(|p| weld[p]);
+    let mut pairs = Vec::new();
+    for (l1, link1) in model.links.iter().enumerate() {
+        for (l2, link2) in model.links.iter().enumerate().skip(l1 + 1) {
+            let (w1, w2) = (weld[l1], weld[l2]);
+            if w1 == w2 || weld_parent(l1) == Some(w2) || weld_parent(l2) == Some(w1) {
+                continue;
+            }
+            for g1 in &link1.geoms {
+                for g2 in &link2.geoms {
+                    let a = Side::geom(&g1.name, &g1.contact);
+                    let b = Side::geom(&g2.name, &g2.contact);
+                    let Some(pair) = PairParams::mix(model, &a, &b)? else {
+                        continue;
+                    };
+                    let side = |link: usize, g: &crate::physics::model::Geom| PairGeom {
+                        link,
+                        name: g.name.clone(),
+                        shape: g.shape,
+                        pose: g.pose,
+                    };
+                    let mut geoms = [side(l1, g1), side(l2, g2)];
+                    // The narrow phase takes the lower geom type first (sphere < capsule).
+                    if matches!(geoms[0].shape, Shape::Capsule { .. })
+                        && matches!(geoms[1].shape, Shape::Sphere { .. })
+                    {
+                        geoms.swap(0, 1);
+                    }
+                    pairs.push(GeomPair { geoms, pair });
+                }
+            }
+        }
+    }
+    Ok(pairs)
 }
 
 /// MuJoCo's contact parameter mixing for two geoms of equal priority (spec §2.2).
@@ -193,37 +359,23 @@ impl ConstraintModel {
             ));
         }
         let mut geoms = Vec::new();
+        let floor_side = Side::floor(floor);
         for (l, link) in model.links.iter().enumerate() {
             for g in &link.geoms {
-                let c = &g.contact;
-                let collides =
-                    (c.contype & floor.conaffinity) != 0 || (floor.contype & c.conaffinity) != 0;
-                if !collides {
+                let side = Side::geom(&g.name, &g.contact);
+                let Some(pair) = PairParams::mix(model, &side, &floor_side)? else {
                     continue;
-                }
-                if c.condim.max(floor.condim) != 3 {
-                    return Err(unsupported(
-                        model,
-                        &format!("geom '{}'", g.name),
-                        "MuJoCo contacts on Rapier support condim 3 only",
-                    ));
-                }
-                // solmix is 1 on every geom of these models (the sidecar does not carry it).
-                let (solref, solimp) =
-                    mix_params((1.0, c.solref, c.solimp), (1.0, floor.solref, floor.solimp));
+                };
                 geoms.push(ContactGeom {
                     link: l,
                     name: g.name.clone(),
                     shape: g.shape,
                     pose: g.pose,
-                    margin: c.margin + floor.margin,
-                    gap: c.gap + floor.gap,
-                    mu: c.friction[0].max(floor.friction[0]).max(1e-5),
-                    params: SolParams::sanitized(solref, solimp, dt),
-                    tran_invweight: 0.0,
+                    pair,
                 });
             }
         }
+        let pairs = geom_pairs(model)?;
         let limits = model
             .joints
             .iter()
@@ -245,6 +397,7 @@ impl ConstraintModel {
             floor_pos: floor.pos,
             floor_normal: quat_z_axis(floor.quat),
             geoms,
+            pairs,
             limits,
             dof_invweight: vec![0.0; model.nv()],
             link_tran_invweight: vec![0.0; model.links.len()],
@@ -291,7 +444,14 @@ impl ConstraintModel {
             })
             .collect();
         for g in &mut self.geoms {
-            g.tran_invweight = self.link_tran_invweight[g.link];
+            g.pair.tran_invweight = self.link_tran_invweight[g.link];
+        }
+        for p in &mut self.pairs {
+            p.pair.tran_invweight = p
+                .geoms
+                .iter()
+                .map(|g| self.link_tran_invweight[g.link])
+                .sum();
         }
         for lim in &mut self.limits {
             lim.invweight = self.dof_invweight[lim.dof];

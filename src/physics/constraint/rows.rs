@@ -1,13 +1,16 @@
-//! Constraint rows at one state: joint limits, then pyramidal contact edges, each with its
+//! Constraint rows at one state: joint limits, then contacts (a frictionless contact's normal
+//! row, or the four edges of a pyramidal friction cone), each with its
 //! Jacobian row, regulariser `R` (and `D = 1/R`) and reference acceleration (spec §3–4;
 //! MuJoCo's `mj_makeConstraint`, `mj_makeImpedance`, `mj_referenceConstraint`).
 
 // Dense index arithmetic over rows and dofs reads clearest as index loops.
 #![allow(clippy::needless_range_loop)]
 
-use super::collision::{PlaneContact, plane_capsule, plane_sphere};
+use super::collision::{
+    PlaneContact, capsule_capsule, plane_capsule, plane_sphere, sphere_capsule, sphere_sphere,
+};
 use super::impedance::{MIN_VAL, SolParams};
-use super::{ConstraintModel, ContactKinematics, dense};
+use super::{ConstraintModel, ContactKinematics, PairGeom, PairParams, dense};
 use crate::physics::math::{Vec3, quat_z_axis};
 use crate::physics::model::Shape;
 
@@ -21,29 +24,134 @@ pub enum RowKind {
         /// `true` for the upper end of the range, `false` for the lower.
         upper: bool,
     },
-    /// Index into [`Rows::contacts`] and pyramid edge 0..4.
+    /// Index into [`Rows::contacts`] and its row.
     Contact {
         /// Index into [`Rows::contacts`].
         contact: usize,
-        /// Pyramid edge 0..4: `Jn + μ Jt1`, `Jn − μ Jt1`, `Jn + μ Jt2`, `Jn − μ Jt2`.
+        /// Pyramid edge 0..4: `Jn + μ Jt1`, `Jn − μ Jt1`, `Jn + μ Jt2`, `Jn − μ Jt2`; 0, the
+        /// normal, for a frictionless contact.
         edge: usize,
     },
 }
 
-/// One detected floor contact.
+/// What a contact is between.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ContactSource {
+    /// A robot geom and the floor: index into `ConstraintModel::geoms`.
+    Floor(usize),
+    /// Two robot geoms: index into `ConstraintModel::pairs`.
+    Pair(usize),
+}
+
+/// One detected contact.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Contact {
-    /// Index into `ConstraintModel::geoms`.
-    pub geom: usize,
-    /// Distance, point and contact frame against the floor.
+    /// The geoms it is between.
+    pub source: ContactSource,
+    /// Distance, point and contact frame (the normal points away from the floor, or from the
+    /// pair's first geom to its second).
     pub geometry: PlaneContact,
     /// Sliding friction of the pair.
     pub mu: f64,
+    /// 1: frictionless, one row; 3: a pyramidal cone, four rows.
+    pub condim: usize,
     /// Has constraint rows (`dist < margin`); contacts in `[margin, margin + gap]` are kept but
     /// excluded, as MuJoCo does.
     pub active: bool,
-    /// First row of its four pyramid edges (meaningful only when active).
+    /// First of its rows (meaningful only when active).
     pub first_row: usize,
+}
+
+impl Contact {
+    /// Number of constraint rows of an active contact.
+    pub fn rows(&self) -> usize {
+        if self.condim == 1 { 1 } else { 4 }
+    }
+}
+
+/// The parameters of a contact's rows, from the pair it came from.
+#[derive(Debug, Clone, Copy)]
+pub struct ContactParams<'a> {
+    /// The links the contact pushes apart (`None`: the floor); the normal points toward the
+    /// second.
+    pub links: [Option<usize>; 2],
+    /// The pair's mixed parameters.
+    pub pair: &'a PairParams,
+}
+
+impl ConstraintModel {
+    /// The row parameters of a contact from `source`.
+    pub fn contact_params(&self, source: ContactSource) -> ContactParams<'_> {
+        match source {
+            ContactSource::Floor(g) => {
+                let g = &self.geoms[g];
+                ContactParams {
+                    links: [None, Some(g.link)],
+                    pair: &g.pair,
+                }
+            }
+            ContactSource::Pair(p) => {
+                let p = &self.pairs[p];
+                ContactParams {
+                    links: [Some(p.geoms[0].link), Some(p.geoms[1].link)],
+                    pair: &p.pair,
+                }
+            }
+        }
+    }
+}
+
+/// The contacts of one geom pair (sphere–sphere, sphere–capsule, capsule–capsule).
+fn pair_contacts(
+    kin: &dyn ContactKinematics,
+    [first, second]: &[PairGeom; 2],
+    reach: f64,
+) -> [Option<PlaneContact>; 2] {
+    let place = |g: &PairGeom| {
+        let pose = kin.link_pose(g.link).compose(&g.pose);
+        (pose.pos, quat_z_axis(pose.quat))
+    };
+    let ((p1, z1), (p2, z2)) = (place(first), place(second));
+    match (first.shape, second.shape) {
+        (Shape::Sphere { radius: r1 }, Shape::Sphere { radius: r2 }) => {
+            [sphere_sphere((p1, r1, z1), (p2, r2, z2), reach), None]
+        }
+        (
+            Shape::Sphere { radius: r1 },
+            Shape::Capsule {
+                radius: r2,
+                half_length: h2,
+            },
+        ) => [sphere_capsule((p1, r1, z1), (p2, z2, r2, h2), reach), None],
+        (
+            Shape::Capsule {
+                radius: r1,
+                half_length: h1,
+            },
+            Shape::Capsule {
+                radius: r2,
+                half_length: h2,
+            },
+        ) => capsule_capsule((p1, z1, r1, h1), (p2, z2, r2, h2), reach),
+        // Pairs are built sphere first, as MuJoCo's narrow phase takes them; the other order
+        // is the same test with the normal turned around.
+        (
+            Shape::Capsule {
+                radius: r1,
+                half_length: h1,
+            },
+            Shape::Sphere { radius: r2 },
+        ) => [
+            sphere_capsule((p2, r2, z2), (p1, z1, r1, h1), reach).map(|mut c| {
+                c.frame = super::collision::contact_frame(
+                    crate::physics::math::scale(c.frame[0], -1.0),
+                    None,
+                );
+                c
+            }),
+            None,
+        ],
+    }
 }
 
 /// The rows at one state, with buffers reused across steps.
@@ -71,6 +179,7 @@ pub struct Rows {
     /// Every detected floor contact, active or not.
     pub contacts: Vec<Contact>,
     point_jac: Vec<f64>,
+    dif_jac: Vec<f64>,
     frame_jac: Vec<f64>,
 }
 
@@ -97,6 +206,7 @@ impl Rows {
         self.aref.clear();
         self.contacts.clear();
         self.point_jac.resize(3 * nv, 0.0);
+        self.dif_jac.resize(3 * nv, 0.0);
         self.frame_jac.resize(3 * nv, 0.0);
     }
 
@@ -144,7 +254,8 @@ impl Rows {
         }
         for (gi, g) in model.geoms.iter().enumerate() {
             let pose = kin.link_pose(g.link).compose(&g.pose);
-            let (p, n, reach) = (model.floor_pos, model.floor_normal, g.margin + g.gap);
+            let reach = g.pair.margin + g.pair.gap;
+            let (p, n) = (model.floor_pos, model.floor_normal);
             let found: [Option<PlaneContact>; 2] = match g.shape {
                 Shape::Sphere { radius } => {
                     [plane_sphere(p, n, pose.pos, radius, reach, None), None]
@@ -163,17 +274,27 @@ impl Rows {
                 ),
             };
             for geometry in found.into_iter().flatten() {
-                let active = geometry.dist < g.margin;
-                self.contacts.push(Contact {
-                    geom: gi,
+                self.add_contact(
+                    model,
+                    kin,
+                    ContactSource::Floor(gi),
                     geometry,
-                    mu: g.mu,
-                    active,
-                    first_row: self.len(),
-                });
-                if active {
-                    self.push_contact(model, kin, self.contacts.len() - 1);
-                }
+                    g.pair.mu,
+                    g.pair.condim,
+                );
+            }
+        }
+        for (pi, pair) in model.pairs.iter().enumerate() {
+            let found = pair_contacts(kin, &pair.geoms, pair.pair.margin + pair.pair.gap);
+            for geometry in found.into_iter().flatten() {
+                self.add_contact(
+                    model,
+                    kin,
+                    ContactSource::Pair(pi),
+                    geometry,
+                    pair.pair.mu,
+                    pair.pair.condim,
+                );
             }
         }
         // Reference accelerations from the pre-step velocity.
@@ -181,7 +302,12 @@ impl Rows {
             let vel = dense::dot(&self.jac[i * nv..(i + 1) * nv], qvel);
             let params = match self.kind[i] {
                 RowKind::Limit { limit, .. } => model.limits[limit].params,
-                RowKind::Contact { contact, .. } => model.geoms[self.contacts[contact].geom].params,
+                RowKind::Contact { contact, .. } => {
+                    model
+                        .contact_params(self.contacts[contact].source)
+                        .pair
+                        .params
+                }
             };
             let (k, b) = params.stiffness_damping();
             self.aref[i] = -b * vel - k * self.impedance[i] * (self.pos[i] - self.margin[i]);
@@ -189,25 +315,78 @@ impl Rows {
         }
     }
 
-    /// The four pyramid edges `Jn ± μ Jt1`, `Jn ± μ Jt2` of one contact, with MuJoCo's
-    /// pyramidal regulariser `R = 2μ²/impratio · (1 − d)/d · tran·(1 + μ²)` on all four.
+    /// Records a detected contact, with its rows when it is active (`dist < margin`).
+    fn add_contact(
+        &mut self,
+        model: &ConstraintModel,
+        kin: &dyn ContactKinematics,
+        source: ContactSource,
+        geometry: PlaneContact,
+        mu: f64,
+        condim: usize,
+    ) {
+        let active = geometry.dist < model.contact_params(source).pair.margin;
+        self.contacts.push(Contact {
+            source,
+            geometry,
+            mu,
+            condim,
+            active,
+            first_row: self.len(),
+        });
+        if active {
+            self.push_contact(model, kin, self.contacts.len() - 1);
+        }
+    }
+
+    /// The rows of one contact: the normal `Jn` of a frictionless one, with
+    /// `R = (1 − d)/d · tran`; or the four pyramid edges `Jn ± μ Jt1`, `Jn ± μ Jt2`, with
+    /// MuJoCo's pyramidal regulariser `R = 2μ²/impratio · (1 − d)/d · tran·(1 + μ²)` on all four.
+    /// `Jc = F · (J₂ − J₁)` over the two links' point Jacobians at the contact point.
     fn push_contact(&mut self, model: &ConstraintModel, kin: &dyn ContactKinematics, c: usize) {
         let nv = model.nv;
         let contact = self.contacts[c];
-        let g = &model.geoms[contact.geom];
+        let cp = model.contact_params(contact.source);
+        let pair = cp.pair;
         let mut pj = std::mem::take(&mut self.point_jac);
-        kin.point_jacobian(g.link, contact.geometry.pos, &mut pj);
+        let mut dif = std::mem::take(&mut self.dif_jac);
+        dif.iter_mut().for_each(|x| *x = 0.0);
+        for (link, sign) in cp.links.iter().zip([-1.0, 1.0]) {
+            if let Some(l) = *link {
+                kin.point_jacobian(l, contact.geometry.pos, &mut pj);
+                dif.iter_mut().zip(&pj).for_each(|(d, p)| *d += sign * p);
+            }
+        }
+        self.point_jac = pj;
         let frame: [Vec3; 3] = contact.geometry.frame;
         // Jc = F · Jp: rows normal, t1, t2.
         let mut jc = std::mem::take(&mut self.frame_jac);
         for (r, axis) in frame.iter().enumerate() {
             for k in 0..nv {
-                jc[r * nv + k] = axis[0] * pj[k] + axis[1] * pj[nv + k] + axis[2] * pj[2 * nv + k];
+                jc[r * nv + k] =
+                    axis[0] * dif[k] + axis[1] * dif[nv + k] + axis[2] * dif[2 * nv + k];
             }
         }
-        self.point_jac = pj;
-        let mu = g.mu;
+        self.dif_jac = dif;
         let first = self.len();
+        if contact.condim == 1 {
+            let start = self.jac.len();
+            self.jac.extend_from_slice(&jc[..nv]);
+            debug_assert_eq!(self.jac.len(), start + nv);
+            self.push(
+                RowKind::Contact {
+                    contact: c,
+                    edge: 0,
+                },
+                contact.geometry.dist,
+                pair.margin,
+                &pair.params,
+                pair.tran_invweight,
+            );
+            self.frame_jac = jc;
+            return;
+        }
+        let mu = contact.mu;
         for edge in 0..4 {
             let (t, s) = (1 + edge / 2, if edge % 2 == 0 { 1.0 } else { -1.0 });
             let start = self.jac.len();
@@ -215,12 +394,12 @@ impl Rows {
             for k in 0..nv {
                 self.jac[start + k] = jc[k] + s * mu * jc[t * nv + k];
             }
-            let diag = g.tran_invweight * (1.0 + mu * mu);
+            let diag = pair.tran_invweight * (1.0 + mu * mu);
             self.push(
                 RowKind::Contact { contact: c, edge },
                 contact.geometry.dist,
-                g.margin,
-                &g.params,
+                pair.margin,
+                &pair.params,
                 diag,
             );
         }
@@ -229,8 +408,11 @@ impl Rows {
         self.r[first..first + 4].iter_mut().for_each(|r| *r = r_py);
     }
 
-    /// Normal force and tangential forces (t1, t2) of an active contact from the edge forces.
+    /// Normal force and tangential forces (t1, t2) of an active contact from its row forces.
     pub fn contact_force(&self, contact: &Contact, edge_force: &[f64]) -> [f64; 3] {
+        if contact.condim == 1 {
+            return [edge_force[contact.first_row], 0.0, 0.0];
+        }
         let f = &edge_force[contact.first_row..contact.first_row + 4];
         [
             f.iter().sum(),
