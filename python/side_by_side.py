@@ -22,7 +22,8 @@ import numpy as np
 import deepsafempc as d
 
 TASKS = {"halfcheetah-2x3": ("HalfCheetah", "2x3"), "swimmer-2x1": ("Swimmer", "2x1"),
-         "ant-2x4": ("Ant", "2x4")}
+         "ant-2x4": ("Ant", "2x4"), "ant-4x2": ("Ant", "4x2"), "halfcheetah-6x1": ("HalfCheetah", "6x1"),
+         "hopper-3x1": ("Hopper", "3x1"), "walker2d-2x3": ("Walker2d", "2x3")}
 
 
 def mamujoco_env(name, conf):
@@ -38,6 +39,25 @@ def mamujoco_env(name, conf):
     # categories so that the layouts can be compared at all.
     cats = [["qpos", "qvel"], ["qpos"]] if name == "Ant" else None
     return mamujoco_v1.parallel_env(name, conf, agent_obsk=1, local_categories=cats)
+
+
+def replayable_xml(u):
+    """The env's model as XML that MuJoCo 3 loads: Gymnasium's file, or where it uses global
+    coordinates (hopper.xml, walker2d.xml, walker2d_v5.xml), the same compiled model written in
+    local ones at full precision (tools/refgen/local_mjcf.py)."""
+    xml = open(u.fullpath).read()
+    if 'coordinate="global"' not in xml:
+        return xml
+    import sys
+    import tempfile
+
+    import mujoco
+    sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tools", "refgen"))
+    from local_mjcf import rewrite
+    with tempfile.TemporaryDirectory() as tmp:
+        saved = os.path.join(tmp, "saved.xml")
+        mujoco.mj_saveLastXML(saved, u.model)
+        return rewrite(u.model, open(saved).read(), os.path.basename(u.fullpath))
 
 
 def compare(task, states, rng, dump=None):
@@ -105,7 +125,7 @@ def compare(task, states, rng, dump=None):
         qvel_scale.append(float(np.max(np.abs(u.data.qvel))))
     row["states"] = states
     if dump is not None:
-        row["xml"] = open(u.fullpath).read()
+        row["xml"] = replayable_xml(u)
         row["frame_skip"] = u.frame_skip
     row["obs_max_abs_diff"] = max(obs_err) if obs_err else None
     row["obs_max_abs_diff_unit_quaternion"] = max(unit_err) if unit_err else row["obs_max_abs_diff"]

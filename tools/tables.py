@@ -555,7 +555,8 @@ def side_by_side():
             parts = " / ".join(
                 f"{'+'.join(a)} ~ {'+'.join(b)}" for a, b in zip(t["partitions_ours"], t["partitions_mamujoco"]))
             dims = f"{t['local_obs_dims_ours'][0]} / {t['local_obs_dims_mamujoco'][0]}"
-            obs = f"{t['obs_max_abs_diff']:.1e} ({t['obs_max_abs_diff_unit_quaternion']:.1e})"
+            e = lambda x: "– (sizes differ)" if x is None else f"{x:.1e}"
+            obs = f"{e(t['obs_max_abs_diff'])} ({e(t['obs_max_abs_diff_unit_quaternion'])})"
             step = f"{t['step_qpos_max_abs_diff']:.1e} / {t['step_qvel_max_abs_diff']:.1e}"
             rr = r[t["task"]]
             rep = f"{rr['qpos_vs_dumped_mamujoco']:.1e} / {rr['qpos_vs_ours']:.1e}"
