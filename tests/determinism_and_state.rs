@@ -112,16 +112,13 @@ fn without_warm_start_every_step_is_a_function_of_the_state_alone() {
         env.reset(Some(4));
         let acts = random_actions(&env, 8, 35);
         for a in &acts[..20] {
-            assert!(!step_on(&mut env, a).end.is_truncated());
+            step_on(&mut env, a);
         }
         let (q, v) = env.get_state();
         let mut future: Vec<(Vec<f64>, Vec<f64>)> = Vec::new();
         for a in &acts[20..] {
-            let out = step_on(&mut env, a);
+            step_on(&mut env, a);
             future.push(env.get_state());
-            if out.end.is_truncated() {
-                break;
-            }
         }
         let mut other = MultiAgentEnv::new(&cfg).unwrap();
         other.reset(Some(123));

@@ -107,6 +107,60 @@ fn ant_reward_and_termination() {
     ));
 }
 
+/// Gymnasium -v4's `is_healthy` of the walkers, on states built to sit just inside and just
+/// outside each band (open bands: the bound itself is unhealthy), and the env's reward on a step.
+#[test]
+fn walker_health_bands_and_reward() {
+    use deepsafempc::env::spec::Health;
+    let hopper = TaskId::Hopper3x1.spec().health.unwrap();
+    let walker = TaskId::Walker2d2x3.spec().health.unwrap();
+    let healthy = |h: &Health, task: TaskId, edit: &dyn Fn(&mut [f64], &mut [f64])| {
+        let env = common::env(task);
+        let mut q = env.model().qpos0.clone();
+        let mut v = vec![0.0; env.model().nv()];
+        edit(&mut q, &mut v);
+        h.is_healthy(&q, &v)
+    };
+    let hop = |edit: &dyn Fn(&mut [f64], &mut [f64])| healthy(&hopper, TaskId::Hopper3x1, edit);
+    let walk = |edit: &dyn Fn(&mut [f64], &mut [f64])| healthy(&walker, TaskId::Walker2d2x3, edit);
+    assert!(hop(&|_, _| ()), "qpos0 is healthy");
+    assert!(hop(&|q, _| q[1] = 0.7000001));
+    assert!(!hop(&|q, _| q[1] = 0.7), "open band: z = 0.7 is unhealthy");
+    assert!(hop(&|q, _| q[1] = 1e6), "no upper height bound");
+    assert!(hop(&|q, _| q[2] = 0.1999));
+    assert!(!hop(&|q, _| q[2] = -0.2));
+    assert!(hop(&|_, v| v[3] = 99.9));
+    assert!(!hop(&|_, v| v[3] = 100.0), "every velocity inside ±100");
+    assert!(
+        !hop(&|q, _| q[4] = -100.5),
+        "every coordinate from qpos[2] on inside ±100"
+    );
+    assert!(
+        hop(&|q, _| q[0] = 1e3),
+        "x is not checked (state_vector()[2:])"
+    );
+    assert!(walk(&|_, _| ()));
+    assert!(!walk(&|q, _| q[1] = 0.8));
+    assert!(walk(&|q, _| q[1] = 1.9999));
+    assert!(!walk(&|q, _| q[1] = 2.0));
+    assert!(walk(&|q, _| q[2] = -0.9999));
+    assert!(!walk(&|q, _| q[2] = 1.0));
+    assert!(walk(&|_, v| v[3] = 1e3), "Walker2d-v4 has no state band");
+    // The env's step: reward vx + 1 − 1e-3·Σa², and a fall terminates.
+    let mut env = common::env(TaskId::Hopper3x1);
+    let (q, v) = (env.model().qpos0.clone(), vec![0.0; env.model().nv()]);
+    env.reset_to(&q, &v).unwrap();
+    let act = vec![vec![0.5], vec![-0.5], vec![0.25]];
+    let s = env.step(&act).unwrap();
+    let ctrl = 1e-3 * (0.25 + 0.25 + 0.0625);
+    assert!((s.reward - (s.info.x_velocity + 1.0 - ctrl)).abs() < 1e-12);
+    assert!(!s.end.is_terminated());
+    let mut fallen = q.clone();
+    fallen[1] = 0.5;
+    env.reset_to(&fallen, &v).unwrap();
+    assert_eq!(env.step(&act).unwrap().end, StepEnd::Terminated);
+}
+
 #[test]
 fn episodes_truncate_at_the_step_limit() {
     let mut cfg = EnvConfig::new(TaskId::Swimmer2x1);

@@ -136,7 +136,13 @@ fn observations_and_state_match_mamujoco_along_its_rollout() {
             let (qpos, qvel) = (floats(&steps["qpos"][k]), floats(&steps["qvel"][k]));
             env.reset_to(&qpos, &qvel).unwrap();
             let close = |x: f64, y: f64| (x - y).abs() <= 1e-12 * (1.0 + y.abs());
-            for (x, y) in env.global_state().iter().zip(floats(&steps["state"][k])) {
+            let want_state = floats(&steps["state"][k]);
+            assert_eq!(
+                env.global_state().len(),
+                want_state.len(),
+                "{task}: state length"
+            );
+            for (x, y) in env.global_state().iter().zip(want_state) {
                 assert!(close(*x, y), "{task} step {k}: state {x} vs {y}");
             }
             let obs = env.observations();
@@ -156,9 +162,11 @@ fn observations_and_state_match_mamujoco_along_its_rollout() {
 }
 
 #[test]
-fn reward_and_cost_formulas_match_mamujoco_on_the_planar_robots() {
+fn the_task_tables_reward_and_cost_constants_give_mamujocos_numbers() {
     // Where the velocity is a finite difference of qpos[0] (every planar robot), MaMuJoCo's
-    // reward and Safety-Gymnasium's cost follow from its own states and actions alone.
+    // reward and Safety-Gymnasium's cost follow from its own states and actions alone: the
+    // task table's weights, healthy reward and threshold must reproduce them (the env's use of
+    // them is `tests/formulas.rs`'s).
     for task in TaskId::ALL {
         let env = common::env(task);
         let spec = env.spec().clone();
@@ -201,4 +209,44 @@ fn task_names_parse() {
         assert_eq!(t.name().parse::<TaskId>().unwrap(), t);
     }
     assert!("humanoid-9|8".parse::<TaskId>().is_err());
+}
+
+#[test]
+fn velocity_clips_match_mamujocos_probe() {
+    // sg_info.py set every qvel to 50 in MaMuJoCo and recorded what each agent's velocity
+    // entries show: 10 where MaMuJoCo clips (the Hopper), 50 where it does not. The state clips
+    // wherever the -v4 observation does (the Hopper, Walker2d).
+    for task in TaskId::ALL {
+        let samples = mamujoco_samples(task);
+        let mut cfg = EnvConfig::new(task);
+        cfg.obs_mode = ObsMode::MaMuJoCo;
+        let mut env = MultiAgentEnv::new(&cfg).unwrap();
+        let q = env.model().qpos0.clone();
+        let v = vec![50.0; env.model().nv()];
+        env.reset_to(&q, &v).unwrap();
+        let obs = env.observations();
+        for (a, agent) in env.spec().agents.iter().enumerate() {
+            let shown = floats(&samples["header"]["qvel_clip_probe"][agent.name]);
+            let ours: Vec<f64> = env.layout().local_obs[a]
+                .iter()
+                .zip(&obs[a])
+                .filter(|(c, _)| matches!(c, deepsafempc::env::Coord::Qvel(_)))
+                .map(|(_, x)| *x)
+                .collect();
+            assert!(!ours.is_empty(), "{task} {}", agent.name);
+            assert!(
+                ours.iter().all(|x| shown.contains(x)),
+                "{task} {}: {ours:?} vs MaMuJoCo's {shown:?}",
+                agent.name
+            );
+        }
+        let clip = env.spec().state_qvel_clip.unwrap_or(f64::INFINITY);
+        let state = env.global_state();
+        let nq_state = env.model().nq() - env.spec().state_qpos_from;
+        assert!(
+            state[nq_state..].iter().all(|&x| x == 50f64.min(clip)),
+            "{task}: state velocities {:?}",
+            &state[nq_state..]
+        );
+    }
 }

@@ -554,7 +554,7 @@ def side_by_side():
         for t in s["tasks"]:
             parts = " / ".join(
                 f"{'+'.join(a)} ~ {'+'.join(b)}" for a, b in zip(t["partitions_ours"], t["partitions_mamujoco"]))
-            dims = f"{t['local_obs_dims_ours'][0]} / {t['local_obs_dims_mamujoco'][0]}"
+            dims = f"{', '.join(map(str, t['local_obs_dims_ours']))} / {', '.join(map(str, t['local_obs_dims_mamujoco']))}"
             e = lambda x: "– (sizes differ)" if x is None else f"{x:.1e}"
             obs = f"{e(t['obs_max_abs_diff'])} ({e(t['obs_max_abs_diff_unit_quaternion'])})"
             step = f"{t['step_qpos_max_abs_diff']:.1e} / {t['step_qvel_max_abs_diff']:.1e}"

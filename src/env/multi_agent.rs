@@ -549,7 +549,8 @@ impl MultiAgentEnv {
 
     /// The generalized state a global state stands for: the entries the state leaves out (the
     /// root's x, and y for the Ant, on which the dynamics do not depend) take their `qpos0`
-    /// values.
+    /// values. Where the task's state clips velocities (the walkers, ±10), a clipped entry comes
+    /// back at the clip: such a state stands for many generalized states.
     pub fn generalized_from_state(&self, state: &[f64]) -> Result<(Vec<f64>, Vec<f64>)> {
         if state.len() != self.layout.state.len() {
             return Err(Error::InvalidState(format!(
@@ -615,7 +616,8 @@ impl MultiAgentEnv {
             .collect())
     }
 
-    /// The raw global state (the single-agent -v4 observation).
+    /// The global state: the single-agent -v4 observation (with the walkers' velocities clipped
+    /// to ±10, as theirs are).
     pub fn global_state(&self) -> Vec<f64> {
         let clip = self.spec.state_qvel_clip;
         self.layout

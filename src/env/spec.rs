@@ -104,11 +104,6 @@ impl TaskId {
             .collect()
     }
 
-    /// One of the DeepSafeMPC paper's three tasks.
-    pub fn in_paper(self) -> bool {
-        Self::DEEPSAFEMPC.contains(&self)
-    }
-
     /// The task's full definition.
     pub fn spec(self) -> TaskSpec {
         match self {
@@ -144,6 +139,9 @@ impl fmt::Display for TaskId {
     }
 }
 
+/// A task's CLI name (`hopper-3x1`), case and `_`/space insensitive, or a robot's name alone
+/// (`ant`), which means the partition its reference trajectories were made for (the paper's,
+/// where the robot is one of the paper's three).
 impl FromStr for TaskId {
     type Err = Error;
     fn from_str(s: &str) -> Result<Self, Error> {
@@ -285,7 +283,7 @@ pub struct TaskSpec {
 }
 
 impl TaskSpec {
-    /// Number of agents (2 in every task).
+    /// Number of agents (2 to 6).
     pub fn n_agents(&self) -> usize {
         self.agents.len()
     }

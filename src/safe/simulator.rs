@@ -23,6 +23,8 @@ impl From<CostVelocity> for LimitKind {
 /// state and steps it once.
 pub struct SimulatorDynamics {
     env: MultiAgentEnv,
+    /// The state stands for one generalized state: no task clip in it.
+    exact: bool,
     cost: CostVelocity,
     state_dim: usize,
     action_dim: usize,
@@ -39,6 +41,7 @@ impl SimulatorDynamics {
             cost: env.spec().cost_velocity,
             state_dim: env.state_dim(),
             action_dim: env.action_dims().iter().sum(),
+            exact: env.spec().state_qvel_clip.is_none(),
             env,
             fd_step: 1e-4,
         })
@@ -49,9 +52,11 @@ impl Dynamics for SimulatorDynamics {
     fn state_dim(&self) -> usize {
         self.state_dim
     }
-    /// The simulator is the world: no error.
+    /// The simulator is the world: no error, where the state says everything. The walkers'
+    /// state clips velocities to ±10 (Hopper-v4, Walker2d-v4), so a clipped state stands for
+    /// many and restarting from it loses the excess: there the error is not known.
     fn cost_velocity_error(&self, _level: f64) -> Option<f64> {
-        Some(0.0)
+        self.exact.then_some(0.0)
     }
     fn action_dim(&self) -> usize {
         self.action_dim

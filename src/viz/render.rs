@@ -5,7 +5,7 @@
 use std::io::Write;
 use std::path::Path;
 
-use crate::env::{MultiAgentEnv, TaskId};
+use crate::env::{MultiAgentEnv, Robot, TaskId};
 use crate::error::{Error, Result};
 use crate::physics::math::{add, quat_rotate, scale, sub};
 use crate::physics::model::Shape;
@@ -148,8 +148,8 @@ pub fn write_svg(
 impl View {
     /// The view a task is drawn in: the Swimmer from above, the walkers from the side.
     pub fn for_task(task: TaskId) -> View {
-        match task {
-            TaskId::Swimmer2x1 => View::Top,
+        match task.robot() {
+            Robot::Swimmer => View::Top,
             _ => View::Side,
         }
     }

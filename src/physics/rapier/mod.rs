@@ -118,7 +118,8 @@ pub enum Contacts {
     #[default]
     Mujoco,
     /// Rapier's rigid velocity-level contacts and its own step (the `substeps`, `integrator`,
-    /// solver and `limits` settings apply to this mode only).
+    /// solver and `limits` settings apply to this mode only). Floor contacts only: a robot
+    /// whose geoms touch each other (the Hopper) is refused.
     Rapier,
 }
 
@@ -223,6 +224,20 @@ impl RapierBackend {
             let engine = soft::SoftEngine::new(&mut backend, settings.warmstart.unwrap_or(true))?;
             backend.soft = Some(Box::new(engine));
             return Ok(backend);
+        }
+        if !crate::physics::constraint::ConstraintModel::new(&model)?
+            .pairs
+            .is_empty()
+        {
+            // The multibody's self-contacts are off (Rapier's own rule differs from MuJoCo's
+            // filters), so these contacts would be lost without a word.
+            return Err(crate::Error::Asset {
+                path: model.sidecar_path.clone(),
+                element: "geoms".into(),
+                message: "the robot's geoms collide with each other, which Rapier's own \
+                          contacts do not model: use --contacts mujoco"
+                    .into(),
+            });
         }
         let substeps = settings.substeps.unwrap_or(model.rapier.substeps);
         crate::error::check_count("rapier.substeps", substeps, 1, 1000)?;
