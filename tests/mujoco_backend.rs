@@ -317,7 +317,14 @@ fn smooth_dynamics_and_constraint_solve_match_mujoco_state_by_state() {
 fn contacts_and_forces_match_mujoco_on_the_same_states() {
     use deepsafempc::validate::crosscheck::compare_along;
     let refdata = common::refdata();
-    for task in [TaskId::HalfCheetah2x3, TaskId::Ant2x4] {
+    // The Hopper's sine and random runs reach its self-contacts (torso, thigh, leg and foot
+    // against each other, frictionless) from control steps 68 and 71.
+    for task in [
+        TaskId::HalfCheetah2x3,
+        TaskId::Ant2x4,
+        TaskId::Hopper3x1,
+        TaskId::Walker2d2x3,
+    ] {
         for kind in ["sine", "random"] {
             let r = ReferenceRun::load(
                 refdata.join(format!("mujoco_3_17/{}_{kind}.json", task.refdata_stem())),
