@@ -123,3 +123,34 @@ fn mass_matrix_is_symmetric_positive_and_tree_sparse() {
         }
     }
 }
+
+#[test]
+fn self_collision_pairs_follow_mujocos_filters() {
+    let pairs = |stem: &str| -> Vec<(String, String, usize)> {
+        let model = deepsafempc::env::AssetSource::Embedded.load(stem).unwrap();
+        deepsafempc::physics::constraint::ConstraintModel::new(&model)
+            .unwrap()
+            .pairs
+            .iter()
+            .map(|p| {
+                let [a, b] = &p.geoms;
+                (a.name.clone(), b.name.clone(), p.pair.condim)
+            })
+            .collect()
+    };
+    // The Hopper's geoms collide with each other (conaffinity 1); parent-child pairs
+    // (torso-thigh, thigh-leg, leg-foot) are filtered, the rest remain, frictionless.
+    let hopper: Vec<_> = [
+        ("torso_geom", "leg_geom"),
+        ("torso_geom", "foot_geom"),
+        ("thigh_geom", "foot_geom"),
+    ]
+    .iter()
+    .map(|(a, b)| (a.to_string(), b.to_string(), 1))
+    .collect();
+    assert_eq!(pairs("hopper"), hopper);
+    // Robot geoms of conaffinity 0 never meet each other.
+    for stem in ["half_cheetah", "swimmer", "ant", "walker2d"] {
+        assert!(pairs(stem).is_empty(), "{stem}");
+    }
+}
