@@ -226,3 +226,34 @@ fn the_demo_reports_a_shipped_policy_that_does_not_load() {
         "{err}"
     );
 }
+
+#[test]
+fn task_indices_beyond_the_model_are_an_asset_error_not_a_panic() {
+    use deepsafempc::env::TaskLayout;
+    let env = common::env(TaskId::Walker2d2x3);
+    let mut spec = env.spec().clone();
+    spec.health.as_mut().unwrap().angle = Some((40, [-1.0, 1.0]));
+    let err = TaskLayout::resolve(&spec, env.model()).unwrap_err();
+    assert!(
+        matches!(err, Error::Asset { .. }) && err.to_string().contains("qpos index 40"),
+        "{err}"
+    );
+    let mut spec = env.spec().clone();
+    spec.velocity_qpos = Some((0, Some(9)));
+    let err = TaskLayout::resolve(&spec, env.model()).unwrap_err();
+    assert!(err.to_string().contains("qpos index 9"), "{err}");
+    // Walker2d's own spec resolves.
+    assert!(TaskLayout::resolve(env.spec(), env.model()).is_ok());
+}
+
+/// Rapier's own contacts cannot model robot-robot contacts: a self-colliding robot is refused.
+#[test]
+fn rapier_contacts_refuse_the_self_colliding_hopper() {
+    use deepsafempc::physics::rapier::Contacts;
+    let model = deepsafempc::env::AssetSource::Embedded
+        .load("hopper")
+        .unwrap();
+    let settings = RapierSettings::default().with_contacts(Contacts::Rapier);
+    let err = RapierBackend::new(model, &settings).err().expect("refused");
+    assert!(err.to_string().contains("--contacts mujoco"), "{err}");
+}

@@ -21,7 +21,7 @@ fn rel(a: f64, b: f64) -> f64 {
 
 #[test]
 fn reproduces_the_python_mujoco_trajectories() {
-    for task in common::one_task_per_robot() {
+    for task in TaskId::one_per_robot() {
         // Contacts amplify last-digit differences. The Ant is compared over its first 100
         // steps (the stored runs and ours agree to 1e-5 up to steps 122 and 174); so are the
         // walkers, whose assets put the knee and ankle frames on their hinges (one rounding
@@ -59,7 +59,7 @@ fn reproduces_the_python_mujoco_trajectories() {
 
 #[test]
 fn state_round_trips_and_observations_match_rapier_layout() {
-    for task in common::one_task_per_robot() {
+    for task in TaskId::one_per_robot() {
         let mut mj = mujoco_env(task);
         let mut ra = common::env(task);
         let a = mj.reset(Some(4));
@@ -112,7 +112,7 @@ fn max_rel<'a>(a: impl IntoIterator<Item = &'a f64>, b: impl IntoIterator<Item =
 #[test]
 fn model_from_our_assets_equals_mujoco_loading_the_original_xml() {
     use mujoco_rs::prelude::*;
-    for task in common::one_task_per_robot() {
+    for task in TaskId::one_per_robot() {
         let env = common::env(task);
         let ours =
             MjModel::from_xml_string(&deepsafempc::physics::mjcf::to_mjcf(env.model())).unwrap();
@@ -237,7 +237,7 @@ fn rapier_against_mujoco_live() {
             .flat_map(|k| a.qpos[k].iter().zip(&b.qpos[k]).map(|(x, y)| (x - y).abs()))
             .fold(0.0, f64::max)
     };
-    for task in common::one_task_per_robot() {
+    for task in TaskId::one_per_robot() {
         let (mut ra, mut mj) = (common::env(task), mujoco_env(task));
         for kind in ["zero", "sine", "random"] {
             let r = ReferenceRun::load(
@@ -275,7 +275,7 @@ fn smooth_dynamics_and_constraint_solve_match_mujoco_state_by_state() {
     use deepsafempc::physics::mujoco::MujocoBackend;
     use deepsafempc::physics::{PhysicsBackend, RapierBackend, RapierSettings};
     let refdata = common::refdata();
-    for task in common::one_task_per_robot() {
+    for task in TaskId::one_per_robot() {
         let model = AssetSource::Embedded.load(task.spec().asset).unwrap();
         let mut r = RapierBackend::new(model.clone(), &RapierSettings::default()).unwrap();
         let mut mj = MujocoBackend::new(model.clone()).unwrap();
@@ -361,7 +361,7 @@ fn the_mujoco_backend_refuses_bad_controls_and_reports_its_silent_resets_as_dive
     use deepsafempc::env::StepEnd;
     use deepsafempc::physics::PhysicsBackend;
     use deepsafempc::physics::mujoco::MujocoBackend;
-    for task in common::one_task_per_robot() {
+    for task in TaskId::one_per_robot() {
         let model = deepsafempc::env::AssetSource::Embedded
             .load(task.spec().asset)
             .unwrap();

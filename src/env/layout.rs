@@ -149,6 +149,22 @@ impl TaskLayout {
                 return Err(bad(format!("observation index {} out of range", c.tag())));
             }
         }
+        // The coordinates the termination test and the velocity read (an asset from disk may
+        // have fewer than the task's robot).
+        let read = spec
+            .health
+            .iter()
+            .flat_map(|h| std::iter::once(h.z.0).chain(h.angle.map(|(i, _)| i)));
+        let velocity = spec
+            .velocity_qpos
+            .iter()
+            .flat_map(|&(x, y)| std::iter::once(x).chain(y));
+        if let Some(i) = read.chain(velocity).find(|&i| i >= model.nq()) {
+            return Err(bad(format!(
+                "qpos index {i} out of range (nq {})",
+                model.nq()
+            )));
+        }
         let velocity_link = model
             .link_index(spec.velocity_link)
             .ok_or_else(|| bad(format!("no link '{}'", spec.velocity_link)))?;

@@ -290,6 +290,22 @@ pub struct FloorSpec {
     pub gap: f64,
 }
 
+impl FloorSpec {
+    /// The plane's contact parameters, as a robot geom's are held.
+    pub fn contact(&self) -> ContactSpec {
+        ContactSpec {
+            friction: self.friction,
+            contype: self.contype,
+            conaffinity: self.conaffinity,
+            condim: self.condim,
+            solref: self.solref,
+            solimp: self.solimp,
+            margin: self.margin,
+            gap: self.gap,
+        }
+    }
+}
+
 /// How the Rapier backend discretises this robot. Defaults are the measured best trade-off
 /// per robot (see the book's Fidelity chapter); they can be overridden per world.
 #[derive(Debug, Clone, Serialize, Deserialize)]

@@ -22,12 +22,6 @@ pub fn json(path: PathBuf) -> serde_json::Value {
     serde_json::from_str(&text).unwrap()
 }
 
-/// One task per robot: the partition each robot's reference trajectories were made for (their
-/// costs use its threshold). Tasks on one robot share the physics.
-pub fn one_task_per_robot() -> Vec<TaskId> {
-    TaskId::one_per_robot()
-}
-
 pub fn env(task: TaskId) -> MultiAgentEnv {
     MultiAgentEnv::new(&EnvConfig::new(task)).unwrap()
 }

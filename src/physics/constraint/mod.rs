@@ -20,6 +20,7 @@ pub mod tree_ldl;
 
 use super::math::{Pose, Vec3, quat_z_axis};
 use super::model::{RobotModel, RootKind, Shape};
+use super::sidecar::ContactSpec;
 use crate::error::{Error, Result};
 use impedance::SolParams;
 
@@ -71,53 +72,14 @@ pub struct PairParams {
     pub tran_invweight: f64,
 }
 
-/// The contact fields of one side of a pair (a robot geom or the floor).
-struct Side<'a> {
-    name: &'a str,
-    contype: u32,
-    conaffinity: u32,
-    condim: u32,
-    slide_friction: f64,
-    solref: [f64; 2],
-    solimp: [f64; 5],
-    margin: f64,
-    gap: f64,
-}
-
-impl<'a> Side<'a> {
-    fn geom(name: &'a str, c: &crate::physics::sidecar::ContactSpec) -> Self {
-        Self {
-            name,
-            contype: c.contype,
-            conaffinity: c.conaffinity,
-            condim: c.condim,
-            slide_friction: c.friction[0],
-            solref: c.solref,
-            solimp: c.solimp,
-            margin: c.margin,
-            gap: c.gap,
-        }
-    }
-
-    fn floor(f: &'a crate::physics::sidecar::FloorSpec) -> Self {
-        Self {
-            name: &f.name,
-            contype: f.contype,
-            conaffinity: f.conaffinity,
-            condim: f.condim,
-            slide_friction: f.friction[0],
-            solref: f.solref,
-            solimp: f.solimp,
-            margin: f.margin,
-            gap: f.gap,
-        }
-    }
-}
-
 impl PairParams {
     /// MuJoCo's parameters of the pair, or `None` when its bitmask test fails (either side's
     /// contype must meet the other's conaffinity).
-    fn mix(model: &RobotModel, a: &Side, b: &Side) -> Result<Option<Self>> {
+    fn mix(
+        model: &RobotModel,
+        (name_a, a): (&str, &ContactSpec),
+        (name_b, b): (&str, &ContactSpec),
+    ) -> Result<Option<Self>> {
         if (a.contype & b.conaffinity) == 0 && (b.contype & a.conaffinity) == 0 {
             return Ok(None);
         }
@@ -126,7 +88,7 @@ impl PairParams {
             _ => {
                 return Err(unsupported(
                     model,
-                    &format!("geoms '{}' and '{}'", a.name, b.name),
+                    &format!("geoms '{name_a}' and '{name_b}'"),
                     "MuJoCo contacts on Rapier support condim 1 and 3 only",
                 ));
             }
@@ -136,7 +98,7 @@ impl PairParams {
         Ok(Some(Self {
             margin: a.margin + b.margin,
             gap: a.gap + b.gap,
-            mu: a.slide_friction.max(b.slide_friction).max(1e-5),
+            mu: a.friction[0].max(b.friction[0]).max(1e-5),
             condim,
             params: SolParams::sanitized(solref, solimp, model.options.timestep),
             tran_invweight: 0.0,
@@ -292,9 +254,9 @@ fn geom_pairs(model: &RobotModel) -> Result<Vec<GeomPair>> {
             }
             for g1 in &link1.geoms {
                 for g2 in &link2.geoms {
-                    let a = Side::geom(&g1.name, &g1.contact);
-                    let b = Side::geom(&g2.name, &g2.contact);
-                    let Some(pair) = PairParams::mix(model, &a, &b)? else {
+                    let a = (g1.name.as_str(), &g1.contact);
+                    let b = (g2.name.as_str(), &g2.contact);
+                    let Some(pair) = PairParams::mix(model, a, b)? else {
                         continue;
                     };
                     let side = |link: usize, g: &crate::physics::model::Geom| PairGeom {
@@ -359,11 +321,12 @@ impl ConstraintModel {
             ));
         }
         let mut geoms = Vec::new();
-        let floor_side = Side::floor(floor);
+        let floor_contact = floor.contact();
         for (l, link) in model.links.iter().enumerate() {
             for g in &link.geoms {
-                let side = Side::geom(&g.name, &g.contact);
-                let Some(pair) = PairParams::mix(model, &side, &floor_side)? else {
+                let side = (g.name.as_str(), &g.contact);
+                let floor_side = (floor.name.as_str(), &floor_contact);
+                let Some(pair) = PairParams::mix(model, side, floor_side)? else {
                     continue;
                 };
                 geoms.push(ContactGeom {

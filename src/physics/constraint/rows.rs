@@ -62,13 +62,6 @@ pub struct Contact {
     pub first_row: usize,
 }
 
-impl Contact {
-    /// Number of constraint rows of an active contact.
-    pub fn rows(&self) -> usize {
-        if self.condim == 1 { 1 } else { 4 }
-    }
-}
-
 /// The parameters of a contact's rows, from the pair it came from.
 #[derive(Debug, Clone, Copy)]
 pub struct ContactParams<'a> {
@@ -274,27 +267,13 @@ impl Rows {
                 ),
             };
             for geometry in found.into_iter().flatten() {
-                self.add_contact(
-                    model,
-                    kin,
-                    ContactSource::Floor(gi),
-                    geometry,
-                    g.pair.mu,
-                    g.pair.condim,
-                );
+                self.add_contact(model, kin, ContactSource::Floor(gi), geometry);
             }
         }
         for (pi, pair) in model.pairs.iter().enumerate() {
             let found = pair_contacts(kin, &pair.geoms, pair.pair.margin + pair.pair.gap);
             for geometry in found.into_iter().flatten() {
-                self.add_contact(
-                    model,
-                    kin,
-                    ContactSource::Pair(pi),
-                    geometry,
-                    pair.pair.mu,
-                    pair.pair.condim,
-                );
+                self.add_contact(model, kin, ContactSource::Pair(pi), geometry);
             }
         }
         // Reference accelerations from the pre-step velocity.
@@ -322,15 +301,14 @@ impl Rows {
         kin: &dyn ContactKinematics,
         source: ContactSource,
         geometry: PlaneContact,
-        mu: f64,
-        condim: usize,
     ) {
-        let active = geometry.dist < model.contact_params(source).pair.margin;
+        let pair = model.contact_params(source).pair;
+        let active = geometry.dist < pair.margin;
         self.contacts.push(Contact {
             source,
             geometry,
-            mu,
-            condim,
+            mu: pair.mu,
+            condim: pair.condim,
             active,
             first_row: self.len(),
         });
@@ -370,9 +348,7 @@ impl Rows {
         self.dif_jac = dif;
         let first = self.len();
         if contact.condim == 1 {
-            let start = self.jac.len();
             self.jac.extend_from_slice(&jc[..nv]);
-            debug_assert_eq!(self.jac.len(), start + nv);
             self.push(
                 RowKind::Contact {
                     contact: c,
