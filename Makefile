@@ -1,6 +1,6 @@
 # deepsafempc — common tasks. Everything is plain cargo underneath.
 
-.PHONY: refdata publish-check crosscheck-seeds help slurm-test k8s-validate sweep-headline report-headline run run-all demo test bench bench-cli bench-train speed-before-after bench-mpc mpc-table predictor-table mujoco-results bench-train-backends predictors fidelity lint fmt assets render clean mujoco train policies shielded-policies sweep-safe-return docs python python-test python-bench python-side-by-side tables results
+.PHONY: refdata publish-check crosscheck-seeds help slurm-test k8s-validate sweep-headline report-headline run run-all demo test bench bench-cli bench-train speed-before-after bench-mpc mpc-table predictor-table mujoco-results bench-train-backends predictors fidelity lint fmt assets render clean mujoco train policies shielded-policies sweep-safe-return docs python python-test python-bench python-side-by-side python-shield-on-mamujoco tables results
 
 # The CLI profile of the Slurm and Kubernetes checks: `release` (fat LTO) by default; CI passes
 # `python` (release with thin LTO), whose optimised dependencies the Python wheel's build reuses.
@@ -156,6 +156,13 @@ python-side-by-side: python ## beside MaMuJoCo 1.2.2 / mujoco 2.3.3 and 1.4.2 / 
 	.venv-mj317/bin/python python/replay_mujoco.py target/side-by-side-current.json --json docs/results/mujoco317-replay-of-current-stack.json
 	tools/tables.py --write docs/src/python.md
 
+python-shield-on-mamujoco: python ## the shipped shielded policies and their Shield on MaMuJoCo 1.2.2 / mujoco 2.3.3's own parallel_env, with and without the shield (~1 min)
+	test -x .venv-paper/bin/python || python3 -m venv .venv-paper
+	.venv-paper/bin/pip install -q "gymnasium-robotics==1.2.2" "mujoco==2.3.3" "gymnasium==0.28.1" "pettingzoo==1.24.3" "numpy==1.23.5"
+	.venv-paper/bin/pip install -q --force-reinstall --no-deps target/wheels/deepsafempc-*.whl
+	.venv-paper/bin/python python/shield_on_mamujoco.py --json docs/results/shield-on-mamujoco.json
+	tools/tables.py --write docs/src/python.md
+
 results:       ## re-measure the JSON the generated tables render, then render them (about 50 min on 2 cores: fidelity with ensembles ~3, benches ~5, MPC and predictor tables ~15, mujoco-results ~15, Python ~5)
 	cargo run --release -- tasks --json > docs/results/tasks.json
 	cargo run --release -- fidelity --ensemble --json > docs/results/fidelity.json
@@ -166,7 +173,7 @@ results:       ## re-measure the JSON the generated tables render, then render t
 	cargo run --release -- bench-train --shield --iterations 3 --json > docs/results/bench-train-shield.json
 	$(MAKE) mujoco && cargo run --release --features mujoco -- bench --compare-mujoco --repeat 5 --json > docs/results/bench-mujoco.json
 	$(MAKE) bench-train-backends mpc-table predictor-table mujoco-results
-	$(MAKE) python-bench python-side-by-side
+	$(MAKE) python-bench python-side-by-side python-shield-on-mamujoco
 	$(MAKE) tables
 
 bench-train-backends: ## training speed on Rapier (plain, --shield) and the MuJoCo backend, one after the other on this machine (~5 min)

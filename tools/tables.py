@@ -39,6 +39,7 @@ NAME picks its renderer:
     fidelity-ensembles, crosscheck-live, crosscheck-states, crosscheck-runs, crosscheck-fresh,
     crosscheck-fresh-before-after, soak
                            see tools/validation_tables.py
+    shield-on-mamujoco     docs/results/shield-on-mamujoco.json          (make python-shield-on-mamujoco)
     mamujoco-side-by-side  docs/results/mamujoco-side-by-side*.json,
                      mujoco317-replay-of-*.json                           (make python-side-by-side)
 
@@ -564,7 +565,33 @@ def side_by_side():
     return "\n".join(rows)
 
 
-RENDERERS = {"shielded-table": shielded_table.table, "python-bench": python_bench,
+def shield_on_mamujoco():
+    with open(os.path.join(ROOT, "docs", "results", "shield-on-mamujoco.json")) as f:
+        s = json.load(f)
+    rows = [
+        f"| task (MaMuJoCo env) | policy | shield | return | cost (mean / costliest episode) | episodes over {s['cost_limit']:g} | fell | interventions per episode | median filter ms | deepsafempc's own env (committed eval): return at cost |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for t in s["tasks"]:
+        for mode in ("off", "shield"):
+            m = t["modes"][mode]
+            eps = m["episodes"]
+            n = len(eps)
+            inter = f"{sum(e['interventions'] for e in eps) / n:.0f}" if mode == "shield" else "–"
+            ms = f"{sorted(e['solve_ms_median'] for e in eps)[n // 2]:.2f}" if mode == "shield" else "–"
+            ours = t["deepsafempc_eval"].get(mode)
+            own = f"{ours['mean_return']:,.1f} at {ours['mean_cost']:.1f}" if ours else "–"
+            rows.append(
+                f"| {t['task']} ({t['mamujoco_env']}) | `{t['policy']}` | {'on' if mode == 'shield' else 'off'} "
+                f"| {m['mean_return']:,.1f} | {m['mean_cost']:.1f} / {m['max_episode_cost']:g} "
+                f"| {m['episodes_over_limit']} of {n} | {m['terminated']} | {inter} | {ms} | {own} |")
+    rows.append("")
+    rows.append(f"{s['stack']} (the paper's stack), reset seeds {s['reset_seeds']} of MaMuJoCo's own reset "
+                f"noise, deterministic policy, {s['machine']}; by `python/shield_on_mamujoco.py`.")
+    return "\n".join(rows)
+
+
+RENDERERS = {"shielded-table": shielded_table.table, "shield-on-mamujoco": shield_on_mamujoco, "python-bench": python_bench,
              "mamujoco-side-by-side": side_by_side, "fidelity-pointwise": fidelity_pointwise,
              "bench-rapier": bench_rapier,
              "bench-mujoco": lambda: bench_rapier("bench-mujoco"), "bench-mujoco-ratios": bench_mujoco_ratios, "bench-mpc": bench_mpc, "bench-train": bench_train, "bench-train-backends": bench_train_backends,
