@@ -203,7 +203,7 @@ refdata:        ## regenerate the suite's reference data (tools/refgen: mujoco 2
 	test -x .venv-mj317/bin/python || python3 -m venv .venv-mj317
 	.venv-mj317/bin/pip install -q "mujoco==3.17.0" numpy
 	cd tools/refgen && ../../.venv-paper/bin/python local_mjcf.py && ../../.venv-paper/bin/python sg_info.py
-	cd tools/refgen && ../../.venv-mj317/bin/python gen_317.py && ../../.venv-mj317/bin/python gen_compiled.py && ../../.venv-mj317/bin/python gen_ensemble.py
+	cd tools/refgen && ../../.venv-mj317/bin/python gen_317.py && ../../.venv-mj317/bin/python gen_compiled.py && ../../.venv-mj317/bin/python gen_ensemble.py && ../../.venv-mj317/bin/python gen_pgs.py
 	tools/pack_refdata.sh
 
 assets:         ## regenerate assets/urdf from the compiled MuJoCo models

@@ -34,6 +34,7 @@ done
 # The Humanoid's model files (its trajectories join when the physics builds it from assets).
 pack "$gen" safety_gymnasium_v4/humanoid.source.xml
 pack "$gen" safety_gymnasium_v4/humanoid.local.xml
+pack "$gen" mujoco_3_17/pgs_humanoid.json
 cp "$orig/mujoco_3_17/README.md" "$dst/mujoco_3_17/README.md"
 cp "$orig/mujoco_3_17/pip-freeze.txt" "$dst/mujoco_3_17/pip-freeze.txt"
 cp "$here/refgen/README.md" "$dst/README.refgen.md"

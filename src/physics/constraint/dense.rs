@@ -32,6 +32,31 @@ pub fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
+/// Inner product in MuJoCo's order (`mju_dot`): four running sums over blocks of four, added
+/// as `(s0 + s2) + (s1 + s3)`, then the remaining one to three products. The dual solver's
+/// iterates depend on this rounding where a sum decides a branch (a clamp, a rejected update,
+/// the stopping test), so the products it takes from MuJoCo are summed as MuJoCo sums them.
+pub fn dot_mujoco(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let blocks = n / 4 * 4;
+    let mut s = [0.0f64; 4];
+    for (x, y) in a[..blocks].chunks_exact(4).zip(b[..blocks].chunks_exact(4)) {
+        for k in 0..4 {
+            s[k] += x[k] * y[k];
+        }
+    }
+    let mut res = (s[0] + s[2]) + (s[1] + s[3]);
+    let (x, y) = (&a[blocks..], &b[blocks..]);
+    res += match x.len() {
+        3 => x[0] * y[0] + x[1] * y[1] + x[2] * y[2],
+        2 => x[0] * y[0] + x[1] * y[1],
+        1 => x[0] * y[0],
+        _ => 0.0,
+    };
+    res
+}
+
 /// Euclidean norm `‖a‖₂`.
 pub fn norm(a: &[f64]) -> f64 {
     dot(a, a).sqrt()

@@ -15,12 +15,13 @@ pub mod collision;
 pub mod dense;
 pub mod impedance;
 pub mod newton;
+pub mod pgs;
 pub mod rows;
 pub mod tree_ldl;
 
 use super::math::{Pose, Vec3, quat_z_axis};
 use super::model::{RobotModel, RootKind, Shape};
-use super::sidecar::ContactSpec;
+use super::sidecar::{ConstraintSolver, ContactSpec};
 use crate::error::{Error, Result};
 use impedance::SolParams;
 
@@ -159,6 +160,55 @@ pub struct LimitSpec {
     pub params: SolParams,
     /// `dof_invweight0` of the hinge, set at qpos0.
     pub invweight: f64,
+}
+
+/// The constraint solver a model asks for (`<option solver>`), with its reusable buffers.
+#[derive(Debug, Clone)]
+pub enum Solver {
+    /// MuJoCo's primal Newton solver (the models' default).
+    Newton(newton::NewtonSolver),
+    /// MuJoCo's projected Gauss–Seidel (the Humanoid's `solver="PGS"`).
+    Pgs(pgs::PgsSolver),
+}
+
+impl Solver {
+    /// The solver of `kind`; `None` for one these robots' constraint model does not implement
+    /// (MuJoCo's conjugate gradient).
+    pub fn of(kind: ConstraintSolver) -> Option<Self> {
+        match kind {
+            ConstraintSolver::Newton => Some(Self::Newton(Default::default())),
+            ConstraintSolver::Pgs => Some(Self::Pgs(Default::default())),
+            ConstraintSolver::Cg => None,
+        }
+    }
+
+    /// Solves for `qacc` (see [`newton::NewtonSolver::solve`] and [`pgs::PgsSolver::solve`]).
+    #[allow(clippy::too_many_arguments)]
+    pub fn solve(
+        &mut self,
+        m: &[f64],
+        m_ldl: &tree_ldl::TreeLdl,
+        tree: &tree_ldl::DofTree,
+        a_s: &[f64],
+        f_s: &[f64],
+        rows: &rows::Rows,
+        warm: Option<&[f64]>,
+        settings: &SolverSettings,
+        qacc: &mut [f64],
+    ) -> newton::SolveStatus {
+        match self {
+            Self::Newton(s) => s.solve(m, m_ldl, tree, a_s, f_s, rows, warm, settings, qacc),
+            Self::Pgs(s) => s.solve(m, m_ldl, tree, a_s, rows.into(), warm, settings, qacc),
+        }
+    }
+
+    /// Row forces of the last solve.
+    pub fn force(&self) -> &[f64] {
+        match self {
+            Self::Newton(s) => s.force(),
+            Self::Pgs(s) => s.force(),
+        }
+    }
 }
 
 /// Settings of MuJoCo's Newton solver (the models' `<option>` values by default).
@@ -313,11 +363,11 @@ impl ConstraintModel {
                 "MuJoCo contacts on Rapier support the pyramidal cone only",
             ));
         }
-        if model.options.solver != crate::physics::sidecar::ConstraintSolver::Newton {
+        if Solver::of(model.options.solver).is_none() {
             return Err(unsupported(
                 model,
                 "options.solver",
-                "MuJoCo contacts on Rapier implement MuJoCo's Newton solver only",
+                "MuJoCo contacts on Rapier implement MuJoCo's Newton and PGS solvers only",
             ));
         }
         let mut geoms = Vec::new();

@@ -134,6 +134,24 @@ impl TreeLdl {
         true
     }
 
+    /// `x ← D^{-1/2} L⁻ᵀ x` in place (MuJoCo's `mj_solveM2`): half of the solve, so that
+    /// `Y = J M^{-1/2}` row by row gives `J M⁻¹ Jᵀ = Y Yᵀ`.
+    pub fn solve_half(&self, tree: &DofTree, x: &mut [f64]) {
+        let n = tree.len();
+        for i in (0..n).rev() {
+            let xi = x[i];
+            if xi != 0.0 {
+                let row = &self.rows[tree.start[i] + 1..=tree.start[i] + tree.ancestors[i].len()];
+                for (&j, l) in tree.ancestors(i).iter().zip(row) {
+                    x[j] -= l * xi;
+                }
+            }
+        }
+        for (xi, &s) in x.iter_mut().zip(&tree.start) {
+            *xi *= 1.0 / self.rows[s].sqrt();
+        }
+    }
+
     /// Solves `Lᵀ D L x = b` in place.
     pub fn solve(&self, tree: &DofTree, x: &mut [f64]) {
         let n = tree.len();

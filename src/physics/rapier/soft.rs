@@ -22,8 +22,9 @@ use rapier3d_f64::prelude::*;
 use super::tree::{KinematicTree, TreePose, mat3_from_quat, mat3_vec};
 use super::{RapierBackend, from_rot, from_vec};
 use crate::error::{Error, Result};
+use crate::physics::constraint::Solver;
 use crate::physics::constraint::dense::mat_t_vec;
-use crate::physics::constraint::newton::{NewtonSolver, SolveStatus};
+use crate::physics::constraint::newton::SolveStatus;
 use crate::physics::constraint::rows::Rows;
 use crate::physics::constraint::tree_ldl::TreeLdl;
 use crate::physics::constraint::{
@@ -67,7 +68,7 @@ struct BodyKin {
 
 pub(super) struct SoftEngine {
     cm: ConstraintModel,
-    solver: NewtonSolver,
+    solver: Solver,
     settings: SolverSettings,
     integrator: Integrator,
     gravity: Vec3,
@@ -292,7 +293,12 @@ impl SoftEngine {
             .collect();
         let mut engine = Self {
             cm,
-            solver: NewtonSolver::default(),
+            solver: Solver::of(model.options.solver).ok_or_else(|| {
+                asset_error(
+                    model,
+                    "MuJoCo contacts on Rapier implement MuJoCo's Newton and PGS solvers only",
+                )
+            })?,
             settings: SolverSettings {
                 warmstart,
                 ..SolverSettings::default()
