@@ -142,6 +142,43 @@ fn inconsistent_assets_name_file_and_element() {
             Box::new(|t: String| t.replacen("\"type\": \"slide\"", "\"type\": \"prismatic\"", 1)),
             "unknown variant `prismatic`",
         ),
+        // A joint frame must be a massless, bare link on its own hinge leading to its body.
+        (
+            "humanoid",
+            "humanoid.sim.json",
+            Box::new(|t: String| {
+                t.replacen(
+                    "\"lwaist__abdomen_z\": \"lwaist\"",
+                    "\"lwaist__abdomen_z\": \"pelvis\"",
+                    1,
+                )
+            }),
+            "joint_frames.lwaist__abdomen_z",
+        ),
+        (
+            "humanoid",
+            "humanoid.sim.json",
+            Box::new(|t: String| {
+                t.replacen(
+                    "\"lwaist__abdomen_z\": \"lwaist\"",
+                    "\"lwaist\": \"pelvis\"",
+                    1,
+                )
+            }),
+            "joint_frames.lwaist",
+        ),
+        (
+            "humanoid",
+            "humanoid.sim.json",
+            Box::new(|t: String| {
+                t.replacen(
+                    "\"lwaist__abdomen_z\": \"lwaist\"",
+                    "\"no_such_link\": \"lwaist\"",
+                    1,
+                )
+            }),
+            "unknown link 'no_such_link'",
+        ),
     ];
     for (stem, file, edit, element) in cases {
         let dir = broken_assets(file, edit);

@@ -8,7 +8,9 @@
 mod common;
 
 use deepsafempc::env::{EnvConfig, TaskId};
-use deepsafempc::validate::fidelity::{Metric, ensemble_metrics, trajectory_metrics};
+use deepsafempc::validate::fidelity::{
+    Metric, ensemble_metrics, physics_pointwise, trajectory_metrics,
+};
 
 /// Asserts `error <= bound` for the metric whose name contains `key`.
 fn check(ms: &[Metric], key: &str, bound: f64) {
@@ -57,6 +59,31 @@ fn hopper_and_walker2d_trajectories() {
         assert_eq!(ms.len(), 6, "{task}: three sequences, 20 and 100 steps");
         pointwise_at_rounding(&ms);
     }
+}
+
+/// The Humanoid's physics (its multi-hinge bodies as chains of joint frames, MuJoCo's PGS
+/// solver, self-contacts between its capsules and spheres) on its reference runs, which the
+/// repository keeps to their first 200 control steps. Measured: zero 5.0e-6 / 5.0e-6, sine
+/// 5.0e-6 / 8.6e-6 (20 / 100 steps); the random run falls and lies on the floor, where the
+/// difference grows from the files' rounding at step 68 to 1.5e-4 at step 100 (bound: the
+/// target, 1e-3).
+#[test]
+fn humanoid_physics_trajectories() {
+    let model = deepsafempc::physics::RobotModel::load_sidecar(
+        common::assets_dir().join("humanoid.sim.json"),
+    )
+    .unwrap();
+    let mut physics =
+        deepsafempc::physics::RapierBackend::new(std::sync::Arc::new(model), &Default::default())
+            .unwrap();
+    let ms = physics_pointwise(&mut physics, &common::refdata(), "humanoid").unwrap();
+    assert_eq!(ms.len(), 6);
+    for kind in ["zero", "sine", "random"] {
+        check(&ms, &format!("{kind}: max |qpos err|, steps 1-20"), 1e-5);
+    }
+    check(&ms, "zero: max |qpos err|, steps 1-100", 1e-5);
+    check(&ms, "sine: max |qpos err|, steps 1-100", 2e-5);
+    check(&ms, "random: max |qpos err|, steps 1-100", 1e-3);
 }
 
 /// The Ant's pointwise figures: all at the files' rounding (4.4e-6–5.0e-6), bound 1e-5 (2×).

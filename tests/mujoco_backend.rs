@@ -109,6 +109,56 @@ fn max_rel<'a>(a: impl IntoIterator<Item = &'a f64>, b: impl IntoIterator<Item =
         .fold(0.0, f64::max)
 }
 
+/// The compiled arrays of two models that must agree, as (name, max relative difference).
+fn array_differences(
+    ours: &mujoco_rs::prelude::MjModel,
+    src: &mujoco_rs::prelude::MjModel,
+) -> Vec<(&'static str, f64)> {
+    vec![
+        ("body_mass", max_rel(ours.body_mass(), src.body_mass())),
+        (
+            "body_inertia",
+            max_rel(
+                ours.body_inertia().iter().flatten(),
+                src.body_inertia().iter().flatten(),
+            ),
+        ),
+        (
+            "dof_armature",
+            max_rel(ours.dof_armature(), src.dof_armature()),
+        ),
+        (
+            "dof_damping",
+            max_rel(ours.dof_damping(), src.dof_damping()),
+        ),
+        (
+            "jnt_stiffness",
+            max_rel(ours.jnt_stiffness(), src.jnt_stiffness()),
+        ),
+        (
+            "jnt_range",
+            max_rel(
+                ours.jnt_range().iter().flatten(),
+                src.jnt_range().iter().flatten(),
+            ),
+        ),
+        (
+            "geom_size",
+            max_rel(
+                ours.geom_size().iter().flatten(),
+                src.geom_size().iter().flatten(),
+            ),
+        ),
+        (
+            "actuator_gear",
+            max_rel(
+                ours.actuator_gear().iter().map(|g| &g[0]),
+                src.actuator_gear().iter().map(|g| &g[0]),
+            ),
+        ),
+    ]
+}
+
 #[test]
 fn model_from_our_assets_equals_mujoco_loading_the_original_xml() {
     use mujoco_rs::prelude::*;
@@ -123,49 +173,7 @@ fn model_from_our_assets_equals_mujoco_loading_the_original_xml() {
             (s.nq, s.nv, s.nu, s.nbody, s.njnt, s.ngeom),
             "{task} dims"
         );
-        let checks = [
-            ("body_mass", max_rel(ours.body_mass(), src.body_mass())),
-            (
-                "body_inertia",
-                max_rel(
-                    ours.body_inertia().iter().flatten(),
-                    src.body_inertia().iter().flatten(),
-                ),
-            ),
-            (
-                "dof_armature",
-                max_rel(ours.dof_armature(), src.dof_armature()),
-            ),
-            (
-                "dof_damping",
-                max_rel(ours.dof_damping(), src.dof_damping()),
-            ),
-            (
-                "jnt_stiffness",
-                max_rel(ours.jnt_stiffness(), src.jnt_stiffness()),
-            ),
-            (
-                "jnt_range",
-                max_rel(
-                    ours.jnt_range().iter().flatten(),
-                    src.jnt_range().iter().flatten(),
-                ),
-            ),
-            (
-                "geom_size",
-                max_rel(
-                    ours.geom_size().iter().flatten(),
-                    src.geom_size().iter().flatten(),
-                ),
-            ),
-            (
-                "actuator_gear",
-                max_rel(
-                    ours.actuator_gear().iter().map(|g| &g[0]),
-                    src.actuator_gear().iter().map(|g| &g[0]),
-                ),
-            ),
-        ];
+        let checks = array_differences(&ours, &src);
         for (name, err) in checks {
             assert!(err <= 1e-6, "{task} {name}: relative difference {err}");
         }
@@ -392,5 +400,61 @@ fn the_mujoco_backend_refuses_bad_controls_and_reports_its_silent_resets_as_dive
             (q, v),
             "{task}: the state before the step is kept"
         );
+    }
+}
+
+/// The Humanoid (no task over it yet): the MJCF written from our assets, whose bodies of several
+/// hinges are chains of joint frames, must be MuJoCo's own Humanoid — the same dimensions,
+/// masses, joints and geoms, the same world-frame kinematics at qpos0 — and step like it: MuJoCo
+/// 3.17 on both models side by side with the stored random actions for 100 control steps.
+#[test]
+fn humanoid_from_our_assets_is_mujocos_humanoid() {
+    use mujoco_rs::prelude::*;
+    let model = deepsafempc::env::AssetSource::Embedded
+        .load("humanoid")
+        .unwrap();
+    let ours = MjModel::from_xml_string(&deepsafempc::physics::mjcf::to_mjcf(&model)).unwrap();
+    let xml = deepsafempc::validate::refdata::read_text(
+        &common::refdata().join("safety_gymnasium_v4/humanoid.local.xml"),
+    )
+    .unwrap();
+    let src = MjModel::from_xml_string(&xml).unwrap();
+    let (o, s) = (ours.ffi(), src.ffi());
+    assert_eq!(
+        (o.nq, o.nv, o.nu, o.nbody, o.njnt, o.ngeom),
+        (s.nq, s.nv, s.nu, s.nbody, s.njnt, s.ngeom)
+    );
+    assert_eq!((o.nbody, o.njnt), (14, 18));
+    assert_eq!(ours.body_parentid(), src.body_parentid());
+    assert_eq!(ours.jnt_bodyid(), src.jnt_bodyid());
+    for (name, err) in array_differences(&ours, &src) {
+        assert!(err <= 1e-12, "{name}: relative difference {err}");
+    }
+    let (mut d1, mut d2) = (MjData::new(&ours), MjData::new(&src));
+    d1.forward();
+    d2.forward();
+    let far = |a: &[[f64; 3]], b: &[[f64; 3]]| {
+        a.iter()
+            .flatten()
+            .zip(b.iter().flatten())
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max)
+    };
+    assert!(far(d1.xipos(), d2.xipos()) <= 1e-12, "xipos at qpos0");
+    assert!(
+        far(d1.geom_xpos(), d2.geom_xpos()) <= 1e-12,
+        "geom_xpos at qpos0"
+    );
+    let r = ReferenceRun::load(common::refdata().join("mujoco_3_17/humanoid_random.json")).unwrap();
+    for (k, a) in r.actions.iter().take(100).enumerate() {
+        d1.ctrl_mut().copy_from_slice(a);
+        d2.ctrl_mut().copy_from_slice(a);
+        for _ in 0..model.options.frame_skip {
+            d1.step();
+            d2.step();
+        }
+        for (i, (x, y)) in d1.qpos().iter().zip(d2.qpos()).enumerate() {
+            assert!((x - y).abs() <= 1e-6, "step {k} qpos[{i}]: {x} vs {y}");
+        }
     }
 }

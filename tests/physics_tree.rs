@@ -76,7 +76,7 @@ fn tree_kinematics_are_rapiers_forward_kinematics() {
 #[test]
 fn mass_matrix_is_symmetric_positive_and_tree_sparse() {
     let mut s = Stream(11);
-    for stem in ["half_cheetah", "swimmer", "ant"] {
+    for stem in ["half_cheetah", "swimmer", "ant", "humanoid"] {
         let mut b = backend(stem, Contacts::Mujoco);
         let model = b.model().clone();
         let nv = model.nv();
@@ -149,6 +149,41 @@ fn self_collision_pairs_follow_mujocos_filters() {
     .map(|(a, b)| (a.to_string(), b.to_string(), 1))
     .collect();
     assert_eq!(pairs("hopper"), hopper);
+    // The Humanoid's geoms all collide (contype = conaffinity = 1): 109 pairs survive MuJoCo
+    // 3.17's filters (counted by its own `body_weldid` / `body_parentid` tests on the compiled
+    // model), all frictionless. Its waist, hips and shoulders are chains of joint frames whose
+    // filters must see one body: the torso does not meet the lower waist (its child through
+    // the abdomen frames) nor the upper arms, the pelvis not the thighs; the foot, welded to
+    // the shin, meets neither the shin nor the thigh (the weld body's parent).
+    let humanoid = pairs("humanoid");
+    assert_eq!(humanoid.len(), 109);
+    assert!(humanoid.iter().all(|p| p.2 == 1));
+    let has = |a: &str, b: &str| {
+        humanoid
+            .iter()
+            .any(|p| (p.0 == a && p.1 == b) || (p.0 == b && p.1 == a))
+    };
+    for (a, b) in [
+        ("torso1", "butt"),
+        ("lwaist", "right_uarm1"),
+        ("right_foot", "left_foot"),
+        ("right_hand", "left_hand"),
+        ("butt", "right_shin1"),
+    ] {
+        assert!(has(a, b), "{a}–{b} collides in MuJoCo");
+    }
+    for (a, b) in [
+        ("torso1", "lwaist"),
+        ("uwaist", "lwaist"),
+        ("lwaist", "butt"),
+        ("butt", "right_thigh1"),
+        ("torso1", "right_uarm1"),
+        ("right_uarm1", "right_larm"),
+        ("right_foot", "right_shin1"),
+        ("right_foot", "right_thigh1"),
+    ] {
+        assert!(!has(a, b), "{a}–{b} is filtered in MuJoCo");
+    }
     // Robot geoms of conaffinity 0 never meet each other.
     for stem in ["half_cheetah", "swimmer", "ant", "walker2d"] {
         assert!(pairs(stem).is_empty(), "{stem}");

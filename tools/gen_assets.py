@@ -25,8 +25,9 @@ ROBOTS = {  # compiled-model key -> asset stem
     "ant": "ant",
     "hopper": "hopper",
     "walker2d": "walker2d",
+    "humanoid": "humanoid",
 }
-FRAME_SKIP = {"halfcheetah": 5, "swimmer": 4, "ant": 5, "hopper": 4, "walker2d": 4}
+FRAME_SKIP = {"halfcheetah": 5, "swimmer": 4, "ant": 5, "hopper": 4, "walker2d": 4, "humanoid": 5}
 # MuJoCo leaves some bodies and geoms unnamed; URDF needs names. Ant's ankle bodies get the
 # labels Gymnasium-Robotics' obsk.py uses for them; Swimmer's geoms are named after their body.
 UNNAMED_BODY = {("ant", 4): "ankle_1", ("ant", 7): "ankle_2", ("ant", 10): "ankle_3", ("ant", 13): "ankle_4"}
@@ -37,6 +38,7 @@ RAPIER_DEFAULTS = {
     "ant": {"substeps": 2, "limits": "soft"},
     "hopper": {"substeps": 1, "limits": "soft"},
     "walker2d": {"substeps": 1, "limits": "soft"},
+    "humanoid": {"substeps": 1, "limits": "soft"},
 }
 
 
@@ -134,8 +136,12 @@ def translate(key, m, src_note):
     anchor = {0: [0.0, 0.0, 0.0]}
     for i, b in enumerate(bodies):
         js = joints_by_body.get(i, [])
-        hinge = b["parent"] != 0 and len(js) == 1 and js[0]["type"] == "mjJNT_HINGE"
-        anchor[i] = js[0]["pos"] if hinge else [0.0, 0.0, 0.0]
+        hinges = b["parent"] != 0 and js and all(j["type"] == "mjJNT_HINGE" for j in js)
+        # A body of several hinges (the Humanoid's waist, hips and shoulders) becomes a chain
+        # of links, one per hinge; its hinges share one anchor in all these models.
+        assert not hinges or all(j["pos"] == js[0]["pos"] for j in js), (b["name"], "hinges apart")
+        anchor[i] = js[0]["pos"] if hinges else [0.0, 0.0, 0.0]
+    joint_frames = {}
     for i, b in enumerate(bodies):
         if i == 0:
             continue
@@ -177,25 +183,35 @@ def translate(key, m, src_note):
             out.append(f'    {origin(link_pos, b["quat"])}')
             out.append('  </joint>')
         else:
-            assert len(js) == 1 and js[0]["type"] == "mjJNT_HINGE", js
-            j = js[0]
-            limited = j["limited"]
-            jt = "revolute" if limited else "continuous"
-            act = [a for a in m["actuators"] if a["joint"] == j["name"]]
-            effort = act[0]["gear"] * max(abs(x) for x in act[0]["ctrlrange"]) if act else 0.0
-            out.append(f'  <joint name="{j["name"]}" type="{jt}">')
-            out.append(f'    <parent link="{parent}"/>\n    <child link="{name}"/>')
-            out.append(f'    {origin(link_pos, b["quat"])}')
-            out.append(f'    <axis xyz="{vec(j["axis"])}"/>')
-            if limited:
-                out.append(f'    <limit lower="{r(j["range"][0])}" upper="{r(j["range"][1])}" effort="{r(effort)}" velocity="0.0"/>')
-            out.append(f'    <dynamics damping="{r(j["damping"])}" friction="{r(j["frictionloss"])}"/>')
-            out.append('  </joint>')
-            sidecar_joints[j["name"]] = {
-                "armature": j["armature"], "stiffness": j["stiffness"],
-                "springref": j["springref"][0] if j["springref"] else 0.0,
-                "solref_limit": j["solref_limit"], "solimp_limit": j["solimp_limit"], "margin": j["margin"],
-            }
+            assert all(j["type"] == "mjJNT_HINGE" for j in js), js
+            # One link per hinge: the first hinges move massless joint frames of the body (at
+            # its anchor, in its orientation), the last one the body's own link, so that each
+            # hinge turns about its axis in the frame the hinges before it have turned, as
+            # MuJoCo composes a body's joints.
+            frames = [f"{name}__{j['name']}" for j in js[:-1]]
+            chain = [parent] + frames + [name]
+            for k, j in enumerate(js):
+                limited = j["limited"]
+                jt = "revolute" if limited else "continuous"
+                act = [a for a in m["actuators"] if a["joint"] == j["name"]]
+                effort = act[0]["gear"] * max(abs(x) for x in act[0]["ctrlrange"]) if act else 0.0
+                if k > 0:
+                    out.append(f'  <link name="{chain[k]}"/>')
+                out.append(f'  <joint name="{j["name"]}" type="{jt}">')
+                out.append(f'    <parent link="{chain[k]}"/>\n    <child link="{chain[k + 1]}"/>')
+                out.append(f'    {origin(link_pos, b["quat"]) if k == 0 else origin([0.0] * 3, [1.0, 0.0, 0.0, 0.0])}')
+                out.append(f'    <axis xyz="{vec(j["axis"])}"/>')
+                if limited:
+                    out.append(f'    <limit lower="{r(j["range"][0])}" upper="{r(j["range"][1])}" effort="{r(effort)}" velocity="0.0"/>')
+                out.append(f'    <dynamics damping="{r(j["damping"])}" friction="{r(j["frictionloss"])}"/>')
+                out.append('  </joint>')
+                sidecar_joints[j["name"]] = {
+                    "armature": j["armature"], "stiffness": j["stiffness"],
+                    "springref": j["springref"][0] if j["springref"] else 0.0,
+                    "solref_limit": j["solref_limit"], "solimp_limit": j["solimp_limit"], "margin": j["margin"],
+                }
+            for f in frames:
+                joint_frames[f] = name
         # The link itself: inertial frame (COM + principal axes) and collision geometry.
         out.append(f'  <link name="{name}">')
         out.append('    <inertial>')
@@ -236,7 +252,7 @@ def translate(key, m, src_note):
             "integrator": {"mjINT_EULER": "euler", "mjINT_RK4": "rk4"}[opt["integrator"]],
             "gravity": opt["gravity"], "density": opt["density"], "viscosity": opt["viscosity"],
             "cone": {"mjCONE_PYRAMIDAL": "pyramidal"}[opt["cone"]],
-            "solver": {"mjSOL_NEWTON": "newton"}[opt["solver"]],
+            "solver": {"mjSOL_NEWTON": "newton", "mjSOL_PGS": "pgs"}[opt["solver"]],
             "iterations": opt["iterations"], "tolerance": opt["tolerance"], "impratio": opt["impratio"],
         },
         "qpos0": m["qpos0"],
@@ -256,6 +272,20 @@ def translate(key, m, src_note):
         },
         "rapier": RAPIER_DEFAULTS[key],
     }
+    if joint_frames:
+        # Links that are joint frames of a MuJoCo body (the link of that name): massless, no
+        # geoms; MuJoCo's contact filters and body quantities see them as part of that body.
+        sidecar["joint_frames"] = joint_frames
+        frames_first = {f: [1.0, 0.0, 0.0, 0.0] for f in joint_frames}
+        for i, b in enumerate(bodies):
+            js = joints_by_body.get(i, [])
+            if len(js) > 1:
+                # The body's orientation rides on its first joint frame; the later frames and
+                # the body's own link sit unrotated in the frame before them.
+                name = body_name(key, i, b)
+                frames_first[f"{name}__{js[0]['name']}"] = b["quat"]
+                sidecar["rotations"]["links"][name] = [1.0, 0.0, 0.0, 0.0]
+        sidecar["rotations"]["links"].update(frames_first)
     return stem, "\n".join(out) + "\n", sidecar
 
 

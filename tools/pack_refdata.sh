@@ -31,9 +31,16 @@ for stem in hopper walker2d; do
   pack "$gen" "safety_gymnasium_v4/${stem}.source.xml"
   pack "$gen" "safety_gymnasium_v4/${stem}.local.xml"
 done
-# The Humanoid's model files (its trajectories join when the physics builds it from assets).
+# The Humanoid: its model files, and its trajectories cut to their first 200 control steps
+# (tools/refgen/compact.py: the full files hold a 376-entry state per step, 3.7 MB each).
 pack "$gen" safety_gymnasium_v4/humanoid.source.xml
 pack "$gen" safety_gymnasium_v4/humanoid.local.xml
+for kind in zero sine random; do
+  tmp="$(mktemp)"
+  python3 "$here/refgen/compact.py" "$gen/mujoco_3_17/humanoid_${kind}.json" "$tmp" 200
+  gzip -9 -n -c "$tmp" > "$dst/mujoco_3_17/humanoid_${kind}.json.gz"
+  rm -f "$tmp"
+done
 pack "$gen" mujoco_3_17/pgs_humanoid.json
 cp "$orig/mujoco_3_17/README.md" "$dst/mujoco_3_17/README.md"
 cp "$orig/mujoco_3_17/pip-freeze.txt" "$dst/mujoco_3_17/pip-freeze.txt"

@@ -21,7 +21,14 @@ macro_rules! embedded {
         )),*];
     };
 }
-embedded!("half_cheetah", "swimmer", "ant", "hopper", "walker2d");
+embedded!(
+    "half_cheetah",
+    "swimmer",
+    "ant",
+    "hopper",
+    "walker2d",
+    "humanoid"
+);
 
 /// Where robot models come from.
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -36,7 +43,7 @@ pub enum AssetSource {
 
 impl AssetSource {
     /// Loads the robot whose files are named `<stem>` (`half_cheetah`, `swimmer`, `ant`,
-    /// `hopper`, `walker2d`).
+    /// `hopper`, `walker2d`, `humanoid`).
     pub fn load(&self, stem: &str) -> Result<Arc<RobotModel>> {
         match self {
             AssetSource::Dir(dir) => load_dir(dir, stem),

@@ -97,8 +97,25 @@ pub fn to_mjcf(model: &RobotModel) -> String {
     s
 }
 
+/// The links of `l`'s MuJoCo body from `l` down: `l` alone, or for the first joint frame of a
+/// body of several hinges the frames and then the body's own link (the model checks that each
+/// sits unrotated at the origin of the one before).
+fn body_chain(model: &RobotModel, l: usize) -> Vec<usize> {
+    let body = model.links[l].body;
+    let mut chain = vec![l];
+    while *chain.last().unwrap() != body {
+        let last = *chain.last().unwrap();
+        let next = (0..model.links.len())
+            .find(|&c| model.links[c].parent == Some(last))
+            .expect("a joint frame leads to its body");
+        chain.push(next);
+    }
+    chain
+}
+
 fn write_body(s: &mut String, model: &RobotModel, l: usize, depth: usize) {
-    let link = &model.links[l];
+    let chain = body_chain(model, l);
+    let link = &model.links[*chain.last().unwrap()];
     let pad = " ".repeat(2 * depth);
     // The root body sits at the root joint's origin (for a free joint that pose is MuJoCo's
     // qpos0); a planar root's slides carry qpos0 as their `ref` (the walkers' rootz), with the
@@ -115,7 +132,7 @@ fn write_body(s: &mut String, model: &RobotModel, l: usize, depth: usize) {
         }
         pose
     } else {
-        link.origin
+        model.links[l].origin
     };
     let _ = writeln!(
         s,
@@ -158,7 +175,7 @@ fn write_body(s: &mut String, model: &RobotModel, l: usize, depth: usize) {
             }
         }
     }
-    if let Some(j) = link.joint {
+    for j in chain.iter().filter_map(|&c| model.links[c].joint) {
         let j = &model.joints[j];
         let limit = match j.limit {
             Some(r) => format!(
@@ -198,8 +215,9 @@ fn write_body(s: &mut String, model: &RobotModel, l: usize, depth: usize) {
             contact_attrs(&g.contact)
         );
     }
+    let body = *chain.last().unwrap();
     for (c, child) in model.links.iter().enumerate() {
-        if child.parent == Some(l) {
+        if child.parent == Some(body) {
             write_body(s, model, c, depth + 1);
         }
     }

@@ -108,6 +108,9 @@ pub struct Link {
     pub inertia_frame: Quat,
     /// Collision geoms attached to this link.
     pub geoms: Vec<Geom>,
+    /// The MuJoCo body this link stands for: itself, or, for a joint frame of a body with
+    /// several hinges (massless and bare; sidecar `joint_frames`), the link that is the body.
+    pub body: usize,
 }
 
 /// A hinge joint (URDF revolute or continuous) between a link and its parent.
@@ -216,6 +219,24 @@ impl RobotModel {
     pub fn total_mass(&self) -> f64 {
         self.links.iter().map(|l| l.mass).sum()
     }
+    /// The MuJoCo bodies: the links that are not joint frames, in body order.
+    pub fn bodies(&self) -> impl Iterator<Item = usize> + '_ {
+        (0..self.links.len()).filter(|&l| self.links[l].body == l)
+    }
+
+    /// The MuJoCo parent body of link `l`'s body (a link index); `None` for the root body.
+    pub fn body_parent(&self, l: usize) -> Option<usize> {
+        let body = self.links[l].body;
+        let mut cur = self.links[body].parent;
+        while let Some(p) = cur {
+            if self.links[p].body != body {
+                return Some(self.links[p].body);
+            }
+            cur = self.links[p].parent;
+        }
+        None
+    }
+
     /// Index into `links` of the link named `name`.
     pub fn link_index(&self, name: &str) -> Option<usize> {
         self.links.iter().position(|l| l.name == name)
@@ -368,6 +389,7 @@ impl Builder<'_> {
                 "link is not connected to the tree",
             ));
         }
+        self.joint_frames(&side, &index, &mut links)?;
         self.check_sidecar_names(&side, &links, &joints)?;
         let actuators = self.actuators(&side, &joints)?;
 
@@ -529,6 +551,66 @@ impl Builder<'_> {
                 format!("joint type {other:?} is only supported for the root joint"),
             )),
         }
+    }
+
+    /// Sets every link's MuJoCo body: its own index, or for a joint frame the body the sidecar
+    /// names, which must be reached from the frame through a chain of frames of the same body,
+    /// each frame massless, bare and moved by a hinge of its own.
+    fn joint_frames(
+        &self,
+        side: &Sidecar,
+        index: &HashMap<&str, usize>,
+        links: &mut [Link],
+    ) -> Result<()> {
+        for (l, link) in links.iter_mut().enumerate() {
+            link.body = l;
+        }
+        for (frame, body) in &side.joint_frames {
+            let el = format!("joint_frames.{frame}");
+            let (Some(&f), Some(&b)) = (index.get(frame.as_str()), index.get(body.as_str())) else {
+                return Err(self.side_err(el, format!("unknown link '{frame}' or '{body}'")));
+            };
+            if side.joint_frames.contains_key(body) {
+                return Err(self.side_err(el, format!("'{body}' is itself a joint frame")));
+            }
+            let fl = &links[f];
+            if fl.mass != 0.0 || fl.principal_inertia != [0.0; 3] || !fl.geoms.is_empty() {
+                return Err(self.side_err(el, "a joint frame carries no mass, inertia or geoms"));
+            }
+            if fl.joint.is_none() {
+                return Err(self.side_err(el, "a joint frame moves on a hinge of its own"));
+            }
+            // Down from the frame, one child at a time through frames of `body`, to `body`.
+            let mut cur = f;
+            loop {
+                let children: Vec<usize> = (0..links.len())
+                    .filter(|&c| links[c].parent == Some(cur))
+                    .collect();
+                let [next] = children[..] else {
+                    return Err(self.side_err(&el, "a joint frame has exactly one child link"));
+                };
+                // MuJoCo composes a body's joints in one frame: what follows the first frame
+                // sits where it does, unrotated.
+                if links[next].origin != Pose::IDENTITY {
+                    return Err(self.side_err(
+                        &el,
+                        format!(
+                            "link '{}' must sit at its joint frame's origin, unrotated",
+                            links[next].name
+                        ),
+                    ));
+                }
+                if next == b {
+                    break;
+                }
+                if side.joint_frames.get(links[next].name.as_str()) != Some(body) {
+                    return Err(self.side_err(&el, format!("does not lead to '{body}'")));
+                }
+                cur = next;
+            }
+            links[f].body = b;
+        }
+        Ok(())
     }
 
     /// Every hinge and geom the sidecar parametrises exists in the URDF.
@@ -772,6 +854,7 @@ impl Builder<'_> {
             mass: i.mass.value,
             com: frame.pos,
             principal_inertia: principal,
+            body: 0,
             inertia_frame: self.exact_rotation(
                 &side.rotations.inertials,
                 "rotations.inertials",

@@ -36,6 +36,11 @@ pub struct Sidecar {
     pub floor: FloorSpec,
     /// Contact parameters per URDF collision name.
     pub geoms: std::collections::BTreeMap<String, ContactSpec>,
+    /// Links that are joint frames of a MuJoCo body with several hinges (the Humanoid's waist,
+    /// hips, shoulders): link name → the link that is the body. Such a link is massless and
+    /// bare; MuJoCo's contact filters and body quantities count it as part of that body.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub joint_frames: std::collections::BTreeMap<String, String>,
     /// Exact unit quaternions (w, x, y, z) of the frames the URDF gives as roll-pitch-yaw.
     #[serde(default)]
     pub rotations: Rotations,

@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::env::{EnvConfig, MultiAgentEnv, Robot, TaskId};
 use crate::error::{Error, Result};
+use crate::physics::PhysicsBackend;
 use crate::physics::math::quat_z_axis;
 use crate::validate::numpy_rng::NumpyRng;
 use crate::validate::refdata::read_text;
@@ -144,6 +145,56 @@ fn pointwise(
         }
     }
     Ok(())
+}
+
+/// The pointwise figures of a robot's reference runs (`<stem>_{zero,sine,random}.json`) replayed
+/// by the physics alone, without an env over it: the first 20 and 100 control steps of each run
+/// from its initial state, every qpos entry compared, against the targets (1e-4 and 1e-3).
+pub fn physics_pointwise(
+    physics: &mut dyn PhysicsBackend,
+    refdata: &Path,
+    stem: &str,
+) -> Result<Vec<Metric>> {
+    let m = physics.model();
+    let (nq, nv) = (m.nq(), m.nv());
+    let mut out = Vec::new();
+    for kind in ["zero", "sine", "random"] {
+        let path = refdata
+            .join("mujoco_3_17")
+            .join(format!("{stem}_{kind}.json"));
+        let run = ReferenceRun::load(&path)?;
+        run.check_dims(nq, nv, physics.model().nu())?;
+        physics.set_state(&run.init.qpos, &run.init.qvel)?;
+        let (mut q, mut v) = (vec![0.0; nq], vec![0.0; nv]);
+        let mut worst = [0.0f64; 2];
+        let steps = run.actions.len().min(run.steps.qpos.len()).min(100);
+        if steps < 100 {
+            return Err(Error::Reference {
+                path,
+                message: format!("needs 100 recorded steps, has {steps}"),
+            });
+        }
+        for (k, a) in run.actions.iter().take(steps).enumerate() {
+            physics.step(a)?;
+            physics.get_state(&mut q, &mut v);
+            let e = q
+                .iter()
+                .zip(&run.steps.qpos[k])
+                .fold(0.0f64, |e, (a, b)| e.max((a - b).abs()));
+            worst[1] = worst[1].max(e);
+            if k < 20 {
+                worst[0] = worst[1];
+            }
+        }
+        for ((n, target), err) in [(20, 1e-4), (100, 1e-3)].into_iter().zip(worst) {
+            out.push(Metric::max_err(
+                &format!("{kind}: max |qpos err|, steps 1-{n}"),
+                err,
+                target,
+            ));
+        }
+    }
+    Ok(out)
 }
 
 /// The trajectory figures of the fidelity targets for one task.

@@ -275,16 +275,20 @@ fn unsupported(model: &RobotModel, element: &str, message: &str) -> Error {
     }
 }
 
-/// MuJoCo's weld body of every link: the nearest ancestor-or-self that moves on a joint of its
-/// own (the root link moves on the root joint).
+/// MuJoCo's weld body of every link, by MuJoCo body: the nearest ancestor-or-self body that
+/// moves on a joint of its own (the root body moves on the root joint; a body of several hinges
+/// moves on its joint frames' hinges too, and its frames belong to it).
 fn weld_links(model: &RobotModel) -> Vec<usize> {
-    let mut weld: Vec<usize> = Vec::with_capacity(model.links.len());
+    let mut weld: Vec<usize> = (0..model.links.len()).collect();
+    for b in model.bodies() {
+        if model.links[b].joint.is_none()
+            && let Some(parent) = model.body_parent(b)
+        {
+            weld[b] = weld[parent];
+        }
+    }
     for (l, link) in model.links.iter().enumerate() {
-        let w = match (link.joint, link.parent) {
-            (None, Some(parent)) => weld[parent],
-            _ => l,
-        };
-        weld.push(w);
+        weld[l] = weld[link.body];
     }
     weld
 }
@@ -294,7 +298,7 @@ fn weld_links(model: &RobotModel) -> Vec<usize> {
 /// is exempt). Ordered as MuJoCo orders its contacts: by body pair, then by geom.
 fn geom_pairs(model: &RobotModel) -> Result<Vec<GeomPair>> {
     let weld = weld_links(model);
-    let weld_parent = |l: usize| model.links[weld[l]].parent.map(|p| weld[p]);
+    let weld_parent = |l: usize| model.body_parent(weld[l]).map(|p| weld[p]);
     let mut pairs = Vec::new();
     for (l1, link1) in model.links.iter().enumerate() {
         for (l2, link2) in model.links.iter().enumerate().skip(l1 + 1) {
