@@ -73,6 +73,20 @@ pub enum Shape {
     },
 }
 
+impl Shape {
+    /// Radius of the smallest sphere about the geom's origin that holds it (MuJoCo's
+    /// `geom_rbound`).
+    pub fn bounding_radius(&self) -> f64 {
+        match *self {
+            Shape::Capsule {
+                radius,
+                half_length,
+            } => radius + half_length,
+            Shape::Sphere { radius } => radius,
+        }
+    }
+}
+
 /// One collision geom of a link (a named URDF collision element).
 #[derive(Debug, Clone)]
 pub struct Geom {

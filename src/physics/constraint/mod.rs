@@ -125,6 +125,9 @@ pub struct ContactGeom {
 /// One geom of a [`GeomPair`].
 #[derive(Debug, Clone)]
 pub struct PairGeom {
+    /// Index of the geom among the robot's geoms (link after link, each link's in order): the
+    /// key of the per-state placements a contact search computes once per geom.
+    pub index: usize,
     /// Index of the model link the geom belongs to.
     pub link: usize,
     /// URDF collision name.
@@ -299,6 +302,15 @@ fn weld_links(model: &RobotModel) -> Vec<usize> {
 fn geom_pairs(model: &RobotModel) -> Result<Vec<GeomPair>> {
     let weld = weld_links(model);
     let weld_parent = |l: usize| model.body_parent(weld[l]).map(|p| weld[p]);
+    let first_geom: Vec<usize> = model
+        .links
+        .iter()
+        .scan(0, |n, link| {
+            let first = *n;
+            *n += link.geoms.len();
+            Some(first)
+        })
+        .collect();
     let mut pairs = Vec::new();
     for (l1, link1) in model.links.iter().enumerate() {
         for (l2, link2) in model.links.iter().enumerate().skip(l1 + 1) {
@@ -306,20 +318,21 @@ fn geom_pairs(model: &RobotModel) -> Result<Vec<GeomPair>> {
             if w1 == w2 || weld_parent(l1) == Some(w2) || weld_parent(l2) == Some(w1) {
                 continue;
             }
-            for g1 in &link1.geoms {
-                for g2 in &link2.geoms {
+            for (k1, g1) in link1.geoms.iter().enumerate() {
+                for (k2, g2) in link2.geoms.iter().enumerate() {
                     let a = (g1.name.as_str(), &g1.contact);
                     let b = (g2.name.as_str(), &g2.contact);
                     let Some(pair) = PairParams::mix(model, a, b)? else {
                         continue;
                     };
-                    let side = |link: usize, g: &crate::physics::model::Geom| PairGeom {
+                    let side = |link: usize, k: usize, g: &crate::physics::model::Geom| PairGeom {
+                        index: first_geom[link] + k,
                         link,
                         name: g.name.clone(),
                         shape: g.shape,
                         pose: g.pose,
                     };
-                    let mut geoms = [side(l1, g1), side(l2, g2)];
+                    let mut geoms = [side(l1, k1, g1), side(l2, k2, g2)];
                     // The narrow phase takes the lower geom type first (sphere < capsule).
                     if matches!(geoms[0].shape, Shape::Capsule { .. })
                         && matches!(geoms[1].shape, Shape::Sphere { .. })

@@ -94,17 +94,31 @@ impl ConstraintModel {
     }
 }
 
+/// A geom's world position and axis at the current state, computed once per state for all the
+/// pairs it is in.
+type Placement = Option<(Vec3, Vec3)>;
+
 /// The contacts of one geom pair (sphere–sphere, sphere–capsule, capsule–capsule).
 fn pair_contacts(
     kin: &dyn ContactKinematics,
     [first, second]: &[PairGeom; 2],
     reach: f64,
+    placed: &mut [Placement],
 ) -> [Option<PlaneContact>; 2] {
-    let place = |g: &PairGeom| {
-        let pose = kin.link_pose(g.link).compose(&g.pose);
-        (pose.pos, quat_z_axis(pose.quat))
+    let mut place = |g: &PairGeom| {
+        *placed[g.index].get_or_insert_with(|| {
+            let pose = kin.link_pose(g.link).compose(&g.pose);
+            (pose.pos, quat_z_axis(pose.quat))
+        })
     };
     let ((p1, z1), (p2, z2)) = (place(first), place(second));
+    // MuJoCo's bounding-sphere test: geoms whose enclosing spheres stay `reach` apart cannot
+    // meet, so the narrow phase is skipped (it would find nothing either).
+    let d = crate::physics::math::sub(p2, p1);
+    let bound = first.shape.bounding_radius() + second.shape.bounding_radius() + reach;
+    if crate::physics::math::dot(d, d) > bound * bound {
+        return [None, None];
+    }
     match (first.shape, second.shape) {
         (Shape::Sphere { radius: r1 }, Shape::Sphere { radius: r2 }) => {
             [sphere_sphere((p1, r1, z1), (p2, r2, z2), reach), None]
@@ -174,6 +188,7 @@ pub struct Rows {
     point_jac: Vec<f64>,
     dif_jac: Vec<f64>,
     frame_jac: Vec<f64>,
+    placed: Vec<Placement>,
 }
 
 impl Rows {
@@ -270,12 +285,22 @@ impl Rows {
                 self.add_contact(model, kin, ContactSource::Floor(gi), geometry);
             }
         }
+        let mut placed = std::mem::take(&mut self.placed);
+        placed.clear();
+        let geoms = model
+            .pairs
+            .iter()
+            .flat_map(|p| &p.geoms)
+            .map(|g| g.index + 1);
+        placed.resize(geoms.max().unwrap_or(0), None);
         for (pi, pair) in model.pairs.iter().enumerate() {
-            let found = pair_contacts(kin, &pair.geoms, pair.pair.margin + pair.pair.gap);
+            let reach = pair.pair.margin + pair.pair.gap;
+            let found = pair_contacts(kin, &pair.geoms, reach, &mut placed);
             for geometry in found.into_iter().flatten() {
                 self.add_contact(model, kin, ContactSource::Pair(pi), geometry);
             }
         }
+        self.placed = placed;
         // Reference accelerations from the pre-step velocity.
         for i in 0..self.len() {
             let vel = dense::dot(&self.jac[i * nv..(i + 1) * nv], qvel);
