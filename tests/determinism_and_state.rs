@@ -91,8 +91,13 @@ fn set_state_round_trips_and_restores_the_future() {
             .collect();
         assert_eq!(replay, again, "{task}: two restores of one state");
         // Against the run that was never restored: the restore resets the constraint solver's
-        // warm start to MuJoCo's reset value, so the two agree to the solver's tolerance.
-        for (x, y) in future.iter().zip(&replay) {
+        // warm start to MuJoCo's reset value, so the two agree to the solver's tolerance. The
+        // first step's reward is left out where the velocity differences the torso's frame
+        // (the Ant): a restore evaluates the kinematics at the restored state, where a running
+        // episode holds them where its last step's final forward evaluation left them, as
+        // MuJoCo's `set_state` and `mj_step` do.
+        let skip = usize::from(env.spec().velocity_qpos.is_none());
+        for (x, y) in future.iter().zip(&replay).skip(skip) {
             assert!(
                 (x - y).abs() < 1e-6 * (1.0 + y.abs()),
                 "{task}: restored future {x} vs {y}"

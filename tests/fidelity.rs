@@ -86,6 +86,25 @@ fn humanoid_physics_trajectories() {
     check(&ms, "random: max |qpos err|, steps 1-100", 1e-3);
 }
 
+/// The Ant's reward and cost read the torso's frame where MuJoCo's `mj_step` leaves `xpos` (at
+/// its last RK4 stage, not at the state the step ends in): its velocities must be the files'.
+/// Differencing the end states instead is off by up to 0.039 m/s in the first 50 steps of the
+/// random run. Measured: 5.0e-6 (the files' rounding over one control step).
+#[test]
+fn ant_velocities_read_the_torso_where_mujoco_leaves_it() {
+    let mut env = common::env(TaskId::Ant2x4);
+    let path = common::refdata().join("mujoco_3_17/ant_random.json");
+    let (ours, r) = deepsafempc::validate::fidelity::replay_file(&mut env, &path, 100).unwrap();
+    for k in 0..100 {
+        for (a, b, what) in [
+            (ours.x_velocity[k], r.steps.x_velocity[k], "x"),
+            (ours.y_velocity[k], r.steps.y_velocity[k], "y"),
+        ] {
+            assert!((a - b).abs() <= 2e-5, "step {k} {what}_velocity {a} vs {b}");
+        }
+    }
+}
+
 /// The Ant's pointwise figures: all at the files' rounding (4.4e-6–5.0e-6), bound 1e-5 (2×).
 fn pointwise_at_rounding(ms: &[Metric]) {
     for kind in ["zero", "sine", "random"] {

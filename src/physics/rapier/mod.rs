@@ -561,7 +561,9 @@ impl PhysicsBackend for RapierBackend {
                     break;
                 }
             }
-            engine.refresh();
+            // The link poses stay those of the step's last forward evaluation (under RK4 its
+            // fourth stage, under Euler the last substep's start), as `mj_step` leaves
+            // `xpos`: the Ant's velocity and the Humanoid's body quantities read them there.
             self.soft = Some(engine);
             return Ok(());
         }
