@@ -458,3 +458,66 @@ fn humanoid_from_our_assets_is_mujocos_humanoid() {
         }
     }
 }
+
+/// MuJoCo's per-body quantities as a step leaves them (`xipos`, `cinert`, `cvel` at the last
+/// RK4 stage, `cfrc_ext` from that stage's contact forces by `mj_rnePostConstraint`,
+/// `qfrc_actuator`): Rapier's must be MuJoCo's own, from the same states of the Humanoid's
+/// random run (standing, falling, lying on the floor with a dozen contacts) after one step.
+#[test]
+fn humanoid_body_quantities_match_mujoco_after_a_step() {
+    use deepsafempc::physics::mujoco::MujocoBackend;
+    use deepsafempc::physics::{PhysicsBackend, RapierBackend};
+    let model = deepsafempc::env::AssetSource::Embedded
+        .load("humanoid")
+        .unwrap();
+    let mut rapier = RapierBackend::new(model.clone(), &Default::default()).unwrap();
+    let mut mujoco = MujocoBackend::new(model.clone()).unwrap();
+    let r = ReferenceRun::load(common::refdata().join("mujoco_3_17/humanoid_random.json")).unwrap();
+    let (mut contacts_seen, mut exact) = (0.0f64, 0);
+    for k in [0usize, 10, 20, 40, 60, 90, 120, 150] {
+        let mut worst = 0.0f64;
+        let (q, v) = (&r.steps.qpos[k], &r.steps.qvel[k]);
+        for b in [&mut rapier as &mut dyn PhysicsBackend, &mut mujoco] {
+            b.set_state(q, v).unwrap();
+            b.step(&r.actions[k + 1]).unwrap();
+        }
+        let (ours, theirs) = (
+            rapier.body_quantities().unwrap(),
+            mujoco.body_quantities().unwrap(),
+        );
+        assert_eq!(ours.xipos.len(), 14);
+        let close = |name: &str, a: &[f64], b: &[f64], worst: &mut f64| {
+            let scale = b.iter().fold(1.0f64, |s, x| s.max(x.abs()));
+            let d = a
+                .iter()
+                .zip(b)
+                .fold(0.0f64, |s, (x, y)| s.max((x - y).abs()));
+            *worst = worst.max(d / scale);
+            assert!(
+                d <= 1e-5 * scale,
+                "state {k} {name}: {d:.2e} (scale {scale:.2e})"
+            );
+        };
+        let mut close = |name: &str, a: &[f64], b: &[f64]| close(name, a, b, &mut worst);
+        let flat = |x: &[[f64; 3]]| x.iter().flatten().copied().collect::<Vec<_>>();
+        close("xipos", &flat(&ours.xipos), &flat(&theirs.xipos));
+        close("mass", &ours.mass, &theirs.mass);
+        let c10 = |x: &[[f64; 10]]| x.iter().flatten().copied().collect::<Vec<_>>();
+        close("cinert", &c10(&ours.cinert), &c10(&theirs.cinert));
+        let c6 = |x: &[[f64; 6]]| x.iter().flatten().copied().collect::<Vec<_>>();
+        close("cvel", &c6(&ours.cvel), &c6(&theirs.cvel));
+        close("cfrc_ext", &c6(&ours.cfrc_ext), &c6(&theirs.cfrc_ext));
+        close("qfrc_actuator", &ours.qfrc_actuator, &theirs.qfrc_actuator);
+        contacts_seen =
+            contacts_seen.max(c6(&theirs.cfrc_ext).iter().fold(0.0, |s, x| s.max(x.abs())));
+        exact += usize::from(worst <= 1e-10);
+    }
+    assert!(
+        contacts_seen > 100.0,
+        "the states include contacts ({contacts_seen} N)"
+    );
+    // Measured: seven of the eight states agree to 3e-13; from state 60 the step ends 1.6e-6
+    // apart in cvel (1e-8 in xipos), where PGS, short of its optimum, takes a different path
+    // on rounding-level differences of its inputs.
+    assert!(exact >= 6, "{exact} of 8 states agree to 1e-10");
+}

@@ -189,3 +189,37 @@ fn self_collision_pairs_follow_mujocos_filters() {
         assert!(pairs(stem).is_empty(), "{stem}");
     }
 }
+
+/// MuJoCo's body quantities on Rapier (checked against MuJoCo itself in
+/// `tests/mujoco_backend.rs`): the first moments about the robot's COM sum to zero, the masses
+/// are the model's, the world row is empty, and a reset leaves no contact force until a step.
+#[test]
+fn humanoid_body_quantities_are_consistent() {
+    let mut b = backend("humanoid", Contacts::Mujoco);
+    let model = b.model().clone();
+    let r = deepsafempc::validate::reference::ReferenceRun::load(
+        deepsafempc::validate::refdata::default_refdata_dir()
+            .join("mujoco_3_17/humanoid_random.json"),
+    )
+    .unwrap();
+    b.set_state(&r.steps.qpos[59], &r.steps.qvel[59]).unwrap();
+    let at_reset = b.body_quantities().unwrap();
+    assert!(at_reset.cfrc_ext.iter().flatten().all(|&x| x == 0.0));
+    b.step(&r.actions[60]).unwrap();
+    let q = b.body_quantities().unwrap();
+    let masses: Vec<f64> = model.bodies().map(|l| model.links[l].mass).collect();
+    assert_eq!(&q.mass[1..], &masses[..]);
+    assert_eq!(
+        (q.cinert[0], q.cvel[0], q.cfrc_ext[0]),
+        ([0.0; 10], [0.0; 6], [0.0; 6])
+    );
+    for k in 6..9 {
+        let moment: f64 = q.cinert.iter().map(|c| c[k]).sum();
+        assert!(moment.abs() < 1e-12, "first moment {k}: {moment}");
+    }
+    assert!(
+        q.cfrc_ext.iter().any(|f| f[5] > 1.0),
+        "lying on the floor, something pushes up"
+    );
+    assert!(q.qfrc_actuator.iter().any(|&f| f != 0.0));
+}

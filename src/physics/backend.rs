@@ -48,8 +48,13 @@ pub trait PhysicsBackend: Send {
     /// of the wrong length or with NaN/infinity is refused (see [`check_ctrl`]) before anything
     /// moves.
     fn step(&mut self, ctrl: &[f64]) -> Result<()>;
-    /// World pose of a link's frame (index into `model().links`).
+    /// World pose of a link's frame (index into `model().links`), where the last step's final
+    /// forward evaluation left it, as `mj_step` leaves `xpos` (at the state after a reset).
     fn link_pose(&self, link: usize) -> Pose;
+    /// MuJoCo's per-body quantities (`xipos`, `cinert`, `cvel`, `cfrc_ext`, `qfrc_actuator`) as
+    /// the last step left them ([`super::bodies`]). Fails where the backend's contact model is
+    /// not MuJoCo's (Rapier's own contacts).
+    fn body_quantities(&self) -> crate::error::Result<super::bodies::BodyQuantities>;
 }
 
 /// Every backend's check of a control vector: exactly `nu` entries, all finite.

@@ -4,6 +4,7 @@
 //! [`backend::PhysicsBackend`] world. Nothing here knows about tasks or learning.
 
 pub mod backend;
+pub mod bodies;
 pub mod constraint;
 pub mod fluid;
 pub mod math;

@@ -54,7 +54,13 @@ impl MujocoBackend {
             });
         }
         // Bodies are written depth-first in link order, so body i + 1 is link i.
-        let body_of_link = (0..model.links.len()).map(|i| i + 1).collect();
+        // MuJoCo's bodies are the model's (joint frames fold into theirs), world first.
+        let bodies: Vec<usize> = model.bodies().collect();
+        let body_of_link = model
+            .links
+            .iter()
+            .map(|l| 1 + bodies.iter().position(|&b| b == l.body).expect("a body"))
+            .collect();
         let mj = Arc::new(mj);
         let mut data = MjData::new(mj.clone());
         data.forward();
@@ -149,6 +155,9 @@ impl PhysicsBackend for MujocoBackend {
         for _ in 0..self.model.options.frame_skip {
             self.data.step();
         }
+        // Gymnasium's `do_simulation` calls mj_rnePostConstraint after the steps, for cfrc_ext
+        // (it reads what the last forward evaluation left and changes no state).
+        self.data.rne_post_constraint();
         if self.bad_value_warnings() != before {
             // MuJoCo met a NaN, infinity or |x| > 1e10 in qpos, qvel or qacc and silently reset
             // the simulation to qpos0. Hand out a non-finite state instead, so that the env
@@ -159,6 +168,19 @@ impl PhysicsBackend for MujocoBackend {
         Ok(())
     }
 
+    fn body_quantities(&self) -> Result<crate::physics::bodies::BodyQuantities> {
+        let d = &self.data;
+        Ok(crate::physics::bodies::BodyQuantities {
+            xipos: d.xipos().to_vec(),
+            mass: self.mj.body_mass().to_vec(),
+            cinert: d.cinert().to_vec(),
+            cvel: d.cvel().to_vec(),
+            cfrc_ext: d.cfrc_ext().to_vec(),
+            qfrc_actuator: d.qfrc_actuator().to_vec(),
+        })
+    }
+
+    /// A joint frame's pose is its body's here (MuJoCo has no frame between a body's joints).
     fn link_pose(&self, link: usize) -> Pose {
         let b = self.body_of_link[link];
         Pose {

@@ -591,6 +591,19 @@ impl PhysicsBackend for RapierBackend {
         Ok(())
     }
 
+    fn body_quantities(&self) -> Result<crate::physics::bodies::BodyQuantities> {
+        match &self.soft {
+            Some(engine) => Ok(engine.body_quantities(&self.model)),
+            None => Err(crate::Error::Setting {
+                field: "contacts".into(),
+                value: "rapier".into(),
+                expected:
+                    "MuJoCo's contact model (`--contacts mujoco`) for MuJoCo's body quantities"
+                        .into(),
+            }),
+        }
+    }
+
     fn link_pose(&self, link: usize) -> MPose {
         if let Some(engine) = &self.soft {
             return engine.link_world_pose(link);

@@ -22,6 +22,7 @@ use rapier3d_f64::prelude::*;
 use super::tree::{KinematicTree, TreePose, mat3_from_quat, mat3_vec};
 use super::{RapierBackend, from_rot, from_vec};
 use crate::error::{Error, Result};
+use crate::physics::bodies::BodyQuantities;
 use crate::physics::constraint::Solver;
 use crate::physics::constraint::dense::mat_t_vec;
 use crate::physics::constraint::newton::SolveStatus;
@@ -376,6 +377,9 @@ impl SoftEngine {
         }
         self.qvel.copy_from_slice(qvel);
         self.warm.iter_mut().for_each(|w| *w = 0.0);
+        // No contact forces until a step solves for them (Gymnasium's reset leaves cfrc_ext
+        // at mj_resetData's zeros).
+        self.rows.contacts.clear();
         self.kin_valid = false;
     }
 
@@ -778,6 +782,71 @@ impl SoftEngine {
 
     pub(super) fn link_world_pose(&self, link: usize) -> MPose {
         self.link_pose_at(link)
+    }
+
+    /// The per-body quantities of the last kinematics evaluation and its contact solve
+    /// ([`crate::physics::bodies`]), world first, then `model.bodies()`.
+    pub(super) fn body_quantities(&self, model: &RobotModel) -> BodyQuantities {
+        let bodies: Vec<usize> = model.bodies().collect();
+        let n = bodies.len() + 1;
+        let mut out = BodyQuantities {
+            xipos: vec![[0.0; 3]; n],
+            mass: vec![0.0; n],
+            cinert: vec![[0.0; 10]; n],
+            cvel: vec![[0.0; 6]; n],
+            cfrc_ext: vec![[0.0; 6]; n],
+            qfrc_actuator: self.ctrl_force.clone(),
+        };
+        // Row of each link's MuJoCo body.
+        let mut row_of_link = vec![0; model.links.len()];
+        for (r, &l) in bodies.iter().enumerate() {
+            let link = &model.links[l];
+            let pose = self.link_pose_at(l);
+            out.xipos[r + 1] = pose.transform_point(link.com);
+            out.mass[r + 1] = link.mass;
+            row_of_link[l] = r + 1;
+        }
+        for (l, link) in model.links.iter().enumerate() {
+            row_of_link[l] = row_of_link[link.body];
+        }
+        // One tree: every body's root is the robot's root, whose subtree COM is the robot's.
+        let total: f64 = out.mass.iter().sum();
+        let mut com = [0.0; 3];
+        for (x, &mass) in out.xipos.iter().zip(&out.mass) {
+            com = m::add(com, m::scale(*x, mass));
+        }
+        let com = m::scale(com, 1.0 / total.max(1e-300));
+        for (r, &l) in bodies.iter().enumerate() {
+            let link = &model.links[l];
+            let pose = self.link_pose_at(l);
+            let ximat = mat3_from_quat(m::quat_mul(pose.quat, link.inertia_frame));
+            let dif = m::sub(out.xipos[r + 1], com);
+            out.cinert[r + 1] =
+                crate::physics::bodies::inert_com(link.principal_inertia, &ximat, dif, link.mass);
+            let k = &self.kin[self.link_body[l].0];
+            let v = m::add(k.vcom, m::cross(k.omega, m::sub(com, k.com)));
+            out.cvel[r + 1] = [k.omega[0], k.omega[1], k.omega[2], v[0], v[1], v[2]];
+        }
+        let force = self.solver.force();
+        for c in self.rows.contacts.iter().filter(|c| c.active) {
+            let local = self.rows.contact_force(c, force);
+            let frame = &c.geometry.frame;
+            let mut f = [0.0; 3];
+            for (row, &x) in frame.iter().zip(&local) {
+                f = m::add(f, m::scale(*row, x));
+            }
+            let wrench = crate::physics::bodies::com_wrench(f, c.geometry.pos, com);
+            let links = self.cm.contact_params(c.source).links;
+            for (side, sign) in links.iter().zip([-1.0, 1.0]) {
+                if let Some(l) = side {
+                    let row = &mut out.cfrc_ext[row_of_link[*l]];
+                    for (a, w) in row.iter_mut().zip(&wrench) {
+                        *a += sign * w;
+                    }
+                }
+            }
+        }
+        out
     }
 }
 
