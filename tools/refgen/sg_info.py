@@ -49,24 +49,41 @@ def reward_params(u) -> dict:
     return {k.lstrip("_"): getattr(u, k) for k in REWARD_KEYS if hasattr(u, k)}
 
 
+# The body quantities MaMuJoCo's Humanoid observation reads from mjData, and the offsets their
+# probe values start at (apart from each other and from qpos's and qvel's).
+BODY_ARRAYS = {"cinert": 10.0, "cvel": 20.0, "cfrc_ext": 30.0, "qfrc_actuator": 40.0}
+
+
 def probe_index_map(env, agent_id):
-    """Each observation entry as 'q<i>' / 'v<j>' (None for entries that are neither), and whether
-    a large qvel comes back clipped (Hopper, Walker2d)."""
+    """Each observation entry as 'q<i>' / 'v<j>', or for the body quantities the Humanoid observes
+    '<array><body>.<k>' ('cinert3.7': cinert[3][7]) and 'a<j>' (qfrc_actuator[j]), None for
+    entries that are none of these; and whether a large qvel comes back clipped (Hopper, Walker2d).
+    Every array is set to distinct values and the observation function called, without a step."""
     d = env.single_agent_env.unwrapped.data
     nq, nv = d.qpos.size, d.qvel.size
-    saved = d.qpos.copy(), d.qvel.copy()
+    saved = {name: getattr(d, name).copy() for name in ["qpos", "qvel", *BODY_ARRAYS]}
     d.qpos[:] = 0.001 * (np.arange(nq) + 1)
     d.qvel[:] = -0.001 * (np.arange(nv) + 1)
+    for name, base in BODY_ARRAYS.items():
+        a = getattr(d, name)
+        a[...] = (base + 0.001 * np.arange(a.size)).reshape(a.shape)
     obs = env._get_obs_agent(agent_id)
     tags = []
     for x in obs:
         i = np.flatnonzero(np.isclose(d.qpos, x, rtol=0, atol=1e-12))
         j = np.flatnonzero(np.isclose(d.qvel, x, rtol=0, atol=1e-12))
-        tags.append(f"q{i[0]}" if len(i) == 1 else f"v{j[0]}" if len(j) == 1 else None)
+        tag = f"q{i[0]}" if len(i) == 1 else f"v{j[0]}" if len(j) == 1 else None
+        for name in BODY_ARRAYS:
+            a = getattr(d, name)
+            hit = np.flatnonzero(np.isclose(a.reshape(-1), x, rtol=0, atol=1e-9))
+            if tag is None and len(hit) == 1:
+                tag = f"a{hit[0]}" if a.ndim == 1 else f"{name}{hit[0] // a.shape[1]}.{hit[0] % a.shape[1]}"
+        tags.append(tag)
     d.qvel[:] = 50.0
     big = env._get_obs_agent(agent_id)
     clipped = sorted({float(big[k]) for k, t in enumerate(tags) if t and t[0] == "v"})
-    d.qpos[:], d.qvel[:] = saved
+    for name, value in saved.items():
+        getattr(d, name)[...] = value
     return tags, clipped
 
 
@@ -163,9 +180,10 @@ def rollout(scenario, conf, stem):
         "actions": "np.random.RandomState(1).uniform(-1, 1, size=(40, nu)), rounded to 6 decimals; row k is the "
         "global action of step k (MaMuJoCo's map_global_action_to_local_actions splits it)",
         "obs_index_map": index_maps,
-        "obs_index_map_note": "each entry of an agent's observation as qpos[i] ('q<i>') or qvel[j] ('v<j>'), probed "
-        "by MaMuJoCo's own observation function on distinct small values; null where an entry is neither "
-        "(body quantities: cinert, cvel, cfrc_ext, qfrc_actuator)",
+        "obs_index_map_note": "each entry of an agent's observation as qpos[i] ('q<i>'), qvel[j] ('v<j>'), a body "
+        "quantity ('cinert<b>.<k>', 'cvel<b>.<k>', 'cfrc_ext<b>.<k>': row b, entry k of that mjData array) or "
+        "qfrc_actuator[j] ('a<j>'), probed by MaMuJoCo's own observation function on distinct values set into each "
+        "array; null where an entry is none of these",
         "qvel_clip_probe": clips,
         "qvel_clip_probe_note": "the values the qvel entries take when every qvel is set to 50 (a clip shows as 10)",
         "rows_note": "row k is after step k; the run stops at the first termination",
