@@ -63,8 +63,8 @@ fn hopper_and_walker2d_trajectories() {
 
 /// The Humanoid's physics (its multi-hinge bodies as chains of joint frames, MuJoCo's PGS
 /// solver, self-contacts between its capsules and spheres) on its reference runs, which the
-/// repository keeps to their first 200 control steps. Measured: zero 5.0e-6 / 5.0e-6, sine
-/// 5.0e-6 / 8.6e-6 (20 / 100 steps); the random run falls and lies on the floor, where the
+/// repository keeps to their first 200 control steps. Measured: zero 4.2e-6 / 5.0e-6, sine
+/// 5.0e-6 / 8.6e-6, random 4.9e-6 over 20 steps (20 / 100 steps); the random run falls and lies on the floor, where the
 /// difference grows from the files' rounding at step 68 to 1.5e-4 at step 100 (bound: the
 /// target, 1e-3).
 #[test]
