@@ -2,7 +2,9 @@ use std::path::PathBuf;
 
 use clap::Args;
 use deepsafempc::env::TaskId;
-use deepsafempc::validate::fidelity::{Metric, ensemble_metrics, trajectory_metrics};
+use deepsafempc::validate::fidelity::{
+    Metric, ensemble_metrics, physics_pointwise, trajectory_metrics,
+};
 use deepsafempc::validate::refdata::default_refdata_dir;
 use serde::Serialize;
 
@@ -10,7 +12,8 @@ use super::{PhysicsArgs, parse_task};
 
 #[derive(Args, Debug)]
 pub struct FidelityArgs {
-    /// One task (default: one task per robot; partitions of a robot share its physics).
+    /// One task (default: one task per robot, partitions of a robot sharing its physics, then
+    /// the robots whose physics is built without a task over it yet: the Humanoid).
     #[arg(long, value_parser = parse_task)]
     pub task: Option<TaskId>,
     /// Also replay the 20-state ensembles (sine and random), about 40k control steps per task.
@@ -27,7 +30,8 @@ pub struct FidelityArgs {
 
 #[derive(Serialize)]
 struct TaskReport {
-    task: &'static str,
+    /// The task, or for a robot without a task `<stem> (physics)`.
+    task: String,
     substeps: Option<usize>,
     trajectories: Vec<Metric>,
     ensembles: Vec<deepsafempc::validate::fidelity::EnsembleComparison>,
@@ -71,14 +75,38 @@ pub fn run(args: FidelityArgs) -> anyhow::Result<()> {
             }
         }
         reports.push(TaskReport {
-            task: task.name(),
+            task: task.name().into(),
             substeps: args.physics.substeps,
             trajectories,
             ensembles,
         });
+    }
+    if args.task.is_none() {
+        for stem in PHYSICS_ONLY {
+            // The command line's backend and asset options; no task stands on this robot, so
+            // the config's task is only a carrier.
+            let cfg = args.physics.config(TaskId::ALL[0])?;
+            let model = cfg.assets.load(stem)?;
+            let mut physics = cfg.backend.build(model)?;
+            let trajectories = physics_pointwise(physics.as_mut(), &refdata, stem)?;
+            if !args.json {
+                println!("{stem}, physics only ({})", cfg.backend.describe());
+                print_metrics(&trajectories);
+            }
+            reports.push(TaskReport {
+                task: format!("{stem} (physics)"),
+                substeps: args.physics.substeps,
+                trajectories,
+                ensembles: vec![],
+            });
+        }
     }
     if args.json {
         super::machine::print_measured(serde_json::json!({ "tasks": reports }))?;
     }
     Ok(())
 }
+
+/// Robots whose physics is built from the assets and checked against their reference runs
+/// before a task stands on them (the same pointwise figures, replayed by the backend alone).
+const PHYSICS_ONLY: [&str; 1] = ["humanoid"];
