@@ -10,7 +10,8 @@ use super::{PhysicsArgs, parse_task};
 
 #[derive(Args, Debug)]
 pub struct BenchArgs {
-    /// One task (default: one task per robot; partitions of a robot share its physics).
+    /// One task (default: one task per robot, partitions of a robot sharing its physics, then
+    /// the physics alone of the robots without a task yet: the Humanoid).
     #[arg(long, value_parser = parse_task)]
     pub task: Option<TaskId>,
     /// Copies in the vectorised env.
@@ -48,7 +49,8 @@ fn mujoco_config(_: TaskId) -> anyhow::Result<EnvConfig> {
 
 #[derive(Serialize)]
 struct Row {
-    task: &'static str,
+    /// The task, or for a robot without a task `<stem> (physics)`.
+    task: String,
     backend: &'static str,
     single_env_steps_per_s: f64,
     vector_env_steps_per_s: f64,
@@ -83,6 +85,48 @@ pub fn single_env_rate(cfg: &EnvConfig, steps: usize) -> anyhow::Result<f64> {
     Ok(steps as f64 / t.elapsed().as_secs_f64())
 }
 
+/// Control steps per second of `n` copies of a robot's physics alone (no env over it) stepped
+/// together on the rayon pool (one copy: on this thread), with uniform random controls over the
+/// actuators' ranges, each copy back at qpos0 every 200 steps (so the runs include standing,
+/// falling and lying on the floor).
+pub fn physics_rate(cfg: &EnvConfig, stem: &str, n: usize, steps: usize) -> anyhow::Result<f64> {
+    use deepsafempc::physics::PhysicsBackend;
+    use rayon::prelude::*;
+    let model = cfg.assets.load(stem)?;
+    let mut copies = (0..n)
+        .map(|_| cfg.backend.build(model.clone()))
+        .collect::<Result<Vec<Box<dyn PhysicsBackend>>, _>>()?;
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let controls: Vec<Vec<f64>> = (0..steps)
+        .map(|_| {
+            model
+                .actuators
+                .iter()
+                .map(|a| {
+                    let [lo, hi] = a.ctrlrange.unwrap_or([-1.0, 1.0]);
+                    rng.gen_range(lo..hi)
+                })
+                .collect()
+        })
+        .collect();
+    let (q0, v0) = (model.qpos0.clone(), vec![0.0; model.nv()]);
+    let t = Instant::now();
+    for (k, c) in controls.iter().enumerate() {
+        let step = |b: &mut Box<dyn PhysicsBackend>| -> deepsafempc::Result<()> {
+            if k % 200 == 0 {
+                b.set_state(&q0, &v0)?;
+            }
+            b.step(c)
+        };
+        if n == 1 {
+            step(&mut copies[0])?;
+        } else {
+            copies.par_iter_mut().try_for_each(step)?;
+        }
+    }
+    Ok((steps * n) as f64 / t.elapsed().as_secs_f64())
+}
+
 /// Total control steps per second of `n` envs stepped together on the rayon pool.
 pub fn vector_env_rate(cfg: &EnvConfig, n: usize, steps: usize) -> anyhow::Result<f64> {
     let mut venv = VecEnv::new(cfg, n)?;
@@ -108,6 +152,35 @@ fn best_and_median(v: &mut [f64]) -> (f64, f64) {
     (v[v.len() - 1], v[v.len() / 2])
 }
 
+/// One row: `rate(n, steps)` measured `--repeat` times for one copy over `--steps` steps and
+/// for `--envs` copies over `--steps / --envs` (at least 100), best and median of each.
+fn measured(
+    args: &BenchArgs,
+    task: String,
+    cfg: &EnvConfig,
+    mut rate: impl FnMut(usize, usize) -> anyhow::Result<f64>,
+) -> anyhow::Result<Row> {
+    let repeats = args.repeat.max(1);
+    let (mut single, mut vector) = (Vec::new(), Vec::new());
+    for _ in 0..repeats {
+        single.push(rate(1, args.steps)?);
+        vector.push(rate(args.envs, (args.steps / args.envs).max(100))?);
+    }
+    let (single_best, single_median) = best_and_median(&mut single);
+    let (vector_best, vector_median) = best_and_median(&mut vector);
+    Ok(Row {
+        task,
+        backend: cfg.backend.name(),
+        single_env_steps_per_s: single_best,
+        vector_env_steps_per_s: vector_best,
+        single_env_median: single_median,
+        vector_env_median: vector_median,
+        repeats,
+        envs: args.envs,
+        threads: rayon::current_num_threads(),
+    })
+}
+
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     let tasks: Vec<TaskId> = args
         .task
@@ -120,30 +193,29 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             configs.push(mujoco_config(task)?);
         }
         for cfg in configs {
-            let repeats = args.repeat.max(1);
-            let mut single = Vec::with_capacity(repeats);
-            let mut vector = Vec::with_capacity(repeats);
-            for _ in 0..repeats {
-                single.push(single_env_rate(&cfg, args.steps)?);
-                vector.push(vector_env_rate(
-                    &cfg,
-                    args.envs,
-                    (args.steps / args.envs).max(100),
-                )?);
+            rows.push(measured(&args, task.name().into(), &cfg, |n, steps| {
+                if n == 1 {
+                    single_env_rate(&cfg, steps)
+                } else {
+                    vector_env_rate(&cfg, n, steps)
+                }
+            })?);
+        }
+    }
+    if args.task.is_none() {
+        for stem in super::fidelity::PHYSICS_ONLY {
+            // No task stands on the robot: its physics alone, on each backend asked for (the
+            // config's task only carries the command line's backend options).
+            let mut configs = vec![args.physics.config(TaskId::ALL[0])?];
+            if args.compare_mujoco {
+                configs.push(mujoco_config(TaskId::ALL[0])?);
             }
-            let (single_best, single_median) = best_and_median(&mut single);
-            let (vector_best, vector_median) = best_and_median(&mut vector);
-            rows.push(Row {
-                task: task.name(),
-                backend: cfg.backend.name(),
-                single_env_steps_per_s: single_best,
-                vector_env_steps_per_s: vector_best,
-                single_env_median: single_median,
-                vector_env_median: vector_median,
-                repeats,
-                envs: args.envs,
-                threads: rayon::current_num_threads(),
-            });
+            for cfg in configs {
+                let label = format!("{stem} (physics)");
+                rows.push(measured(&args, label, &cfg, |n, steps| {
+                    physics_rate(&cfg, stem, n, steps)
+                })?);
+            }
         }
     }
     if args.json {

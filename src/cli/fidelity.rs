@@ -109,4 +109,4 @@ pub fn run(args: FidelityArgs) -> anyhow::Result<()> {
 
 /// Robots whose physics is built from the assets and checked against their reference runs
 /// before a task stands on them (the same pointwise figures, replayed by the backend alone).
-const PHYSICS_ONLY: [&str; 1] = ["humanoid"];
+pub const PHYSICS_ONLY: [&str; 1] = ["humanoid"];
