@@ -204,10 +204,10 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     }
     if args.task.is_none() {
         for stem in super::fidelity::PHYSICS_ONLY {
-            // No task stands on the robot: its physics alone, on each backend asked for (the
-            // config's task only carries the command line's backend options).
-            let mut configs = vec![args.physics.config(TaskId::ALL[0])?];
+            // No task stands on the robot: its physics alone, on each backend asked for.
+            let mut configs = vec![args.physics.robot_config()?];
             if args.compare_mujoco {
+                // Its task only carries the MuJoCo backend, as `robot_config`'s does.
                 configs.push(mujoco_config(TaskId::ALL[0])?);
             }
             for cfg in configs {

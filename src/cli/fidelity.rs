@@ -83,9 +83,7 @@ pub fn run(args: FidelityArgs) -> anyhow::Result<()> {
     }
     if args.task.is_none() {
         for stem in PHYSICS_ONLY {
-            // The command line's backend and asset options; no task stands on this robot, so
-            // the config's task is only a carrier.
-            let cfg = args.physics.config(TaskId::ALL[0])?;
+            let cfg = args.physics.robot_config()?;
             let model = cfg.assets.load(stem)?;
             let mut physics = cfg.backend.build(model)?;
             let trajectories = physics_pointwise(physics.as_mut(), &refdata, stem)?;

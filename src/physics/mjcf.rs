@@ -103,19 +103,20 @@ pub fn to_mjcf(model: &RobotModel) -> String {
 fn body_chain(model: &RobotModel, l: usize) -> Vec<usize> {
     let body = model.links[l].body;
     let mut chain = vec![l];
-    while *chain.last().unwrap() != body {
-        let last = *chain.last().unwrap();
-        let next = (0..model.links.len())
-            .find(|&c| model.links[c].parent == Some(last))
-            .expect("a joint frame leads to its body");
-        chain.push(next);
+    let mut cur = l;
+    while cur != body {
+        cur = (0..model.links.len())
+            .find(|&c| model.links[c].parent == Some(cur))
+            .expect("the model loader checked that a joint frame leads to its body");
+        chain.push(cur);
     }
     chain
 }
 
 fn write_body(s: &mut String, model: &RobotModel, l: usize, depth: usize) {
     let chain = body_chain(model, l);
-    let link = &model.links[*chain.last().unwrap()];
+    let body = model.links[l].body;
+    let link = &model.links[body];
     let pad = " ".repeat(2 * depth);
     // The root body sits at the root joint's origin (for a free joint that pose is MuJoCo's
     // qpos0); a planar root's slides carry qpos0 as their `ref` (the walkers' rootz), with the
@@ -215,7 +216,6 @@ fn write_body(s: &mut String, model: &RobotModel, l: usize, depth: usize) {
             contact_attrs(&g.contact)
         );
     }
-    let body = *chain.last().unwrap();
     for (c, child) in model.links.iter().enumerate() {
         if child.parent == Some(body) {
             write_body(s, model, c, depth + 1);

@@ -260,6 +260,8 @@ pub struct ConstraintModel {
     /// Pairs of robot geoms that can touch each other, in MuJoCo's contact order (by body
     /// pair, then geom).
     pub pairs: Vec<GeomPair>,
+    /// Number of robot geoms (the range of [`PairGeom::index`]).
+    pub robot_geoms: usize,
     /// Limited hinges.
     pub limits: Vec<LimitSpec>,
     /// Per dof: `dof_invweight0`.
@@ -428,6 +430,7 @@ impl ConstraintModel {
             floor_normal: quat_z_axis(floor.quat),
             geoms,
             pairs,
+            robot_geoms: model.links.iter().map(|l| l.geoms.len()).sum(),
             limits,
             dof_invweight: vec![0.0; model.nv()],
             link_tran_invweight: vec![0.0; model.links.len()],

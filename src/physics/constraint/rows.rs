@@ -287,12 +287,7 @@ impl Rows {
         }
         let mut placed = std::mem::take(&mut self.placed);
         placed.clear();
-        let geoms = model
-            .pairs
-            .iter()
-            .flat_map(|p| &p.geoms)
-            .map(|g| g.index + 1);
-        placed.resize(geoms.max().unwrap_or(0), None);
+        placed.resize(model.robot_geoms, None);
         for (pi, pair) in model.pairs.iter().enumerate() {
             let reach = pair.pair.margin + pair.pair.gap;
             let found = pair_contacts(kin, &pair.geoms, reach, &mut placed);

@@ -799,9 +799,9 @@ impl SoftEngine {
         };
         // Row of each link's MuJoCo body.
         let mut row_of_link = vec![0; model.links.len()];
-        for (r, &l) in bodies.iter().enumerate() {
+        let poses: Vec<MPose> = bodies.iter().map(|&l| self.link_pose_at(l)).collect();
+        for (r, (&l, pose)) in bodies.iter().zip(&poses).enumerate() {
             let link = &model.links[l];
-            let pose = self.link_pose_at(l);
             out.xipos[r + 1] = pose.transform_point(link.com);
             out.mass[r + 1] = link.mass;
             row_of_link[l] = r + 1;
@@ -816,9 +816,8 @@ impl SoftEngine {
             com = m::add(com, m::scale(*x, mass));
         }
         let com = m::scale(com, 1.0 / total.max(1e-300));
-        for (r, &l) in bodies.iter().enumerate() {
+        for (r, (&l, pose)) in bodies.iter().zip(&poses).enumerate() {
             let link = &model.links[l];
-            let pose = self.link_pose_at(l);
             let ximat = mat3_from_quat(m::quat_mul(pose.quat, link.inertia_frame));
             let dif = m::sub(out.xipos[r + 1], com);
             out.cinert[r + 1] =
