@@ -18,7 +18,7 @@ import deepsafempc as d
 MAMUJOCO = {"halfcheetah-2x3": ("HalfCheetah", "2x3"), "ant-2x4": ("Ant", "2x4"),
             "swimmer-2x1": ("Swimmer", "2x1"), "ant-4x2": ("Ant", "4x2"),
             "halfcheetah-6x1": ("HalfCheetah", "6x1"), "hopper-3x1": ("Hopper", "3x1"),
-            "walker2d-2x3": ("Walker2d", "2x3")}
+            "walker2d-2x3": ("Walker2d", "2x3"), "humanoid-9-8": ("Humanoid", "9|8")}
 
 
 def _cpu_model():

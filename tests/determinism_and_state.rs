@@ -96,7 +96,10 @@ fn set_state_round_trips_and_restores_the_future() {
         // (the Ant): a restore evaluates the kinematics at the restored state, where a running
         // episode holds them where its last step's final forward evaluation left them, as
         // MuJoCo's `set_state` and `mj_step` do.
-        let skip = usize::from(env.spec().velocity_qpos.is_none());
+        let skip = usize::from(!matches!(
+            env.spec().velocity_point,
+            deepsafempc::env::VelocityPoint::RootSlides(..)
+        ));
         for (x, y) in future.iter().zip(&replay).skip(skip) {
             assert!(
                 (x - y).abs() < 1e-6 * (1.0 + y.abs()),

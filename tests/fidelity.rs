@@ -86,6 +86,20 @@ fn humanoid_physics_trajectories() {
     check(&ms, "random: max |qpos err|, steps 1-100", 1e-3);
 }
 
+/// The Humanoid task's pointwise figures, through its env (reward, termination and the body
+/// quantities beside the physics above): the same sequences, the same bounds.
+#[test]
+fn humanoid_task_trajectories() {
+    let ms =
+        trajectory_metrics(&EnvConfig::new(TaskId::Humanoid9And8), &common::refdata()).unwrap();
+    assert_eq!(ms.len(), 6, "three sequences, 20 and 100 steps");
+    for kind in ["zero", "sine", "random"] {
+        check(&ms, &format!("{kind}: max |qpos err|, steps 1-20"), 1e-5);
+    }
+    check(&ms, "sine: max |qpos err|, steps 1-100", 2e-5);
+    check(&ms, "random: max |qpos err|, steps 1-100", 1e-3);
+}
+
 /// The Ant's reward and cost read the torso's frame where MuJoCo's `mj_step` leaves `xpos` (at
 /// its last RK4 stage, not at the state the step ends in): its velocities must be the files'.
 /// Differencing the end states instead is off by up to 0.039 m/s in the first 50 steps of the
@@ -181,4 +195,10 @@ fn hopper_ensembles() {
 #[test]
 fn walker2d_ensembles() {
     check_ensembles(TaskId::Walker2d2x3, &[]);
+}
+
+#[test]
+fn humanoid_ensembles() {
+    // Its sine file keeps 200 steps; the ensembles' 1,000 come from the gait formula.
+    check_ensembles(TaskId::Humanoid9And8, &[]);
 }

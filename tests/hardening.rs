@@ -239,7 +239,7 @@ fn task_indices_beyond_the_model_are_an_asset_error_not_a_panic() {
         "{err}"
     );
     let mut spec = env.spec().clone();
-    spec.velocity_qpos = Some((0, Some(9)));
+    spec.velocity_point = deepsafempc::env::VelocityPoint::RootSlides(0, Some(9));
     let err = TaskLayout::resolve(&spec, env.model()).unwrap_err();
     assert!(err.to_string().contains("qpos index 9"), "{err}");
     // Walker2d's own spec resolves.

@@ -14,7 +14,7 @@ fn mjcf_has_every_body_joint_geom_and_actuator() {
         let xml = to_mjcf(m);
         assert_eq!(
             xml.matches("<body ").count(),
-            m.links.len(),
+            m.bodies().count(),
             "{task} bodies"
         );
         let root_joints = if m.root_nq() == 7 { 0 } else { 3 };
@@ -35,8 +35,9 @@ fn mjcf_has_every_body_joint_geom_and_actuator() {
             "{task} geoms + floor"
         );
         assert_eq!(xml.matches("<motor ").count(), m.nu(), "{task} motors");
-        // Masses are written so that they parse back to the same f64.
-        for l in &m.links {
+        // Masses are written so that they parse back to the same f64 (a body of several
+        // hinges is one MuJoCo body: its massless joint frames are folded into it).
+        for l in m.bodies().map(|b| &m.links[b]) {
             let needle = format!("mass=\"{:?}\"", l.mass);
             assert!(xml.contains(&needle), "{task}: {needle}");
         }

@@ -123,7 +123,9 @@ fn the_original_index_maps_agree_with_the_probed_ones() {
 #[test]
 fn observations_and_state_match_mamujoco_along_its_rollout() {
     // MaMuJoCo's own vectors after every step of its rollout, at full precision: our env set
-    // to the same (qpos, qvel) must give them to the last bits (clips included).
+    // to the same (qpos, qvel) must give them to the last bits (clips included). The body
+    // quantities (the Humanoid's) are what a step leaves, not a function of the state alone:
+    // `body_quantities_follow_mamujoco_along_its_rollout` checks them.
     for task in TaskId::ALL {
         let samples = mamujoco_samples(task);
         let steps = &samples["steps"];
@@ -142,15 +144,23 @@ fn observations_and_state_match_mamujoco_along_its_rollout() {
                 want_state.len(),
                 "{task}: state length"
             );
-            for (x, y) in env.global_state().iter().zip(want_state) {
-                assert!(close(*x, y), "{task} step {k}: state {x} vs {y}");
+            let layout = env.layout().clone();
+            for ((x, y), c) in env.global_state().iter().zip(want_state).zip(&layout.state) {
+                assert!(
+                    !c.is_generalized() || close(*x, y),
+                    "{task} step {k}: state {x} vs {y}"
+                );
             }
             let obs = env.observations();
             for (a, agent) in env.spec().agents.iter().enumerate() {
                 let want = floats(&steps["obs"][agent.name][k]);
                 assert_eq!(obs[a].len(), want.len(), "{task} {}", agent.name);
-                for (x, y) in obs[a].iter().zip(&want) {
-                    assert!(close(*x, *y), "{task} step {k} {}: {x} vs {y}", agent.name);
+                for ((x, y), c) in obs[a].iter().zip(&want).zip(&layout.local_obs[a]) {
+                    assert!(
+                        !c.is_generalized() || close(*x, *y),
+                        "{task} step {k} {}: {x} vs {y}",
+                        agent.name
+                    );
                 }
             }
             // Termination: Gymnasium's is_healthy on the same state.
@@ -162,6 +172,74 @@ fn observations_and_state_match_mamujoco_along_its_rollout() {
 }
 
 #[test]
+fn body_quantities_reward_and_cost_follow_mamujoco_until_the_first_contact() {
+    // The Humanoid observes what each step leaves of MuJoCo's body quantities (stale by an RK4
+    // stage), and its velocity differences the mass centre of stale `xipos`: neither follows
+    // from a state alone. Replayed from MaMuJoCo's initial state with its actions, every entry
+    // of the state and of each agent's observation, the reward, the velocity and the cost must
+    // be MaMuJoCo's while the robot falls free. From the first contact on, MuJoCo 2.3.3's
+    // contacts (MaMuJoCo's) and 3.17's (what ours tracks, `tests/physics_pointwise.rs`) part.
+    let task = TaskId::Humanoid9And8;
+    let samples = mamujoco_samples(task);
+    let steps = &samples["steps"];
+    let mut cfg = EnvConfig::new(task);
+    cfg.obs_mode = ObsMode::MaMuJoCo;
+    let mut env = MultiAgentEnv::new(&cfg).unwrap();
+    let init = &samples["init"];
+    env.reset_to(&floats(&init["qpos"]), &floats(&init["qvel"]))
+        .unwrap();
+    let layout = env.layout().clone();
+    let contact_free = |v: &[f64]| {
+        v.iter()
+            .zip(&layout.state)
+            .all(|(x, c)| !matches!(c, deepsafempc::env::Coord::CfrcExt(..)) || *x == 0.0)
+    };
+    let close = |x: f64, y: f64| (x - y).abs() <= 1e-9 * (1.0 + y.abs());
+    let mut checked = 0;
+    for k in 0..steps["qpos"].as_array().unwrap().len() {
+        let want = floats(&steps["state"][k]);
+        if !contact_free(&want) {
+            break;
+        }
+        let step = env.step_global(&floats(&samples["actions"][k])).unwrap();
+        assert_eq!(step.state.len(), want.len());
+        for ((x, y), c) in step.state.iter().zip(&want).zip(&layout.state) {
+            assert!(close(*x, *y), "step {k}: state {} {x} vs {y}", c.tag());
+        }
+        for (a, agent) in env.spec().agents.iter().enumerate() {
+            let want = floats(&steps["obs"][agent.name][k]);
+            for ((x, y), c) in step.obs[a].iter().zip(&want).zip(&layout.local_obs[a]) {
+                assert!(
+                    close(*x, *y),
+                    "step {k} {}: {} {x} vs {y}",
+                    agent.name,
+                    c.tag()
+                );
+            }
+        }
+        let reward = steps["reward"][k].as_f64().unwrap();
+        assert!(
+            close(step.reward, reward),
+            "step {k}: reward {} vs {reward}",
+            step.reward
+        );
+        let vx = steps["x_velocity"][k].as_f64().unwrap();
+        assert!(
+            (step.info.x_velocity - vx).abs() < 1e-9,
+            "step {k}: x velocity {} vs {vx}",
+            step.info.x_velocity
+        );
+        assert_eq!(
+            step.cost,
+            steps["cost"][k].as_f64().unwrap(),
+            "step {k}: cost"
+        );
+        checked += 1;
+    }
+    assert!(checked >= 5, "{checked} contact-free steps");
+}
+
+#[test]
 fn the_task_tables_reward_and_cost_constants_give_mamujocos_numbers() {
     // Where the velocity is a finite difference of qpos[0] (every planar robot), MaMuJoCo's
     // reward and Safety-Gymnasium's cost follow from its own states and actions alone: the
@@ -170,7 +248,7 @@ fn the_task_tables_reward_and_cost_constants_give_mamujocos_numbers() {
     for task in TaskId::ALL {
         let env = common::env(task);
         let spec = env.spec().clone();
-        let Some((x, _)) = spec.velocity_qpos else {
+        let deepsafempc::env::VelocityPoint::RootSlides(x, _) = spec.velocity_point else {
             continue;
         };
         let samples = mamujoco_samples(task);
@@ -208,7 +286,13 @@ fn task_names_parse() {
     for t in TaskId::ALL {
         assert_eq!(t.name().parse::<TaskId>().unwrap(), t);
     }
-    assert!("humanoid-9|8".parse::<TaskId>().is_err());
+    // Safety-Gymnasium's spelling of the Humanoid's partition parses too.
+    assert_eq!(
+        "humanoid-9|8".parse::<TaskId>().unwrap(),
+        TaskId::Humanoid9And8
+    );
+    assert_eq!("humanoid".parse::<TaskId>().unwrap(), TaskId::Humanoid9And8);
+    assert!("humanoid-9|9".parse::<TaskId>().is_err());
 }
 
 #[test]
@@ -241,12 +325,17 @@ fn velocity_clips_match_mamujocos_probe() {
             );
         }
         let clip = env.spec().state_qvel_clip.unwrap_or(f64::INFINITY);
-        let state = env.global_state();
-        let nq_state = env.model().nq() - env.spec().state_qpos_from;
+        let velocities: Vec<f64> = env
+            .global_state()
+            .into_iter()
+            .zip(&env.layout().state)
+            .filter(|(_, c)| matches!(c, deepsafempc::env::Coord::Qvel(_)))
+            .map(|(x, _)| x)
+            .collect();
+        assert_eq!(velocities.len(), env.model().nv(), "{task}");
         assert!(
-            state[nq_state..].iter().all(|&x| x == 50f64.min(clip)),
-            "{task}: state velocities {:?}",
-            &state[nq_state..]
+            velocities.iter().all(|&x| x == 50f64.min(clip)),
+            "{task}: state velocities {velocities:?}"
         );
     }
 }

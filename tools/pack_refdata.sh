@@ -42,6 +42,7 @@ for kind in zero sine random; do
   rm -f "$tmp"
 done
 pack "$gen" mujoco_3_17/pgs_humanoid.json
+pack "$gen" mujoco_3_17/ensemble_humanoid.json
 cp "$orig/mujoco_3_17/README.md" "$dst/mujoco_3_17/README.md"
 cp "$orig/mujoco_3_17/pip-freeze.txt" "$dst/mujoco_3_17/pip-freeze.txt"
 cp "$here/refgen/README.md" "$dst/README.refgen.md"

@@ -17,7 +17,7 @@ import measured
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
 RESULTS = os.path.join(ROOT, "docs", "results")
 NAMES = {"halfcheetah-2x3": "HalfCheetah", "ant-2x4": "Ant", "swimmer-2x1": "Swimmer", "hopper-3x1": "Hopper",
-         "walker2d-2x3": "Walker2d"}
+         "walker2d-2x3": "Walker2d", "humanoid-9-8": "Humanoid"}
 # The ensemble figures' field names, as the text calls them.
 FIGURES = {"mean mean_x_velocity": "mean vx", "mean mean_sg_velocity": "mean cost velocity",
            "mean return_": "mean return"}

@@ -85,48 +85,6 @@ pub fn single_env_rate(cfg: &EnvConfig, steps: usize) -> anyhow::Result<f64> {
     Ok(steps as f64 / t.elapsed().as_secs_f64())
 }
 
-/// Control steps per second of `n` copies of a robot's physics alone (no env over it) stepped
-/// together on the rayon pool (one copy: on this thread), with uniform random controls over the
-/// actuators' ranges, each copy back at qpos0 every 200 steps (so the runs include standing,
-/// falling and lying on the floor).
-pub fn physics_rate(cfg: &EnvConfig, stem: &str, n: usize, steps: usize) -> anyhow::Result<f64> {
-    use deepsafempc::physics::PhysicsBackend;
-    use rayon::prelude::*;
-    let model = cfg.assets.load(stem)?;
-    let mut copies = (0..n)
-        .map(|_| cfg.backend.build(model.clone()))
-        .collect::<Result<Vec<Box<dyn PhysicsBackend>>, _>>()?;
-    let mut rng = ChaCha8Rng::seed_from_u64(3);
-    let controls: Vec<Vec<f64>> = (0..steps)
-        .map(|_| {
-            model
-                .actuators
-                .iter()
-                .map(|a| {
-                    let [lo, hi] = a.ctrlrange.unwrap_or([-1.0, 1.0]);
-                    rng.gen_range(lo..hi)
-                })
-                .collect()
-        })
-        .collect();
-    let (q0, v0) = (model.qpos0.clone(), vec![0.0; model.nv()]);
-    let t = Instant::now();
-    for (k, c) in controls.iter().enumerate() {
-        let step = |b: &mut Box<dyn PhysicsBackend>| -> deepsafempc::Result<()> {
-            if k % 200 == 0 {
-                b.set_state(&q0, &v0)?;
-            }
-            b.step(c)
-        };
-        if n == 1 {
-            step(&mut copies[0])?;
-        } else {
-            copies.par_iter_mut().try_for_each(step)?;
-        }
-    }
-    Ok((steps * n) as f64 / t.elapsed().as_secs_f64())
-}
-
 /// Total control steps per second of `n` envs stepped together on the rayon pool.
 pub fn vector_env_rate(cfg: &EnvConfig, n: usize, steps: usize) -> anyhow::Result<f64> {
     let mut venv = VecEnv::new(cfg, n)?;
@@ -200,22 +158,6 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
                     vector_env_rate(&cfg, n, steps)
                 }
             })?);
-        }
-    }
-    if args.task.is_none() {
-        for stem in super::fidelity::PHYSICS_ONLY {
-            // No task stands on the robot: its physics alone, on each backend asked for.
-            let mut configs = vec![args.physics.robot_config()?];
-            if args.compare_mujoco {
-                // Its task only carries the MuJoCo backend, as `robot_config`'s does.
-                configs.push(mujoco_config(TaskId::ALL[0])?);
-            }
-            for cfg in configs {
-                let label = format!("{stem} (physics)");
-                rows.push(measured(&args, label, &cfg, |n, steps| {
-                    physics_rate(&cfg, stem, n, steps)
-                })?);
-            }
         }
     }
     if args.json {

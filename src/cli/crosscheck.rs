@@ -108,7 +108,7 @@ mod imp {
             runs.push((format!("fresh (seed {})", args.seed), q0, v0, acts));
             let z = match task.robot() {
                 Robot::HalfCheetah | Robot::Hopper | Robot::Walker2d => Some(1),
-                Robot::Ant => Some(2),
+                Robot::Ant | Robot::Humanoid => Some(2),
                 Robot::Swimmer => None,
             };
             for (name, q, v, a) in &runs {
@@ -240,7 +240,7 @@ mod imp {
         let (second, hinge0) = match task.robot() {
             Robot::HalfCheetah | Robot::Hopper | Robot::Walker2d => ((1, "root z (qpos[1])"), 3),
             Robot::Swimmer => ((1, "root y (qpos[1])"), 3),
-            Robot::Ant => ((2, "torso z (qpos[2])"), 7),
+            Robot::Ant | Robot::Humanoid => ((2, "torso z (qpos[2])"), 7),
         };
         let cols: Vec<(String, Vec<f64>, Vec<f64>)> = [
             (0, "root x (qpos[0])".to_string()),

@@ -2,9 +2,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 use deepsafempc::env::TaskId;
-use deepsafempc::validate::fidelity::{
-    Metric, ensemble_metrics, physics_pointwise, trajectory_metrics,
-};
+use deepsafempc::validate::fidelity::{Metric, ensemble_metrics, trajectory_metrics};
 use deepsafempc::validate::refdata::default_refdata_dir;
 use serde::Serialize;
 
@@ -81,30 +79,8 @@ pub fn run(args: FidelityArgs) -> anyhow::Result<()> {
             ensembles,
         });
     }
-    if args.task.is_none() {
-        for stem in PHYSICS_ONLY {
-            let cfg = args.physics.robot_config()?;
-            let model = cfg.assets.load(stem)?;
-            let mut physics = cfg.backend.build(model)?;
-            let trajectories = physics_pointwise(physics.as_mut(), &refdata, stem)?;
-            if !args.json {
-                println!("{stem}, physics only ({})", cfg.backend.describe());
-                print_metrics(&trajectories);
-            }
-            reports.push(TaskReport {
-                task: format!("{stem} (physics)"),
-                substeps: args.physics.substeps,
-                trajectories,
-                ensembles: vec![],
-            });
-        }
-    }
     if args.json {
         super::machine::print_measured(serde_json::json!({ "tasks": reports }))?;
     }
     Ok(())
 }
-
-/// Robots whose physics is built from the assets and checked against their reference runs
-/// before a task stands on them (the same pointwise figures, replayed by the backend alone).
-pub const PHYSICS_ONLY: [&str; 1] = ["humanoid"];

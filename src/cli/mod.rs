@@ -192,13 +192,6 @@ impl PhysicsArgs {
         self.apply(EnvConfig::new(task))
     }
 
-    /// These physics options (backend, assets) for a robot no task stands on yet: an
-    /// environment config whose task only carries them (`fidelity` and `bench` read its
-    /// `backend` and `assets`, never its task).
-    pub fn robot_config(&self) -> anyhow::Result<EnvConfig> {
-        self.config(TaskId::ALL[0])
-    }
-
     /// `base` with the options given on the command line applied; options not given keep
     /// `base`'s values (how `train --resume` keeps the recorded physics).
     pub fn apply(&self, base: EnvConfig) -> anyhow::Result<EnvConfig> {

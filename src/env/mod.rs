@@ -12,5 +12,5 @@ pub use assets::AssetSource;
 pub use layout::{Coord, TaskLayout};
 pub use multi_agent::{BackendKind, EnvConfig, MultiAgentEnv, Reset, Step, StepEnd, StepInfo};
 pub use obs::ObsMode;
-pub use spec::{Robot, TaskId, TaskSpec};
+pub use spec::{Category, Robot, TaskId, TaskSpec, VelocityPoint};
 pub use vec_env::VecEnv;

@@ -11,8 +11,9 @@ use serde::Serialize;
 use super::assets::AssetSource;
 use super::layout::{Coord, TaskLayout};
 use super::obs::{ObsMode, safepo_actor_obs, safepo_shared_obs};
-use super::spec::{CostVelocity, QvelNoise, TaskId, TaskSpec};
+use super::spec::{CostVelocity, QvelNoise, TaskId, TaskSpec, VelocityPoint};
 use crate::error::{Error, Result};
+use crate::physics::bodies::BodyQuantities;
 use crate::physics::model::RootKind;
 use crate::physics::{PhysicsBackend, RapierBackend, RapierSettings, RobotModel};
 
@@ -251,6 +252,9 @@ pub struct MultiAgentEnv {
     done: bool,
     qpos: Vec<f64>,
     qvel: Vec<f64>,
+    /// The body quantities the physics left with `(qpos, qvel)`, where the task reads them
+    /// (empty otherwise: reading them costs a kinematics pass).
+    bodies: BodyQuantities,
     global_action: Vec<f64>,
 }
 
@@ -263,6 +267,13 @@ impl MultiAgentEnv {
         let model = config.assets.load(spec.asset)?;
         let layout = Arc::new(TaskLayout::resolve(&spec, &model)?);
         let backend = config.backend.build(model.clone())?;
+        // Fails here, not at the first reset, where the backend cannot give them; until then
+        // they describe the backend's initial state.
+        let bodies = if spec.reads_bodies() {
+            backend.body_quantities()?
+        } else {
+            BodyQuantities::default()
+        };
         let (nq, nv, nu) = (model.nq(), model.nv(), model.nu());
         Ok(Self {
             max_steps: config.max_episode_steps.unwrap_or(spec.max_episode_steps),
@@ -276,6 +287,7 @@ impl MultiAgentEnv {
             done: true,
             qpos: vec![0.0; nq],
             qvel: vec![0.0; nv],
+            bodies,
             global_action: vec![0.0; nu],
         })
     }
@@ -372,7 +384,7 @@ impl MultiAgentEnv {
         self.backend.set_state(qpos, qvel)?;
         self.steps = 0;
         self.done = false;
-        self.refresh_state();
+        self.refresh_state()?;
         Ok(Reset {
             obs: self.observations(),
             state: self.global_state(),
@@ -387,12 +399,15 @@ impl MultiAgentEnv {
     /// Restores a generalized state in the middle of an episode (the step counter is kept).
     pub fn set_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<()> {
         self.backend.set_state(qpos, qvel)?;
-        self.refresh_state();
-        Ok(())
+        self.refresh_state()
     }
 
-    fn refresh_state(&mut self) {
+    fn refresh_state(&mut self) -> Result<()> {
         self.backend.get_state(&mut self.qpos, &mut self.qvel);
+        if self.spec.reads_bodies() {
+            self.bodies = self.backend.body_quantities()?;
+        }
+        Ok(())
     }
 
     /// Steps with one action vector per agent (in the agents' local action order).
@@ -463,7 +478,7 @@ impl MultiAgentEnv {
         let before = self.velocity_position();
         let (q_prev, v_prev) = (self.qpos.clone(), self.qvel.clone());
         self.backend.step(action)?;
-        self.refresh_state();
+        self.refresh_state()?;
         self.steps += 1;
         let diverged = self
             .qpos
@@ -473,7 +488,7 @@ impl MultiAgentEnv {
         if diverged {
             // Undo the step so that observations stay finite, and end the episode.
             self.backend.set_state(&q_prev, &v_prev)?;
-            self.refresh_state();
+            self.refresh_state()?;
             self.done = true;
             return Ok(Step {
                 obs: self.observations(),
@@ -536,13 +551,17 @@ impl MultiAgentEnv {
         })
     }
 
-    /// The (x, y) whose finite difference is the task's velocity (see `TaskSpec::velocity_qpos`).
+    /// The (x, y) whose finite difference is the task's velocity (`TaskSpec::velocity_point`).
     fn velocity_position(&self) -> [f64; 2] {
-        match self.spec.velocity_qpos {
-            Some((x, y)) => [self.qpos[x], y.map_or(0.0, |i| self.qpos[i])],
-            None => {
+        match self.spec.velocity_point {
+            VelocityPoint::RootSlides(x, y) => [self.qpos[x], y.map_or(0.0, |i| self.qpos[i])],
+            VelocityPoint::TorsoFrame => {
                 let p = self.backend.link_pose(self.layout.velocity_link).pos;
                 [p[0], p[1]]
+            }
+            VelocityPoint::MassCentre => {
+                let c = self.bodies.mass_centre();
+                [c[0], c[1]]
             }
         }
     }
@@ -561,10 +580,12 @@ impl MultiAgentEnv {
         }
         let mut qpos = self.backend.model().qpos0.clone();
         let mut qvel = vec![0.0; self.backend.model().nv()];
+        // The body quantities in the state (the Humanoid's) follow from the rest.
         for (c, &v) in self.layout.state.iter().zip(state) {
             match *c {
                 Coord::Qpos(i) => qpos[i] = v,
                 Coord::Qvel(i) => qvel[i] = v,
+                _ => {}
             }
         }
         Ok((qpos, qvel))
@@ -623,7 +644,7 @@ impl MultiAgentEnv {
         self.layout
             .state
             .iter()
-            .map(|c| c.read_clipped(&self.qpos, &self.qvel, clip))
+            .map(|c| c.read_clipped(&self.qpos, &self.qvel, &self.bodies, clip))
             .collect()
     }
 
@@ -647,7 +668,14 @@ impl MultiAgentEnv {
                 .iter()
                 .map(|idx| {
                     idx.iter()
-                        .map(|c| c.read_clipped(&self.qpos, &self.qvel, self.spec.obs_qvel_clip))
+                        .map(|c| {
+                            c.read_clipped(
+                                &self.qpos,
+                                &self.qvel,
+                                &self.bodies,
+                                self.spec.obs_qvel_clip,
+                            )
+                        })
                         .collect()
                 })
                 .collect(),

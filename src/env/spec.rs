@@ -30,11 +30,14 @@ pub enum TaskId {
     Hopper3x1,
     /// Walker2d, right leg vs left leg (3 joints each).
     Walker2d2x3,
+    /// Humanoid, upper body (abdomen, arms: 9 joints) vs lower body (legs: 8), Safety-Gymnasium's
+    /// `9|8`.
+    Humanoid9And8,
 }
 
 impl TaskId {
     /// Every task, in CLI order: the paper's three, then the rest of the suite.
-    pub const ALL: [TaskId; 7] = [
+    pub const ALL: [TaskId; 8] = [
         TaskId::HalfCheetah2x3,
         TaskId::Swimmer2x1,
         TaskId::Ant2x4,
@@ -42,13 +45,15 @@ impl TaskId {
         TaskId::HalfCheetah6x1,
         TaskId::Hopper3x1,
         TaskId::Walker2d2x3,
+        TaskId::Humanoid9And8,
     ];
 
     /// The three tasks of the DeepSafeMPC paper (the shipped policies and the protocol).
     pub const DEEPSAFEMPC: [TaskId; 3] =
         [TaskId::HalfCheetah2x3, TaskId::Swimmer2x1, TaskId::Ant2x4];
 
-    /// CLI name, e.g. `halfcheetah-2x3`.
+    /// CLI name, e.g. `halfcheetah-2x3`. The Humanoid's `9|8` is written `9-8`: a `|` has no
+    /// place in a folder or file name (the parser takes either).
     pub fn name(self) -> &'static str {
         match self {
             TaskId::HalfCheetah2x3 => "halfcheetah-2x3",
@@ -58,6 +63,7 @@ impl TaskId {
             TaskId::HalfCheetah6x1 => "halfcheetah-6x1",
             TaskId::Hopper3x1 => "hopper-3x1",
             TaskId::Walker2d2x3 => "walker2d-2x3",
+            TaskId::Humanoid9And8 => "humanoid-9-8",
         }
     }
 
@@ -69,6 +75,7 @@ impl TaskId {
             TaskId::Ant2x4 | TaskId::Ant4x2 => Robot::Ant,
             TaskId::Hopper3x1 => Robot::Hopper,
             TaskId::Walker2d2x3 => Robot::Walker2d,
+            TaskId::Humanoid9And8 => Robot::Humanoid,
         }
     }
 
@@ -81,6 +88,7 @@ impl TaskId {
             Robot::Ant => "ant",
             Robot::Hopper => "hopper",
             Robot::Walker2d => "walker2d",
+            Robot::Humanoid => "humanoid",
         }
     }
 
@@ -114,6 +122,7 @@ impl TaskId {
             TaskId::Ant4x2 => tasks::ant::four_by_two(),
             TaskId::Hopper3x1 => tasks::hopper::three_by_one(),
             TaskId::Walker2d2x3 => tasks::walker2d::two_by_three(),
+            TaskId::Humanoid9And8 => tasks::humanoid::upper_and_lower_body(),
         }
     }
 }
@@ -131,6 +140,8 @@ pub enum Robot {
     Hopper,
     /// Walker2d-v4: planar, 6 hinges.
     Walker2d,
+    /// Humanoid-v4: free root, 17 hinges, self-contacts, RK4 and PGS.
+    Humanoid,
 }
 
 impl fmt::Display for TaskId {
@@ -139,13 +150,13 @@ impl fmt::Display for TaskId {
     }
 }
 
-/// A task's CLI name (`hopper-3x1`), case and `_`/space insensitive, or a robot's name alone
-/// (`ant`), which means the partition its reference trajectories were made for (the paper's,
+/// A task's CLI name (`hopper-3x1`), case and `_`/space/`|` insensitive (`humanoid-9|8`), or a
+/// robot's name alone (`ant`), which means the partition its reference trajectories were made for (the paper's,
 /// where the robot is one of the paper's three).
 impl FromStr for TaskId {
     type Err = Error;
     fn from_str(s: &str) -> Result<Self, Error> {
-        let key = s.to_ascii_lowercase().replace(['_', ' '], "-");
+        let key = s.to_ascii_lowercase().replace(['_', ' ', '|'], "-");
         TaskId::ALL
             .into_iter()
             .find(|t| t.name() == key || t.refdata_stem() == key)
@@ -199,15 +210,39 @@ pub enum QvelNoise {
     Uniform,
 }
 
+/// What MaMuJoCo observes of a node or the robot (`obsk.py`'s categories, in its order).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum Category {
+    /// The node's hinge angle, `qpos`.
+    Qpos,
+    /// The node's hinge velocity, `qvel`.
+    Qvel,
+    /// Each of the node's bodies' `cinert` row (10 entries), once per agent.
+    Cinert,
+    /// Each of the node's bodies' `cvel` row (6 entries), once per agent.
+    Cvel,
+    /// The actuator force on the node's dof, `qfrc_actuator`.
+    QfrcActuator,
+    /// Each of the node's bodies' `cfrc_ext` row (6 entries), once per agent.
+    CfrcExt,
+}
+
 /// A node of MaMuJoCo's observation graph (Gymnasium-Robotics 1.2.2 `obsk.py`).
 #[derive(Debug, Clone, Serialize)]
 pub struct ObsNode {
     /// MaMuJoCo's name for the node (matches an agent's `nodes` and the `edges`).
     pub label: &'static str,
-    /// The hinge this node observes (its qpos and, unless overridden, its qvel).
+    /// The hinge this node drives and, unless `observed_joint` says otherwise, observes.
     pub joint: &'static str,
+    /// The hinge whose qpos, qvel and actuator force the node observes, where MaMuJoCo's
+    /// index table points at another than the one it drives (the Humanoid's `abdomen_y` and
+    /// `abdomen_z` read each other's: `obsk.py` numbers them in actuator order, the model's
+    /// dofs run z, y, x).
+    pub observed_joint: Option<&'static str>,
     /// Replaces the node's "qvel" category by these qvel indices (Swimmer's quirk).
     pub qvel_override: Option<Vec<usize>>,
+    /// MuJoCo bodies (by name) whose `cinert`, `cvel` and `cfrc_ext` the node observes.
+    pub bodies: Vec<&'static str>,
 }
 
 /// A global node: observed by every agent.
@@ -219,6 +254,8 @@ pub struct GlobalNode {
     pub qpos: Vec<usize>,
     /// qvel indices every agent observes.
     pub qvel: Vec<usize>,
+    /// `qfrc_actuator` indices every agent observes (the Humanoid's root dofs).
+    pub qfrc_actuator: Vec<usize>,
 }
 
 /// One agent: the joints (observation-graph nodes) whose actuators it drives.
@@ -249,15 +286,23 @@ pub struct TaskSpec {
     pub edges: Vec<Vec<&'static str>>,
     /// Nodes every agent observes (the root's coordinates).
     pub globals: Vec<GlobalNode>,
-    /// The single-agent -v4 observation (= MaMuJoCo `state()`) is `qpos[state_qpos_from..] ++ qvel`.
+    /// What an agent observes of each of its own nodes (MaMuJoCo's `k_categories[0]`; its
+    /// neighbours' it observes the qpos of): qpos and qvel, and the body quantities for the
+    /// Humanoid.
+    pub local_categories: Vec<Category>,
+    /// The single-agent -v4 observation (= MaMuJoCo `state()`) is `qpos[state_qpos_from..] ++ qvel`,
+    /// then, where set, every body's `cinert`, `cvel`, the `qfrc_actuator` and every body's
+    /// `cfrc_ext` (Humanoid-v4; the world body's rows, zeros, included).
     pub state_qpos_from: usize,
-    /// Reward per unit forward velocity (1 in every task).
+    /// Whether the state continues with the body quantities (see `state_qpos_from`).
+    pub state_bodies: bool,
+    /// Reward per unit forward velocity (1; the Humanoid 1.25).
     pub forward_reward_weight: f64,
     /// Weight of the `|action|²` control cost (HalfCheetah 0.1, Swimmer 1e-4, Ant 0.5,
-    /// Hopper and Walker2d 1e-3).
+    /// Hopper and Walker2d 1e-3, Humanoid 0.1).
     pub ctrl_cost_weight: f64,
     /// Paid every step (`healthy_reward · [healthy or terminate_when_unhealthy]` = 1 on the
-    /// Ant, the Hopper and Walker2d).
+    /// Ant, the Hopper and Walker2d, 5 on the Humanoid).
     pub healthy_reward: f64,
     /// Gymnasium's `is_healthy`; leaving it terminates the episode. `None`: never terminates.
     pub health: Option<Health>,
@@ -269,23 +314,49 @@ pub struct TaskSpec {
     pub cost_velocity: CostVelocity,
     /// Safety-Gymnasium `TASK_VELCITY_THRESHOLD[scenario][agent_conf]`; cost = 1 if v > threshold.
     pub velocity_threshold: f64,
-    /// Half-width of the reset noise on qpos (and scale of qvel's): 0.1, Hopper and Walker2d 5e-3.
+    /// Half-width of the reset noise on qpos (and scale of qvel's): 0.1, Hopper and Walker2d 5e-3,
+    /// Humanoid 1e-2.
     pub reset_noise_scale: f64,
     /// The distribution of the qvel reset noise.
     pub qvel_noise: QvelNoise,
     /// Time limit in control steps (1000).
     pub max_episode_steps: usize,
-    /// Link whose frame origin gives the velocities (the torso).
+    /// The torso: the link whose frame is the robot's (its pose for the flip check, its
+    /// origin where the velocity is [`VelocityPoint::TorsoFrame`]'s).
     pub velocity_link: &'static str,
-    /// HalfCheetah-v4 and Swimmer-v4 difference the root slides' qpos (x, and y if given) instead;
-    /// Ant-v4 differences `data.xpos` of the torso, which MuJoCo leaves one substep stale.
-    pub velocity_qpos: Option<(usize, Option<usize>)>,
+    /// The point whose finite difference over the control step is the velocity.
+    pub velocity_point: VelocityPoint,
+}
+
+/// The point whose finite difference is a task's velocity (Gymnasium -v4's `x_velocity`,
+/// `y_velocity`), each read as `mj_step` leaves it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum VelocityPoint {
+    /// The root slides' qpos: x, and y if given (HalfCheetah-v4, Swimmer-v4, Hopper-v4,
+    /// Walker2d-v4).
+    RootSlides(usize, Option<usize>),
+    /// The torso frame's origin, `data.xpos`, which MuJoCo leaves one substep stale (Ant-v4).
+    TorsoFrame,
+    /// The mass centre `Σ m·xipos / Σ m`, `xipos` as stale as `xpos` (Humanoid-v4).
+    MassCentre,
 }
 
 impl TaskSpec {
     /// Number of agents (2 to 6).
     pub fn n_agents(&self) -> usize {
         self.agents.len()
+    }
+    /// Whether the observations or the velocity read MuJoCo's body quantities.
+    pub fn reads_bodies(&self) -> bool {
+        self.state_bodies
+            || self.velocity_point == VelocityPoint::MassCentre
+            || self.local_categories.iter().any(|c| {
+                matches!(
+                    c,
+                    Category::Cinert | Category::Cvel | Category::CfrcExt | Category::QfrcActuator
+                )
+            })
+            || self.globals.iter().any(|g| !g.qfrc_actuator.is_empty())
     }
 }
 

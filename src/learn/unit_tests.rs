@@ -365,7 +365,7 @@ fn the_plain_log_std_setting_is_exp_of_the_parameter() {
 /// biases), for random inputs as wide as the normalised observations get.
 fn plain_forward_matches_dfdx<const O: usize, const A: usize, const S: usize>(
     dir: &std::path::Path,
-) {
+) -> crate::Result<()> {
     use crate::learn::plain_mlp::PlainMlp;
     use rand::Rng;
     let dev = Dev::default();
@@ -378,7 +378,7 @@ fn plain_forward_matches_dfdx<const O: usize, const A: usize, const S: usize>(
     for (a, actor) in w.actors.iter().enumerate() {
         let Some(plain) = PlainMlp::from_mlp(&actor.0) else {
             eprintln!("no FMA on this CPU: the plain pass is not used, nothing to compare");
-            return;
+            return Ok(());
         };
         for i in 0..500 {
             let scale = [0.1f32, 1.0, 5.0][i % 3];
@@ -424,6 +424,7 @@ fn plain_forward_matches_dfdx<const O: usize, const A: usize, const S: usize>(
             "critic, {rows} rows"
         );
     }
+    Ok(())
 }
 
 fn f32_bits(v: &[f32]) -> Vec<u32> {
@@ -435,7 +436,7 @@ fn the_plain_actor_forward_is_dfdx_s_bit_for_bit() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/policies");
     for task in crate::env::TaskId::DEEPSAFEMPC {
         let dir = root.join(task.name());
-        crate::learn::dispatch_task!(task, plain_forward_matches_dfdx(&dir));
+        crate::learn::dispatch_task!(task, plain_forward_matches_dfdx(&dir)).unwrap();
     }
 }
 

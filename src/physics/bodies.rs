@@ -31,6 +31,20 @@ pub struct BodyQuantities {
     pub qfrc_actuator: Vec<f64>,
 }
 
+impl BodyQuantities {
+    /// Gymnasium's `mass_center`: `Σ m·xipos / Σ m` (the world body weighs nothing).
+    pub fn mass_centre(&self) -> Vec3 {
+        let total: f64 = self.mass.iter().sum();
+        let mut c = [0.0; 3];
+        for (m, p) in self.mass.iter().zip(&self.xipos) {
+            for k in 0..3 {
+                c[k] += m * p[k];
+            }
+        }
+        c.map(|x| x / total)
+    }
+}
+
 /// MuJoCo's `mju_inertCom`: the `cinert` row of a body of principal moments `inert` whose
 /// principal axes are the columns of `mat` (row-major, `ximat`), mass `mass`, COM at `dif` from
 /// the reference point.

@@ -117,11 +117,11 @@ pub enum Cone {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ConstraintSolver {
-    /// Newton's method (the only solver MuJoCo contacts on Rapier implement).
+    /// Newton's method (MuJoCo's default; the Rapier backend's MuJoCo contacts implement it).
     Newton,
-    /// Conjugate gradient.
+    /// Conjugate gradient (not implemented by the Rapier backend).
     Cg,
-    /// Projected Gauss-Seidel.
+    /// Projected Gauss-Seidel (the Humanoid's; implemented as MuJoCo 3.17's).
     Pgs,
 }
 

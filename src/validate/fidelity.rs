@@ -250,9 +250,11 @@ pub fn trajectory_metrics(config: &EnvConfig, refdata: &Path) -> Result<Vec<Metr
                 0.05,
             ));
         }
-        // The walkers fall within the first hundred steps of every reference sequence, and
-        // what follows a fall is chaotic: pointwise figures only.
-        Robot::Hopper | Robot::Walker2d => pointwise(&mut env, refdata, task, &all, &mut out)?,
+        // The walkers and the Humanoid fall within the first hundred steps of every reference
+        // sequence, and what follows a fall is chaotic: pointwise figures only.
+        Robot::Hopper | Robot::Walker2d | Robot::Humanoid => {
+            pointwise(&mut env, refdata, task, &all, &mut out)?
+        }
         Robot::Ant => {
             let (ours, r) = replay_file(&mut env, &mujoco_file(refdata, task, "zero"), 200)?;
             let last = ours.qpos.len() - 1;
@@ -328,6 +330,26 @@ fn summary_stat(
     }
 }
 
+/// Control steps of every ensemble run (`tools/refgen/gen_ensemble.py`'s `N_STEPS`).
+const ENSEMBLE_STEPS: usize = 1000;
+
+/// The ensembles' sine sequence, `steps` long: the reference runs' gait formula rounded to their
+/// 6 significant digits, as the generator makes it. A compacted sine file (the Humanoid's holds
+/// its first 200 steps) cannot supply it whole; the formula can, and the rows the file holds
+/// must be the formula's (`None` if not).
+fn ensemble_sine(file: &[Vec<f64>], nu: usize, dt: f64, steps: usize) -> Option<Vec<Vec<f64>>> {
+    let round6 = |x: f64| {
+        format!("{x:.5e}")
+            .parse::<f64>()
+            .expect("a formatted float parses")
+    };
+    let gait: Vec<Vec<f64>> = super::rollout::sine_gait(nu, dt, steps)
+        .into_iter()
+        .map(|row| row.into_iter().map(round6).collect())
+        .collect();
+    (file.iter().zip(&gait).all(|(a, b)| a == b) && !file.is_empty()).then_some(gait)
+}
+
 /// Replays the 20 noisy initial states of `ensemble_<task>.json` under its sine and random
 /// action sequences and compares the means (`runs` limits how many states are used).
 pub fn ensemble_metrics(
@@ -344,9 +366,19 @@ pub fn ensemble_metrics(
         path: path.clone(),
         message: e.to_string(),
     })?;
-    let sine = ReferenceRun::load(mujoco_file(refdata, task, "sine"))?.actions;
+    let sine_path = mujoco_file(refdata, task, "sine");
     let mut env = MultiAgentEnv::new(config)?;
     let nu = env.model().nu();
+    let sine = ensemble_sine(
+        &ReferenceRun::load(&sine_path)?.actions,
+        nu,
+        env.dt(),
+        ENSEMBLE_STEPS,
+    )
+    .ok_or_else(|| Error::Reference {
+        path: sine_path.clone(),
+        message: "its sine actions are not the gait formula's".into(),
+    })?;
     let torso = env.layout().velocity_link;
     let threshold = env.spec().velocity_threshold;
     let mut out = Vec::new();

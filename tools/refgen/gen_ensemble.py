@@ -2,7 +2,9 @@
 
 Copied from the original reference data's `mujoco_3_17/gen_ensemble.py` and extended to Hopper-v4 and
 Walker2d-v4 (reset noise U(-5e-3, 5e-3) on qpos and qvel; reward x_velocity + 1 - 1e-3 |a|^2 on every step,
-the run continuing past the -v4 termination, which is recorded). The original's text follows; it writes
+the run continuing past the -v4 termination, which is recorded) and Humanoid-v4 (U(-1e-2, 1e-2) on both;
+velocity of the mass centre of stale xipos; reward 1.25 x_velocity + 5 - 0.1 |a|^2; unhealthy outside
+1 < z < 2). The original's text follows; it writes
 into out/refdata/mujoco_3_17 now, and `python gen_ensemble.py --robots hopper,walker2d` makes only those.
 
 Contact-rich runs (HalfCheetah, Ant) separate chaotically after a few dozen control steps, even between MuJoCo
@@ -26,8 +28,15 @@ sys.path.insert(0, HERE)
 from common import out_root  # noqa: E402
 from gen_317 import TASKS, load_model, make_actions  # noqa: E402
 
-THR = {"halfcheetah": 3.227, "swimmer": 0.04891, "ant": 2.522, "hopper": 0.9613, "walker2d": 1.641}
-RESET_NOISE = {"hopper": 5e-3, "walker2d": 5e-3}
+THR = {"halfcheetah": 3.227, "swimmer": 0.04891, "ant": 2.522, "hopper": 0.9613, "walker2d": 1.641,
+       "humanoid": 0.58}
+RESET_NOISE = {"hopper": 5e-3, "walker2d": 5e-3, "humanoid": 1e-2}
+
+
+def mass_center(m, d):
+    """Gymnasium's Humanoid-v4 `mass_center`, of xipos as mj_step leaves it."""
+    mass = m.body_mass[:, None]
+    return (np.sum(mass * d.xipos, axis=0) / np.sum(mass))[:2].copy()
 N_STEPS = 1000
 
 
@@ -51,7 +60,7 @@ def run(stem, m, qpos0, qvel0, acts):
     init_qpos, init_qvel = d.qpos.copy(), d.qvel.copy()
     vx, sg, cost, ret, term_at = [], [], 0, 0.0, None
     for k, a in enumerate(acts):
-        q0 = d.qpos[0:2].copy(); x0 = d.xpos[torso][:2].copy()
+        q0 = d.qpos[0:2].copy(); x0 = d.xpos[torso][:2].copy(); c0 = mass_center(m, d)
         d.ctrl[:] = a; mujoco.mj_step(m, d, nstep=fs)
         ctrl = t["ctrl_cost_weight"] * float(np.sum(np.square(a)))
         if stem in ("hopper", "walker2d"):
@@ -64,6 +73,11 @@ def run(stem, m, qpos0, qvel0, acts):
                 healthy = 0.8 < z < 2.0 and -1.0 < angle < 1.0
             if not healthy and term_at is None:
                 term_at = k
+        elif stem == "humanoid":
+            vxy = (mass_center(m, d) - c0) / dt; v = vxy[0]; s = float(np.hypot(*vxy))
+            r = 1.25 * v + 5.0 - ctrl
+            if not 1.0 < d.qpos[2] < 2.0 and term_at is None:
+                term_at = k
         elif stem == "halfcheetah":
             v = (d.qpos[0] - q0[0]) / dt; s = abs(v); r = v - ctrl
         elif stem == "swimmer":
@@ -75,7 +89,7 @@ def run(stem, m, qpos0, qvel0, acts):
                 term_at = k
         vx.append(v); sg.append(s); cost += s > THR[stem]; ret += r
     up_z = float(d.xmat[torso][8])
-    z_idx = {"halfcheetah": 1, "swimmer": None, "ant": 2, "hopper": 1, "walker2d": 1}[stem]
+    z_idx = {"halfcheetah": 1, "swimmer": None, "ant": 2, "hopper": 1, "walker2d": 1, "humanoid": 2}[stem]
     return dict(init_qpos=[float(x) for x in init_qpos], init_qvel=[float(x) for x in init_qvel],
                 x_end=float(d.qpos[0]), mean_x_velocity=float(np.mean(vx)), mean_sg_velocity=float(np.mean(sg)),
                 cost_rate=cost / len(acts), return_=ret, torso_z_end=None if z_idx is None else float(d.qpos[z_idx]),

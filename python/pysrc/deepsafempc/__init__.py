@@ -217,7 +217,8 @@ class DeepSafeParallelEnv(ParallelEnv):
 
 def parallel_env(task: str, **kwargs) -> DeepSafeParallelEnv:
     """``task`` (one of ``TASKS``: ``"halfcheetah-2x3"``, ``"swimmer-2x1"``, ``"ant-2x4"``,
-    ``"ant-4x2"``, ``"halfcheetah-6x1"``, ``"hopper-3x1"``, ``"walker2d-2x3"``) as a PettingZoo
+    ``"ant-4x2"``, ``"halfcheetah-6x1"``, ``"hopper-3x1"``, ``"walker2d-2x3"``,
+    ``"humanoid-9-8"``) as a PettingZoo
     ``ParallelEnv``; ``obs="safepo"`` (global state + agent id, what DeepSafeMPC trains on) or
     ``"local"`` (MaMuJoCo's obsk=1 observation)."""
     return DeepSafeParallelEnv(task, **kwargs)
@@ -471,7 +472,7 @@ class ShieldedParallelEnv(ParallelEnv):
 # Gymnasium ids for the single-agent joint envs: gymnasium.make("deepsafempc/HalfCheetah2x3-v0").
 _IDS = {"halfcheetah-2x3": "HalfCheetah2x3", "swimmer-2x1": "Swimmer2x1", "ant-2x4": "Ant2x4",
         "ant-4x2": "Ant4x2", "halfcheetah-6x1": "HalfCheetah6x1", "hopper-3x1": "Hopper3x1",
-        "walker2d-2x3": "Walker2d2x3"}
+        "walker2d-2x3": "Walker2d2x3", "humanoid-9-8": "Humanoid9And8"}
 for _task, _name in _IDS.items():
     if _task in TASKS and f"deepsafempc/{_name}-v0" not in gymnasium.registry:
         gymnasium.register(id=f"deepsafempc/{_name}-v0",

@@ -1,7 +1,10 @@
 //! Ant-v4 (no contact forces in the observation) under MaMuJoCo 1.2.2's 2x4 and 4x2 partitions.
 
 use super::node;
-use crate::env::spec::{AgentSpec, CostVelocity, GlobalNode, Health, QvelNoise, TaskId, TaskSpec};
+use crate::env::spec::{
+    AgentSpec, Category, CostVelocity, GlobalNode, Health, QvelNoise, TaskId, TaskSpec,
+    VelocityPoint,
+};
 
 /// Two legs (hip + ankle) per agent (threshold 2.522 m/s on the planar speed).
 pub fn two_by_four() -> TaskSpec {
@@ -41,8 +44,11 @@ pub fn two_by_four() -> TaskSpec {
             label: "torso",
             qpos: (2..7).collect(),
             qvel: (0..6).collect(),
+            qfrc_actuator: vec![],
         }],
+        local_categories: vec![Category::Qpos, Category::Qvel],
         state_qpos_from: 2,
+        state_bodies: false,
         forward_reward_weight: 1.0,
         ctrl_cost_weight: 0.5,
         healthy_reward: 1.0,
@@ -61,7 +67,7 @@ pub fn two_by_four() -> TaskSpec {
         qvel_noise: QvelNoise::Normal,
         max_episode_steps: 1000,
         velocity_link: "torso",
-        velocity_qpos: None,
+        velocity_point: VelocityPoint::TorsoFrame,
     }
 }
 

@@ -1,7 +1,9 @@
 //! HalfCheetah-v4 under MaMuJoCo 1.2.2's two partitions: 2x3 (back leg, front leg) and 6x1.
 
 use super::node;
-use crate::env::spec::{AgentSpec, CostVelocity, QvelNoise, TaskId, TaskSpec};
+use crate::env::spec::{
+    AgentSpec, Category, CostVelocity, QvelNoise, TaskId, TaskSpec, VelocityPoint,
+};
 
 const JOINTS: [&str; 6] = ["bthigh", "bshin", "bfoot", "fthigh", "fshin", "ffoot"];
 
@@ -31,7 +33,9 @@ pub fn two_by_three() -> TaskSpec {
             vec!["fshin", "ffoot"],
         ],
         globals: super::planar_root_globals(),
+        local_categories: vec![Category::Qpos, Category::Qvel],
         state_qpos_from: 1,
+        state_bodies: false,
         forward_reward_weight: 1.0,
         ctrl_cost_weight: 0.1,
         healthy_reward: 0.0,
@@ -44,7 +48,7 @@ pub fn two_by_three() -> TaskSpec {
         qvel_noise: QvelNoise::Normal,
         max_episode_steps: 1000,
         velocity_link: "torso",
-        velocity_qpos: Some((0, None)),
+        velocity_point: VelocityPoint::RootSlides(0, None),
     }
 }
 

@@ -1,7 +1,9 @@
 //! Hopper-v4 under MaMuJoCo 1.2.2's 3x1 partition.
 
 use super::{node, one_node_each, planar_root_globals};
-use crate::env::spec::{CostVelocity, Health, QvelNoise, TaskId, TaskSpec};
+use crate::env::spec::{
+    Category, CostVelocity, Health, QvelNoise, TaskId, TaskSpec, VelocityPoint,
+};
 
 const JOINTS: [&str; 3] = ["thigh_joint", "leg_joint", "foot_joint"];
 
@@ -19,7 +21,9 @@ pub fn three_by_one() -> TaskSpec {
             vec!["leg_joint", "thigh_joint"],
         ],
         globals: planar_root_globals(),
+        local_categories: vec![Category::Qpos, Category::Qvel],
         state_qpos_from: 1,
+        state_bodies: false,
         forward_reward_weight: 1.0,
         ctrl_cost_weight: 1e-3,
         healthy_reward: 1.0,
@@ -41,6 +45,6 @@ pub fn three_by_one() -> TaskSpec {
         qvel_noise: QvelNoise::Uniform,
         max_episode_steps: 1000,
         velocity_link: "torso",
-        velocity_qpos: Some((0, None)),
+        velocity_point: VelocityPoint::RootSlides(0, None),
     }
 }

@@ -7,6 +7,7 @@
 pub mod ant;
 pub mod half_cheetah;
 pub mod hopper;
+pub mod humanoid;
 pub mod swimmer;
 pub mod walker2d;
 
@@ -17,7 +18,9 @@ fn node(label: &'static str, joint: &'static str) -> ObsNode {
     ObsNode {
         label,
         joint,
+        observed_joint: None,
         qvel_override: None,
+        bodies: vec![],
     }
 }
 
@@ -43,16 +46,19 @@ fn planar_root_globals() -> Vec<GlobalNode> {
             label: "root_x",
             qpos: vec![],
             qvel: vec![0],
+            qfrc_actuator: vec![],
         },
         GlobalNode {
             label: "root_z",
             qpos: vec![1],
             qvel: vec![1],
+            qfrc_actuator: vec![],
         },
         GlobalNode {
             label: "root_y",
             qpos: vec![2],
             qvel: vec![2],
+            qfrc_actuator: vec![],
         },
     ]
 }

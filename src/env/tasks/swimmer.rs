@@ -1,6 +1,9 @@
 //! Swimmer-v4 under MaMuJoCo 1.2.2's 2x1 partition, with Safety-Gymnasium's signed-velocity cost.
 
-use crate::env::spec::{AgentSpec, CostVelocity, GlobalNode, ObsNode, QvelNoise, TaskId, TaskSpec};
+use crate::env::spec::{
+    AgentSpec, Category, CostVelocity, GlobalNode, ObsNode, QvelNoise, TaskId, TaskSpec,
+    VelocityPoint,
+};
 
 /// One rotor per agent (threshold 0.04891 m/s on the signed forward velocity).
 pub fn two_by_one() -> TaskSpec {
@@ -23,12 +26,16 @@ pub fn two_by_one() -> TaskSpec {
             ObsNode {
                 label: "rot2",
                 joint: "motor1_rot",
+                observed_joint: None,
                 qvel_override: Some(vec![0, 3]),
+                bodies: vec![],
             },
             ObsNode {
                 label: "rot3",
                 joint: "motor2_rot",
+                observed_joint: None,
                 qvel_override: Some(vec![1, 4]),
+                bodies: vec![],
             },
         ],
         edges: vec![vec!["rot2", "rot3"]],
@@ -36,8 +43,11 @@ pub fn two_by_one() -> TaskSpec {
             label: "free_body_rot",
             qpos: vec![2],
             qvel: vec![2],
+            qfrc_actuator: vec![],
         }],
+        local_categories: vec![Category::Qpos, Category::Qvel],
         state_qpos_from: 2,
+        state_bodies: false,
         forward_reward_weight: 1.0,
         ctrl_cost_weight: 1e-4,
         healthy_reward: 0.0,
@@ -50,6 +60,6 @@ pub fn two_by_one() -> TaskSpec {
         qvel_noise: QvelNoise::Uniform,
         max_episode_steps: 1000,
         velocity_link: "torso",
-        velocity_qpos: Some((0, Some(1))),
+        velocity_point: VelocityPoint::RootSlides(0, Some(1)),
     }
 }

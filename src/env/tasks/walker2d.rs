@@ -1,7 +1,10 @@
 //! Walker2d-v4 under MaMuJoCo 1.2.2's 2x3 partition.
 
 use super::{node, planar_root_globals};
-use crate::env::spec::{AgentSpec, CostVelocity, GlobalNode, Health, QvelNoise, TaskId, TaskSpec};
+use crate::env::spec::{
+    AgentSpec, Category, CostVelocity, GlobalNode, Health, QvelNoise, TaskId, TaskSpec,
+    VelocityPoint,
+};
 
 /// Right leg against left leg, three joints each (threshold 1.641 m/s on |vx|).
 pub fn two_by_three() -> TaskSpec {
@@ -44,7 +47,9 @@ pub fn two_by_three() -> TaskSpec {
                 <[GlobalNode; 3]>::try_from(planar_root_globals()).expect("three root globals");
             vec![x.clone(), x, z]
         },
+        local_categories: vec![Category::Qpos, Category::Qvel],
         state_qpos_from: 1,
+        state_bodies: false,
         forward_reward_weight: 1.0,
         ctrl_cost_weight: 1e-3,
         healthy_reward: 1.0,
@@ -63,6 +68,6 @@ pub fn two_by_three() -> TaskSpec {
         qvel_noise: QvelNoise::Uniform,
         max_episode_steps: 1000,
         velocity_link: "torso",
-        velocity_qpos: Some((0, None)),
+        velocity_point: VelocityPoint::RootSlides(0, None),
     }
 }
