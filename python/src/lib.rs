@@ -294,18 +294,28 @@ struct VectorEnv {
     inner: Mutex<VecEnv>,
     n: usize,
     agents: usize,
+    /// The widest agent's observation and action (the batch's last axis).
     obs_dim: usize,
     act_dim: usize,
+    /// Each agent's own action size (entries beyond it are ignored).
+    act_dims: Vec<usize>,
     state_dim: usize,
     describe_env: Mutex<MultiAgentEnv>,
 }
 
-/// Stacks per-env, per-agent vectors into an `(n, agents, dim)` float32 array.
+/// Stacks per-env, per-agent vectors into an `(n, agents, dim)` float32 array, an agent's
+/// vector shorter than `dim` (agents of unequal sizes, the Humanoid's) padded with zeros.
 fn stack3<'py>(py: Python<'py>, rows: &[&[Vec<f64>]], dim: usize) -> Bound<'py, PyArray3<f32>> {
     let agents = rows.first().map_or(0, |r| r.len());
     let flat: Vec<f32> = rows
         .iter()
-        .flat_map(|r| r.iter().flat_map(|o| o.iter().map(|&x| x as f32)))
+        .flat_map(|r| {
+            r.iter().flat_map(|o| {
+                o.iter()
+                    .map(|&x| x as f32)
+                    .chain(std::iter::repeat_n(0.0, dim - o.len()))
+            })
+        })
         .collect();
     Array3::from_shape_vec((rows.len(), agents, dim), flat)
         .expect("every env has the same agents and sizes")
@@ -349,19 +359,17 @@ impl VectorEnv {
         }
         let cfg = config(task, backend, contacts, obs, max_steps)?;
         let one = MultiAgentEnv::new(&cfg).map_err(lib_err)?;
-        let (obs_dims, act_dims) = (one.obs_dims(), one.action_dims());
-        if obs_dims.iter().any(|&d| d != obs_dims[0]) || act_dims.iter().any(|&d| d != act_dims[0])
-        {
-            return Err(bad(format!(
-                "{task}: agents differ in size (obs {obs_dims:?}, actions {act_dims:?}); the batched env needs equal ones"
-            )));
-        }
+        // Agents of unequal sizes (the Humanoid's 9 and 8 actuators) share the batch's widest
+        // shape: their observations padded with zeros, their actions read up to their size.
+        let obs_dims = one.obs_dims();
+        let act_dims = one.action_dims();
         Ok(Self {
             inner: Mutex::new(VecEnv::new(&cfg, num_envs).map_err(lib_err)?),
             n: num_envs,
             agents: obs_dims.len(),
-            obs_dim: obs_dims[0],
-            act_dim: act_dims[0],
+            obs_dim: obs_dims.iter().copied().max().unwrap_or(0),
+            act_dim: act_dims.iter().copied().max().unwrap_or(0),
+            act_dims,
             state_dim: one.state_dim(),
             describe_env: Mutex::new(one),
         })
@@ -414,7 +422,8 @@ impl VectorEnv {
             .outer_iter()
             .map(|env| {
                 env.outer_iter()
-                    .map(|ag| ag.iter().map(|&x| x as f64).collect())
+                    .zip(&self.act_dims)
+                    .map(|(ag, &d)| ag.iter().take(d).map(|&x| x as f64).collect())
                     .collect()
             })
             .collect();

@@ -48,20 +48,29 @@ def test_vector_env_equals_single_envs_and_autoresets(task):
     obs, info = venv.reset(seed=100)
     singles = [d.parallel_env(task, max_steps=50) for _ in range(n)]
     first = [s.reset(seed=100 + 1000 * i)[0] for i, s in enumerate(singles)]
+
+    def padded(obs_by_agent, agents):
+        # Agents of unequal sizes (the Humanoid's) share the widest: zeros after their own.
+        rows = np.zeros((len(agents), venv.obs_dim), np.float32)
+        for k, a in enumerate(agents):
+            rows[k, :len(obs_by_agent[a])] = obs_by_agent[a]
+        return rows
+
     for i in range(n):
-        np.testing.assert_array_equal(obs[i], np.stack([first[i][a] for a in singles[i].possible_agents]))
+        np.testing.assert_array_equal(obs[i], padded(first[i], singles[i].possible_agents))
+    assert venv.single_action_space.shape == (len(venv.agents), venv.action_dim)
     rng = np.random.default_rng(0)
     ends = 0
     for _ in range(steps):
         acts = rng.uniform(-1, 1, (n, len(venv.agents), venv.action_dim)).astype(np.float32)
         obs, rew, cost, term, trunc, info = venv.step(acts)
         for i, s in enumerate(singles):
-            o, r, te, tr, inf = s.step({a: acts[i, k] for k, a in enumerate(s.possible_agents)})
+            o, r, te, tr, inf = s.step({a: acts[i, k, :venv.action_dims[k]]
+                                        for k, a in enumerate(s.possible_agents)})
             a0 = s.possible_agents[0]
             assert rew[i] == r[a0] and cost[i] == inf[a0]["cost"]
             assert term[i] == te[a0] and trunc[i] == tr[a0]
-            last = np.stack([o[a] for a in s.possible_agents])
-            np.testing.assert_array_equal(info["final_obs"][i], last)
+            np.testing.assert_array_equal(info["final_obs"][i], padded(o, s.possible_agents))
             if te[a0] or tr[a0]:
                 ends += 1
                 s.reset(seed=None)

@@ -290,7 +290,10 @@ class DeepSafeVectorEnv(gymnasium.vector.VectorEnv):
     ``(obs, rewards, costs, terminations, truncations, infos)`` with ``obs`` of shape
     ``(num_envs, agents, obs_dim)``; where an episode ended, ``obs`` is the next episode's first
     observation and ``infos["final_obs"]`` the ended one's last (Gymnasium's same-step reset).
-    ``single_observation_space`` and ``single_action_space`` are one env's (agents × dim)."""
+    ``single_observation_space`` and ``single_action_space`` are one env's (agents × dim).
+    Agents of unequal sizes (the Humanoid's 9 and 8 actuators) take the widest: an agent's
+    observation is padded with zeros, its action entries beyond its size are ignored (their
+    bounds are [0, 0]); ``action_dims`` and ``obs_dims`` give each agent's own."""
 
     metadata = {"autoreset_mode": "SameStep", "render_modes": []}
 
@@ -301,18 +304,22 @@ class DeepSafeVectorEnv(gymnasium.vector.VectorEnv):
         self.task = d["task"]
         self.num_envs = int(num_envs)
         self.agents = list(d["agents"])
-        self.obs_dim = d["obs_dims"][0]
-        self.action_dim = d["action_dims"][0]
+        self.obs_dims = list(d["obs_dims"])
+        self.action_dims = list(d["action_dims"])
+        self.obs_dim = max(self.obs_dims)
+        self.action_dim = max(self.action_dims)
         self.state_dim = d["state_dim"]
-        lo, hi = d["action_bounds"][0]
-        self.action_low = np.array(lo, np.float32)
-        self.action_high = np.array(hi, np.float32)
         n_agents = len(self.agents)
+        # One row of bounds per agent, zeros beyond its own size.
+        low = np.zeros((n_agents, self.action_dim), np.float32)
+        high = np.zeros((n_agents, self.action_dim), np.float32)
+        for i, (lo, hi) in enumerate(d["action_bounds"]):
+            low[i, :len(lo)] = lo
+            high[i, :len(hi)] = hi
+        self.action_low, self.action_high = low, high
         self.single_observation_space = spaces.Box(
             -np.inf, np.inf, shape=(n_agents, self.obs_dim), dtype=np.float32)
-        self.single_action_space = spaces.Box(
-            np.tile(self.action_low, (n_agents, 1)), np.tile(self.action_high, (n_agents, 1)),
-            dtype=np.float32)
+        self.single_action_space = spaces.Box(low, high, dtype=np.float32)
         self.observation_space = gymnasium.vector.utils.batch_space(
             self.single_observation_space, self.num_envs)
         self.action_space = gymnasium.vector.utils.batch_space(
