@@ -319,3 +319,29 @@ fn a_run_is_independent_of_the_learner_thread_count() {
         assert!(one.1 == other.1, "{threads} threads: the policies differ");
     }
 }
+
+#[test]
+fn agents_of_unequal_sizes_train_and_act_on_their_own_actuators() {
+    // The Humanoid's agents drive 9 and 8 actuators: both actors are 9 wide, agent 1's last
+    // output unused. A run trains, its policy acts with each agent's own size, and evaluates.
+    let dir = tmp("humanoid");
+    let task = TaskId::Humanoid9And8;
+    train(&opts(task, tiny(), 200, &dir, false), &mut |_| {}).unwrap();
+    let policy = load_policy(&dir).unwrap();
+    let mut env = deepsafempc::env::MultiAgentEnv::new(&EnvConfig::new(task)).unwrap();
+    let obs = env.reset(Some(3)).obs;
+    let act = policy.act(&obs).unwrap();
+    let sizes: Vec<usize> = act.iter().map(Vec::len).collect();
+    assert_eq!(sizes, vec![9, 8]);
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(1);
+    let sampled: Vec<usize> = policy
+        .sample(&obs, &mut rng)
+        .unwrap()
+        .iter()
+        .map(Vec::len)
+        .collect();
+    assert_eq!(sampled, vec![9, 8]);
+    env.step(&act).unwrap();
+    let r = evaluate(&*policy, &EnvConfig::new(task), 1, 0, true, None).unwrap();
+    assert_eq!(r.episodes.len(), 1);
+}

@@ -237,3 +237,31 @@ fn transitions_keep_signed_components_and_refuse_format_1() {
         "{msg}"
     );
 }
+
+#[test]
+fn a_predictor_fits_every_robots_transitions() {
+    // The network's widths are fixed per robot at compile time (state + actions + embedded
+    // angles in, state + cost-velocity components out): every robot's buffer must fit its own.
+    for task in TaskId::one_per_robot() {
+        let buf = record(task, 20, 100, 5);
+        let cfg = PredictorConfig {
+            epochs: 2,
+            ..PredictorConfig::default()
+        };
+        let t =
+            train_predictor(&[buf], &cfg, &mut |_| {}).unwrap_or_else(|e| panic!("{task}: {e}"));
+        assert_eq!(t.curve.len(), 2, "{task}");
+        let s = MultiAgentEnv::new(&EnvConfig::new(task))
+            .unwrap()
+            .reset(Some(1))
+            .state;
+        let n: usize = MultiAgentEnv::new(&EnvConfig::new(task))
+            .unwrap()
+            .action_dims()
+            .iter()
+            .sum();
+        let (next, v) = t.predictor.predict(&s, &vec![0.1; n]).unwrap();
+        assert_eq!(next.len(), s.len(), "{task}");
+        assert!(v.iter().chain(&next).all(|x| x.is_finite()), "{task}");
+    }
+}

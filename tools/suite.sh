@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Reference results of the suite's other tasks (examples/sweeps/suite.json: Ant 4x2, HalfCheetah
-# 6x1, Hopper 3x1, Walker2d 2x3 x MAPPO, MAPPO-Lagrangian, PID-Lagrangian MAPPO and MAPPO through
-# the shield, seed 0, 1e7 env steps; about 1.6e8 env steps, resumable), then its report.
+# 6x1, Hopper 3x1, Walker2d 2x3, Humanoid 9|8 x MAPPO, MAPPO-Lagrangian, PID-Lagrangian MAPPO and
+# MAPPO through the shield, seed 0, 1e7 env steps; about 2e8 env steps, resumable), then its report.
 #   tools/suite.sh [path/to/deepsafempc]
 # Runs after the protocol (tools/protocol.sh) on this 2-core machine: the protocol's issue comes
 # first, and two sweeps at once only share the same two cores.

@@ -10,8 +10,7 @@ use super::{PhysicsArgs, parse_task};
 
 #[derive(Args, Debug)]
 pub struct BenchArgs {
-    /// One task (default: one task per robot, partitions of a robot sharing its physics, then
-    /// the physics alone of the robots without a task yet: the Humanoid).
+    /// One task (default: one task per robot, partitions of a robot sharing its physics).
     #[arg(long, value_parser = parse_task)]
     pub task: Option<TaskId>,
     /// Copies in the vectorised env.
@@ -49,7 +48,7 @@ fn mujoco_config(_: TaskId) -> anyhow::Result<EnvConfig> {
 
 #[derive(Serialize)]
 struct Row {
-    /// The task, or for a robot without a task `<stem> (physics)`.
+    /// The task's CLI name.
     task: String,
     backend: &'static str,
     single_env_steps_per_s: f64,

@@ -10,8 +10,7 @@ use super::{PhysicsArgs, parse_task};
 
 #[derive(Args, Debug)]
 pub struct FidelityArgs {
-    /// One task (default: one task per robot, partitions of a robot sharing its physics, then
-    /// the robots whose physics is built without a task over it yet: the Humanoid).
+    /// One task (default: one task per robot, partitions of a robot sharing its physics).
     #[arg(long, value_parser = parse_task)]
     pub task: Option<TaskId>,
     /// Also replay the 20-state ensembles (sine and random), about 40k control steps per task.
@@ -28,7 +27,7 @@ pub struct FidelityArgs {
 
 #[derive(Serialize)]
 struct TaskReport {
-    /// The task, or for a robot without a task `<stem> (physics)`.
+    /// The task's CLI name.
     task: String,
     substeps: Option<usize>,
     trajectories: Vec<Metric>,

@@ -26,10 +26,14 @@ pub struct ActorStats {
     pub clip_fraction: f64,
 }
 
-/// `−E[min(r·A, clip(r, 1±ε)·A)] − c_H·H`, with its gradients w.r.t. `actor`.
+/// `−E[min(r·A, clip(r, 1±ε)·A)] − c_H·H`, with its gradients w.r.t. `actor`. The agent
+/// drives the first `action_dim` of the network's `A` outputs (fewer where agents differ in
+/// size, the Humanoid's 9 and 8): the log-probability and the entropy run over those only, so
+/// the padding outputs take no gradient.
 pub fn actor_loss<const O: usize, const A: usize>(
     dev: &Dev,
     actor: &ActorNet<O, A>,
+    action_dim: usize,
     batch: &ActorBatch,
     std: StdParam,
     clip: f64,
@@ -44,22 +48,38 @@ pub fn actor_loss<const O: usize, const A: usize>(
 
     let mean = actor.0.forward(obs.traced(grads));
     let log_std = log_std_traced(std, actor.1.retaped::<OwnedTape<f32, Dev>>());
+    // Where the agent drives every output (all tasks but the Humanoid) nothing is masked, so
+    // those runs keep their bits.
+    let mask = (action_dim < A).then(|| {
+        let m: Vec<f32> = (0..A)
+            .map(|i| if i < action_dim { 1.0 } else { 0.0 })
+            .collect();
+        dev.tensor_from_vec(m, (Const::<A>,))
+    });
+    let log_std = match &mask {
+        Some(m) => log_std * m.clone(),
+        None => log_std,
+    };
     let inv_std = log_std
         .with_empty_tape()
         .negate()
         .exp()
         .broadcast_like(&(b, Const::<A>));
     let z = (mean.negate() + act) * inv_std;
+    let z = match &mask {
+        Some(m) => z * m.clone().broadcast_like(&(b, Const::<A>)),
+        None => z,
+    };
     let sq_sum = (z.square() * 0.5).sum::<(usize,), _>();
     let log_std_sum = log_std.with_empty_tape().sum::<Rank0, _>();
-    let log_prob =
-        (sq_sum + log_std_sum.broadcast_like(&(b,))).negate() - (A as f64 * HALF_LN_2PI) as f32;
+    let log_prob = (sq_sum + log_std_sum.broadcast_like(&(b,))).negate()
+        - (action_dim as f64 * HALF_LN_2PI) as f32;
     let log_prob_values = log_prob.as_vec();
     let ratio = (log_prob - old).exp();
     let surr1 = ratio.with_empty_tape() * adv.clone();
     let surr2 = ratio.clamp(1.0 - clip as f32, 1.0 + clip as f32) * adv;
     let policy_loss = surr1.minimum(surr2).mean().negate();
-    let entropy = log_std.sum::<Rank0, _>() + (A as f64 * (0.5 + HALF_LN_2PI)) as f32;
+    let entropy = log_std.sum::<Rank0, _>() + (action_dim as f64 * (0.5 + HALF_LN_2PI)) as f32;
     let entropy_value = entropy.as_vec()[0] as f64;
     let policy_value = policy_loss.as_vec()[0] as f64;
     let loss = policy_loss - entropy * entropy_coef as f32;

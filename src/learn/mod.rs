@@ -50,9 +50,8 @@ pub use trainer::{EpisodeStats, IterationMetrics};
 pub use transitions::{Transition, TransitionBuffer};
 
 /// Calls `f::<OBS, ACT, STATE>(args)` with the network dimensions of `task` under the SafePO
-/// observation (per-agent obs = state + one-hot id; the critic sees the state), and returns
-/// [`Error::Config`](crate::Error::Config) for a task whose agents' action sizes differ (the
-/// Humanoid's 9 and 8), which the one `ACT` of these networks cannot hold. Crate-internal: not
+/// observation (per-agent obs = state + one-hot id; the critic sees the state). Where agents
+/// differ in action size (the Humanoid's 9 and 8), `ACT` is the widest's. Crate-internal: not
 /// part of the public API, so not exported at the crate root.
 macro_rules! dispatch_task {
     ($task:expr, $f:ident ( $($arg:expr),* $(,)? )) => {
@@ -64,21 +63,12 @@ macro_rules! dispatch_task {
             $crate::env::TaskId::HalfCheetah6x1 => $f::<23, 1, 17>($($arg),*),
             $crate::env::TaskId::Hopper3x1 => $f::<14, 1, 11>($($arg),*),
             $crate::env::TaskId::Walker2d2x3 => $f::<19, 3, 17>($($arg),*),
-            $crate::env::TaskId::Humanoid9And8 => Err($crate::learn::unequal_action_sizes($task)),
+            // Agents of 9 and 8 actuators: both actors have 9 outputs, agent 1's last unused.
+            $crate::env::TaskId::Humanoid9And8 => $f::<378, 9, 376>($($arg),*),
         }
     };
 }
 pub(crate) use dispatch_task;
-
-/// Why a task whose agents drive different numbers of actuators cannot be trained or loaded:
-/// one actor type per run, of one action size.
-pub(crate) fn unequal_action_sizes(task: crate::env::TaskId) -> crate::Error {
-    let sizes: Vec<usize> = task.spec().agents.iter().map(|a| a.nodes.len()).collect();
-    crate::Error::Config(format!(
-        "{task}: its agents drive {sizes:?} actuators, and MAPPO here takes agents of one action \
-         size; the environment, its physics and the MuJoCo backend support the task"
-    ))
-}
 
 #[cfg(test)]
 mod unit_tests;

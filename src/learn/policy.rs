@@ -29,6 +29,9 @@ struct Policy<const O: usize, const A: usize> {
     /// The actors' mean networks on plain buffers (the same values as dfdx's forward, cheaper
     /// for one observation); `None` where the CPU lacks what makes them equal.
     plain: Option<Vec<PlainMlp>>,
+    /// Each agent's action size: the first outputs of its actor's `A` (fewer where agents
+    /// differ in size).
+    action_dims: Vec<usize>,
 }
 
 impl<const O: usize, const A: usize> Policy<O, A> {
@@ -57,7 +60,10 @@ impl<const O: usize, const A: usize> Policy<O, A> {
                     Some(nets) => nets[a].forward(&input),
                     None => mlp_forward(&self.dev, &self.w.actors[a].0, input),
                 };
-                Ok(out.iter().map(|&x| x as f64).collect())
+                Ok(out[..self.action_dims[a]]
+                    .iter()
+                    .map(|&x| x as f64)
+                    .collect())
             })
             .collect()
     }
@@ -102,7 +108,13 @@ fn load_typed<const O: usize, const A: usize, const S: usize>(
         .iter()
         .map(|actor| PlainMlp::from_mlp(&actor.0))
         .collect();
-    Ok(Box::new(Policy { dev, w, plain }))
+    let action_dims = w.task.spec().agents.iter().map(|a| a.nodes.len()).collect();
+    Ok(Box::new(Policy {
+        dev,
+        w,
+        plain,
+        action_dims,
+    }))
 }
 
 /// Loads `policy.safetensors` (or a checkpoint) from a file or a run directory.

@@ -322,8 +322,9 @@ pub fn train_predictor_from(
                 Robot::Swimmer => train_typed::<11, 9>(buffers, &angles, cfg, init, &mut send),
                 Robot::Ant => train_typed::<35, 29>(buffers, &angles, cfg, init, &mut send),
                 Robot::Hopper => train_typed::<15, 12>(buffers, &angles, cfg, init, &mut send),
-                // 376 state entries (generalized coordinates and body quantities) + 17 actions.
-                Robot::Humanoid => train_typed::<393, 376>(buffers, &angles, cfg, init, &mut send),
+                // In: 376 state entries (generalized coordinates and body quantities) + 17
+                // actions; out: the state and the cost velocity's two components.
+                Robot::Humanoid => train_typed::<393, 378>(buffers, &angles, cfg, init, &mut send),
             })
         });
         rx.iter().for_each(|e| progress(&e));

@@ -160,6 +160,9 @@ pub struct Trainer<const O: usize, const A: usize, const S: usize> {
     net_devices: Vec<Dev>,
     venv: VecEnv,
     n_agents: usize,
+    /// Each agent's action size: `A`, or fewer where agents differ (the widest sets `A`; the
+    /// others' actors carry unused outputs).
+    action_dims: Vec<usize>,
     pub actors: Vec<ActorNet<O, A>>,
     pub critic: ValueHead<S>,
     pub cost_critic: Option<ValueHead<S>>,
@@ -190,7 +193,8 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
         let venv = VecEnv::new(&env_config, cfg.n_envs)?;
         let env = &venv.envs()[0];
         let n_agents = env.n_agents();
-        if env.obs_dims().iter().any(|&d| d != O) || env.action_dims().iter().any(|&d| d != A) {
+        let action_dims = env.action_dims();
+        if env.obs_dims().iter().any(|&d| d != O) || action_dims.iter().max() != Some(&A) {
             return Err(Error::Config(format!(
                 "the trainer for obs {O} / action {A} does not fit {} (obs {:?}, actions {:?}); \
                  training supports the SafePO observation",
@@ -254,6 +258,7 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
             net_devices,
             venv,
             n_agents,
+            action_dims,
             actors,
             critic,
             cost_critic,

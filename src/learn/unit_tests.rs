@@ -102,6 +102,45 @@ fn log_probs(dev: &Dev, actor: &ActorNet<3, 2>, obs: &[f32], actions: &[f32]) ->
 }
 
 #[test]
+fn an_agent_narrower_than_its_actor_is_scored_on_its_own_outputs_only() {
+    // Agents of unequal sizes (the Humanoid's 9 and 8) share one actor width: an agent of one
+    // action on a two-output actor. Its log-probability and entropy are those of the first
+    // output's Gaussian, and the second output (its log σ, its mean's weights) takes no
+    // gradient, whatever values the unused action column holds.
+    let (dev, actor) = tiny_actor(2);
+    let obs = [0.1f32, -0.2, 0.3, 1.0, 0.5, -0.5];
+    let mean = mlp_forward(&dev, &actor.0, obs.to_vec());
+    let ls = log_std_values(StdParam::default(), &actor.1.as_vec());
+    let first: Vec<f32> = [0.2f32, -0.4].to_vec();
+    let lp: Vec<f32> = (0..2)
+        .map(|i| gaussian_log_prob(&[first[i] as f64], &[mean[2 * i] as f64], &ls[..1]) as f32)
+        .collect();
+    let adv = [1.0f32, -0.5];
+    let grads_with = |unused: f32| {
+        let actions = [first[0], unused, first[1], -unused];
+        let batch = ActorBatch {
+            obs: &obs,
+            actions: &actions,
+            old_log_prob: &lp,
+            advantages: &adv,
+        };
+        let (mut grads, s) = actor_loss(&dev, &actor, 1, &batch, StdParam::default(), 0.2, 0.01);
+        (read_grads(&actor, &mut grads), s)
+    };
+    let (g, s) = grads_with(0.3);
+    // Ratio 1 on the first output's density.
+    assert!(s.approx_kl.abs() < 1e-6 && s.clip_fraction == 0.0, "{s:?}");
+    assert!(close(s.entropy, ls[0] + 0.5 + HALF_LN_2PI, 1e-5), "{s:?}");
+    // The log σ parameters come last: the unused output's has no gradient, the used one's has.
+    let n = g.len();
+    assert_eq!(g[n - 1], 0.0);
+    assert_ne!(g[n - 2], 0.0);
+    let (g2, s2) = grads_with(-7.0);
+    assert_eq!(g, g2, "the unused action column changes nothing");
+    assert_eq!(s.policy_loss, s2.policy_loss);
+}
+
+#[test]
 fn ppo_loss_is_the_clipped_surrogate_and_its_gradients_vanish_where_clipped() {
     let (dev, actor) = tiny_actor(1);
     let obs = [
@@ -118,7 +157,7 @@ fn ppo_loss_is_the_clipped_surrogate_and_its_gradients_vanish_where_clipped() {
         old_log_prob: &lp,
         advantages: &adv,
     };
-    let (_, s) = actor_loss(&dev, &actor, &batch, StdParam::default(), 0.2, 0.0);
+    let (_, s) = actor_loss(&dev, &actor, 2, &batch, StdParam::default(), 0.2, 0.0);
     assert!(close(s.policy_loss, -0.25, 1e-5), "{}", s.policy_loss);
     let ls = log_std_values(StdParam::default(), &actor.1.as_vec());
     let h = ls.iter().sum::<f64>() + 2.0 * (0.5 + HALF_LN_2PI);
@@ -133,7 +172,7 @@ fn ppo_loss_is_the_clipped_surrogate_and_its_gradients_vanish_where_clipped() {
         old_log_prob: &old,
         advantages: &adv,
     };
-    let (_, s) = actor_loss(&dev, &actor, &batch, StdParam::default(), 0.2, 0.0);
+    let (_, s) = actor_loss(&dev, &actor, 2, &batch, StdParam::default(), 0.2, 0.0);
     let r = 0.5f64.exp();
     let want = -(1.2 * 1.0 + r * -2.0 + 1.2 * 0.5 + 1.2 * 1.5) / 4.0;
     assert!(
@@ -151,7 +190,7 @@ fn ppo_loss_is_the_clipped_surrogate_and_its_gradients_vanish_where_clipped() {
         old_log_prob: &old,
         advantages: &pos,
     };
-    let (mut grads, _) = actor_loss(&dev, &actor, &batch, StdParam::default(), 0.2, 0.0);
+    let (mut grads, _) = actor_loss(&dev, &actor, 2, &batch, StdParam::default(), 0.2, 0.0);
     let g = read_grads(&actor, &mut grads);
     assert_eq!(g.len(), param_count(&actor));
     assert!(g.iter().all(|x| *x == 0.0));
@@ -162,7 +201,7 @@ fn ppo_loss_is_the_clipped_surrogate_and_its_gradients_vanish_where_clipped() {
         old_log_prob: &lp,
         advantages: &pos,
     };
-    let (mut grads, _) = actor_loss(&dev, &actor, &batch, StdParam::default(), 0.2, 0.0);
+    let (mut grads, _) = actor_loss(&dev, &actor, 2, &batch, StdParam::default(), 0.2, 0.0);
     let g = read_grads(&actor, &mut grads);
     assert!(g.iter().any(|x| *x != 0.0));
 }
@@ -185,7 +224,7 @@ fn ppo_gradient_matches_finite_differences_of_the_std_parameter() {
             old_log_prob: &lp,
             advantages: &adv,
         };
-        let (_, s) = actor_loss(&dev, actor, &batch, StdParam::default(), 0.2, 0.01);
+        let (_, s) = actor_loss(&dev, actor, 2, &batch, StdParam::default(), 0.2, 0.01);
         s.policy_loss - 0.01 * s.entropy
     };
     let batch = ActorBatch {
@@ -194,7 +233,7 @@ fn ppo_gradient_matches_finite_differences_of_the_std_parameter() {
         old_log_prob: &lp,
         advantages: &adv,
     };
-    let (mut grads, _) = actor_loss(&dev, &actor, &batch, StdParam::default(), 0.2, 0.01);
+    let (mut grads, _) = actor_loss(&dev, &actor, 2, &batch, StdParam::default(), 0.2, 0.01);
     let g = read_grads(&actor, &mut grads);
     let n = g.len();
     let p0 = actor.1.as_vec();
@@ -353,7 +392,7 @@ fn the_plain_log_std_setting_is_exp_of_the_parameter() {
         old_log_prob: &[lp],
         advantages: &[1.0],
     };
-    let (_, s) = actor_loss(&dev, &actor, &batch, std, 0.2, 0.0);
+    let (_, s) = actor_loss(&dev, &actor, 2, &batch, std, 0.2, 0.0);
     assert!(close(s.entropy, -1.0 + 2.0 * (0.5 + HALF_LN_2PI), 1e-5));
     assert!(
         s.approx_kl.abs() < 1e-5,

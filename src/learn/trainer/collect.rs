@@ -102,6 +102,8 @@ impl<const S: usize> RowCritic<'_, S> {
 struct RolloutNets<'a, const O: usize, const A: usize, const S: usize> {
     actors: Vec<RowNet<'a, O, A>>,
     log_stds: Vec<Vec<f64>>,
+    /// Each agent's action size: its first outputs of the actor's `A`.
+    action_dims: &'a [usize],
     critic: RowCritic<'a, S>,
     cost_critic: Option<RowCritic<'a, S>>,
     obs_norm: &'a [RunningMeanStd],
@@ -164,7 +166,8 @@ impl<const O: usize, const A: usize, const S: usize> RolloutNets<'_, O, A, S> {
             log_probs: Vec::with_capacity(obs.len()),
             means: Vec::with_capacity(obs.len()),
         };
-        for ((actor, log_std), o) in self.actors.iter().zip(&self.log_stds).zip(obs) {
+        let agents = self.actors.iter().zip(&self.log_stds).zip(obs);
+        for (((actor, log_std), o), &d) in agents.zip(self.action_dims) {
             let mean = actor.forward(dev, o);
             let m: Vec<f64> = mean.iter().map(|&x| x as f64).collect();
             let s: Vec<f64> = m
@@ -177,8 +180,9 @@ impl<const O: usize, const A: usize, const S: usize> RolloutNets<'_, O, A, S> {
                     (m + ls.exp() * eps) as f32 as f64
                 })
                 .collect();
+            // Every output is drawn (the stream stays the same); the agent's own are its action.
             draw.log_probs
-                .push(gaussian_log_prob(&s, &m, log_std) as f32);
+                .push(gaussian_log_prob(&s[..d], &m[..d], &log_std[..d]) as f32);
             draw.actions.push(std::array::from_fn(|i| s[i] as f32));
             draw.means.push(mean);
         }
@@ -190,10 +194,11 @@ impl<const O: usize, const A: usize, const S: usize> RolloutNets<'_, O, A, S> {
     /// log-probability the sampling policy's density there.
     fn credit_applied(&self, draw: &mut Draw<A>, applied: &[Vec<f64>]) {
         for (a, applied) in applied.iter().enumerate() {
-            let m: Vec<f64> = draw.means[a].iter().map(|&x| x as f64).collect();
+            let d = applied.len();
+            let m: Vec<f64> = draw.means[a][..d].iter().map(|&x| x as f64).collect();
             let x: Vec<f64> = applied.iter().map(|&x| x as f32 as f64).collect();
-            draw.log_probs[a] = gaussian_log_prob(&x, &m, &self.log_stds[a]) as f32;
-            draw.actions[a] = std::array::from_fn(|i| x[i] as f32);
+            draw.log_probs[a] = gaussian_log_prob(&x, &m, &self.log_stds[a][..d]) as f32;
+            draw.actions[a][..d].copy_from_slice(&x.iter().map(|&v| v as f32).collect::<Vec<_>>());
         }
     }
 
@@ -212,7 +217,15 @@ impl<const O: usize, const A: usize, const S: usize> RolloutNets<'_, O, A, S> {
         let d = filter.decide(state, &proposed.concat())?;
         log.filter += clock.elapsed().as_secs_f64();
         log.decisions.push((d.intervention, d.predicted_unsafe));
-        let applied: Vec<Vec<f64>> = d.applied.chunks(A).map(<[f64]>::to_vec).collect();
+        let mut at = 0;
+        let applied: Vec<Vec<f64>> = self
+            .action_dims
+            .iter()
+            .map(|&n| {
+                at += n;
+                d.applied[at - n..at].to_vec()
+            })
+            .collect();
         let Some(shield) = self.cfg.shield.as_ref() else {
             return Ok((applied, 0.0));
         };
@@ -262,7 +275,8 @@ impl<const O: usize, const A: usize, const S: usize> RolloutNets<'_, O, A, S> {
             let proposed: Vec<Vec<f64>> = draw
                 .actions
                 .iter()
-                .map(|a| a.iter().map(|&x| x as f64).collect())
+                .zip(self.action_dims)
+                .map(|(a, &d)| a[..d].iter().map(|&x| x as f64).collect())
                 .collect();
             let (applied, penalty) = match filter.as_deref_mut() {
                 None => (proposed, 0.0),
@@ -356,6 +370,7 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
                 .iter()
                 .map(|a| log_std_values(self.cfg.std, &a.1.as_vec()))
                 .collect(),
+            action_dims: &self.action_dims,
             critic: RowCritic {
                 net: RowNet::new(&self.critic.net),
                 norm: vn.then_some(&self.critic.state.norm),

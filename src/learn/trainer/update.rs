@@ -37,6 +37,8 @@ pub(super) struct UpdateSums {
 struct ActorChain<'a, const O: usize, const A: usize> {
     agent: usize,
     actor: &'a mut ActorNet<O, A>,
+    /// The agent's own action size (≤ A).
+    action_dim: usize,
     adam: &'a mut Adam,
     rollout: &'a RolloutBuffer,
     advantages: &'a [f32],
@@ -71,6 +73,7 @@ impl<const O: usize, const A: usize> StepChain for ActorChain<'_, O, A> {
         let (mut grads, stats) = actor_loss(
             self.dev,
             self.actor,
+            self.action_dim,
             &batch,
             std,
             cfg.clip,
@@ -136,6 +139,7 @@ impl<const O: usize, const A: usize, const S: usize> Trainer<O, A, S> {
             .map(|(agent, (actor, adam))| ActorChain {
                 agent,
                 actor,
+                action_dim: self.action_dims[agent],
                 adam,
                 rollout: r,
                 advantages: &targets.advantages,
