@@ -82,6 +82,9 @@ def compare(task, states, rng, dump=None):
     row["same_partition_sizes"] = [len(p) for p in row["partitions_ours"]] == [
         len(p) for p in row["partitions_mamujoco"]]
     obs_err, unit_err, qpos_err, qvel_err, qvel_scale = [], [], [], [], []
+    generalized = [np.array([t[0] in "qv" and t[1:].isdigit() for t in tags])
+                   for tags in desc["local_obs_tags"]]
+    row["local_obs_compared"] = "qpos and qvel entries" if not all(g.all() for g in generalized) else "all"
     for s in range(states):
         mj.reset(seed=s)
         # State s is reached after 10·s random steps of MaMuJoCo's own (s = 0: a reset state),
@@ -93,16 +96,20 @@ def compare(task, states, rng, dump=None):
         our_obs = ours.set_state(qpos, qvel)
         mj_obs = {a: mj._get_obs_agent(i) for i, a in enumerate(mj.possible_agents)}
         if all(our_obs[a].shape == mj_obs[a].shape for a in mj.possible_agents):
-            obs_err.append(max(float(np.max(np.abs(our_obs[a] - mj_obs[a]))) for a in mj.possible_agents))
-        if name == "Ant":
+            # The body quantities (the Humanoid's) are what each env's last step left, not a
+            # function of the state set: the generalized coordinates are compared.
+            obs_err.append(max(float(np.max(np.abs(our_obs[a] - mj_obs[a])[generalized[i]]))
+                               for i, a in enumerate(mj.possible_agents)))
+        if name in ("Ant", "Humanoid"):
             # MuJoCo's reset noise leaves the free joint's quaternion (qpos[3:7]) unnormalised
             # and reports it as drawn; ours holds a unit quaternion. With it normalised in both:
             qn = qpos.copy()
             qn[3:7] /= np.linalg.norm(qn[3:7])
             u.set_state(qn, qvel)
             our_obs = ours.set_state(qn, qvel)
-            unit_err.append(max(float(np.max(np.abs(our_obs[a] - mj._get_obs_agent(i))))
-                                for i, a in enumerate(mj.possible_agents)))
+            if all(our_obs[a].shape == mj_obs[a].shape for a in mj.possible_agents):
+                unit_err.append(max(float(np.max(np.abs(our_obs[a] - mj._get_obs_agent(i))[generalized[i]]))
+                                    for i, a in enumerate(mj.possible_agents)))
             u.set_state(qpos, qvel)
             ours.set_state(qpos, qvel)
         # One step with the same joint action, each env mapping it to its agents.

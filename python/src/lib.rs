@@ -161,6 +161,15 @@ fn describe<'py>(py: Python<'py>, env: &MultiAgentEnv) -> PyResult<Bound<'py, Py
         })
         .collect();
     d.set_item("agent_actuators", actuators)?;
+    // What each entry of an agent's local (MaMuJoCo) observation and of the state is, in the
+    // reference data's notation: `q3` = qpos[3], `v2` = qvel[2], `cinert4.7` = cinert[4][7],
+    // `cvel…`, `cfrc_ext…`, `a5` = qfrc_actuator[5].
+    let tags = |coords: &[deepsafempc::env::Coord]| -> Vec<String> {
+        coords.iter().map(|c| c.tag()).collect()
+    };
+    let local: Vec<Vec<String>> = env.layout().local_obs.iter().map(|o| tags(o)).collect();
+    d.set_item("local_obs_tags", local)?;
+    d.set_item("state_tags", tags(&env.layout().state))?;
     d.set_item("task", env.spec().id.to_string())?;
     d.set_item("agents", agents)?;
     d.set_item("obs_dims", env.obs_dims())?;
