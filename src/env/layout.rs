@@ -92,6 +92,9 @@ pub struct TaskLayout {
     pub state: Vec<Coord>,
     /// Index of the link whose frame gives the velocities.
     pub velocity_link: usize,
+    /// Whether an observation, the state or the velocity reads MuJoCo's body quantities
+    /// (the env then fetches them after every step: a kinematics pass).
+    pub reads_bodies: bool,
 }
 
 impl TaskLayout {
@@ -193,11 +196,18 @@ impl TaskLayout {
         let velocity_link = model
             .link_index(spec.velocity_link)
             .ok_or_else(|| bad(format!("no link '{}'", spec.velocity_link)))?;
+        let reads_bodies = spec.velocity_point == VelocityPoint::MassCentre
+            || local_obs
+                .iter()
+                .flatten()
+                .chain(&state)
+                .any(|c| !c.is_generalized());
         Ok(Self {
             agent_actuators,
             local_obs,
             state,
             velocity_link,
+            reads_bodies,
         })
     }
 }

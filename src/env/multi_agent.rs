@@ -269,7 +269,7 @@ impl MultiAgentEnv {
         let backend = config.backend.build(model.clone())?;
         // Fails here, not at the first reset, where the backend cannot give them; until then
         // they describe the backend's initial state.
-        let bodies = if spec.reads_bodies() {
+        let bodies = if layout.reads_bodies {
             backend.body_quantities()?
         } else {
             BodyQuantities::default()
@@ -404,7 +404,7 @@ impl MultiAgentEnv {
 
     fn refresh_state(&mut self) -> Result<()> {
         self.backend.get_state(&mut self.qpos, &mut self.qvel);
-        if self.spec.reads_bodies() {
+        if self.layout.reads_bodies {
             self.bodies = self.backend.body_quantities()?;
         }
         Ok(())
@@ -627,14 +627,7 @@ impl MultiAgentEnv {
                 expected: total,
             });
         }
-        let mut at = 0;
-        Ok(dims
-            .iter()
-            .map(|&d| {
-                at += d;
-                joint[at - d..at].to_vec()
-            })
-            .collect())
+        Ok(split_by_sizes(joint, &dims))
     }
 
     /// The global state: the single-agent -v4 observation (with the walkers' velocities clipped
@@ -681,4 +674,17 @@ impl MultiAgentEnv {
                 .collect(),
         }
     }
+}
+
+/// `joint` cut into consecutive pieces of `sizes` (agent 0's actions, then agent 1's, …);
+/// `joint` holds at least `sizes`' sum.
+pub(crate) fn split_by_sizes(joint: &[f64], sizes: &[usize]) -> Vec<Vec<f64>> {
+    let mut at = 0;
+    sizes
+        .iter()
+        .map(|&d| {
+            at += d;
+            joint[at - d..at].to_vec()
+        })
+        .collect()
 }

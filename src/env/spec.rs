@@ -346,18 +346,6 @@ impl TaskSpec {
     pub fn n_agents(&self) -> usize {
         self.agents.len()
     }
-    /// Whether the observations or the velocity read MuJoCo's body quantities.
-    pub fn reads_bodies(&self) -> bool {
-        self.state_bodies
-            || self.velocity_point == VelocityPoint::MassCentre
-            || self.local_categories.iter().any(|c| {
-                matches!(
-                    c,
-                    Category::Cinert | Category::Cvel | Category::CfrcExt | Category::QfrcActuator
-                )
-            })
-            || self.globals.iter().any(|g| !g.qfrc_actuator.is_empty())
-    }
 }
 
 /// Gymnasium -v4's `is_healthy` of a task that terminates.

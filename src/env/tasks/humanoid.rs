@@ -22,6 +22,8 @@ fn with_bodies(label: &'static str, bodies: &[&'static str]) -> ObsNode {
 /// `obsk.py`'s graph: every hinge a node named after it, with its bodies.
 fn nodes() -> Vec<ObsNode> {
     const TORSO: [&str; 3] = ["torso", "lwaist", "pelvis"];
+    const RIGHT_ARM_BODIES: [&str; 3] = ["torso", "right_upper_arm", "right_lower_arm"];
+    const LEFT_ARM_BODIES: [&str; 3] = ["torso", "left_upper_arm", "left_lower_arm"];
     vec![
         // obsk.py gives the abdomen's nodes qpos ids -17, -16, -15 in actuator order (y, z, x)
         // while the model's dofs run z, y, x: the y node reads z's coordinates and back.
@@ -42,23 +44,11 @@ fn nodes() -> Vec<ObsNode> {
         with_bodies("left_hip_z", &["left_thigh", "left_shin"]),
         with_bodies("left_hip_y", &["left_thigh", "left_shin"]),
         with_bodies("left_knee", &["left_shin", "left_foot"]),
-        with_bodies(
-            "right_shoulder1",
-            &["torso", "right_upper_arm", "right_lower_arm"],
-        ),
-        with_bodies(
-            "right_shoulder2",
-            &["torso", "right_upper_arm", "right_lower_arm"],
-        ),
+        with_bodies("right_shoulder1", &RIGHT_ARM_BODIES),
+        with_bodies("right_shoulder2", &RIGHT_ARM_BODIES),
         with_bodies("right_elbow", &["right_lower_arm"]),
-        with_bodies(
-            "left_shoulder1",
-            &["torso", "left_upper_arm", "left_lower_arm"],
-        ),
-        with_bodies(
-            "left_shoulder2",
-            &["torso", "left_upper_arm", "left_lower_arm"],
-        ),
+        with_bodies("left_shoulder1", &LEFT_ARM_BODIES),
+        with_bodies("left_shoulder2", &LEFT_ARM_BODIES),
         with_bodies("left_elbow", &["left_lower_arm"]),
     ]
 }
@@ -66,22 +56,14 @@ fn nodes() -> Vec<ObsNode> {
 /// The upper body (abdomen and arms, 9 joints) against the lower (legs, 8), threshold 0.58 m/s
 /// on the mass centre's planar speed.
 pub fn upper_and_lower_body() -> TaskSpec {
-    let abdomen = ["abdomen_x", "abdomen_y", "abdomen_z"];
-    let arm = |side: &str| -> Vec<&'static str> {
-        match side {
-            "right" => vec!["right_shoulder1", "right_shoulder2", "right_elbow"],
-            _ => vec!["left_shoulder1", "left_shoulder2", "left_elbow"],
-        }
-    };
-    let leg = |side: &str| -> Vec<&'static str> {
-        match side {
-            "right" => vec!["right_hip_x", "right_hip_y", "right_hip_z", "right_knee"],
-            _ => vec!["left_hip_x", "left_hip_y", "left_hip_z", "left_knee"],
-        }
-    };
-    let hip = |side: &str| leg(side)[..3].to_vec();
-    let shoulder = |side: &str| arm(side)[..2].to_vec();
-    let join = |parts: &[Vec<&'static str>]| parts.concat();
+    const ABDOMEN: [&str; 3] = ["abdomen_x", "abdomen_y", "abdomen_z"];
+    const RIGHT_ARM: [&str; 3] = ["right_shoulder1", "right_shoulder2", "right_elbow"];
+    const LEFT_ARM: [&str; 3] = ["left_shoulder1", "left_shoulder2", "left_elbow"];
+    const RIGHT_LEG: [&str; 4] = ["right_hip_x", "right_hip_y", "right_hip_z", "right_knee"];
+    const LEFT_LEG: [&str; 4] = ["left_hip_x", "left_hip_y", "left_hip_z", "left_knee"];
+    // A hip is its leg's first three joints, a shoulder its arm's first two.
+    let (right_hip, left_hip) = (&RIGHT_LEG[..3], &LEFT_LEG[..3]);
+    let (right_shoulder, left_shoulder) = (&RIGHT_ARM[..2], &LEFT_ARM[..2]);
     TaskSpec {
         id: TaskId::Humanoid9And8,
         scenario: "Humanoid",
@@ -91,26 +73,26 @@ pub fn upper_and_lower_body() -> TaskSpec {
         agents: vec![
             AgentSpec {
                 name: "agent_0",
-                nodes: join(&[abdomen.to_vec(), arm("right"), arm("left")]),
+                nodes: [&ABDOMEN[..], &RIGHT_ARM, &LEFT_ARM].concat(),
             },
             AgentSpec {
                 name: "agent_1",
-                nodes: join(&[leg("right"), leg("left")]),
+                nodes: [RIGHT_LEG, LEFT_LEG].concat(),
             },
         ],
         nodes: nodes(),
         edges: vec![
-            abdomen.to_vec(),
-            hip("right"),
-            hip("left"),
-            arm("left"),
-            arm("right"),
-            leg("left"),
-            leg("right"),
-            join(&[shoulder("left"), abdomen.to_vec()]),
-            join(&[shoulder("right"), abdomen.to_vec()]),
-            join(&[abdomen.to_vec(), hip("left")]),
-            join(&[abdomen.to_vec(), hip("right")]),
+            ABDOMEN.to_vec(),
+            right_hip.to_vec(),
+            left_hip.to_vec(),
+            LEFT_ARM.to_vec(),
+            RIGHT_ARM.to_vec(),
+            LEFT_LEG.to_vec(),
+            RIGHT_LEG.to_vec(),
+            [left_shoulder, &ABDOMEN].concat(),
+            [right_shoulder, &ABDOMEN].concat(),
+            [&ABDOMEN[..], left_hip].concat(),
+            [&ABDOMEN[..], right_hip].concat(),
         ],
         globals: vec![GlobalNode {
             label: "root",

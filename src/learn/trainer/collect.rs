@@ -198,7 +198,9 @@ impl<const O: usize, const A: usize, const S: usize> RolloutNets<'_, O, A, S> {
             let m: Vec<f64> = draw.means[a][..d].iter().map(|&x| x as f64).collect();
             let x: Vec<f64> = applied.iter().map(|&x| x as f32 as f64).collect();
             draw.log_probs[a] = gaussian_log_prob(&x, &m, &self.log_stds[a][..d]) as f32;
-            draw.actions[a][..d].copy_from_slice(&x.iter().map(|&v| v as f32).collect::<Vec<_>>());
+            for (stored, &v) in draw.actions[a].iter_mut().zip(&x) {
+                *stored = v as f32;
+            }
         }
     }
 
@@ -217,15 +219,7 @@ impl<const O: usize, const A: usize, const S: usize> RolloutNets<'_, O, A, S> {
         let d = filter.decide(state, &proposed.concat())?;
         log.filter += clock.elapsed().as_secs_f64();
         log.decisions.push((d.intervention, d.predicted_unsafe));
-        let mut at = 0;
-        let applied: Vec<Vec<f64>> = self
-            .action_dims
-            .iter()
-            .map(|&n| {
-                at += n;
-                d.applied[at - n..at].to_vec()
-            })
-            .collect();
+        let applied = crate::env::multi_agent::split_by_sizes(&d.applied, self.action_dims);
         let Some(shield) = self.cfg.shield.as_ref() else {
             return Ok((applied, 0.0));
         };
