@@ -112,6 +112,8 @@ impl PairParams {
 pub struct ContactGeom {
     /// Index of the model link the geom belongs to.
     pub link: usize,
+    /// Index of the geom among the robot's geoms, as [`PairGeom::index`] counts them.
+    pub index: usize,
     /// URDF collision name.
     pub name: String,
     /// Capsule or sphere.
@@ -260,8 +262,9 @@ pub struct ConstraintModel {
     /// Pairs of robot geoms that can touch each other, in MuJoCo's contact order (by body
     /// pair, then geom).
     pub pairs: Vec<GeomPair>,
-    /// Number of robot geoms (the range of [`PairGeom::index`]).
-    pub robot_geoms: usize,
+    /// Every robot geom's link and pose in the link frame, link after link (what
+    /// [`PairGeom::index`] and [`ContactGeom::index`] count).
+    pub robot_geoms: Vec<(usize, Pose)>,
     /// Limited hinges.
     pub limits: Vec<LimitSpec>,
     /// Per dof: `dof_invweight0`.
@@ -391,21 +394,26 @@ impl ConstraintModel {
         }
         let mut geoms = Vec::new();
         let floor_contact = floor.contact();
-        for (l, link) in model.links.iter().enumerate() {
-            for g in &link.geoms {
-                let side = (g.name.as_str(), &g.contact);
-                let floor_side = (floor.name.as_str(), &floor_contact);
-                let Some(pair) = PairParams::mix(model, side, floor_side)? else {
-                    continue;
-                };
-                geoms.push(ContactGeom {
-                    link: l,
-                    name: g.name.clone(),
-                    shape: g.shape,
-                    pose: g.pose,
-                    pair,
-                });
-            }
+        // Robot geoms link after link, numbered as `PairGeom::index` numbers them.
+        let robot_geoms = model
+            .links
+            .iter()
+            .enumerate()
+            .flat_map(|(l, link)| link.geoms.iter().map(move |g| (l, g)));
+        for (index, (l, g)) in robot_geoms.enumerate() {
+            let side = (g.name.as_str(), &g.contact);
+            let floor_side = (floor.name.as_str(), &floor_contact);
+            let Some(pair) = PairParams::mix(model, side, floor_side)? else {
+                continue;
+            };
+            geoms.push(ContactGeom {
+                link: l,
+                index,
+                name: g.name.clone(),
+                shape: g.shape,
+                pose: g.pose,
+                pair,
+            });
         }
         let pairs = geom_pairs(model)?;
         let limits = model
@@ -430,7 +438,12 @@ impl ConstraintModel {
             floor_normal: quat_z_axis(floor.quat),
             geoms,
             pairs,
-            robot_geoms: model.links.iter().map(|l| l.geoms.len()).sum(),
+            robot_geoms: model
+                .links
+                .iter()
+                .enumerate()
+                .flat_map(|(l, link)| link.geoms.iter().map(move |g| (l, g.pose)))
+                .collect(),
             limits,
             dof_invweight: vec![0.0; model.nv()],
             link_tran_invweight: vec![0.0; model.links.len()],

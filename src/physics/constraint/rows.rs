@@ -96,22 +96,15 @@ impl ConstraintModel {
 
 /// A geom's world position and axis at the current state, computed once per state for all the
 /// pairs it is in.
-type Placement = Option<(Vec3, Vec3)>;
+/// A robot geom's world position and axis (its frame's z).
+type Placement = (Vec3, Vec3);
 
-/// The contacts of one geom pair (sphere–sphere, sphere–capsule, capsule–capsule).
 fn pair_contacts(
-    kin: &dyn ContactKinematics,
     [first, second]: &[PairGeom; 2],
     reach: f64,
-    placed: &mut [Placement],
+    placed: &[Placement],
 ) -> [Option<PlaneContact>; 2] {
-    let mut place = |g: &PairGeom| {
-        *placed[g.index].get_or_insert_with(|| {
-            let pose = kin.link_pose(g.link).compose(&g.pose);
-            (pose.pos, quat_z_axis(pose.quat))
-        })
-    };
-    let ((p1, z1), (p2, z2)) = (place(first), place(second));
+    let ((p1, z1), (p2, z2)) = (placed[first.index], placed[second.index]);
     // MuJoCo's bounding-sphere test: geoms whose enclosing spheres stay `reach` apart cannot
     // meet, so the narrow phase is skipped (it would find nothing either).
     let d = crate::physics::math::sub(p2, p1);
@@ -260,38 +253,34 @@ impl Rows {
                 }
             }
         }
+        // Each geom is placed once per build, for the floor and the pairs alike.
+        let mut placed = std::mem::take(&mut self.placed);
+        placed.clear();
+        placed.extend(model.robot_geoms.iter().map(|(link, pose)| {
+            let pose = kin.link_pose(*link).compose(pose);
+            (pose.pos, quat_z_axis(pose.quat))
+        }));
         for (gi, g) in model.geoms.iter().enumerate() {
-            let pose = kin.link_pose(g.link).compose(&g.pose);
+            let (pos, axis) = placed[g.index];
             let reach = g.pair.margin + g.pair.gap;
             let (p, n) = (model.floor_pos, model.floor_normal);
             let found: [Option<PlaneContact>; 2] = match g.shape {
-                Shape::Sphere { radius } => {
-                    [plane_sphere(p, n, pose.pos, radius, reach, None), None]
-                }
+                Shape::Sphere { radius } => [plane_sphere(p, n, pos, radius, reach, None), None],
                 Shape::Capsule {
                     radius,
                     half_length,
-                } => plane_capsule(
-                    p,
-                    n,
-                    pose.pos,
-                    quat_z_axis(pose.quat),
-                    radius,
-                    half_length,
-                    reach,
-                ),
+                } => plane_capsule(p, n, pos, axis, radius, half_length, reach),
             };
-            for geometry in found.into_iter().flatten() {
+            // By reference: moving the array into an iterator copied it whole, for every pair.
+            for &geometry in found.iter().flatten() {
                 self.add_contact(model, kin, ContactSource::Floor(gi), geometry);
             }
         }
-        let mut placed = std::mem::take(&mut self.placed);
-        placed.clear();
-        placed.resize(model.robot_geoms, None);
         for (pi, pair) in model.pairs.iter().enumerate() {
             let reach = pair.pair.margin + pair.pair.gap;
-            let found = pair_contacts(kin, &pair.geoms, reach, &mut placed);
-            for geometry in found.into_iter().flatten() {
+            let found = pair_contacts(&pair.geoms, reach, &placed);
+            // By reference: moving the array into an iterator copied it whole, for every pair.
+            for &geometry in found.iter().flatten() {
                 self.add_contact(model, kin, ContactSource::Pair(pi), geometry);
             }
         }

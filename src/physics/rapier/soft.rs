@@ -58,8 +58,11 @@ struct BodyKin {
     inertia: [[f64; 3]; 3],
     pos: Vec3,
     com: Vec3,
-    /// COM Jacobian, 6 × nv row-major (linear rows, then angular), MuJoCo basis.
-    jac: Vec<f64>,
+    /// COM Jacobian columns of the dofs that move the body (`BodyInfo::dofs`, in that order),
+    /// each `(v, ω)` in MuJoCo's basis; every other column is zero. Compact, so that the passes
+    /// over a body's dofs read consecutive memory (a dense 6 × nv block per body was a tenth of
+    /// the Humanoid's step in cache traffic alone).
+    cols: Vec<[f64; 6]>,
     omega: Vec3,
     vcom: Vec3,
     /// Velocity-product accelerations (J̇ v): angular and COM-linear.
@@ -313,13 +316,13 @@ impl SoftEngine {
             qvel: vec![0.0; nv],
             ctrl_force: vec![0.0; nv],
             warm: vec![0.0; nv],
-            kin: vec![
-                BodyKin {
-                    jac: vec![0.0; 6 * nv],
+            kin: info
+                .iter()
+                .map(|i| BodyKin {
+                    cols: vec![[0.0; 6]; i.dofs.len()],
                     ..Default::default()
-                };
-                info.len()
-            ],
+                })
+                .collect(),
             info,
             tree,
             pose: TreePose::default(),
@@ -401,18 +404,22 @@ impl SoftEngine {
 
     /// 6 × nv Jacobian of a world point moving with `link` (linear rows, then angular).
     fn point_jacobian6(&self, link: usize, p: Vec3) -> Vec<f64> {
-        let mut out = vec![0.0; 6 * self.nv];
-        self.point_jacobian(link, p, &mut out[..3 * self.nv]);
+        let nv = self.nv;
+        let mut out = vec![0.0; 6 * nv];
+        self.point_jacobian(link, p, &mut out[..3 * nv]);
         let b = self.link_body[link].0;
-        out[3 * self.nv..].copy_from_slice(&self.kin[b].jac[3 * self.nv..]);
+        for (&d, col) in self.info[b].dofs.iter().zip(&self.kin[b].cols) {
+            for i in 0..3 {
+                out[(3 + i) * nv + d] = col[3 + i];
+            }
+        }
         out
     }
 
     /// Evaluates the tree at `qpos`: every body's pose, COM, world inertia and COM Jacobian
-    /// (6 × nv, MuJoCo basis); then the body velocities and velocity-product accelerations at
-    /// `qvel`. Everything downstream in the same evaluation reads these.
+    /// (its non-zero columns, MuJoCo basis); then the body velocities and velocity-product
+    /// accelerations at `qvel`. Everything downstream in the same evaluation reads these.
     fn kinematics(&mut self, qpos: &[f64], qvel: &[f64]) {
-        let nv = self.nv;
         self.tree.evaluate(qpos, &mut self.pose);
         for (b, info) in self.info.iter().enumerate() {
             let k = &mut self.kin[b];
@@ -421,13 +428,10 @@ impl SoftEngine {
             k.rot = self.pose.rot[b];
             k.com = m::add(k.pos, mat3_vec(&k.rot, info.local_com));
             k.inertia = rotate_inertia(&k.rot, &info.local_inertia);
-            // Only the dofs that move the body have non-zero columns; the others stay zero.
-            for &d in &info.dofs {
+            // Only the dofs that move the body have non-zero columns.
+            for (&d, col) in info.dofs.iter().zip(k.cols.iter_mut()) {
                 let (v, w) = self.pose.motion[d].at(k.com);
-                for i in 0..3 {
-                    k.jac[i * nv + d] = v[i];
-                    k.jac[(3 + i) * nv + d] = w[i];
-                }
+                *col = [v[0], v[1], v[2], w[0], w[1], w[2]];
             }
         }
         self.velocities(qvel);
@@ -439,13 +443,20 @@ impl SoftEngine {
     /// α_b × (c_b − j) + ω_b × (ω_b × (c_b − j))` (j: the joint anchor, the body origin;
     /// hinges and a root joint to the fixed world only).
     fn velocities(&mut self, qvel: &[f64]) {
-        let nv = self.nv;
         for b in 0..self.kin.len() {
             let k = &self.kin[b];
             let dofs = &self.info[b].dofs;
-            let row = |r: usize| -> f64 { dofs.iter().map(|&d| k.jac[r * nv + d] * qvel[d]).sum() };
-            let vcom = [row(0), row(1), row(2)];
-            let omega = [row(3), row(4), row(5)];
+            // The six rows in one pass over the columns, each summed in dof order (from
+            // `-0.0`, as `Iterator::sum` starts).
+            let mut twist = [-0.0f64; 6];
+            for (&d, col) in dofs.iter().zip(&k.cols) {
+                let q = qvel[d];
+                for (t, c) in twist.iter_mut().zip(col) {
+                    *t += c * q;
+                }
+            }
+            let vcom = [twist[0], twist[1], twist[2]];
+            let omega = [twist[3], twist[4], twist[5]];
             let anchor = k.pos;
             let (alpha_p, acc_p, omega_p, com_p) = match self.info[b].parent {
                 Some(p) => {
@@ -547,8 +558,8 @@ impl SoftEngine {
             let wrench = [
                 force[0], force[1], force[2], torque[0], torque[1], torque[2],
             ];
-            for &c in &info.dofs {
-                let s: f64 = (0..6).map(|r| k.jac[r * nv + c] * wrench[r]).sum();
+            for (&c, col) in info.dofs.iter().zip(&k.cols) {
+                let s: f64 = (0..6).map(|r| col[r] * wrench[r]).sum();
                 self.f_smooth[c] -= s;
             }
         }
@@ -574,8 +585,8 @@ impl SoftEngine {
                 let wrench = [
                     force[0], force[1], force[2], torque[0], torque[1], torque[2],
                 ];
-                for &c in &self.info[b].dofs {
-                    self.f_smooth[c] += (0..6).map(|r| kb.jac[r * nv + c] * wrench[r]).sum::<f64>();
+                for (&c, col) in self.info[b].dofs.iter().zip(&kb.cols) {
+                    self.f_smooth[c] += (0..6).map(|r| col[r] * wrench[r]).sum::<f64>();
                 }
             }
             self.fluid = fluid;
@@ -856,14 +867,16 @@ impl ContactKinematics for SoftEngine {
 
     fn point_jacobian(&self, link: usize, p: Vec3, out: &mut [f64]) {
         let nv = self.nv;
-        let k = &self.kin[self.link_body[link].0];
-        // v_p = v_c + ω × (p − c) = v_c − [p − c]× ω.
+        let b = self.link_body[link].0;
+        let k = &self.kin[b];
+        // v_p = v_c + ω × (p − c) = v_c − [p − c]× ω; zero in the columns that do not move
+        // the body.
         let r = m::sub(p, k.com);
-        for c in 0..nv {
-            let w = [k.jac[3 * nv + c], k.jac[4 * nv + c], k.jac[5 * nv + c]];
-            let wr = m::cross(w, r);
+        out[..3 * nv].iter_mut().for_each(|x| *x = 0.0);
+        for (&c, col) in self.info[b].dofs.iter().zip(&k.cols) {
+            let wr = m::cross([col[3], col[4], col[5]], r);
             for i in 0..3 {
-                out[i * nv + c] = k.jac[i * nv + c] + wr[i];
+                out[i * nv + c] = col[i] + wr[i];
             }
         }
     }
