@@ -18,6 +18,8 @@ NAME picks its renderer:
                            (the kinematics rewrite; bench-step: bench-{before,after}.json)
     speed-{before-after,bench-train}-rollout   the same under docs/results/speed/rollout
                            (the per-env rollout and the predictor's fast tanh)
+    speed-{before-after,bench-step}-layout   the same under docs/results/speed/layout
+                           (compact body Jacobians and one placement per geom)
     warm-refits            docs/results/speed/warm-refits.json  (tools/warm_refits.py)
     speed-mpc-before-after docs/results/speed/mpc/<task>-{before,after}-<i>.json (bench-mpc --task T
                            --horizons 10 --train-rows 0 --json, the two builds in turn, i = 1…5)
@@ -601,6 +603,8 @@ RENDERERS = {"shielded-table": shielded_table.table, "shield-on-mamujoco": shiel
              "speed-bench-step-physics": lambda: speed_bench_step("speed/physics"),
              "speed-before-after-rollout": lambda: speed_before_after("speed/rollout"),
              "speed-bench-train-rollout": lambda: speed_bench_train("speed/rollout"),
+             "speed-before-after-layout": lambda: speed_before_after("speed/layout"),
+             "speed-bench-step-layout": lambda: speed_bench_step("speed/layout"),
              "sweep-headline": sweep_headline,
              "lag-tuning": lambda: report_table.table(
                  os.path.join(ROOT, "docs", "src", "results", "lag-tuning", "report.json")),
