@@ -166,7 +166,7 @@ python-shield-on-mamujoco: python ## the shipped shielded policies and their Shi
 results:       ## re-measure the JSON the generated tables render, then render them (about 50 min on 2 cores: fidelity with ensembles ~3, benches ~5, MPC and predictor tables ~15, mujoco-results ~15, Python ~5)
 	cargo run --release -- tasks --json > docs/results/tasks.json
 	cargo run --release -- fidelity --ensemble --json > docs/results/fidelity.json
-	cargo run --release -- bench --repeat 3 --json > docs/results/bench.json
+	cargo run --release -- bench --repeat 5 --json > docs/results/bench.json
 	cargo run --release -- bench-mpc --train-rows 0 --json > docs/results/bench-mpc.json
 	cargo run --release -- bench-mpc --task halfcheetah-2x3 --horizons 1 --json > docs/results/bench-predictor-fit.json
 	cargo run --release -- bench-train --iterations 3 --json > docs/results/bench-train.json

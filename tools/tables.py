@@ -6,7 +6,7 @@ NAME picks its renderer:
     shielded-table   assets/policies/<task>-shielded/eval{,_filter}.json   (tools/ship_shielded.sh)
     python-bench     docs/results/python-bench*.json                      (make python-bench)
     fidelity-pointwise     docs/results/fidelity.json                     (deepsafempc fidelity --ensemble --json)
-    bench-rapier           docs/results/bench.json        (deepsafempc bench --repeat 3 --json)
+    bench-rapier           docs/results/bench.json        (deepsafempc bench --repeat 5 --json)
     bench-mujoco           docs/results/bench-mujoco.json (deepsafempc bench --compare-mujoco --repeat 5 --json, --features mujoco)
     bench-mujoco-ratios    the same file: Rapier's steps/s over MuJoCo's per task
     bench-mpc              docs/results/bench-mpc.json    (deepsafempc bench-mpc --train-rows 0 --json)
