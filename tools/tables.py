@@ -29,6 +29,7 @@ NAME picks its renderer:
     lag-tuning             docs/src/results/lag-tuning/report.json       (report … --out docs/src/results/lag-tuning)
     shield-ablation        docs/src/results/shield-ablation/report.json  (report … --out docs/src/results/shield-ablation)
     credited-action        docs/src/results/credited-action/report.json  (report … --out docs/src/results/credited-action)
+    suite-table            docs/src/results/{protocol,protocol-shielded,suite}/report.json (tools/suite_table.py)
     protocol               docs/src/results/protocol/report.json         (report docs/results/sweeps/protocol --out docs/src/results/protocol)
     sweep-headline         docs/src/results/sweep-headline/report.json   (report … --out docs/src/results/sweep-headline)
     training-filter-proxy  docs/results/training-filter-proxy/*.json        (tools/training_filter_proxy.sh)
@@ -64,6 +65,7 @@ import eval_tables  # noqa: E402
 import learning_tables  # noqa: E402
 import measured  # noqa: E402
 import report_table  # noqa: E402
+import suite_table  # noqa: E402
 import shielded_table  # noqa: E402
 import validation_tables  # noqa: E402
 
@@ -605,7 +607,7 @@ RENDERERS = {"shielded-table": shielded_table.table, "shield-on-mamujoco": shiel
              "speed-bench-train-rollout": lambda: speed_bench_train("speed/rollout"),
              "speed-before-after-layout": lambda: speed_before_after("speed/layout"),
              "speed-bench-step-layout": lambda: speed_bench_step("speed/layout"),
-             "sweep-headline": sweep_headline,
+             "sweep-headline": sweep_headline, "suite-table": suite_table.table,
              "lag-tuning": lambda: report_table.table(
                  os.path.join(ROOT, "docs", "src", "results", "lag-tuning", "report.json")),
              "shield-ablation": lambda: report_table.table(
