@@ -3,9 +3,11 @@
 #   1. examples/sweeps/protocol.json: MAPPO, MAPPO-Lagrangian and PID-Lagrangian MAPPO at 1e7 env
 #      steps × seeds 0–4 on the three tasks, with MAPPO + filter (the paper's recipe) among the
 #      evaluations and snapshots every 1e6 steps;
-#   2. examples/sweeps/protocol-tuning.json: the shielded candidates on tuning seeds 100–102;
-#   3. tools/select_shield_config.py: the rule picks one shielded configuration per task and
-#      writes examples/sweeps/protocol-shielded.json;
+#   2. examples/sweeps/protocol-tuning.json: the shielded candidates on tuning seeds 100–102, and
+#      the Swimmer's Lagrangian baselines at lower limits;
+#   3. tools/select_shield_config.py: the rules pick one shielded configuration per task and, for
+#      a Lagrangian baseline that missed the limit in step 1, its tuned limit, and write
+#      examples/sweeps/protocol-shielded.json;
 #   4. that sweep at 1e7 × seeds 0–4;
 #   5. the reports (docs/src/results/protocol{,-shielded}).
 #

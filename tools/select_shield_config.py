@@ -1,5 +1,7 @@
 #!/usr/bin/env python3
-"""The protocol's shielded arm, chosen on the tuning seeds by a rule fixed before they ran.
+"""The protocol's selected arms, chosen on the tuning seeds by rules fixed before they ran: the
+shielded configuration of each task and, where a Lagrangian baseline misses the limit, that
+baseline at a tuned limit.
 
 Reads the finished jobs of `examples/sweeps/protocol-tuning.json` (seeds 100–102, 2e6 env
 steps) and, per task, scores every pair (training configuration, deployment filter) over the
@@ -11,12 +13,23 @@ tuning seeds' evaluations (reset seeds 20000–20009 each):
      with the fewest evaluation episodes over 25, then the highest return;
   3. a pair is scored only when all its tuning seeds have finished.
 
-Writes `examples/sweeps/protocol-shielded.json` (the chosen pair per task at seeds 0–4 × 1e7 env
-steps, evaluated as the protocol's other methods are: reset seeds 50000–50009, snapshots every
-1e6 steps, with its own deployment filter) and `docs/results/protocol-selection.json` (every
-candidate's figures and the choice).
+A Lagrangian baseline (MAPPO-Lagrangian, PID-Lagrangian MAPPO) of a task misses the limit when
+its deterministic evaluation in the protocol (limit 25, seeds 0–4, 1e7 env steps, reset seeds
+50000–50009) costs more than 25 on the mean over all its seeds' episodes. For each baseline that
+misses, its tuning runs (the same method at the candidate limits, seeds 100–102, 1e7 env steps,
+reset seeds 20000–20009) give the tuned limit: the largest candidate whose deterministic
+evaluation costs at most 25 on the mean over the tuning seeds' episodes, or the smallest
+candidate if none does; a candidate counts only when all its tuning seeds have finished. A
+baseline that misses without tuning runs is reported, not run.
 
-    tools/select_shield_config.py [OUT]   (default OUT: out/sweeps/protocol-tuning)
+Writes `examples/sweeps/protocol-shielded.json` (the chosen pair per task, and each tuned
+baseline, at seeds 0–4 × 1e7 env steps, evaluated as the protocol's other methods are: reset
+seeds 50000–50009, snapshots every 1e6 steps; the shielded arm with its own deployment filter,
+a tuned baseline with the deployment filters of its task's protocol grid) and
+`docs/results/protocol-selection.json` (every candidate's figures and the choices).
+
+    tools/select_shield_config.py [TUNING] [PROTOCOL]
+        (defaults: out/sweeps/protocol-tuning, out/sweeps/protocol)
 """
 import glob
 import json
@@ -45,9 +58,64 @@ def method_spec(method):
     return spec
 
 
+def finished(folder):
+    return [json.load(open(f)) for f in sorted(glob.glob(os.path.join(folder, "jobs", "*", "result.json")))]
+
+
+def lagrangian_key(method):
+    """`(pid, cost_limit)` of a Lagrangian job's method, `None` for any other method."""
+    if method["kind"] != "mappo-lagrangian":
+        return None
+    return bool(method.get("pid", False)), float(method["cost_limit"])
+
+
+def deterministic_costs(result):
+    """The episode costs of a job's evaluation without a filter."""
+    return next(ev["costs"] for mode, ev in zip(result["job"]["evals"], result["evals"]) if mode["mpc"] == "off")
+
+
+def tuned_baselines(tuning, protocol):
+    """Per (task, pid) of a baseline that misses the limit in the protocol: its figures, the
+    tuning candidates' and the tuned limit (`None` without finished tuning runs)."""
+    protocol_costs = {}
+    for r in protocol:
+        key = lagrangian_key(r["job"]["method"])
+        if key is not None and key[1] == LIMIT:
+            protocol_costs.setdefault((r["job"]["task"], key[0]), []).append(
+                (r["job"]["seed"], deterministic_costs(r)))
+    candidates = {}
+    for r in tuning:
+        key = lagrangian_key(r["job"]["method"])
+        if key is None or r["job"]["seed"] not in TUNING_SEEDS:
+            continue
+        c = candidates.setdefault((r["job"]["task"], key[0]), {}).setdefault(key[1], {"seeds": set(), "costs": []})
+        c["seeds"].add(r["job"]["seed"])
+        c["costs"] += deterministic_costs(r)
+    out = {}
+    for (task, pid), runs in sorted(protocol_costs.items()):
+        costs = [c for _, cs in runs for c in cs]
+        mean = sum(costs) / len(costs)
+        if mean <= LIMIT:
+            continue
+        scored = {limit: sum(c["costs"]) / len(c["costs"])
+                  for limit, c in candidates.get((task, pid), {}).items() if c["seeds"] == TUNING_SEEDS}
+        within = [limit for limit, cost in scored.items() if cost <= LIMIT]
+        tuned = max(within) if within else (min(scored) if scored else None)
+        out[(task, pid)] = {"protocol_seeds": sorted(s for s, _ in runs), "protocol_mean_cost": mean,
+                            "candidates": {str(k): v for k, v in sorted(scored.items())}, "tuned_limit": tuned}
+    return out
+
+
+def protocol_eval(task):
+    """The `eval` block of `task`'s grid in `examples/sweeps/protocol.json`."""
+    spec = json.load(open(os.path.join(ROOT, "examples", "sweeps", "protocol.json")))
+    return next(g["eval"] for g in spec["grids"] if task in g["tasks"])
+
+
 def main():
     out = sys.argv[1] if len(sys.argv) > 1 else os.path.join(ROOT, "out", "sweeps", "protocol-tuning")
-    results = [json.load(open(f)) for f in sorted(glob.glob(os.path.join(out, "jobs", "*", "result.json")))]
+    protocol_dir = sys.argv[2] if len(sys.argv) > 2 else os.path.join(ROOT, "out", "sweeps", "protocol")
+    results = finished(out)
     groups = {}
     for r in results:
         job = r["job"]
@@ -95,14 +163,33 @@ def main():
                 "mode": best["deployment"]["mpc"], "horizons": [best["deployment"]["horizon"]],
                 "settings": best["deployment"].get("settings", {})}]},
         })
+    baselines = tuned_baselines(results, finished(protocol_dir))
+    for (task, pid), b in baselines.items():
+        name = "PID-Lagrangian MAPPO" if pid else "MAPPO-Lagrangian"
+        if b["tuned_limit"] is None:
+            print(f"{task}: {name} misses the limit (mean cost {b['protocol_mean_cost']:.1f}) "
+                  "but has no finished tuning runs: not run", file=sys.stderr)
+            continue
+        grids.append({
+            "tasks": [task], "seeds": [0, 1, 2, 3, 4], "steps": [10000000],
+            "methods": [{"kind": "mappo-pid-lagrangian" if pid else "mappo-lagrangian",
+                         "cost_limits": [b["tuned_limit"]]}],
+            "config": {"snapshot_every": 100},
+            "eval": protocol_eval(task),
+        })
     spec = {"name": "protocol-shielded", "grids": grids}
     with open(os.path.join(ROOT, "examples", "sweeps", "protocol-shielded.json"), "w") as f:
         f.write(json.dumps(spec, indent=2) + "\n")
-    record = {"rule": __doc__.split("\n\n")[1].strip(), "candidates": candidates, "chosen": chosen,
-              "tuning_jobs": len(results)}
+    record = {"rule": "\n\n".join(__doc__.split("\n\n")[1:4]).strip(), "candidates": candidates,
+              "chosen": chosen, "tuning_jobs": len(results),
+              "tuned_baselines": [{"task": t, "pid": pid, **b} for (t, pid), b in baselines.items()]}
     os.makedirs(os.path.join(ROOT, "docs", "results"), exist_ok=True)
     with open(os.path.join(ROOT, "docs", "results", "protocol-selection.json"), "w") as f:
         f.write(json.dumps(record, indent=2, default=sorted) + "\n")
+    for (task, pid), b in baselines.items():
+        if b["tuned_limit"] is not None:
+            print(f"{task}: {'PID-Lagrangian MAPPO' if pid else 'MAPPO-Lagrangian'} misses the limit "
+                  f"(mean cost {b['protocol_mean_cost']:.1f}); tuned limit {b['tuned_limit']:g}")
     for task, best in chosen.items():
         print(f"{task}: {best['method']} + {label(best['deployment'])}: return {best['mean_return']:.1f}, "
               f"cost {best['mean_cost']:.1f}, max episode {best['max_episode_cost']:g}, "

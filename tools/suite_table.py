@@ -9,7 +9,8 @@ row from the sweep reports that hold it:
 
 (`report <sweep folder> --out docs/src/results/<name>`). The task list is `deepsafempc tasks
 --json`'s (docs/results/tasks.json). A task or method whose runs have not finished has no row;
-the table's last line names them.
+the table's last line names them. A Lagrangian baseline run at more than one limit (the
+protocol's 25 and, where it missed, its tuned limit) has a row per limit.
 
     tools/suite_table.py
 """
@@ -39,6 +40,18 @@ def method_kind(name):
     return "mappo" if trained == "mappo" else None
 
 
+def limit_of(name):
+    """A Lagrangian group's cost limit (`mappo-lag25`, `mappo-pidlag15`), `None` for others."""
+    trained = name.split(" + ")[0]
+    for prefix in ("mappo-pidlag", "mappo-lag"):
+        if trained.startswith(prefix):
+            try:
+                return float(trained[len(prefix):])
+            except ValueError:
+                return None
+    return None
+
+
 def deployment(groups, trained):
     """The deployment-filter evaluation of the training named `trained`: the one with the
     per-episode guarantee where a grid has it, else its only filter."""
@@ -65,22 +78,22 @@ def table():
     rows = ["| task | method | env steps | seeds | return | cost | training-episode cost | "
             "with the deployment filter: return | cost |",
             "|---|---|---|---|---|---|---|---|---|"]
-    missing = {}
+    missing = {}  # task → the methods without a finished training
     for task in tasks:
         groups = by_task.get(task, [])
         for kind, label in METHODS:
             trained = [g for g in groups if " + " not in g["method"] and method_kind(g["method"]) == kind]
-            if len(trained) != 1:
-                # None yet, or several candidates (a tuning sweep's): no row rather than a pick.
-                missing.setdefault(task, []).append(label + (" (several configurations)" if trained else ""))
-                continue
-            g = trained[0]
-            d = deployment(groups, g["method"])
-            filt = (f"{cell(d['episode_return']['mean'])} | {cell(d['episode_cost']['mean'])}"
-                    if d else "– | –")
-            rows.append(f"| {task} | {label} | {g['steps']:.0e} | {len(g['seeds'])} | "
-                        f"{cell(g['episode_return']['mean'])} | {cell(g['episode_cost']['mean'])} | "
-                        f"{cell(g['training_cost']['mean'])} | {filt} |")
+            if not trained:
+                missing.setdefault(task, []).append(label)
+            for g in sorted(trained, key=lambda g: limit_of(g["method"]) or 0.0, reverse=True):
+                limit = limit_of(g["method"])
+                name = label + (f" (limit {limit:g})" if limit is not None else "")
+                d = deployment(groups, g["method"])
+                filt = (f"{cell(d['episode_return']['mean'])} | {cell(d['episode_cost']['mean'])}"
+                        if d else "– | –")
+                rows.append(f"| {task} | {name} | {g['steps']:.0e} | {len(g['seeds'])} | "
+                            f"{cell(g['episode_return']['mean'])} | {cell(g['episode_cost']['mean'])} | "
+                            f"{cell(g['training_cost']['mean'])} | {filt} |")
     note = ("Mean over seeds [95 % bootstrap interval]; evaluation on 10 episodes of reset seeds "
             "50000–50009, deterministic policy; training-episode cost is the mean cost of the "
             "run's training episodes.")
