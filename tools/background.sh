@@ -7,4 +7,4 @@
 set -uo pipefail
 cd "$(dirname "$0")/.."
 tools/protocol.sh out/bin/deepsafempc-5e6ec5a
-tools/suite.sh out/bin/deepsafempc-d2c520e
+tools/suite.sh out/bin/deepsafempc-e058c98
