@@ -346,6 +346,10 @@ impl TaskSpec {
     pub fn n_agents(&self) -> usize {
         self.agents.len()
     }
+    /// Each agent's action size: the joints (each with its actuator) it drives.
+    pub fn action_dims(&self) -> Vec<usize> {
+        self.agents.iter().map(|a| a.nodes.len()).collect()
+    }
 }
 
 /// Gymnasium -v4's `is_healthy` of a task that terminates.

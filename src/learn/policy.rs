@@ -108,7 +108,7 @@ fn load_typed<const O: usize, const A: usize, const S: usize>(
         .iter()
         .map(|actor| PlainMlp::from_mlp(&actor.0))
         .collect();
-    let action_dims = w.task.spec().agents.iter().map(|a| a.nodes.len()).collect();
+    let action_dims = w.task.spec().action_dims();
     Ok(Box::new(Policy {
         dev,
         w,

@@ -94,9 +94,8 @@ impl ConstraintModel {
     }
 }
 
-/// A geom's world position and axis at the current state, computed once per state for all the
-/// pairs it is in.
-/// A robot geom's world position and axis (its frame's z).
+/// A robot geom's world position and axis (its frame's z) at the current state, computed once
+/// per contact build for the floor and every pair it is in.
 type Placement = (Vec3, Vec3);
 
 fn pair_contacts(
