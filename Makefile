@@ -167,7 +167,7 @@ results:       ## re-measure the JSON the generated tables render, then render t
 	cargo run --release -- tasks --json > docs/results/tasks.json
 	cargo run --release -- fidelity --ensemble --json > docs/results/fidelity.json
 	cargo run --release -- bench --repeat 5 --json > docs/results/bench.json
-	cargo run --release -- bench-mpc --train-rows 0 --json > docs/results/bench-mpc.json
+	cargo run --release -- bench-mpc --train-rows 0 --move-blocking 1,2,7 --json > docs/results/bench-mpc.json
 	cargo run --release -- bench-mpc --task halfcheetah-2x3 --horizons 1 --json > docs/results/bench-predictor-fit.json
 	cargo run --release -- bench-train --iterations 3 --json > docs/results/bench-train.json
 	cargo run --release -- bench-train --shield --iterations 3 --json > docs/results/bench-train-shield.json

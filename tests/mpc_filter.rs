@@ -168,6 +168,7 @@ fn one_stage_qp<'a>(
     CondensedQp {
         horizon: 1,
         action_dim: 1,
+        block_of: &[0],
         actions: &[0.5],
         reference: &[0.5],
         weights: &[1.0],
@@ -668,9 +669,11 @@ fn reused_qp_solver_agrees_with_a_fresh_one() {
                 .map(|_| Matrix::from_rows(&[(0..n).map(|_| 0.3 * u()).collect()]).unwrap())
                 .collect();
             let price: Vec<f64> = (0..t_len).map(|_| 100.0 * (1.5 + u())).collect();
+            let blocks: Vec<usize> = (0..t_len).collect();
             let qp = CondensedQp {
                 horizon: t_len,
                 action_dim: a_dim,
+                block_of: &blocks,
                 actions: &actions,
                 reference: &reference,
                 weights: &[1.0, 0.5, 0.25],
@@ -918,4 +921,57 @@ fn a_filter_step_allocates_no_more_at_a_longer_horizon() {
         long <= short + 2,
         "a filter step allocates {short} times at T = 3 and {long} at T = 30"
     );
+}
+
+#[test]
+fn a_blocked_filter_keeps_the_limit_and_moves_each_block_as_one() {
+    let limit = VelocityLimit::new(LimitKind::Upper, 1.0);
+    let blocked = MpcSettings {
+        move_blocking: vec![1, 2],
+        ..settings(6)
+    };
+    let mut mpc = MpcController::new(blocked, limit, 2, 1).unwrap();
+    let mut model = integrator(1);
+    let mut policy = |_: &[f64]| Ok(vec![1.0]);
+    let v = closed_loop(&mut mpc, &mut model, &mut policy, vec![0.0, 0.5], 30);
+    let max = v.iter().map(|v| v[0]).fold(f64::MIN, f64::max);
+    assert!(max <= 1.0 + 1e-6, "blocked filter's velocity {max} over 1");
+    assert!(v.last().unwrap()[0] > 0.99, "{:?}", v.last());
+    assert_eq!(mpc.stats.fallbacks(), 0);
+
+    // One QP on a hand-made plan of T = 3 in blocks [1, 2]: stages 1 and 2 share a step, so the
+    // QP has two step entries, and the tighter of the two stages' boxes bounds the shared one.
+    let g: Vec<Matrix> = (0..3)
+        .map(|t| Matrix::from_rows(&[vec![0.1, if t > 0 { 0.1 * t as f64 } else { 0.0 }]]))
+        .collect::<MpcResult<_>>()
+        .unwrap();
+    let none: Vec<Vec<f64>> = vec![vec![]; 3];
+    let no_state: Vec<Matrix> = (0..3).map(|_| Matrix::zeros(0, 2)).collect();
+    let qp = CondensedQp {
+        horizon: 3,
+        action_dim: 1,
+        block_of: &[0, 1, 1],
+        actions: &[0.0, 0.9, 0.2],
+        reference: &[0.0, 0.9, 0.2],
+        weights: &[1.0, 1.0, 1.0],
+        velocity: &[0.5, 0.5, 0.5],
+        velocity_dim: 1,
+        sensitivity: &g,
+        limit: VelocityLimit::new(LimitKind::Upper, 1.0),
+        state_bounds: &[],
+        bounded_states: &none,
+        state_sensitivity: &no_state,
+        action_low: -1.0,
+        action_high: 1.0,
+        proximal_weight: 0.0,
+        slack_penalty: &[1e3; 3],
+        slack_quadratic: &[10.0; 3],
+        // A reward that pays for pushing the shared step up: the box of stage 1 (0.9 + d ≤ 1)
+        // stops it at 0.1 though stage 2 alone could take 0.8.
+        reward_weight: 100.0,
+        ctrl_cost_weight: 0.0,
+    };
+    let sol = qp.solve_filter(TIGHT, &mut QpWorkspace::default()).unwrap();
+    assert_eq!(sol.step.len(), 2, "{:?}", sol.step);
+    assert!((sol.step[1] - 0.1).abs() < 1e-5, "{:?}", sol.step);
 }

@@ -21,6 +21,9 @@ NAME picks its renderer:
     speed-{before-after,bench-step}-layout   the same under docs/results/speed/layout
                            (compact body Jacobians and one placement per geom)
     warm-refits            docs/results/speed/warm-refits.json  (tools/warm_refits.py)
+    move-blocking          docs/results/move-blocking/summary.json (tools/move_blocking_tuning.py)
+    speed-mpc-condensing   docs/results/speed/mpc-condensing/<task>-{before,after}-<i>.json (the same,
+                           for the adjoint condensing)
     speed-mpc-before-after docs/results/speed/mpc/<task>-{before,after}-<i>.json (bench-mpc --task T
                            --horizons 10 --train-rows 0 --json, the two builds in turn, i = 1…5)
     safe-return            docs/src/results/safe-return/report.json   (report docs/results/sweeps/safe-return)
@@ -154,9 +157,11 @@ def _measured(r):
 def bench_mpc():
     return _timing_table(
         "bench-mpc", "mpc",
-        ["task", "T", "solver", "steps", "median ms", "p99 ms", "max ms", "SQP iterations", "IP iterations per QP",
-         "fallbacks", "episode cost"],
-        lambda m: f"| {m['task']} | {m['horizon']} | {m['solver']} | {m['steps']} | {m['median_ms']:.3f} | "
+        ["task", "T", "solver", "steps (episodes)", "median ms", "p99 ms", "max ms", "SQP iterations",
+         "IP iterations per QP", "fallbacks", "episode cost"],
+        # Files before the bench ran episodes until its step count hold one episode each.
+        lambda m: f"| {m['task']} | {m['horizon']} | {m['solver']} | {m['steps']} ({m.get('episodes', 1)}) | "
+        f"{m['median_ms']:.3f} | "
         f"{m['p99_ms']:.3f} | {m['max_ms']:.3f} | {m['mean_iterations']:.2f} | {m['mean_qp_iterations']:.1f} | "
         f"{m['fallbacks']} | {m['episode_cost']:.0f} |")
 
@@ -493,12 +498,34 @@ def qp_tolerance():
     return "\n".join(rows) + measured.rows_caption(list(found.values()), "evaluations", script="tools/qp_tolerance_tuning.sh")
 
 
-def speed_mpc_before_after():
-    """The T = 10 RTI filter step of two builds run in turn (`bench-mpc --horizons 10`): per task
-    the per-step medians of each run and the ratio after / before pair by pair."""
+def move_blocking():
+    """Move blocking at T = 10 on every shipped policy with its filter (tools/move_blocking_tuning.py):
+    return, cost and the costliest episode per candidate pattern, and what the rule chose."""
+    with open(os.path.join(ROOT, "docs", "results", "move-blocking", "summary.json")) as f:
+        r = json.load(f)
+    head = ["policy + its filter at T = 10", "move blocking", "return", "cost (costliest episode)",
+            "episode length (min)", "interior-point iterations per QP"]
+    rows = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for x in r["rows"]:
+        blocks = r["candidates"][x["blocking"]]
+        name = "none" if not blocks else "[" + ", ".join(map(str, blocks)) + "]"
+        rows.append(f"| `{x['policy']}` | {name} | {x['return']:.1f} ± {x['return_std']:.1f} | "
+                    f"{x['cost']:.1f} ({x['costliest']:g}) | {x['min_length']} | {x['qp_iterations']:.2f} |")
+    passing = ", ".join(r["passing"]) or "none"
+    chosen = "no blocking" if r["chosen"] == "none" else r["chosen"]
+    caption = measured.rows_caption([{"measured": x["measured"]} for x in r["rows"]], "evaluations",
+                                    script="tools/move_blocking_tuning.py")
+    return ("\n".join(rows) + f"\n\nReset seeds {r['seed']}–{r['seed'] + r['episodes'] - 1}. Candidates passing the rule: "
+            f"{passing}; the default: {chosen}." + caption)
+
+
+def speed_mpc_before_after(folder="mpc"):
+    """The T = 10 RTI filter step of two builds run in turn (`bench-mpc --horizons 10`, files in
+    docs/results/speed/<folder>): per task the per-step medians of each run and the ratio after /
+    before pair by pair."""
     import statistics
     found = {}
-    for f in glob.glob(os.path.join(ROOT, "docs", "results", "speed", "mpc", "*-*-*.json")):
+    for f in glob.glob(os.path.join(ROOT, "docs", "results", "speed", folder, "*-*-*.json")):
         task, role, i = re.match(r"(.+)-(before|after)-(\d+)\.json", os.path.basename(f)).groups()
         r = measured.load(f, "bench-mpc")
         found[(task, role, int(i))] = (r, [x for x in r["mpc"] if x["solver"] == "rti"][0])
@@ -599,7 +626,8 @@ RENDERERS = {"shielded-table": shielded_table.table, "shield-on-mamujoco": shiel
              "mamujoco-side-by-side": side_by_side, "fidelity-pointwise": fidelity_pointwise,
              "bench-rapier": bench_rapier,
              "bench-mujoco": lambda: bench_rapier("bench-mujoco"), "bench-mujoco-ratios": bench_mujoco_ratios, "bench-mpc": bench_mpc, "bench-train": bench_train, "bench-train-backends": bench_train_backends,
-             "speed-before-after": speed_before_after, "warm-refits": warm_refits, "speed-mpc-before-after": speed_mpc_before_after, "speed-bench-train": speed_bench_train,
+             "speed-before-after": speed_before_after, "warm-refits": warm_refits, "speed-mpc-before-after": speed_mpc_before_after,
+             "speed-mpc-condensing": lambda: speed_mpc_before_after("mpc-condensing"), "speed-bench-train": speed_bench_train,
              "speed-before-after-physics": lambda: speed_before_after("speed/physics"),
              "speed-bench-train-physics": lambda: speed_bench_train("speed/physics"),
              "speed-bench-step-physics": lambda: speed_bench_step("speed/physics"),
@@ -617,7 +645,7 @@ RENDERERS = {"shielded-table": shielded_table.table, "shield-on-mamujoco": shiel
              "credited-action": lambda: report_table.table(
                  os.path.join(ROOT, "docs", "src", "results", "credited-action", "report.json")),
              "safe-return": safe_return, "safe-return-pairs": safe_return_pairs,
-             "safe-return-summary": safe_return_summary, "training-filter-proxy": training_filter_proxy, "economic-filter-tuning": economic_filter_tuning, "episode-guarantee": episode_guarantee, "qp-tolerance": qp_tolerance, "tasks": eval_tables.tasks,
+             "safe-return-summary": safe_return_summary, "training-filter-proxy": training_filter_proxy, "economic-filter-tuning": economic_filter_tuning, "episode-guarantee": episode_guarantee, "qp-tolerance": qp_tolerance, "move-blocking": move_blocking, "tasks": eval_tables.tasks,
              "mpc-table": eval_tables.mpc_table,
              "mpc-table-mujoco": lambda: eval_tables.mpc_table("mpc-table-mujoco"),
              "filter-comparison": eval_tables.filter_comparison, "mpc-targets": eval_tables.mpc_targets,

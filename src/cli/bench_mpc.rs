@@ -20,12 +20,18 @@ pub struct BenchMpcArgs {
     pub task: String,
     #[arg(long, value_delimiter = ',', default_value = "1,3,10", value_parser = super::count)]
     pub horizons: Vec<usize>,
-    /// Control steps per configuration (one closed-loop episode, truncated).
+    /// Control steps timed per configuration: closed-loop episodes from reset seed 30000 on (an
+    /// episode that ends early is followed by the next seed's) until this many, the last one
+    /// truncated.
     #[arg(long, default_value_t = 1000, value_parser = super::count)]
     pub steps: usize,
     /// Transitions for the predictor-training benchmark (0: skip it).
     #[arg(long, default_value_t = 100_000)]
     pub train_rows: usize,
+    /// Also time T = 10 real-time iteration with these move-blocking block lengths (e.g.
+    /// `1,2,7`; `MpcSettings::move_blocking`), a row of its own.
+    #[arg(long, value_delimiter = ',', value_parser = super::count)]
+    pub move_blocking: Vec<usize>,
     /// `MpcSettings` fields (a JSON object) laid over each policy's shipped settings, e.g.
     /// `'{"qp_tolerance": 1e-6}'`.
     #[arg(long)]
@@ -54,14 +60,18 @@ fn overridden(base: MpcSettings, overrides: Option<&str>) -> anyhow::Result<MpcS
 struct Row {
     task: &'static str,
     horizon: usize,
-    solver: &'static str,
+    /// `rti`, `sqp-5`, or `rti-blocks-1-2-7` for move blocking.
+    solver: String,
     steps: usize,
+    /// Episodes the steps came from (more than one where an episode ended early).
+    episodes: usize,
     median_ms: f64,
     p99_ms: f64,
     max_ms: f64,
     mean_iterations: f64,
     mean_qp_iterations: f64,
     fallbacks: usize,
+    /// Mean cost per episode (the last one truncated).
     episode_cost: f64,
 }
 
@@ -86,13 +96,12 @@ pub fn run(args: BenchMpcArgs) -> anyhow::Result<()> {
         let policy = load_policy(&dir)?;
         let predictor = Predictor::load(&dir)
             .with_context(|| format!("{}: no shipped predictor", dir.display()))?;
-        let mut config = args.physics.config(task)?;
-        config.max_episode_steps = Some(args.steps);
+        let config = args.physics.config(task)?;
         let base = overridden(
             super::eval::MpcArgs::default().settings_for(MpcMode::Filter, &dir)?,
             args.overrides.as_deref(),
         )?;
-        let mut configs: Vec<(usize, &'static str, MpcSettings)> = args
+        let mut configs: Vec<(usize, String, MpcSettings)> = args
             .horizons
             .iter()
             .map(|&h| {
@@ -100,12 +109,24 @@ pub fn run(args: BenchMpcArgs) -> anyhow::Result<()> {
                     horizon: h,
                     ..base.clone()
                 };
-                (h, "rti", s)
+                (h, "rti".to_string(), s)
             })
             .collect();
+        if !args.move_blocking.is_empty() {
+            let blocks: Vec<String> = args.move_blocking.iter().map(|b| b.to_string()).collect();
+            configs.push((
+                10,
+                format!("rti-blocks-{}", blocks.join("-")),
+                MpcSettings {
+                    horizon: 10,
+                    move_blocking: args.move_blocking.clone(),
+                    ..base.clone()
+                },
+            ));
+        }
         configs.push((
             10,
-            "sqp-5",
+            "sqp-5".to_string(),
             MpcSettings {
                 horizon: 10,
                 real_time_iteration: false,
@@ -114,21 +135,12 @@ pub fn run(args: BenchMpcArgs) -> anyhow::Result<()> {
             },
         ));
         for (h, solver, settings) in configs {
-            let mut model = DynamicsChoice::Learned(predictor.clone());
-            let opts = SafeEvalOptions::new(1, 30_000, settings);
-            let r = evaluate_safe(policy.as_ref(), &config, &mut model, opts)?;
+            let timed = time_steps(policy.as_ref(), &config, &predictor, &settings, args.steps)?;
             let row = Row {
                 task: task.name(),
                 horizon: h,
                 solver,
-                steps: r.mpc.steps,
-                median_ms: r.mpc.median_ms,
-                p99_ms: r.mpc.p99_ms,
-                max_ms: r.mpc.max_ms,
-                mean_iterations: r.mpc.mean_iterations,
-                mean_qp_iterations: r.mpc.mean_qp_iterations,
-                fallbacks: r.mpc.fallbacks,
-                episode_cost: r.eval.mean_cost,
+                ..timed
             };
             if !args.json {
                 eprintln!(
@@ -154,16 +166,17 @@ pub fn run(args: BenchMpcArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     println!(
-        "| task | T | solver | steps | median ms | p99 ms | max ms | SQP iterations | IP iterations per QP | fallbacks | episode cost |"
+        "| task | T | solver | steps (episodes) | median ms | p99 ms | max ms | SQP iterations | IP iterations per QP | fallbacks | episode cost |"
     );
     println!("|---|---|---|---|---|---|---|---|---|---|---|");
     for r in &rows {
         println!(
-            "| {} | {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.2} | {:.1} | {} | {:.0} |",
+            "| {} | {} | {} | {} ({}) | {:.3} | {:.3} | {:.3} | {:.2} | {:.1} | {} | {:.0} |",
             r.task,
             r.horizon,
             r.solver,
             r.steps,
+            r.episodes,
             r.median_ms,
             r.p99_ms,
             r.max_ms,
@@ -180,6 +193,51 @@ pub fn run(args: BenchMpcArgs) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+/// One configuration's timing: closed-loop episodes from reset seed 30000 on until `steps`
+/// control steps (each episode truncated to what is left), their solve times pooled.
+fn time_steps(
+    policy: &dyn deepsafempc::learn::JointPolicy,
+    config: &deepsafempc::env::EnvConfig,
+    predictor: &Predictor,
+    settings: &MpcSettings,
+    steps: usize,
+) -> anyhow::Result<Row> {
+    let mut stats = deepsafempc::mpc::MpcStats::default();
+    let (mut iterations, mut qps, mut fallbacks, mut costs) = (0.0, 0.0, 0, Vec::new());
+    while stats.steps < steps {
+        let mut config = config.clone();
+        config.max_episode_steps = Some(steps - stats.steps);
+        let mut model = DynamicsChoice::Learned(predictor.clone());
+        let mut opts = SafeEvalOptions::new(1, 30_000 + costs.len() as u64, settings.clone());
+        opts.trace_episodes = 1;
+        let r = evaluate_safe(policy, &config, &mut model, opts)?;
+        let n = r.mpc.steps as f64;
+        iterations += r.mpc.mean_iterations * n;
+        qps += r.mpc.mean_qp_iterations * r.mpc.mean_iterations * n;
+        fallbacks += r.mpc.fallbacks;
+        stats.steps += r.mpc.steps;
+        stats
+            .solve_ms
+            .extend(r.traces.iter().flat_map(|t| t.solve_ms.iter().copied()));
+        costs.push(r.eval.mean_cost);
+        anyhow::ensure!(r.mpc.steps > 0, "an episode of no control steps");
+    }
+    Ok(Row {
+        task: "",
+        horizon: settings.horizon,
+        solver: String::new(),
+        steps: stats.steps,
+        episodes: costs.len(),
+        median_ms: stats.quantile_ms(0.5),
+        p99_ms: stats.quantile_ms(0.99),
+        max_ms: stats.quantile_ms(1.0),
+        mean_iterations: iterations / stats.steps as f64,
+        mean_qp_iterations: qps / iterations.max(1.0),
+        fallbacks,
+        episode_cost: costs.iter().sum::<f64>() / costs.len() as f64,
+    })
 }
 
 /// Records perturbed episodes of the shipped policy until `train_rows` transitions, then times

@@ -1,8 +1,9 @@
 //! One SQP iteration's QP in condensed form (the states eliminated), solved by Clarabel.
 //!
-//! Variables `x = (d, σ)`: the step `d ∈ R^{T·A}` on the action sequence `ū` and, in filter
-//! mode, one slack `σ_t ≥ 0` per stage. Along the current rollout the stage-`t` velocity is
-//! linear in `d`: `v_t ≈ v̄_t + G_t d`, with `G_t` zero beyond stage `t`'s own actions.
+//! Variables `x = (d, σ)`: the step `d ∈ R^{T·A}` on the action sequence `ū` (or, with move
+//! blocking, one `A`-vector per block of stages, `R^{B·A}`) and, in filter mode, one slack
+//! `σ_t ≥ 0` per stage. Along the current rollout the stage-`t` velocity is linear in `d`:
+//! `v_t ≈ v̄_t + G_t d`, with `G_t` zero beyond stage `t`'s own block.
 //!
 //! Filter: `min Σ_t w_t‖ū_t + d_t − r_t‖² + μ‖d‖² + ρ Σσ_t + ½ε Σσ_t²` subject to the limit on
 //! `v̄_t + G_t d` relaxed by `σ_t` and `−1 ≤ ū + d ≤ 1`, optionally with the task reward's
@@ -24,6 +25,10 @@ pub struct CondensedQp<'a> {
     pub horizon: usize,
     /// `A`: the joint action's length per stage.
     pub action_dim: usize,
+    /// Each stage's block of the step (`MpcSettings::stage_blocks`): the QP's step `d` has one
+    /// `A`-vector per block, which every stage of the block takes (`0, 1, …, T − 1`: one per
+    /// stage). Nondecreasing from 0 in steps of at most one.
+    pub block_of: &'a [usize],
     /// Current iterate `ū`, `T·A`.
     pub actions: &'a [f64],
     /// Reference (the policy's actions), `T·A`.
@@ -34,7 +39,7 @@ pub struct CondensedQp<'a> {
     pub velocity: &'a [f64],
     /// `V`: the velocity components per stage.
     pub velocity_dim: usize,
-    /// `G_t` (`V × T·A`) per stage.
+    /// `G_t = ∂v_t/∂d` (`V × B·A` for `B` blocks) per stage.
     pub sensitivity: &'a [Matrix],
     /// The velocity limit every stage must meet (up to its slack; filter mode only).
     pub limit: VelocityLimit,
@@ -65,7 +70,7 @@ pub struct CondensedQp<'a> {
 /// What Clarabel returned, in our terms.
 #[derive(Debug, Clone, PartialEq)]
 pub struct QpSolution {
-    /// The step `d` on the action sequence, `T·A`.
+    /// The step `d`, one `A`-vector per block (`T·A` without move blocking).
     pub step: Vec<f64>,
     /// The slacks `σ_t`, one per stage (empty in paper mode).
     pub slack: Vec<f64>,
@@ -103,8 +108,22 @@ pub struct QpSolverSettings {
 }
 
 impl CondensedQp<'_> {
-    fn n_actions(&self) -> usize {
-        self.horizon * self.action_dim
+    /// The step's length, `B·A`.
+    fn n_step(&self) -> usize {
+        self.block_of
+            .last()
+            .map_or(0, |b| (b + 1) * self.action_dim)
+    }
+
+    /// The step entries stage `t`'s linearised forms can depend on: those of its block and
+    /// the ones before.
+    fn cols(&self, t: usize) -> usize {
+        (self.block_of[t] + 1) * self.action_dim
+    }
+
+    /// The step entry that stage-action entry `k` (of `T·A`) moves with.
+    fn step_index(&self, k: usize) -> usize {
+        self.block_of[k / self.action_dim] * self.action_dim + k % self.action_dim
     }
 
     /// Stage `t`'s `v̄_t`.
@@ -112,13 +131,19 @@ impl CondensedQp<'_> {
         &self.velocity[t * self.velocity_dim..(t + 1) * self.velocity_dim]
     }
 
-    /// Action box rows `d_i ≤ high − ū_i` and `−d_i ≤ ū_i − low`, appended to `a` and `b`.
+    /// Action box rows `d_j ≤ high − ū_i` and `−d_j ≤ ū_i − low` for every stage entry `i` that
+    /// moves with step entry `j` (the tightest of a block's), appended to `a` and `b`.
     fn box_rows(&self, a: &mut Triplets, b: &mut Vec<f64>) {
-        for (i, &u) in self.actions.iter().enumerate() {
-            a.push(b.len(), i, 1.0);
-            b.push(self.action_high - u);
-            a.push(b.len(), i, -1.0);
-            b.push(u - self.action_low);
+        let mut room = vec![(f64::INFINITY, f64::INFINITY); self.n_step()];
+        for (k, &u) in self.actions.iter().enumerate() {
+            let r = &mut room[self.step_index(k)];
+            *r = (r.0.min(self.action_high - u), r.1.min(u - self.action_low));
+        }
+        for (j, (up, down)) in room.into_iter().enumerate() {
+            a.push(b.len(), j, 1.0);
+            b.push(up);
+            a.push(b.len(), j, -1.0);
+            b.push(down);
         }
     }
 
@@ -154,8 +179,7 @@ impl CondensedQp<'_> {
     /// State-bound rows `±(s̄ + G_s d) − σ_t ≤ ±bound` for a bound with one finite side (a
     /// two-sided bound is a [`Lifted`] form).
     fn one_sided_state_bound_rows(&self, a: &mut Triplets, b: &mut Vec<f64>) {
-        let n = self.n_actions();
-        let cols = |t: usize| (t + 1) * self.action_dim;
+        let n = self.n_step();
         for t in 0..self.horizon {
             for (k, bound) in self.state_bounds.iter().enumerate() {
                 if bound.high.is_finite() && bound.low.is_finite() {
@@ -167,7 +191,7 @@ impl CondensedQp<'_> {
                     if !side.is_finite() {
                         continue;
                     }
-                    for (j, &gj) in g.iter().enumerate().take(cols(t)) {
+                    for (j, &gj) in g.iter().enumerate().take(self.cols(t)) {
                         a.push(b.len(), j, sign * gj);
                     }
                     a.push(b.len(), n + t, -1.0);
@@ -183,18 +207,21 @@ impl CondensedQp<'_> {
         solver: QpSolverSettings,
         workspace: &mut QpWorkspace,
     ) -> Result<QpSolution, QpFailure> {
-        let (t_len, n) = (self.horizon, self.n_actions());
+        let (t_len, n) = (self.horizon, self.n_step());
         let lifted = self.lifted_forms();
         // x = (d, σ, y): the step, the stage slacks, the lifted forms.
         let nx = n + t_len + lifted.len();
         let mut p = Triplets::with_capacity(nx);
         let mut q = vec![0.0; nx];
         let (beta, c) = (self.reward_weight, self.ctrl_cost_weight);
-        for (i, qi) in q.iter_mut().enumerate().take(n) {
-            let w = self.weights[i / self.action_dim];
-            p.push(i, i, 2.0 * (w + self.proximal_weight + beta * c));
-            *qi =
-                2.0 * w * (self.actions[i] - self.reference[i]) + 2.0 * beta * c * self.actions[i];
+        let mut diagonal = vec![0.0; n];
+        for (k, (&u, &r)) in self.actions.iter().zip(self.reference).enumerate() {
+            let (w, j) = (self.weights[k / self.action_dim], self.step_index(k));
+            diagonal[j] += 2.0 * (w + self.proximal_weight + beta * c);
+            q[j] += 2.0 * w * (u - r) + 2.0 * beta * c * u;
+        }
+        for (j, &d) in diagonal.iter().enumerate() {
+            p.push(j, j, d);
         }
         if beta != 0.0 {
             for g in self.sensitivity {
@@ -207,7 +234,7 @@ impl CondensedQp<'_> {
         }
         let hint = workspace.sizes();
         let (mut a, mut b) = (Triplets::with_capacity(hint.0), Vec::with_capacity(hint.1));
-        let cols = |t: usize| (t + 1) * self.action_dim;
+        let cols = |t: usize| self.cols(t);
         let y = |f: usize| n + t_len + f;
         // Equality rows: g·d − y = 0.
         for (f, form) in lifted.iter().enumerate() {
@@ -283,7 +310,7 @@ impl CondensedQp<'_> {
         solver: QpSolverSettings,
         workspace: &mut QpWorkspace,
     ) -> Result<QpSolution, QpFailure> {
-        let n = self.n_actions();
+        let n = self.n_step();
         let mut hess = Matrix::zeros(n, n);
         let mut q = vec![0.0; n];
         let stages = self.velocity.chunks_exact(self.velocity_dim.max(1));
@@ -301,12 +328,15 @@ impl CondensedQp<'_> {
                 }
             }
         }
+        // μ‖d_t‖² on every stage: a block's step counts once per stage it moves.
+        let mut stages_moved = vec![0.0; n];
+        (0..self.actions.len()).for_each(|k| stages_moved[self.step_index(k)] += 1.0);
         let mut p = Triplets::with_capacity(n * (n + 1) / 2);
-        for j in 0..n {
+        for (j, &moved) in stages_moved.iter().enumerate() {
             for i in 0..=j {
                 let mut v = hess.get(i, j);
                 if i == j {
-                    v += 2.0 * self.proximal_weight;
+                    v += 2.0 * self.proximal_weight * moved;
                 }
                 p.push(i, j, v);
             }

@@ -94,6 +94,14 @@ pub struct MpcSettings {
     /// Linear bounds on predicted state components, enforced at every stage with the same slack
     /// as the velocity limit (e.g. the Ant's torso height band).
     pub state_bounds: Vec<StateBound>,
+    /// Move blocking: the QP's step is one action change per block of consecutive stages, the
+    /// blocks' lengths in order (e.g. `[1, 1, 2, 3]`; the last block stretches to the horizon's
+    /// end, and a block past it is cut there). Every stage is still predicted and constrained;
+    /// only the degrees of freedom shrink (Cagienard et al. 2007, "Move blocking strategies in
+    /// receding horizon control"), and with them Clarabel's problem. Empty (the default): every
+    /// stage its own step. Omitted from the JSON while empty.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub move_blocking: Vec<usize>,
     /// `β`: weight of the predicted task reward (forward velocity less control cost) in the
     /// filter's objective, beside `‖a − a_policy‖²`. 0 is the pure safety filter; with `β > 0`
     /// the filter prefers, among safe plans near the policy, the ones that keep the speed the
@@ -154,6 +162,7 @@ impl Default for MpcSettings {
             stage_slack_decay: 1.0,
             already_safe_stages: 0,
             state_bounds: Vec::new(),
+            move_blocking: Vec::new(),
             reward_weight: 0.0,
             optimise_safe_plans: false,
             proximal_weight: 1e-4,
@@ -176,6 +185,25 @@ impl Default for MpcSettings {
 }
 
 impl MpcSettings {
+    /// The block of each stage of the horizon under `move_blocking` (`0, 1, 2, …` without it).
+    pub fn stage_blocks(&self) -> Vec<usize> {
+        let blocks = &self.move_blocking;
+        if blocks.is_empty() {
+            return (0..self.horizon).collect();
+        }
+        let mut block_of = Vec::with_capacity(self.horizon);
+        for (b, &n) in blocks.iter().enumerate() {
+            // The last block stretches to the horizon's end.
+            let n = if b + 1 == blocks.len() { usize::MAX } else { n };
+            let room = self.horizon - block_of.len();
+            block_of.extend(std::iter::repeat_n(b, n.min(room)));
+            if block_of.len() == self.horizon {
+                break;
+            }
+        }
+        block_of
+    }
+
     /// SQP iterations actually run per control step.
     pub fn iterations(&self) -> usize {
         if self.real_time_iteration {
@@ -249,6 +277,12 @@ impl MpcSettings {
             && self.action_low < self.action_high)
         {
             return bad("action bounds must be finite with low < high".into());
+        }
+        if self.move_blocking.contains(&0) {
+            return bad(format!(
+                "move_blocking {:?}: every block needs at least one stage",
+                self.move_blocking
+            ));
         }
         if self.qp_max_iterations == 0 {
             return bad("qp_max_iterations must be ≥ 1".into());

@@ -310,9 +310,9 @@ impl Rollout {
 struct SqpWorkspace {
     /// Each stage's Jacobians, from [`Dynamics::linearize_plan`].
     stages: Vec<Linearization>,
-    /// `[∂s_t; ∂v_{t−1}]/∂u` and the next stage's, swapped from stage to stage.
-    ds: Matrix,
-    next: Matrix,
+    /// The adjoint `λ = ∂o/∂s_k` of the output row being condensed, and the next one's.
+    adjoint: Vec<f64>,
+    next_adjoint: Vec<f64>,
     /// The condensed linearisation the QP reads.
     lin: Linearized,
 }
@@ -364,6 +364,8 @@ pub struct MpcController {
     state_dim: usize,
     action_dim: usize,
     weights: Vec<f64>,
+    /// Each stage's block of the QP's step (`MpcSettings::stage_blocks`).
+    block_of: Vec<usize>,
     /// Per-stage slack price `ρ_t` and quadratic `ε_t`.
     slack_price: Vec<f64>,
     slack_quadratic: Vec<f64>,
@@ -410,9 +412,11 @@ impl MpcController {
         let decay = powers(settings.stage_slack_decay);
         let slack_price = decay.iter().map(|d| settings.slack_penalty * d).collect();
         let slack_quadratic = decay.iter().map(|d| settings.slack_quadratic * d).collect();
+        let block_of = settings.stage_blocks();
         let mut c = Self {
             limit: threshold,
             threshold,
+            block_of,
             settings,
             state_dim,
             action_dim,
@@ -860,6 +864,7 @@ impl MpcController {
         let qp = CondensedQp {
             horizon: self.settings.horizon,
             action_dim: self.action_dim,
+            block_of: &self.block_of,
             actions: u,
             reference,
             weights: &self.weights,
@@ -899,9 +904,15 @@ impl MpcController {
             return Ok(None);
         };
         out.qp_iterations += sol.iterations;
+        // Each stage takes its block's step.
+        let a_dim = self.action_dim;
+        let mut step = Vec::with_capacity(u.len());
+        for &b in &self.block_of {
+            step.extend_from_slice(&sol.step[b * a_dim..(b + 1) * a_dim]);
+        }
         Ok(Some(QpStep {
             predicted_decrease: model_at_zero - sol.objective,
-            step: sol.step,
+            step,
         }))
     }
 
@@ -955,7 +966,7 @@ impl MpcController {
         ws: &mut SqpWorkspace,
     ) -> Result<(), Abort> {
         let (s_dim, a_dim, t_len) = (self.state_dim, self.action_dim, self.settings.horizon);
-        let n = t_len * a_dim;
+        let n = self.block_of.last().map_or(0, |b| (b + 1) * a_dim);
         let v_dim = dynamics.velocity_dim();
         let rows = s_dim + v_dim;
         dynamics.linearize_plan(state, u, &mut ws.stages)?;
@@ -966,11 +977,7 @@ impl MpcController {
                 got: ws.stages.len(),
             }));
         }
-        // ∂s_t/∂u, S × n (only the first t·A columns are non-zero), and the next stage's
-        // [∂s_{t+1}; ∂v_t], two buffers swapped from stage to stage.
-        let (ds, next, out) = (&mut ws.ds, &mut ws.next, &mut ws.lin);
-        ds.reset(rows, n);
-        next.reset(rows, n);
+        let out = &mut ws.lin;
         out.path.clear(s_dim, v_dim);
         let bounds = self.bounds();
         out.velocity_sensitivity.resize_with(t_len, Matrix::default);
@@ -994,42 +1001,78 @@ impl MpcController {
             if !(lin.d_state.is_finite() && lin.d_action.is_finite()) {
                 return Err(Abort::NonFinite);
             }
-            // [∂s_{t+1}; ∂v_t] = J_s · ds + J_a · E_t. `next` holds the stage before last, non-zero
-            // in its first (t − 1)·A columns only: clearing the first t·A clears it.
-            let live = t * a_dim;
-            for r in 0..rows {
-                next.row_mut(r)[..live].fill(0.0);
-            }
-            for r in 0..rows {
-                let js = lin.d_state.row(r);
-                let dst = next.row_mut(r);
-                for (k, &jk) in js.iter().enumerate() {
-                    if jk != 0.0 {
-                        let src = &ds.data[k * n..k * n + live];
-                        dst[..live]
-                            .iter_mut()
-                            .zip(src)
-                            .for_each(|(d, &x)| *d += jk * x);
-                    }
-                }
-                dst[live..live + a_dim].copy_from_slice(lin.d_action.row(r));
-            }
             let p = &lin.prediction;
             out.path.push(p);
-            let g = &mut out.velocity_sensitivity[t];
-            g.reset(v_dim, n);
-            g.data.copy_from_slice(&next.data[s_dim * n..rows * n]);
             let bounded = &mut out.bounded_states[t];
             bounded.clear();
             bounded.extend(bounds.iter().map(|b| p.next_state[b.index]));
+        }
+        // The QP reads few rows per stage (its velocity components and bounded states) of a
+        // model with many states: each is condensed on its own, backwards through the stages.
+        let (stages, lambda, next) = (&ws.stages, &mut ws.adjoint, &mut ws.next_adjoint);
+        let blocks = &self.block_of;
+        for t in 0..t_len {
+            let g = &mut out.velocity_sensitivity[t];
+            g.reset(v_dim, n);
+            for c in 0..v_dim {
+                condense_row(stages, blocks, t, s_dim + c, lambda, next, g.row_mut(c));
+            }
             let g = &mut out.state_sensitivity[t];
             g.reset(bounds.len(), n);
             for (row, b) in bounds.iter().enumerate() {
-                g.row_mut(row).copy_from_slice(next.row(b.index));
+                condense_row(stages, blocks, t, b.index, lambda, next, g.row_mut(row));
             }
-            std::mem::swap(ds, next);
         }
         Ok(())
+    }
+}
+
+/// Row `r` of stage `t`'s `(s_{t+1}, v_t)` differentiated by the QP's step into `g` (one
+/// `A`-block per block of stages, `blocks[k]` being stage `k`'s; zero beyond stage `t`'s), by
+/// the adjoint recursion along the stages' Jacobians `(J_s, J_a)`: `∂o/∂u_t` is row `r` of
+/// `J_a(t)`; with `λ = ∂o/∂s_t`, row `r` of `J_s(t)`, each earlier stage `k` gives
+/// `∂o/∂u_k = λ·J_a(k)` and passes `λ ← λ·J_s(k)` on (their next-state rows). A block's entry
+/// sums its stages' `∂o/∂u_k`. Per row that is `t·S·(S + A)` products, where condensing the whole
+/// state forwards costs `(S + V)·S·A` per earlier stage for every stage: on the learned models
+/// (17–27 states, 1–3 rows read per stage) the adjoint does a half to a quarter of the work.
+fn condense_row(
+    stages: &[Linearization],
+    blocks: &[usize],
+    t: usize,
+    r: usize,
+    lambda: &mut Vec<f64>,
+    next: &mut Vec<f64>,
+    g: &mut [f64],
+) {
+    let a_dim = stages[t].d_action.cols;
+    let span = |k: usize| blocks[k] * a_dim..(blocks[k] + 1) * a_dim;
+    g[span(t)]
+        .iter_mut()
+        .zip(stages[t].d_action.row(r))
+        .for_each(|(b, &x)| *b += x);
+    lambda.clear();
+    lambda.extend_from_slice(stages[t].d_state.row(r));
+    for k in (0..t).rev() {
+        let jac = &stages[k];
+        let block = &mut g[span(k)];
+        for (i, &l) in lambda.iter().enumerate() {
+            if l != 0.0 {
+                let row = jac.d_action.row(i);
+                block.iter_mut().zip(row).for_each(|(b, &x)| *b += l * x);
+            }
+        }
+        if k == 0 {
+            break;
+        }
+        next.clear();
+        next.resize(lambda.len(), 0.0);
+        for (i, &l) in lambda.iter().enumerate() {
+            if l != 0.0 {
+                let row = jac.d_state.row(i);
+                next.iter_mut().zip(row).for_each(|(b, &x)| *b += l * x);
+            }
+        }
+        std::mem::swap(lambda, next);
     }
 }
 
@@ -1057,4 +1100,118 @@ enum Search {
     Accepted(Vec<f64>, Rollout, f64, f64),
     Stalled,
     OutOfTime,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mpc::{LimitKind, StateBound};
+
+    /// Three coupled, nonlinear states and two actions; velocity `(s₁, s₀·s₂)`.
+    struct Coupled;
+    impl Dynamics for Coupled {
+        fn state_dim(&self) -> usize {
+            3
+        }
+        fn action_dim(&self) -> usize {
+            2
+        }
+        fn velocity_dim(&self) -> usize {
+            2
+        }
+        fn predict(&mut self, s: &[f64], a: &[f64]) -> MpcResult<Prediction> {
+            let next = vec![
+                s[0] + 0.1 * (s[1] * s[2]).sin() + 0.2 * a[0],
+                0.9 * s[1] + 0.3 * s[0].tanh() * a[1] + 0.1 * a[0] * a[0],
+                s[2] + 0.05 * s[0] * s[1] - 0.2 * a[1],
+            ];
+            let velocity = vec![next[1], next[0] * next[2]];
+            Ok(Prediction {
+                next_state: next,
+                velocity,
+            })
+        }
+    }
+
+    /// The rollout of `u` from `s`: every stage's velocity, then its bounded state `s[2]`.
+    fn outputs(s: &[f64], u: &[f64]) -> Vec<f64> {
+        let (mut state, mut out) = (s.to_vec(), Vec::new());
+        for a in u.chunks(2) {
+            let p = Coupled.predict(&state, a).unwrap();
+            out.extend(p.velocity.iter().chain([&p.next_state[2]]));
+            state = p.next_state;
+        }
+        out
+    }
+
+    #[test]
+    fn the_condensed_sensitivities_are_the_rollouts_derivatives() {
+        for blocking in [vec![], vec![1], vec![2, 1], vec![1, 3, 9]] {
+            condensed_sensitivities_match_finite_differences(blocking);
+        }
+    }
+
+    #[test]
+    fn blocks_cover_the_horizon_whatever_its_length() {
+        let blocks = |horizon: usize, move_blocking: Vec<usize>| {
+            let s = MpcSettings {
+                horizon,
+                move_blocking,
+                ..MpcSettings::default()
+            };
+            s.stage_blocks()
+        };
+        assert_eq!(blocks(4, vec![]), [0, 1, 2, 3]);
+        assert_eq!(blocks(10, vec![1, 1, 2, 3]), [0, 1, 2, 2, 3, 3, 3, 3, 3, 3]);
+        assert_eq!(blocks(3, vec![1, 1, 2, 3]), [0, 1, 2]);
+        assert_eq!(blocks(1, vec![4]), [0]);
+        let bad = MpcSettings {
+            move_blocking: vec![1, 0],
+            ..MpcSettings::default()
+        };
+        assert!(bad.validate(1).is_err());
+    }
+
+    /// Each block's step perturbs every stage of the block alike.
+    fn condensed_sensitivities_match_finite_differences(move_blocking: Vec<usize>) {
+        let horizon = 5;
+        let settings = MpcSettings {
+            horizon,
+            move_blocking,
+            state_bounds: vec![StateBound::new(2, -1.0, 1.0)],
+            ..MpcSettings::default()
+        };
+        let block_of = settings.stage_blocks();
+        let limit = VelocityLimit::new(LimitKind::Norm, 1.0);
+        let mpc = MpcController::new(settings, limit, 3, 2).unwrap();
+        let (s, u) = (
+            [0.4, -0.3, 0.7],
+            [0.5, -0.2, 0.1, 0.8, -0.6, 0.3, 0.2, -0.4, 0.9, 0.1],
+        );
+        let mut ws = SqpWorkspace::default();
+        let mut model = Coupled;
+        assert!(mpc.linearize(&mut model, &s, &u, &mut ws).is_ok());
+        let h = 1e-6;
+        let steps = (block_of[horizon - 1] + 1) * 2;
+        for j in 0..steps {
+            let (mut up, mut down) = (u.to_vec(), u.to_vec());
+            for k in (0..u.len()).filter(|k| block_of[k / 2] * 2 + k % 2 == j) {
+                up[k] += h;
+                down[k] -= h;
+            }
+            let (op, od) = (outputs(&s, &up), outputs(&s, &down));
+            for t in 0..horizon {
+                let fd = |k: usize| (op[3 * t + k] - od[3 * t + k]) / (2.0 * h);
+                let g = &ws.lin.velocity_sensitivity[t];
+                for k in 0..2 {
+                    assert!((g.get(k, j) - fd(k)).abs() < 1e-7, "v_{t}[{k}] by u[{j}]");
+                }
+                let b = ws.lin.state_sensitivity[t].get(0, j);
+                assert!((b - fd(2)).abs() < 1e-7, "s_{}[2] by u[{j}]", t + 1);
+                if j >= (block_of[t] + 1) * 2 {
+                    assert_eq!((g.get(0, j), g.get(1, j), b), (0.0, 0.0, 0.0));
+                }
+            }
+        }
+    }
 }
