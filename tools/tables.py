@@ -526,7 +526,10 @@ def speed_mpc_before_after(folder="mpc"):
     import statistics
     found = {}
     for f in glob.glob(os.path.join(ROOT, "docs", "results", "speed", folder, "*-*-*.json")):
-        task, role, i = re.match(r"(.+)-(before|after)-(\d+)\.json", os.path.basename(f)).groups()
+        named = re.match(r"(.+)-(before|after)-(\d+)\.json", os.path.basename(f))
+        if not named:  # the folder's other files (e.g. the episodes behind the text)
+            continue
+        task, role, i = named.groups()
         r = measured.load(f, "bench-mpc")
         found[(task, role, int(i))] = (r, [x for x in r["mpc"] if x["solver"] == "rti"][0])
     head = ["task", "pairs", "median ms per step, before (each run)", "after (each run)",
