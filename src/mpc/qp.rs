@@ -47,7 +47,7 @@ pub struct CondensedQp<'a> {
     pub state_bounds: &'a [StateBound],
     /// Per stage: `s̄_{t+1}` at the bounded components (in `state_bounds` order).
     pub bounded_states: &'a [Vec<f64>],
-    /// Per stage: their sensitivities, one row per bound (`∂s_{t+1}[i]/∂u`).
+    /// Per stage: their sensitivities to the step, one row per bound (`∂s_{t+1}[i]/∂d`).
     pub state_sensitivity: &'a [Matrix],
     /// Lower side of the action box on `ū + d` (every entry).
     pub action_low: f64,

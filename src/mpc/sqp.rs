@@ -1081,7 +1081,7 @@ fn condense_row(
 struct Linearized {
     /// Per stage: `v̄_t` and the predicted state `s̄_{t+1}` (for the violations at `d = 0`).
     path: Rollout,
-    /// Per stage: `G_t = ∂v_t/∂u`, `V × T·A`.
+    /// Per stage: `G_t = ∂v_t/∂d`, `V × B·A` (the QP's step, one `A`-block per block of stages).
     velocity_sensitivity: Vec<Matrix>,
     /// Per stage: the bounded state components of `s̄_{t+1}`, in `state_bounds` order.
     bounded_states: Vec<Vec<f64>>,
