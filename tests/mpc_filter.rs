@@ -975,3 +975,21 @@ fn a_blocked_filter_keeps_the_limit_and_moves_each_block_as_one() {
     assert_eq!(sol.step.len(), 2, "{:?}", sol.step);
     assert!((sol.step[1] - 0.1).abs() < 1e-5, "{:?}", sol.step);
 }
+
+#[test]
+fn a_malformed_block_layout_is_an_error_not_a_panic() {
+    let g = [Matrix::from_rows(&[vec![0.2]]).unwrap()];
+    let no_state = [Matrix::zeros(0, 1)];
+    let none = [vec![]];
+    let limit = VelocityLimit::new(LimitKind::Upper, 1.0);
+    let qp = one_stage_qp(&[1.2], &g, limit, &[], &none, &no_state);
+    for bad in [&[][..], &[1][..], &[0, 0][..]] {
+        let qp = CondensedQp {
+            block_of: bad,
+            ..qp.clone()
+        };
+        let mut ws = QpWorkspace::default();
+        assert!(qp.solve_filter(TIGHT, &mut ws).is_err(), "{bad:?}");
+        assert!(qp.solve_paper(TIGHT, &mut ws).is_err(), "{bad:?}");
+    }
+}

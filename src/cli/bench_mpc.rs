@@ -206,9 +206,13 @@ fn time_steps(
 ) -> anyhow::Result<Row> {
     let mut stats = deepsafempc::mpc::MpcStats::default();
     let (mut iterations, mut qps, mut fallbacks, mut costs) = (0.0, 0.0, 0, Vec::new());
+    // Each episode keeps the task's own length (or the config's), cut where the count is met.
+    let natural = config
+        .max_episode_steps
+        .unwrap_or(config.task.spec().max_episode_steps);
     while stats.steps < steps {
         let mut config = config.clone();
-        config.max_episode_steps = Some(steps - stats.steps);
+        config.max_episode_steps = Some(natural.min(steps - stats.steps));
         let mut model = DynamicsChoice::Learned(predictor.clone());
         let mut opts = SafeEvalOptions::new(1, 30_000 + costs.len() as u64, settings.clone());
         opts.trace_episodes = 1;

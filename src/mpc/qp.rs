@@ -5,10 +5,11 @@
 //! `σ_t ≥ 0` per stage. Along the current rollout the stage-`t` velocity is linear in `d`:
 //! `v_t ≈ v̄_t + G_t d`, with `G_t` zero beyond stage `t`'s own block.
 //!
-//! Filter: `min Σ_t w_t‖ū_t + d_t − r_t‖² + μ‖d‖² + ρ Σσ_t + ½ε Σσ_t²` subject to the limit on
+//! Filter: `min Σ_t w_t‖ū_t + d_t − r_t‖² + μ Σ_t ‖d_t‖² + ρ Σσ_t + ½ε Σσ_t²` (`d_t` stage
+//! `t`'s block's step) subject to the limit on
 //! `v̄_t + G_t d` relaxed by `σ_t` and `−1 ≤ ū + d ≤ 1`, optionally with the task reward's
 //! economic term `−β Σ_t (v_t[0] − c‖ū_t + d_t‖²)`. The Hessian is diagonal.
-//! Paper: `min Σ_t ‖v̄_t + G_t d‖² + μ‖d‖²` subject to the action box only (Gauss–Newton on the
+//! Paper: `min Σ_t ‖v̄_t + G_t d‖² + μ Σ_t ‖d_t‖²` subject to the action box only (Gauss–Newton on the
 //! predicted squared speed); the Hessian is dense.
 
 use clarabel::solver::{SolverStatus, SupportedConeT};
@@ -53,7 +54,8 @@ pub struct CondensedQp<'a> {
     pub action_low: f64,
     /// Upper side of the action box on `ū + d` (every entry).
     pub action_high: f64,
-    /// `μ`: the proximal weight on `‖d‖²`, keeping the step near the current iterate.
+    /// `μ`: the proximal weight on `Σ_t ‖d_t‖²` (a block's step counted once per stage it
+    /// moves), keeping the step near the current iterate.
     pub proximal_weight: f64,
     /// Per stage: `ρ_t`, the linear penalty on the slack `σ_t`.
     pub slack_penalty: &'a [f64],
@@ -108,6 +110,21 @@ pub struct QpSolverSettings {
 }
 
 impl CondensedQp<'_> {
+    /// `block_of` as its doc asks (one entry per stage, from 0, rising by 0 or 1), so that every
+    /// step entry moves at least one stage: a malformed one is an error, not a panic or a step
+    /// entry with no cost and no bound.
+    fn check_blocks(&self) -> Result<(), QpFailure> {
+        let b = self.block_of;
+        let rises = b.windows(2).all(|w| w[1] == w[0] || w[1] == w[0] + 1);
+        if b.len() != self.horizon || b.first() != Some(&0) || !rises {
+            return Err(QpFailure(format!(
+                "block_of {b:?}: want one block per stage of the horizon {}, from 0, rising by 0 or 1",
+                self.horizon
+            )));
+        }
+        Ok(())
+    }
+
     /// The step's length, `B·A`.
     fn n_step(&self) -> usize {
         self.block_of
@@ -207,6 +224,7 @@ impl CondensedQp<'_> {
         solver: QpSolverSettings,
         workspace: &mut QpWorkspace,
     ) -> Result<QpSolution, QpFailure> {
+        self.check_blocks()?;
         let (t_len, n) = (self.horizon, self.n_step());
         let lifted = self.lifted_forms();
         // x = (d, σ, y): the step, the stage slacks, the lifted forms.
@@ -310,6 +328,7 @@ impl CondensedQp<'_> {
         solver: QpSolverSettings,
         workspace: &mut QpWorkspace,
     ) -> Result<QpSolution, QpFailure> {
+        self.check_blocks()?;
         let n = self.n_step();
         let mut hess = Matrix::zeros(n, n);
         let mut q = vec![0.0; n];

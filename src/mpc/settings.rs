@@ -113,7 +113,8 @@ pub struct MpcSettings {
     /// Omitted from the JSON while off, so that recorded settings read as before.
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub optimise_safe_plans: bool,
-    /// `μ‖d‖²` on each step: keeps the QP strictly convex where a stage has no weight (1e-4).
+    /// `μ Σ_t ‖d_t‖²` on each step (a block's step counted once per stage it moves): keeps the
+    /// QP strictly convex where a stage has no weight (1e-4).
     pub proximal_weight: f64,
     /// `ρ` on each stage's slack: an exact L1 penalty, far above the action weights (1e3).
     pub slack_penalty: f64,

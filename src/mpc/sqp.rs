@@ -310,7 +310,8 @@ impl Rollout {
 struct SqpWorkspace {
     /// Each stage's Jacobians, from [`Dynamics::linearize_plan`].
     stages: Vec<Linearization>,
-    /// The adjoint `λ = ∂o/∂s_k` of the output row being condensed, and the next one's.
+    /// The adjoint `λ = ∂o/∂s_{k+1}` of the output row being condensed while stage `k` is
+    /// visited, and the buffer its next value is built in.
     adjoint: Vec<f64>,
     next_adjoint: Vec<f64>,
     /// The condensed linearisation the QP reads.
@@ -956,8 +957,8 @@ impl MpcController {
     }
 
     /// Linearises along the rollout of `u` and condenses into `ws.lin`: `v̄_t` and
-    /// `G_t = ∂v_t/∂u`, and for the state bounds the bounded components of `s̄_{t+1}` and their
-    /// `∂/∂u`.
+    /// `G_t = ∂v_t/∂d`, and for the state bounds the bounded components of `s̄_{t+1}` and their
+    /// `∂/∂d` (`d` the QP's step: one `A`-block per block of stages).
     fn linearize(
         &self,
         dynamics: &mut dyn Dynamics,
