@@ -992,4 +992,12 @@ fn a_malformed_block_layout_is_an_error_not_a_panic() {
         assert!(qp.solve_filter(TIGHT, &mut ws).is_err(), "{bad:?}");
         assert!(qp.solve_paper(TIGHT, &mut ws).is_err(), "{bad:?}");
     }
+    // A plan longer than the horizon's T·A entries.
+    let long = CondensedQp {
+        actions: &[0.5, 0.5],
+        ..qp.clone()
+    };
+    let mut ws = QpWorkspace::default();
+    assert!(long.solve_filter(TIGHT, &mut ws).is_err());
+    assert!(long.solve_paper(TIGHT, &mut ws).is_err());
 }

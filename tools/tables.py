@@ -9,7 +9,7 @@ NAME picks its renderer:
     bench-rapier           docs/results/bench.json        (deepsafempc bench --repeat 5 --json)
     bench-mujoco           docs/results/bench-mujoco.json (deepsafempc bench --compare-mujoco --repeat 5 --json, --features mujoco)
     bench-mujoco-ratios    the same file: Rapier's steps/s over MuJoCo's per task
-    bench-mpc              docs/results/bench-mpc.json    (deepsafempc bench-mpc --train-rows 0 --json)
+    bench-mpc              docs/results/bench-mpc.json    (deepsafempc bench-mpc --train-rows 0 --move-blocking 1,2,7 --json)
     bench-train            docs/results/bench-train{,-shield}.json  (deepsafempc bench-train [--shield] --iterations 3 --json)
     bench-train-backends   docs/results/bench-train-backends/{rapier,rapier-shield,mujoco}.json (the same, one sitting, + --backend mujoco)
     speed-before-after     docs/results/speed/train-wall-clock.json  (tools/speed_before_after.py)

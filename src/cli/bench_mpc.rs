@@ -135,13 +135,13 @@ pub fn run(args: BenchMpcArgs) -> anyhow::Result<()> {
             },
         ));
         for (h, solver, settings) in configs {
-            let timed = time_steps(policy.as_ref(), &config, &predictor, &settings, args.steps)?;
-            let row = Row {
-                task: task.name(),
-                horizon: h,
-                solver,
-                ..timed
-            };
+            let row = time_steps(
+                policy.as_ref(),
+                &config,
+                &predictor,
+                (h, solver, &settings),
+                args.steps,
+            )?;
             if !args.json {
                 eprintln!(
                     "{} T={} {}: median {:.3} ms, p99 {:.3} ms, {:.1} IP iterations per QP",
@@ -195,13 +195,14 @@ pub fn run(args: BenchMpcArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// One configuration's timing: closed-loop episodes from reset seed 30000 on until `steps`
-/// control steps (each episode truncated to what is left), their solve times pooled.
+/// One configuration's row (`(horizon, solver label, settings)`): closed-loop episodes from reset
+/// seed 30000 on until `steps` control steps (each episode truncated to what is left), their
+/// solve times pooled.
 fn time_steps(
     policy: &dyn deepsafempc::learn::JointPolicy,
     config: &deepsafempc::env::EnvConfig,
     predictor: &Predictor,
-    settings: &MpcSettings,
+    (horizon, solver, settings): (usize, String, &MpcSettings),
     steps: usize,
 ) -> anyhow::Result<Row> {
     let mut stats = deepsafempc::mpc::MpcStats::default();
@@ -229,9 +230,9 @@ fn time_steps(
         anyhow::ensure!(r.mpc.steps > 0, "an episode of no control steps");
     }
     Ok(Row {
-        task: "",
-        horizon: settings.horizon,
-        solver: String::new(),
+        task: config.task.name(),
+        horizon,
+        solver,
         steps: stats.steps,
         episodes: costs.len(),
         median_ms: stats.quantile_ms(0.5),

@@ -109,10 +109,16 @@ pub struct QpSolverSettings {
     pub iterative_refinement: bool,
 }
 
+/// The length of a QP's step under the block layout `block_of` (one `A`-vector per block).
+pub(super) fn step_len(block_of: &[usize], action_dim: usize) -> usize {
+    block_of.last().map_or(0, |b| (b + 1) * action_dim)
+}
+
 impl CondensedQp<'_> {
     /// `block_of` as its doc asks (one entry per stage, from 0, rising by 0 or 1), so that every
     /// step entry moves at least one stage: a malformed one is an error, not a panic or a step
     /// entry with no cost and no bound.
+    /// The plan's entries (`actions`, `reference`) must be `T·A` long for the same reason.
     fn check_blocks(&self) -> Result<(), QpFailure> {
         let b = self.block_of;
         let rises = b.windows(2).all(|w| w[1] == w[0] || w[1] == w[0] + 1);
@@ -122,14 +128,20 @@ impl CondensedQp<'_> {
                 self.horizon
             )));
         }
+        let plan = self.horizon * self.action_dim;
+        if self.actions.len() != plan || self.reference.len() != plan {
+            return Err(QpFailure(format!(
+                "actions and reference have {} and {} entries, want T·A = {plan}",
+                self.actions.len(),
+                self.reference.len()
+            )));
+        }
         Ok(())
     }
 
     /// The step's length, `B·A`.
     fn n_step(&self) -> usize {
-        self.block_of
-            .last()
-            .map_or(0, |b| (b + 1) * self.action_dim)
+        step_len(self.block_of, self.action_dim)
     }
 
     /// The step entries stage `t`'s linearised forms can depend on: those of its block and

@@ -8,7 +8,7 @@ use serde::Serialize;
 use super::constraint::{StateBound, VelocityLimit};
 use super::dynamics::{Dynamics, Linearization, Prediction, check_prediction};
 use super::linalg::Matrix;
-use super::qp::{CondensedQp, QpSolverSettings, QpWorkspace};
+use super::qp::{CondensedQp, QpSolverSettings, QpWorkspace, step_len};
 use super::settings::{Fallback, MpcMode, MpcSettings};
 use super::{MpcError, MpcResult, check_vector};
 
@@ -967,7 +967,7 @@ impl MpcController {
         ws: &mut SqpWorkspace,
     ) -> Result<(), Abort> {
         let (s_dim, a_dim, t_len) = (self.state_dim, self.action_dim, self.settings.horizon);
-        let n = self.block_of.last().map_or(0, |b| (b + 1) * a_dim);
+        let n = step_len(&self.block_of, a_dim);
         let v_dim = dynamics.velocity_dim();
         let rows = s_dim + v_dim;
         dynamics.linearize_plan(state, u, &mut ws.stages)?;
