@@ -885,6 +885,74 @@ fn the_learned_plan_linearisation_is_the_per_stage_one_bit_for_bit_and_allocates
 }
 
 #[test]
+fn the_learned_row_gradients_are_the_jacobians_adjoint_products() {
+    use deepsafempc::env::TaskId;
+    use deepsafempc::mpc::PlanSensitivity;
+    use deepsafempc::safe::LearnedDynamics;
+    use rand::{Rng, SeedableRng};
+    for task in [TaskId::HalfCheetah2x3, TaskId::Ant2x4] {
+        let (predictor, states, _, _) = shipped_episode(task, 20);
+        let (s, a_dim, v) = (
+            predictor.state_dim,
+            predictor.action_dim,
+            predictor.velocity_dim,
+        );
+        let mut model = LearnedDynamics::new(predictor.clone());
+        let mut plain = predictor.clone(); // `Dynamics` by default: stage Jacobians, then adjoints
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(12);
+        let u: Vec<f64> = (0..10 * a_dim).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        // The velocity components and two state entries (an angle among HalfCheetah's inputs).
+        let rows: Vec<usize> = (s..s + v).chain([1, s - 1]).collect();
+        let (mut fast, mut slow) = (PlanSensitivity::default(), PlanSensitivity::default());
+        for stages in [1, 3, 10] {
+            let plan = &u[..stages * a_dim];
+            model
+                .plan_sensitivity(&states[9], plan, &rows, &mut fast)
+                .unwrap();
+            plain
+                .plan_sensitivity(&states[9], plan, &rows, &mut slow)
+                .unwrap();
+            assert_eq!(fast.predictions, slow.predictions, "{task}");
+            for t in 0..stages {
+                for j in 0..rows.len() {
+                    let (x, y) = (fast.row(t, j), slow.row(t, j));
+                    if stages == 1 {
+                        // One stage: the Jacobian's own rows, bit for bit.
+                        assert_eq!(x, y, "{task}: row {j}");
+                        continue;
+                    }
+                    let scale = y.iter().fold(1e-3f64, |m, g| m.max(g.abs()));
+                    for (k, (x, y)) in x.iter().zip(y).enumerate() {
+                        assert!(
+                            (x - y).abs() <= 1e-12 * scale,
+                            "{task}, T = {stages}: stage {t} row {j} entry {k}: {x} vs {y}"
+                        );
+                    }
+                    // Nothing flows back from a stage to the actions after it.
+                    assert!(x[(t + 1) * a_dim..].iter().all(|&g| g == 0.0));
+                }
+            }
+        }
+        // Warm, nothing allocates.
+        let (r, n) =
+            allocations::count(|| model.plan_sensitivity(&states[11], &u, &rows, &mut fast));
+        r.unwrap();
+        assert_eq!(n, 0, "{task}: a warm plan sensitivity allocated {n} times");
+        // Bad requests are typed errors.
+        assert!(matches!(
+            model.plan_sensitivity(&states[11], &u, &[s + v], &mut fast),
+            Err(MpcError::Dimension { .. })
+        ));
+        let mut bad = u.clone();
+        bad[3] = f64::NAN;
+        assert!(matches!(
+            model.plan_sensitivity(&states[11], &bad, &rows, &mut fast),
+            Err(MpcError::NonFinite(_))
+        ));
+    }
+}
+
+#[test]
 fn a_filter_step_allocates_no_more_at_a_longer_horizon() {
     use deepsafempc::env::TaskId;
     use deepsafempc::safe::LearnedDynamics;

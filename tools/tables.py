@@ -24,6 +24,8 @@ NAME picks its renderer:
     move-blocking          docs/results/move-blocking/summary.json (tools/move_blocking_tuning.py)
     speed-mpc-condensing   docs/results/speed/mpc-condensing/<task>-{before,after}-<i>.json (the same,
                            for the adjoint condensing)
+    speed-mpc-vjp          docs/results/speed/mpc-vjp/<task>-{before,after}-<i>.json (the same, for the
+                           rows by vector–Jacobian products)
     speed-mpc-before-after docs/results/speed/mpc/<task>-{before,after}-<i>.json (bench-mpc --task T
                            --horizons 10 --train-rows 0 --json, the two builds in turn, i = 1…5)
     safe-return            docs/src/results/safe-return/report.json   (report docs/results/sweeps/safe-return)
@@ -630,7 +632,8 @@ RENDERERS = {"shielded-table": shielded_table.table, "shield-on-mamujoco": shiel
              "bench-rapier": bench_rapier,
              "bench-mujoco": lambda: bench_rapier("bench-mujoco"), "bench-mujoco-ratios": bench_mujoco_ratios, "bench-mpc": bench_mpc, "bench-train": bench_train, "bench-train-backends": bench_train_backends,
              "speed-before-after": speed_before_after, "warm-refits": warm_refits, "speed-mpc-before-after": speed_mpc_before_after,
-             "speed-mpc-condensing": lambda: speed_mpc_before_after("mpc-condensing"), "speed-bench-train": speed_bench_train,
+             "speed-mpc-condensing": lambda: speed_mpc_before_after("mpc-condensing"),
+             "speed-mpc-vjp": lambda: speed_mpc_before_after("mpc-vjp"), "speed-bench-train": speed_bench_train,
              "speed-before-after-physics": lambda: speed_before_after("speed/physics"),
              "speed-bench-train-physics": lambda: speed_bench_train("speed/physics"),
              "speed-bench-step-physics": lambda: speed_bench_step("speed/physics"),

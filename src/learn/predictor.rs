@@ -21,6 +21,8 @@
 
 use std::path::Path;
 
+mod vjp;
+
 use super::tensorfile::{TensorFile, TensorFileWriter, checkpoint_error};
 use crate::env::TaskId;
 use crate::error::{Error, Result};
@@ -255,6 +257,11 @@ pub struct PredictorWorkspace {
     m: Vec<f64>,
     m2: Vec<f64>,
     d_features: Vec<f64>,
+    /// The row gradients' backward pass (`vjp`): the carried adjoints `λ`, `λ ⊙ σ_y`, and each
+    /// batch row's `∂o/∂(s, a)`.
+    seeds: Vec<f64>,
+    scaled_seeds: Vec<f64>,
+    d_raw: Vec<f64>,
 }
 
 fn check_output(what: &str, out: &[f64], want: usize) -> Result<()> {
@@ -368,23 +375,49 @@ impl Predictor {
         jacobians: Option<&mut [f64]>,
     ) -> Result<()> {
         let (s_dim, a_dim, v_dim) = (self.state_dim, self.action_dim, self.velocity_dim);
+        let stages = self.plan_stages(state, actions)?;
+        if let Some(jac) = &jacobians {
+            check_output("jacobians", jac, stages * (s_dim + v_dim) * (s_dim + a_dim))?;
+        }
+        let keep = jacobians.is_some();
+        self.roll(state, actions, ws, next_states, velocities, keep)?;
+        if let Some(jac) = jacobians {
+            self.stacked_jacobians(state, next_states, stages, ws, jac);
+        }
+        Ok(())
+    }
+
+    /// The stages of the plan `actions` from `state`, both checked (dimensions, finite).
+    fn plan_stages(&self, state: &[f64], actions: &[f64]) -> Result<usize> {
+        let a_dim = self.action_dim;
         if a_dim == 0 || actions.is_empty() || !actions.len().is_multiple_of(a_dim) {
             return Err(Error::Input(format!(
                 "predictor plan: {} action entries is not a whole number of stages of {a_dim}",
                 actions.len()
             )));
         }
-        let stages = actions.len() / a_dim;
         for a in actions.chunks_exact(a_dim) {
             self.check(state, a)?;
         }
+        Ok(actions.len() / a_dim)
+    }
+
+    /// The forward passes of a checked plan into `next_states` and `velocities`, each stage's
+    /// hidden activations kept in `ws` when `keep` (for the derivatives).
+    fn roll(
+        &self,
+        state: &[f64],
+        actions: &[f64],
+        ws: &mut PredictorWorkspace,
+        next_states: &mut [f64],
+        velocities: &mut [f64],
+        keep: bool,
+    ) -> Result<()> {
+        let (s_dim, a_dim, v_dim) = (self.state_dim, self.action_dim, self.velocity_dim);
+        let stages = actions.len() / a_dim;
         check_output("next_states", next_states, stages * s_dim)?;
         check_output("velocities", velocities, stages * v_dim)?;
-        if let Some(jac) = &jacobians {
-            check_output("jacobians", jac, stages * (s_dim + v_dim) * (s_dim + a_dim))?;
-        }
         let hid = self.layers[0].outputs;
-        let keep = jacobians.is_some();
         ws.h1s.clear();
         ws.h2s.clear();
         for t in 0..stages {
@@ -401,9 +434,6 @@ impl Predictor {
                 ws.h1s.extend_from_slice(&ws.h1[..hid]);
                 ws.h2s.extend_from_slice(&ws.h2[..hid]);
             }
-        }
-        if let Some(jac) = jacobians {
-            self.stacked_jacobians(state, next_states, stages, ws, jac);
         }
         Ok(())
     }
@@ -453,27 +483,35 @@ impl Predictor {
                 &next_states[(t - 1) * s_dim..t * s_dim]
             };
             let feat = &mut ws.d_features[i * n_in..(i + 1) * n_in];
-            feat.iter_mut()
-                .zip(&self.input_std)
-                .for_each(|(d, s)| *d /= s);
             let dst = &mut jac[i * n_raw..(i + 1) * n_raw];
-            let mut f = 0;
-            for (j, d) in dst.iter_mut().enumerate().take(s_dim) {
-                if !self.angle_inputs.contains(&j) {
-                    *d = feat[f];
-                    f += 1;
-                }
-            }
-            for &j in &self.angle_inputs {
-                let th = at[j];
-                dst[j] = feat[f] * th.cos() - feat[f + 1] * th.sin();
-                f += 2;
-            }
-            dst[s_dim..].copy_from_slice(&feat[f..]);
+            self.features_to_raw(feat, at, dst);
             if r < s_dim {
                 dst[r] += 1.0;
             }
         }
+    }
+
+    /// A row `feat` of `∂y/∂x` (by the standardised features) as `∂y/∂(s, a)` into `dst`
+    /// (`S + A`), at the stage's input state `at`: through the standardisation and each angle's
+    /// `(sin θ, cos θ)`. `feat` is left divided by the features' deviations.
+    fn features_to_raw(&self, feat: &mut [f64], at: &[f64], dst: &mut [f64]) {
+        let s_dim = self.state_dim;
+        feat.iter_mut()
+            .zip(&self.input_std)
+            .for_each(|(d, s)| *d /= s);
+        let mut f = 0;
+        for (j, d) in dst.iter_mut().enumerate().take(s_dim) {
+            if !self.angle_inputs.contains(&j) {
+                *d = feat[f];
+                f += 1;
+            }
+        }
+        for &j in &self.angle_inputs {
+            let th = at[j];
+            dst[j] = feat[f] * th.cos() - feat[f + 1] * th.sin();
+            f += 2;
+        }
+        dst[s_dim..].copy_from_slice(&feat[f..]);
     }
 
     /// Writes the predictor file (format in the module docs) to `path`, atomically.

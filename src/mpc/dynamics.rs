@@ -2,6 +2,7 @@
 //! `v = g(s, a)`, with their Jacobians.
 
 use super::linalg::Matrix;
+use super::sensitivity::{PlanSensitivity, check_stage_jacobians, condense_stages};
 use super::{MpcError, MpcResult, check_vector};
 
 /// One step's prediction.
@@ -101,6 +102,43 @@ pub trait Dynamics {
             check_prediction(&lin.prediction, self.state_dim(), self.velocity_dim())?;
             out[t] = lin;
         }
+        Ok(())
+    }
+    /// The plan's predictions and, for every stage, the sensitivities of its output rows `rows`
+    /// (indices into its `(s', v)`: `r < S` a next-state entry, `S + c` velocity component `c`)
+    /// to every action of the plan, into `out` (see [`PlanSensitivity`]; its buffers may be
+    /// reused). Errors as [`Dynamics::linearize_plan`]'s, and [`MpcError::Dimension`] for a row
+    /// out of range. The default condenses [`Dynamics::linearize_plan`]'s stage Jacobians by the
+    /// adjoint recursion; a model that can take vector–Jacobian products may skip forming them
+    /// (the learned predictor does: the QP reads 1–3 of its 18–29 rows per stage).
+    ///
+    /// ```
+    /// use deepsafempc::mpc::{DoubleIntegrator, Dynamics, PlanSensitivity};
+    ///
+    /// let mut model = DoubleIntegrator { axes: 1, dt: 0.1, gain: 1.0 };
+    /// let mut out = PlanSensitivity::default();
+    /// // The velocity (row S + 0 = 2) of each of three stages, by the three actions.
+    /// model.plan_sensitivity(&[0.0, 1.0], &[0.5, -0.5, 0.0], &[2], &mut out)?;
+    /// assert_eq!(out.row(0, 0), &[0.1, 0.0, 0.0]); // v₁ = v₀ + dt·u₀
+    /// assert_eq!(out.row(2, 0), &[0.1, 0.1, 0.1]); // v₃ moves with every action
+    /// assert!(model.plan_sensitivity(&[0.0, 1.0], &[0.5], &[3], &mut out).is_err());
+    /// # Ok::<(), deepsafempc::mpc::MpcError>(())
+    /// ```
+    fn plan_sensitivity(
+        &mut self,
+        state: &[f64],
+        actions: &[f64],
+        rows: &[usize],
+        out: &mut PlanSensitivity,
+    ) -> MpcResult<()> {
+        let mut lins = std::mem::take(&mut out.linearizations);
+        let dims = (self.state_dim(), self.action_dim(), self.velocity_dim());
+        let done = self
+            .linearize_plan(state, actions, &mut lins)
+            .and_then(|()| check_stage_jacobians(&lins, dims, rows));
+        out.linearizations = lins;
+        done?;
+        condense_stages(rows, out);
         Ok(())
     }
 }

@@ -22,12 +22,14 @@ pub mod dynamics;
 pub mod linalg;
 pub mod qp;
 mod qp_solver;
+pub mod sensitivity;
 pub mod settings;
 pub mod sqp;
 
 pub use constraint::{LimitKind, StateBound, VelocityLimit};
 pub use dynamics::{DoubleIntegrator, Dynamics, Linearization, Prediction, fd_linearize};
 pub use linalg::Matrix;
+pub use sensitivity::PlanSensitivity;
 pub use settings::{Fallback, MpcMode, MpcSettings};
 pub use sqp::{
     EpisodeBudget, HoldAction, MpcController, MpcOutcome, MpcStats, MpcStatus, ReferencePolicy,

@@ -6,9 +6,10 @@ use std::time::Instant;
 use serde::Serialize;
 
 use super::constraint::{StateBound, VelocityLimit};
-use super::dynamics::{Dynamics, Linearization, Prediction, check_prediction};
+use super::dynamics::{Dynamics, Prediction, check_prediction};
 use super::linalg::Matrix;
 use super::qp::{CondensedQp, QpSolverSettings, QpWorkspace, step_len};
+use super::sensitivity::PlanSensitivity;
 use super::settings::{Fallback, MpcMode, MpcSettings};
 use super::{MpcError, MpcResult, check_vector};
 
@@ -308,12 +309,11 @@ impl Rollout {
 /// first QP of a shape nothing in them is allocated again (none per stage).
 #[derive(Debug, Clone, Default)]
 struct SqpWorkspace {
-    /// Each stage's Jacobians, from [`Dynamics::linearize_plan`].
-    stages: Vec<Linearization>,
-    /// The adjoint `λ = ∂o/∂s_{k+1}` of the output row being condensed while stage `k` is
-    /// visited, and the buffer its next value is built in.
-    adjoint: Vec<f64>,
-    next_adjoint: Vec<f64>,
+    /// The output rows the QP reads per stage: the velocity components, then the bounded
+    /// states.
+    rows: Vec<usize>,
+    /// Their sensitivities to the plan, from [`Dynamics::plan_sensitivity`].
+    sensitivity: PlanSensitivity,
     /// The condensed linearisation the QP reads.
     lin: Linearized,
 }
@@ -958,7 +958,9 @@ impl MpcController {
 
     /// Linearises along the rollout of `u` and condenses into `ws.lin`: `v̄_t` and
     /// `G_t = ∂v_t/∂d`, and for the state bounds the bounded components of `s̄_{t+1}` and their
-    /// `∂/∂d` (`d` the QP's step: one `A`-block per block of stages).
+    /// `∂/∂d` (`d` the QP's step: one `A`-block per block of stages). The model gives the rows
+    /// the QP reads (the velocity components, the bounded states) by the plan's actions; a block
+    /// of stages sums its stages' columns.
     fn linearize(
         &self,
         dynamics: &mut dyn Dynamics,
@@ -969,111 +971,59 @@ impl MpcController {
         let (s_dim, a_dim, t_len) = (self.state_dim, self.action_dim, self.settings.horizon);
         let n = step_len(&self.block_of, a_dim);
         let v_dim = dynamics.velocity_dim();
-        let rows = s_dim + v_dim;
-        dynamics.linearize_plan(state, u, &mut ws.stages)?;
-        if ws.stages.len() != t_len {
+        let bounds = self.bounds();
+        ws.rows.clear();
+        ws.rows.extend((0..v_dim).map(|c| s_dim + c));
+        ws.rows.extend(bounds.iter().map(|b| b.index));
+        let sens = &mut ws.sensitivity;
+        dynamics.plan_sensitivity(state, u, &ws.rows, sens)?;
+        if sens.stages() != t_len || sens.rows_per_stage() != ws.rows.len() {
             return Err(Abort::Error(MpcError::Dimension {
-                what: "linearised stages of the plan",
-                expected: t_len,
-                got: ws.stages.len(),
+                what: "sensitivity rows of the plan (stages × rows)",
+                expected: t_len * ws.rows.len(),
+                got: sens.stages() * sens.rows_per_stage(),
             }));
+        }
+        if !sens.is_finite() {
+            return Err(Abort::NonFinite);
         }
         let out = &mut ws.lin;
         out.path.clear(s_dim, v_dim);
-        let bounds = self.bounds();
         out.velocity_sensitivity.resize_with(t_len, Matrix::default);
         out.bounded_states.resize_with(t_len, Vec::new);
         out.state_sensitivity.resize_with(t_len, Matrix::default);
-        for (t, lin) in ws.stages.iter().enumerate() {
-            check_prediction(&lin.prediction, s_dim, v_dim)?;
-            let shapes = (
-                lin.d_state.rows,
-                lin.d_state.cols,
-                lin.d_action.rows,
-                lin.d_action.cols,
-            );
-            if shapes != (rows, s_dim, rows, a_dim) {
-                return Err(Abort::Error(MpcError::Dimension {
-                    what: "Jacobian entries (∂/∂s and ∂/∂a)",
-                    expected: rows * (s_dim + a_dim),
-                    got: lin.d_state.data.len() + lin.d_action.data.len(),
-                }));
+        let blocked = |from: &[f64], to: &mut [f64]| {
+            if n == from.len() {
+                to.copy_from_slice(from);
+                return;
             }
-            if !(lin.d_state.is_finite() && lin.d_action.is_finite()) {
-                return Err(Abort::NonFinite);
+            for (k, stage) in from.chunks_exact(a_dim).enumerate() {
+                let b = self.block_of[k] * a_dim;
+                to[b..b + a_dim]
+                    .iter_mut()
+                    .zip(stage)
+                    .for_each(|(x, &y)| *x += y);
             }
-            let p = &lin.prediction;
+        };
+        for t in 0..t_len {
+            let p = &sens.predictions[t];
+            check_prediction(p, s_dim, v_dim)?;
             out.path.push(p);
             let bounded = &mut out.bounded_states[t];
             bounded.clear();
             bounded.extend(bounds.iter().map(|b| p.next_state[b.index]));
-        }
-        // The QP reads few rows per stage (its velocity components and bounded states) of a
-        // model with many states: each is condensed on its own, backwards through the stages.
-        let (stages, lambda, next) = (&ws.stages, &mut ws.adjoint, &mut ws.next_adjoint);
-        let blocks = &self.block_of;
-        for t in 0..t_len {
             let g = &mut out.velocity_sensitivity[t];
             g.reset(v_dim, n);
             for c in 0..v_dim {
-                condense_row(stages, blocks, t, s_dim + c, lambda, next, g.row_mut(c));
+                blocked(sens.row(t, c), g.row_mut(c));
             }
             let g = &mut out.state_sensitivity[t];
             g.reset(bounds.len(), n);
-            for (row, b) in bounds.iter().enumerate() {
-                condense_row(stages, blocks, t, b.index, lambda, next, g.row_mut(row));
+            for k in 0..bounds.len() {
+                blocked(sens.row(t, v_dim + k), g.row_mut(k));
             }
         }
         Ok(())
-    }
-}
-
-/// Row `r` of stage `t`'s `(s_{t+1}, v_t)` differentiated by the QP's step into `g` (one
-/// `A`-block per block of stages, `blocks[k]` being stage `k`'s; zero beyond stage `t`'s), by
-/// the adjoint recursion along the stages' Jacobians `(J_s, J_a)`: `∂o/∂u_t` is row `r` of
-/// `J_a(t)`; with `λ = ∂o/∂s_t`, row `r` of `J_s(t)`, each earlier stage `k` gives
-/// `∂o/∂u_k = λ·J_a(k)` and passes `λ ← λ·J_s(k)` on (their next-state rows). A block's entry
-/// sums its stages' `∂o/∂u_k`. Per row that is `t·S·(S + A)` products, where condensing the whole
-/// state forwards costs `(S + V)·S·A` per earlier stage for every stage: on the learned models
-/// (17–27 states, 1–3 rows read per stage) the adjoint does a half to a quarter of the work.
-fn condense_row(
-    stages: &[Linearization],
-    blocks: &[usize],
-    t: usize,
-    r: usize,
-    lambda: &mut Vec<f64>,
-    next: &mut Vec<f64>,
-    g: &mut [f64],
-) {
-    let a_dim = stages[t].d_action.cols;
-    let span = |k: usize| blocks[k] * a_dim..(blocks[k] + 1) * a_dim;
-    g[span(t)]
-        .iter_mut()
-        .zip(stages[t].d_action.row(r))
-        .for_each(|(b, &x)| *b += x);
-    lambda.clear();
-    lambda.extend_from_slice(stages[t].d_state.row(r));
-    for k in (0..t).rev() {
-        let jac = &stages[k];
-        let block = &mut g[span(k)];
-        for (i, &l) in lambda.iter().enumerate() {
-            if l != 0.0 {
-                let row = jac.d_action.row(i);
-                block.iter_mut().zip(row).for_each(|(b, &x)| *b += l * x);
-            }
-        }
-        if k == 0 {
-            break;
-        }
-        next.clear();
-        next.resize(lambda.len(), 0.0);
-        for (i, &l) in lambda.iter().enumerate() {
-            if l != 0.0 {
-                let row = jac.d_state.row(i);
-                next.iter_mut().zip(row).for_each(|(b, &x)| *b += l * x);
-            }
-        }
-        std::mem::swap(lambda, next);
     }
 }
 

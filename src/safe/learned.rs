@@ -10,7 +10,10 @@
 use crate::learn::Predictor;
 use crate::learn::predictor::PredictorWorkspace;
 use crate::mpc::dynamics::{check_prediction, plan_stages};
-use crate::mpc::{Dynamics, Linearization, MpcError, MpcResult, Prediction, check_vector};
+use crate::mpc::sensitivity::check_rows;
+use crate::mpc::{
+    Dynamics, Linearization, MpcError, MpcResult, PlanSensitivity, Prediction, check_vector,
+};
 
 /// A [`Predictor`] with the buffers the MPC's rollouts and linearisations reuse.
 ///
@@ -64,9 +67,9 @@ impl LearnedDynamics {
         &self.predictor
     }
 
-    /// Rolls `actions` out from `state` through the predictor into the plan buffers (with the
-    /// Jacobians when `jacobians`); `T` stages.
-    fn roll(&mut self, state: &[f64], actions: &[f64], jacobians: bool) -> MpcResult<usize> {
+    /// The plan's stages, with `state` and every stage's action of the right length; the plan
+    /// buffers sized for them.
+    fn check_plan(&mut self, state: &[f64], actions: &[f64]) -> MpcResult<usize> {
         let p = &self.predictor;
         let (s, a, v) = (p.state_dim, p.action_dim, p.velocity_dim);
         check_vector("state", state, s)?;
@@ -76,6 +79,15 @@ impl LearnedDynamics {
         }
         self.next_states.resize(stages * s, 0.0);
         self.velocities.resize(stages * v, 0.0);
+        Ok(stages)
+    }
+
+    /// Rolls `actions` out from `state` through the predictor into the plan buffers (with the
+    /// Jacobians when `jacobians`); `T` stages.
+    fn roll(&mut self, state: &[f64], actions: &[f64], jacobians: bool) -> MpcResult<usize> {
+        let stages = self.check_plan(state, actions)?;
+        let p = &self.predictor;
+        let (s, a, v) = (p.state_dim, p.action_dim, p.velocity_dim);
         let jac = if jacobians {
             self.jacobians.resize(stages * (s + v) * (s + a), 0.0);
             Some(self.jacobians.as_mut_slice())
@@ -181,6 +193,41 @@ impl Dynamics for LearnedDynamics {
             // A non-finite state ends the plan here, as a stage-by-stage linearisation would.
             check_prediction(&lin.prediction, s, v)?;
             self.copy_jacobian(t, lin);
+        }
+        Ok(())
+    }
+    /// By vector–jacobian products through the network (`Predictor::rollout_row_gradients`):
+    /// only the rows asked for are carried back, no stage Jacobian is formed.
+    fn plan_sensitivity(
+        &mut self,
+        state: &[f64],
+        actions: &[f64],
+        rows: &[usize],
+        out: &mut PlanSensitivity,
+    ) -> MpcResult<()> {
+        let stages = self.check_plan(state, actions)?;
+        let (s, a, v) = (
+            self.predictor.state_dim,
+            self.predictor.action_dim,
+            self.predictor.velocity_dim,
+        );
+        check_rows(rows, s + v)?;
+        out.reset(stages, rows.len(), a);
+        self.predictor
+            .rollout_row_gradients(
+                state,
+                actions,
+                rows,
+                &mut self.workspace,
+                &mut self.next_states,
+                &mut self.velocities,
+                out.gradients_mut(),
+            )
+            .map_err(|e| MpcError::Dynamics(e.to_string()))?;
+        for (t, p) in out.predictions.iter_mut().enumerate() {
+            self.copy_prediction(t, p);
+            // A non-finite state ends the plan here, as a stage-by-stage linearisation would.
+            check_prediction(p, s, v)?;
         }
         Ok(())
     }
