@@ -953,6 +953,43 @@ fn the_learned_row_gradients_are_the_jacobians_adjoint_products() {
 }
 
 #[test]
+fn a_steps_qp_time_is_part_of_its_solve_time() {
+    use deepsafempc::env::TaskId;
+    use deepsafempc::safe::LearnedDynamics;
+    // The shipped HalfCheetah's own states, above the limit: most steps solve a QP.
+    let (predictor, states, actions, limit) = shipped_episode(TaskId::HalfCheetah2x3, 30);
+    let settings = MpcSettings {
+        horizon: 3,
+        time_budget_ms: 1e9,
+        ..MpcSettings::default()
+    };
+    let mut mpc = MpcController::new(settings, limit, states[0].len(), 6).unwrap();
+    let mut model = LearnedDynamics::new(predictor);
+    let mut solved = 0;
+    for (s, a) in states.iter().zip(&actions) {
+        let mut hold = deepsafempc::mpc::HoldAction::new(a);
+        let out = mpc.filter(&mut model, &mut hold, s, a).unwrap();
+        assert!(
+            out.qp_ms >= 0.0 && out.qp_ms <= out.solve_ms,
+            "QPs {} ms of a {} ms step",
+            out.qp_ms,
+            out.solve_ms
+        );
+        if out.sqp_iterations == 0 {
+            assert_eq!(out.qp_ms, 0.0, "no QP, no QP time");
+        } else {
+            solved += 1;
+            assert!(out.qp_ms > 0.0, "a step that solved a QP took no QP time");
+        }
+    }
+    assert!(solved > 10, "{solved} QP steps");
+    let stats = &mpc.stats;
+    assert_eq!(stats.qp_ms.len(), stats.solve_ms.len());
+    assert!(stats.qp_share() > 0.0 && stats.qp_share() < 1.0);
+    assert!(stats.qp_quantile_ms(0.5) <= stats.quantile_ms(1.0));
+}
+
+#[test]
 fn a_filter_step_allocates_no_more_at_a_longer_horizon() {
     use deepsafempc::env::TaskId;
     use deepsafempc::safe::LearnedDynamics;

@@ -628,6 +628,7 @@ impl Shield {
         d.set_item("predicted_violation", out.predicted_violation)?;
         d.set_item("predicted_velocity", out.predicted_velocity)?;
         d.set_item("solve_ms", out.solve_ms)?;
+        d.set_item("qp_ms", out.qp_ms)?;
         Ok((PyArray1::from_vec(py, out.applied), d))
     }
 

@@ -106,6 +106,7 @@ def test_the_shield_gives_the_rust_evaluations_numbers():
         _, rew, _, _, info = env.step(acts)
         i0 = info["agent_0"]
         assert i0["budget_left"] <= 25.0 and i0["intervention"] >= 0.0
+        assert 0.0 <= i0["qp_ms"] <= i0["solve_ms"]
         ret += rew["agent_0"]
         cost += i0["cost"]
     assert cost == want["cost"], (cost, want)

@@ -68,6 +68,10 @@ struct Row {
     median_ms: f64,
     p99_ms: f64,
     max_ms: f64,
+    /// The median step's time in its QPs (assembly and Clarabel), and the QPs' share of all the
+    /// steps' time: the floor the rest of the step stands on.
+    median_qp_ms: f64,
+    qp_share: f64,
     mean_iterations: f64,
     mean_qp_iterations: f64,
     fallbacks: usize,
@@ -144,11 +148,13 @@ pub fn run(args: BenchMpcArgs) -> anyhow::Result<()> {
             )?;
             if !args.json {
                 eprintln!(
-                    "{} T={} {}: median {:.3} ms, p99 {:.3} ms, {:.1} IP iterations per QP",
+                    "{} T={} {}: median {:.3} ms (QPs {:.3} ms, {:.0} % of all steps' time), p99 {:.3} ms, {:.1} IP iterations per QP",
                     row.task,
                     row.horizon,
                     row.solver,
                     row.median_ms,
+                    row.median_qp_ms,
+                    100.0 * row.qp_share,
                     row.p99_ms,
                     row.mean_qp_iterations
                 );
@@ -166,18 +172,20 @@ pub fn run(args: BenchMpcArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     println!(
-        "| task | T | solver | steps (episodes) | median ms | p99 ms | max ms | SQP iterations | IP iterations per QP | fallbacks | episode cost |"
+        "| task | T | solver | steps (episodes) | median ms | of it in QPs (median ms) | QPs' share | p99 ms | max ms | SQP iterations | IP iterations per QP | fallbacks | episode cost |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for r in &rows {
         println!(
-            "| {} | {} | {} | {} ({}) | {:.3} | {:.3} | {:.3} | {:.2} | {:.1} | {} | {:.0} |",
+            "| {} | {} | {} | {} ({}) | {:.3} | {:.3} | {:.0} % | {:.3} | {:.3} | {:.2} | {:.1} | {} | {:.0} |",
             r.task,
             r.horizon,
             r.solver,
             r.steps,
             r.episodes,
             r.median_ms,
+            r.median_qp_ms,
+            100.0 * r.qp_share,
             r.p99_ms,
             r.max_ms,
             r.mean_iterations,
@@ -226,6 +234,9 @@ fn time_steps(
         stats
             .solve_ms
             .extend(r.traces.iter().flat_map(|t| t.solve_ms.iter().copied()));
+        stats
+            .qp_ms
+            .extend(r.traces.iter().flat_map(|t| t.qp_ms.iter().copied()));
         costs.push(r.eval.mean_cost);
         anyhow::ensure!(r.mpc.steps > 0, "an episode of no control steps");
     }
@@ -238,6 +249,8 @@ fn time_steps(
         median_ms: stats.quantile_ms(0.5),
         p99_ms: stats.quantile_ms(0.99),
         max_ms: stats.quantile_ms(1.0),
+        median_qp_ms: stats.qp_quantile_ms(0.5),
+        qp_share: stats.qp_share(),
         mean_iterations: iterations / stats.steps as f64,
         mean_qp_iterations: qps / iterations.max(1.0),
         fallbacks,

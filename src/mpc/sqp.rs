@@ -135,6 +135,9 @@ pub struct MpcOutcome {
     pub qp_iterations: u32,
     /// Wall-clock time of the whole control step, in milliseconds.
     pub solve_ms: f64,
+    /// The part of `solve_ms` spent assembling and solving this step's QPs (Clarabel's share of
+    /// the step; the rest is the model's rollouts and linearisation, and the line search).
+    pub qp_ms: f64,
     /// Largest predicted excess over the enforced limit along the applied plan.
     pub predicted_violation: f64,
     /// The predicted thresholded velocity of the first stage under the applied action.
@@ -161,6 +164,8 @@ pub struct MpcStats {
     pub steps: usize,
     /// Each step's [`MpcOutcome::solve_ms`], in order.
     pub solve_ms: Vec<f64>,
+    /// Each step's [`MpcOutcome::qp_ms`], in order.
+    pub qp_ms: Vec<f64>,
     /// SQP iterations (QPs solved), summed over steps.
     pub sqp_iterations: usize,
     /// Clarabel's interior-point iterations, summed over every QP.
@@ -189,6 +194,7 @@ impl MpcStats {
     pub fn record(&mut self, o: &MpcOutcome) {
         self.steps += 1;
         self.solve_ms.push(o.solve_ms);
+        self.qp_ms.push(o.qp_ms);
         self.sqp_iterations += o.sqp_iterations;
         self.qp_iterations += u64::from(o.qp_iterations);
         let change = o.action_change();
@@ -210,13 +216,20 @@ impl MpcStats {
     }
     /// The `q`-quantile (0..1) of the solve times, nearest rank.
     pub fn quantile_ms(&self, q: f64) -> f64 {
-        if self.solve_ms.is_empty() {
-            return 0.0;
+        nearest_rank(&self.solve_ms, q)
+    }
+    /// The `q`-quantile (0..1) of the steps' QP times ([`MpcOutcome::qp_ms`]), nearest rank.
+    pub fn qp_quantile_ms(&self, q: f64) -> f64 {
+        nearest_rank(&self.qp_ms, q)
+    }
+    /// The share of the steps' summed time spent in their QPs (0 with no time recorded).
+    pub fn qp_share(&self) -> f64 {
+        let total: f64 = self.solve_ms.iter().sum();
+        if total > 0.0 {
+            self.qp_ms.iter().sum::<f64>() / total
+        } else {
+            0.0
         }
-        let mut v = self.solve_ms.clone();
-        v.sort_by(f64::total_cmp);
-        let i = ((q * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1;
-        v[i]
     }
     /// SQP iterations per control step.
     pub fn mean_iterations(&self) -> f64 {
@@ -230,6 +243,17 @@ impl MpcStats {
     pub fn mean_action_change(&self) -> f64 {
         self.action_change_sum / self.steps.max(1) as f64
     }
+}
+
+/// The `q`-quantile (0..1) of `values`, nearest rank; 0 for none.
+fn nearest_rank(values: &[f64], q: f64) -> f64 {
+    if values.is_empty() {
+        return 0.0;
+    }
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    let i = ((q * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1;
+    v[i]
 }
 
 /// A rollout of an action sequence through the model, stage after stage in flat buffers (so
@@ -599,6 +623,7 @@ impl MpcController {
             sqp_iterations: 0,
             qp_iterations: 0,
             solve_ms: 0.0,
+            qp_ms: 0.0,
             predicted_violation: 0.0,
             predicted_velocity: f64::NAN,
         };
@@ -889,10 +914,12 @@ impl MpcController {
             max_iterations: self.settings.qp_max_iterations,
             iterative_refinement: self.settings.qp_iterative_refinement,
         };
+        let qp_clock = Instant::now();
         let solved = match self.settings.mode {
             MpcMode::Paper => qp.solve_paper(solver, &mut workspace),
             _ => qp.solve_filter(solver, &mut workspace),
         };
+        out.qp_ms += qp_clock.elapsed().as_secs_f64() * 1e3;
         self.qp_workspace = workspace;
         // The QP's objective without its constant: at d = 0 (σ at the linearised violations) it
         // is the linearised penalty for the filter and 0 for the paper mode.

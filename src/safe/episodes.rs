@@ -99,6 +99,8 @@ pub struct EpisodeTrace {
     pub reward: Vec<f64>,
     /// Wall-clock time of the filter's control step, in ms.
     pub solve_ms: Vec<f64>,
+    /// The part of each step's `solve_ms` spent in its QPs (assembly and Clarabel), in ms.
+    pub qp_ms: Vec<f64>,
     /// The filter's intervention `‖Δa‖₂` (0 when the MPC is off).
     pub action_change: Vec<f64>,
     /// The velocity the planning model predicted (NaN when not filtered).
@@ -264,6 +266,7 @@ impl Recorder<'_> {
             trace.cost_velocity.push(step.info.cost_velocity);
             trace.reward.push(step.reward);
             trace.solve_ms.push(f.solve_ms);
+            trace.qp_ms.push(f.qp_ms);
             trace
                 .action_change
                 .push(if filtered { f.intervention } else { 0.0 });

@@ -100,6 +100,8 @@ pub struct FilterStep {
     pub predicted_velocity: f64,
     /// Wall-clock time of the control step, in ms (0 when not filtered).
     pub solve_ms: f64,
+    /// The part of `solve_ms` spent in the step's QPs (assembly and Clarabel).
+    pub qp_ms: f64,
 }
 
 impl FilterStep {
@@ -242,6 +244,7 @@ impl SafetyFilter {
                 predicted_violation: 0.0,
                 predicted_velocity: f64::NAN,
                 solve_ms: 0.0,
+                qp_ms: 0.0,
             });
         };
         self.controller.set_budget(Some(budget));
@@ -264,6 +267,7 @@ impl SafetyFilter {
             predicted_violation: out.predicted_violation,
             predicted_velocity: out.predicted_velocity,
             solve_ms: out.solve_ms,
+            qp_ms: out.qp_ms,
         })
     }
 

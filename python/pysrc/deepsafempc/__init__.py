@@ -416,7 +416,7 @@ class ShieldedParallelEnv(ParallelEnv):
     """Any of this package's ParallelEnvs wearing a :class:`Shield`: a step takes the policy's
     proposed actions, executes the filtered ones, and reports in each agent's info ``proposed``,
     ``applied``, ``intervention``, ``mpc_status``, ``budget_left`` (before the step), the
-    predicted violation and the solve time."""
+    predicted violation and the solve time (``solve_ms``, of which ``qp_ms`` in its QPs)."""
 
     def __init__(self, env: DeepSafeParallelEnv, shield: Shield):
         if env.task != shield.task:
