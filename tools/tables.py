@@ -26,6 +26,8 @@ NAME picks its renderer:
                            for the adjoint condensing)
     speed-mpc-vjp          docs/results/speed/mpc-vjp/<task>-{before,after}-<i>.json (the same, for the
                            rows by vector–Jacobian products)
+    speed-mpc-qp-share     docs/results/speed/mpc-qp-share/<task>-<i>.json (bench-mpc --task T --horizons
+                           1,10 --train-rows 0 --json, i = 1…3): the steps' time in their QPs
     speed-mpc-before-after docs/results/speed/mpc/<task>-{before,after}-<i>.json (bench-mpc --task T
                            --horizons 10 --train-rows 0 --json, the two builds in turn, i = 1…5)
     safe-return            docs/src/results/safe-return/report.json   (report docs/results/sweeps/safe-return)
@@ -555,6 +557,45 @@ def speed_mpc_before_after(folder="mpc"):
     return "\n".join(rows) + measured.rows_caption(records, "runs")
 
 
+def speed_mpc_qp_share():
+    """Where the filter's step goes (`bench-mpc --horizons 1,10`, files in
+    docs/results/speed/mpc-qp-share): per task and configuration, each run's median step and the
+    median step's time in its QPs, and the QPs' share of all the steps' time."""
+    import statistics
+    found = {}
+    for f in glob.glob(os.path.join(ROOT, "docs", "results", "speed", "mpc-qp-share", "*-*.json")):
+        named = re.match(r"(.+)-(\d+)\.json", os.path.basename(f))
+        if named:
+            found[(named.group(1), int(named.group(2)))] = measured.load(f, "bench-mpc")
+    head = ["task", "T", "solver", "runs", "median ms per step (each run)", "of it in the QPs: median ms (each run)",
+            "the QPs' share of the steps' time: median [min, max]", "QPs per step", "IP iterations per QP",
+            "the step's target (T = 10 real-time iteration): the QPs' median alone"]
+    rows = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    records = []
+    targets = {"halfcheetah-2x3": 0.5, "ant-2x4": 1.0}
+    for task in ["halfcheetah-2x3", "ant-2x4", "swimmer-2x1"]:
+        runs = [found[k] for k in sorted(k for k in found if k[0] == task)]
+        records += runs
+        if not runs:
+            continue
+        for r0 in runs[0]["mpc"]:
+            same = [x for r in runs for x in r["mpc"] if (x["horizon"], x["solver"]) == (r0["horizon"], r0["solver"])]
+            shares = [x["qp_share"] for x in same]
+            each = lambda k: ", ".join(f"{x[k]:.3f}" for x in same)
+            med = lambda k: statistics.median(x[k] for x in same)
+
+            def verdict(task, r0, same):
+                target = targets.get(task)
+                if target is None or (r0["horizon"], r0["solver"]) != (10, "rti"):
+                    return "–"
+                above = sum(x["median_qp_ms"] > target for x in same)
+                return f"≤ {target} ms: above it in {above} of {len(same)} runs"
+            rows.append(f"| {task} | {r0['horizon']} | {r0['solver']} | {len(same)} | {each('median_ms')} | {each('median_qp_ms')} | "
+                        f"{100 * statistics.median(shares):.0f} % [{100 * min(shares):.0f}, {100 * max(shares):.0f}] | "
+                        f"{med('mean_iterations'):.2f} | {med('mean_qp_iterations'):.1f} | {verdict(task, r0, same)} |")
+    return "\n".join(rows) + measured.rows_caption(records, "runs")
+
+
 def sweep_headline():
     """The multi-seed headline (`make sweep-headline`): mean and IQM over seeds per method."""
     with open(os.path.join(ROOT, "docs", "src", "results", "sweep-headline", "report.json")) as f:
@@ -633,7 +674,7 @@ RENDERERS = {"shielded-table": shielded_table.table, "shield-on-mamujoco": shiel
              "bench-mujoco": lambda: bench_rapier("bench-mujoco"), "bench-mujoco-ratios": bench_mujoco_ratios, "bench-mpc": bench_mpc, "bench-train": bench_train, "bench-train-backends": bench_train_backends,
              "speed-before-after": speed_before_after, "warm-refits": warm_refits, "speed-mpc-before-after": speed_mpc_before_after,
              "speed-mpc-condensing": lambda: speed_mpc_before_after("mpc-condensing"),
-             "speed-mpc-vjp": lambda: speed_mpc_before_after("mpc-vjp"), "speed-bench-train": speed_bench_train,
+             "speed-mpc-vjp": lambda: speed_mpc_before_after("mpc-vjp"), "speed-mpc-qp-share": speed_mpc_qp_share, "speed-bench-train": speed_bench_train,
              "speed-before-after-physics": lambda: speed_before_after("speed/physics"),
              "speed-bench-train-physics": lambda: speed_bench_train("speed/physics"),
              "speed-bench-step-physics": lambda: speed_bench_step("speed/physics"),
