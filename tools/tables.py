@@ -28,6 +28,9 @@ NAME picks its renderer:
                            rows by vector–Jacobian products)
     speed-mpc-qp-share     docs/results/speed/mpc-qp-share/<task>-<i>.json (bench-mpc --task T --horizons
                            1,10 --train-rows 0 --json, i = 1…3): the steps' time in their QPs
+    speed-shield-overhead  docs/results/speed/shield-overhead.json (tools/shield_overhead.py runs BIN)
+    speed-shield-overhead-tuning  docs/results/speed/shield-overhead-tuning.json
+                           (tools/shield_overhead.py sweep out/sweeps/protocol-tuning)
     speed-mpc-before-after docs/results/speed/mpc/<task>-{before,after}-<i>.json (bench-mpc --task T
                            --horizons 10 --train-rows 0 --json, the two builds in turn, i = 1…5)
     safe-return            docs/src/results/safe-return/report.json   (report docs/results/sweeps/safe-return)
@@ -596,6 +599,54 @@ def speed_mpc_qp_share():
     return "\n".join(rows) + measured.rows_caption(records, "runs")
 
 
+def speed_shield_overhead():
+    """`train` plain, `--shield` and `--shield --warm-refit-epochs 3`, alternating (each run's
+    env steps/s and the shielded arms' ratio to plain, round by round)."""
+    import statistics
+    r = measured.load("docs/results/speed/shield-overhead.json", "tools/shield_overhead.py runs BIN")
+    head = ["task", "env steps", "rounds", "plain: env steps/s (each round)", "`--shield`", "`--shield --warm-refit-epochs 3`",
+            "`--shield` / plain: median [min, max]", "warm refits / plain: median [min, max]"]
+    rows = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for task in dict.fromkeys(x["task"] for x in r["runs"]):
+        arm = lambda a: sorted((x for x in r["runs"] if x["task"] == task and x["arm"] == a), key=lambda x: x["round"])
+        plain, cold, warm = arm("plain"), arm("shield"), arm("shield-warm3")
+        each = lambda xs: ", ".join(f"{x['env_steps_per_s']:,.0f}" for x in xs)
+
+        def ratio(xs):
+            q = [x["env_steps_per_s"] / p["env_steps_per_s"] for x, p in zip(xs, plain)]
+            return f"{statistics.median(q):.2f} [{min(q):.2f}, {max(q):.2f}]"
+        rows.append(f"| {task} | {plain[0]['env_steps']:,} | {len(plain)} | {each(plain)} | {each(cold)} | {each(warm)} | {ratio(cold)} | {ratio(warm)} |")
+    return "\n".join(rows) + measured.rows_caption([r], "sitting")
+
+
+def speed_shield_overhead_tuning():
+    """The protocol's tuning runs (2e6 env steps, seeds 100–102): per task and training
+    configuration, the seconds each run booked to the filter and the refits, and its wall clock
+    without them as a share of its wall clock."""
+    import statistics
+    r = measured.load("docs/results/speed/shield-overhead-tuning.json", "tools/shield_overhead.py sweep out/sweeps/protocol-tuning")
+    head = ["task", "training configuration", "refits", "seeds", "filter s per run (each seed)", "refits s per run (each seed)",
+            "the run without filter and refits, as a share of its wall clock: median [min, max]"]
+    rows = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    groups = {}
+    for j in r["jobs"]:
+        m = dict(j["method"])
+        warm = m.pop("warm_refit_epochs", None)
+        m.pop("kind", None)
+        key = (j["task"], json.dumps(m.get("filter", {}), sort_keys=True), m.get("correction_penalty"), warm)
+        groups.setdefault(key, []).append(j)
+    for (task, filt, penalty, warm), js in sorted(groups.items(), key=lambda kv: (kv[0][0], kv[0][1], str(kv[0][2]), kv[0][3] or 0)):
+        js.sort(key=lambda j: j["seed"])
+        share = [(j["wall_seconds"] - j["filter"] - j["predictor"]) / j["wall_seconds"] for j in js]
+        config = f"training filter `{filt}`, β {penalty}" if filt != "{}" else f"default training filter, β {penalty}"
+        refits = f"warm, {warm} epochs" if warm else "from scratch"
+        each = lambda k: ", ".join(f"{j[k]:.0f}" for j in js)
+        rows.append(f"| {task} | {config} | {refits} | {', '.join(str(j['seed']) for j in js)} | {each('filter')} | {each('predictor')} | "
+                    f"{statistics.median(share):.2f} [{min(share):.2f}, {max(share):.2f}] |")
+    return "\n".join(rows) + (f"\n\nFrom the jobs' `train/metrics.jsonl` under `{r['source']}`, "
+                              "by `tools/shield_overhead.py sweep`.")
+
+
 def sweep_headline():
     """The multi-seed headline (`make sweep-headline`): mean and IQM over seeds per method."""
     with open(os.path.join(ROOT, "docs", "src", "results", "sweep-headline", "report.json")) as f:
@@ -674,7 +725,8 @@ RENDERERS = {"shielded-table": shielded_table.table, "shield-on-mamujoco": shiel
              "bench-mujoco": lambda: bench_rapier("bench-mujoco"), "bench-mujoco-ratios": bench_mujoco_ratios, "bench-mpc": bench_mpc, "bench-train": bench_train, "bench-train-backends": bench_train_backends,
              "speed-before-after": speed_before_after, "warm-refits": warm_refits, "speed-mpc-before-after": speed_mpc_before_after,
              "speed-mpc-condensing": lambda: speed_mpc_before_after("mpc-condensing"),
-             "speed-mpc-vjp": lambda: speed_mpc_before_after("mpc-vjp"), "speed-mpc-qp-share": speed_mpc_qp_share, "speed-bench-train": speed_bench_train,
+             "speed-mpc-vjp": lambda: speed_mpc_before_after("mpc-vjp"), "speed-mpc-qp-share": speed_mpc_qp_share,
+             "speed-shield-overhead": speed_shield_overhead, "speed-shield-overhead-tuning": speed_shield_overhead_tuning, "speed-bench-train": speed_bench_train,
              "speed-before-after-physics": lambda: speed_before_after("speed/physics"),
              "speed-bench-train-physics": lambda: speed_bench_train("speed/physics"),
              "speed-bench-step-physics": lambda: speed_bench_step("speed/physics"),
