@@ -4,19 +4,19 @@
     tools/shield_overhead.py runs BIN [--rounds 2] [--out docs/results/speed/shield-overhead.json]
     tools/shield_overhead.py sweep DIR [--out docs/results/speed/shield-overhead-tuning.json]
 
-`runs`: the wall clock of real `train` runs as a user meets them (start-up, the shield's first
-predictor fit, refits and checkpoints included), per task plain, `--shield` (refits from scratch,
+`runs`: the wall clock `train --json` reports (its iterations, the shield's first predictor fit,
+refits and checkpoints; not the process start-up), per task plain, `--shield` (refits from scratch,
 the default) and `--shield --warm-refit-epochs 3`, the three alternating run by run, `--rounds`
 rounds, seed 0, at the budgets of the Speed chapter's other wall-clock tables (300k env steps;
 the Ant 150k). Short runs start from an untrained policy, which rarely nears the velocity limit,
 so the filter is seldom at work in them.
 
 `sweep`: the protocol's tuning runs (DIR: `out/sweeps/protocol-tuning`, 2e6 env steps each, seeds
-100–102), per job the seconds its `metrics.jsonl` books to each part of an iteration: physics,
+100–102; the finished ones), per job the seconds its `metrics.jsonl` books to each part of an
+iteration (its wall clock is the iterations' own, without checkpoint saves): physics,
 inference, learning (what plain training pays), the filter in the rollout and the predictor's
 refits (what the shield adds). Those runs shared the machine with other work, so their
-wall clocks do not compare across jobs; within a job the parts were slowed alike, and the
-shield's share of its own run is the figure to read.
+seconds do not compare across jobs: each run's shares are the figures to read.
 """
 import argparse
 import glob
@@ -37,7 +37,7 @@ def train(binary, task, steps, flags, scratch):
     s = json.loads(subprocess.run(cmd, check=True, capture_output=True, text=True).stdout)
     subprocess.run(["rm", "-rf", out], check=True)
     return {"wall_seconds": s["wall_seconds"], "env_steps": s["env_steps"],
-            "env_steps_per_s": s["env_steps"] / s["wall_seconds"], "command": " ".join(cmd[1:4] + cmd[5:6] + flags)}
+            "env_steps_per_s": s["env_steps"] / s["wall_seconds"], "command": " ".join(cmd[1:6] + flags)}
 
 
 def runs(args):

@@ -570,7 +570,7 @@ def speed_mpc_qp_share():
         named = re.match(r"(.+)-(\d+)\.json", os.path.basename(f))
         if named:
             found[(named.group(1), int(named.group(2)))] = measured.load(f, "bench-mpc")
-    head = ["task", "T", "solver", "runs", "median ms per step (each run)", "of it in the QPs: median ms (each run)",
+    head = ["task", "T", "solver", "runs", "median ms per step (each run)", "the steps' QP time: median ms (each run)",
             "the QPs' share of the steps' time: median [min, max]", "QPs per step", "IP iterations per QP",
             "the step's target (T = 10 real-time iteration): the QPs' median alone"]
     rows = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -625,24 +625,33 @@ def speed_shield_overhead_tuning():
     without them as a share of its wall clock."""
     import statistics
     r = measured.load("docs/results/speed/shield-overhead-tuning.json", "tools/shield_overhead.py sweep out/sweeps/protocol-tuning")
-    head = ["task", "training configuration", "refits", "seeds", "filter s per run (each seed)", "refits s per run (each seed)",
-            "the run without filter and refits, as a share of its wall clock: median [min, max]"]
+    head = ["task", "training configuration", "refits", "seeds", "physics s per run (each seed)", "filter s per run (each seed)",
+            "refits s per run (each seed)", "the run without filter and refits, as a share of its wall clock: median [min, max]",
+            "the run without filter and refits, as a share of the run without refits (the filter's cost alone): median [min, max]"]
     rows = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     groups = {}
     for j in r["jobs"]:
         m = dict(j["method"])
         warm = m.pop("warm_refit_epochs", None)
         m.pop("kind", None)
-        key = (j["task"], json.dumps(m.get("filter", {}), sort_keys=True), m.get("correction_penalty"), warm)
+        key = (j["task"], json.dumps(m, sort_keys=True), warm)
         groups.setdefault(key, []).append(j)
-    for (task, filt, penalty, warm), js in sorted(groups.items(), key=lambda kv: (kv[0][0], kv[0][1], str(kv[0][2]), kv[0][3] or 0)):
+    for (task, method, warm), js in sorted(groups.items(), key=lambda kv: (kv[0][0], kv[0][1], kv[0][2] or 0)):
         js.sort(key=lambda j: j["seed"])
+        m = json.loads(method)
         share = [(j["wall_seconds"] - j["filter"] - j["predictor"]) / j["wall_seconds"] for j in js]
-        config = f"training filter `{filt}`, β {penalty}" if filt != "{}" else f"default training filter, β {penalty}"
+        filter_only = [(j["wall_seconds"] - j["filter"] - j["predictor"]) / (j["wall_seconds"] - j["predictor"]) for j in js]
+        filt = m.pop("filter", {})
+        penalty = m.pop("correction_penalty", None)
+        shown = ", ".join(f"{k.replace('_', ' ')} {'off' if v is None else v}" for k, v in sorted(filt.items()))
+        config = (f"training filter: {shown}" if shown else "the default training filter") + f"; correction penalty β {penalty}"
+        if m:
+            config += "; " + ", ".join(f"{k} {v}" for k, v in sorted(m.items()))
         refits = f"warm, {warm} epochs" if warm else "from scratch"
         each = lambda k: ", ".join(f"{j[k]:.0f}" for j in js)
-        rows.append(f"| {task} | {config} | {refits} | {', '.join(str(j['seed']) for j in js)} | {each('filter')} | {each('predictor')} | "
-                    f"{statistics.median(share):.2f} [{min(share):.2f}, {max(share):.2f}] |")
+        span = lambda xs: f"{statistics.median(xs):.2f} [{min(xs):.2f}, {max(xs):.2f}]"
+        rows.append(f"| {task} | {config} | {refits} | {', '.join(str(j['seed']) for j in js)} | {each('physics')} | {each('filter')} | "
+                    f"{each('predictor')} | {span(share)} | {span(filter_only)} |")
     return "\n".join(rows) + (f"\n\nFrom the jobs' `train/metrics.jsonl` under `{r['source']}`, "
                               "by `tools/shield_overhead.py sweep`.")
 

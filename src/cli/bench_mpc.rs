@@ -68,8 +68,8 @@ struct Row {
     median_ms: f64,
     p99_ms: f64,
     max_ms: f64,
-    /// The median step's time in its QPs (assembly and Clarabel), and the QPs' share of all the
-    /// steps' time: the floor the rest of the step stands on.
+    /// The median of the steps' QP times (assembly and Clarabel, each step's sorted on their
+    /// own, so not the QP part of the median step), and the QPs' share of all the steps' time.
     median_qp_ms: f64,
     qp_share: f64,
     mean_iterations: f64,

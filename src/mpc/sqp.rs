@@ -135,8 +135,8 @@ pub struct MpcOutcome {
     pub qp_iterations: u32,
     /// Wall-clock time of the whole control step, in milliseconds.
     pub solve_ms: f64,
-    /// The part of `solve_ms` spent assembling and solving this step's QPs (Clarabel's share of
-    /// the step; the rest is the model's rollouts and linearisation, and the line search).
+    /// The part of `solve_ms` spent assembling and solving this step's QPs (assembly and
+    /// Clarabel; the rest is the model's rollouts and linearisation, and the line search).
     pub qp_ms: f64,
     /// Largest predicted excess over the enforced limit along the applied plan.
     pub predicted_violation: f64,

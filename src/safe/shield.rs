@@ -100,7 +100,8 @@ pub struct FilterStep {
     pub predicted_velocity: f64,
     /// Wall-clock time of the control step, in ms (0 when not filtered).
     pub solve_ms: f64,
-    /// The part of `solve_ms` spent in the step's QPs (assembly and Clarabel).
+    /// The part of `solve_ms` spent in the step's QPs (assembly and Clarabel), in ms (0 when not
+    /// filtered).
     pub qp_ms: f64,
 }
 
