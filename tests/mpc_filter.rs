@@ -965,10 +965,11 @@ fn a_steps_qp_time_is_part_of_its_solve_time() {
     };
     let mut mpc = MpcController::new(settings, limit, states[0].len(), 6).unwrap();
     let mut model = LearnedDynamics::new(predictor);
-    let mut solved = 0;
+    let (mut solved, mut qp_ms) = (0, Vec::new());
     for (s, a) in states.iter().zip(&actions) {
         let mut hold = deepsafempc::mpc::HoldAction::new(a);
         let out = mpc.filter(&mut model, &mut hold, s, a).unwrap();
+        qp_ms.push(out.qp_ms);
         assert!(
             out.qp_ms >= 0.0 && out.qp_ms <= out.solve_ms,
             "QPs {} ms of a {} ms step",
@@ -984,9 +985,9 @@ fn a_steps_qp_time_is_part_of_its_solve_time() {
     }
     assert!(solved > 10, "{solved} QP steps");
     let stats = &mpc.stats;
-    assert_eq!(stats.qp_ms.len(), stats.solve_ms.len());
+    assert_eq!(stats.qp_ms_sum, qp_ms.iter().sum::<f64>());
     assert!(stats.qp_share() > 0.0 && stats.qp_share() < 1.0);
-    assert!(stats.qp_quantile_ms(0.5) <= stats.quantile_ms(1.0));
+    assert!(deepsafempc::mpc::quantile(&qp_ms, 0.5) <= stats.quantile_ms(1.0));
 }
 
 #[test]

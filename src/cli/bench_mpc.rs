@@ -214,6 +214,7 @@ fn time_steps(
     steps: usize,
 ) -> anyhow::Result<Row> {
     let mut stats = deepsafempc::mpc::MpcStats::default();
+    let mut qp_ms = Vec::new();
     let (mut iterations, mut qps, mut fallbacks, mut costs) = (0.0, 0.0, 0, Vec::new());
     // Each episode keeps the task's own length (or the config's), cut where the count is met.
     let natural = config
@@ -234,9 +235,7 @@ fn time_steps(
         stats
             .solve_ms
             .extend(r.traces.iter().flat_map(|t| t.solve_ms.iter().copied()));
-        stats
-            .qp_ms
-            .extend(r.traces.iter().flat_map(|t| t.qp_ms.iter().copied()));
+        qp_ms.extend(r.traces.iter().flat_map(|t| t.qp_ms.iter().copied()));
         costs.push(r.eval.mean_cost);
         anyhow::ensure!(r.mpc.steps > 0, "an episode of no control steps");
     }
@@ -249,8 +248,9 @@ fn time_steps(
         median_ms: stats.quantile_ms(0.5),
         p99_ms: stats.quantile_ms(0.99),
         max_ms: stats.quantile_ms(1.0),
-        median_qp_ms: stats.qp_quantile_ms(0.5),
-        qp_share: stats.qp_share(),
+        median_qp_ms: deepsafempc::mpc::quantile(&qp_ms, 0.5),
+        qp_share: qp_ms.iter().sum::<f64>()
+            / stats.solve_ms.iter().sum::<f64>().max(f64::MIN_POSITIVE),
         mean_iterations: iterations / stats.steps as f64,
         mean_qp_iterations: qps / iterations.max(1.0),
         fallbacks,

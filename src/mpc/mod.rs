@@ -33,6 +33,7 @@ pub use sensitivity::PlanSensitivity;
 pub use settings::{Fallback, MpcMode, MpcSettings};
 pub use sqp::{
     EpisodeBudget, HoldAction, MpcController, MpcOutcome, MpcStats, MpcStatus, ReferencePolicy,
+    quantile,
 };
 
 /// Errors of the MPC layer. A failing control step never returns one of these: it falls back

@@ -164,8 +164,9 @@ pub struct MpcStats {
     pub steps: usize,
     /// Each step's [`MpcOutcome::solve_ms`], in order.
     pub solve_ms: Vec<f64>,
-    /// Each step's [`MpcOutcome::qp_ms`], in order.
-    pub qp_ms: Vec<f64>,
+    /// [`MpcOutcome::qp_ms`] summed over steps (a sum, not a per-step record: a training filter
+    /// records every env step of a run).
+    pub qp_ms_sum: f64,
     /// SQP iterations (QPs solved), summed over steps.
     pub sqp_iterations: usize,
     /// Clarabel's interior-point iterations, summed over every QP.
@@ -194,7 +195,7 @@ impl MpcStats {
     pub fn record(&mut self, o: &MpcOutcome) {
         self.steps += 1;
         self.solve_ms.push(o.solve_ms);
-        self.qp_ms.push(o.qp_ms);
+        self.qp_ms_sum += o.qp_ms;
         self.sqp_iterations += o.sqp_iterations;
         self.qp_iterations += u64::from(o.qp_iterations);
         let change = o.action_change();
@@ -216,17 +217,13 @@ impl MpcStats {
     }
     /// The `q`-quantile (0..1) of the solve times, nearest rank.
     pub fn quantile_ms(&self, q: f64) -> f64 {
-        nearest_rank(&self.solve_ms, q)
-    }
-    /// The `q`-quantile (0..1) of the steps' QP times ([`MpcOutcome::qp_ms`]), nearest rank.
-    pub fn qp_quantile_ms(&self, q: f64) -> f64 {
-        nearest_rank(&self.qp_ms, q)
+        quantile(&self.solve_ms, q)
     }
     /// The share of the steps' summed time spent in their QPs (0 with no time recorded).
     pub fn qp_share(&self) -> f64 {
         let total: f64 = self.solve_ms.iter().sum();
         if total > 0.0 {
-            self.qp_ms.iter().sum::<f64>() / total
+            self.qp_ms_sum / total
         } else {
             0.0
         }
@@ -245,8 +242,9 @@ impl MpcStats {
     }
 }
 
-/// The `q`-quantile (0..1) of `values`, nearest rank; 0 for none.
-fn nearest_rank(values: &[f64], q: f64) -> f64 {
+/// The `q`-quantile (0..1) of `values`, nearest rank (as [`MpcStats::quantile_ms`] takes it); 0
+/// for none.
+pub fn quantile(values: &[f64], q: f64) -> f64 {
     if values.is_empty() {
         return 0.0;
     }
