@@ -268,6 +268,57 @@ fn training_through_the_shield_filters_and_resumes_bit_for_bit() {
     assert_ne!(rmse(&scratch), rmse(&warm));
 }
 
+#[test]
+fn a_training_filter_keeps_sums_not_a_time_per_step() {
+    // A run filters each of its env steps (1e7 at the protocol's budget): per-step times would
+    // grow without bound, so the training filters keep running sums only.
+    use deepsafempc::learn::{ActionFilter, Predictor};
+    let config = EnvConfig::new(TaskId::HalfCheetah2x3);
+    let mut env = MultiAgentEnv::new(&config).unwrap();
+    let mut shield = TrainingShield::new(&config, 2, strict_filter(), 25.0).unwrap();
+    let predictor =
+        Predictor::load(&policy_dir("halfcheetah-2x3-shielded").join("predictor.safetensors"))
+            .unwrap();
+    shield.set_model(&predictor).unwrap();
+    let dim: usize = env.action_dims().iter().sum();
+    let mut state = env.reset(Some(8)).state;
+    let mut intervened = 0;
+    for act in random_actions(30, dim, 8) {
+        let d = shield.envs()[0].decide(&state, &act).unwrap();
+        intervened += usize::from(d.intervention > 0.0);
+        state = env
+            .step(&env.split_joint_action(&d.applied).unwrap())
+            .unwrap()
+            .state;
+    }
+    assert!(intervened > 0, "the strict limit makes the filter act");
+    let stats = shield.filters()[0].stats();
+    assert_eq!(stats.steps, 30);
+    assert!(!stats.keeps_step_times && stats.solve_ms.is_empty());
+    assert!(stats.solve_ms_sum > 0.0 && stats.solve_ms_max <= stats.solve_ms_sum);
+    assert!(stats.qp_ms_sum <= stats.solve_ms_sum && stats.qp_ms_sum > 0.0);
+    assert_eq!(
+        stats.try_quantile_ms(0.5),
+        None,
+        "no per-step times to take it from"
+    );
+    assert_eq!(
+        shield.filters()[1].stats().steps,
+        0,
+        "each env has its own filter"
+    );
+    // An evaluation filter keeps them, for its median and p99.
+    let (mut eval, _) = Shield::for_task(&config, &policy_dir("halfcheetah-2x3-shielded")).unwrap();
+    eval.reset(Some(8));
+    for act in random_actions(5, dim, 9) {
+        eval.step(&act, None).unwrap();
+    }
+    let kept = eval.filter().stats();
+    assert_eq!(kept.solve_ms.len(), 5);
+    assert_eq!(kept.solve_ms_sum, kept.solve_ms.iter().sum::<f64>());
+    assert_eq!(kept.try_quantile_ms(1.0), Some(kept.solve_ms_max));
+}
+
 /// Trains 800 steps whole and 400 + resumed 400, checks they are the same bits, and returns the
 /// whole run's metrics.
 fn shield_run_resumes_bit_for_bit(warm_refit_epochs: Option<usize>) -> Vec<IterationMetrics> {

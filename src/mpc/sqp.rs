@@ -157,13 +157,24 @@ impl MpcOutcome {
 }
 
 /// Running statistics over control steps.
-#[derive(Debug, Clone, Default, Serialize)]
+///
+/// Everything is a running sum, except the per-step solve times that the quantiles are taken
+/// from: those are kept unless [`MpcStats::keep_step_times`] turns them off (a training filter
+/// steps every env step of a run, 1e7 of them at the protocol's budget).
+#[derive(Debug, Clone, Serialize)]
 #[non_exhaustive]
 pub struct MpcStats {
     /// Control steps recorded.
     pub steps: usize,
-    /// Each step's [`MpcOutcome::solve_ms`], in order.
+    /// Each step's [`MpcOutcome::solve_ms`], in order, while step times are kept (see
+    /// [`MpcStats::keep_step_times`]; empty otherwise).
     pub solve_ms: Vec<f64>,
+    /// [`MpcOutcome::solve_ms`] summed over every recorded step.
+    pub solve_ms_sum: f64,
+    /// The largest [`MpcOutcome::solve_ms`] recorded.
+    pub solve_ms_max: f64,
+    /// Whether [`MpcStats::record`] appends to [`MpcStats::solve_ms`].
+    pub keeps_step_times: bool,
     /// [`MpcOutcome::qp_ms`] summed over steps (a sum, not a per-step record: a training filter
     /// records every env step of a run).
     pub qp_ms_sum: f64,
@@ -190,11 +201,47 @@ pub struct MpcStats {
     pub action_change_sum: f64,
 }
 
+impl Default for MpcStats {
+    fn default() -> Self {
+        Self {
+            steps: 0,
+            solve_ms: Vec::new(),
+            solve_ms_sum: 0.0,
+            solve_ms_max: 0.0,
+            keeps_step_times: true,
+            qp_ms_sum: 0.0,
+            sqp_iterations: 0,
+            qp_iterations: 0,
+            fallback_qp: 0,
+            fallback_non_finite: 0,
+            fallback_time_budget: 0,
+            already_safe: 0,
+            line_search_stalled: 0,
+            predicted_unsafe: 0,
+            interventions: 0,
+            action_change_sum: 0.0,
+        }
+    }
+}
+
 impl MpcStats {
+    /// Whether to keep each step's solve time for [`MpcStats::quantile_ms`] (on by default).
+    /// Turning it off drops the times kept so far; the sums, the maximum and the counts go on.
+    pub fn keep_step_times(&mut self, keep: bool) {
+        self.keeps_step_times = keep;
+        if !keep {
+            self.solve_ms = Vec::new();
+        }
+    }
+
     /// Adds one control step's outcome.
     pub fn record(&mut self, o: &MpcOutcome) {
         self.steps += 1;
-        self.solve_ms.push(o.solve_ms);
+        if self.keeps_step_times {
+            self.solve_ms.push(o.solve_ms);
+        }
+        self.solve_ms_sum += o.solve_ms;
+        self.solve_ms_max = self.solve_ms_max.max(o.solve_ms);
         self.qp_ms_sum += o.qp_ms;
         self.sqp_iterations += o.sqp_iterations;
         self.qp_iterations += u64::from(o.qp_iterations);
@@ -215,13 +262,23 @@ impl MpcStats {
     pub fn fallbacks(&self) -> usize {
         self.fallback_qp + self.fallback_non_finite + self.fallback_time_budget
     }
-    /// The `q`-quantile (0..1) of the solve times, nearest rank.
+    /// The `q`-quantile (0..1) of the kept solve times, nearest rank; `None` while step times
+    /// are not kept (see [`MpcStats::keep_step_times`]) and steps were recorded.
+    pub fn try_quantile_ms(&self, q: f64) -> Option<f64> {
+        (self.keeps_step_times || self.steps == 0).then(|| quantile(&self.solve_ms, q))
+    }
+    /// The `q`-quantile (0..1) of the solve times, nearest rank (0 with none kept; see
+    /// [`MpcStats::try_quantile_ms`] to tell the two apart).
     pub fn quantile_ms(&self, q: f64) -> f64 {
-        quantile(&self.solve_ms, q)
+        self.try_quantile_ms(q).unwrap_or(0.0)
+    }
+    /// Mean solve time per recorded step (0 with none).
+    pub fn mean_ms(&self) -> f64 {
+        self.solve_ms_sum / self.steps.max(1) as f64
     }
     /// The share of the steps' summed time spent in their QPs (0 with no time recorded).
     pub fn qp_share(&self) -> f64 {
-        let total: f64 = self.solve_ms.iter().sum();
+        let total = self.solve_ms_sum;
         if total > 0.0 {
             self.qp_ms_sum / total
         } else {

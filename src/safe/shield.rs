@@ -203,6 +203,11 @@ impl SafetyFilter {
     pub fn stats(&self) -> &MpcStats {
         &self.controller.stats
     }
+    /// Whether the statistics keep each step's solve time (on by default; see
+    /// [`MpcStats::keep_step_times`]).
+    pub fn keep_step_times(&mut self, keep: bool) {
+        self.controller.stats.keep_step_times(keep);
+    }
     /// The settings in force (the task's termination band added, see [`Self::new`]).
     pub fn settings(&self) -> &MpcSettings {
         self.controller.settings()
@@ -538,14 +543,26 @@ impl TrainingShield {
         cost_limit: f64,
     ) -> Result<Self> {
         let env = MultiAgentEnv::new(env_config)?;
+        // A run filters every env step it takes: the statistics keep sums, not a time per step.
         let filters = (0..n_envs)
-            .map(|_| SafetyFilter::new(&env, None, settings.clone(), cost_limit))
+            .map(|_| {
+                let mut f = SafetyFilter::new(&env, None, settings.clone(), cost_limit)?;
+                f.keep_step_times(false);
+                Ok(f)
+            })
             .collect::<Result<Vec<_>>>()?;
         Ok(Self {
             settings: filters.first().map_or(settings, |f| f.settings().clone()),
             filters,
             cost_limit,
         })
+    }
+}
+
+impl TrainingShield {
+    /// The env filters, in env order (their settings, episode accounts and statistics).
+    pub fn filters(&self) -> &[SafetyFilter] {
+        &self.filters
     }
 }
 
