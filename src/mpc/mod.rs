@@ -11,7 +11,8 @@
 //!   second-order cone).
 //! - [`qp`]: one SQP iteration's condensed QP, built for and solved by Clarabel.
 //! - [`settings`]: [`MpcSettings`] with documented defaults; [`sqp`]: [`MpcController`], the
-//!   solver with its line search, warm start, fallbacks and [`MpcStatus`].
+//!   solver with its line search, warm start and fallbacks; [`outcome`]: what a step returns
+//!   ([`MpcOutcome`], [`MpcStatus`]) and the statistics over steps ([`MpcStats`]).
 //!
 //! Nothing here knows the tasks or the learner: the predictor and the simulator enter through
 //! [`Dynamics`] like any other model (their adapters are in [`crate::safe`]), and a task's
@@ -20,6 +21,7 @@
 pub mod constraint;
 pub mod dynamics;
 pub mod linalg;
+pub mod outcome;
 pub mod qp;
 mod qp_solver;
 pub mod sensitivity;
@@ -29,12 +31,10 @@ pub mod sqp;
 pub use constraint::{LimitKind, StateBound, VelocityLimit};
 pub use dynamics::{DoubleIntegrator, Dynamics, Linearization, Prediction, fd_linearize};
 pub use linalg::Matrix;
+pub use outcome::{MpcOutcome, MpcStats, MpcStatus, quantile};
 pub use sensitivity::PlanSensitivity;
 pub use settings::{Fallback, MpcMode, MpcSettings};
-pub use sqp::{
-    EpisodeBudget, HoldAction, MpcController, MpcOutcome, MpcStats, MpcStatus, ReferencePolicy,
-    quantile,
-};
+pub use sqp::{EpisodeBudget, HoldAction, MpcController, ReferencePolicy};
 
 /// Errors of the MPC layer. A failing control step never returns one of these: it falls back
 /// (see [`MpcStatus`]); they come from bad inputs and bad settings.
