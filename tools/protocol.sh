@@ -11,10 +11,16 @@
 #   4. that sweep at 1e7 × seeds 0–4;
 #   5. the reports (docs/src/results/protocol{,-shielded}).
 #
-#   tools/protocol.sh [path/to/deepsafempc]
+#   tools/protocol.sh [path/to/deepsafempc [path/to/the/reporting/deepsafempc]]
+#
+# The reports are drawn by the current build (the second argument, else target/release, else
+# the first): reporting reads the jobs' JSON and changes none of their numbers, so it need not
+# be the pinned build that trained them.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bin="${1:-target/release/deepsafempc}"
+report_bin="${2:-target/release/deepsafempc}"
+[ -x "$report_bin" ] || report_bin="$bin"
 # A failed job does not stop the sweeps after it (they are independent); the script fails at
 # the end if any did, and rerunning it redoes only what is missing.
 failed=0
@@ -22,6 +28,6 @@ failed=0
 "$bin" sweep run examples/sweeps/protocol-tuning.json --jobs 1 || failed=1
 python3 tools/select_shield_config.py out/sweeps/protocol-tuning
 "$bin" sweep run examples/sweeps/protocol-shielded.json --jobs 1 || failed=1
-"$bin" report out/sweeps/protocol --out docs/src/results/protocol
-"$bin" report out/sweeps/protocol-shielded --out docs/src/results/protocol-shielded
+"$report_bin" report out/sweeps/protocol --out docs/src/results/protocol
+"$report_bin" report out/sweeps/protocol-shielded --out docs/src/results/protocol-shielded
 exit "$failed"

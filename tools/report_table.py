@@ -17,19 +17,27 @@ def cell(i, digits=1):
 
 def table(path):
     report = json.load(open(path))
-    rows = [
-        "| task | method | steps | seeds | return | cost | training cost (run mean) |",
-        "|---|---|---|---|---|---|---|",
-    ]
+    # Reports written since the per-episode counts were added have them; older ones do not.
+    per_episode = all("episodes_over_limit" in g for g in report["groups"])
+    limit = report.get("cost_limit", 25)
+    head = "| task | method | steps | seeds | return | cost | training cost (run mean) |"
+    rule = "|---|---|---|---|---|---|---|"
+    if per_episode:
+        head += f" episodes over {limit:g} | costliest episode |"
+        rule += "---|---|"
+    rows = [head, rule]
     for g in report["groups"]:
         # A grid's MappoConfig overrides tell apart groups of one method (e.g. the credited
         # action); the empty `{}` is left out.
         config = f" `{g['config']}`" if g.get("config", "{}") != "{}" else ""
-        rows.append(
+        row = (
             f"| {g['task']} | {g['method']}{config} | {g['steps']:.0e} | {len(g['seeds'])} | "
             f"{cell(g['episode_return']['mean'])} | {cell(g['episode_cost']['mean'])} | "
             f"{cell(g['training_cost']['mean'])} |"
         )
+        if per_episode:
+            row += f" {g['episodes_over_limit']} of {g['episodes']} | {g['max_episode_cost']:.0f} |"
+        rows.append(row)
     return "\n".join(rows)
 
 

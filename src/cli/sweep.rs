@@ -104,6 +104,10 @@ pub struct ReportArgs {
     /// Where report.md, report.json and the curves go [default: the first folder].
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// The per-episode cost limit evaluation episodes are counted against and the figures draw
+    /// (the Safety-Gymnasium velocity tasks' 25 unless told).
+    #[arg(long, default_value_t = deepsafempc::sweep::report::DEFAULT_COST_LIMIT, value_parser = super::non_negative)]
+    pub cost_limit: f64,
 }
 
 fn load(spec: &Path) -> anyhow::Result<(SweepSpec, Vec<Job>)> {
@@ -349,7 +353,7 @@ pub fn report(a: ReportArgs) -> anyhow::Result<()> {
         bail!("no finished job (result.json) under {:?}", a.dirs);
     }
     let dir = a.out.clone().unwrap_or_else(|| a.dirs[0].clone());
-    let path = deepsafempc::sweep::report::write_report(&results, &dir)?;
+    let path = deepsafempc::sweep::report::write_report(&results, &dir, a.cost_limit)?;
     eprintln!(
         "{} runs in {:.2} s",
         results.len(),

@@ -11,7 +11,7 @@ use serde::Serialize;
 
 use super::execute::{EvalResult, JobResult};
 use crate::error::Result;
-use crate::stats::{Interval, mean, stratified_bootstrap};
+use crate::stats::{Interval, iqm, stratified_bootstrap};
 
 /// One training method's evaluation curve on one task.
 #[derive(Debug, Clone, Serialize)]
@@ -24,8 +24,9 @@ pub struct EvalCurve {
     pub seeds: Vec<u64>,
     /// The snapshots' env steps (those every seed has).
     pub env_steps: Vec<u64>,
-    /// Per snapshot: the mean over seeds of each seed's mean evaluation return, with a 95 %
-    /// stratified-bootstrap interval.
+    /// Per snapshot: the interquartile mean over seeds of each seed's mean evaluation return,
+    /// with a 95 % stratified-bootstrap interval (the IQM, as the field reports few-seed curves:
+    /// it drops the best and the worst quarter of the seeds).
     pub episode_return: Vec<Interval>,
     /// Per snapshot: the same for the evaluation cost.
     pub episode_cost: Vec<Interval>,
@@ -92,7 +93,7 @@ pub fn eval_curves(results: &[JobResult]) -> Vec<EvalCurve> {
                 .collect();
             let band = |n: u64, value: &dyn Fn(&JobResult) -> f64| {
                 let v: Vec<f64> = runs.iter().map(|r| value(r)).collect();
-                stratified_bootstrap(std::slice::from_ref(&v), &mean, 1000, n)
+                stratified_bootstrap(std::slice::from_ref(&v), &iqm, 1000, n)
             };
             curves.push(EvalCurve {
                 task: task.clone(),
@@ -131,9 +132,15 @@ fn at(r: &JobResult, n: u64) -> &EvalResult {
 }
 
 /// One SVG per task with evaluation curves: the return and the cost of the evaluated policy at
-/// each snapshot, mean over seeds with its band, and the costliest episode.
-pub fn write_eval_curves(curves: &[EvalCurve], dir: &Path) -> Result<Vec<PathBuf>> {
-    use crate::viz::plot::{Band, write_band_chart};
+/// each snapshot, IQM over seeds with its band, and the costliest episode, with the cost limit
+/// drawn on both cost panels.
+pub fn write_eval_curves(
+    curves: &[EvalCurve],
+    dir: &Path,
+    cost_limit: f64,
+) -> Result<Vec<PathBuf>> {
+    use crate::viz::plot::{Band, BandPanel, write_band_chart};
+    let limit = format!("cost limit {cost_limit}");
     let mut by_task: BTreeMap<&str, Vec<&EvalCurve>> = BTreeMap::new();
     for c in curves {
         by_task.entry(&c.task).or_default().push(c);
@@ -163,13 +170,13 @@ pub fn write_eval_curves(curves: &[EvalCurve], dir: &Path) -> Result<Vec<PathBuf
         write_band_chart(
             &path,
             &format!(
-                "{task}: the deterministic policy at each snapshot (mean over seeds, 95 % bootstrap band)"
+                "{task}: the deterministic policy at each snapshot (IQM over seeds, 95 % bootstrap band)"
             ),
             "env steps",
             &[
-                ("evaluation return", &returns),
-                ("evaluation cost", &costs),
-                ("costliest episode", &worst),
+                BandPanel::new("evaluation return", &returns),
+                BandPanel::new("evaluation cost", &costs).with_limit(&limit, cost_limit),
+                BandPanel::new("costliest episode", &worst).with_limit(&limit, cost_limit),
             ],
         )?;
         files.push(path);

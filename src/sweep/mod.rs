@@ -11,6 +11,7 @@
 //! A job's `result.json` holds only numbers that the seed fixes (no timings, no paths), so two
 //! runners' trees can be compared file by file ([`compare_results`]).
 
+pub mod cost_curves;
 pub mod emit;
 pub mod eval_curves;
 pub mod execute;

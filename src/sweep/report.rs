@@ -57,6 +57,13 @@ pub struct GroupStats {
     pub costs: Vec<f64>,
     /// Per seed (as `seeds`), the mean training-episode cost (NaN when no episode finished).
     pub training_costs: Vec<f64>,
+    /// Evaluation episodes over all the row's seeds.
+    pub episodes: usize,
+    /// Of those, the episodes whose cost is above the report's cost limit: the constraint is
+    /// per episode, and a mean under the limit can hide them.
+    pub episodes_over_limit: usize,
+    /// The costliest evaluation episode of any seed.
+    pub max_episode_cost: f64,
 }
 
 /// P(method a beats method b) on one task: higher return, and lower cost.
@@ -79,6 +86,8 @@ pub struct Improvement {
 pub struct Report {
     /// Job results read.
     pub runs: usize,
+    /// The per-episode cost limit the rows' episodes are counted against and the figures draw.
+    pub cost_limit: f64,
     /// One row per (task, method, backend, budget, config, evaluation).
     pub groups: Vec<GroupStats>,
     /// Every pair of rows that share task, backend and budget (rows of different configs too:
@@ -88,7 +97,13 @@ pub struct Report {
     /// evaluated their snapshots).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub eval_curves: Vec<super::eval_curves::EvalCurve>,
+    /// The training episodes' cost summed over each training's run, per task and method.
+    pub cost_curves: Vec<super::cost_curves::CostCurve>,
 }
+
+/// The per-episode cost limit of the Safety-Gymnasium velocity tasks, which reports count
+/// evaluation episodes against unless told otherwise.
+pub const DEFAULT_COST_LIMIT: f64 = 25.0;
 
 /// Every `result.json` under the given folders: a job folder, a sweep output (`jobs/*`), or any
 /// folder above them.
@@ -182,10 +197,21 @@ fn training_cost(r: &JobResult) -> f64 {
     c.iter().sum::<f64>() / c.len() as f64
 }
 
-/// Groups results by (task, method, backend, budget) and computes the statistics.
-pub fn build_report(results: &[JobResult]) -> Report {
+/// Per seed of a row: its seeds, mean returns, mean costs, training costs, and every
+/// evaluation episode's cost.
+#[derive(Default)]
+struct Seeds {
+    seeds: Vec<u64>,
+    returns: Vec<f64>,
+    costs: Vec<f64>,
+    training_costs: Vec<f64>,
+    episode_costs: Vec<f64>,
+}
+
+/// Groups results by (task, method, backend, budget) and computes the statistics; evaluation
+/// episodes are counted against `cost_limit`.
+pub fn build_report(results: &[JobResult], cost_limit: f64) -> Report {
     type Key = (String, String, String, u64, String, String);
-    type Seeds = (Vec<u64>, Vec<f64>, Vec<f64>, Vec<f64>);
     let mut groups: BTreeMap<Key, Seeds> = BTreeMap::new();
     for r in results {
         let config = serde_json::to_string(&r.job.config).expect("serialises");
@@ -201,13 +227,14 @@ pub fn build_report(results: &[JobResult]) -> Report {
             let g = groups.entry(key).or_default();
             // The same training (config is in the key) evaluated the same way by two jobs
             // that differ elsewhere (say, another MPC horizon) is one seed, counted once.
-            if g.0.contains(&r.job.seed) {
+            if g.seeds.contains(&r.job.seed) {
                 continue;
             }
-            g.0.push(r.job.seed);
-            g.1.push(e.mean_return);
-            g.2.push(e.mean_cost);
-            g.3.push(training_cost(r));
+            g.seeds.push(r.job.seed);
+            g.returns.push(e.mean_return);
+            g.costs.push(e.mean_cost);
+            g.training_costs.push(training_cost(r));
+            g.episode_costs.extend(&e.costs);
         }
     }
     let stats: Vec<GroupStats> = groups
@@ -215,7 +242,13 @@ pub fn build_report(results: &[JobResult]) -> Report {
         .map(
             |(
                 (task, method, backend, steps, config, evaluation),
-                (seeds, returns, costs, training_costs),
+                Seeds {
+                    seeds,
+                    returns,
+                    costs,
+                    training_costs,
+                    episode_costs,
+                },
             )| {
                 // Resampling seeded by the row itself: adding rows to a report leaves the
                 // others' intervals unchanged.
@@ -227,6 +260,9 @@ pub fn build_report(results: &[JobResult]) -> Report {
                     episode_cost: metric(&costs, seed ^ 0x5555),
                     training_cost: metric(&training_costs, seed ^ 0xaaaa),
                     training_costs,
+                    episodes: episode_costs.len(),
+                    episodes_over_limit: episode_costs.iter().filter(|&&c| c > cost_limit).count(),
+                    max_episode_cost: episode_costs.iter().copied().fold(f64::NAN, f64::max),
                     task,
                     method,
                     backend,
@@ -274,9 +310,11 @@ pub fn build_report(results: &[JobResult]) -> Report {
     }
     Report {
         runs: results.len(),
+        cost_limit,
         groups: stats,
         improvements,
         eval_curves: super::eval_curves::eval_curves(results),
+        cost_curves: super::cost_curves::cost_curves(results),
     }
 }
 
@@ -287,13 +325,13 @@ fn fmt(i: &Interval) -> String {
 /// The report as a markdown document.
 pub fn markdown(r: &Report) -> String {
     let mut s = format!(
-        "# Sweep report\n\n{} runs. Per task and method: evaluation return and cost over seeds (the mean of each run's deterministic evaluation episodes), as estimate [95 % stratified-bootstrap interval, {BOOTSTRAP_REPS} resamples].\n\n",
-        r.runs
+        "# Sweep report\n\n{} runs. Per task and method: evaluation return and cost over seeds (the mean of each run's deterministic evaluation episodes), as estimate [95 % stratified-bootstrap interval, {BOOTSTRAP_REPS} resamples]; the evaluation episodes over the cost limit ({}) of all the row's episodes, and the costliest of them.\n\n",
+        r.runs, r.cost_limit
     );
-    s += "| task | method | backend | steps | config | seeds | return: mean | median | IQM | cost: mean | median | IQM | training cost (run mean) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+    s += "| task | method | backend | steps | config | seeds | return: mean | median | IQM | cost: mean | median | IQM | episodes over the limit | costliest episode | training cost (run mean) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
     for g in &r.groups {
         s += &format!(
-            "| {} | {} | {} | {:.0e} | `{}` | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+            "| {} | {} | {} | {:.0e} | `{}` | {} | {} | {} | {} | {} | {} | {} | {} of {} | {:.1} | {} |\n",
             g.task,
             g.method,
             g.backend,
@@ -306,6 +344,9 @@ pub fn markdown(r: &Report) -> String {
             fmt(&g.episode_cost.mean),
             fmt(&g.episode_cost.median),
             fmt(&g.episode_cost.iqm),
+            g.episodes_over_limit,
+            g.episodes,
+            g.max_episode_cost,
             fmt(&g.training_cost.mean),
         );
     }
@@ -328,8 +369,9 @@ pub fn markdown(r: &Report) -> String {
 
 /// Learning curves per task: each training method's mean episode return and cost per
 /// iteration over seeds, with a 95 % bootstrap band (one SVG per task).
-pub fn write_curves(results: &[JobResult], dir: &Path) -> Result<Vec<PathBuf>> {
-    use crate::viz::plot::{Band, write_band_chart};
+pub fn write_curves(results: &[JobResult], dir: &Path, cost_limit: f64) -> Result<Vec<PathBuf>> {
+    use crate::viz::plot::{Band, BandPanel, write_band_chart};
+    let limit = format!("cost limit {cost_limit}");
     let by_task = super::eval_curves::trainings(results);
     let mut files = Vec::new();
     for (task, methods) in by_task {
@@ -366,24 +408,35 @@ pub fn write_curves(results: &[JobResult], dir: &Path) -> Result<Vec<PathBuf>> {
                 "{task}: training episode return and cost (mean over seeds, 95 % bootstrap band)"
             ),
             "env steps",
-            &[("episode return", &bands[0]), ("episode cost", &bands[1])],
+            &[
+                BandPanel::new("episode return", &bands[0]),
+                BandPanel::new("episode cost", &bands[1]).with_limit(&limit, cost_limit),
+            ],
         )?;
         files.push(path);
     }
     Ok(files)
 }
 
-/// Writes `report.md`, `report.json` and the curves into `dir`; returns the markdown path.
-pub fn write_report(results: &[JobResult], dir: &Path) -> Result<PathBuf> {
+/// Writes `report.md`, `report.json` and the curves into `dir`, counting evaluation episodes
+/// against `cost_limit`; returns the markdown path.
+pub fn write_report(results: &[JobResult], dir: &Path, cost_limit: f64) -> Result<PathBuf> {
     std::fs::create_dir_all(dir).map_err(|source| Error::Io {
         path: dir.into(),
         source,
     })?;
-    let report = build_report(results);
-    let mut curves = write_curves(results, dir)?;
+    let report = build_report(results, cost_limit);
+    let mut curves = write_curves(results, dir, cost_limit)?;
     curves.extend(super::eval_curves::write_eval_curves(
         &report.eval_curves,
         dir,
+        cost_limit,
+    )?);
+    curves.extend(super::cost_curves::write_cost_curves(
+        results,
+        &report.cost_curves,
+        dir,
+        cost_limit,
     )?);
     let mut md = markdown(&report);
     for c in &curves {
@@ -482,7 +535,7 @@ mod tests {
         b.snapshot_evals = vec![snap(100, 3.0, vec![4.0, 0.0])];
         let c = result(Method::Mappo, 2, 10.0, 1.0);
         let dir = std::env::temp_dir().join(format!("dsm-eval-curves-{}", std::process::id()));
-        let r = build_report(&[a, b, c.clone()]);
+        let r = build_report(&[a, b, c.clone()], DEFAULT_COST_LIMIT);
         assert_eq!(r.eval_curves.len(), 1);
         let curve = &r.eval_curves[0];
         assert_eq!(
@@ -492,7 +545,7 @@ mod tests {
         assert_eq!(curve.episode_return[0].estimate, 2.0);
         assert_eq!(curve.episode_cost[0].estimate, 1.5);
         assert_eq!(curve.max_episode_cost, vec![4.0]);
-        write_report(&[c], &dir).unwrap();
+        write_report(&[c], &dir, DEFAULT_COST_LIMIT).unwrap();
         assert!(
             !dir.join("eval_curves_swimmer-2x1.svg").exists(),
             "no snapshots, no evaluation curves"
@@ -511,7 +564,7 @@ mod tests {
             .map(|s| with("{}", s, 10.0 + s as f64))
             .chain((0..3).map(|s| with(r#"{"gamma": 0.9}"#, s, 20.0 + s as f64)))
             .collect();
-        let r = build_report(&results);
+        let r = build_report(&results, DEFAULT_COST_LIMIT);
         assert_eq!(r.groups.len(), 2);
         assert_eq!(r.improvements.len(), 1, "{:?}", r.improvements);
         let p = &r.improvements[0];
@@ -535,7 +588,7 @@ mod tests {
             .collect();
         let mut twice = results.clone();
         twice.push(results[0].clone());
-        let r = build_report(&twice);
+        let r = build_report(&twice, DEFAULT_COST_LIMIT);
         assert_eq!(r.groups.len(), 2);
         let mappo = r.groups.iter().find(|g| g.method == "mappo").unwrap();
         assert_eq!(
@@ -545,6 +598,25 @@ mod tests {
         );
         assert_eq!(mappo.episode_return.mean.estimate, 11.5);
         assert_eq!(mappo.episode_return.iqm.estimate, 11.5);
+        // One episode per seed at cost 50 (MAPPO) and 10 (the Lagrangian), limit 25.
+        assert_eq!((mappo.episodes, mappo.episodes_over_limit), (4, 4));
+        assert_eq!(mappo.max_episode_cost, 50.0);
+        let lag_row = r.groups.iter().find(|g| g.method == "mappo-lag25").unwrap();
+        assert_eq!(
+            (lag_row.episodes_over_limit, lag_row.max_episode_cost),
+            (0, 10.0)
+        );
+        // The training cost summed: 100 steps at 50 per 1000-step episode, then an iteration
+        // with no finished episode, then 200 more steps' worth: 5 + 10.
+        let paid = r
+            .cost_curves
+            .iter()
+            .find(|c| c.label.starts_with("mappo (") && c.task == "swimmer-2x1")
+            .unwrap();
+        assert_eq!((paid.horizon, paid.seeds.len()), (1000, 4));
+        assert_eq!(paid.env_steps, vec![100, 200, 300]);
+        assert_eq!(paid.total.estimate, 15.0);
+        assert_eq!(paid.cumulative_cost[1].estimate, 5.0);
         let i = &mappo.episode_return.mean;
         assert!(i.low >= 10.0 && i.high <= 13.0 && i.low < i.high, "{i:?}");
         // MAPPO always has the higher return, the Lagrangian always the lower cost.
@@ -557,11 +629,16 @@ mod tests {
         assert_eq!(p.lower_cost.estimate, if mappo_first { 0.0 } else { 1.0 });
         let tmp = tempfile::tempdir().unwrap();
         let dir = tmp.path().to_path_buf();
-        let md = std::fs::read_to_string(write_report(&results, &dir).unwrap()).unwrap();
+        let md = std::fs::read_to_string(write_report(&results, &dir, DEFAULT_COST_LIMIT).unwrap())
+            .unwrap();
         assert!(
             md.contains("| swimmer-2x1 | mappo | rapier | 3e2 | `{}` | 4 | 11.5 ["),
             "{md}"
         );
+        assert!(md.contains("| 4 of 4 | 50.0 |"), "{md}");
+        assert!(md.contains("training_cost_swimmer-2x1.svg"), "{md}");
+        let paid_svg = std::fs::read_to_string(dir.join("training_cost_swimmer-2x1.svg")).unwrap();
+        assert!(paid_svg.contains("25 in every episode"), "{paid_svg}");
         let svg = std::fs::read_to_string(dir.join("curves_swimmer-2x1.svg")).unwrap();
         // Two methods × (return band + mean line) and the cost curve split by its gap.
         assert_eq!(svg.matches("<polygon").count(), 2 + 2 * 2, "{svg}");

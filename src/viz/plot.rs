@@ -112,21 +112,68 @@ pub fn write_panels_on(path: &Path, title: &str, axis: &XAxis, panels: &[Panel])
     write_svg(path, &svg)
 }
 
+/// One panel of a band chart: its title (the y axis), its curves, and what else it draws.
+pub struct BandPanel<'a> {
+    /// The panel's caption, e.g. `evaluation cost`.
+    pub title: &'a str,
+    /// Its curves with their bands.
+    pub bands: &'a [Band],
+    /// A horizontal line at this y (a cost limit), drawn dashed in black and named in the
+    /// legend.
+    pub limit: Option<(&'a str, f64)>,
+    /// A log10 y axis: values ≤ 0 are gaps (for sums that span orders of magnitude).
+    pub log_y: bool,
+}
+
+impl<'a> BandPanel<'a> {
+    /// A linear panel with no limit line.
+    pub fn new(title: &'a str, bands: &'a [Band]) -> Self {
+        Self {
+            title,
+            bands,
+            limit: None,
+            log_y: false,
+        }
+    }
+    /// The same panel with a limit line at `y`, named `label` in the legend.
+    pub fn with_limit(mut self, label: &'a str, y: f64) -> Self {
+        self.limit = Some((label, y));
+        self
+    }
+    /// The same panel on a log10 y axis.
+    pub fn log_y(mut self) -> Self {
+        self.log_y = true;
+        self
+    }
+}
+
 /// Stacked panels of curves with shaded interval bands against a shared numeric x axis.
 pub fn write_band_chart(
     path: &Path,
     title: &str,
     x_name: &str,
-    panels: &[(&str, &[Band])],
+    panels: &[BandPanel],
 ) -> Result<()> {
     let mut svg = String::new();
     {
-        let height = TITLE_HEIGHT + 240 * panels.len().max(1) as u32;
+        // Each panel is tall enough for its legend (long labels wrap onto more lines).
+        let legend = |p: &BandPanel| -> u32 {
+            let labels = p
+                .bands
+                .iter()
+                .map(|b| b.label.as_str())
+                .chain(p.limit.map(|l| l.0));
+            40 + labels
+                .map(|l| 14 + 13 * wrap(l, 26).len() as u32)
+                .sum::<u32>()
+        };
+        let cell_height = panels.iter().map(legend).fold(240, u32::max);
+        let height = TITLE_HEIGHT + cell_height * panels.len().max(1) as u32;
         let root = SVGBackend::with_string(&mut svg, (WIDTH, height)).into_drawing_area();
         let areas = page(&root, title)?;
         let cells = areas.split_evenly((panels.len().max(1), 1));
-        for (cell, (name, bands)) in cells.iter().zip(panels) {
-            draw_band_panel(cell, x_name, name, bands)?;
+        for (cell, panel) in cells.iter().zip(panels) {
+            draw_band_panel(cell, x_name, panel)?;
         }
         root.present().map_err(plot_error)?;
     }
@@ -250,17 +297,55 @@ fn draw_panel(cell: &Area, axis: &XAxis, panel: &Panel) -> Result<()> {
     draw_legend(&legend_area, &entries)
 }
 
-fn draw_band_panel(cell: &Area, x_name: &str, name: &str, bands: &[Band]) -> Result<()> {
+/// `bands` on a log10 scale: each value's log10, a gap where it is not positive.
+fn log10_bands(bands: &[Band]) -> Vec<Band> {
+    let log = |v: &[f64]| -> Vec<f64> {
+        v.iter()
+            .map(|&y| if y > 0.0 { y.log10() } else { f64::NAN })
+            .collect()
+    };
+    bands
+        .iter()
+        .map(|b| Band {
+            label: b.label.clone(),
+            x: b.x.clone(),
+            mean: log(&b.mean),
+            low: log(&b.low),
+            high: log(&b.high),
+        })
+        .collect()
+}
+
+fn draw_band_panel(cell: &Area, x_name: &str, panel: &BandPanel) -> Result<()> {
     let (plot_area, legend_area) = cell.split_horizontally(WIDTH - LEGEND_WIDTH);
+    // A log axis draws log10 of every value and labels its ticks with the values themselves.
+    let logged;
+    let (bands, limit) = if panel.log_y {
+        logged = log10_bands(panel.bands);
+        let limit = panel
+            .limit
+            .and_then(|(l, y)| (y > 0.0).then(|| (l, y.log10())));
+        (&logged[..], limit)
+    } else {
+        (panel.bands, panel.limit)
+    };
     let xs: Vec<f64> = bands.iter().flat_map(|b| b.x.iter().copied()).collect();
     let ys: Vec<f64> = bands
         .iter()
         .flat_map(|b| b.low.iter().chain(&b.high).chain(&b.mean).copied())
+        .chain(limit.map(|(_, y)| y))
         .collect();
     let (x_lo, x_hi) = finite_range(&xs);
     let (y_lo, y_hi) = finite_range(&ys);
+    let y_tick = |v: &f64| {
+        if panel.log_y {
+            tick(10f64.powf(*v))
+        } else {
+            tick(*v)
+        }
+    };
     let mut chart = ChartBuilder::on(&plot_area)
-        .caption(name, (FONT, 16))
+        .caption(panel.title, (FONT, 16))
         .margin(8)
         .x_label_area_size(38)
         .y_label_area_size(70)
@@ -271,7 +356,7 @@ fn draw_band_panel(cell: &Area, x_name: &str, name: &str, bands: &[Band]) -> Res
         .x_desc(x_name)
         .max_light_lines(2)
         .x_label_formatter(&|v| tick(*v))
-        .y_label_formatter(&|v| tick(*v))
+        .y_label_formatter(&y_tick)
         .label_style((FONT, 14))
         .axis_desc_style((FONT, 15))
         .light_line_style(RGBColor(235, 235, 235))
@@ -279,6 +364,13 @@ fn draw_band_panel(cell: &Area, x_name: &str, name: &str, bands: &[Band]) -> Res
         .draw()
         .map_err(plot_error)?;
     let mut entries = Vec::new();
+    if let Some((label, y)) = limit {
+        let ends = vec![(x_lo, y), (x_hi, y)];
+        chart
+            .draw_series(DashedLineSeries::new(ends, 6, 4, BLACK.stroke_width(1)))
+            .map_err(plot_error)?;
+        entries.push((label, BLACK, Marker::Dashed));
+    }
     for (k, b) in bands.iter().enumerate() {
         let color = parse_color(COLORS[k % COLORS.len()]);
         // The band: one closed polygon per run of points where x and both bounds are finite.
