@@ -41,6 +41,10 @@ NAME picks its renderer:
     credited-action        docs/src/results/credited-action/report.json  (report … --out docs/src/results/credited-action)
     suite-table            docs/src/results/{protocol,protocol-shielded,suite}/report.json (tools/suite_table.py)
     protocol               docs/src/results/protocol/report.json         (report docs/results/sweeps/protocol --out docs/src/results/protocol)
+    protocol-final{,-full,-pairs}  docs/src/results/protocol-final/report.json (report docs/results/sweeps/protocol
+                           docs/results/sweeps/protocol-shielded --out docs/src/results/protocol-final;
+                           tools/protocol_table.py): each method as deployed, and the shielded one's
+                           probabilities of improvement
     sweep-headline         docs/src/results/sweep-headline/report.json   (report … --out docs/src/results/sweep-headline)
     training-filter-proxy  docs/results/training-filter-proxy/*.json        (tools/training_filter_proxy.sh)
     economic-filter-tuning docs/results/economic-filter-tuning/*.json       (tools/economic_filter_tuning.sh)
@@ -76,6 +80,7 @@ import learning_tables  # noqa: E402
 import measured  # noqa: E402
 import report_table  # noqa: E402
 import suite_table  # noqa: E402
+import protocol_table  # noqa: E402
 import shielded_table  # noqa: E402
 import validation_tables  # noqa: E402
 
@@ -744,6 +749,9 @@ RENDERERS = {"shielded-table": shielded_table.table, "shield-on-mamujoco": shiel
              "speed-before-after-layout": lambda: speed_before_after("speed/layout"),
              "speed-bench-step-layout": lambda: speed_bench_step("speed/layout"),
              "sweep-headline": sweep_headline, "suite-table": suite_table.table,
+             "protocol-final": protocol_table.table,
+             "protocol-final-full": lambda: protocol_table.table(compact=False),
+             "protocol-final-pairs": protocol_table.pairs,
              "lag-tuning": lambda: report_table.table(
                  os.path.join(ROOT, "docs", "src", "results", "lag-tuning", "report.json")),
              "shield-ablation": lambda: report_table.table(
