@@ -1,6 +1,6 @@
 # deepsafempc — common tasks. Everything is plain cargo underneath.
 
-.PHONY: refdata publish-check crosscheck-seeds help slurm-test k8s-validate sweep-headline report-headline run run-all demo test bench bench-cli bench-train speed-before-after bench-mpc mpc-table predictor-table mujoco-results bench-train-backends predictors fidelity lint fmt assets render clean mujoco train policies shielded-policies sweep-safe-return docs python python-test python-bench python-side-by-side python-shield-on-mamujoco tables results
+.PHONY: refdata publish-check crosscheck-seeds help slurm-test k8s-validate sweep-headline report-headline run run-all demo test bench bench-cli bench-train speed-before-after bench-mpc mpc-table predictor-table mujoco-results bench-train-backends predictors fidelity lint fmt assets render clean mujoco train policies shielded-policies ship-protocol sweep-safe-return docs python python-test python-bench python-side-by-side python-shield-on-mamujoco tables results
 
 # The CLI profile of the Slurm and Kubernetes checks: `release` (fat LTO) by default; CI passes
 # `python` (release with thin LTO), whose optimised dependencies the Python wheel's build reuses.
@@ -90,6 +90,9 @@ shielded-policies: ## retrain and re-ship the policies trained through the shiel
 	tools/ship_shielded.sh out/train/swimmer-2x1-shield-seed0 swimmer-2x1 '{"horizon": 2, "margin_fraction": 0.4, "budget_margin_fraction": 0.15}'
 	cargo run --release -- train --task ant-2x4 --shield --steps 6300000 --seed 0 --out out/train/ant-2x4-shield-seed0
 	tools/ship_shielded.sh out/train/ant-2x4-shield-seed0 ant-2x4 '{"horizon": 1, "budget_margin_fraction": 0.02, "optimise_safe_plans": true, "reward_weight": 0.5}'
+
+ship-protocol:  ## after the protocol's shielded sweep: ship each task's seed-0 run trained through the shield, with its deployment filter (tools/ship_protocol.sh)
+	tools/ship_protocol.sh out/sweeps/protocol-shielded
 
 slurm-test:     ## a real single-node Slurm (Debian's slurm-wlm + munge): a small sweep there and locally, compared bit for bit (root; ~3 min)
 	cargo build --profile $(CLI_PROFILE) --bin deepsafempc
