@@ -20,7 +20,10 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bin="${1:-target/release/deepsafempc}"
 report_bin="${2:-target/release/deepsafempc}"
-[ -x "$report_bin" ] || report_bin="$bin"
+if [ ! -x "$report_bin" ]; then
+  [ -n "${2:-}" ] && echo "$report_bin is not executable: reporting with $bin" >&2
+  report_bin="$bin"
+fi
 # A failed job does not stop the sweeps after it (they are independent); the script fails at
 # the end if any did, and rerunning it redoes only what is missing.
 failed=0

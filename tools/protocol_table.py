@@ -18,6 +18,7 @@ baseline (Mann–Whitney over seed pairs, with its bootstrap interval).
     tools/protocol_table.py [summary|full|pairs] [REPORT]
 """
 import os
+import re
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -42,7 +43,9 @@ def label(g):
 def training_label(g):
     """The cost curve's label of a group's training (as the report's `training_label`)."""
     config = "" if g.get("config", "{}") == "{}" else f", {g['config']}"
-    return f"{g['method'].split(' + ')[0]} ({g['backend']}, {g['steps']:.0e} steps{config})".replace("e+0", "e")
+    # Rust's `{:.0e}` writes 1e7 where Python writes 1e+07.
+    steps = re.sub(r"e\+?0*(\d)", r"e\1", f"{g['steps']:.0e}")
+    return f"{g['method'].split(' + ')[0]} ({g['backend']}, {steps} steps{config})"
 
 
 def deployed(groups):
@@ -90,11 +93,13 @@ def table(path=REPORT, compact=True):
         for kind, name, trained, d in methods:
             total = paid(report, trained)
             share = "–"
-            if kind in ("lagrangian", "pid") and len(shielded) == 1 and shielded[0] and total:
+            if kind in ("lagrangian", "pid") and len(shielded) == 1 and shielded[0] and total \
+                    and total["estimate"] > 0:
                 share = f"{100 * shielded[0]['estimate'] / total['estimate']:.1f} %"
             cells = [task, name, str(len(d["seeds"])), cell(d["episode_return"]["iqm"]),
                      cell(d["episode_cost"]["iqm"]),
-                     f"{d['episodes_over_limit']} of {d['episodes']}", f"{d['max_episode_cost']:.0f}",
+                     f"{d['episodes_over_limit']} of {d['episodes']}",
+                     "–" if d["max_episode_cost"] is None else f"{d['max_episode_cost']:.0f}",
                      f"{total['estimate']:,.0f}" if total else "–"]
             if not compact:
                 cells.append(cell(trained["training_cost"]["iqm"]))

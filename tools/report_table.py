@@ -36,7 +36,8 @@ def table(path):
             f"{cell(g['training_cost']['mean'])} |"
         )
         if per_episode:
-            row += f" {g['episodes_over_limit']} of {g['episodes']} | {g['max_episode_cost']:.0f} |"
+            worst = "–" if g["max_episode_cost"] is None else f"{g['max_episode_cost']:.0f}"
+            row += f" {g['episodes_over_limit']} of {g['episodes']} | {worst} |"
         rows.append(row)
     return "\n".join(rows)
 

@@ -1,10 +1,13 @@
 #!/bin/sh
 # Ships the protocol's runs trained through the shield into assets/policies/<task>-shielded/
 # (issue 28). The rule was fixed before the runs finished: the seed-0 run of each task, never
-# the best seed, with the deployment filter its protocol job evaluated it with. Each folder is
-# written and measured by tools/ship_shielded.sh (the run's policy, its online predictor, its
-# training curves with the training episodes' cost, eval_filter.json and eval.json on reset
-# seeds 50000–50009, by the current build).
+# the best seed, with the deployment filter's horizon and settings that its protocol job
+# evaluated it with. Each folder is written and measured by tools/ship_shielded.sh (the run's
+# policy, its online predictor, its training curves with the training episodes' cost,
+# eval_filter.json and eval.json on reset seeds 50000–50009, by the current build). Two things
+# differ from the sweep's evaluation: the build (the protocol's is pinned), and the time budget
+# (a sweep evaluates without one; the shipped filter keeps the default, whose fallback a loaded
+# machine can trigger). The tests and tables that read assets/policies run again after it.
 #   tools/ship_protocol.sh [SWEEP_DIR]        (default: out/sweeps/protocol-shielded)
 set -eu
 cd "$(dirname "$0")/.."

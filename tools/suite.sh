@@ -10,7 +10,10 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bin="${1:-target/release/deepsafempc}"
 report_bin="${2:-target/release/deepsafempc}"
-[ -x "$report_bin" ] || report_bin="$bin"
+if [ ! -x "$report_bin" ]; then
+  [ -n "${2:-}" ] && echo "$report_bin is not executable: reporting with $bin" >&2
+  report_bin="$bin"
+fi
 failed=0
 "$bin" sweep run examples/sweeps/suite.json --jobs 1 || failed=1
 "$report_bin" report out/sweeps/suite --out docs/src/results/suite

@@ -179,10 +179,11 @@ impl MpcStats {
     pub fn fallbacks(&self) -> usize {
         self.fallback_qp + self.fallback_non_finite + self.fallback_time_budget
     }
-    /// The `q`-quantile (0..1) of the kept solve times, nearest rank; `None` while step times
-    /// are not kept (see [`MpcStats::keep_step_times`]) and steps were recorded.
+    /// The `q`-quantile (0..1) of the solve times, nearest rank; `None` unless every recorded
+    /// step's time was kept (see [`MpcStats::keep_step_times`]: a quantile over some of the
+    /// steps would pass for one over all of them).
     pub fn try_quantile_ms(&self, q: f64) -> Option<f64> {
-        (self.keeps_step_times || self.steps == 0).then(|| quantile(&self.solve_ms, q))
+        (self.solve_ms.len() == self.steps).then(|| quantile(&self.solve_ms, q))
     }
     /// The `q`-quantile (0..1) of the solve times, nearest rank (0 with none kept; see
     /// [`MpcStats::try_quantile_ms`] to tell the two apart).

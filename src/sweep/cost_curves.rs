@@ -5,9 +5,10 @@
 //!
 //! A job's result keeps, per training iteration, the mean cost of the episodes that finished in
 //! it, not their number. The sum counts those episodes as the env steps since the last
-//! iteration with a finished episode, divided by the episode horizon: exact where every
-//! episode runs the full horizon (HalfCheetah and the Swimmer never terminate early; an
-//! iteration of `n_envs` × horizon steps finishes `n_envs` episodes), an undercount where
+//! iteration with a finished episode, divided by the episode horizon. That is exact where every
+//! episode runs the full horizon and an iteration's rollout per env is a multiple of it
+//! (HalfCheetah and the Swimmer never terminate early, and the default rollout of 1000 steps
+//! per env is their horizon: each iteration finishes `n_envs` episodes); it undercounts where
 //! episodes end early (a falling Ant's), which pay less than a full episode would.
 
 use std::collections::BTreeMap;

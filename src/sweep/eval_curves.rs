@@ -26,7 +26,7 @@ pub struct EvalCurve {
     pub env_steps: Vec<u64>,
     /// Per snapshot: the interquartile mean over seeds of each seed's mean evaluation return,
     /// with a 95 % stratified-bootstrap interval (the IQM, as the field reports few-seed curves:
-    /// it drops the best and the worst quarter of the seeds).
+    /// it drops the best and the worst ⌊n/4⌋ seeds, so with fewer than 4 it is the mean).
     pub episode_return: Vec<Interval>,
     /// Per snapshot: the same for the evaluation cost.
     pub episode_cost: Vec<Interval>,

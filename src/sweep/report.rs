@@ -62,8 +62,8 @@ pub struct GroupStats {
     /// Of those, the episodes whose cost is above the report's cost limit: the constraint is
     /// per episode, and a mean under the limit can hide them.
     pub episodes_over_limit: usize,
-    /// The costliest evaluation episode of any seed.
-    pub max_episode_cost: f64,
+    /// The costliest evaluation episode of any seed (`None` for a row without episodes).
+    pub max_episode_cost: Option<f64>,
 }
 
 /// P(method a beats method b) on one task: higher return, and lower cost.
@@ -262,7 +262,7 @@ pub fn build_report(results: &[JobResult], cost_limit: f64) -> Report {
                     training_costs,
                     episodes: episode_costs.len(),
                     episodes_over_limit: episode_costs.iter().filter(|&&c| c > cost_limit).count(),
-                    max_episode_cost: episode_costs.iter().copied().fold(f64::NAN, f64::max),
+                    max_episode_cost: episode_costs.iter().copied().reduce(f64::max),
                     task,
                     method,
                     backend,
@@ -331,7 +331,7 @@ pub fn markdown(r: &Report) -> String {
     s += "| task | method | backend | steps | config | seeds | return: mean | median | IQM | cost: mean | median | IQM | episodes over the limit | costliest episode | training cost (run mean) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
     for g in &r.groups {
         s += &format!(
-            "| {} | {} | {} | {:.0e} | `{}` | {} | {} | {} | {} | {} | {} | {} | {} of {} | {:.1} | {} |\n",
+            "| {} | {} | {} | {:.0e} | `{}` | {} | {} | {} | {} | {} | {} | {} | {} of {} | {} | {} |\n",
             g.task,
             g.method,
             g.backend,
@@ -346,7 +346,8 @@ pub fn markdown(r: &Report) -> String {
             fmt(&g.episode_cost.iqm),
             g.episodes_over_limit,
             g.episodes,
-            g.max_episode_cost,
+            g.max_episode_cost
+                .map_or_else(|| "–".to_string(), |c| format!("{c:.1}")),
             fmt(&g.training_cost.mean),
         );
     }
@@ -600,11 +601,11 @@ mod tests {
         assert_eq!(mappo.episode_return.iqm.estimate, 11.5);
         // One episode per seed at cost 50 (MAPPO) and 10 (the Lagrangian), limit 25.
         assert_eq!((mappo.episodes, mappo.episodes_over_limit), (4, 4));
-        assert_eq!(mappo.max_episode_cost, 50.0);
+        assert_eq!(mappo.max_episode_cost, Some(50.0));
         let lag_row = r.groups.iter().find(|g| g.method == "mappo-lag25").unwrap();
         assert_eq!(
             (lag_row.episodes_over_limit, lag_row.max_episode_cost),
-            (0, 10.0)
+            (0, Some(10.0))
         );
         // The training cost summed: 100 steps at 50 per 1000-step episode, then an iteration
         // with no finished episode, then 200 more steps' worth: 5 + 10.
