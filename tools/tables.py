@@ -49,6 +49,7 @@ NAME picks its renderer:
     training-filter-proxy  docs/results/training-filter-proxy/*.json        (tools/training_filter_proxy.sh)
     economic-filter-tuning docs/results/economic-filter-tuning/*.json       (tools/economic_filter_tuning.sh)
     episode-guarantee      docs/results/episode-guarantee/*.json            (tools/episode_guarantee.sh)
+    swimmer-filter         docs/results/swimmer-filter/*.json               (tools/swimmer_filter_study.sh)
     qp-tolerance           docs/results/qp-tolerance/*.json                 (tools/qp_tolerance_tuning.sh)
     tasks, mpc-table, mpc-table-mujoco, filter-comparison, mpc-targets, predictor-table,
     shield-training        see tools/eval_tables.py
@@ -445,6 +446,38 @@ def economic_filter_tuning():
 TASK_NAMES = {"halfcheetah-2x3": "HalfCheetah 2x3", "swimmer-2x1": "Swimmer 2x1", "ant-2x4": "Ant 2x4"}
 
 
+def swimmer_filter():
+    """`tools/swimmer_filter_study.sh`: the Swimmer's deployment filter on policies trained
+    without it and with it, planning on the learned predictor and on the simulator, by horizon."""
+    script = "tools/swimmer_filter_study.sh"
+    base = os.path.join("docs", "results", "swimmer-filter")
+    index = measured.load(os.path.join(base, "index.json"), script)
+    names = {"lagrangian": "MAPPO-Lagrangian (protocol, seed 4)",
+             "pid-lagrangian": "PID-Lagrangian MAPPO (protocol, seed 4)",
+             "shielded": "trained through the shield (shipped)"}
+    horizons = sorted({r["horizon"] for r in index["runs"]})
+    head = ["policy", "alone"] + [f"{d} model, T = {h}" for d in ("learned", "simulator") for h in horizons]
+    rows = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    records = []
+
+    def cell(r):
+        records.append(r)
+        costs = [e["cost"] for e in r["episodes"]]
+        over = sum(c > 25 for c in costs)
+        return f"{r['mean_return']:.1f} / {r['mean_cost']:.1f} ({over} over 25)"
+
+    for policy in ("lagrangian", "pid-lagrangian", "shielded"):
+        cells = [cell(measured.load(os.path.join(base, f"{policy}-off.json"), script))]
+        for dynamics in ("learned", "simulator"):
+            for h in horizons:
+                run = next(r for r in index["runs"] if (r["policy"], r["dynamics"], r["horizon"]) == (policy, dynamics, h))
+                cells.append(cell(measured.load(os.path.join(base, run["file"]), script)))
+        rows.append(f"| {names[policy]} | " + " | ".join(cells) + " |")
+    return ("\n".join(rows) + "\n\nCells: mean return / mean cost over 10 deterministic episodes (reset seeds "
+            "20000–20009), and how many episodes cost more than 25."
+            + measured.rows_caption(records, "evaluations", script=script))
+
+
 def episode_guarantee():
     """`tools/episode_guarantee.sh`: the shipped shielded policies' deployment filters without and
     with `episode_guarantee`, a row per task and level, each reset-seed set a column."""
@@ -761,7 +794,7 @@ RENDERERS = {"shielded-table": shielded_table.table, "shield-on-mamujoco": shiel
              "credited-action": lambda: report_table.table(
                  os.path.join(ROOT, "docs", "src", "results", "credited-action", "report.json")),
              "safe-return": safe_return, "safe-return-pairs": safe_return_pairs,
-             "safe-return-summary": safe_return_summary, "training-filter-proxy": training_filter_proxy, "economic-filter-tuning": economic_filter_tuning, "episode-guarantee": episode_guarantee, "qp-tolerance": qp_tolerance, "move-blocking": move_blocking, "tasks": eval_tables.tasks,
+             "safe-return-summary": safe_return_summary, "training-filter-proxy": training_filter_proxy, "economic-filter-tuning": economic_filter_tuning, "episode-guarantee": episode_guarantee, "swimmer-filter": swimmer_filter, "qp-tolerance": qp_tolerance, "move-blocking": move_blocking, "tasks": eval_tables.tasks,
              "mpc-table": eval_tables.mpc_table,
              "mpc-table-mujoco": lambda: eval_tables.mpc_table("mpc-table-mujoco"),
              "filter-comparison": eval_tables.filter_comparison, "mpc-targets": eval_tables.mpc_targets,
