@@ -11,7 +11,9 @@ no time budget): the online one again, so that the two are compared by one build
 docs/results/deployment-predictor/<sweep>/<job>.json (the figures and each evaluation's own
 record); the fitted predictors go to out/deployment-predictor/.
 
-The rule that reads the tuning sweep's results was fixed before any of them was seen
+The rule that reads the tuning sweep's results was written after a look at the shipped
+shielded policies on the tuning reset seeds (where the data loop's predictor kept the Swimmer's
+return at half the online one's cost) and before any tuning run's data-loop figures
 (`choose` below): per task and deployment filter, a predictor is feasible when none of the
 tuning seeds' evaluation episodes costs more than 25; the feasible one with the higher mean
 return wins, else the one with fewer episodes over 25, then the higher return; ties keep the
