@@ -22,6 +22,7 @@ seeds have finished.
 
     tools/deployment_predictor_study.py run SWEEP_DIR [--bin BIN] [--task TASK]
     tools/deployment_predictor_study.py choose docs/results/deployment-predictor/protocol-tuning
+        (also writes docs/results/deployment-predictor/protocol-tuning-choice.json)
 """
 import argparse
 import glob
@@ -169,7 +170,13 @@ def main():
     if args.what == "run":
         run(args)
     else:
-        choose(args)
+        picks = choose(args)
+        out = os.path.normpath(args.results) + "-choice.json"
+        with open(out, "w") as f:
+            json.dump({"rule": "feasible (no tuning episode over 25), then the higher mean return; "
+                               "ties keep the online predictor; only groups with all tuning seeds",
+                       "picks": picks}, f, indent=1)
+        print(f"wrote {os.path.relpath(out, ROOT)}")
 
 
 if __name__ == "__main__":
