@@ -50,6 +50,8 @@ NAME picks its renderer:
     economic-filter-tuning docs/results/economic-filter-tuning/*.json       (tools/economic_filter_tuning.sh)
     episode-guarantee      docs/results/episode-guarantee/*.json            (tools/episode_guarantee.sh)
     swimmer-filter         docs/results/swimmer-filter/*.json               (tools/swimmer_filter_study.sh)
+    deployment-predictor   docs/results/deployment-predictor/protocol-tuning-choice.json
+                           (tools/deployment_predictor_study.py run / choose)
     qp-tolerance           docs/results/qp-tolerance/*.json                 (tools/qp_tolerance_tuning.sh)
     tasks, mpc-table, mpc-table-mujoco, filter-comparison, mpc-targets, predictor-table,
     shield-training        see tools/eval_tables.py
@@ -446,6 +448,35 @@ def economic_filter_tuning():
 TASK_NAMES = {"halfcheetah-2x3": "HalfCheetah 2x3", "swimmer-2x1": "Swimmer 2x1", "ant-2x4": "Ant 2x4"}
 
 
+def deployment_predictor():
+    """`tools/deployment_predictor_study.py choose`: per tuning configuration and deployment
+    filter, the online predictor against the data loop's, pooled over the tuning seeds."""
+    path = os.path.join("docs", "results", "deployment-predictor", "protocol-tuning-choice.json")
+    choice = measured.load(path, "tools/deployment_predictor_study.py choose docs/results/deployment-predictor/protocol-tuning")
+
+    def config(m):
+        parts = [f"β {m['correction_penalty']:g}"]
+        parts += [f"{k.replace('_', ' ')} {'off' if v is None else v}" for k, v in sorted(m.get("filter", {}).items())]
+        if m.get("warm_refit_epochs") is not None:
+            parts.append(f"warm refits ({m['warm_refit_epochs']} epochs)")
+        return ", ".join(parts)
+
+    def key(k):
+        if k is None:
+            return "–"
+        feasible, over, ret = k
+        return f"{ret:.1f}" + ("" if feasible else f" ({-over} over 25)")
+
+    rows = ["| task | training configuration | deployment filter | online predictor: mean return | data loop's: mean return | deployed with |",
+            "|---|---|---|---|---|---|"]
+    for p in choice["picks"]:
+        rows.append(f"| {p['task']} | {config(p['method'])} | `{p['filter']}` | {key(p['online'])} | "
+                    f"{key(p['data_loop'])} | {'the data loop' if p['pick'] == 'data_loop' else 'online'} |")
+    return ("\n".join(rows) + "\n\nMean return over the tuning seeds' evaluation episodes (30: seeds 100–102, "
+            "reset seeds 20000–20009 each), with the episodes over 25 where there are any; both "
+            "predictors evaluated by the same build. Rule: " + choice["rule"] + ".")
+
+
 def swimmer_filter():
     """`tools/swimmer_filter_study.sh`: the Swimmer's deployment filter on policies trained
     without it and with it, planning on the learned predictor and on the simulator, by horizon."""
@@ -794,7 +825,7 @@ RENDERERS = {"shielded-table": shielded_table.table, "shield-on-mamujoco": shiel
              "credited-action": lambda: report_table.table(
                  os.path.join(ROOT, "docs", "src", "results", "credited-action", "report.json")),
              "safe-return": safe_return, "safe-return-pairs": safe_return_pairs,
-             "safe-return-summary": safe_return_summary, "training-filter-proxy": training_filter_proxy, "economic-filter-tuning": economic_filter_tuning, "episode-guarantee": episode_guarantee, "swimmer-filter": swimmer_filter, "qp-tolerance": qp_tolerance, "move-blocking": move_blocking, "tasks": eval_tables.tasks,
+             "safe-return-summary": safe_return_summary, "training-filter-proxy": training_filter_proxy, "economic-filter-tuning": economic_filter_tuning, "episode-guarantee": episode_guarantee, "swimmer-filter": swimmer_filter, "deployment-predictor": deployment_predictor, "qp-tolerance": qp_tolerance, "move-blocking": move_blocking, "tasks": eval_tables.tasks,
              "mpc-table": eval_tables.mpc_table,
              "mpc-table-mujoco": lambda: eval_tables.mpc_table("mpc-table-mujoco"),
              "filter-comparison": eval_tables.filter_comparison, "mpc-targets": eval_tables.mpc_targets,
