@@ -23,7 +23,7 @@ use crate::stats::{Interval, iqm, stratified_bootstrap};
 /// Resamples per point of the band.
 const BAND_RESAMPLES: usize = 500;
 /// At most this many points of each curve go into `report.json` (the figure draws them all).
-const JSON_POINTS: usize = 100;
+pub const JSON_POINTS: usize = 100;
 
 /// One training method's cumulative training cost on one task.
 #[derive(Debug, Clone, Serialize)]
