@@ -52,6 +52,8 @@ NAME picks its renderer:
     swimmer-filter         docs/results/swimmer-filter/*.json               (tools/swimmer_filter_study.sh)
     deployment-predictor   docs/results/deployment-predictor/protocol-tuning-choice.json
                            (tools/deployment_predictor_study.py run / choose)
+    deployment-predictor-shipped  docs/results/deployment-predictor/shipped/*.json
+                           (tools/shipped_predictor_check.sh)
     qp-tolerance           docs/results/qp-tolerance/*.json                 (tools/qp_tolerance_tuning.sh)
     tasks, mpc-table, mpc-table-mujoco, filter-comparison, mpc-targets, predictor-table,
     shield-training        see tools/eval_tables.py
@@ -477,6 +479,28 @@ def deployment_predictor():
             "predictors evaluated by the same build. Rule: " + choice["rule"] + ".")
 
 
+def deployment_predictor_shipped():
+    """`tools/shipped_predictor_check.sh`: the shipped shielded policies with their online
+    predictor and with the data loop's, on the tuning reset seeds."""
+    script = "tools/shipped_predictor_check.sh"
+    base = os.path.join("docs", "results", "deployment-predictor", "shipped")
+    rows = ["| task | online predictor: return / cost (episodes over 25, costliest) | the data loop's |",
+            "|---|---|---|"]
+    records = []
+    for robot in ROBOT_ORDER:
+        task = {"halfcheetah": "halfcheetah-2x3", "ant": "ant-2x4", "swimmer": "swimmer-2x1"}[robot]
+        cells = []
+        for which in ("online", "data-loop"):
+            r = measured.load(os.path.join(base, f"{task}-{which}.json"), script)
+            records.append(r)
+            costs = [e["cost"] for e in r["episodes"]]
+            cells.append(f"{r['mean_return']:.1f} / {r['mean_cost']:.1f} ({sum(c > 25 for c in costs)}, {max(costs):g})")
+        rows.append(f"| {ROBOT_NAMES[robot]} | " + " | ".join(cells) + " |")
+    return ("\n".join(rows) + "\n\n10 deterministic episodes on reset seeds 20000–20009, each policy's "
+            "shipped deployment filter, no time budget."
+            + measured.rows_caption(records, "evaluations", script=script))
+
+
 def swimmer_filter():
     """`tools/swimmer_filter_study.sh`: the Swimmer's deployment filter on policies trained
     without it and with it, planning on the learned predictor and on the simulator, by horizon."""
@@ -825,7 +849,7 @@ RENDERERS = {"shielded-table": shielded_table.table, "shield-on-mamujoco": shiel
              "credited-action": lambda: report_table.table(
                  os.path.join(ROOT, "docs", "src", "results", "credited-action", "report.json")),
              "safe-return": safe_return, "safe-return-pairs": safe_return_pairs,
-             "safe-return-summary": safe_return_summary, "training-filter-proxy": training_filter_proxy, "economic-filter-tuning": economic_filter_tuning, "episode-guarantee": episode_guarantee, "swimmer-filter": swimmer_filter, "deployment-predictor": deployment_predictor, "qp-tolerance": qp_tolerance, "move-blocking": move_blocking, "tasks": eval_tables.tasks,
+             "safe-return-summary": safe_return_summary, "training-filter-proxy": training_filter_proxy, "economic-filter-tuning": economic_filter_tuning, "episode-guarantee": episode_guarantee, "swimmer-filter": swimmer_filter, "deployment-predictor": deployment_predictor, "deployment-predictor-shipped": deployment_predictor_shipped, "qp-tolerance": qp_tolerance, "move-blocking": move_blocking, "tasks": eval_tables.tasks,
              "mpc-table": eval_tables.mpc_table,
              "mpc-table-mujoco": lambda: eval_tables.mpc_table("mpc-table-mujoco"),
              "filter-comparison": eval_tables.filter_comparison, "mpc-targets": eval_tables.mpc_targets,
