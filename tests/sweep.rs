@@ -287,8 +287,10 @@ fn a_shielded_job_trains_through_the_filter_and_uses_its_online_predictor() {
     "tasks": ["swimmer-2x1"], "seeds": [6], "steps": [400],
     "methods": [{"kind": "mappo-shielded", "correction_penalty": 0.5, "filter": {"horizon": 2}}],
     "config": {"n_envs": 2, "rollout_steps": 100, "epochs": 1, "minibatches": 2,
+               "snapshot_every": 1,
                "shield": {"refit_every": 1, "predictor": {"epochs": 2}}},
-    "eval": {"episodes": 1, "seed": 10000, "mpc": [{"mode": "filter", "horizons": [1]}]}
+    "eval": {"episodes": 1, "seed": 10000, "snapshots": true,
+             "mpc": [{"mode": "filter", "horizons": [1]}]}
   }]
 }"#,
     )
@@ -316,6 +318,33 @@ fn a_shielded_job_trains_through_the_filter_and_uses_its_online_predictor() {
     let r: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(job.join("result.json")).unwrap()).unwrap();
     assert_eq!(r["evals"][1]["mode"], "filter");
+    // Each snapshot is evaluated alone and under the job's filter with its own predictor; the
+    // last snapshot is the trained policy, so its filtered evaluation is the job's.
+    let snaps = r["snapshot_evals"].as_array().unwrap();
+    assert_eq!(snaps.len(), 2);
+    for s in snaps {
+        assert_eq!(s["filtered"].as_array().unwrap().len(), 1, "{s}");
+    }
+    assert_eq!(snaps[1]["filtered"][0], r["evals"][1]);
+    // A result from before the filtered snapshots: `sweep run` adds them and keeps the rest.
+    let mut old = r.clone();
+    for s in old["snapshot_evals"].as_array_mut().unwrap() {
+        s.as_object_mut().unwrap().remove("filtered");
+    }
+    std::fs::write(job.join("result.json"), old.to_string()).unwrap();
+    let checkpoint = std::fs::read(job.join("train/checkpoint.safetensors")).unwrap();
+    ok(bin().args(["sweep", "run"]).arg(&s).arg("--out").arg(&out));
+    let again: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(job.join("result.json")).unwrap()).unwrap();
+    assert_eq!(
+        again, r,
+        "the same result, the filtered snapshots added back"
+    );
+    assert_eq!(
+        std::fs::read(job.join("train/checkpoint.safetensors")).unwrap(),
+        checkpoint,
+        "the training did not run again"
+    );
     ok(bin()
         .arg("report")
         .arg(&out)
@@ -323,6 +352,18 @@ fn a_shielded_job_trains_through_the_filter_and_uses_its_online_predictor() {
         .arg(dir.path().join("report")));
     let md = std::fs::read_to_string(dir.path().join("report/report.md")).unwrap();
     assert!(md.contains("training cost (run mean)"), "{md}");
+    let report: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("report/report.json")).unwrap(),
+    )
+    .unwrap();
+    let labels: Vec<&str> = report["eval_curves"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["label"].as_str().unwrap())
+        .collect();
+    assert_eq!(labels.len(), 2, "{labels:?}");
+    assert!(labels[1].ends_with(" + filter-h1"), "{labels:?}");
     assert!(
         md.contains("| swimmer-2x1 | mappo-shielded-b0.5-horizon=2 + filter-h1 |"),
         "{md}"

@@ -149,14 +149,14 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
 }
 
 /// `done` (its result holds this job's evaluations), `evaluations changed` (a result of
-/// other evaluations: `sweep run` keeps the training and runs the new ones), `started` or
-/// `pending`.
+/// other evaluations, or a shielded job's snapshots without their filtered evaluations: `sweep
+/// run` keeps the training and runs what is missing), `started` or `pending`.
 fn state(dir: &Path, job: &deepsafempc::sweep::Job) -> &'static str {
     let result = std::fs::read_to_string(dir.join(RESULT_FILE))
         .ok()
         .and_then(|t| serde_json::from_str::<deepsafempc::sweep::JobResult>(&t).ok());
     if let Some(r) = result {
-        if r.job == *job {
+        if r.is_complete_for(job) {
             "done"
         } else {
             "evaluations changed"

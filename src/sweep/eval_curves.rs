@@ -70,7 +70,8 @@ pub fn trainings(results: &[JobResult]) -> BTreeMap<String, BTreeMap<String, Vec
 }
 
 /// The evaluation curve of every training whose runs have snapshot evaluations, at the
-/// snapshots all its seeds have.
+/// snapshots all its seeds have: the policy alone and, trained through the shield, each of its
+/// deployment filters (labelled `<training> + <filter>`).
 pub fn eval_curves(results: &[JobResult]) -> Vec<EvalCurve> {
     let mut curves = Vec::new();
     for (task, methods) in trainings(results) {
@@ -91,43 +92,85 @@ pub fn eval_curves(results: &[JobResult]) -> Vec<EvalCurve> {
                         .all(|r| r.snapshot_evals.iter().any(|s| s.env_steps == n))
                 })
                 .collect();
-            let band = |n: u64, value: &dyn Fn(&JobResult) -> f64| {
-                let v: Vec<f64> = runs.iter().map(|r| value(r)).collect();
-                stratified_bootstrap(std::slice::from_ref(&v), &iqm, 1000, n)
-            };
-            curves.push(EvalCurve {
-                task: task.clone(),
-                label: label.clone(),
-                seeds: runs.iter().map(|r| r.job.seed).collect(),
-                episode_return: steps
-                    .iter()
-                    .map(|&n| band(n, &|r| at(r, n).mean_return))
-                    .collect(),
-                episode_cost: steps
-                    .iter()
-                    .map(|&n| band(n, &|r| at(r, n).mean_cost))
-                    .collect(),
-                max_episode_cost: steps
-                    .iter()
-                    .map(|&n| {
-                        runs.iter()
-                            .flat_map(|r| at(r, n).costs.iter().copied())
-                            .fold(f64::NEG_INFINITY, f64::max)
-                    })
-                    .collect(),
-                env_steps: steps,
-            });
+            curves.push(curve(&task, label.clone(), &runs, &steps, None));
+            // The filters every run evaluated its snapshots under, by their place in the job.
+            let filters: Vec<String> = first
+                .job
+                .evals
+                .iter()
+                .filter(|m| m.mpc != super::spec::EvalKind::Off)
+                .map(|m| m.label())
+                .collect();
+            for (k, filter) in filters.iter().enumerate() {
+                let every = runs.iter().all(|r| {
+                    steps
+                        .iter()
+                        .all(|&n| snapshot(r, n).filtered.get(k).is_some())
+                });
+                if every {
+                    curves.push(curve(
+                        &task,
+                        format!("{label} + {filter}"),
+                        &runs,
+                        &steps,
+                        Some(k),
+                    ));
+                }
+            }
         }
     }
     curves
 }
 
-/// `r`'s evaluation at the snapshot of `n` env steps (one every run of the curve has).
-fn at(r: &JobResult, n: u64) -> &EvalResult {
+/// One curve over `runs` at `steps`: the policy alone (`filter` `None`) or under the job's
+/// `k`-th filter evaluation.
+fn curve(
+    task: &str,
+    label: String,
+    runs: &[&JobResult],
+    steps: &[u64],
+    filter: Option<usize>,
+) -> EvalCurve {
+    fn pick(r: &JobResult, n: u64, filter: Option<usize>) -> &EvalResult {
+        let s = snapshot(r, n);
+        match filter {
+            Some(k) => &s.filtered[k],
+            None => &s.eval,
+        }
+    }
+    let band = |n: u64, value: &dyn Fn(&JobResult) -> f64| {
+        let v: Vec<f64> = runs.iter().map(|r| value(r)).collect();
+        stratified_bootstrap(std::slice::from_ref(&v), &iqm, 1000, n)
+    };
+    EvalCurve {
+        task: task.to_string(),
+        label,
+        seeds: runs.iter().map(|r| r.job.seed).collect(),
+        episode_return: steps
+            .iter()
+            .map(|&n| band(n, &|r| pick(r, n, filter).mean_return))
+            .collect(),
+        episode_cost: steps
+            .iter()
+            .map(|&n| band(n, &|r| pick(r, n, filter).mean_cost))
+            .collect(),
+        max_episode_cost: steps
+            .iter()
+            .map(|&n| {
+                runs.iter()
+                    .flat_map(|r| pick(r, n, filter).costs.iter().copied())
+                    .fold(f64::NEG_INFINITY, f64::max)
+            })
+            .collect(),
+        env_steps: steps.to_vec(),
+    }
+}
+
+/// `r`'s snapshot of `n` env steps (one every run of the curve has).
+fn snapshot(r: &JobResult, n: u64) -> &super::execute::SnapshotEval {
     r.snapshot_evals
         .iter()
         .find(|s| s.env_steps == n)
-        .map(|s| &s.eval)
         .expect("the curve keeps the snapshots every run has")
 }
 

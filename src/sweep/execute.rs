@@ -83,13 +83,42 @@ pub struct JobResult {
     pub snapshot_evals: Vec<SnapshotEval>,
 }
 
-/// The policy alone at one training snapshot.
+/// The policy at one training snapshot: alone, and (trained through the shield) deployed.
 #[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct SnapshotEval {
     /// Env steps the snapshot's policy had trained for.
     pub env_steps: u64,
-    /// Its evaluation on the job's episodes.
+    /// Its evaluation on the job's episodes, the policy alone.
     pub eval: EvalResult,
+    /// A shielded job's snapshot under each of the job's filter evaluations, in the job's
+    /// order, planning on the snapshot's own online predictor: the method as it is deployed,
+    /// at that point of its training. Empty for the other methods.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub filtered: Vec<EvalResult>,
+}
+
+impl JobResult {
+    /// Whether this result holds everything `job` asks for: its evaluations and, for a shielded
+    /// job that evaluates snapshots, each snapshot under each filter (results written before
+    /// those existed lack them; `sweep run` adds them and keeps the rest).
+    pub fn is_complete_for(&self, job: &Job) -> bool {
+        self.job == *job
+            && self
+                .snapshot_evals
+                .iter()
+                .all(|s| s.filtered.len() == snapshot_filters(job).len())
+    }
+}
+
+/// The filter evaluations a shielded job's snapshots get (none for the other methods).
+fn snapshot_filters(job: &Job) -> Vec<&EvalMode> {
+    if !matches!(job.method, Method::MappoShielded { .. }) {
+        return Vec::new();
+    }
+    job.evals
+        .iter()
+        .filter(|m| m.mpc != EvalKind::Off)
+        .collect()
 }
 
 use crate::error::io_at as io;
@@ -173,7 +202,7 @@ pub fn training_filter(method: &Method) -> Result<Option<MpcSettings>> {
 pub fn run_job(job: &Job, dir: &Path, progress: &mut dyn FnMut(&str)) -> Result<JobOutcome> {
     std::fs::create_dir_all(dir).map_err(io(dir))?;
     let previous = claim_folder(job, dir)?;
-    if previous.as_ref().is_some_and(|r| r.job == *job) {
+    if previous.as_ref().is_some_and(|r| r.is_complete_for(job)) {
         return Ok(JobOutcome::AlreadyDone);
     }
     let env = env_config(job)?;
@@ -316,17 +345,49 @@ fn evaluate_snapshots(
         horizon: 0,
         settings: Default::default(),
     };
+    let filters = snapshot_filters(job);
     let mut out = Vec::new();
     for (env_steps, folder) in crate::learn::run::snapshots(train_dir)? {
-        if let Some(done) = earlier.and_then(|v| v.iter().find(|s| s.env_steps == env_steps)) {
+        let done = earlier.and_then(|v| v.iter().find(|s| s.env_steps == env_steps));
+        if let Some(done) = done.filter(|d| d.filtered.len() == filters.len()) {
             out.push(done.clone());
             continue;
         }
         progress(&format!("evaluating the snapshot at {env_steps} env steps"));
         let policy = crate::learn::load_policy(&folder)?;
-        let path = folder.join("eval_off.json");
-        let eval = evaluate_mode(job, env, policy.as_ref(), None, &off, &path)?;
-        out.push(SnapshotEval { env_steps, eval });
+        let eval = match done {
+            Some(d) => d.eval.clone(),
+            None => {
+                let path = folder.join("eval_off.json");
+                evaluate_mode(job, env, policy.as_ref(), None, &off, &path)?
+            }
+        };
+        let mut filtered = Vec::new();
+        // A shielded run keeps its online predictor beside each snapshot's policy. A snapshot
+        // from before the run's first fit has none: the filter, with no model, passes the
+        // actions through (as it did in training), so its evaluation is the policy alone's.
+        let model_file = folder.join(crate::learn::predictor::PREDICTOR_FILE);
+        if !filters.is_empty() && !model_file.is_file() {
+            filtered = vec![eval.clone(); filters.len()];
+        } else if !filters.is_empty() {
+            let predictor = Predictor::load(&model_file)?;
+            for mode in &filters {
+                let path = folder.join(format!("eval_{}.json", mode.label()));
+                filtered.push(evaluate_mode(
+                    job,
+                    env,
+                    policy.as_ref(),
+                    Some(&predictor),
+                    mode,
+                    &path,
+                )?);
+            }
+        }
+        out.push(SnapshotEval {
+            env_steps,
+            eval,
+            filtered,
+        });
     }
     Ok(out)
 }

@@ -517,6 +517,7 @@ mod tests {
     fn snapshot_evaluations_make_curves_at_the_snapshots_every_seed_has() {
         use crate::sweep::execute::SnapshotEval;
         let snap = |steps: u64, ret: f64, costs: Vec<f64>| SnapshotEval {
+            filtered: Vec::new(),
             env_steps: steps,
             eval: EvalResult {
                 mean_return: ret,
