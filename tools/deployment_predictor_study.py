@@ -32,14 +32,12 @@ import shutil
 import subprocess
 import sys
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from select_shield_config import label  # noqa: E402  (the sweep's evaluation label)
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 LIMIT = 25.0
 TUNING_SEEDS = 3  # seeds 100–102: a group is scored only when all of them have finished
-
-
-def label(mode):
-    extra = "".join(f"-{k}={json.dumps(v)}" for k, v in sorted(mode.get("settings", {}).items()))
-    return f"{mode['mpc']}-h{mode['horizon']}{extra}"
 
 
 def evaluate(bin_, task, policy, predictor, mode, job):

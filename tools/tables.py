@@ -423,6 +423,8 @@ def training_filter_proxy():
 # The robots as the tuning files name them (the task id's first word), in the book's order.
 ROBOT_ORDER = ["halfcheetah", "ant", "swimmer"]
 ROBOT_NAMES = {"halfcheetah": "HalfCheetah 2x3", "ant": "Ant 2x4", "swimmer": "Swimmer 2x1"}
+# The paper's partition of each robot (the suite has other partitions with other thresholds).
+PAPER_TASK = {"halfcheetah": "halfcheetah-2x3", "ant": "ant-2x4", "swimmer": "swimmer-2x1"}
 
 
 def economic_filter_tuning():
@@ -488,7 +490,7 @@ def deployment_predictor_shipped():
             "|---|---|---|"]
     records = []
     for robot in ROBOT_ORDER:
-        task = {"halfcheetah": "halfcheetah-2x3", "ant": "ant-2x4", "swimmer": "swimmer-2x1"}[robot]
+        task = PAPER_TASK[robot]
         cells = []
         for which in ("online", "data-loop"):
             r = measured.load(os.path.join(base, f"{task}-{which}.json"), script)
@@ -539,10 +541,8 @@ def episode_guarantee():
     script = "tools/episode_guarantee.sh"
     base = os.path.join("docs", "results", "episode-guarantee")
     tasks = measured.load(os.path.join("docs", "results", "tasks.json"), "deepsafempc tasks --json")
-    # The paper's partition of each robot (the suite has other partitions with other thresholds).
-    paper_task = {"halfcheetah": "halfcheetah-2x3", "ant": "ant-2x4", "swimmer": "swimmer-2x1"}
     threshold = {robot: next(t["velocity_threshold"] for t in tasks["tasks"] if t["task"] == task)
-                 for robot, task in paper_task.items()}
+                 for robot, task in PAPER_TASK.items()}
     seeds = [20000, 50000]
     head = ["task", "guarantee", "model error at the level (m/s, share of the threshold)"] + [
         f"reset seeds {s}–{s + 9} (tuning)" if s == 20000 else f"reset seeds {s}–{s + 9}" for s in seeds]

@@ -557,9 +557,7 @@ impl TrainingShield {
             cost_limit,
         })
     }
-}
 
-impl TrainingShield {
     /// The env filters, in env order (their settings, episode accounts and statistics).
     pub fn filters(&self) -> &[SafetyFilter] {
         &self.filters

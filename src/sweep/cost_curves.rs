@@ -44,6 +44,9 @@ pub struct CostCurve {
     pub cumulative_cost: Vec<Interval>,
     /// The same at the end of the runs (the iterations every seed has).
     pub total: Interval,
+    /// Every iteration's env steps and band, for the figure (the JSON keeps `env_steps`).
+    #[serde(skip)]
+    every_point: Vec<(u64, Interval)>,
 }
 
 /// A run's training cost summed after each iteration: each iteration with finished episodes
@@ -81,19 +84,24 @@ pub fn cost_curves(results: &[JobResult]) -> Vec<CostCurve> {
             if len == 0 {
                 continue;
             }
-            let band = |i: usize| {
-                let v: Vec<f64> = sums.iter().map(|s| s[i]).collect();
-                stratified_bootstrap(std::slice::from_ref(&v), &iqm, BAND_RESAMPLES, i as u64)
-            };
+            let every_point: Vec<(u64, Interval)> = (0..len)
+                .map(|i| {
+                    let v: Vec<f64> = sums.iter().map(|s| s[i]).collect();
+                    let band = std::slice::from_ref(&v);
+                    let ci = stratified_bootstrap(band, &iqm, BAND_RESAMPLES, i as u64);
+                    (runs[0].curve[i].0, ci)
+                })
+                .collect();
             let kept = kept_points(len);
             curves.push(CostCurve {
                 task: task.clone(),
                 seeds: runs.iter().map(|r| r.job.seed).collect(),
                 horizon,
-                env_steps: kept.iter().map(|&i| runs[0].curve[i].0).collect(),
-                cumulative_cost: kept.iter().map(|&i| band(i)).collect(),
-                total: band(len - 1),
+                env_steps: kept.iter().map(|&i| every_point[i].0).collect(),
+                cumulative_cost: kept.iter().map(|&i| every_point[i].1).collect(),
+                total: every_point[len - 1].1,
                 label,
+                every_point,
             });
         }
     }
@@ -126,38 +134,20 @@ fn kept_points(len: usize) -> Vec<usize> {
 /// with its band, on a log axis (an unconstrained run pays orders of magnitude more than a
 /// safe one), beside what a run paying the limit in every episode pays.
 pub fn write_cost_curves(
-    results: &[JobResult],
     curves: &[CostCurve],
     dir: &Path,
     cost_limit: f64,
 ) -> Result<Vec<PathBuf>> {
     use crate::viz::plot::{Band, BandPanel, write_band_chart};
-    let trainings = super::eval_curves::trainings(results);
     let mut by_task: BTreeMap<&str, Vec<Band>> = BTreeMap::new();
     for c in curves {
-        // The figure draws every iteration; the JSON keeps a sample of them.
-        let Some(runs) = trainings.get(&c.task).and_then(|m| m.get(&c.label)) else {
-            continue;
-        };
-        let sums: Vec<Vec<f64>> = runs
-            .iter()
-            .map(|r| cumulative_cost(&r.curve, c.horizon))
-            .collect();
-        let len = sums.iter().map(Vec::len).min().unwrap_or(0);
-        let (mut mean, mut low, mut high) = (Vec::new(), Vec::new(), Vec::new());
-        for i in 0..len {
-            let v: Vec<f64> = sums.iter().map(|s| s[i]).collect();
-            let ci = stratified_bootstrap(std::slice::from_ref(&v), &iqm, BAND_RESAMPLES, i as u64);
-            mean.push(ci.estimate);
-            low.push(ci.low);
-            high.push(ci.high);
-        }
+        let points = &c.every_point;
         by_task.entry(&c.task).or_default().push(Band {
             label: format!("{}, {} seeds", c.label, c.seeds.len()),
-            x: runs[0].curve[..len].iter().map(|p| p.0 as f64).collect(),
-            mean,
-            low,
-            high,
+            x: points.iter().map(|p| p.0 as f64).collect(),
+            mean: points.iter().map(|p| p.1.estimate).collect(),
+            low: points.iter().map(|p| p.1.low).collect(),
+            high: points.iter().map(|p| p.1.high).collect(),
         });
     }
     let mut files = Vec::new();

@@ -102,11 +102,12 @@ impl JobResult {
     /// job that evaluates snapshots, each snapshot under each filter (results written before
     /// those existed lack them; `sweep run` adds them and keeps the rest).
     pub fn is_complete_for(&self, job: &Job) -> bool {
+        let filters = snapshot_filters(job).len();
         self.job == *job
             && self
                 .snapshot_evals
                 .iter()
-                .all(|s| s.filtered.len() == snapshot_filters(job).len())
+                .all(|s| s.filtered.len() == filters)
     }
 }
 

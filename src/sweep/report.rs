@@ -434,7 +434,6 @@ pub fn write_report(results: &[JobResult], dir: &Path, cost_limit: f64) -> Resul
         cost_limit,
     )?);
     curves.extend(super::cost_curves::write_cost_curves(
-        results,
         &report.cost_curves,
         dir,
         cost_limit,
