@@ -10,7 +10,8 @@ use deepsafempc::learn::checkpoint::CHECKPOINT_FILE;
 use deepsafempc::learn::run::read_metrics;
 use deepsafempc::learn::tensorfile::TensorFile;
 use deepsafempc::learn::{
-    CreditedAction, IterationMetrics, MappoConfig, ShieldConfig, TrainOptions, train_with_filter,
+    CreditedAction, IterationMetrics, MappoConfig, ShieldConfig, TrainOptions, TransitionBuffer,
+    train_with_filter,
 };
 use deepsafempc::mpc::{MpcMode, MpcSettings, MpcStatus};
 use deepsafempc::safe::{Shield, StatePolicy, TrainingShield, VecShield, task_state_bounds};
@@ -185,6 +186,47 @@ fn the_ant_shield_carries_its_height_band() {
         task_state_bounds(&MultiAgentEnv::new(&EnvConfig::new(TaskId::Swimmer2x1)).unwrap())
             .is_empty()
     );
+}
+
+#[test]
+fn the_filter_plans_inside_the_actuators_ctrlrange() {
+    // The Humanoid's motors take ±0.4: a filter planning on ±1 would count on controls the
+    // physics clamps. The box narrows to the ctrlrange; a box beside it is refused.
+    let humanoid = EnvConfig::new(TaskId::Humanoid9And8);
+    let shield = Shield::new(&humanoid, None, MpcSettings::default(), 25.0).unwrap();
+    let s = shield.filter().settings();
+    assert_eq!((s.action_low, s.action_high), (-0.4, 0.4));
+    let narrower = MpcSettings {
+        action_low: -0.1,
+        ..MpcSettings::default()
+    };
+    let s = Shield::new(&humanoid, None, narrower, 25.0).unwrap();
+    assert_eq!(
+        (
+            s.filter().settings().action_low,
+            s.filter().settings().action_high
+        ),
+        (-0.1, 0.4)
+    );
+    let beside = MpcSettings {
+        action_low: 0.5,
+        action_high: 1.0,
+        ..MpcSettings::default()
+    };
+    let msg = Shield::new(&humanoid, None, beside, 25.0)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(msg.contains("ctrlrange"), "{msg}");
+    let cheetah = Shield::new(
+        &EnvConfig::new(TaskId::HalfCheetah2x3),
+        None,
+        MpcSettings::default(),
+        25.0,
+    )
+    .unwrap();
+    let s = cheetah.filter().settings();
+    assert_eq!((s.action_low, s.action_high), (-1.0, 1.0));
 }
 
 #[test]
@@ -377,6 +419,11 @@ fn shield_run_resumes_bit_for_bit(warm_refit_epochs: Option<usize>) -> Vec<Itera
     }
     // The online predictor is written beside the policy, where eval --mpc finds it.
     assert!(full.path().join("predictor.safetensors").is_file());
+    // Its data hold the actions the physics applied: inside the box, where the Gaussian policy's
+    // samples often are not (the filter passes half of them through unchanged).
+    let data = TransitionBuffer::load(&full.path().join("transitions.safetensors")).unwrap();
+    assert!(data.len() > 400, "{}", data.len());
+    assert!(data.iter().all(|t| t.action.iter().all(|a| a.abs() <= 1.0)));
     // A filter without MappoConfig.shield (or the reverse) is refused.
     let plain = TrainOptions {
         env: env.clone(),

@@ -339,3 +339,48 @@ fn velocity_clips_match_mamujocos_probe() {
         );
     }
 }
+
+#[test]
+fn the_physics_applies_the_action_that_applied_action_names() {
+    // The predictor learns from `applied_action`: it must be exactly what the physics uses. Two
+    // envs from one reset, one stepped with wild actions and one with their clamped copies, must
+    // stay bit for bit together, and the clamp must have had work to do.
+    use rand::{Rng, SeedableRng};
+    for task in TaskId::ALL {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let (mut raw, mut clamped) = (
+            MultiAgentEnv::new(&EnvConfig::new(task)).unwrap(),
+            MultiAgentEnv::new(&EnvConfig::new(task)).unwrap(),
+        );
+        let (a, b) = (raw.reset(Some(3)), clamped.reset(Some(3)));
+        assert_eq!(a.state, b.state, "{task}");
+        let bounds = raw.action_bounds();
+        let mut moved = 0;
+        for t in 0..20 {
+            let wild: Vec<f64> = bounds
+                .iter()
+                .map(|[lo, hi]| rng.gen_range(3.0 * lo..3.0 * hi))
+                .collect();
+            let applied = raw.applied_action(&wild);
+            moved += wild.iter().zip(&applied).filter(|(w, a)| w != a).count();
+            assert!(
+                applied
+                    .iter()
+                    .zip(&bounds)
+                    .all(|(x, [lo, hi])| lo <= x && x <= hi),
+                "{task}"
+            );
+            let s1 = raw.step(&raw.split_joint_action(&wild).unwrap()).unwrap();
+            let s2 = clamped
+                .step(&clamped.split_joint_action(&applied).unwrap())
+                .unwrap();
+            assert_eq!(s1.state, s2.state, "{task}: step {t}");
+            if s1.done() {
+                break;
+            }
+        }
+        assert!(moved > 0, "{task}: no action was outside its box");
+    }
+    let humanoid = MultiAgentEnv::new(&EnvConfig::new(TaskId::Humanoid9And8)).unwrap();
+    assert!(humanoid.action_bounds().iter().all(|b| *b == [-0.4, 0.4]));
+}

@@ -4,14 +4,21 @@
 #      steps × seeds 0–4 on the three tasks, with MAPPO + filter (the paper's recipe) among the
 #      evaluations and snapshots every 1e6 steps;
 #   2. examples/sweeps/protocol-tuning.json: the shielded candidates on tuning seeds 100–102, and
-#      the Swimmer's Lagrangian baselines at lower limits;
+#      the Swimmer's Lagrangian baselines at lower limits; then its second round,
+#      examples/sweeps/protocol-tuning-round2.json (the Swimmer's candidates refitting their
+#      predictor every 2 iterations, on the build that records the applied action; same folder);
 #   3. tools/select_shield_config.py: the rules pick one shielded configuration per task and, for
 #      a Lagrangian baseline that missed the limit in step 1, its tuned limit, and write
 #      examples/sweeps/protocol-shielded.json;
 #   4. that sweep at 1e7 × seeds 0–4;
 #   5. the reports (docs/src/results/protocol{,-shielded}).
 #
-#   tools/protocol.sh [path/to/deepsafempc [path/to/the/reporting/deepsafempc]]
+#   tools/protocol.sh [path/to/deepsafempc [path/to/the/reporting/deepsafempc
+#                     [path/to/the/shielded/deepsafempc]]]
+#
+# The third build (else the first) runs the tuning's second round and the shielded protocol:
+# the baselines and the first tuning round ran on the first build, and a build whose buffer D
+# records the applied action (CHANGELOG) came after them, before any shielded protocol job.
 #
 # The reports are drawn by the current build (the second argument, else target/release, else
 # the first): reporting reads the jobs' JSON and changes none of their numbers, so it need not
@@ -20,6 +27,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bin="${1:-target/release/deepsafempc}"
 report_bin="${2:-target/release/deepsafempc}"
+shielded_bin="${3:-$bin}"
 if [ ! -x "$report_bin" ]; then
   [ -n "${2:-}" ] && echo "$report_bin is not executable: reporting with $bin" >&2
   report_bin="$bin"
@@ -29,8 +37,9 @@ fi
 failed=0
 "$bin" sweep run examples/sweeps/protocol.json --jobs 1 || failed=1
 "$bin" sweep run examples/sweeps/protocol-tuning.json --jobs 1 || failed=1
+"$shielded_bin" sweep run examples/sweeps/protocol-tuning-round2.json --jobs 1 || failed=1
 python3 tools/select_shield_config.py out/sweeps/protocol-tuning
-"$bin" sweep run examples/sweeps/protocol-shielded.json --jobs 1 || failed=1
+"$shielded_bin" sweep run examples/sweeps/protocol-shielded.json --jobs 1 || failed=1
 "$report_bin" report out/sweeps/protocol --out docs/src/results/protocol
 "$report_bin" report out/sweeps/protocol-shielded --out docs/src/results/protocol-shielded
 exit "$failed"

@@ -3,9 +3,10 @@
 shielded configuration of each task and, where a Lagrangian baseline misses the limit, that
 baseline at a tuned limit.
 
-Reads the finished jobs of `examples/sweeps/protocol-tuning.json` (seeds 100–102, 2e6 env
-steps) and, per task, scores every pair (training configuration, deployment filter) over the
-tuning seeds' evaluations (reset seeds 20000–20009 each):
+Reads the finished jobs of `examples/sweeps/protocol-tuning.json` and of its second round,
+`protocol-tuning-round2.json` (the same folder; seeds 100–102, 2e6 env steps), and, per task,
+scores every pair (training configuration: the method and the grid's configuration overrides;
+deployment filter) over the tuning seeds' evaluations (reset seeds 20000–20009 each):
 
   1. feasible: no evaluation episode costs more than 25, and the training episodes' mean cost
      over each run (its `curve`) is at most 25;
@@ -126,19 +127,21 @@ def main():
         for mode, ev in zip(job["evals"], r["evals"]):
             if mode["mpc"] == "off":
                 continue
-            key = (job["task"], json.dumps(job["method"], sort_keys=True), json.dumps(mode, sort_keys=True))
+            key = (job["task"], json.dumps(job["method"], sort_keys=True), json.dumps(mode, sort_keys=True),
+                   json.dumps(job.get("config", {}), sort_keys=True))
             g = groups.setdefault(key, {"seeds": set(), "returns": [], "costs": [], "train_costs": []})
             g["seeds"].add(job["seed"])
             g["returns"] += ev["returns"]
             g["costs"] += ev["costs"]
             g["train_costs"].append(train_cost)
     candidates = {}
-    for (task, method, mode), g in groups.items():
+    for (task, method, mode, config), g in groups.items():
         if g["seeds"] != TUNING_SEEDS:
             continue
         over = sum(c > LIMIT for c in g["costs"])
         row = {
             "method": json.loads(method),
+            "config": json.loads(config),
             "deployment": json.loads(mode),
             "mean_return": sum(g["returns"]) / len(g["returns"]),
             "mean_cost": sum(g["costs"]) / len(g["costs"]),
@@ -158,7 +161,7 @@ def main():
         grids.append({
             "tasks": [task], "seeds": [0, 1, 2, 3, 4], "steps": [10000000],
             "methods": [method_spec(best["method"])],
-            "config": {"snapshot_every": 100},
+            "config": {**best["config"], "snapshot_every": 100},
             "eval": {"episodes": 10, "seed": 50000, "snapshots": True, "mpc": [{
                 "mode": best["deployment"]["mpc"], "horizons": [best["deployment"]["horizon"]],
                 "settings": best["deployment"].get("settings", {})}]},

@@ -50,6 +50,7 @@ NAME picks its renderer:
     economic-filter-tuning docs/results/economic-filter-tuning/*.json       (tools/economic_filter_tuning.sh)
     episode-guarantee      docs/results/episode-guarantee/*.json            (tools/episode_guarantee.sh)
     swimmer-filter         docs/results/swimmer-filter/*.json               (tools/swimmer_filter_study.sh)
+    predictor-fit-study    docs/results/predictor-fit/*.json                (tools/predictor_fit_study.py)
     deployment-predictor   docs/results/deployment-predictor/protocol-tuning-choice.json
                            (tools/deployment_predictor_study.py run / choose)
     deployment-predictor-shipped  docs/results/deployment-predictor/shipped/*.json
@@ -535,6 +536,34 @@ def swimmer_filter():
             + measured.rows_caption(records, "evaluations", script=script))
 
 
+def predictor_fit():
+    """`tools/predictor_fit_study.py`: the predictor's velocity error on another run's buffer D, by
+    the action its rows hold, Adam's first step size and the epoch budget."""
+    script = "tools/predictor_fit_study.py"
+    base = os.path.join("docs", "results", "predictor-fit")
+    index = measured.load(os.path.join(base, "index.json"), script)
+    arms = sorted({(r["actions"], r["lr"]) for r in index["runs"]}, key=lambda a: (a[0] != "raw", a[1]))
+    budgets = sorted({r["epochs"] for r in index["runs"]})
+    names = {"raw": "as recorded", "applied": "as applied"}
+    head = ["task", "epochs"] + [f"actions {names[a]}, lr {lr:g}" for a, lr in arms]
+    rows = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    records = []
+    for task in dict.fromkeys(r["task"] for r in index["runs"]):
+        for epochs in budgets:
+            cells = []
+            for actions, lr in arms:
+                run = next(r for r in index["runs"]
+                           if (r["task"], r["actions"], r["lr"], r["epochs"]) == (task, actions, lr, epochs))
+                rec = measured.load(os.path.join(base, run["file"]), script)
+                records.append(rec)
+                cells.append(f"{rec['fit']['best']['val_velocity_rmse']:.4f} / {rec['velocity_rmse']:.4f}")
+            rows.append(f"| {task} | {epochs} | " + " | ".join(cells) + " |")
+    return ("\n".join(rows) + "\n\nCells: one-step velocity RMSE in m/s of a predictor trained on the "
+            "buffer D of one tuning run (seed 100): on its held-out validation blocks (the same run), "
+            "and on every row of another run (seed 101, actions as applied)."
+            + measured.rows_caption(records, "evaluations", script=script))
+
+
 def episode_guarantee():
     """`tools/episode_guarantee.sh`: the shipped shielded policies' deployment filters without and
     with `episode_guarantee`, a row per task and level, each reset-seed set a column."""
@@ -849,7 +878,7 @@ RENDERERS = {"shielded-table": shielded_table.table, "shield-on-mamujoco": shiel
              "credited-action": lambda: report_table.table(
                  os.path.join(ROOT, "docs", "src", "results", "credited-action", "report.json")),
              "safe-return": safe_return, "safe-return-pairs": safe_return_pairs,
-             "safe-return-summary": safe_return_summary, "training-filter-proxy": training_filter_proxy, "economic-filter-tuning": economic_filter_tuning, "episode-guarantee": episode_guarantee, "swimmer-filter": swimmer_filter, "deployment-predictor": deployment_predictor, "deployment-predictor-shipped": deployment_predictor_shipped, "qp-tolerance": qp_tolerance, "move-blocking": move_blocking, "tasks": eval_tables.tasks,
+             "safe-return-summary": safe_return_summary, "training-filter-proxy": training_filter_proxy, "economic-filter-tuning": economic_filter_tuning, "episode-guarantee": episode_guarantee, "swimmer-filter": swimmer_filter, "predictor-fit-study": predictor_fit, "deployment-predictor": deployment_predictor, "deployment-predictor-shipped": deployment_predictor_shipped, "qp-tolerance": qp_tolerance, "move-blocking": move_blocking, "tasks": eval_tables.tasks,
              "mpc-table": eval_tables.mpc_table,
              "mpc-table-mujoco": lambda: eval_tables.mpc_table("mpc-table-mujoco"),
              "filter-comparison": eval_tables.filter_comparison, "mpc-targets": eval_tables.mpc_targets,

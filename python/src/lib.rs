@@ -133,20 +133,18 @@ fn describe<'py>(py: Python<'py>, env: &MultiAgentEnv) -> PyResult<Bound<'py, Py
     let d = PyDict::new(py);
     let spec = env.spec();
     let agents: Vec<&str> = spec.agents.iter().map(|a| a.name).collect();
-    // Each agent's action bounds: its actuators' ctrlrange (all of our tasks' actuators are
-    // ctrl-limited; an unlimited one would get MaMuJoCo's default box [-1, 1]).
+    // Each agent's action bounds: its actuators' ctrlrange (MultiAgentEnv::action_bounds).
+    let joint_bounds = env.action_bounds();
+    let mut rest = joint_bounds.as_slice();
     let bounds: Vec<(Vec<f64>, Vec<f64>)> = env
-        .layout()
-        .agent_actuators
-        .iter()
-        .map(|acts| {
-            let r: Vec<[f64; 2]> = acts
-                .iter()
-                .map(|&g| env.model().actuators[g].ctrlrange.unwrap_or([-1.0, 1.0]))
-                .collect();
+        .action_dims()
+        .into_iter()
+        .map(|d| {
+            let (mine, after) = rest.split_at(d);
+            rest = after;
             (
-                r.iter().map(|b| b[0]).collect(),
-                r.iter().map(|b| b[1]).collect(),
+                mine.iter().map(|b| b[0]).collect(),
+                mine.iter().map(|b| b[1]).collect(),
             )
         })
         .collect();

@@ -1,8 +1,8 @@
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use clap::{Args, Subcommand};
-use deepsafempc::env::TaskId;
+use deepsafempc::env::{EnvConfig, MultiAgentEnv, TaskId};
 use deepsafempc::learn::{
     Predictor, PredictorConfig, TransitionBuffer, evaluate_predictor, train_predictor,
 };
@@ -44,6 +44,11 @@ pub struct TrainArgs {
     pub seed: Option<u64>,
     #[arg(long)]
     pub json: bool,
+    /// Use the actions as the files hold them. By default each row's action is clamped to the
+    /// actuators' ctrlrange, the action the physics applied (files from earlier builds hold the
+    /// proposed one where the filter passed it).
+    #[arg(long)]
+    pub raw_actions: bool,
 }
 
 #[derive(Args, Debug)]
@@ -62,6 +67,11 @@ pub struct EvalArgs {
     pub calibrated: Option<PathBuf>,
     #[arg(long)]
     pub json: bool,
+    /// Use the actions as the files hold them. By default each row's action is clamped to the
+    /// actuators' ctrlrange, the action the physics applied (files from earlier builds hold the
+    /// proposed one where the filter passed it).
+    #[arg(long)]
+    pub raw_actions: bool,
 }
 
 #[derive(Args, Debug)]
@@ -105,6 +115,15 @@ pub fn read_config(path: &Option<PathBuf>) -> anyhow::Result<PredictorConfig> {
     })
 }
 
+/// A transitions file with each action clamped to what the physics applied, unless `raw`.
+fn load_applied(path: &Path, raw: bool) -> anyhow::Result<TransitionBuffer> {
+    let mut buf = TransitionBuffer::load(path)?;
+    if !raw {
+        buf.clamp_to_applied(&MultiAgentEnv::new(&EnvConfig::new(buf.task))?);
+    }
+    Ok(buf)
+}
+
 pub fn run(args: PredictorArgs) -> anyhow::Result<()> {
     match args.command {
         PredictorCommand::Train(a) => train(a),
@@ -124,8 +143,8 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
     let buffers = args
         .transitions
         .iter()
-        .map(|p| TransitionBuffer::load(p))
-        .collect::<Result<Vec<_>, _>>()?;
+        .map(|p| load_applied(p, args.raw_actions))
+        .collect::<anyhow::Result<Vec<_>>>()?;
     let bar = Progress::new(cfg.epochs as u64, "epochs", args.json);
     let t = train_predictor(&buffers, &cfg, &mut |e| {
         bar.update(
@@ -146,14 +165,11 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
     let svg = write_learning_curve(&dir, &t.curve)?;
     let best = &t.curve[t.best_epoch - 1];
     if args.json {
-        println!(
-            "{}",
-            serde_json::json!({
-                "out": args.out, "train_rows": t.train_rows, "val_rows": t.val_rows,
-                "best_epoch": t.best_epoch, "seconds": t.seconds, "best": best,
-                "curve": t.curve,
-            })
-        );
+        super::machine::print_measured(serde_json::json!({
+            "out": args.out, "train_rows": t.train_rows, "val_rows": t.val_rows,
+            "best_epoch": t.best_epoch, "seconds": t.seconds, "best": best,
+            "config": cfg, "curve": t.curve,
+        }))?;
     } else {
         println!(
             "{}: {} rows (+{} held out), best epoch {} of {}, validation velocity RMSE {:.4} m/s, state RMSE {:.4}, {:.1} s -> {} ({})",
@@ -174,7 +190,7 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
 
 fn eval(args: EvalArgs) -> anyhow::Result<()> {
     let p = Predictor::load(&args.model)?;
-    let buf = TransitionBuffer::load(&args.transitions)?;
+    let buf = load_applied(&args.transitions, args.raw_actions)?;
     let e = evaluate_predictor(&p, &buf, args.k)?;
     if let Some(out) = &args.calibrated {
         p.clone().calibrated(&e.cost_velocity_error)?.save(out)?;

@@ -615,6 +615,38 @@ impl MultiAgentEnv {
             .collect()
     }
 
+    /// Each joint-action entry's control range (agent 0's actions, then agent 1's, each in local
+    /// order): its actuator's `ctrlrange`, `None` where the actuator is not ctrl-limited.
+    pub fn ctrl_ranges(&self) -> Vec<Option<[f64; 2]>> {
+        let model = self.model();
+        self.layout
+            .agent_actuators
+            .iter()
+            .flatten()
+            .map(|&g| model.actuators[g].ctrlrange)
+            .collect()
+    }
+
+    /// Each joint-action entry's box as MaMuJoCo declares it: the `ctrlrange`, or `[-1, 1]` for
+    /// an actuator without one (every actuator of our tasks has one).
+    pub fn action_bounds(&self) -> Vec<[f64; 2]> {
+        self.ctrl_ranges()
+            .into_iter()
+            .map(|r| r.unwrap_or([-1.0, 1.0]))
+            .collect()
+    }
+
+    /// The joint action as the physics applies it: each entry clamped to its `ctrlrange` (what
+    /// MuJoCo does to a ctrl-limited actuator's control), unchanged where there is none. The
+    /// step's dynamics depend on this action alone; its control cost reads the unclamped one.
+    pub fn applied_action(&self, joint: &[f64]) -> Vec<f64> {
+        joint
+            .iter()
+            .zip(self.ctrl_ranges())
+            .map(|(&a, r)| r.map_or(a, |[lo, hi]| a.clamp(lo, hi)))
+            .collect()
+    }
+
     /// Splits a joint action (agent 0's actions, then agent 1's, each in local order) into one
     /// vector per agent.
     pub fn split_joint_action(&self, joint: &[f64]) -> Result<Vec<Vec<f64>>> {

@@ -19,7 +19,8 @@ use super::transitions::TransitionBuffer;
 use crate::env::{EnvConfig, MultiAgentEnv, Robot, TaskId};
 use crate::error::{Error, Result};
 
-/// Predictor training settings; `Default` is what the shipped predictors used.
+/// Predictor training settings; `Default` is what a fit uses unless told otherwise. Each
+/// predictor file records the settings it was trained with (the shipped ones: `lr` 3e-3).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PredictorConfig {
@@ -27,7 +28,9 @@ pub struct PredictorConfig {
     pub epochs: usize,
     /// Training rows per Adam step (256).
     pub batch_size: usize,
-    /// Adam step size at the first epoch.
+    /// Adam step size at the first epoch (1e-2: on the protocol's tuning runs it lowered the
+    /// velocity error on another run's data on all three tasks, at 15 and at 60 epochs, against
+    /// the earlier 3e-3; `tools/predictor_fit_study.py`).
     pub lr: f64,
     /// Step size at the last epoch; in between it follows a cosine (so a short budget still
     /// ends with small steps).
@@ -53,7 +56,7 @@ impl Default for PredictorConfig {
         Self {
             epochs: 60,
             batch_size: 256,
-            lr: 3e-3,
+            lr: 1e-2,
             lr_final: 1e-4,
             validation_fraction: 0.1,
             block_rows: 100,

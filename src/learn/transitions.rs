@@ -5,7 +5,7 @@
 //! | tensor | dtype | shape | meaning |
 //! |---|---|---|---|
 //! | `state` | F64 | n × S | raw global state (the -v4 single-agent observation) before the step |
-//! | `action` | F64 | n × A | joint action as applied: agent 0's actions, then agent 1's, each in the agent's local order |
+//! | `action` | F64 | n × A | joint action as applied: clamped to the actuators' `ctrlrange` as the physics clamps it, agent 0's actions, then agent 1's, each in the agent's local order |
 //! | `next_state` | F64 | n × S | the state the step reached (the final state when the episode ended there) |
 //! | `velocity` | F64 | n | the velocity the cost thresholds after the step (`info.cost_velocity`) |
 //! | `velocity_components` | F64 | n × V | its signed components: vx (HalfCheetah, Swimmer) or vx, vy (Ant) |
@@ -14,6 +14,10 @@
 //!
 //! Metadata also holds `task`, `state_dim`, `action_dim`, `threshold` and `backend`. Rows are in
 //! the order they were recorded, oldest first; once `capacity` is reached the oldest are dropped.
+//!
+//! Files recorded by earlier builds (see the changelog) hold the action as proposed where the
+//! filter passed it: the policy's Gaussian sample, often outside the box. A predictor fitted on
+//! them must learn the clamp as well, and fits the dynamics less well.
 //!
 //! Format 1 (before the predictor) lacked `velocity_components`; HalfCheetah's `|vx|` cannot give
 //! the sign back, so such files are refused with a message saying how to re-record them.
@@ -34,7 +38,8 @@ const TRANSITIONS_FORMAT_V1: &str = "deepsafempc.transitions/1";
 pub struct Transition {
     /// Raw global state before the step, `S` entries.
     pub state: Vec<f64>,
-    /// Joint action as applied, agent after agent, `A` entries.
+    /// Joint action as applied (clamped to the `ctrlrange`, see
+    /// [`crate::env::MultiAgentEnv::applied_action`]), agent after agent, `A` entries.
     pub action: Vec<f64>,
     /// The state the step reached (the final state when the episode ended there).
     pub next_state: Vec<f64>,
@@ -109,6 +114,21 @@ impl TransitionBuffer {
     /// The rows, oldest first.
     pub fn iter(&self) -> impl Iterator<Item = &Transition> {
         self.rows.iter()
+    }
+
+    /// Clamps every row's action to what `env`'s physics applies
+    /// ([`crate::env::MultiAgentEnv::applied_action`]); files recorded by earlier builds hold
+    /// the proposed action where the filter passed it. Returns how many rows changed.
+    pub fn clamp_to_applied(&mut self, env: &crate::env::MultiAgentEnv) -> usize {
+        let mut changed = 0;
+        for row in &mut self.rows {
+            let applied = env.applied_action(&row.action);
+            if applied != row.action {
+                row.action = applied;
+                changed += 1;
+            }
+        }
+        changed
     }
 
     /// Appends a row, dropping the oldest ones at capacity (nothing is kept at capacity 0).

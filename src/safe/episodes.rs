@@ -41,10 +41,11 @@ impl DynamicsChoice {
 
 /// Perturbations of the applied action, to make the recorded data cover more than the policy's
 /// own (all-unsafe) states: with probability `random_fraction` a step takes a uniform random
-/// action, otherwise `clip(a + std·N(0, 1))`.
+/// action in the box, otherwise `clip(a + std·w·N(0, 1))` with `w` the box's half-width.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct ActionNoise {
-    /// Standard deviation of the Gaussian noise added to each action component (actions in [-1, 1]).
+    /// Standard deviation of the Gaussian noise added to each action component, in half-widths
+    /// of its box (on a [-1, 1] box, in action units).
     pub std: f64,
     /// Probability per step of replacing the whole joint action by a uniform random one.
     pub random_fraction: f64,
@@ -283,7 +284,7 @@ impl Recorder<'_> {
         {
             buf.push(Transition::from_step(
                 state,
-                s.filter.applied.clone(),
+                shield.env().applied_action(&s.filter.applied),
                 step,
                 self.cost_kind,
             ));
@@ -317,6 +318,7 @@ pub fn evaluate_safe(
         sp.sampler = Some(ChaCha8Rng::seed_from_u64(opts.seed ^ POLICY_SAMPLER_SEED));
     }
     let mut noise_rng = ChaCha8Rng::seed_from_u64(opts.seed ^ 0xa11ce);
+    let bounds = shield.env().action_bounds();
     let mut opts = opts;
     let mut rec = Recorder {
         stats: Vec::new(),
@@ -339,7 +341,7 @@ pub fn evaluate_safe(
         loop {
             let mut proposed = sp.joint_action(&state)?;
             if let Some(n) = opts.noise {
-                perturb(&mut proposed, n, &mut noise_rng);
+                perturb(&mut proposed, &bounds, n, &mut noise_rng);
             }
             let s = shield.step(&proposed, Some(&mut sp))?;
             rec.step(i, &opts, &shield, &state, &s, &mut ep, &mut trace);
@@ -396,13 +398,17 @@ pub fn evaluate(
     Ok(evaluate_safe(policy, env_config, &mut DynamicsChoice::Simulator, opts)?.eval)
 }
 
-fn perturb(joint: &mut [f64], n: ActionNoise, rng: &mut ChaCha8Rng) {
+/// `joint` perturbed within `bounds` (each entry's box): the noise's scale is the box's
+/// half-width, so `n.std` means the same on a ±1 box and on the Humanoid's ±0.4.
+fn perturb(joint: &mut [f64], bounds: &[[f64; 2]], n: ActionNoise, rng: &mut ChaCha8Rng) {
     if rng.r#gen::<f64>() < n.random_fraction {
-        joint.iter_mut().for_each(|a| *a = rng.gen_range(-1.0..1.0));
+        for (a, &[lo, hi]) in joint.iter_mut().zip(bounds) {
+            *a = rng.gen_range(lo..hi);
+        }
     } else {
-        joint.iter_mut().for_each(|a| {
+        for (a, &[lo, hi]) in joint.iter_mut().zip(bounds) {
             let e: f64 = rng.sample(StandardNormal);
-            *a = (*a + n.std * e).clamp(-1.0, 1.0);
-        });
+            *a = (*a + n.std * (0.5 * (hi - lo)) * e).clamp(lo, hi);
+        }
     }
 }

@@ -112,6 +112,25 @@ impl FilterStep {
     }
 }
 
+/// Narrows the MPC's action box to what the physics applies: the settings' box intersected with
+/// every actuator's `ctrlrange` (the box is one interval for all entries, so a task whose ranges
+/// differ gets the narrowest). Without it the Humanoid's filter (ctrlrange ±0.4) would plan on
+/// controls the physics clamps. An empty intersection is a settings error.
+fn clamp_to_ctrl_range(env: &MultiAgentEnv, settings: &mut MpcSettings) -> Result<()> {
+    for [lo, hi] in env.ctrl_ranges().into_iter().flatten() {
+        settings.action_low = settings.action_low.max(lo);
+        settings.action_high = settings.action_high.min(hi);
+    }
+    if settings.action_low < settings.action_high {
+        return Ok(());
+    }
+    Err(Error::setting(
+        "action_low/action_high",
+        format!("{} / {}", settings.action_low, settings.action_high),
+        "a box that overlaps the task's actuator ctrlrange",
+    ))
+}
+
 /// One env's safety filter: model, controller and the episode's cost account.
 pub struct SafetyFilter {
     model: Option<Box<dyn Dynamics + Send>>,
@@ -147,6 +166,7 @@ impl SafetyFilter {
                 settings.state_bounds.push(b);
             }
         }
+        clamp_to_ctrl_range(env, &mut settings)?;
         let (s_dim, a_dim) = (env.state_dim(), env.action_dims().iter().sum::<usize>());
         let action_box = (settings.action_low, settings.action_high);
         let controller = MpcController::new(settings, task_limit(env), s_dim, a_dim)?

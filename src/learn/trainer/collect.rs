@@ -307,7 +307,9 @@ impl<const O: usize, const A: usize, const S: usize> RolloutNets<'_, O, A, S> {
             open.length += 1;
             // A diverged step was undone by the env: not a transition of the dynamics.
             if self.record_transitions && !step.end.is_diverged() {
-                let tr = Transition::from_step(&state, applied.concat(), &step, self.cost_kind);
+                // The physics clamps the control: the dynamics the predictor learns see that action.
+                let action = env.applied_action(&applied.concat());
+                let tr = Transition::from_step(&state, action, &step, self.cost_kind);
                 log.transitions.push((t, tr));
             }
             let end = step.done() || t + 1 == t_max;
