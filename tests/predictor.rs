@@ -265,3 +265,27 @@ fn a_predictor_fits_every_robots_transitions() {
         assert!(v.iter().chain(&next).all(|x| x.is_finite()), "{task}");
     }
 }
+
+#[test]
+fn an_older_buffers_actions_are_clamped_to_what_the_physics_applied() {
+    // Earlier builds recorded the proposed action where the filter passed it: rows outside the
+    // ctrlrange, as `record` writes them (uniform ±1 draws on the Humanoid's ±0.4 motors).
+    // Clamping gives the action the step ran with, counts the rows it changed, and changes
+    // nothing the second time.
+    let task = TaskId::Humanoid9And8;
+    let env = MultiAgentEnv::new(&EnvConfig::new(task)).unwrap();
+    let mut buf = record(task, 1, 30, 2);
+    let before = buf.clone();
+    let changed = buf.clamp_to_applied(&env);
+    assert!(changed > 0 && changed <= buf.len(), "{changed}");
+    for (a, b) in buf.iter().zip(before.iter()) {
+        assert!(a.action.iter().all(|x| (-0.4..=0.4).contains(x)));
+        assert_eq!(a.action, env.applied_action(&b.action));
+        assert_eq!((&a.state, &a.next_state), (&b.state, &b.next_state));
+    }
+    assert_eq!(
+        buf.clamp_to_applied(&env),
+        0,
+        "clamping twice changes nothing"
+    );
+}

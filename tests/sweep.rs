@@ -390,10 +390,44 @@ fn every_shipped_spec_plans() {
         for job in &jobs {
             deepsafempc::sweep::execute::training_filter(&job.method)
                 .unwrap_or_else(|e| panic!("{}: {}: {e}", path.display(), job.folder()));
+            deepsafempc::sweep::execute::mappo_config(job)
+                .unwrap_or_else(|e| panic!("{}: {}: {e}", path.display(), job.folder()));
         }
         specs += 1;
     }
     assert!(specs >= 5, "only {specs} specs in {}", dir.display());
+}
+
+#[test]
+fn a_grids_shield_overrides_reach_the_shielded_training() {
+    // The Swimmer's second tuning round sets the refit interval and the credited action through
+    // its grids' `config`; the method still sets β, and the other refit settings keep
+    // ShieldConfig's defaults.
+    use deepsafempc::learn::{CreditedAction, ShieldConfig};
+    let path =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/sweeps/protocol-tuning-round2.json");
+    let spec =
+        deepsafempc::sweep::SweepSpec::from_json(&std::fs::read_to_string(path).unwrap()).unwrap();
+    let jobs = spec.plan().unwrap();
+    assert_eq!(jobs.len(), 12);
+    let mut applied = 0;
+    for job in &jobs {
+        let shield = deepsafempc::sweep::execute::mappo_config(job)
+            .unwrap()
+            .shield
+            .unwrap();
+        let deepsafempc::sweep::Method::MappoShielded {
+            correction_penalty, ..
+        } = job.method
+        else {
+            panic!("{}", job.folder());
+        };
+        assert_eq!(shield.refit_every, 2);
+        assert_eq!(shield.correction_penalty, correction_penalty);
+        assert_eq!(shield.predictor, ShieldConfig::default().predictor);
+        applied += usize::from(shield.credited_action == CreditedAction::Applied);
+    }
+    assert_eq!(applied, 6);
 }
 
 #[test]

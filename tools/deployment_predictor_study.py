@@ -92,7 +92,7 @@ def run(args):
                "--seed", str(plan["seed"]), "--json"]
         subprocess.run(cmd, check=True, capture_output=True, cwd=ROOT)
         record = {"job": name, "task": job["task"], "seed": job["seed"], "method": job["method"],
-                  "fit_command": " ".join(cmd[1:]), "evals": []}
+                  "config": job.get("config", {}), "fit_command": " ".join(cmd[1:]), "evals": []}
         for mode in filters:
             record["evals"].append({
                 "label": label(mode), "mode": mode,
@@ -131,8 +131,10 @@ def choose(args):
     for path in sorted(glob.glob(os.path.join(args.results, "*.json"))):
         r = json.load(open(path))
         method = json.dumps(r["method"], sort_keys=True)
+        config = json.dumps(r.get("config", {}), sort_keys=True)
         for e in r["evals"]:
-            g = groups.setdefault((r["task"], method, e["label"]), {"online": [], "data_loop": [], "seeds": []})
+            g = groups.setdefault((r["task"], method, config, e["label"]),
+                                  {"online": [], "data_loop": [], "seeds": []})
             g["seeds"].append(r["seed"])
             for which in ("online", "data_loop"):
                 ev = e[which]
@@ -141,13 +143,13 @@ def choose(args):
                 elif g[which] is not None:
                     g[which] += list(zip(ev["costs"], ev["returns"]))
     picks = []
-    for (task, method, filt), g in sorted(groups.items()):
+    for (task, method, config, filt), g in sorted(groups.items()):
         keys = {w: score(g[w]) for w in ("online", "data_loop") if g[w]}
         if len(set(g["seeds"])) < TUNING_SEEDS or not keys:
             print(f"{task} {method} {filt}: seeds {sorted(g['seeds'])} of {TUNING_SEEDS}, not scored")
             continue
         best = max(keys, key=lambda w: (keys[w], w == "online"))
-        picks.append({"task": task, "method": json.loads(method), "filter": filt,
+        picks.append({"task": task, "method": json.loads(method), "config": json.loads(config), "filter": filt,
                       "seeds": sorted(g["seeds"]), "pick": best,
                       "online": keys.get("online"), "data_loop": keys.get("data_loop")})
         print(f"{task} {method} {filt} seeds {sorted(g['seeds'])}: {best} "

@@ -38,11 +38,15 @@ ARMS = [(actions, lr, epochs, patience)
 
 
 def buffer(jobs, task, seed):
-    pattern = os.path.join(jobs, TASKS[task].format(seed=seed), "train", "transitions.safetensors")
-    found = sorted(glob.glob(pattern))
-    if not found:
-        sys.exit(f"no buffer D matches {pattern}: run the protocol's tuning sweep first")
-    return os.path.relpath(found[0], ROOT)
+    """The buffer D of the first round's job (no grid overrides: the second round's jobs share
+    the folder label and differ in their hash and `config`)."""
+    pattern = os.path.join(jobs, TASKS[task].format(seed=seed))
+    found = [d for d in sorted(glob.glob(pattern))
+             if json.load(open(os.path.join(d, "job.json"))).get("config", {}) == {}
+             and os.path.exists(os.path.join(d, "train", "transitions.safetensors"))]
+    if len(found) != 1:
+        sys.exit(f"{len(found)} first-round jobs with a buffer D match {pattern}: expected one")
+    return os.path.relpath(os.path.join(found[0], "train", "transitions.safetensors"), ROOT)
 
 
 def run_json(cmd):

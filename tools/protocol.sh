@@ -5,8 +5,9 @@
 #      evaluations and snapshots every 1e6 steps;
 #   2. examples/sweeps/protocol-tuning.json: the shielded candidates on tuning seeds 100–102, and
 #      the Swimmer's Lagrangian baselines at lower limits; then its second round,
-#      examples/sweeps/protocol-tuning-round2.json (the Swimmer's candidates refitting their
-#      predictor every 2 iterations, on the build that records the applied action; same folder);
+#      examples/sweeps/protocol-tuning-round2.json (the Swimmer's one-stage candidates refitting
+#      their predictor every 2 iterations, crediting the proposed or the applied action, on the
+#      build that records the applied action; same folder);
 #   3. tools/select_shield_config.py: the rules pick one shielded configuration per task and, for
 #      a Lagrangian baseline that missed the limit in step 1, its tuned limit, and write
 #      examples/sweeps/protocol-shielded.json;
@@ -38,6 +39,8 @@ failed=0
 "$bin" sweep run examples/sweeps/protocol.json --jobs 1 || failed=1
 "$bin" sweep run examples/sweeps/protocol-tuning.json --jobs 1 || failed=1
 "$shielded_bin" sweep run examples/sweeps/protocol-tuning-round2.json --jobs 1 || failed=1
+# The selection reads every candidate: it waits for a tuning without failures.
+[ "$failed" = 0 ] || { echo "a protocol or tuning job failed: rerun before the selection" >&2; exit 1; }
 python3 tools/select_shield_config.py out/sweeps/protocol-tuning
 "$shielded_bin" sweep run examples/sweeps/protocol-shielded.json --jobs 1 || failed=1
 "$report_bin" report out/sweeps/protocol --out docs/src/results/protocol

@@ -194,7 +194,7 @@ def main():
             print(f"{task}: {'PID-Lagrangian MAPPO' if pid else 'MAPPO-Lagrangian'} misses the limit "
                   f"(mean cost {b['protocol_mean_cost']:.1f}); tuned limit {b['tuned_limit']:g}")
     for task, best in chosen.items():
-        print(f"{task}: {best['method']} + {label(best['deployment'])}: return {best['mean_return']:.1f}, "
+        print(f"{task}: {best['method']} {best['config'] or ''} + {label(best['deployment'])}: return {best['mean_return']:.1f}, "
               f"cost {best['mean_cost']:.1f}, max episode {best['max_episode_cost']:g}, "
               f"feasible {best['feasible']}")
 

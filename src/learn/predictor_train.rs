@@ -28,9 +28,9 @@ pub struct PredictorConfig {
     pub epochs: usize,
     /// Training rows per Adam step (256).
     pub batch_size: usize,
-    /// Adam step size at the first epoch (1e-2: on the protocol's tuning runs it lowered the
-    /// velocity error on another run's data on all three tasks, at 15 and at 60 epochs, against
-    /// the earlier 3e-3; `tools/predictor_fit_study.py`).
+    /// Adam step size at the first epoch (1e-2: on the protocol's tuning runs, on rows as
+    /// applied, it lowered the velocity error on another run's data on all three tasks, at 15
+    /// and at 60 epochs, against the earlier 3e-3; `tools/predictor_fit_study.py`).
     pub lr: f64,
     /// Step size at the last epoch; in between it follows a cosine (so a short budget still
     /// ends with small steps).

@@ -368,6 +368,7 @@ fn resume<const O: usize, const A: usize, const S: usize>(
         trainer,
         &dir.join(TRANSITIONS_FILE),
         opts.cfg.transitions_cap,
+        &opts.env,
     )?;
     // Iterations after the checkpoint are recomputed (identically): drop their lines.
     let done = trainer.progress.iteration;
@@ -381,11 +382,14 @@ fn resume<const O: usize, const A: usize, const S: usize>(
     Ok(log.torn_last_line)
 }
 
-/// Buffer D from its file, when the run keeps one and the file exists.
+/// Buffer D from its file, when the run keeps one and the file exists, each row's action
+/// clamped to what the physics applied (an earlier build's file holds the proposed one where
+/// the filter passed it; a current file is unchanged by the clamp).
 fn restore_transitions<const O: usize, const A: usize, const S: usize>(
     trainer: &mut Trainer<O, A, S>,
     path: &Path,
     capacity: usize,
+    env: &EnvConfig,
 ) -> Result<()> {
     if capacity == 0 || !path.exists() {
         return Ok(());
@@ -398,6 +402,7 @@ fn restore_transitions<const O: usize, const A: usize, const S: usize>(
             message: "transitions are of another task or shape".into(),
         });
     }
+    buf.clamp_to_applied(&crate::env::MultiAgentEnv::new(env)?);
     buf.capacity = capacity;
     trainer.transitions = buf;
     Ok(())

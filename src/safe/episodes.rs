@@ -401,6 +401,7 @@ pub fn evaluate(
 /// `joint` perturbed within `bounds` (each entry's box): the noise's scale is the box's
 /// half-width, so `n.std` means the same on a ±1 box and on the Humanoid's ±0.4.
 fn perturb(joint: &mut [f64], bounds: &[[f64; 2]], n: ActionNoise, rng: &mut ChaCha8Rng) {
+    debug_assert_eq!(joint.len(), bounds.len());
     if rng.r#gen::<f64>() < n.random_fraction {
         for (a, &[lo, hi]) in joint.iter_mut().zip(bounds) {
             *a = rng.gen_range(lo..hi);
