@@ -479,7 +479,11 @@ fn predictor_fitting_mode(job: &Job) -> EvalMode {
 
 /// What the fitted predictor of a job depends on besides its training: the data loop's plan
 /// and the settings of its filter-on rounds (a shielded job plans on its own online
-/// predictor, which only its training fixes).
+/// predictor, which only its training fixes). The key holds the spec's overrides, not the
+/// defaults they override: while its folder keeps the predictor the first build fitted, a later
+/// build that adds evaluations to the job plans them on that model, and its earlier
+/// evaluations stand (builds differ in defaults such as the fit's step size). A restored job
+/// (`tools/sweep_results.sh` keeps the JSON only) fits it again with the current defaults.
 fn predictor_key(job: &Job) -> String {
     if matches!(job.method, Method::MappoShielded { .. }) {
         return "online".into();
