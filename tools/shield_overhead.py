@@ -71,7 +71,8 @@ def sweep(args):
         total = lambda k: sum(line.get(k) or 0.0 for line in lines)
         jobs.append({
             "job": os.path.basename(j), "task": job["task"], "seed": job["seed"], "env_steps": lines[-1]["env_steps"],
-            "method": job["method"], "warm_refit_epochs": job["method"].get("warm_refit_epochs"),
+            "method": job["method"], "config": job.get("config", {}),
+            "warm_refit_epochs": job["method"].get("warm_refit_epochs"),
             "wall_seconds": sum((line["env_steps"] - (prev["env_steps"] if prev else 0)) / line["steps_per_second"]
                                 for prev, line in zip([None] + lines[:-1], lines)),
             **{k: total(f"time_{k}") for k in ("physics", "inference", "learning", "filter", "predictor")},

@@ -756,9 +756,9 @@ def speed_shield_overhead_tuning():
         m = dict(j["method"])
         warm = m.pop("warm_refit_epochs", None)
         m.pop("kind", None)
-        key = (j["task"], json.dumps(m, sort_keys=True), warm)
+        key = (j["task"], json.dumps(m, sort_keys=True), warm, json.dumps(j.get("config", {}), sort_keys=True))
         groups.setdefault(key, []).append(j)
-    for (task, method, warm), js in sorted(groups.items(), key=lambda kv: (kv[0][0], kv[0][1], kv[0][2] or 0)):
+    for (task, method, warm, grid), js in sorted(groups.items(), key=lambda kv: (kv[0][0], kv[0][1], kv[0][2] or 0, kv[0][3])):
         js.sort(key=lambda j: j["seed"])
         m = json.loads(method)
         share = [(j["wall_seconds"] - j["filter"] - j["predictor"]) / j["wall_seconds"] for j in js]
@@ -769,6 +769,8 @@ def speed_shield_overhead_tuning():
         config = (f"training filter: {shown}" if shown else "the default training filter") + f"; correction penalty β {penalty}"
         if m:
             config += "; " + ", ".join(f"{k} {v}" for k, v in sorted(m.items()))
+        if grid != "{}":
+            config += f"; grid config `{grid}`"
         refits = f"warm, {warm} epochs" if warm else "from scratch"
         each = lambda k: ", ".join(f"{j[k]:.0f}" for j in js)
         span = lambda xs: f"{statistics.median(xs):.2f} [{min(xs):.2f}, {max(xs):.2f}]"
