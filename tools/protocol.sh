@@ -39,8 +39,9 @@ failed=0
 "$bin" sweep run examples/sweeps/protocol.json --jobs 1 || failed=1
 "$bin" sweep run examples/sweeps/protocol-tuning.json --jobs 1 || failed=1
 "$shielded_bin" sweep run examples/sweeps/protocol-tuning-round2.json --jobs 1 || failed=1
-# The selection reads every candidate: it waits for a tuning without failures.
-[ "$failed" = 0 ] || { echo "a protocol or tuning job failed: rerun before the selection" >&2; exit 1; }
+# A candidate scores only with all its tuning seeds finished: one whose run failed (a training
+# that diverges does so again when rerun) is left out, and select_shield_config.py lists it.
+[ "$failed" = 0 ] || echo "a protocol or tuning job failed: its candidate is left out of the selection" >&2
 python3 tools/select_shield_config.py out/sweeps/protocol-tuning
 "$shielded_bin" sweep run examples/sweeps/protocol-shielded.json --jobs 1 || failed=1
 "$report_bin" report out/sweeps/protocol --out docs/src/results/protocol

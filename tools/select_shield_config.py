@@ -134,9 +134,13 @@ def main():
             g["returns"] += ev["returns"]
             g["costs"] += ev["costs"]
             g["train_costs"].append(train_cost)
-    candidates = {}
+    candidates, incomplete = {}, []
     for (task, method, mode, config), g in groups.items():
         if g["seeds"] != TUNING_SEEDS:
+            incomplete.append({"task": task, "method": json.loads(method), "config": json.loads(config),
+                               "deployment": json.loads(mode), "seeds": sorted(g["seeds"])})
+            print(f"{task}: {method} {config} + {label(json.loads(mode))}: seeds {sorted(g['seeds'])} "
+                  "finished, not scored", file=sys.stderr)
             continue
         over = sum(c > LIMIT for c in g["costs"])
         row = {
@@ -184,6 +188,7 @@ def main():
     with open(os.path.join(ROOT, "examples", "sweeps", "protocol-shielded.json"), "w") as f:
         f.write(json.dumps(spec, indent=2) + "\n")
     record = {"rule": "\n\n".join(__doc__.split("\n\n")[1:4]).strip(), "candidates": candidates,
+              "not_scored": incomplete,
               "chosen": chosen, "tuning_jobs": len(results),
               "tuned_baselines": [{"task": t, "pid": pid, **b} for (t, pid), b in baselines.items()]}
     os.makedirs(os.path.join(ROOT, "docs", "results"), exist_ok=True)
