@@ -30,6 +30,9 @@ pub struct ActorStats {
 /// drives the first `action_dim` of the network's `A` outputs (fewer where agents differ in
 /// size, the Humanoid's 9 and 8): the log-probability and the entropy run over those only, so
 /// the padding outputs take no gradient.
+/// The largest |log r| the PPO ratio takes (see [`actor_loss`]).
+pub const MAX_LOG_RATIO: f32 = 20.0;
+
 pub fn actor_loss<const O: usize, const A: usize>(
     dev: &Dev,
     actor: &ActorNet<O, A>,
@@ -75,7 +78,11 @@ pub fn actor_loss<const O: usize, const A: usize>(
     let log_prob = (sq_sum + log_std_sum.broadcast_like(&(b,))).negate()
         - (action_dim as f64 * HALF_LN_2PI) as f32;
     let log_prob_values = log_prob.as_vec();
-    let ratio = (log_prob - old).exp();
+    // log r clamped before exp: a credited action many σ from the mean (`CreditedAction::Applied`
+    // on a hard correction) can move its log-density by more than f32's exp range in one epoch,
+    // and an infinite ratio makes the gradient NaN. Within ±MAX_LOG_RATIO (r up to 5e8) the
+    // clamp is the identity, its gradient 1: every ordinary update keeps its bits.
+    let ratio = (log_prob - old).clamp(-MAX_LOG_RATIO, MAX_LOG_RATIO).exp();
     let surr1 = ratio.with_empty_tape() * adv.clone();
     let surr2 = ratio.clamp(1.0 - clip as f32, 1.0 + clip as f32) * adv;
     let policy_loss = surr1.minimum(surr2).mean().negate();
@@ -89,7 +96,7 @@ pub fn actor_loss<const O: usize, const A: usize>(
     let mut clipped = 0usize;
     for (new, old) in log_prob_values.iter().zip(batch.old_log_prob) {
         // log r; the KL estimate (r − 1) − log r is unbiased and never negative.
-        let d = (*new - *old) as f64;
+        let d = ((*new - *old) as f64).clamp(-MAX_LOG_RATIO as f64, MAX_LOG_RATIO as f64);
         kl += d.exp() - 1.0 - d;
         if (d.exp() - 1.0).abs() > clip {
             clipped += 1;

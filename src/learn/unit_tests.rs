@@ -207,6 +207,33 @@ fn ppo_loss_is_the_clipped_surrogate_and_its_gradients_vanish_where_clipped() {
 }
 
 #[test]
+fn a_ratio_beyond_f32s_exp_range_leaves_the_gradient_finite() {
+    // A credited action far from the mean can make log r exceed ln(f32::MAX) ≈ 88.7: the
+    // clamped ratio keeps the loss and the gradient finite (it is clipped: no gradient).
+    let (dev, actor) = tiny_actor(1);
+    let obs = [
+        0.1f32, -0.2, 0.3, 1.0, 0.5, -0.5, -1.0, 0.0, 0.2, 0.4, 0.4, 0.4,
+    ];
+    let actions = [0.2f32, -0.1, 0.5, 0.5, -0.3, 0.0, 0.1, 0.9];
+    let lp = log_probs(&dev, &actor, &obs, &actions);
+    let old: Vec<f32> = lp.iter().map(|x| x - 100.0).collect();
+    let adv = [-1.0f32, -2.0, -0.5, -1.5];
+    let batch = ActorBatch {
+        obs: &obs,
+        actions: &actions,
+        old_log_prob: &old,
+        advantages: &adv,
+    };
+    let (mut grads, s) = actor_loss(&dev, &actor, 2, &batch, StdParam::default(), 0.2, 0.0);
+    assert!(
+        s.policy_loss.is_finite() && s.approx_kl.is_finite(),
+        "{s:?}"
+    );
+    let g = read_grads(&actor, &mut grads);
+    assert!(g.iter().all(|x| x.is_finite()));
+}
+
+#[test]
 fn ppo_gradient_matches_finite_differences_of_the_std_parameter() {
     // d loss / d p for the std parameter, checked against a central difference.
     let (dev, mut actor) = tiny_actor(2);
