@@ -140,13 +140,20 @@ fn an_agent_narrower_than_its_actor_is_scored_on_its_own_outputs_only() {
     assert_eq!(s.policy_loss, s2.policy_loss);
 }
 
+/// Four samples of a 3-input, 2-action actor: observations and actions, row after row.
+fn four_samples() -> ([f32; 12], [f32; 8]) {
+    (
+        [
+            0.1, -0.2, 0.3, 1.0, 0.5, -0.5, -1.0, 0.0, 0.2, 0.4, 0.4, 0.4,
+        ],
+        [0.2, -0.1, 0.5, 0.5, -0.3, 0.0, 0.1, 0.9],
+    )
+}
+
 #[test]
 fn ppo_loss_is_the_clipped_surrogate_and_its_gradients_vanish_where_clipped() {
     let (dev, actor) = tiny_actor(1);
-    let obs = [
-        0.1f32, -0.2, 0.3, 1.0, 0.5, -0.5, -1.0, 0.0, 0.2, 0.4, 0.4, 0.4,
-    ];
-    let actions = [0.2f32, -0.1, 0.5, 0.5, -0.3, 0.0, 0.1, 0.9];
+    let (obs, actions) = four_samples();
     let lp = log_probs(&dev, &actor, &obs, &actions);
     let adv = [1.0f32, -2.0, 0.5, 1.5];
 
@@ -211,10 +218,7 @@ fn a_ratio_beyond_f32s_exp_range_leaves_the_gradient_finite() {
     // A credited action far from the mean can make log r exceed ln(f32::MAX) ≈ 88.7: the
     // clamped ratio keeps the loss and the gradient finite (it is clipped: no gradient).
     let (dev, actor) = tiny_actor(1);
-    let obs = [
-        0.1f32, -0.2, 0.3, 1.0, 0.5, -0.5, -1.0, 0.0, 0.2, 0.4, 0.4, 0.4,
-    ];
-    let actions = [0.2f32, -0.1, 0.5, 0.5, -0.3, 0.0, 0.1, 0.9];
+    let (obs, actions) = four_samples();
     let lp = log_probs(&dev, &actor, &obs, &actions);
     let old: Vec<f32> = lp.iter().map(|x| x - 100.0).collect();
     let adv = [-1.0f32, -2.0, -0.5, -1.5];
