@@ -276,7 +276,7 @@ fn an_older_buffers_actions_are_clamped_to_what_the_physics_applied() {
     let env = MultiAgentEnv::new(&EnvConfig::new(task)).unwrap();
     let mut buf = record(task, 1, 30, 2);
     let before = buf.clone();
-    let changed = buf.clamp_to_applied(&env);
+    let changed = buf.clamp_to_applied(&env).unwrap();
     assert!(changed > 0 && changed <= buf.len(), "{changed}");
     for (a, b) in buf.iter().zip(before.iter()) {
         assert!(a.action.iter().all(|x| (-0.4..=0.4).contains(x)));
@@ -284,8 +284,12 @@ fn an_older_buffers_actions_are_clamped_to_what_the_physics_applied() {
         assert_eq!((&a.state, &a.next_state), (&b.state, &b.next_state));
     }
     assert_eq!(
-        buf.clamp_to_applied(&env),
+        buf.clamp_to_applied(&env).unwrap(),
         0,
         "clamping twice changes nothing"
     );
+    // A buffer of another shape is refused, not truncated.
+    let ant = MultiAgentEnv::new(&EnvConfig::new(TaskId::Ant2x4)).unwrap();
+    let msg = buf.clamp_to_applied(&ant).unwrap_err().to_string();
+    assert!(msg.contains("transitions"), "{msg}");
 }

@@ -119,7 +119,8 @@ pub fn read_config(path: &Option<PathBuf>) -> anyhow::Result<PredictorConfig> {
 fn load_applied(path: &Path, raw: bool) -> anyhow::Result<TransitionBuffer> {
     let mut buf = TransitionBuffer::load(path)?;
     if !raw {
-        buf.clamp_to_applied(&MultiAgentEnv::new(&EnvConfig::new(buf.task))?);
+        buf.clamp_to_applied(&MultiAgentEnv::new(&EnvConfig::new(buf.task))?)
+            .with_context(|| path.display().to_string())?;
     }
     Ok(buf)
 }

@@ -618,13 +618,17 @@ impl MultiAgentEnv {
     /// Each joint-action entry's control range (agent 0's actions, then agent 1's, each in local
     /// order): its actuator's `ctrlrange`, `None` where the actuator is not ctrl-limited.
     pub fn ctrl_ranges(&self) -> Vec<Option<[f64; 2]>> {
+        self.joint_ctrl_ranges().collect()
+    }
+
+    /// [`Self::ctrl_ranges`] without collecting them (the recording of each step reads them).
+    fn joint_ctrl_ranges(&self) -> impl Iterator<Item = Option<[f64; 2]>> + '_ {
         let model = self.model();
         self.layout
             .agent_actuators
             .iter()
             .flatten()
-            .map(|&g| model.actuators[g].ctrlrange)
-            .collect()
+            .map(move |&g| model.actuators[g].ctrlrange)
     }
 
     /// Each joint-action entry's box as MaMuJoCo declares it: the `ctrlrange`, or `[-1, 1]` for
@@ -639,10 +643,12 @@ impl MultiAgentEnv {
     /// The joint action as the physics applies it: each entry clamped to its `ctrlrange` (what
     /// MuJoCo does to a ctrl-limited actuator's control), unchanged where there is none. The
     /// step's dynamics depend on this action alone; its control cost reads the unclamped one.
+    /// `joint` has the joint action's length (the sum of [`Self::action_dims`]).
     pub fn applied_action(&self, joint: &[f64]) -> Vec<f64> {
+        debug_assert_eq!(joint.len(), self.action_dims().iter().sum::<usize>());
         joint
             .iter()
-            .zip(self.ctrl_ranges())
+            .zip(self.joint_ctrl_ranges())
             .map(|(&a, r)| r.map_or(a, |[lo, hi]| a.clamp(lo, hi)))
             .collect()
     }

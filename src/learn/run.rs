@@ -402,7 +402,7 @@ fn restore_transitions<const O: usize, const A: usize, const S: usize>(
             message: "transitions are of another task or shape".into(),
         });
     }
-    buf.clamp_to_applied(&crate::env::MultiAgentEnv::new(env)?);
+    buf.clamp_to_applied(&crate::env::MultiAgentEnv::new(env)?)?;
     buf.capacity = capacity;
     trainer.transitions = buf;
     Ok(())

@@ -118,8 +118,17 @@ impl TransitionBuffer {
 
     /// Clamps every row's action to what `env`'s physics applies
     /// ([`crate::env::MultiAgentEnv::applied_action`]); files recorded by earlier builds hold
-    /// the proposed action where the filter passed it. Returns how many rows changed.
-    pub fn clamp_to_applied(&mut self, env: &crate::env::MultiAgentEnv) -> usize {
+    /// the proposed action where the filter passed it. Returns how many rows changed; a buffer
+    /// whose action length is not `env`'s joint action's is an error naming both.
+    pub fn clamp_to_applied(&mut self, env: &crate::env::MultiAgentEnv) -> Result<usize> {
+        let expected: usize = env.action_dims().iter().sum();
+        if self.action_dim != expected {
+            return Err(crate::error::Error::ActionLength {
+                who: format!("the transitions' joint action ({})", self.task),
+                got: self.action_dim,
+                expected,
+            });
+        }
         let mut changed = 0;
         for row in &mut self.rows {
             let applied = env.applied_action(&row.action);
@@ -128,7 +137,7 @@ impl TransitionBuffer {
                 changed += 1;
             }
         }
-        changed
+        Ok(changed)
     }
 
     /// Appends a row, dropping the oldest ones at capacity (nothing is kept at capacity 0).
