@@ -26,6 +26,9 @@
 # be the pinned build that trained them.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# Two trainings at a time (SWEEP_JOBS overrides): one keeps about 1.3 of this machine's 2 cores
+# busy, two keep both. No number depends on it: a seed fixes every one, whatever the load.
+jobs="${SWEEP_JOBS:-2}"
 bin="${1:-target/release/deepsafempc}"
 report_bin="${2:-target/release/deepsafempc}"
 shielded_bin="${3:-$bin}"
@@ -36,14 +39,14 @@ fi
 # A failed job does not stop the sweeps after it (they are independent); the script fails at
 # the end if any did, and rerunning it redoes only what is missing.
 failed=0
-"$bin" sweep run examples/sweeps/protocol.json --jobs 1 || failed=1
-"$bin" sweep run examples/sweeps/protocol-tuning.json --jobs 1 || failed=1
-"$shielded_bin" sweep run examples/sweeps/protocol-tuning-round2.json --jobs 1 || failed=1
+"$bin" sweep run examples/sweeps/protocol.json --jobs "$jobs" || failed=1
+"$bin" sweep run examples/sweeps/protocol-tuning.json --jobs "$jobs" || failed=1
+"$shielded_bin" sweep run examples/sweeps/protocol-tuning-round2.json --jobs "$jobs" || failed=1
 # A candidate scores only with all its tuning seeds finished: one whose run failed (a training
 # that diverges does so again when rerun) is left out, and select_shield_config.py lists it.
 [ "$failed" = 0 ] || echo "a protocol or tuning job failed: its candidate is left out of the selection" >&2
 python3 tools/select_shield_config.py out/sweeps/protocol-tuning
-"$shielded_bin" sweep run examples/sweeps/protocol-shielded.json --jobs 1 || failed=1
+"$shielded_bin" sweep run examples/sweeps/protocol-shielded.json --jobs "$jobs" || failed=1
 "$report_bin" report out/sweeps/protocol --out docs/src/results/protocol
 "$report_bin" report out/sweeps/protocol-shielded --out docs/src/results/protocol-shielded
 exit "$failed"

@@ -8,6 +8,9 @@
 # first, and two sweeps at once only share the same two cores.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# Two trainings at a time (SWEEP_JOBS overrides): one keeps about 1.3 of this machine's 2 cores
+# busy, two keep both. No number depends on it: a seed fixes every one, whatever the load.
+jobs="${SWEEP_JOBS:-2}"
 bin="${1:-target/release/deepsafempc}"
 report_bin="${2:-target/release/deepsafempc}"
 if [ ! -x "$report_bin" ]; then
@@ -15,6 +18,6 @@ if [ ! -x "$report_bin" ]; then
   report_bin="$bin"
 fi
 failed=0
-"$bin" sweep run examples/sweeps/suite.json --jobs 1 || failed=1
+"$bin" sweep run examples/sweeps/suite.json --jobs "$jobs" || failed=1
 "$report_bin" report out/sweeps/suite --out docs/src/results/suite
 exit "$failed"
