@@ -4,7 +4,8 @@
 use deepsafempc::env::{EnvConfig, MultiAgentEnv, TaskId};
 use deepsafempc::learn::predictor::{DenseLayer, PREDICTOR_HIDDEN};
 use deepsafempc::learn::{
-    Predictor, PredictorConfig, Transition, TransitionBuffer, evaluate_predictor, train_predictor,
+    Predictor, PredictorConfig, Transition, TransitionBuffer, YawSymmetry, evaluate_predictor,
+    train_predictor,
 };
 use deepsafempc::mpc::{Dynamics, fd_linearize};
 use rand::{Rng, SeedableRng};
@@ -292,4 +293,109 @@ fn an_older_buffers_actions_are_clamped_to_what_the_physics_applied() {
     let ant = MultiAgentEnv::new(&EnvConfig::new(TaskId::Ant2x4)).unwrap();
     let msg = buf.clamp_to_applied(&ant).unwrap_err().to_string();
     assert!(msg.contains("transitions"), "{msg}");
+}
+
+#[test]
+fn a_yaw_turned_swimmer_transition_is_the_step_the_physics_takes_from_the_turned_state() {
+    // The Swimmer is the one task whose dynamics are yaw-symmetric; the others (gravity in the
+    // plane of a vertical planar root, a free root's quaternion, body quantities) are not.
+    for task in TaskId::ALL {
+        let env = MultiAgentEnv::new(&EnvConfig::new(task)).unwrap();
+        assert_eq!(
+            YawSymmetry::of(&env).is_some(),
+            task == TaskId::Swimmer2x1,
+            "{task}"
+        );
+    }
+    // Rows of a random-action run, each turned by a yaw, against the physics stepped from the
+    // turned state with the same action: the same next state, velocities and cost.
+    let task = TaskId::Swimmer2x1;
+    let buf = record(task, 2, 60, 11);
+    let mut env = MultiAgentEnv::new(&EnvConfig::new(task)).unwrap();
+    let sym = YawSymmetry::of(&env).unwrap();
+    let kind = env.spec().cost_velocity;
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let (mut worst, mut costs_flipped) = (0.0f64, 0);
+    for t in buf.iter().step_by(7) {
+        let phi = rng.gen_range(-3.2..3.2);
+        let turned = sym.rotate(t, phi).unwrap();
+        env.reset(Some(0));
+        let (qpos, qvel) = env.generalized_from_state(&turned.state).unwrap();
+        env.set_state(&qpos, &qvel).unwrap();
+        let step = env.step_global(&t.action).unwrap();
+        let truth = Transition::from_step(&turned.state, t.action.clone(), &step, kind);
+        for (a, b) in turned.next_state.iter().zip(&truth.next_state) {
+            worst = worst.max((a - b).abs());
+        }
+        worst = worst.max((turned.velocity - truth.velocity).abs());
+        worst = worst.max((turned.y_velocity.unwrap() - truth.y_velocity.unwrap()).abs());
+        assert_eq!(turned.velocity_components, vec![turned.velocity]);
+        assert_eq!(turned.cost, truth.cost);
+        costs_flipped += (turned.cost != t.cost) as usize;
+    }
+    assert!(
+        worst < 1e-9,
+        "turned rows differ from the physics by {worst}"
+    );
+    assert!(
+        costs_flipped > 0,
+        "some turn moves a step across the threshold"
+    );
+    // A row of an earlier build's file has no y velocity to turn.
+    let mut old = buf.iter().next().unwrap().clone();
+    old.y_velocity = None;
+    assert!(sym.rotate(&old, 0.3).is_none());
+}
+
+#[test]
+fn yaw_copies_train_only_where_the_robot_and_the_rows_allow_them() {
+    let cfg = PredictorConfig {
+        epochs: 2,
+        yaw_copies: 2,
+        ..PredictorConfig::default()
+    };
+    let plain = PredictorConfig {
+        yaw_copies: 0,
+        ..cfg.clone()
+    };
+    let swimmer = record(TaskId::Swimmer2x1, 20, 100, 5);
+    let with = train_predictor(std::slice::from_ref(&swimmer), &cfg, &mut |_| {}).unwrap();
+    let without = train_predictor(std::slice::from_ref(&swimmer), &plain, &mut |_| {}).unwrap();
+    // Three times the training rows, the same held-out rows.
+    assert_eq!(
+        (with.train_rows, with.val_rows),
+        (3 * without.train_rows, without.val_rows)
+    );
+    assert_ne!(with.predictor.layers, without.predictor.layers);
+    // At 0 the setting leaves the JSON (and so every earlier configuration's hash) unchanged.
+    assert!(
+        !serde_json::to_string(&plain)
+            .unwrap()
+            .contains("yaw_copies")
+    );
+    // Refused on a robot without the symmetry, and on rows without their y velocity.
+    let cheetah = record(TaskId::HalfCheetah2x3, 20, 100, 5);
+    let msg = train_predictor(&[cheetah], &cfg, &mut |_| {})
+        .unwrap_err()
+        .to_string();
+    assert!(msg.contains("yaw-symmetric"), "{msg}");
+    let mut old = TransitionBuffer::new(TaskId::Swimmer2x1, swimmer.state_dim, 2, usize::MAX);
+    for t in swimmer.iter() {
+        old.push(Transition {
+            y_velocity: None,
+            ..t.clone()
+        });
+    }
+    let msg = train_predictor(&[old], &cfg, &mut |_| {})
+        .unwrap_err()
+        .to_string();
+    assert!(msg.contains("y velocity"), "{msg}");
+    assert!(
+        PredictorConfig {
+            yaw_copies: 65,
+            ..plain
+        }
+        .validate()
+        .is_err()
+    );
 }

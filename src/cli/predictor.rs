@@ -27,6 +27,19 @@ pub enum PredictorCommand {
     /// The whole data loop: perturbed episodes, then rounds with the filter on, retraining on
     /// the union; writes predictor, transitions and report into --out.
     Fit(FitArgs),
+    /// Give a buffer D of an earlier build each row's y velocity (what `yaw_copies` turns),
+    /// by replaying the row on the physics; prints how far the replay strays from the record.
+    Backfill(BackfillArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct BackfillArgs {
+    #[arg(long)]
+    pub transitions: PathBuf,
+    #[arg(long)]
+    pub out: PathBuf,
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Args, Debug)]
@@ -130,7 +143,38 @@ pub fn run(args: PredictorArgs) -> anyhow::Result<()> {
         PredictorCommand::Train(a) => train(a),
         PredictorCommand::Eval(a) => eval(a),
         PredictorCommand::Fit(a) => fit(a),
+        PredictorCommand::Backfill(a) => backfill(a),
     }
+}
+
+fn backfill(args: BackfillArgs) -> anyhow::Result<()> {
+    let mut buf = TransitionBuffer::load(&args.transitions)?;
+    let missing = buf.iter().filter(|t| t.y_velocity.is_none()).count();
+    let mut env = MultiAgentEnv::new(&EnvConfig::new(buf.task))?;
+    let deviation = buf
+        .backfill_y_velocity(&mut env)
+        .with_context(|| args.transitions.display().to_string())?;
+    let backend = deepsafempc::learn::tensorfile::TensorFile::read(&args.transitions)?
+        .meta_opt("backend")
+        .unwrap_or("rapier")
+        .to_string();
+    buf.save(&args.out, &backend)?;
+    let report = serde_json::json!({
+        "transitions": args.transitions, "out": args.out, "rows": buf.len(),
+        "backfilled": missing, "max_replay_deviation": deviation,
+    });
+    if args.json {
+        println!("{report}");
+    } else {
+        println!(
+            "{}: {missing} of {} rows given their y velocity, replay within {deviation:.2e} of \
+             the record -> {}",
+            args.transitions.display(),
+            buf.len(),
+            args.out.display()
+        );
+    }
+    Ok(())
 }
 
 fn train(args: TrainArgs) -> anyhow::Result<()> {

@@ -31,6 +31,7 @@ pub(crate) mod predictor_rescale;
 pub mod predictor_train;
 pub(crate) mod rollout_buffer;
 pub mod run;
+pub mod symmetry;
 pub mod tanh_f64;
 pub mod tensorfile;
 pub(crate) mod trainer;
@@ -46,6 +47,7 @@ pub use predictor_train::{
     PredictorConfig, PredictorTraining, train_predictor, train_predictor_from,
 };
 pub use run::{TrainOptions, TrainSummary, train, train_with_filter};
+pub use symmetry::YawSymmetry;
 pub use trainer::{EpisodeStats, IterationMetrics};
 pub use transitions::{Transition, TransitionBuffer};
 

@@ -5,8 +5,8 @@ use std::time::Instant;
 
 use dfdx::nn::modules::Linear;
 use dfdx::prelude::*;
-use rand::SeedableRng;
 use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
@@ -15,7 +15,8 @@ use super::nets::{Dev, caching_device, orthogonal};
 use super::params::{Adam, apply_gradients, read_params, write_params};
 use super::predictor::{DenseLayer, PREDICTOR_HIDDEN as H, Predictor, features};
 use super::predictor_rescale::{Standardisation, rescaled_layers};
-use super::transitions::TransitionBuffer;
+use super::symmetry::YawSymmetry;
+use super::transitions::{Transition, TransitionBuffer};
 use crate::env::{EnvConfig, MultiAgentEnv, Robot, TaskId};
 use crate::error::{Error, Result};
 
@@ -49,7 +50,20 @@ pub struct PredictorConfig {
     pub max_grad_norm: f64,
     /// Seeds the weight initialisation, the validation split and the batch order.
     pub seed: u64,
+    /// Copies of each training row turned by a random yaw (uniform over a turn, drawn from
+    /// `seed`), for a robot whose dynamics are yaw-symmetric ([`super::symmetry::YawSymmetry`]:
+    /// the Swimmer); the held-out rows stay as recorded. 0, the default, adds none. Omitted
+    /// from the JSON at 0, so earlier fits record (and sweeps hash) the same configuration.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub yaw_copies: usize,
 }
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
+}
+
+/// More rotated copies per row than this only multiplies the fit's time.
+const MAX_YAW_COPIES: usize = 64;
 
 impl Default for PredictorConfig {
     fn default() -> Self {
@@ -64,6 +78,7 @@ impl Default for PredictorConfig {
             velocity_weight: 4.0,
             max_grad_norm: 10.0,
             seed: 0,
+            yaw_copies: 0,
         }
     }
 }
@@ -90,6 +105,9 @@ impl PredictorConfig {
         }
         if !(self.max_grad_norm.is_finite() && self.max_grad_norm > 0.0) {
             return bad("max_grad_norm must be finite and > 0");
+        }
+        if self.yaw_copies > MAX_YAW_COPIES {
+            return bad(&format!("yaw_copies must be at most {MAX_YAW_COPIES}"));
         }
         Ok(())
     }
@@ -211,10 +229,13 @@ struct Rows {
     state_action: Vec<Vec<f64>>,
 }
 
-fn collect_rows(
-    buffers: &[TransitionBuffer],
+/// The rows of `buffers` whose features and targets are finite, with the transitions they came
+/// from (in the same order).
+#[allow(clippy::type_complexity)]
+fn collect_rows<'b>(
+    buffers: &'b [TransitionBuffer],
     angles: &[usize],
-) -> Result<(TaskId, usize, usize, usize, Rows)> {
+) -> Result<(TaskId, usize, usize, usize, Rows, Vec<&'b Transition>)> {
     let first = buffers
         .first()
         .ok_or_else(|| Error::Config("train the predictor on at least one buffer".into()))?;
@@ -229,6 +250,7 @@ fn collect_rows(
         y: Vec::new(),
         state_action: Vec::new(),
     };
+    let mut sources = Vec::new();
     for b in buffers {
         if (b.task, b.state_dim, b.action_dim, b.velocity_dim) != (task, s, a, v) {
             return Err(Error::Config(format!(
@@ -237,23 +259,76 @@ fn collect_rows(
             )));
         }
         for t in b.iter() {
-            let x = features(angles, &t.state, &t.action);
-            let y: Vec<f64> = t
-                .next_state
-                .iter()
-                .zip(&t.state)
-                .map(|(n, s)| n - s)
-                .chain(t.velocity_components.iter().copied())
-                .collect();
-            if x.iter().chain(&y).all(|z| z.is_finite()) {
-                rows.x.push(x);
-                rows.y.push(y);
-                rows.state_action
-                    .push(t.state.iter().chain(&t.action).copied().collect());
+            if rows.push(angles, t) {
+                sources.push(t);
             }
         }
     }
-    Ok((task, s, a, v, rows))
+    Ok((task, s, a, v, rows, sources))
+}
+
+impl Rows {
+    /// Appends `t`'s features and targets; `false` (and nothing appended) when one of them is
+    /// not finite.
+    fn push(&mut self, angles: &[usize], t: &Transition) -> bool {
+        let x = features(angles, &t.state, &t.action);
+        let y: Vec<f64> = t
+            .next_state
+            .iter()
+            .zip(&t.state)
+            .map(|(n, s)| n - s)
+            .chain(t.velocity_components.iter().copied())
+            .collect();
+        if !x.iter().chain(&y).all(|z| z.is_finite()) {
+            return false;
+        }
+        self.x.push(x);
+        self.y.push(y);
+        self.state_action
+            .push(t.state.iter().chain(&t.action).copied().collect());
+        true
+    }
+}
+
+/// Appends `cfg.yaw_copies` turned copies of each row of `train_idx` (its source transition
+/// turned by a yaw drawn from its own stream of `cfg.seed`) and adds their indices to
+/// `train_idx`. A row without its y velocity (an earlier build's file) is an error: the copies
+/// could not be made for every row.
+fn add_yaw_copies(
+    rows: &mut Rows,
+    sources: &[&Transition],
+    train_idx: &mut Vec<usize>,
+    angles: &[usize],
+    symmetry: Option<YawSymmetry>,
+    cfg: &PredictorConfig,
+) -> Result<()> {
+    if cfg.yaw_copies == 0 {
+        return Ok(());
+    }
+    let Some(sym) = symmetry else {
+        return Err(Error::Config(
+            "predictor: yaw_copies needs a yaw-symmetric robot (the Swimmer)".into(),
+        ));
+    };
+    // Its own stream: the split, initialisation and batch order stay what they are without it.
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x7961_775f_636f_7079);
+    let originals = train_idx.clone();
+    for &i in &originals {
+        for _ in 0..cfg.yaw_copies {
+            let phi = rng.gen_range(-std::f64::consts::PI..std::f64::consts::PI);
+            let turned = sym.rotate(sources[i], phi).ok_or_else(|| {
+                Error::Config(
+                    "predictor: yaw_copies needs each row's y velocity, which files of earlier \
+                     builds lack (re-record the buffer)"
+                        .into(),
+                )
+            })?;
+            if rows.push(angles, &turned) {
+                train_idx.push(rows.x.len() - 1);
+            }
+        }
+    }
+    Ok(())
 }
 
 fn mean_std(rows: &[Vec<f64>], idx: &[usize]) -> (Vec<f64>, Vec<f64>) {
@@ -300,7 +375,9 @@ pub fn train_predictor_from(
         .first()
         .ok_or_else(|| Error::Config("train the predictor on at least one buffer".into()))?
         .task;
-    let angles = MultiAgentEnv::new(&EnvConfig::new(task))?.root_angle_state_indices();
+    let env = MultiAgentEnv::new(&EnvConfig::new(task))?;
+    let angles = env.root_angle_state_indices();
+    let symmetry = YawSymmetry::of(&env);
     // One thread: a 256-row product of this 64-wide network is too small to split, and the
     // split's hand-offs cost more than they gave (a HalfCheetah refit took 9.0 s on two threads,
     // 7.3 s on one). gemm's serial path blocks alike, so the weights are the same bits.
@@ -320,14 +397,22 @@ pub fn train_predictor_from(
             // The predictor sees the robot, not the partition.
             one_thread.install(|| match task.robot() {
                 Robot::HalfCheetah | Robot::Walker2d => {
-                    train_typed::<24, 18>(buffers, &angles, cfg, init, &mut send)
+                    train_typed::<24, 18>(buffers, &angles, symmetry, cfg, init, &mut send)
                 }
-                Robot::Swimmer => train_typed::<11, 9>(buffers, &angles, cfg, init, &mut send),
-                Robot::Ant => train_typed::<35, 29>(buffers, &angles, cfg, init, &mut send),
-                Robot::Hopper => train_typed::<15, 12>(buffers, &angles, cfg, init, &mut send),
+                Robot::Swimmer => {
+                    train_typed::<11, 9>(buffers, &angles, symmetry, cfg, init, &mut send)
+                }
+                Robot::Ant => {
+                    train_typed::<35, 29>(buffers, &angles, symmetry, cfg, init, &mut send)
+                }
+                Robot::Hopper => {
+                    train_typed::<15, 12>(buffers, &angles, symmetry, cfg, init, &mut send)
+                }
                 // In: 376 state entries (generalized coordinates and body quantities) + 17
                 // actions; out: the state and the cost velocity's two components.
-                Robot::Humanoid => train_typed::<393, 378>(buffers, &angles, cfg, init, &mut send),
+                Robot::Humanoid => {
+                    train_typed::<393, 378>(buffers, &angles, symmetry, cfg, init, &mut send)
+                }
             })
         });
         rx.iter().for_each(|e| progress(&e));
@@ -544,12 +629,13 @@ fn fit<const I: usize, const O: usize>(
 fn train_typed<const I: usize, const O: usize>(
     buffers: &[TransitionBuffer],
     angles: &[usize],
+    symmetry: Option<YawSymmetry>,
     cfg: &PredictorConfig,
     init: Option<&Predictor>,
     progress: &mut dyn FnMut(&EpochStats),
 ) -> Result<PredictorTraining> {
     let start = Instant::now();
-    let (task, s_dim, a_dim, v_dim, rows) = collect_rows(buffers, angles)?;
+    let (task, s_dim, a_dim, v_dim, mut rows, sources) = collect_rows(buffers, angles)?;
     if s_dim + a_dim + angles.len() != I || s_dim + v_dim != O {
         return Err(Error::Config(format!(
             "{task}: transitions of shape S {s_dim}, A {a_dim}, V {v_dim} do not fit the predictor"
@@ -557,6 +643,7 @@ fn train_typed<const I: usize, const O: usize>(
     }
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     let (mut train_idx, val_idx) = split_blocks(rows.x.len(), cfg, &mut rng)?;
+    add_yaw_copies(&mut rows, &sources, &mut train_idx, angles, symmetry, cfg)?;
     let scaling = Scaling::fit(&rows, &train_idx);
     let weights = output_weights(O, s_dim, cfg);
     let weight_sum: f32 = weights.iter().sum();

@@ -11,6 +11,7 @@
 //! | `velocity_components` | F64 | n × V | its signed components: vx (HalfCheetah, Swimmer) or vx, vy (Ant) |
 //! | `cost` | F64 | n | the step's cost (0 or 1) |
 //! | `terminated` | F64 | n | 1 when `next_state` is terminal (Ant fell), else 0 |
+//! | `y_velocity` | F64 | n | the torso's finite-difference y velocity over the step (`info.y_velocity`; 0 where the root has no y slide); files of earlier builds lack it |
 //!
 //! Metadata also holds `task`, `state_dim`, `action_dim`, `threshold` and `backend`. Rows are in
 //! the order they were recorded, oldest first; once `capacity` is reached the oldest are dropped.
@@ -51,6 +52,9 @@ pub struct Transition {
     pub cost: f64,
     /// Whether `next_state` is terminal (the Ant fell); truncation is not termination.
     pub terminated: bool,
+    /// The torso's y velocity over the step (`info.y_velocity`), which a yaw rotation of the
+    /// row needs ([`super::symmetry::YawSymmetry`]); `None` in files of earlier builds.
+    pub y_velocity: Option<f64>,
 }
 
 impl Transition {
@@ -70,6 +74,7 @@ impl Transition {
                 .signed_components(step.info.x_velocity, step.info.y_velocity),
             cost: step.cost,
             terminated: step.end.is_terminated(),
+            y_velocity: Some(step.info.y_velocity),
         }
     }
 }
@@ -140,6 +145,44 @@ impl TransitionBuffer {
         Ok(changed)
     }
 
+    /// Gives each row lacking it its y velocity (files of earlier builds), by replaying the row
+    /// on `env`: set the row's state, step its action. Only for a task whose global state is the
+    /// whole generalized state but the root's position (translations leave the step alike);
+    /// returns the replay's largest deviation from what the row recorded (its next state and
+    /// x velocity), which says whether the rows came from this physics.
+    pub fn backfill_y_velocity(&mut self, env: &mut crate::env::MultiAgentEnv) -> Result<f64> {
+        if env.spec().state_qvel_clip.is_some()
+            || env.spec().state_bodies
+            || env.spec().id != self.task
+        {
+            return Err(crate::error::Error::Config(format!(
+                "{}: its state does not determine a step of {} (replay needs the unclipped \
+                 generalized state of the same task)",
+                self.task,
+                env.spec().id
+            )));
+        }
+        let mut worst = 0.0f64;
+        for row in self.rows.iter_mut().filter(|r| r.y_velocity.is_none()) {
+            env.reset(Some(0));
+            let (qpos, qvel) = env.generalized_from_state(&row.state)?;
+            env.set_state(&qpos, &qvel)?;
+            let step = env.step_global(&row.action)?;
+            let deviation = step
+                .state
+                .iter()
+                .zip(&row.next_state)
+                .map(|(a, b)| (a - b).abs())
+                .fold(
+                    (step.info.x_velocity - row.velocity_components[0]).abs(),
+                    f64::max,
+                );
+            worst = worst.max(deviation);
+            row.y_velocity = Some(step.info.y_velocity);
+        }
+        Ok(worst)
+    }
+
     /// Appends a row, dropping the oldest ones at capacity (nothing is kept at capacity 0).
     pub fn push(&mut self, t: Transition) {
         debug_assert_eq!(t.state.len(), self.state_dim);
@@ -179,6 +222,16 @@ impl TransitionBuffer {
         );
         w.f64("cost", &[n], col(&|t| t.cost));
         w.f64("terminated", &[n], col(&|t| t.terminated as u8 as f64));
+        // Only where every row has it: a buffer resumed from an earlier build's file holds
+        // rows without it, and a column cannot have holes.
+        if let Some(y) = self
+            .rows
+            .iter()
+            .map(|t| t.y_velocity)
+            .collect::<Option<Vec<f64>>>()
+        {
+            w.f64("y_velocity", &[n], y);
+        }
         w.meta("format", TRANSITIONS_FORMAT);
         w.meta("task", self.task.name());
         w.meta("state_dim", s.to_string());
@@ -228,6 +281,11 @@ impl TransitionBuffer {
         let mut buf = Self::new(task, s, a, cap.max(n));
         let v = buf.velocity_dim;
         let comps = f.f64("velocity_components", size(v)?)?;
+        let y_velocity = if f.names()?.iter().any(|name| name == "y_velocity") {
+            Some(f.f64("y_velocity", n)?)
+        } else {
+            None
+        };
         for i in 0..n {
             buf.push(Transition {
                 state: state[i * s..(i + 1) * s].to_vec(),
@@ -237,6 +295,7 @@ impl TransitionBuffer {
                 velocity_components: comps[i * v..(i + 1) * v].to_vec(),
                 cost: cost[i],
                 terminated: term[i] != 0.0,
+                y_velocity: y_velocity.as_ref().map(|y| y[i]),
             });
         }
         Ok(buf)
