@@ -399,3 +399,39 @@ fn yaw_copies_train_only_where_the_robot_and_the_rows_allow_them() {
         .is_err()
     );
 }
+
+#[test]
+fn backfill_gives_an_earlier_buffer_the_y_velocity_the_steps_had() {
+    // A Swimmer buffer as an earlier build wrote it (no y velocity), backfilled by replay: each
+    // row gets the y velocity its step recorded, and the replay reproduces the record.
+    let task = TaskId::Swimmer2x1;
+    let recorded = record(task, 2, 50, 4);
+    let mut old = TransitionBuffer::new(task, recorded.state_dim, 2, usize::MAX);
+    for t in recorded.iter() {
+        old.push(Transition {
+            y_velocity: None,
+            ..t.clone()
+        });
+    }
+    let mut env = MultiAgentEnv::new(&EnvConfig::new(task)).unwrap();
+    let deviation = old.backfill_y_velocity(&mut env).unwrap();
+    assert!(deviation < 1e-9, "{deviation}");
+    for (a, b) in old.iter().zip(recorded.iter()) {
+        assert!((a.y_velocity.unwrap() - b.y_velocity.unwrap()).abs() < 1e-9);
+    }
+    // The file keeps the column, and a buffer with a row lacking it writes none.
+    let dir = tempdir("backfill");
+    old.save(&dir.join("t.safetensors"), "rapier").unwrap();
+    let back = TransitionBuffer::load(&dir.join("t.safetensors")).unwrap();
+    assert!(back.iter().all(|t| t.y_velocity.is_some()));
+    old.push(Transition {
+        y_velocity: None,
+        ..recorded.iter().next().unwrap().clone()
+    });
+    old.save(&dir.join("mixed.safetensors"), "rapier").unwrap();
+    let mixed = TransitionBuffer::load(&dir.join("mixed.safetensors")).unwrap();
+    assert!(mixed.iter().all(|t| t.y_velocity.is_none()));
+    // Another task's env cannot replay the rows.
+    let mut ant = MultiAgentEnv::new(&EnvConfig::new(TaskId::Ant2x4)).unwrap();
+    assert!(old.backfill_y_velocity(&mut ant).is_err());
+}

@@ -51,6 +51,7 @@ NAME picks its renderer:
     episode-guarantee      docs/results/episode-guarantee/*.json            (tools/episode_guarantee.sh)
     swimmer-filter         docs/results/swimmer-filter/*.json               (tools/swimmer_filter_study.sh)
     predictor-fit-study    docs/results/predictor-fit/*.json                (tools/predictor_fit_study.py)
+    predictor-yaw          docs/results/predictor-yaw/*.json                (tools/predictor_yaw_study.py)
     deployment-predictor   docs/results/deployment-predictor/protocol-tuning-choice.json
                            (tools/deployment_predictor_study.py run / choose)
     deployment-predictor-shipped  docs/results/deployment-predictor/shipped/*.json
@@ -564,6 +565,47 @@ def predictor_fit():
             + measured.rows_caption(records, "evaluations", script=script))
 
 
+def predictor_yaw():
+    """`tools/predictor_yaw_study.py`: the Swimmer's predictor fitted on one run's buffer D with and
+    without yaw-turned copies of its rows, scored on every other tuning run's buffer D."""
+    script = "tools/predictor_yaw_study.py"
+    base = os.path.join("docs", "results", "predictor-yaw")
+    index = measured.load(os.path.join(base, "index.json"), script)
+    copies = index["copies"]
+    head = ["fitted on (seed)", "yaw copies", "own held-out blocks", "other runs: median",
+            "other runs: best / worst", "other runs: median 99 % quantile of the error",
+            f"other runs where {copies} copies are better"]
+    rows = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    records = {}
+    for run in index["runs"]:
+        records[(run["seed"], run["yaw_copies"])] = measured.load(os.path.join(base, run["file"]), script)
+
+    def median(values):
+        v = sorted(values)
+        return 0.5 * (v[(len(v) - 1) // 2] + v[len(v) // 2])
+
+    for seed in sorted({s for s, _ in records}):
+        plain, turned = records[(seed, 0)], records[(seed, copies)]
+        for rec in (plain, turned):
+            rmse = [s["velocity_rmse"] for s in rec["scores"].values()]
+            q99 = [dict((round(l, 6), q) for l, q in s["cost_velocity_error"]["quantiles"])[0.99]
+                   for s in rec["scores"].values()]
+            better = ""
+            if rec is turned:
+                wins = sum(turned["scores"][j]["velocity_rmse"] < plain["scores"][j]["velocity_rmse"]
+                           for j in turned["scores"])
+                better = f"{wins} of {len(turned['scores'])}"
+            rows.append(f"| {seed} | {rec['yaw_copies']} | {rec['fit']['best']['val_velocity_rmse']:.4f} "
+                        f"| {median(rmse):.4f} | {min(rmse):.4f} / {max(rmse):.4f} | {median(q99):.4f} | {better} |")
+    headings = [h["mean_heading"] for h in index["held_out"]]
+    return ("\n".join(rows) + "\n\nCells: one-step velocity error (RMSE, m/s) of a Swimmer predictor fitted "
+            "on the buffer D of one tuning run (β 0.05, proposed action credited, refits every 2 "
+            "iterations), on its own held-out blocks and on the buffer D of each of the "
+            f"{len(index['held_out']) - 1} other finished Swimmer tuning runs, whose rows' mean headings "
+            f"range from {min(headings):+.2f} to {max(headings):+.2f} rad."
+            + measured.rows_caption(list(records.values()), "fits", script=script))
+
+
 def episode_guarantee():
     """`tools/episode_guarantee.sh`: the shipped shielded policies' deployment filters without and
     with `episode_guarantee`, a row per task and level, each reset-seed set a column."""
@@ -880,7 +922,7 @@ RENDERERS = {"shielded-table": shielded_table.table, "shield-on-mamujoco": shiel
              "credited-action": lambda: report_table.table(
                  os.path.join(ROOT, "docs", "src", "results", "credited-action", "report.json")),
              "safe-return": safe_return, "safe-return-pairs": safe_return_pairs,
-             "safe-return-summary": safe_return_summary, "training-filter-proxy": training_filter_proxy, "economic-filter-tuning": economic_filter_tuning, "episode-guarantee": episode_guarantee, "swimmer-filter": swimmer_filter, "predictor-fit-study": predictor_fit, "deployment-predictor": deployment_predictor, "deployment-predictor-shipped": deployment_predictor_shipped, "qp-tolerance": qp_tolerance, "move-blocking": move_blocking, "tasks": eval_tables.tasks,
+             "safe-return-summary": safe_return_summary, "training-filter-proxy": training_filter_proxy, "economic-filter-tuning": economic_filter_tuning, "episode-guarantee": episode_guarantee, "swimmer-filter": swimmer_filter, "predictor-fit-study": predictor_fit, "predictor-yaw": predictor_yaw, "deployment-predictor": deployment_predictor, "deployment-predictor-shipped": deployment_predictor_shipped, "qp-tolerance": qp_tolerance, "move-blocking": move_blocking, "tasks": eval_tables.tasks,
              "mpc-table": eval_tables.mpc_table,
              "mpc-table-mujoco": lambda: eval_tables.mpc_table("mpc-table-mujoco"),
              "filter-comparison": eval_tables.filter_comparison, "mpc-targets": eval_tables.mpc_targets,
