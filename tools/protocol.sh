@@ -15,11 +15,13 @@
 #   5. the reports (docs/src/results/protocol{,-shielded}).
 #
 #   tools/protocol.sh [path/to/deepsafempc [path/to/the/reporting/deepsafempc
-#                     [path/to/the/shielded/deepsafempc]]]
+#                     [path/to/the/shielded/deepsafempc [path/to/the/round-2/deepsafempc]]]]
 #
-# The third build (else the first) runs the tuning's second round and the shielded protocol:
-# the baselines and the first tuning round ran on the first build, and a build whose buffer D
-# records the applied action (CHANGELOG) came after them, before any shielded protocol job.
+# The third build (else the first) runs the shielded protocol, the fourth (else the third) the
+# tuning's second round: the baselines and the first tuning round ran on the first build, the
+# second round on a build whose buffer D records the applied action (CHANGELOG), and the
+# shielded protocol on one that also bounds the PPO log-ratio (which that round's runs crediting
+# the applied action overflowed; runs that do not overflow train to the same bits on both).
 #
 # The reports are drawn by the current build (the second argument, else target/release, else
 # the first): reporting reads the jobs' JSON and changes none of their numbers, so it need not
@@ -32,6 +34,7 @@ jobs="${SWEEP_JOBS:-2}"
 bin="${1:-target/release/deepsafempc}"
 report_bin="${2:-target/release/deepsafempc}"
 shielded_bin="${3:-$bin}"
+round2_bin="${4:-$shielded_bin}"
 if [ ! -x "$report_bin" ]; then
   [ -n "${2:-}" ] && echo "$report_bin is not executable: reporting with $bin" >&2
   report_bin="$bin"
@@ -41,7 +44,7 @@ fi
 failed=0
 "$bin" sweep run examples/sweeps/protocol.json --jobs "$jobs" || failed=1
 "$bin" sweep run examples/sweeps/protocol-tuning.json --jobs "$jobs" || failed=1
-"$shielded_bin" sweep run examples/sweeps/protocol-tuning-round2.json --jobs "$jobs" || failed=1
+"$round2_bin" sweep run examples/sweeps/protocol-tuning-round2.json --jobs "$jobs" || failed=1
 # A candidate scores only with all its tuning seeds finished: one whose run failed (a training
 # that diverges does so again when rerun) is left out, and select_shield_config.py lists it.
 [ "$failed" = 0 ] || echo "a protocol or tuning job failed: its candidate is left out of the selection" >&2
