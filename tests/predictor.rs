@@ -322,7 +322,9 @@ fn a_yaw_turned_swimmer_transition_is_the_step_the_physics_takes_from_the_turned
         env.reset(Some(0));
         let (qpos, qvel) = env.generalized_from_state(&turned.state).unwrap();
         env.set_state(&qpos, &qvel).unwrap();
-        let step = env.step_global(&t.action).unwrap();
+        let step = env
+            .step(&env.split_joint_action(&t.action).unwrap())
+            .unwrap();
         let truth = Transition::from_step(&turned.state, t.action.clone(), &step, kind);
         for (a, b) in turned.next_state.iter().zip(&truth.next_state) {
             worst = worst.max((a - b).abs());
@@ -434,4 +436,28 @@ fn backfill_gives_an_earlier_buffer_the_y_velocity_the_steps_had() {
     // Another task's env cannot replay the rows.
     let mut ant = MultiAgentEnv::new(&EnvConfig::new(TaskId::Ant2x4)).unwrap();
     assert!(old.backfill_y_velocity(&mut ant).is_err());
+    // Where the row holds the y velocity already (the Ant's planar-speed components) or the
+    // root has no y slide (HalfCheetah), it is read off, not replayed.
+    for (task, env) in [
+        (TaskId::Ant2x4, &mut ant),
+        (TaskId::HalfCheetah2x3, &mut env_of(TaskId::HalfCheetah2x3)),
+    ] {
+        let recorded = record(task, 1, 40, 6);
+        let mut old =
+            TransitionBuffer::new(task, recorded.state_dim, recorded.action_dim, usize::MAX);
+        for t in recorded.iter() {
+            old.push(Transition {
+                y_velocity: None,
+                ..t.clone()
+            });
+        }
+        assert_eq!(old.backfill_y_velocity(env).unwrap(), 0.0, "{task}");
+        for (a, b) in old.iter().zip(recorded.iter()) {
+            assert_eq!(a.y_velocity, b.y_velocity, "{task}");
+        }
+    }
+}
+
+fn env_of(task: TaskId) -> MultiAgentEnv {
+    MultiAgentEnv::new(&EnvConfig::new(task)).unwrap()
 }

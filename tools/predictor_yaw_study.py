@@ -75,9 +75,11 @@ def mean_heading(path):
 
 
 def main(argv):
-    binary = argv[1] if len(argv) > 1 else "target/release/deepsafempc"
-    jobs = argv[2] if len(argv) > 2 else "out/sweeps/protocol-tuning/jobs"
-    os.makedirs(os.path.join(ROOT, OUT), exist_ok=True)
+    binary = os.path.abspath(argv[1]) if len(argv) > 1 else "target/release/deepsafempc"
+    jobs = os.path.abspath(argv[2]) if len(argv) > 2 else "out/sweeps/protocol-tuning/jobs"
+    # The binary runs in the repository root: so do the paths it is given.
+    os.chdir(ROOT)
+    os.makedirs(OUT, exist_ok=True)
     buffers = finished_buffers(jobs)
     sources = {seed: source_job(jobs, seed) for seed in SEEDS}
     held_out = []

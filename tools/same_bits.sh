@@ -27,10 +27,12 @@ for r in "${runs[@]}"; do
   for b in old new; do
     bin=$old; [ "$b" = new ] && bin=$new
     # shellcheck disable=SC2086
-    "$bin" train $args --out "$scratch/$label-$b" > /dev/null 2>&1
+    "$bin" train $args --out "$scratch/$label-$b" > "$scratch/$label-$b.log" 2>&1 \
+      || { echo "$label: $bin train $args failed:" >&2; tail -3 "$scratch/$label-$b.log" >&2; exit 1; }
   done
   for f in policy checkpoint predictor; do
-    [ -f "$scratch/$label-old/$f.safetensors" ] || continue
+    # A file either build writes is compared (a missing one differs).
+    [ -f "$scratch/$label-old/$f.safetensors" ] || [ -f "$scratch/$label-new/$f.safetensors" ] || continue
     same=false; cmp -s "$scratch/$label-old/$f.safetensors" "$scratch/$label-new/$f.safetensors" && same=true
     rows+=("{\"run\": \"$label\", \"args\": \"train $args\", \"file\": \"$f.safetensors\", \"identical\": $same}")
   done
@@ -48,5 +50,5 @@ import json, sys
 r = json.load(open(sys.argv[1]))
 bad = [f"{x['run']} {x['file']}" for x in r["files"] if not x["identical"]]
 print(f"{len(r['files'])} files compared, {len(bad)} differ" + (": " + ", ".join(bad) if bad else ""))
-sys.exit(1 if bad else 0)
+sys.exit(1 if bad or not r["files"] else 0)
 PY

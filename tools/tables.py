@@ -473,10 +473,18 @@ def deployment_predictor():
         feasible, over, ret = k
         return f"{ret:.1f}" + ("" if feasible else f" ({-over} over 25)")
 
+    def grid(c):
+        # The grid's overrides of the run's settings (the Swimmer's second round).
+        shield = c.get("shield", {})
+        parts = [f"refits every {shield['refit_every']}"] if "refit_every" in shield else []
+        if "credited_action" in shield:
+            parts.append(f"credits the {shield['credited_action']} action")
+        return "".join(f", {x}" for x in parts)
+
     rows = ["| task | training configuration | deployment filter | online predictor: mean return | data loop's: mean return | deployed with |",
             "|---|---|---|---|---|---|"]
     for p in choice["picks"]:
-        rows.append(f"| {p['task']} | {config(p['method'])} | `{p['filter']}` | {key(p['online'])} | "
+        rows.append(f"| {p['task']} | {config(p['method'])}{grid(p.get('config', {}))} | `{p['filter']}` | {key(p['online'])} | "
                     f"{key(p['data_loop'])} | {'the data loop' if p['pick'] == 'data_loop' else 'online'} |")
     return ("\n".join(rows) + "\n\nMean return over the tuning seeds' evaluation episodes (30: seeds 100–102, "
             "reset seeds 20000–20009 each), with the episodes over 25 where there are any; both "

@@ -38,6 +38,10 @@ pub struct BackfillArgs {
     pub transitions: PathBuf,
     #[arg(long)]
     pub out: PathBuf,
+    /// Refuse (and write nothing) when a replay strays further than this from the record
+    /// (state entries and m/s).
+    #[arg(long, default_value_t = 1e-6)]
+    pub max_deviation: f64,
     #[arg(long)]
     pub json: bool,
 }
@@ -148,23 +152,39 @@ pub fn run(args: PredictorArgs) -> anyhow::Result<()> {
 }
 
 fn backfill(args: BackfillArgs) -> anyhow::Result<()> {
+    let backend = deepsafempc::learn::tensorfile::TensorFile::read(&args.transitions)?
+        .meta_opt("backend")
+        .unwrap_or("rapier")
+        .to_string();
+    // The replay runs on the default Rapier physics: rows of another engine would get its
+    // velocities under their own engine's name.
+    if backend != "rapier" {
+        anyhow::bail!(
+            "{}: recorded on the {backend} backend; backfill replays on rapier only",
+            args.transitions.display()
+        );
+    }
     let mut buf = TransitionBuffer::load(&args.transitions)?;
     let missing = buf.iter().filter(|t| t.y_velocity.is_none()).count();
     let mut env = MultiAgentEnv::new(&EnvConfig::new(buf.task))?;
     let deviation = buf
         .backfill_y_velocity(&mut env)
         .with_context(|| args.transitions.display().to_string())?;
-    let backend = deepsafempc::learn::tensorfile::TensorFile::read(&args.transitions)?
-        .meta_opt("backend")
-        .unwrap_or("rapier")
-        .to_string();
+    // A NaN deviation is refused too.
+    if deviation.is_nan() || deviation > args.max_deviation {
+        anyhow::bail!(
+            "{}: the replay strays {deviation:.2e} from the record (more than --max-deviation \
+             {:.0e}): the rows did not come from this physics; nothing written",
+            args.transitions.display(),
+            args.max_deviation
+        );
+    }
     buf.save(&args.out, &backend)?;
-    let report = serde_json::json!({
-        "transitions": args.transitions, "out": args.out, "rows": buf.len(),
-        "backfilled": missing, "max_replay_deviation": deviation,
-    });
     if args.json {
-        println!("{report}");
+        super::machine::print_measured(serde_json::json!({
+            "transitions": args.transitions, "out": args.out, "rows": buf.len(),
+            "backfilled": missing, "max_replay_deviation": deviation,
+        }))?;
     } else {
         println!(
             "{}: {missing} of {} rows given their y velocity, replay within {deviation:.2e} of \

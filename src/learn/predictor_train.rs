@@ -62,7 +62,8 @@ fn is_zero(n: &usize) -> bool {
     *n == 0
 }
 
-/// More rotated copies per row than this only multiplies the fit's time.
+/// More rotated copies per row than this only multiplies the fit's time and memory (every copy
+/// is a row of its own).
 const MAX_YAW_COPIES: usize = 64;
 
 impl Default for PredictorConfig {
@@ -319,7 +320,7 @@ fn add_yaw_copies(
             let turned = sym.rotate(sources[i], phi).ok_or_else(|| {
                 Error::Config(
                     "predictor: yaw_copies needs each row's y velocity, which files of earlier \
-                     builds lack (re-record the buffer)"
+                     builds lack (give it to them with `deepsafempc predictor backfill`)"
                         .into(),
                 )
             })?;
@@ -376,6 +377,21 @@ pub fn train_predictor_from(
         .ok_or_else(|| Error::Config("train the predictor on at least one buffer".into()))?
         .task;
     let env = MultiAgentEnv::new(&EnvConfig::new(task))?;
+    // A file's declared shapes are checked against the task before any row is read.
+    let action_dim: usize = env.action_dims().iter().sum();
+    if let Some(b) = buffers
+        .iter()
+        .find(|b| b.task != task || b.state_dim != env.state_dim() || b.action_dim != action_dim)
+    {
+        return Err(Error::Config(format!(
+            "transitions of {} with state {} and action {} do not fit {task} (state {}, action {})",
+            b.task,
+            b.state_dim,
+            b.action_dim,
+            env.state_dim(),
+            action_dim
+        )));
+    }
     let angles = env.root_angle_state_indices();
     let symmetry = YawSymmetry::of(&env);
     // One thread: a 256-row product of this 64-wide network is too small to split, and the

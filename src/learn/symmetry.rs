@@ -37,7 +37,9 @@ impl YawSymmetry {
     /// The task's yaw symmetry, or `None` when its dynamics or its state are not invariant
     /// under one (a vertical planar root, HalfCheetah's, Hopper's and Walker2d's, feels gravity
     /// in its plane; a free root's orientation is not one angle; body quantities are in world
-    /// axes). Decided from the model, conservatively: every condition of the module docs.
+    /// axes). Decided from the model, conservatively: the root's plane, its hinge (about +z,
+    /// no spring) and slides (alike, no springs), gravity, and the state's entries. The floor
+    /// is horizontal in every task, so its contacts keep the symmetry.
     pub fn of(env: &MultiAgentEnv) -> Option<Self> {
         let model = env.model();
         let root = &model.root;
@@ -56,7 +58,12 @@ impl YawSymmetry {
                 .position(|d| d.is_slide == slide && same(&d.axis, &axis))
         };
         let (x, y) = (dof([1.0, 0.0, 0.0], true)?, dof([0.0, 1.0, 0.0], true)?);
+        // `rotate` turns by +φ about +z: the heading's hinge must turn that way, and no spring
+        // may tie the heading to the world.
         let hinge = root.dofs.iter().position(|d| !d.is_slide)?;
+        if !same(&root.dofs[hinge].axis, &[0.0, 0.0, 1.0]) || root.dofs[hinge].stiffness != 0.0 {
+            return None;
+        }
         let (dx, dy) = (&root.dofs[x], &root.dofs[y]);
         // The slides must resist motion alike in every direction of the plane.
         let alike = dx.damping == dy.damping && dx.armature == dy.armature;

@@ -145,29 +145,46 @@ impl TransitionBuffer {
         Ok(changed)
     }
 
-    /// Gives each row lacking it its y velocity (files of earlier builds), by replaying the row
-    /// on `env`: set the row's state, step its action. Only for a task whose global state is the
-    /// whole generalized state but the root's position (translations leave the step alike);
-    /// returns the replay's largest deviation from what the row recorded (its next state and
-    /// x velocity), which says whether the rows came from this physics.
+    /// Gives each row lacking it its y velocity (files of earlier builds). Where the row holds
+    /// it already (the Ant's and the Humanoid's planar-speed components) or the root has no y
+    /// slide (HalfCheetah, Hopper, Walker2d: 0), it is read off; otherwise (the Swimmer) the row
+    /// is replayed on `env`: set its state, step its action. Replay needs a task whose global
+    /// state is the whole generalized state but the root's position (translations leave a step
+    /// alike). Returns the replays' largest deviation from what the rows recorded (next state
+    /// and x velocity; 0 without replays), which says whether the rows came from this physics.
     pub fn backfill_y_velocity(&mut self, env: &mut crate::env::MultiAgentEnv) -> Result<f64> {
-        if env.spec().state_qvel_clip.is_some()
-            || env.spec().state_bodies
-            || env.spec().id != self.task
-        {
+        use crate::env::VelocityPoint;
+        use crate::env::spec::CostVelocity;
+        let spec = env.spec().clone();
+        if spec.id != self.task {
             return Err(crate::error::Error::Config(format!(
-                "{}: its state does not determine a step of {} (replay needs the unclipped \
-                 generalized state of the same task)",
-                self.task,
-                env.spec().id
+                "rows of {} cannot be replayed on {}",
+                self.task, spec.id
             )));
         }
+        let read_off = |t: &Transition| match (spec.cost_velocity, spec.velocity_point) {
+            (CostVelocity::PlanarSpeed, _) => Some(t.velocity_components[1]),
+            (_, VelocityPoint::RootSlides(_, None)) => Some(0.0),
+            _ => None,
+        };
+        let replayable = spec.state_qvel_clip.is_none() && !spec.state_bodies;
         let mut worst = 0.0f64;
         for row in self.rows.iter_mut().filter(|r| r.y_velocity.is_none()) {
+            if let Some(y) = read_off(row) {
+                row.y_velocity = Some(y);
+                continue;
+            }
+            if !replayable {
+                return Err(crate::error::Error::Config(format!(
+                    "{}: its global state does not determine a step, so a row cannot be replayed",
+                    self.task
+                )));
+            }
             env.reset(Some(0));
             let (qpos, qvel) = env.generalized_from_state(&row.state)?;
             env.set_state(&qpos, &qvel)?;
-            let step = env.step_global(&row.action)?;
+            // The row's action is the joint action, agent after agent, as the env takes it.
+            let step = env.step(&env.split_joint_action(&row.action)?)?;
             let deviation = step
                 .state
                 .iter()
