@@ -461,3 +461,42 @@ fn backfill_gives_an_earlier_buffer_the_y_velocity_the_steps_had() {
 fn env_of(task: TaskId) -> MultiAgentEnv {
     MultiAgentEnv::new(&EnvConfig::new(task)).unwrap()
 }
+
+#[test]
+fn a_buffer_whose_shapes_do_not_fit_its_task_is_refused_before_its_rows_are_read() {
+    // A file declaring a state narrower than the task's (the Swimmer's heading, which the fit
+    // reads as sin/cos, is entry 0 of 8) must give a typed error, not an index panic; so must
+    // buffers of two tasks trained together.
+    let mut narrow = TransitionBuffer::new(TaskId::Swimmer2x1, 0, 2, usize::MAX);
+    for _ in 0..400 {
+        narrow.push(Transition {
+            state: vec![],
+            action: vec![0.1, -0.1],
+            next_state: vec![],
+            velocity: 0.0,
+            velocity_components: vec![0.0],
+            cost: 0.0,
+            terminated: false,
+            y_velocity: Some(0.0),
+        });
+    }
+    let cfg = PredictorConfig {
+        epochs: 1,
+        ..PredictorConfig::default()
+    };
+    let msg = train_predictor(&[narrow], &cfg, &mut |_| {})
+        .unwrap_err()
+        .to_string();
+    assert!(msg.contains("do not fit swimmer-2x1"), "{msg}");
+    let (swimmer, cheetah) = (
+        record(TaskId::Swimmer2x1, 2, 100, 1),
+        record(TaskId::HalfCheetah2x3, 2, 100, 1),
+    );
+    let msg = train_predictor(&[swimmer, cheetah], &cfg, &mut |_| {})
+        .unwrap_err()
+        .to_string();
+    assert!(
+        msg.contains("halfcheetah-2x3") && msg.contains("do not fit"),
+        "{msg}"
+    );
+}

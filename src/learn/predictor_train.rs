@@ -252,13 +252,9 @@ fn collect_rows<'b>(
         state_action: Vec::new(),
     };
     let mut sources = Vec::new();
+    // Every buffer's task and shapes were checked against the task's env by the caller
+    // (`train_predictor_from`); the velocity width follows from the task.
     for b in buffers {
-        if (b.task, b.state_dim, b.action_dim, b.velocity_dim) != (task, s, a, v) {
-            return Err(Error::Config(format!(
-                "transition buffers of different tasks or shapes ({} and {})",
-                task, b.task
-            )));
-        }
         for t in b.iter() {
             if rows.push(angles, t) {
                 sources.push(t);

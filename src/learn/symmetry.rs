@@ -6,8 +6,10 @@
 //! heading θ + φ, the root's world velocity and the step's displacement turned by φ, everything
 //! else as it was) gives another transition of the same physics. The Swimmer is such a robot
 //! (its fluid forces act in each body's frame, with no wind). Its trained gaits settle at a
-//! heading of their own, and a predictor fitted on one run's buffer extrapolates poorly to the
-//! headings another run swims at; rotated copies of the training rows teach it every heading.
+//! heading of their own, and a predictor fitted on one run's buffer meets another run's rows at
+//! headings it never saw; rotated copies of the training rows cover every heading. (What that
+//! buys on the Swimmer's tuning runs, measured by `tools/predictor_yaw_study.py`: little, so
+//! `PredictorConfig::yaw_copies` is off by default.)
 //!
 //! The rotated row needs the step's y velocity as well as its x velocity (the cost's), which
 //! buffers record from this build on ([`Transition::y_velocity`]).
